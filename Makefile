@@ -1,0 +1,108 @@
+# biped_control: one command each to set up, run the demo, test and benchmark.
+#
+#   make demo    closed-loop demo (creates .venv first if needed)
+#   make test    the test suite (creates .venv first if needed)
+#   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
+#   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
+#   make clean   remove .venv and build artefacts (runs/ is kept)
+#
+# Python 3.12 is found by tools/find_python312.sh (override: make venv PYTHON=/path/to/python3.12).
+
+.DEFAULT_GOAL := help
+MAKEFLAGS += --no-builtin-rules
+.SUFFIXES:
+
+VENV := .venv
+VENV_PY := $(VENV)/bin/python
+# Stamps live inside the venv, so removing .venv resets them.
+REQ_STAMP := $(VENV)/.requirements.stamp
+PKG_STAMP := $(VENV)/.package.stamp
+# The editable install maps each top-level package found at install time, so it is redone when
+# the package metadata changes or when the set of package directories (those with an
+# __init__.py) changes. That set is kept in PKG_DIRS_FILE, rewritten only when it differs.
+# (Editing modules needs no reinstall; data_files such as config/ are not installed into .venv.)
+PKG_DIRS := $(sort $(patsubst %/__init__.py,%,$(wildcard */__init__.py)))
+PKG_DIRS_FILE := $(VENV)/.package-dirs
+$(shell [ -d $(VENV) ] && [ "$$(cat $(PKG_DIRS_FILE) 2>/dev/null)" != "$(PKG_DIRS)" ] \
+	&& echo "$(PKG_DIRS)" > $(PKG_DIRS_FILE))
+PKG_INPUTS := setup.py setup.cfg package.xml $(wildcard $(PKG_DIRS_FILE))
+
+# Run from / after the editable install: the package must not depend on the current directory.
+export CHECK_IMPORT := import importlib.util as u, sys; sys.exit(u.find_spec('biped_control') is None)
+
+# Per-test limit [s] (pytest-timeout).
+TEST_TIMEOUT ?= 600
+PYTEST_ARGS ?=
+DEMO_ARGS ?=
+BENCH_ARGS ?= --quick
+
+# DDS never leaves this machine, and each run gets a domain of its own (1..101, derived from
+# the PID of this make) so that runs side by side do not hear each other. Values set by the
+# caller win.
+ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+ifndef ROS_DOMAIN_ID
+ROS_DOMAIN_ID := $(shell echo $$(( $$$$ % 101 + 1 )))
+endif
+RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
+export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
+
+.PHONY: help venv demo test bench clean
+
+help:
+	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
+
+venv: $(PKG_STAMP)
+
+# (Re)create the venv when it is missing or not Python 3.12, then install the pins.
+$(REQ_STAMP): requirements.txt
+	@set -e; \
+	if ! $(VENV_PY) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 12))' 2>/dev/null; \
+	then \
+		py=$$(PYTHON="$(PYTHON)" sh tools/find_python312.sh) || exit 1; \
+		echo "Creating $(VENV) with $$py"; \
+		rm -rf $(VENV); \
+		"$$py" -m venv $(VENV); \
+	fi; \
+	rm -f $(REQ_STAMP) $(PKG_STAMP); \
+	echo "Installing pinned requirements into $(VENV)"; \
+	$(VENV_PY) -m pip install -q -r requirements.txt; \
+	touch $@
+
+# Editable install: console scripts in .venv/bin, `import biped_control` from any directory.
+$(PKG_STAMP): $(REQ_STAMP) $(PKG_INPUTS)
+	@set -e; \
+	rm -f $@; \
+	echo "Installing biped_control (editable) into $(VENV)"; \
+	$(VENV_PY) -m pip install -q --no-deps --no-build-isolation --use-pep517 -e .; \
+	if [ -f biped_control/__init__.py ]; then \
+		(cd / && $(abspath $(VENV_PY)) -c "$$CHECK_IMPORT") || { \
+			echo "error: biped_control is not importable outside the repository" >&2; \
+			exit 1; }; \
+	fi; \
+	echo "$(PKG_DIRS)" > $(PKG_DIRS_FILE); \
+	touch $@
+
+# Removed with .venv when the venv is recreated; the package stamp is then remade anyway.
+$(PKG_DIRS_FILE): ;
+
+# For now the pure-Python closed loop; later the ROS pipeline.
+demo: venv
+	$(VENV)/bin/biped_closed_loop $(DEMO_ARGS)
+
+test: venv
+	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
+	$(VENV_PY) -m pytest test/ -q --timeout=$(TEST_TIMEOUT) $(PYTEST_ARGS)
+
+bench: venv
+	@set -e; found=0; \
+	for f in bench/bench_*.py; do \
+		[ -e "$$f" ] || continue; \
+		found=1; \
+		echo "== $$f $(BENCH_ARGS)"; \
+		$(VENV_PY) "$$f" $(BENCH_ARGS); \
+	done; \
+	[ $$found = 1 ] || echo "no bench/bench_*.py scripts yet"
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache *.egg-info
+	find . -path ./.git -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,44 @@
+"""Build script of the biped_control ament_python package."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'biped_control'
+
+# One entry per executable, 'name = module:function'. They are installed to
+# lib/biped_control/ (see setup.cfg), which is where `ros2 run biped_control <name>` looks.
+console_scripts = [
+    'biped_closed_loop = biped_sim.closed_loop_cli:main',
+    'biped_workspace = biped_control.workspace_cli:main',
+]
+
+
+def share_files(subdir, patterns):
+    """Return a data_files entry installing subdir/<patterns> to share/<package>/subdir."""
+    files = sorted({path for pattern in patterns for path in glob(f'{subdir}/{pattern}')})
+    return [(f'share/{package_name}/{subdir}', files)] if files else []
+
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*', 'launch', 'tools']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        *share_files('config', ['*.yaml']),
+        *share_files('launch', ['*.py']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='biped_control maintainers',
+    maintainer_email='maintainers@example.com',
+    description=(
+        'ROS 2 pipeline reproducing Bharadwaj & Prateek (2019), "Kinematics and Dynamics of '
+        'Lower Body of Autonomous Humanoid Biped Robot": quintic planner, Pinocchio '
+        'computed-torque controller, MuJoCo plant.'),
+    license='Apache-2.0',
+    extras_require={'test': ['pytest']},
+    entry_points={'console_scripts': console_scripts},
+)

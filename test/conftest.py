@@ -1,0 +1,17 @@
+"""Shared pytest setup for the biped_control tests."""
+
+import os
+
+# --- DDS isolation (keep at the top; runs before any test module imports rclpy) -------------
+# DDS never leaves this machine, and each pytest run gets a domain of its own (1..101) so that
+# runs side by side do not hear each other. `make test` sets these already; this covers a plain
+# `pytest` run. Values set by the caller win.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 101 + 1))
+os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
+
+
+def pytest_configure(config):
+    """Register the markers used by this test suite."""
+    config.addinivalue_line('markers', 'slow: takes more than a few seconds (builds, long runs)')
+    config.addinivalue_line('markers', 'linter: a static check of the sources (flake8, pep257)')
