@@ -1,0 +1,333 @@
+"""
+Typed, validated configuration: the robot description and each node's settings.
+
+`config/biped.yaml` (ROS parameter format) is the one source of the robot's numbers. This
+module turns it, or a flat ROS parameter dict, into immutable dataclasses. Every field carries
+its unit, description and valid range in its metadata, so the same schema validates YAML
+files, builds ROS parameter descriptors and documents itself. Nothing here imports rclpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+import yaml
+
+N_LEG_JOINTS = 5
+N_JOINTS = 2 * N_LEG_JOINTS
+LEGS = ('right', 'left')
+
+#: Key of the shared section of a ROS parameter file.
+SHARED_SECTION = '/**'
+
+
+class ConfigError(ValueError):
+    """A configuration value is missing, unknown or invalid; the message names the key."""
+
+
+def _spec(description: str, unit: str = '', *, kind: str = 'float', length: int | None = None,
+          low: float | None = None, high: float | None = None, positive: bool = False,
+          choices: tuple[str, ...] | None = None) -> Any:
+    """Declare a required config field with its documentation and validation rules."""
+    return field(metadata={
+        'description': description, 'unit': unit, 'kind': kind, 'length': length,
+        'low': low, 'high': high, 'positive': positive, 'choices': choices})
+
+
+def _check_number(key: str, value: Any, meta: Mapping[str, Any]) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'{key}: expected a number, got {value!r}')
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f'{key}: must be finite, got {value}')
+    if meta['positive'] and value <= 0.0:
+        raise ConfigError(f'{key}: must be > 0, got {value}')
+    if meta['low'] is not None and value < meta['low']:
+        raise ConfigError(f"{key}: must be >= {meta['low']}, got {value}")
+    if meta['high'] is not None and value > meta['high']:
+        raise ConfigError(f"{key}: must be <= {meta['high']}, got {value}")
+    return value
+
+
+def _coerce(key: str, value: Any, meta: Mapping[str, Any]) -> Any:
+    """Check one value against its field's metadata and return it in canonical form."""
+    kind = meta['kind']
+    if kind == 'float':
+        return _check_number(key, value, meta)
+    if kind == 'bool':
+        if not isinstance(value, bool):
+            raise ConfigError(f'{key}: expected true or false, got {value!r}')
+        return value
+    if kind == 'str':
+        if not isinstance(value, str):
+            raise ConfigError(f'{key}: expected a string, got {value!r}')
+        if meta['choices'] and value not in meta['choices']:
+            raise ConfigError(f"{key}: must be one of {', '.join(meta['choices'])}, got {value!r}")
+        return value
+    # Lists: 'float_list' or 'str_list'.
+    if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
+        raise ConfigError(f'{key}: expected a list, got {value!r}')
+    items = list(value)
+    if meta['length'] is not None and len(items) != meta['length']:
+        raise ConfigError(f"{key}: expected {meta['length']} values, got {len(items)}")
+    item_meta = dict(meta, kind=kind.removesuffix('_list'))
+    return tuple(_coerce(f'{key}[{i}]', item, item_meta) for i, item in enumerate(items))
+
+
+def build_section(cls: type, values: Mapping[str, Any], section: str) -> Any:
+    """Validate `values` against the fields of dataclass `cls`; unknown or missing keys fail."""
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - names - {'use_sim_time'})
+    if unknown:
+        raise ConfigError(f"{unknown[0]}: unknown parameter in section '{section}' "
+                          f"(known: {', '.join(sorted(names))})")
+    missing = [name for name in sorted(names) if name not in values]
+    if missing:
+        raise ConfigError(f"{missing[0]}: missing from section '{section}'")
+    kwargs = {f.name: _coerce(f.name, values[f.name], f.metadata) for f in dataclasses.fields(cls)}
+    return cls(**kwargs)
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """
+    The 10-DOF lower body: Table 1 DH structure, Table 4 masses and lengths, limits.
+
+    All per-joint arrays are per DH joint of one leg (5); the left leg is the mirror image of
+    the right leg through the torso's x-z plane and shares every number.
+    """
+
+    joint_names: tuple[str, ...] = _spec(
+        'joint order of every message and array: right leg j1..j5, then left leg',
+        kind='str_list', length=N_JOINTS)
+    link_lengths: tuple[float, ...] = _spec(
+        'Table 4 link lengths l1..l5', 'm', kind='float_list', length=N_LEG_JOINTS,
+        positive=True, high=10.0)
+    link_masses: tuple[float, ...] = _spec(
+        'Table 4 link masses m1..m5', 'kg', kind='float_list', length=N_LEG_JOINTS,
+        positive=True, high=1000.0)
+    link_radius: float = _spec('radius of the uniform cylinder of every link', 'm',
+                               positive=True, high=1.0)
+    dh_theta_offset_deg: tuple[float, ...] = _spec(
+        'DH joint angle offsets: theta_i = q_i + offset_i', 'deg', kind='float_list',
+        length=N_LEG_JOINTS, low=-180.0, high=180.0)
+    dh_alpha_deg: tuple[float, ...] = _spec(
+        'DH link twists alpha_i', 'deg', kind='float_list', length=N_LEG_JOINTS,
+        low=-180.0, high=180.0)
+    dh_length_axis: tuple[str, ...] = _spec(
+        "which DH length each l_i fills: 'd' (along z_{i-1}) or 'a' (along x_i)",
+        kind='str_list', length=N_LEG_JOINTS, choices=('d', 'a'))
+    joint_lower_limits_deg: tuple[float, ...] = _spec(
+        'lower joint limits per DH joint', 'deg', kind='float_list', length=N_LEG_JOINTS,
+        low=-360.0, high=360.0)
+    joint_upper_limits_deg: tuple[float, ...] = _spec(
+        'upper joint limits per DH joint', 'deg', kind='float_list', length=N_LEG_JOINTS,
+        low=-360.0, high=360.0)
+    gravity: float = _spec('magnitude of gravity along -z of the torso frame', 'm/s^2',
+                           low=0.0, high=100.0)
+
+    def __post_init__(self) -> None:
+        """Check the relations between fields that single-field rules cannot."""
+        if len(set(self.joint_names)) != N_JOINTS:
+            raise ConfigError('joint_names: names must be unique')
+        for i, (lo, hi) in enumerate(zip(self.joint_lower_limits_deg,
+                                         self.joint_upper_limits_deg)):
+            if lo >= hi:
+                raise ConfigError(f'joint_lower_limits_deg[{i}]: lower limit {lo} must be '
+                                  f'below the upper limit {hi} (joint_upper_limits_deg[{i}])')
+
+    @property
+    def dh_table(self) -> np.ndarray:
+        """(5, 4) array of DH rows [theta_offset (rad), d (m), a (m), alpha (rad)]."""
+        rows = []
+        for offset, alpha, axis, length in zip(self.dh_theta_offset_deg, self.dh_alpha_deg,
+                                               self.dh_length_axis, self.link_lengths):
+            d, a = (length, 0.0) if axis == 'd' else (0.0, length)
+            rows.append([math.radians(offset), d, a, math.radians(alpha)])
+        return np.array(rows)
+
+    @property
+    def lower_limits(self) -> np.ndarray:
+        """(5,) lower joint limits of one leg [rad]."""
+        return np.radians(self.joint_lower_limits_deg)
+
+    @property
+    def upper_limits(self) -> np.ndarray:
+        """(5,) upper joint limits of one leg [rad]."""
+        return np.radians(self.joint_upper_limits_deg)
+
+    def with_mass_scale(self, scale: float) -> RobotDescription:
+        """Return a copy whose link masses are multiplied by `scale` (model mismatch)."""
+        if not scale > 0.0:
+            raise ConfigError(f'model_mass_scale: must be > 0, got {scale}')
+        return dataclasses.replace(self, link_masses=tuple(m * scale for m in self.link_masses))
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Settings of the MuJoCo plant (node `mujoco_plant`)."""
+
+    mode: str = _spec('lockstep: step when the command for the last state arrives; '
+                      'realtime: step on the wall clock', kind='str',
+                      choices=('lockstep', 'realtime'))
+    timestep: float = _spec('physics and control period', 's', positive=True, high=0.1)
+    real_time_factor: float = _spec('sim seconds per wall second in realtime mode',
+                                    positive=True, high=100.0)
+    command_timeout: float = _spec('time without a command before the safe behaviour',
+                                   's (wall)',
+                                   positive=True, high=60.0)
+    controller_wait: float = _spec('lockstep: wait this long at start-up for a controller '
+                                   'before running the passive dynamics', 's (wall)',
+                                   low=0.0, high=3600.0)
+    timeout_damping: float = _spec('joint damping applied while commands are missing',
+                                   'N*m*s/rad', low=0.0, high=100.0)
+    viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
+    hard_stop_margin_deg: float = _spec('hard stops sit this far outside the joint limits',
+                                        'deg', low=0.0, high=90.0)
+    disturbance_amplitude: tuple[float, ...] = _spec(
+        'nonlinear disturbance tau_d = amplitude * (1 + 0.5 sin q) per joint', 'N*m',
+        kind='float_list', length=N_JOINTS, low=-1000.0, high=1000.0)
+    plant_mass_scale: float = _spec("factor on the plant's own link masses (model mismatch "
+                                    'studies; 1 = the description)', positive=True, high=100.0)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Settings of the computed-torque controller (node `computed_torque_controller`)."""
+
+    natural_frequency_hz: float = _spec('closed-loop natural frequency f_n, wn = 2 pi f_n',
+                                        'Hz', positive=True, high=1000.0)
+    damping_ratio: float = _spec('closed-loop damping ratio zeta', positive=True, high=10.0)
+    integral_gain: float = _spec('integral gain K_i on the position error (0 = PD)',
+                                 '1/s^3', low=0.0, high=1e9)
+    integral_limit: float = _spec('anti-windup clamp on each integrated error', 'rad*s',
+                                  low=0.0, high=100.0)
+    torque_limit: float = _spec('symmetric torque saturation of every joint', 'N*m',
+                                positive=True, high=1e4)
+    model_mass_scale: float = _spec("factor on the controller model's link masses",
+                                    positive=True, high=100.0)
+    state_timeout: float = _spec('time without joint_states before the controller warns '
+                                 'that the plant is silent', 's (wall)', positive=True,
+                                 high=60.0)
+    plan_timeout: float = _spec('wait this long for the first plan, then hold the start '
+                                'posture', 's (wall)', low=0.0, high=3600.0)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of the trajectory planner (node `trajectory_planner`)."""
+
+    sweep_start_deg: tuple[float, ...] = _spec(
+        "start of the paper's sweep per DH joint (both legs)", 'deg', kind='float_list',
+        length=N_LEG_JOINTS, low=-360.0, high=360.0)
+    sweep_goal_deg: tuple[float, ...] = _spec(
+        "goal of the paper's sweep per DH joint (both legs)", 'deg', kind='float_list',
+        length=N_LEG_JOINTS, low=-360.0, high=360.0)
+    sweep_duration: float = _spec('duration of the sweep', 's', positive=True, high=3600.0)
+    sweep_start_time: float = _spec('sim time of the first knot of the sweep', 's',
+                                    low=0.0, high=1e6)
+    move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
+                                 positive=True, high=3600.0)
+
+    def sweep_start(self) -> np.ndarray:
+        """(10,) sweep start for both legs [rad]."""
+        return np.tile(np.radians(self.sweep_start_deg), 2)
+
+    def sweep_goal(self) -> np.ndarray:
+        """(10,) sweep goal for both legs [rad]."""
+        return np.tile(np.radians(self.sweep_goal_deg), 2)
+
+
+#: Section name of each node in the parameter file and the dataclass of its settings.
+NODE_SECTIONS: dict[str, type] = {
+    'mujoco_plant': PlantConfig,
+    'computed_torque_controller': ControllerConfig,
+    'trajectory_planner': PlannerConfig,
+}
+
+
+@dataclass(frozen=True)
+class BipedConfig:
+    """The whole parameter file: the shared robot description and every node's settings."""
+
+    robot: RobotDescription
+    plant: PlantConfig
+    controller: ControllerConfig
+    planner: PlannerConfig
+
+
+def default_config_path() -> Path:
+    """Return the installed `share/biped_control/config/biped.yaml`, else the source tree's."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        path = Path(get_package_share_directory('biped_control')) / 'config' / 'biped.yaml'
+        if path.is_file():
+            return path
+    except (ImportError, LookupError, OSError, ValueError):
+        pass
+    return Path(__file__).resolve().parent.parent / 'config' / 'biped.yaml'
+
+
+def read_parameter_file(path: str | Path | None = None) -> dict[str, dict[str, Any]]:
+    """Read a ROS parameter file into {section: {name: value}} (sections without the wrapper)."""
+    path = Path(path) if path is not None else default_config_path()
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except OSError as err:
+        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f'{path}: not valid YAML ({err})') from err
+    if not isinstance(raw, dict):
+        raise ConfigError(f'{path}: expected a mapping of sections, got {type(raw).__name__}')
+    sections: dict[str, dict[str, Any]] = {}
+    for name, body in raw.items():
+        if name != SHARED_SECTION and name not in NODE_SECTIONS:
+            raise ConfigError(f"{name}: unknown section in {path} (known: {SHARED_SECTION}, "
+                              f"{', '.join(NODE_SECTIONS)})")
+        if not isinstance(body, dict) or set(body) != {'ros__parameters'}:
+            raise ConfigError(f"{name}: section must hold exactly one 'ros__parameters' map")
+        sections[name] = dict(body['ros__parameters'] or {})
+    return sections
+
+
+def robot_from_parameters(values: Mapping[str, Any]) -> RobotDescription:
+    """Build the robot description from a flat parameter dict (the shared section)."""
+    return build_section(RobotDescription, values, SHARED_SECTION)
+
+
+def node_config_from_parameters(node: str, values: Mapping[str, Any]) -> Any:
+    """Build one node's settings (`node` is a key of NODE_SECTIONS) from a flat dict."""
+    return build_section(NODE_SECTIONS[node], values, node)
+
+
+def load_config(path: str | Path | None = None) -> BipedConfig:
+    """Load and validate a whole parameter file (default: the package's `biped.yaml`)."""
+    sections = read_parameter_file(path)
+    for name in (SHARED_SECTION, *NODE_SECTIONS):
+        if name not in sections:
+            raise ConfigError(f'{name}: section missing from the parameter file')
+    robot = robot_from_parameters(sections[SHARED_SECTION])
+    nodes = {name: node_config_from_parameters(name, sections[name]) for name in NODE_SECTIONS}
+    return BipedConfig(robot=robot, plant=nodes['mujoco_plant'],
+                       controller=nodes['computed_torque_controller'],
+                       planner=nodes['trajectory_planner'])
+
+
+def field_docs(cls: type) -> dict[str, Mapping[str, Any]]:
+    """Return {field name: metadata} of a config dataclass (for parameter descriptors)."""
+    return {f.name: f.metadata for f in dataclasses.fields(cls)}
+
+
+def with_changes(settings: Any, **changes: Any) -> Any:
+    """Copy of a config dataclass with `changes` applied, validated like a file's values."""
+    cls = type(settings)
+    section = next((name for name, kind in NODE_SECTIONS.items() if kind is cls),
+                   SHARED_SECTION)
+    values = {f.name: getattr(settings, f.name) for f in dataclasses.fields(cls)}
+    values.update(changes)
+    return build_section(cls, values, section)

@@ -1,0 +1,85 @@
+# The biped's one description: every model (Pinocchio, MuJoCo, URDF, the controller's) and
+# every node reads its numbers from here. ROS parameter format: `/**` holds the shared robot
+# model, one section per node holds that node's settings. Override with
+# `--ros-args --params-file other.yaml` or `-p name:=value`.
+#
+# Source: Bharadwaj & Prateek (2019), "Kinematics and Dynamics of Lower Body of Autonomous
+# Humanoid Biped Robot": Table 1 (DH), Table 2 (joint ranges), Table 4 (masses, lengths),
+# eqs. 11-15 (the joint sweep).
+
+/**:
+  ros__parameters:
+    use_sim_time: true
+    # Joint order used by every message, array and parameter.
+    joint_names:
+      - right_hip_pitch
+      - right_hip_yaw
+      - right_hip_roll
+      - right_knee
+      - right_ankle
+      - left_hip_pitch
+      - left_hip_yaw
+      - left_hip_roll
+      - left_knee
+      - left_ankle
+    # Table 4: l1..l5 [m] and m1..m5 [kg]. l1 is the lateral hip offset from the torso middle.
+    link_lengths: [0.05, 0.02, 0.01, 0.03, 0.02]
+    link_masses: [5.0, 3.0, 2.0, 1.0, 0.5]
+    # Links are uniform solid cylinders of this radius [m] (the paper gives no inertias).
+    link_radius: 0.005
+    # Table 1, standard DH A_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i), theta_i = q_i + offset.
+    # Each link length l_i fills one DH length: "d" or "a" (the other one is zero).
+    dh_theta_offset_deg: [0.0, 90.0, -90.0, 0.0, 0.0]
+    dh_alpha_deg: [90.0, -90.0, 90.0, 0.0, 0.0]
+    dh_length_axis: [d, d, a, a, a]
+    # Joint limits per DH joint [deg] (joint 1 hip pitch, 2 hip yaw, 3 hip roll, 4 knee,
+    # 5 ankle). Table 2 labels its rows inconsistently with the DH frames (it calls joint 1
+    # "roll" and joint 3 "yaw"); these are its lower-body ranges assigned so that the paper's
+    # own sweep (eqs. 11-15, each joint travels its full range in 5 s) stays inside them.
+    joint_lower_limits_deg: [-45.0, -15.0, 0.0, 0.0, -20.0]
+    joint_upper_limits_deg: [45.0, 100.0, 45.0, 120.0, 40.0]
+    # Magnitude of gravity [m/s^2], acting along -z of the torso frame.
+    gravity: 9.81
+
+mujoco_plant:
+  ros__parameters:
+    mode: lockstep              # lockstep | realtime
+    timestep: 0.001             # s (1 kHz)
+    real_time_factor: 1.0       # realtime mode only
+    command_timeout: 0.05       # s (wall) without a command before the safe behaviour
+    # Lockstep: at start-up wait this long (wall) for a controller before running passive.
+    controller_wait: 10.0       # s
+    timeout_damping: 0.05       # N*m*s/rad joint damping applied while commands are missing
+    viewer: false
+    # The sweep starts and ends exactly on the joint limits, so the hard stops sit this far
+    # outside them [deg]; otherwise a constraint force fights the controller at both ends.
+    hard_stop_margin_deg: 5.0
+    # Optional "nonlinear disturbance" (paper section VII) for the studies:
+    # tau_d = amplitude * (1 + 0.5 sin(q)) per joint [N*m]; zeros disable it.
+    disturbance_amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # The plant's link masses = link_masses * plant_mass_scale (model mismatch studies).
+    plant_mass_scale: 1.0
+
+computed_torque_controller:
+  ros__parameters:
+    # K_p = wn^2, K_v = 2 zeta wn with wn = 2 pi natural_frequency_hz (eqs. 16-17). The
+    # sweep excites well under 0.5 wn, as the paper requires.
+    natural_frequency_hz: 10.0  # Hz
+    damping_ratio: 1.0
+    integral_gain: 0.0          # 1/s^3, 0 = partitioned PD (the paper's law)
+    integral_limit: 0.05        # rad*s, anti-windup clamp on the integrated error
+    torque_limit: 20.0          # N*m, symmetric saturation of every joint
+    # The controller's model masses = link_masses * model_mass_scale (mismatch studies).
+    model_mass_scale: 1.0
+    state_timeout: 0.1          # s (wall) without joint_states or plan before stopping
+    # Wait this long (wall) for the first plan before holding the start posture instead.
+    plan_timeout: 5.0           # s
+
+trajectory_planner:
+  ros__parameters:
+    # The paper's sweep (eqs. 11-15), per DH joint, applied to both legs.
+    sweep_start_deg: [-45.0, -15.0, 0.0, 0.0, -20.0]
+    sweep_goal_deg: [45.0, 100.0, 45.0, 120.0, 40.0]
+    sweep_duration: 5.0         # s
+    sweep_start_time: 0.0       # s, sim time of the first knot
+    move_duration: 2.0          # s, duration of a move to a goal from joint_goal
