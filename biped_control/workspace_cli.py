@@ -1,0 +1,120 @@
+"""
+`biped_workspace`: sample both legs' toe workspaces, print their bounding boxes, plot them.
+
+Usage::
+
+    biped_workspace [--params-file biped.yaml] [--samples 1e6] [--output workspace.png]
+                    [--seed 0]
+
+Also runnable as ``python -m biped_control.workspace_cli``. Bad arguments or a bad parameter
+file end the program with a one-line message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+from typing import NoReturn, Sequence
+
+from biped_control.config import LEGS, ConfigError, default_config_path, load_config
+from biped_control.workspace import Workspace, plot_workspace, sample_workspace
+
+PROG = 'biped_workspace'
+_EXIT_USAGE = 2
+
+
+class _UsageError(Exception):
+    """A bad command-line argument or parameter file (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line (no usage block) and exit with 2."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(f'{message} (see --help)')
+
+
+def _sample_count(text: str) -> int:
+    """Parse a sample count such as ``100000`` or ``1e6``: a whole number >= 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+    if not math.isfinite(value) or value < 1 or value != int(value):
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}')
+    return int(value)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of `biped_workspace`."""
+    parser = _Parser(
+        prog=PROG,
+        description="Compute each leg's toe workspace (the paper's DH workspace: joints sampled "
+                    'uniformly within their limits), print the bounding boxes in the torso '
+                    'frame and plot the point clouds in the sagittal, frontal and transverse '
+                    'planes.')
+    parser.add_argument('--params-file', type=Path, default=None, metavar='PATH',
+                        help=f'ROS parameter file of the robot (default: {default_config_path()})')
+    parser.add_argument('--samples', type=_sample_count, default=1_000_000, metavar='N',
+                        help='joint samples per leg, e.g. 100000 or 1e6 (default: 1e6)')
+    parser.add_argument('--output', type=Path, default=Path('workspace.png'),
+                        metavar='PATH.png', help='PNG to write (default: workspace.png)')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='seed of the random joint samples (default: 0)')
+    return parser
+
+
+def format_bounding_boxes(workspaces: dict[str, Workspace]) -> str:
+    """Table of each leg's bounding box and extent in millimetres, one row per leg."""
+    header = (f"{'leg':<6}" + ''.join(f'{f"{a}_min":>9}{f"{a}_max":>9}' for a in 'xyz')
+              + ''.join(f'{f"d{a}":>8}' for a in 'xyz'))
+    lines = [header + '   [mm]']
+    for leg, workspace in workspaces.items():
+        low, high = workspace.bounding_box
+        row = f'{leg:<6}' + ''.join(f'{1e3 * lo:9.2f}{1e3 * hi:9.2f}' for lo, hi in zip(low, high))
+        lines.append(row + ''.join(f'{1e3 * e:8.2f}' for e in workspace.extent))
+    return '\n'.join(lines)
+
+
+def run(params_file: Path | None, samples: int, output: Path, seed: int) -> int:
+    """Sample, print and plot; raises _UsageError or ConfigError for bad inputs."""
+    if output.suffix.lower() != '.png':
+        raise _UsageError(f'--output: expected a .png path, got {str(output)!r}')
+    if not output.parent.is_dir():
+        raise _UsageError(f'--output: directory {str(output.parent)!r} does not exist')
+    description = load_config(params_file).robot
+    start = time.perf_counter()
+    # The same joint samples for both legs: their clouds are exact mirror images (DESIGN §1).
+    workspaces = {leg: sample_workspace(description, leg, samples, rng=seed) for leg in LEGS}
+    elapsed = time.perf_counter() - start
+    print(f'Toe workspace bounding boxes, torso frame (x forward, y left, z up): '
+          f'{samples:,} samples per leg, seed {seed}, sampled in {elapsed:.2f} s')
+    print(format_bounding_boxes(workspaces))
+    path = plot_workspace(workspaces, output)
+    print(f'wrote {path}')
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `biped_workspace`; returns the exit code (0, 1 on I/O errors, 2 usage)."""
+    try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as done:   # --help
+            return int(done.code or 0)
+        return run(args.params_file, args.samples, args.output, args.seed)
+    except (_UsageError, ConfigError) as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return _EXIT_USAGE
+    except OSError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())
