@@ -1,0 +1,130 @@
+"""
+The closed loop without ROS: MuJoCo plant + computed-torque law + a plan, in one process.
+
+This is the engine behind tests, benchmarks and batch studies, and the reference the ROS
+pipeline must match. Per step k (period = the plant's timestep): read the state at t_k,
+sample the plan at t_k, compute the torques, apply them for one step — the same order the
+lockstep pipeline runs in over DDS.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from tqdm import tqdm
+
+from biped_control.config import BipedConfig, ControllerConfig, PlantConfig, load_config
+from biped_control.control import TERM_NAMES, ComputedTorqueController
+from biped_control.robot import Robot
+from biped_sim.plant import MujocoPlant
+
+
+class Plan(Protocol):
+    """Anything that gives the reference (q, qd, qdd), each (10,), at time t."""
+
+    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the reference at time t [s]."""
+
+
+@dataclass(frozen=True)
+class JointErrors:
+    """Tracking error statistics of one joint [rad]."""
+
+    name: str
+    rms: float
+    max: float
+    final: float
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """Time series of a closed-loop run, one row per control step (N+1 rows)."""
+
+    joint_names: tuple[str, ...]
+    t: np.ndarray            # (N+1,) s
+    q: np.ndarray            # (N+1, 10) rad, measured
+    qd: np.ndarray           # (N+1, 10) rad/s, measured
+    q_ref: np.ndarray        # (N+1, 10) rad
+    qd_ref: np.ndarray       # (N+1, 10) rad/s
+    qdd_ref: np.ndarray      # (N+1, 10) rad/s^2
+    terms: np.ndarray        # (N+1, 4, 10) N m, rows TERM_NAMES (total = applied)
+    disturbance: np.ndarray  # (N+1, 10) N m, applied by the plant on top of the command
+
+    @property
+    def error(self) -> np.ndarray:
+        """Position tracking error q_ref - q, (N+1, 10) [rad]."""
+        return self.q_ref - self.q
+
+    def joint_errors(self) -> list[JointErrors]:
+        """RMS, max |.| and final |.| of the tracking error of every joint."""
+        err = self.error
+        rms = np.sqrt(np.mean(err ** 2, axis=0))
+        peak = np.max(np.abs(err), axis=0)
+        final = np.abs(err[-1])
+        return [JointErrors(name, float(r), float(m), float(f))
+                for name, r, m, f in zip(self.joint_names, rms, peak, final)]
+
+    def peak_torques(self) -> dict[str, np.ndarray]:
+        """Max |torque| (10,) of each term over the run, keyed by TERM_NAMES."""
+        peaks = np.max(np.abs(self.terms), axis=0)
+        return dict(zip(TERM_NAMES, peaks))
+
+    def format_table(self) -> str:
+        """Per-joint tracking table: errors in mrad and peak applied torque in N m."""
+        peak_tau = self.peak_torques()['total']
+        lines = [f"{'joint':<17} {'rms [mrad]':>11} {'max [mrad]':>11} {'final [mrad]':>13} "
+                 f"{'peak tau [N m]':>15}"]
+        for row, tau in zip(self.joint_errors(), peak_tau):
+            lines.append(f'{row.name:<17} {1e3 * row.rms:>11.5f} {1e3 * row.max:>11.5f} '
+                         f'{1e3 * row.final:>13.5f} {tau:>15.4f}')
+        return '\n'.join(lines)
+
+
+def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None = None,
+                    controller: ControllerConfig | None = None,
+                    plant: PlantConfig | None = None, progress: bool = False
+                    ) -> ClosedLoopResult:
+    """
+    Simulate `duration` seconds of the plant tracking `plan` under computed torque.
+
+    `config` defaults to the package's `biped.yaml`; `controller` and `plant` replace its
+    sections (e.g. ``dataclasses.replace(config.controller, model_mass_scale=0.8)``). The
+    plant always uses the true description; the controller's model is scaled by
+    ``model_mass_scale``. The plant starts at rest on the plan's reference at t = 0.
+    """
+    config = config or load_config()
+    controller_config = controller or config.controller
+    plant_config = plant or config.plant
+    if not duration > 0.0:
+        raise ValueError(f'duration must be > 0, got {duration}')
+    sim = MujocoPlant(config.robot, plant_config)
+    law = ComputedTorqueController.from_config(Robot(config.robot), controller_config)
+    dt = plant_config.timestep
+    steps = int(round(duration / dt))
+    n = sim.model.nv
+    rows = steps + 1
+    t = np.empty(rows)
+    q, qd, q_ref, qd_ref, qdd_ref, dist = (np.empty((rows, n)) for _ in range(6))
+    terms = np.empty((rows, len(TERM_NAMES), n))
+    q0, _, _ = plan.sample(0.0)
+    sim.reset(q0)
+    bar = tqdm(total=rows, unit='step', file=sys.stderr,
+               disable=not (progress and sys.stderr.isatty()))
+    for k in range(rows):
+        t[k] = sim.time
+        q[k], qd[k] = sim.q, sim.qd
+        q_ref[k], qd_ref[k], qdd_ref[k] = plan.sample(t[k])
+        step_terms = law.compute(q[k], qd[k], q_ref[k], qd_ref[k], qdd_ref[k], dt)
+        terms[k] = step_terms.as_array()
+        dist[k] = sim.disturbance()
+        if k < steps:
+            sim.step(step_terms.total)
+        if k % 1000 == 999:
+            bar.update(1000)
+    bar.update(rows - bar.n)
+    bar.close()
+    return ClosedLoopResult(joint_names=config.robot.joint_names, t=t, q=q, qd=qd, q_ref=q_ref,
+                            qd_ref=qd_ref, qdd_ref=qdd_ref, terms=terms, disturbance=dist)

@@ -1,0 +1,169 @@
+"""
+MuJoCo MJCF model of the biped, generated in code from the one robot description.
+
+Every number of the robot comes from :func:`biped_control.structure.biped_structure`, the
+same tree the Pinocchio model is assembled from, so MuJoCo and the controller's model agree
+by construction: body placements (pos + quat), joint axes, explicit inertials (mass, centre
+of mass and the full inertia tensor; ``inertiafromgeom="false"``, so geoms are visual only)
+and the joint ranges, widened by ``hard_stop_margin_deg`` so that the hard stops sit outside
+the joint limits that the planner's sweep starts and ends on. Numbers are written with
+``repr`` (the shortest string that round-trips a double), so MuJoCo reads the very bits of
+the description.
+
+The torso is fixed to the world (no free joint). Contacts are disabled (the legs swing in
+the air, as in the paper); joint limits stay active. One ``motor`` per joint (gear 1, no
+control range: the controller saturates its torques itself). Joints, dofs and actuators are
+in DESIGN.md joint order, so ``qpos``, ``qvel`` and ``ctrl`` index = joint index.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from typing import Iterable
+
+import mujoco
+import numpy as np
+
+from biped_control.config import RobotDescription
+from biped_control.structure import LegStructure, LinkSpec, biped_structure
+
+_MODEL_NAME = 'biped_lower_body'
+_VISUAL_GROUP = 1                                  # geom group of the visual geoms
+_TORSO_HALF_SIZE = (0.6, 1.2, 0.6)                 # torso box half sizes, in units of l1
+_JOINT_MARK_SCALE = 1.6                            # joint cylinder radius / link radius
+_TOE_SITE_SCALE = 1.5                              # toe site radius / link radius
+_LEG_RGBA = {'right': (0.85, 0.33, 0.10, 1.0),     # visual colour of each leg
+             'left': (0.00, 0.45, 0.74, 1.0)}
+_TORSO_RGBA = (0.6, 0.6, 0.6, 1.0)
+_JOINT_RGBA = (0.2, 0.2, 0.2, 1.0)
+
+
+def _num(value: float) -> str:
+    """Format one number with repr precision (shortest round-trip form of the double)."""
+    return repr(float(value) + 0.0)     # + 0.0 writes -0.0 as 0.0
+
+
+def _vec(values: Iterable[float]) -> str:
+    """Format a vector as MJCF's space-separated list."""
+    return ' '.join(_num(v) for v in values)
+
+
+def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Return the unit quaternion (4,) [w, x, y, z], w >= 0, of a 3x3 rotation matrix."""
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, dtype=float).reshape(9))
+    return -quat if quat[0] < 0.0 else quat
+
+
+def _pose_attributes(transform: np.ndarray) -> dict[str, str]:
+    """MJCF ``pos`` [m] and ``quat`` of a 4x4 homogeneous transform."""
+    return {'pos': _vec(transform[:3, 3]),
+            'quat': _vec(rotation_to_quaternion(transform[:3, :3]))}
+
+
+def _inertial_attributes(link: LinkSpec) -> dict[str, str]:
+    """``inertial`` attributes: com [m], mass [kg], full inertia about the com [kg m^2]."""
+    i = link.inertia
+    return {'pos': _vec(link.com), 'mass': _num(link.mass),
+            'fullinertia': _vec((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]))}
+
+
+def _visual(parent: ET.Element, **attributes: str) -> ET.Element:
+    """Add a geom that neither collides nor contributes mass (explicit inertials)."""
+    return ET.SubElement(parent, 'geom', contype='0', conaffinity='0',
+                         group=str(_VISUAL_GROUP), **attributes)
+
+
+def _add_leg(parent: ET.Element, leg: LegStructure, radius: float,
+             margin: float) -> list[str]:
+    """
+    Nest the leg's five bodies under `parent`; return the joint names in tree order.
+
+    `radius` [m] is the link radius (visual geoms), `margin` [rad] how far the hard stops
+    sit outside the joint limits.
+    """
+    rgba = _vec(_LEG_RGBA[leg.leg])
+    joints = []
+    body = parent
+    for link in leg.links:
+        body = ET.SubElement(body, 'body', name=link.body_name,
+                             **_pose_attributes(link.placement))
+        ET.SubElement(body, 'inertial', **_inertial_attributes(link))
+        ET.SubElement(body, 'joint', name=link.joint_name, type='hinge',
+                      axis=_vec(link.axis), range=_vec((link.lower - margin,
+                                                        link.upper + margin)),
+                      limited='true', damping='0', armature='0')
+        half_axis = _JOINT_MARK_SCALE * radius * np.asarray(link.axis)
+        _visual(body, name=f'{link.body_name}_joint_mark', type='cylinder',
+                size=_num(_JOINT_MARK_SCALE * radius),
+                fromto=_vec(np.concatenate((-half_axis, half_axis))), rgba=_vec(_JOINT_RGBA))
+        _visual(body, name=f'{link.body_name}_geom', type='capsule', size=_num(radius),
+                fromto=_vec(np.concatenate((np.zeros(3), link.segment))), rgba=rgba)
+        joints.append(link.joint_name)
+    ET.SubElement(body, 'site', name=f'{leg.leg}_toe', type='sphere',
+                  size=_num(_TOE_SITE_SCALE * radius), rgba=rgba,
+                  **_pose_attributes(leg.toe_placement))
+    return joints
+
+
+def build_mjcf(description: RobotDescription, *, timestep: float = 0.001,
+               hard_stop_margin_deg: float = 5.0) -> str:
+    """
+    Return the MJCF XML text of the biped for MuJoCo.
+
+    `timestep` [s] is the physics step (Euler integrator); `hard_stop_margin_deg` [deg] is
+    how far outside the description's joint limits the joint ranges (hard stops) sit.
+    """
+    if not timestep > 0.0:
+        raise ValueError(f'timestep: must be > 0, got {timestep}')
+    if not hard_stop_margin_deg >= 0.0:
+        raise ValueError(f'hard_stop_margin_deg: must be >= 0, got {hard_stop_margin_deg}')
+    margin = math.radians(hard_stop_margin_deg)
+    root = ET.Element('mujoco', model=_MODEL_NAME)
+    ET.SubElement(root, 'compiler', angle='radian', inertiafromgeom='false',
+                  autolimits='true')
+    option = ET.SubElement(root, 'option', timestep=_num(timestep),
+                           gravity=_vec((0.0, 0.0, -description.gravity)), integrator='Euler')
+    ET.SubElement(option, 'flag', contact='disable')
+    world = ET.SubElement(root, 'worldbody')
+    hip_offset = description.link_lengths[0]
+    ET.SubElement(world, 'light', name='top', pos=_vec((0.0, 0.0, 20.0 * hip_offset)),
+                  dir='0 0 -1', directional='true')
+    torso = ET.SubElement(world, 'body', name='torso')
+    _visual(torso, name='torso_geom', type='box',
+            size=_vec(hip_offset * s for s in _TORSO_HALF_SIZE), rgba=_vec(_TORSO_RGBA))
+    joints: list[str] = []
+    for leg in biped_structure(description):
+        joints += _add_leg(torso, leg, description.link_radius, margin)
+    if tuple(joints) != tuple(description.joint_names):
+        raise RuntimeError(f'MJCF joint order {joints} differs from the description '
+                           f'{list(description.joint_names)}')
+    actuator = ET.SubElement(root, 'actuator')
+    for name in joints:
+        ET.SubElement(actuator, 'motor', name=name, joint=name, gear='1', ctrllimited='false')
+    ET.indent(root)
+    return ET.tostring(root, encoding='unicode')
+
+
+def load_model(description: RobotDescription, **kwargs: float) -> mujoco.MjModel:
+    """
+    Compile :func:`build_mjcf` (same keyword arguments) and check the joint order.
+
+    Raises RuntimeError unless joint, dof and actuator k are all joint k of DESIGN.md
+    (so ``qpos``, ``qvel`` and ``ctrl`` are indexed in joint order).
+    """
+    model = mujoco.MjModel.from_xml_string(build_mjcf(description, **kwargs))
+    names = tuple(description.joint_names)
+    n = len(names)
+    joint_names = tuple(model.joint(k).name for k in range(model.njnt))
+    actuator_names = tuple(model.actuator(k).name for k in range(model.nu))
+    order_ok = (model.nq == model.nv == model.nu == n and joint_names == names
+                and actuator_names == names
+                and np.array_equal(model.jnt_qposadr, np.arange(n))
+                and np.array_equal(model.jnt_dofadr, np.arange(n))
+                and np.array_equal(model.actuator_trnid[:, 0], np.arange(n)))
+    if not order_ok:
+        raise RuntimeError(f'MuJoCo model is not in joint order: joints {joint_names}, '
+                           f'actuators {actuator_names}, expected {names}')
+    return model

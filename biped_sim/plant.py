@@ -1,0 +1,74 @@
+"""
+The MuJoCo plant: the biped's physics, stepped with joint torques.
+
+There is no controller in here: the plant takes torques and reports state, as a real robot
+would. The same class runs inside the in-process closed loop and inside the plant node.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from biped_control.config import PlantConfig, RobotDescription
+from biped_sim.mjcf import load_model
+
+
+def disturbance_torque(amplitude: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """
+    Return the studies' nonlinear disturbance ``amplitude * (1 + 0.5 sin q)`` [N m], (10,).
+
+    A configuration-dependent torque with a non-zero mean, standing in for the paper's
+    unspecified "nonlinear disturbance": PD control leaves a steady error under it, an
+    integral term removes that error once the motion holds still.
+    """
+    return amplitude * (1.0 + 0.5 * np.sin(q))
+
+
+class MujocoPlant:
+    """MuJoCo model and data of the biped with joint-torque actuation."""
+
+    def __init__(self, description: RobotDescription, config: PlantConfig) -> None:
+        """Generate the MJCF from `description` and the plant settings, and load it."""
+        self.model = load_model(description, timestep=config.timestep,
+                                hard_stop_margin_deg=config.hard_stop_margin_deg)
+        self.data = mujoco.MjData(self.model)
+        self.timestep = config.timestep
+        self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
+        self._disturbed = bool(np.any(self.disturbance_amplitude))
+
+    def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Put the plant at rest (or at velocity `qd`) in configuration `q`, time zero."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = q
+        if qd is not None:
+            self.data.qvel[:] = qd
+        mujoco.mj_forward(self.model, self.data)
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint positions (10,) [rad] (a view: copy it to keep it)."""
+        return self.data.qpos
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Joint velocities (10,) [rad/s] (a view: copy it to keep it)."""
+        return self.data.qvel
+
+    def disturbance(self) -> np.ndarray:
+        """Return the disturbance torque (10,) [N m] at the current state."""
+        if not self._disturbed:
+            return np.zeros(self.model.nv)
+        return disturbance_torque(self.disturbance_amplitude, self.data.qpos)
+
+    def step(self, tau: np.ndarray) -> None:
+        """Apply joint torques `tau` (10,) [N m] (plus the disturbance) for one timestep."""
+        self.data.ctrl[:] = tau
+        if self._disturbed:
+            self.data.qfrc_applied[:] = self.disturbance()
+        mujoco.mj_step(self.model, self.data)

@@ -1,0 +1,102 @@
+"""
+The in-process closed loop (MuJoCo + computed torque) on the paper's sweep.
+
+Truths: the issue's error bounds, and the analytic steady-state errors that partitioned PD
+must settle to under a constant load or a mass mismatch (derived from the error dynamics,
+not from the simulator).
+"""
+
+import numpy as np
+import pytest
+
+from biped_control import load_config, load_robot
+from biped_control.config import with_changes
+from biped_control.scenarios import paper_sweep
+from biped_sim import run_closed_loop
+from biped_sim.plant import disturbance_torque
+
+STUDY_KI = 1e5   # 1/s^3; stable for K_i < K_v K_p ~ 5e5 at f_n = 10 Hz, zeta = 1
+
+
+@pytest.fixture(scope='module')
+def config():
+    return load_config()
+
+
+@pytest.fixture(scope='module')
+def sweep(config):
+    return paper_sweep(config.planner)
+
+
+@pytest.fixture(scope='module')
+def exact(config, sweep):
+    return run_closed_loop(sweep, sweep.duration + 1.0, config=config)
+
+
+def _max_errors(result):
+    return np.array([row.max for row in result.joint_errors()])
+
+
+def test_exact_model_tracks_the_sweep(exact, sweep):
+    assert exact.q.shape == (6001, 10) and exact.terms.shape == (6001, 4, 10)
+    np.testing.assert_allclose(exact.t[-1], 6.0, atol=1e-9)
+    for row in exact.joint_errors():
+        assert row.rms < 1e-4, row
+        assert row.max < 1e-3, row
+    # The reference recorded is the plan, and the sweep ends on the goal.
+    q_ref, _, _ = sweep.sample(exact.t[3000])
+    np.testing.assert_array_equal(exact.q_ref[3000], q_ref)
+    np.testing.assert_allclose(exact.q[-1], sweep.goal, atol=1e-6)
+
+
+def test_terms_add_up_to_the_applied_torque(exact):
+    np.testing.assert_allclose(exact.terms[:, :3].sum(axis=1), exact.terms[:, 3], atol=1e-12)
+    assert np.all(np.abs(exact.terms[:, 3]) <= load_config().controller.torque_limit)
+
+
+def test_runs_are_deterministic(config, sweep, exact):
+    again = run_closed_loop(sweep, sweep.duration + 1.0, config=config)
+    np.testing.assert_array_equal(again.q, exact.q)
+    np.testing.assert_array_equal(again.terms, exact.terms)
+
+
+@pytest.mark.parametrize('scale', [0.8, 1.2])
+def test_mass_mismatch_settles_to_the_analytic_offset(config, sweep, exact, scale):
+    controller = with_changes(config.controller, model_mass_scale=scale)
+    result = run_closed_loop(sweep, sweep.duration + 1.0, config=config, controller=controller)
+    assert np.all(_max_errors(result) > 100 * _max_errors(exact))
+    # At rest: scale * (M Kp e + G) = G  =>  e = (1 - scale) / scale * M^-1 G / Kp.
+    robot = load_robot()
+    q_final = result.q[-1]
+    kp = (2 * np.pi * config.controller.natural_frequency_hz) ** 2
+    expected = (1 - scale) / scale * np.linalg.solve(robot.mass_matrix(q_final),
+                                                     robot.gravity(q_final)) / kp
+    np.testing.assert_allclose(result.error[-1], expected, rtol=2e-3, atol=1e-6)
+
+
+def test_disturbance_leaves_the_analytic_pd_offset(config, sweep, exact):
+    plant = with_changes(config.plant, disturbance_amplitude=(0.01,) * 10)
+    result = run_closed_loop(sweep, sweep.duration + 1.0, config=config, plant=plant)
+    assert np.all(_max_errors(result) > 100 * _max_errors(exact))
+    # At rest: M Kp e + G + tau_d = G  =>  e = -M^-1 tau_d / Kp, tau_d at the final pose.
+    robot = load_robot()
+    q_final = result.q[-1]
+    kp = (2 * np.pi * config.controller.natural_frequency_hz) ** 2
+    tau_d = disturbance_torque(np.full(10, 0.01), q_final)
+    np.testing.assert_allclose(result.disturbance[-1], tau_d)
+    expected = -np.linalg.solve(robot.mass_matrix(q_final), tau_d) / kp
+    np.testing.assert_allclose(result.error[-1], expected, rtol=2e-3, atol=1e-6)
+    # Some joints miss their target by far more than the 1 mrad the exact loop holds.
+    assert np.max(np.abs(result.error[-1])) > 1e-2
+
+
+@pytest.mark.parametrize('scale, amplitude', [(1.0, 0.01), (0.8, 0.0), (1.2, 0.0),
+                                              (0.8, 0.01)])
+def test_integral_term_brings_the_error_back(config, sweep, scale, amplitude):
+    controller = with_changes(config.controller, model_mass_scale=scale,
+                              integral_gain=STUDY_KI)
+    plant = with_changes(config.plant, disturbance_amplitude=(amplitude,) * 10)
+    result = run_closed_loop(sweep, sweep.duration + 2.0, config=config, controller=controller,
+                             plant=plant)
+    for row in result.joint_errors():
+        assert row.final < 1e-3, row
