@@ -1,4 +1,5 @@
-"""`colcon build` installs the package in the layout that `ros2 run` and launch rely on.
+"""
+`colcon build` installs the package in the layout that `ros2 run` and launch rely on.
 
 The package is copied into a fresh workspace (tmp/src/biped_control) and built with the colcon
 of this interpreter's environment. The checks follow setup.py: every console_scripts entry the

@@ -1,4 +1,5 @@
-"""Static checks with the ament_python conventions: flake8 and pep257 (pydocstyle).
+"""
+Static checks with the ament_python conventions: flake8 and pep257 (pydocstyle).
 
 Both read their settings from setup.cfg (`[flake8]`, `[pydocstyle]`), the same settings a
 developer gets by running `flake8` or `pydocstyle` from the repository root.
