@@ -77,11 +77,21 @@ class ComputedTorqueController:
         if not torque_limit > 0.0:
             raise ValueError(f'torque_limit must be > 0, got {torque_limit}')
         self.robot = robot
-        self.gains = gains
+        self.gains = gains          # the setter also notes whether the integral is on
         self.torque_limit = float(torque_limit)
         self.integral_limit = float(integral_limit)
         self._model, self._data = robot.model, robot.model.createData()
         self.integral = np.zeros(robot.model.nv)
+
+    @property
+    def gains(self) -> Gains:
+        """The servo gains; they may be replaced at run time (the integrator is kept)."""
+        return self._gains
+
+    @gains.setter
+    def gains(self, gains: Gains) -> None:
+        self._gains = gains
+        self._integral_on = bool(np.any(gains.ki))
 
     @classmethod
     def from_config(cls, robot: Robot, config: ControllerConfig) -> ComputedTorqueController:
@@ -105,18 +115,18 @@ class ComputedTorqueController:
         """Torques for state (q, qd) tracking (q_ref, qd_ref, qdd_ref); dt [s] integrates e."""
         error = q_ref - q
         servo = qdd_ref + self.gains.kv * (qd_ref - qd) + self.gains.kp * error
-        if np.any(self.gains.ki):
+        if self._integral_on:
             servo = servo + self.gains.ki * self.integral
         model, data = self._model, self._data
-        mass = pin.crba(model, data, q)
-        mass = np.triu(mass) + np.triu(mass, 1).T
+        # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
+        law = pin.rnea(model, data, q, qd, servo).copy()
         gravity = pin.computeGeneralizedGravity(model, data, q).copy()
-        coriolis = pin.nonLinearEffects(model, data, q, qd) - gravity
-        inertial = mass @ servo
-        law = inertial + coriolis + gravity
-        total = np.clip(law, -self.torque_limit, self.torque_limit)
+        nonlinear = pin.nonLinearEffects(model, data, q, qd)
+        coriolis = nonlinear - gravity
+        inertial = law - nonlinear
+        total = np.minimum(np.maximum(law, -self.torque_limit), self.torque_limit)
         saturated = total != law
-        if np.any(self.gains.ki):
+        if self._integral_on:
             # Conditional integration: a saturated joint stops integrating outward.
             winding = saturated & (np.sign(error) == np.sign(law))
             self.integral = np.where(winding, self.integral,

@@ -85,15 +85,16 @@ class ClosedLoopResult:
 
 def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None = None,
                     controller: ControllerConfig | None = None,
-                    plant: PlantConfig | None = None, progress: bool = False
-                    ) -> ClosedLoopResult:
+                    plant: PlantConfig | None = None, initial_q: np.ndarray | None = None,
+                    progress: bool = False) -> ClosedLoopResult:
     """
     Simulate `duration` seconds of the plant tracking `plan` under computed torque.
 
     `config` defaults to the package's `biped.yaml`; `controller` and `plant` replace its
     sections (e.g. ``dataclasses.replace(config.controller, model_mass_scale=0.8)``). The
     plant always uses the true description; the controller's model is scaled by
-    ``model_mass_scale``. The plant starts at rest on the plan's reference at t = 0.
+    ``model_mass_scale``. The plant starts at rest on the plan's reference at t = 0, or at
+    `initial_q` (10,) when given.
     """
     config = config or load_config()
     controller_config = controller or config.controller
@@ -109,15 +110,17 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     t = np.empty(rows)
     q, qd, q_ref, qd_ref, qdd_ref, dist = (np.empty((rows, n)) for _ in range(6))
     terms = np.empty((rows, len(TERM_NAMES), n))
-    q0, _, _ = plan.sample(0.0)
-    sim.reset(q0)
+    sim.reset(plan.sample(0.0)[0] if initial_q is None else initial_q)
     bar = tqdm(total=rows, unit='step', file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()))
+    dt_ns = int(round(dt * 1e9))
     for k in range(rows):
-        t[k] = sim.time
+        # The pipeline's clock: t_k = k * timestep in integer nanoseconds, as the plant stamps.
+        t[k] = k * dt_ns / 1e9
         q[k], qd[k] = sim.q, sim.qd
         q_ref[k], qd_ref[k], qdd_ref[k] = plan.sample(t[k])
-        step_terms = law.compute(q[k], qd[k], q_ref[k], qd_ref[k], qdd_ref[k], dt)
+        step_terms = law.compute(q[k], qd[k], q_ref[k], qd_ref[k], qdd_ref[k],
+                                 dt if k else 0.0)
         terms[k] = step_terms.as_array()
         dist[k] = sim.disturbance()
         if k < steps:
