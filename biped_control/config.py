@@ -164,7 +164,7 @@ class RobotDescription:
     def with_mass_scale(self, scale: float) -> RobotDescription:
         """Return a copy whose link masses are multiplied by `scale` (model mismatch)."""
         if not scale > 0.0:
-            raise ConfigError(f'model_mass_scale: must be > 0, got {scale}')
+            raise ConfigError(f'mass scale: must be > 0, got {scale}')
         return dataclasses.replace(self, link_masses=tuple(m * scale for m in self.link_masses))
 
 
@@ -194,6 +194,8 @@ class PlantConfig:
         kind='float_list', length=N_JOINTS, low=-1000.0, high=1000.0)
     plant_mass_scale: float = _spec("factor on the plant's own link masses (model mismatch "
                                     'studies; 1 = the description)', positive=True, high=100.0)
+    end_time: float = _spec('stop stepping at this sim time (0: run until stopped)', 's',
+                            low=0.0, high=1e9)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,14 @@ class MujocoPlant:
     """MuJoCo model and data of the biped with joint-torque actuation."""
 
     def __init__(self, description: RobotDescription, config: PlantConfig) -> None:
-        """Generate the MJCF from `description` and the plant settings, and load it."""
+        """
+        Generate the MJCF from `description` and the plant settings, and load it.
+
+        The plant's link masses are the description's times ``config.plant_mass_scale`` (the
+        model-mismatch factor of the studies).
+        """
+        if config.plant_mass_scale != 1.0:
+            description = description.with_mass_scale(config.plant_mass_scale)
         self.model = load_model(description, timestep=config.timestep,
                                 hard_stop_margin_deg=config.hard_stop_margin_deg)
         self.data = mujoco.MjData(self.model)

@@ -59,6 +59,8 @@ mujoco_plant:
     disturbance_amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     # The plant's link masses = link_masses * plant_mass_scale (model mismatch studies).
     plant_mass_scale: 1.0
+    # Stop stepping at this sim time [s] and say so (biped_launch --duration); 0 = never.
+    end_time: 0.0
 
 computed_torque_controller:
   ros__parameters:
@@ -71,9 +73,9 @@ computed_torque_controller:
     torque_limit: 20.0          # N*m, symmetric saturation of every joint
     # The controller's model masses = link_masses * model_mass_scale (mismatch studies).
     model_mass_scale: 1.0
-    state_timeout: 0.1          # s (wall) without joint_states or plan before stopping
+    state_timeout: 0.1          # s (wall) without joint_states before a warning
     # Wait this long (wall) for the first plan before holding the start posture instead.
-    plan_timeout: 5.0           # s
+    plan_timeout: 15.0          # s
 
 trajectory_planner:
   ros__parameters:

@@ -66,7 +66,7 @@ def test_mass_scale_scales_every_mass_only():
     scaled = robot.with_mass_scale(0.8)
     np.testing.assert_allclose(scaled.link_masses, 0.8 * np.array(PAPER_MASSES))
     assert scaled.link_lengths == robot.link_lengths
-    with pytest.raises(ConfigError, match='model_mass_scale'):
+    with pytest.raises(ConfigError, match='mass scale: must be > 0'):
         robot.with_mass_scale(0.0)
 
 

@@ -1,0 +1,119 @@
+"""
+Helpers for tests that run the pipeline's nodes as real processes over Fast DDS.
+
+Every process started here is ended when its context exits, also when the test fails:
+SIGINT first (a clean ROS shutdown), SIGKILL after a grace period. Processes inherit the
+test run's `ROS_DOMAIN_ID` and `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (conftest.py).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Callable, Iterator
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+class NodeProcess:
+    """A node or tool started with `python -m module`, its output captured to a file."""
+
+    def __init__(self, module: str, args: list[str], log_path: Path,
+                 env: dict[str, str] | None = None) -> None:
+        """Start `python -m module args...`, stdout and stderr into `log_path`."""
+        self.module = module
+        self.log_path = log_path
+        self._log = open(log_path, 'wb')
+        self.proc = subprocess.Popen(
+            [sys.executable, '-u', '-m', module, *args], stdout=self._log,
+            stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}, cwd=REPO)
+
+    def log(self) -> str:
+        """Everything the process printed so far."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def wait_for_log(self, text: str, timeout: float = 20.0) -> str:
+        """Wait until `text` appears in the output; fail with the output if it does not."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            out = self.log()
+            if text in out:
+                return out
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'{self.module}: {text!r} not seen within {timeout} s '
+                             f'(exit code {self.proc.poll()}); output:\n{self.log()}')
+
+    def stop(self, sig: int = signal.SIGINT, grace: float = 8.0) -> int:
+        """Signal the process, wait up to `grace` s, then kill it; return its exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+@contextlib.contextmanager
+def processes(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+    """Yield `start(module, *args, env=None)`; every started process is stopped at exit."""
+    started: list[NodeProcess] = []
+
+    def start(module: str, *args: str, env: dict[str, str] | None = None) -> NodeProcess:
+        name = module.rsplit('.', 1)[-1]
+        log = tmp_path / f'{name}-{len(started)}.log'
+        process = NodeProcess(module, list(args), log, env)
+        started.append(process)
+        return process
+
+    try:
+        yield start
+    finally:
+        for process in reversed(started):
+            process.stop()
+
+
+@contextlib.contextmanager
+def probe_node(name: str = 'test_probe') -> Iterator[Node]:
+    """Run an rclpy node of the test process on its own context, spun in a background thread."""
+    context = Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node(name, context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    thread = threading.Thread(target=executor.spin, daemon=True)
+    thread.start()
+    try:
+        yield node
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        thread.join(5.0)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll `predicate` every 10 ms; fail naming `what` when it stays false for `timeout` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
