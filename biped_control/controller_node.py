@@ -1,0 +1,347 @@
+"""
+The `computed_torque_controller` node: the paper's computed-torque law (eqs. 16-17) on ROS.
+
+A thin wrapper over :class:`biped_control.control.ComputedTorqueController`. It follows the
+lockstep protocol of DESIGN.md: it subscribes the plan (`joint_reference`, transient-local)
+at start-up and creates its `joint_states` subscription and its publishers only once it is
+ready, that is when a plan has arrived or `plan_timeout` (wall) has passed without one (it
+then holds the posture of the first state it gets: gravity compensation + PD). For every
+state it samples the plan at the state's stamp (sim time), computes the law and publishes
+`effort_commands` first, then `desired_joint_states` and `torque_terms`.
+
+The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
+be changed at run time; the integrated error is kept across a change.
+"""
+
+from __future__ import annotations
+
+import array
+import sys
+import time
+
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from biped_control.config import ConfigError, with_changes
+from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES
+from biped_control.node_support import (
+    command_line_wins, declare_node_config, declare_robot, run_node)
+from biped_control.robot import Robot
+from biped_control.ros_interface import (
+    DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
+    LOOP_QOS, PLAN_QOS,
+    TORQUE_TERMS, MessageError, effort_command, joint_state_arrays, plan_table,
+    torque_terms_message)
+from biped_control.trajectory import KnotTable
+
+NODE_NAME = SECTION = 'computed_torque_controller'
+#: Parameters that may change at run time (validated, then applied to the law).
+DYNAMIC_PARAMETERS = ('natural_frequency_hz', 'damping_ratio', 'integral_gain', 'torque_limit')
+
+_LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
+_SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
+_READER_WAIT = 0.5            # s (wall), wait for the plant's effort reader to match
+_MAX_THROTTLE_KEYS = 64       # distinct messages remembered by _Throttle
+
+
+class _Throttle:
+    """Throttle per message text (wall clock), so that different reasons each get logged."""
+
+    def __init__(self, period: float) -> None:
+        self._period = period
+        self._next: dict[str, float] = {}
+
+    def ready(self, key: str) -> bool:
+        """Return True if `key` was not logged within the last period (and mark it logged)."""
+        now = time.monotonic()
+        if now < self._next.get(key, 0.0):
+            return False
+        if len(self._next) >= _MAX_THROTTLE_KEYS:
+            self._next.clear()
+        self._next[key] = now + self._period
+        return True
+
+
+class ComputedTorqueControllerNode(Node):
+    """Answer every joint state with the computed-torque command for the plan at its stamp."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        description = declare_robot(self)
+        self._config = declare_node_config(self, SECTION, dynamic=DYNAMIC_PARAMETERS)
+        self._names = description.joint_names
+        self._name_list = list(self._names)
+        self._n = len(self._names)
+        self._law = ComputedTorqueController.from_config(Robot(description), self._config)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._throttle = _Throttle(_LOG_PERIOD)
+
+        self._plan: KnotTable | None = None
+        self._holding = False          # the plan is the held start posture
+        self._ready = False
+        self._previous_stamp: int | None = None
+        self._last_state_time: float | None = None   # time.monotonic() of the last state
+        self._silent = False
+        self._next_silence_log = 0.0
+        self._await_reader = True      # check that the plant's effort reader has matched
+        self._state_sub = None
+        self._state_timer = None
+        self._callback_count = 0
+        self._skipped = 0                   # stale states passed over for a fresher one
+        self._callback_total = 0.0     # s
+        self._callback_max = 0.0       # s
+
+        # Messages reused for every step: their layouts and names are set once here.
+        self._effort_msg = effort_command(np.zeros(self._n))
+        self._terms_msg = torque_terms_message(np.zeros((len(TERM_NAMES), self._n)))
+        self._terms_buffer = np.zeros((len(TERM_NAMES), self._n))
+        self._desired_msg = JointState()
+        self._desired_msg.name = list(self._names)
+
+        self._log_gains('computed torque')
+        self._plan_sub = self.create_subscription(
+            Float64MultiArray, JOINT_REFERENCE, self._on_plan, PLAN_QOS)
+        timeout = self._config.plan_timeout
+        self._plan_timer = None
+        if timeout > 0.0:
+            self.get_logger().info(
+                f'waiting up to {timeout:g} s for a plan on {self._plan_sub.topic_name}')
+            self._plan_timer = self.create_timer(timeout, self._on_plan_timeout,
+                                                 clock=self._wall)
+        else:
+            self._become_ready('plan_timeout is 0')
+
+    # -- start-up ---------------------------------------------------------------------------
+    def _on_plan_timeout(self) -> None:
+        if not self._ready:
+            self._become_ready(f'no plan within plan_timeout {self._config.plan_timeout:g} s: '
+                               'will hold the posture of the first joint state')
+
+    def _become_ready(self, reason: str) -> None:
+        """Create the per-step publishers and the state subscription (once)."""
+        if self._ready:
+            return
+        self._ready = True
+        if self._plan_timer is not None:
+            self.destroy_timer(self._plan_timer)
+            self._plan_timer = None
+        # Publishers first: when the plant sees the subscription, the commands can flow.
+        self._effort_pub = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS,
+                                                 LOOP_PUB_QOS)
+        self._desired_pub = self.create_publisher(JointState, DESIRED_JOINT_STATES,
+                                                  LOOP_PUB_QOS)
+        self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
+        self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
+                                                   LOOP_QOS)
+        period = min(self._config.state_timeout / 4.0, 0.25)
+        self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
+        self.get_logger().info(
+            f'ready ({reason}): subscribed to {self._state_sub.topic_name}, publishing '
+            f'{self._effort_pub.topic_name}, {self._desired_pub.topic_name} and '
+            f'{self._terms_pub.topic_name}')
+
+    # -- plan -------------------------------------------------------------------------------
+    def _on_plan(self, msg: Float64MultiArray) -> None:
+        try:
+            table = plan_table(msg, self._n)
+        except MessageError as err:
+            kept = 'keeping the current plan' if self._plan is not None else 'no plan yet'
+            self.get_logger().error(f'refused plan on {JOINT_REFERENCE}: {err} ({kept})')
+            return
+        replaced = self._plan is not None and not self._holding
+        self._plan = table
+        self._holding = False
+        self.get_logger().info(
+            f"{'new plan' if replaced else 'plan'} received: {table.n_knots} knots, "
+            f't = {table.start_time:.3f} .. {table.end_time:.3f} s')
+        if not self._ready:
+            self._become_ready('plan received')
+
+    def _hold(self, stamp_ns: int, q: np.ndarray) -> KnotTable:
+        """Return a one-knot plan holding posture q (gravity compensation + PD to q)."""
+        zeros = np.zeros((1, self._n))
+        table = KnotTable([stamp_ns / 1e9], q[None, :], zeros, zeros)
+        self._holding = True
+        degrees = ', '.join(f'{value:.1f}' for value in np.degrees(q))
+        self.get_logger().info(f'no plan: holding the first joint state posture ({degrees}) deg')
+        return table
+
+    # -- the control step -------------------------------------------------------------------
+    def _on_state(self, msg: JointState) -> None:
+        start = time.perf_counter()
+        # Answer the freshest state: in realtime mode states can queue up behind a slow
+        # callback, and answering stale ones only adds delay to the loop. In lockstep at most
+        # one state is in flight, so nothing is ever skipped there.
+        with self._state_sub.handle:
+            while (newer := self._state_sub.handle.take_message(JointState, False)) is not None:
+                msg = newer[0]
+                self._skipped += 1
+        try:
+            stamp_ns, q, qd = self._decode(msg)
+        except MessageError as err:
+            text = f'refused {JOINT_STATES}: {err} (no command sent)'
+            if self._throttle.ready(text):
+                self.get_logger().error(text)
+            return
+        self._note_state_arrival()
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = self._hold(stamp_ns, q)
+        previous = self._previous_stamp
+        if previous is None:
+            dt = 0.0
+        elif stamp_ns < previous:
+            self._law.reset()
+            dt = 0.0
+            self.get_logger().warning(
+                f'{JOINT_STATES} stamp went back from {previous / 1e9:.3f} s to '
+                f'{stamp_ns / 1e9:.3f} s (plant reset): integrator reset')
+        else:
+            dt = (stamp_ns - previous) / 1e9
+        self._previous_stamp = stamp_ns
+
+        q_ref, qd_ref, qdd_ref = plan.sample(stamp_ns / 1e9)
+        terms = self._law.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
+
+        effort = self._effort_msg
+        effort.data = array.array('d', terms.total.tobytes())
+        if self._await_reader:
+            self._wait_for_command_reader()
+        self._effort_pub.publish(effort)
+        desired = self._desired_msg
+        desired.header.stamp = msg.header.stamp
+        desired.position = array.array('d', q_ref.tobytes())
+        desired.velocity = array.array('d', qd_ref.tobytes())
+        self._desired_pub.publish(desired)
+        buffer = self._terms_buffer
+        buffer[0] = terms.inertial
+        buffer[1] = terms.coriolis_centrifugal
+        buffer[2] = terms.gravity
+        buffer[3] = terms.total
+        self._terms_msg.data = array.array('d', buffer.tobytes())
+        self._terms_pub.publish(self._terms_msg)
+        if terms.saturated.any():
+            self._warn_saturation(terms.saturated)
+
+        elapsed = time.perf_counter() - start
+        self._callback_count += 1
+        self._callback_total += elapsed
+        if elapsed > self._callback_max:
+            self._callback_max = elapsed
+
+    def _decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
+        """
+        Return (stamp [ns], q, qd) of a state; raise MessageError if it is malformed.
+
+        The plant's own layout (our names in our order, finite values) is read in place;
+        anything else goes through the general joint_state_arrays (reordering, reasons).
+        """
+        if msg.name == self._name_list:
+            position, velocity = msg.position, msg.velocity
+            if len(position) == self._n and len(velocity) == self._n:
+                q = np.frombuffer(position, dtype=float)
+                qd = np.frombuffer(velocity, dtype=float)
+                if np.isfinite(q).all() and np.isfinite(qd).all():
+                    stamp = msg.header.stamp
+                    return stamp.sec * 1_000_000_000 + stamp.nanosec, q, qd
+        return joint_state_arrays(msg, self._names)
+
+    def _wait_for_command_reader(self) -> None:
+        """
+        Before the first command to a (new) plant, wait briefly until its reader matched.
+
+        A plant that starts after this node may see our endpoints before our writer has
+        matched its reader; a command published in that window would be lost.
+        """
+        self._await_reader = False
+        deadline = time.monotonic() + _READER_WAIT
+        while self._effort_pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f'nobody subscribes {self._effort_pub.topic_name}: commands go nowhere')
+                return
+            time.sleep(0.001)
+
+    def _warn_saturation(self, saturated: np.ndarray) -> None:
+        names = ', '.join(name for name, hit in zip(self._names, saturated) if hit)
+        self.get_logger().warning(
+            f'torque saturated at +-{self._law.torque_limit:g} N*m on: {names}',
+            throttle_duration_sec=_LOG_PERIOD)
+
+    # -- liveliness of the plant --------------------------------------------------------------
+    def _note_state_arrival(self) -> None:
+        now = time.monotonic()
+        if self._silent:
+            self._silent = False
+            self._await_reader = True
+            self.get_logger().info(
+                f'{JOINT_STATES} resumed after {now - self._last_state_time:.2f} s')
+        self._last_state_time = now
+
+    def _check_states(self) -> None:
+        if self._last_state_time is None:
+            return
+        now = time.monotonic()
+        silence = now - self._last_state_time
+        if silence <= self._config.state_timeout:
+            return
+        self._silent = True
+        if now >= self._next_silence_log:
+            self._next_silence_log = now + _SILENCE_LOG_PERIOD
+            self.get_logger().warning(
+                f'no {JOINT_STATES} for {silence:.2f} s (state_timeout '
+                f'{self._config.state_timeout:g} s): the plant applies its own safe behaviour')
+
+    # -- parameters -------------------------------------------------------------------------
+    def _on_set_parameters(self, parameters: list) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters if p.name in DYNAMIC_PARAMETERS}
+        if not changes:
+            return SetParametersResult(successful=True)
+        try:
+            config = with_changes(self._config, **changes)
+        except ConfigError as err:
+            self.get_logger().warning(f'refused parameter change: {err}')
+            return SetParametersResult(successful=False, reason=str(err))
+        self._config = config
+        self._law.gains = Gains.from_natural_frequency(
+            config.natural_frequency_hz, config.damping_ratio, config.integral_gain, self._n)
+        self._law.torque_limit = config.torque_limit
+        self._log_gains('new gains')
+        return SetParametersResult(successful=True)
+
+    def _log_gains(self, what: str) -> None:
+        config, gains = self._config, self._law.gains
+        self.get_logger().info(
+            f'{what}: f_n {config.natural_frequency_hz:g} Hz (K_p {gains.kp[0]:.6g} 1/s^2, '
+            f'K_v {gains.kv[0]:.6g} 1/s), zeta {config.damping_ratio:g}, K_i '
+            f'{config.integral_gain:g} 1/s^3 (clamp {config.integral_limit:g} rad*s), '
+            f'torque limit {config.torque_limit:g} N*m, model mass scale '
+            f'{config.model_mass_scale:g}')
+
+    def destroy_node(self) -> None:
+        """
+        Destroy the node, then report the cost of the control step.
+
+        The report comes after the node is gone so that it goes to the console only: after
+        Ctrl-C the context is shut down already and /rosout can no longer be published.
+        """
+        super().destroy_node()
+        if self._callback_count:
+            self.get_logger().info(
+                f'handled {self._callback_count} {JOINT_STATES}: callback mean '
+                f'{1e6 * self._callback_total / self._callback_count:.1f} us, max '
+                f'{1e6 * self._callback_max:.1f} us; {self._skipped} stale states skipped')
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the controller until Ctrl-C or SIGTERM."""
+    return run_node(ComputedTorqueControllerNode, command_line_wins(args, NODE_NAME))
+
+
+if __name__ == '__main__':
+    sys.exit(main())
