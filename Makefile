@@ -1,6 +1,6 @@
 # biped_control: one command each to set up, run the demo, test and benchmark.
 #
-#   make demo    closed-loop demo (creates .venv first if needed)
+#   make demo    the pipeline on the paper's sweep, recorded, tracking table (creates .venv)
 #   make test    the test suite (creates .venv first if needed)
 #   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
@@ -85,9 +85,15 @@ $(PKG_STAMP): $(REQ_STAMP) $(PKG_INPUTS)
 # Removed with .venv when the venv is recreated; the package stamp is then remade anyway.
 $(PKG_DIRS_FILE): ;
 
-# For now the pure-Python closed loop; later the ROS pipeline.
+# The ROS pipeline on the paper's sweep (three nodes, recorded), then the tracking table
+# computed from the bag. DEMO_ARGS go to biped_launch (e.g. DEMO_ARGS="-p mode:=realtime").
+DEMO_DURATION ?= 6.0
 demo: venv
-	$(VENV)/bin/biped_closed_loop $(DEMO_ARGS)
+	@set -e; run=runs/$$(date +%Y%m%d-%H%M%S); \
+	echo "Running the pipeline for $(DEMO_DURATION) s of sim time, recording into $$run/bag"; \
+	$(VENV)/bin/biped_launch --duration $(DEMO_DURATION) --record $$run/bag --quiet $(DEMO_ARGS); \
+	$(VENV_PY) -m biped_control.bag_analysis $$run/bag; \
+	echo "Run written to $$run"
 
 test: venv
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"

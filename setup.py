@@ -9,8 +9,17 @@ package_name = 'biped_control'
 # One entry per executable, 'name = module:function'. They are installed to
 # lib/biped_control/ (see setup.cfg), which is where `ros2 run biped_control <name>` looks.
 console_scripts = [
+    # The pipeline (DESIGN.md section 2).
+    'trajectory_planner = biped_control.planner_node:main',
+    'computed_torque_controller = biped_control.controller_node:main',
+    'mujoco_plant = biped_sim.plant_node:main',
+    'bag_recorder = biped_control.bag_recorder:main',
+    'topic_echo = biped_control.topic_echo:main',
+    'biped_launch = biped_control.launch_tool:main',
+    # Tools on the pure core.
     'biped_closed_loop = biped_sim.closed_loop_cli:main',
     'biped_workspace = biped_control.workspace_cli:main',
+    'biped_report = biped_control.report_cli:main',
 ]
 
 
@@ -27,7 +36,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        *share_files('config', ['*.yaml']),
+        *share_files('config', ['*.yaml', '*.xml']),
         *share_files('launch', ['*.py']),
     ],
     install_requires=['setuptools'],

@@ -84,7 +84,7 @@ def test_ament_index_marker(install_prefix):
 @pytest.mark.slow
 def test_share_files(install_prefix):
     share = install_prefix / 'share' / PACKAGE
-    for relative in ('package.xml', 'config/biped.yaml'):
+    for relative in ('package.xml', 'config/biped.yaml', 'config/fastdds.xml'):
         assert (share / relative).is_file(), f'missing {share / relative}'
     for launch_file in sorted((REPO / 'launch').glob('*.py')):
         assert (share / 'launch' / launch_file.name).is_file(), f'{launch_file.name} not installed'
@@ -126,3 +126,28 @@ def test_ros2_run_lookup(install_prefix, monkeypatch):
     executables = sorted(p.name for p in (install_prefix / 'lib' / PACKAGE).iterdir()
                          if p.is_file() and os.access(p, os.X_OK))
     assert executables == sorted(_installed_console_scripts(install_prefix))
+
+
+#: The executables of DESIGN.md section 2.
+PIPELINE_EXECUTABLES = ('trajectory_planner', 'computed_torque_controller', 'mujoco_plant',
+                        'bag_recorder', 'topic_echo', 'biped_launch')
+
+
+@pytest.mark.slow
+def test_pipeline_executables_installed(install_prefix):
+    scripts = _installed_console_scripts(install_prefix)
+    for name in PIPELINE_EXECUTABLES:
+        assert name in scripts, f'{name} is not a console script'
+        assert (install_prefix / 'lib' / PACKAGE / name).is_file()
+
+
+@pytest.mark.slow
+def test_installed_node_runs_from_the_install(install_prefix, tmp_path):
+    """`ros2 run biped_control mujoco_plant` with a bad -p: it finds its installed share."""
+    site = next(install_prefix.glob('lib/python*/site-packages'))
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(install_prefix), PYTHONPATH=str(site))
+    proc = subprocess.run(
+        [str(install_prefix / 'lib' / PACKAGE / 'mujoco_plant'), '--ros-args', '-p',
+         'mode:=fast'], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert "mode: must be one of lockstep, realtime, got 'fast'" in proc.stderr

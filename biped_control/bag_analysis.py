@@ -1,0 +1,180 @@
+"""
+Read a recorded pipeline run from a rosbag2 bag and compute its tracking figures.
+
+Pure Python on the `rosbags` reader (no rclpy), so reports and studies run anywhere. The
+measured state (`joint_states`) and the reference the controller tracked
+(`desired_joint_states`) are matched by their header stamps, which the controller copies
+from the state it answered.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from biped_control.topics import DESIRED_JOINT_STATES, JOINT_REFERENCE, JOINT_STATES, TORQUE_TERMS
+
+#: Topics a report needs, with their types.
+REQUIRED_TOPICS = {
+    JOINT_STATES: 'sensor_msgs/msg/JointState',
+    DESIRED_JOINT_STATES: 'sensor_msgs/msg/JointState',
+    TORQUE_TERMS: 'std_msgs/msg/Float64MultiArray',
+}
+
+
+class BagError(ValueError):
+    """The bag cannot be read, or lacks what the analysis needs; the message says which."""
+
+
+@dataclass(frozen=True)
+class JointSeries:
+    """JointState messages of one topic as arrays: stamps (N,) [s], q, qd, effort (N, n)."""
+
+    names: tuple[str, ...]
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+
+
+@dataclass(frozen=True)
+class RecordedRun:
+    """A pipeline run read back from its bag."""
+
+    path: Path
+    state: JointSeries           # joint_states (measured)
+    desired: JointSeries         # desired_joint_states (the reference tracked)
+    terms_receive_t: np.ndarray  # (M,) s, bag receive times of torque_terms (no stamp)
+    terms: np.ndarray            # (M, 4, n) N m
+    plan_rows: np.ndarray | None  # (K, 1 + 3n) the last plan in the bag, if recorded
+    message_counts: dict[str, int]
+
+    def tracking(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return (t (N,), q (N, n), q_ref (N, n)) for the states the controller answered."""
+        state_index = {round(t * 1e9): i for i, t in enumerate(self.state.t)}
+        pairs = [(state_index[round(t * 1e9)], j) for j, t in enumerate(self.desired.t)
+                 if round(t * 1e9) in state_index]
+        if not pairs:
+            raise BagError(f'{self.path}: no desired_joint_states stamp matches a '
+                           'joint_states stamp')
+        rows, cols = np.array(pairs).T
+        return self.state.t[rows], self.state.position[rows], self.desired.position[cols]
+
+    def joint_errors(self) -> list[tuple[str, float, float, float]]:
+        """Per joint (name, rms, max |e|, final |e|) of e = q_ref - q [rad]."""
+        _, q, q_ref = self.tracking()
+        err = q_ref - q
+        rms = np.sqrt(np.mean(err ** 2, axis=0))
+        return [(name, float(r), float(m), float(f)) for name, r, m, f in
+                zip(self.state.names, rms, np.max(np.abs(err), axis=0), np.abs(err[-1]))]
+
+
+def _series(names: tuple[str, ...], rows: list[tuple]) -> JointSeries:
+    t = np.array([r[0] for r in rows])
+    arrays = [np.array([r[k] for r in rows]) for k in (1, 2, 3)]
+    return JointSeries(names, t, *arrays)
+
+
+def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
+    """Read a bag written by `bag_recorder`; BagError with a clear message if unusable."""
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    if not (path / 'metadata.yaml').is_file():
+        raise BagError(f'{path}: not a rosbag2 bag directory (no metadata.yaml); a recorder '
+                       'that was killed leaves none')
+    try:
+        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
+        reader.open()
+    except (AnyReaderError, OSError, ValueError, KeyError) as err:
+        raise BagError(f'{path}: cannot open the bag ({err})') from err
+    # Topics by relative name ('/joint_states' and 'joint_states' alike).
+    connection_topic = {c.id: c.topic.lstrip('/') for c in reader.connections}
+    try:
+        topics = {connection_topic[c.id]: c.msgtype for c in reader.connections}
+        for topic, msgtype in REQUIRED_TOPICS.items():
+            if topic not in topics:
+                raise BagError(f"{path}: topic '{topic}' is missing (recorded: "
+                               f"{', '.join(sorted(topics)) or 'none'})")
+            if topics[topic] != msgtype:
+                raise BagError(f"{path}: topic '{topic}' has type {topics[topic]}, "
+                               f'expected {msgtype}')
+        wanted = [c for c in reader.connections
+                  if connection_topic[c.id] in (*REQUIRED_TOPICS, JOINT_REFERENCE)]
+        rows: dict[str, list] = {topic: [] for topic in REQUIRED_TOPICS}
+        names: dict[str, tuple[str, ...]] = {}
+        terms_t: list[float] = []
+        plan_rows = None
+        counts = {connection_topic[c.id]: c.msgcount for c in reader.connections}
+        total = sum(c.msgcount for c in wanted)
+        bar = tqdm(total=total, unit='msg', desc=f'reading {path.name}', file=sys.stderr,
+                   disable=not (progress and sys.stderr.isatty()), mininterval=0.5)
+        try:
+            for connection, timestamp, raw in reader.messages(connections=wanted):
+                msg = reader.deserialize(raw, connection.msgtype)
+                bar.update()
+                topic = connection_topic[connection.id]
+                if topic == TORQUE_TERMS:
+                    dims = msg.layout.dim
+                    rows[TORQUE_TERMS].append(msg.data.reshape(dims[0].size, dims[1].size))
+                    terms_t.append(timestamp * 1e-9)
+                elif topic == JOINT_REFERENCE:
+                    dims = msg.layout.dim
+                    plan_rows = msg.data.reshape(dims[0].size, dims[1].size)
+                else:
+                    stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                    names.setdefault(topic, tuple(msg.name))
+                    rows[topic].append(
+                        (stamp, msg.position, msg.velocity,
+                         msg.effort if len(msg.effort) else np.zeros(len(msg.name))))
+        except Exception as err:  # rosbags raises several types for a truncated file
+            raise BagError(f'{path}: the bag is truncated or corrupt ({err}); '
+                           f'{bar.n} of {total} messages read') from err
+        finally:
+            bar.close()
+    finally:
+        reader.close()
+    for topic in (JOINT_STATES, DESIRED_JOINT_STATES, TORQUE_TERMS):
+        if not rows[topic]:
+            raise BagError(f"{path}: topic '{topic}' has no messages")
+    return RecordedRun(
+        path=path, state=_series(names[JOINT_STATES], rows[JOINT_STATES]),
+        desired=_series(names[DESIRED_JOINT_STATES], rows[DESIRED_JOINT_STATES]),
+        terms_receive_t=np.array(terms_t), terms=np.array(rows[TORQUE_TERMS]),
+        plan_rows=plan_rows, message_counts=counts)
+
+
+def format_tracking_table(run: RecordedRun) -> str:
+    """Per-joint tracking table of a recorded run, errors in mrad."""
+    lines = [f"{'joint':<17} {'rms [mrad]':>11} {'max [mrad]':>11} {'final [mrad]':>13}"]
+    for name, rms, peak, final in run.joint_errors():
+        lines.append(f'{name:<17} {1e3 * rms:>11.5f} {1e3 * peak:>11.5f} {1e3 * final:>13.5f}')
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the tracking table of a bag: ``python -m biped_control.bag_analysis BAG``."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog='python -m biped_control.bag_analysis',
+                                     description='Tracking table of a recorded run.')
+    parser.add_argument('bag', type=Path, help='bag directory written by bag_recorder')
+    args = parser.parse_args(argv)
+    try:
+        run = read_run(args.bag, progress=True)
+    except BagError as err:
+        print(f'error: {err}', file=sys.stderr)
+        return 1
+    counts = ', '.join(f'{topic} {count}' for topic, count in sorted(run.message_counts.items()))
+    print(f'{args.bag}: {counts}')
+    print(format_tracking_table(run))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
