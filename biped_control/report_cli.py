@@ -1,0 +1,189 @@
+"""
+`biped_report`: the paper's figures and tables from a recorded run, the workspace, the study.
+
+Usage::
+
+    biped_report [BAG] -o OUT [--params-file biped.yaml] [--run-info run.json]
+                 [--workspace [--samples N] [--seed S]] [--study] [--toe-force N]
+
+Also runnable as ``python -m biped_control.report_cli``. BAG is a bag directory written by
+`bag_recorder`; at least one of BAG, ``--workspace`` and ``--study`` is needed. Output files
+are listed in :mod:`biped_control.report`. Exit codes: 0 done; 1 the bag or another input
+is unusable or a file cannot be written (one line ``biped_report: error: ...``, no
+traceback, every file already in OUT intact); 2 bad arguments or a bad parameter file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+from typing import NoReturn, Sequence
+
+from biped_control.config import ConfigError, default_config_path
+from biped_control.report import (
+    DEFAULT_TOE_FORCE, DEFAULT_WORKSPACE_SAMPLES, REPORT_FILE, RUN_INFO_FILE, SUMMARY_FILE,
+    ReportError, build_report)
+
+PROG = 'biped_report'
+_EXIT_ERROR = 1
+_EXIT_USAGE = 2
+
+
+class _UsageError(Exception):
+    """A bad command-line argument or parameter file (exit code 2)."""
+
+
+class _InputError(Exception):
+    """An unusable bag or run info, or a file that cannot be written (exit code 1)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line (no usage block) and exit with 2."""
+
+    def error(self, message: str) -> NoReturn:
+        raise _UsageError(f'{message} (see --help)')
+
+
+def _sample_count(text: str) -> int:
+    """Parse a sample count such as ``100000`` or ``1e6``: a whole number >= 1."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+    if not math.isfinite(value) or value < 1 or value != int(value):
+        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}')
+    return int(value)
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'expected a finite number, got {text!r}')
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the argument parser of `biped_report`."""
+    parser = _Parser(
+        prog=PROG,
+        description='Write the paper\'s result figures (figs. 8-12), tracking and torque '
+                    f'tables, static holding torques, {SUMMARY_FILE} and {REPORT_FILE} into '
+                    'OUT from a bag recorded by bag_recorder; optionally the legs\' '
+                    'workspace and the disturbance / model-mismatch / PID study with the '
+                    'gain limit. Sections not computed in a call are kept from OUT\'s '
+                    f'previous {SUMMARY_FILE}.')
+    parser.add_argument('bag', type=Path, nargs='?', default=None, metavar='BAG',
+                        help='bag directory written by bag_recorder (rosbag2, MCAP)')
+    parser.add_argument('-o', '--output', type=Path, required=True, metavar='OUT',
+                        help='output folder (created if missing)')
+    parser.add_argument('--params-file', type=Path, default=None, metavar='PATH',
+                        help='ROS parameter file the run used (default: the run info\'s '
+                             f'params_file, else {default_config_path()})')
+    parser.add_argument('--run-info', type=Path, default=None, metavar='PATH',
+                        help=f'JSON facts about the run (mode, real_time_factor, duration, '
+                             f'params_file, overrides) (default: BAG/{RUN_INFO_FILE} or '
+                             f'{RUN_INFO_FILE} beside BAG, if present)')
+    parser.add_argument('--workspace', action='store_true',
+                        help='also sample and plot the toe workspace of each leg')
+    parser.add_argument('--samples', type=_sample_count, default=DEFAULT_WORKSPACE_SAMPLES,
+                        metavar='N', help='workspace joint samples per leg, e.g. 1e6 '
+                                          f'(default: {DEFAULT_WORKSPACE_SAMPLES:,})')
+    parser.add_argument('--seed', type=int, default=0,
+                        help='seed of the workspace samples (default: 0)')
+    parser.add_argument('--study', action='store_true',
+                        help='also run the disturbance / mass-mismatch study with PD and PID '
+                             'and find the gain limit (a few seconds)')
+    parser.add_argument('--toe-force', type=_finite, default=DEFAULT_TOE_FORCE, metavar='N',
+                        help='upward force on each toe [N] of the static-torque table '
+                             f'(default: {DEFAULT_TOE_FORCE:g})')
+    return parser
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build the report of parsed arguments; raises on bad inputs (see main)."""
+    if args.bag is None and not (args.workspace or args.study):
+        raise _UsageError('nothing to do: give a BAG, --workspace or --study (see --help)')
+    if args.output.exists() and not args.output.is_dir():
+        raise _UsageError(f'-o {args.output}: exists and is not a directory')
+    bag_errors: tuple[type[BaseException], ...] = ()
+    if args.bag is not None:
+        try:
+            from biped_control.bag_analysis import BagError
+        except ImportError as err:   # reading a bag needs the rosbags reader
+            raise _InputError(f'cannot read bags: {err}') from err
+        bag_errors = (BagError,)
+    try:
+        summary = build_report(args.output, bag=args.bag, params_file=args.params_file,
+                               run_info=args.run_info, workspace=args.workspace,
+                               study=args.study, toe_force=args.toe_force,
+                               workspace_samples=args.samples, seed=args.seed, progress=True)
+    except ConfigError:
+        raise
+    except (*bag_errors, ReportError, OSError) as err:
+        raise _InputError(str(err)) from err
+    for name in sorted(summary['figures']):
+        print(f'wrote {args.output / name}')
+    print(f'wrote {args.output / SUMMARY_FILE}')
+    print(f'wrote {args.output / REPORT_FILE}')
+    print(console_tables(summary))
+    return 0
+
+
+def console_tables(summary: dict) -> str:
+    """Return the tracking table and the study table of a summary, for the terminal."""
+    lines = []
+    run = summary.get('run')
+    if run:
+        rtf = run['real_time_factor']['value']
+        lines += ['', f"Tracking ({run['matched_samples']} steps, real-time factor {rtf:.2f}), "
+                      'error q_desired - q [mrad]:',
+                  f"{'joint':<17} {'rms':>10} {'max':>10} {'final':>10}"]
+        for joint in run['tracking_error']['joints']:
+            lines.append(f"{joint['name']:<17} {1e3 * joint['rms_rad']:>10.5f} "
+                         f"{1e3 * joint['max_rad']:>10.5f} {1e3 * joint['final_rad']:>10.5f}")
+    study = summary.get('study')
+    if study:
+        threshold = study['miss_threshold_rad']
+        hold = study['hold_after_sweep_s']
+        lines += ['', f'Disturbance / model-mismatch study (sweep + {hold:g} s hold), '
+                      '|error| over all joints [mrad]:',
+                  f"{'scenario':<22} {'worst final':>12} {'worst max':>10} "
+                  f"{'joints > ' + f'{1e3 * threshold:g} mrad at the end':>30}"]
+        for scenario in study['scenarios']:
+            final, peak = scenario['final_rad'], scenario['max_rad']
+            misses = sum(value > threshold for value in final)
+            lines.append(f"{scenario['name']:<22} {1e3 * max(final):>12.4g} "
+                         f"{1e3 * max(peak):>10.4g} {misses:>30d}")
+        limit = study['gain_limit']
+        lines += [f"Gain limit at {1e3 * limit['timestep_s']:g} ms, zeta "
+                  f"{limit['damping_ratio']:g}: f_n = {limit['analytic_hz']:.2f} Hz analytic, "
+                  f"{limit['simulated_hz']:.2f} Hz simulated (configured "
+                  f"{limit['configured_hz']:g} Hz)"]
+    return '\n'.join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of `biped_report`; returns the exit code (0, 1 bad input, 2 usage)."""
+    try:
+        try:
+            args = build_parser().parse_args(argv)
+        except SystemExit as done:   # --help
+            return int(done.code or 0)
+        return run(args)
+    except (_UsageError, ConfigError) as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return _EXIT_USAGE
+    except _InputError as err:
+        print(f'{PROG}: error: {err}', file=sys.stderr)
+        return _EXIT_ERROR
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,365 @@
+"""
+`biped_report` on a real recorded run: every output, its numbers, its figures, bad inputs.
+
+The run is recorded once per module by the real pipeline (`biped_launch --record`); the
+summary's numbers are checked against the same numbers computed here straight from the bag
+with the independent `mcap` reader and ROS's own deserializer. Bad bags (not a bag, a topic
+missing, truncated) must end with one clear line and exit code 1, and leave the files of an
+earlier report untouched.
+"""
+
+import hashlib
+import json
+import math
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from PIL import Image
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from biped_control import report
+from biped_control.config import load_config
+from biped_control.control import TERM_NAMES
+from biped_control.report_cli import main as report_main
+from biped_control.robot import Robot
+from biped_sim.studies import SCENARIOS
+from ros_harness import NodeProcess
+
+DURATION = 1.5            # s of sim time recorded
+LAUNCH_TIMEOUT = 120.0    # s (wall)
+REPORT_TIMEOUT = 120.0    # s (wall)
+WORKSPACE_SAMPLES = 100_000
+TOL = 1e-12
+
+
+def _report_cli(*args, cwd):
+    return subprocess.run([sys.executable, '-m', 'biped_control.report_cli', *map(str, args)],
+                          capture_output=True, text=True, timeout=REPORT_TIMEOUT, cwd=cwd)
+
+
+def _digest(folder: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.iterdir())}
+
+
+# -- the recorded run -----------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def recorded_bag(tmp_path_factory) -> Path:
+    """Record the real pipeline: `biped_launch --duration 1.5 --record` (fails if broken)."""
+    root = tmp_path_factory.mktemp('recorded')
+    bag = root / 'bag'
+    launch = NodeProcess('biped_control.launch_tool',
+                         ['--duration', str(DURATION), '--record', str(bag)],
+                         root / 'launch.log')
+    try:
+        launch.proc.wait(LAUNCH_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        launch.stop(signal.SIGINT, grace=15.0)   # the launcher stops its nodes cleanly
+        pytest.fail(f'biped_launch --duration {DURATION} --record did not finish within '
+                    f'{LAUNCH_TIMEOUT:g} s; its output:\n{launch.log()[-6000:]}')
+    code = launch.stop()
+    if code != 0 or not (bag / 'metadata.yaml').is_file():
+        pytest.fail(f'biped_launch --record failed (exit code {code}, bag '
+                    f"{'complete' if (bag / 'metadata.yaml').is_file() else 'incomplete'}); "
+                    f'its output:\n{launch.log()[-6000:]}')
+    return bag
+
+
+def _bag_messages(bag: Path) -> dict[str, list]:
+    """Topic (leading '/' removed) -> [(log_time [ns], decoded message)], via mcap only."""
+    types = {'sensor_msgs/msg/JointState': JointState,
+             'std_msgs/msg/Float64MultiArray': Float64MultiArray}
+    (path,) = bag.glob('*.mcap')
+    out: dict[str, list] = {}
+    with open(path, 'rb') as stream:
+        for schema, channel, message in make_reader(stream).iter_messages():
+            topic = channel.topic.lstrip('/')
+            if topic in ('joint_states', 'desired_joint_states', 'torque_terms'):
+                msg = deserialize_message(message.data, types[schema.name])
+                out.setdefault(topic, []).append((message.log_time, msg))
+    return out
+
+
+def _stamp(msg: JointState) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+@pytest.fixture(scope='module')
+def from_bag(recorded_bag) -> dict:
+    """Compute the report's numbers here, independently, from the bag."""
+    messages = _bag_messages(recorded_bag)
+    states = {round(_stamp(m) * 1e9): np.array(m.position) for _, m in messages['joint_states']}
+    names = list(messages['joint_states'][0][1].name)
+    pairs = [(states[round(_stamp(m) * 1e9)], np.array(m.position))
+             for _, m in messages['desired_joint_states'] if round(_stamp(m) * 1e9) in states]
+    q = np.array([p[0] for p in pairs])
+    q_ref = np.array([p[1] for p in pairs])
+    err = q_ref - q
+    terms = []
+    for _, m in messages['torque_terms']:
+        dims = m.layout.dim
+        terms.append(np.array(m.data).reshape(dims[0].size, dims[1].size))
+    terms = np.array(terms)
+    desired_t = [_stamp(m) for _, m in messages['desired_joint_states']]
+    receive = [t for t, _ in messages['torque_terms']]
+    return {
+        'names': names, 'matched': len(pairs),
+        'rms': np.sqrt(np.mean(err ** 2, axis=0)), 'max': np.max(np.abs(err), axis=0),
+        'final': np.abs(err[-1]), 'peaks': np.max(np.abs(terms), axis=0),
+        'rtf': (desired_t[-1] - desired_t[0]) / (1e-9 * (receive[-1] - receive[0])),
+    }
+
+
+@pytest.fixture(scope='module')
+def report_dir(recorded_bag, tmp_path_factory) -> Path:
+    """Write the full report (run, workspace, study) of the recorded run with the CLI."""
+    work = tmp_path_factory.mktemp('report')
+    out = work / 'out'
+    proc = _report_cli(recorded_bag, '-o', out, '--workspace', '--samples', WORKSPACE_SAMPLES,
+                       '--study', cwd=work)
+    assert proc.returncode == 0, f'biped_report failed:\n{proc.stdout}\n{proc.stderr}'
+    assert 'Traceback' not in proc.stderr
+    assert not (work / 'MUJOCO_LOG.TXT').exists(), 'the gain search let MuJoCo write its log'
+    return out
+
+
+@pytest.fixture(scope='module')
+def summary(report_dir) -> dict:
+    return json.loads((report_dir / report.SUMMARY_FILE).read_text())
+
+
+def test_report_has_every_file(report_dir):
+    expected = {*report.RUN_FIGURES, report.WORKSPACE_FIGURE, report.STUDY_FIGURE,
+                report.SUMMARY_FILE, report.REPORT_FILE}
+    assert expected == {p.name for p in report_dir.iterdir()}
+
+
+def test_tracking_errors_match_the_bag(summary, from_bag):
+    run = summary['run']
+    joints = run['tracking_error']['joints']
+    assert [j['name'] for j in joints] == from_bag['names']
+    assert run['matched_samples'] == from_bag['matched']
+    assert run['matched_samples'] >= round(DURATION / load_config().plant.timestep)
+    for key in ('rms', 'max', 'final'):
+        np.testing.assert_allclose([j[f'{key}_rad'] for j in joints], from_bag[key],
+                                   rtol=0, atol=TOL, err_msg=key)
+
+
+def test_peak_torques_match_the_bag(summary, from_bag):
+    peaks = summary['run']['peak_torque_Nm']
+    assert list(peaks) == list(TERM_NAMES)
+    for k, term in enumerate(TERM_NAMES):
+        np.testing.assert_allclose([peaks[term][n] for n in from_bag['names']],
+                                   from_bag['peaks'][k], rtol=0, atol=TOL, err_msg=term)
+    # Gravity holds the legs up: it is the bulk of the torque of a slow sweep.
+    assert max(peaks['gravity'].values()) > 0.1
+
+
+def test_real_time_factor_and_parameters(summary, from_bag):
+    rtf = summary['run']['real_time_factor']
+    # The reader keeps receive times as float seconds since 1970 (resolution ~0.2 us).
+    assert rtf['value'] == pytest.approx(from_bag['rtf'], rel=1e-5)
+    assert rtf['value'] > 0.0
+    duration = summary['run']['sim_time_s']['duration']
+    assert duration == pytest.approx(DURATION, abs=0.01)
+    config = load_config()
+    params = summary['parameters']
+    assert params['link_masses_kg'] == list(config.robot.link_masses)
+    assert params['link_lengths_m'] == list(config.robot.link_lengths)
+    assert params['natural_frequency_hz'] == config.controller.natural_frequency_hz
+    assert params['kp_1_s2'] == pytest.approx((2 * math.pi * params['natural_frequency_hz']) ** 2)
+    assert summary['run']['mode']['value'] == config.plant.mode
+
+
+@pytest.mark.parametrize('name', [*report.RUN_FIGURES, report.WORKSPACE_FIGURE,
+                                  report.STUDY_FIGURE])
+def test_figures_have_their_size_and_are_not_blank(report_dir, summary, name):
+    with Image.open(report_dir / name) as image:
+        assert image.format == 'PNG'
+        assert image.size == report.FIGURE_SIZES[name]
+        pixels = np.asarray(image.convert('L'), dtype=float)
+    assert pixels.std() > 10.0, f'{name} looks blank'
+    assert np.mean(pixels < 200) > 0.01, f'{name} has almost no ink'
+    assert summary['figures'][name] == list(report.FIGURE_SIZES[name])
+
+
+def test_report_md_embeds_every_figure_and_states_units(report_dir):
+    text = (report_dir / report.REPORT_FILE).read_text()
+    for name in [*report.RUN_FIGURES, report.WORKSPACE_FIGURE, report.STUDY_FIGURE]:
+        assert f']({name})' in text, name
+    for unit in ('[mrad]', '[N·m]', '[deg]', '[mm]', 'Hz'):
+        assert unit in text
+    for claim in ('**Claim: under a nonlinear disturbance', '**Claim: the integral term',
+                  '**Claim: if the gain increases'):
+        assert claim in text
+
+
+def test_study_table_and_gain_limit(summary):
+    study = summary['study']
+    rows = {s['name']: s for s in study['scenarios']}
+    assert list(rows) == [s.name for s in SCENARIOS]
+    pd, pid = rows['disturbance, PD'], rows['disturbance, PID']
+    assert np.all(np.array(pd['final_rad']) > np.array(pid['final_rad']))
+    assert np.any(np.array(pd['final_rad']) > report.MISS_THRESHOLD)
+    gain = study['gain_limit']
+    assert abs(gain['simulated_hz'] - gain['analytic_hz']) < 1.0
+    assert gain['configured_hz'] < gain['simulated_hz']
+
+
+def test_workspace_boxes_mirror(summary):
+    boxes = summary['workspace']['bounding_box']
+    right, left = boxes['right'], boxes['left']
+    np.testing.assert_allclose(right['extent_m'], left['extent_m'], atol=1e-12)
+    np.testing.assert_allclose(right['min_m'][1], -left['max_m'][1], atol=1e-12)
+    assert summary['workspace']['samples_per_leg'] == WORKSPACE_SAMPLES
+
+
+def _toe_jacobian_fd(robot: Robot, q: np.ndarray, leg: str, h: float = 1e-6) -> np.ndarray:
+    """Linear toe Jacobian (3, 5) of one leg by central differences of the DH kinematics."""
+    cols = []
+    for i in range(5):
+        dq = np.zeros(5)
+        dq[i] = h
+        cols.append((robot.fk(q + dq, leg)[:3, 3] - robot.fk(q - dq, leg)[:3, 3]) / (2 * h))
+    return np.array(cols).T
+
+
+def test_static_torques_hold_the_named_poses(summary):
+    static = summary['static_torques']
+    assert [p['name'] for p in static['poses']] == [p[0] for p in report.NAMED_POSES]
+    force = np.array(static['toe_force']['vector_N'])
+    np.testing.assert_allclose(force, [0.0, 0.0, report.DEFAULT_TOE_FORCE])
+    robot = Robot(load_config().robot)
+    for pose in static['poses']:
+        leg_q = np.radians(pose['q_deg'])
+        q = np.tile(leg_q, 2)
+        np.testing.assert_allclose(pose['gravity_only_Nm'], robot.gravity(q), atol=1e-12)
+        # Virtual work: the toe force adds -J^T F, J from finite differences of the DH chain.
+        expected = np.concatenate([-_toe_jacobian_fd(robot, leg_q, leg).T @ force
+                                   for leg in ('right', 'left')])
+        np.testing.assert_allclose(np.array(pose['with_toe_force_Nm'])
+                                   - np.array(pose['gravity_only_Nm']), expected, atol=1e-6)
+
+
+# -- bad bags -------------------------------------------------------------------------------
+def _copy_without_torque_terms(source: Path, target: Path) -> None:
+    """Write a bag of the recorded run's state topics only (no torque_terms) with rosbags."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    (path,) = source.glob('*.mcap')
+    with open(path, 'rb') as stream, \
+            Writer(target, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {}
+        for schema, channel, message in make_reader(stream).iter_messages():
+            if channel.topic.lstrip('/') not in ('joint_states', 'desired_joint_states'):
+                continue
+            if channel.topic not in connections:
+                connections[channel.topic] = writer.add_connection(
+                    channel.topic, schema.name, typestore=store)
+            writer.write(connections[channel.topic], message.log_time, message.data)
+
+
+@pytest.fixture(params=['not a bag', 'missing topic', 'truncated', 'no such path'])
+def bad_bag(request, recorded_bag, tmp_path) -> tuple[Path, str]:
+    """Make a bad bag of each kind; return it and a word its error message must contain."""
+    bag = tmp_path / 'bag'
+    if request.param == 'not a bag':
+        bag.mkdir()
+        (bag / 'notes.txt').write_text('not a bag\n')
+        return bag, 'not a rosbag2 bag'
+    if request.param == 'missing topic':
+        _copy_without_torque_terms(recorded_bag, bag)
+        return bag, 'torque_terms'
+    if request.param == 'truncated':
+        shutil.copytree(recorded_bag, bag)
+        (path,) = bag.glob('*.mcap')
+        data = path.read_bytes()
+        path.write_bytes(data[:len(data) // 2])
+        return bag, str(bag)
+    return tmp_path / 'missing', 'missing'
+
+
+def test_bad_bag_gets_one_clear_line_and_keeps_earlier_files(bad_bag, report_dir, tmp_path):
+    bag, word = bad_bag
+    out = tmp_path / 'out'
+    shutil.copytree(report_dir, out)
+    before = _digest(out)
+    proc = _report_cli(bag, '-o', out, cwd=tmp_path)
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('biped_report: error: '), proc.stderr
+    assert word in lines[0]
+    assert 'Traceback' not in proc.stderr + proc.stdout
+    assert _digest(out) == before, 'a bad bag changed or removed files of the earlier report'
+
+
+@pytest.mark.parametrize('argv', [
+    ['-o', 'out'],                                   # nothing to do
+    ['bag'],                                         # no -o
+    ['--workspace', '-o', 'out', '--samples', '0'],  # bad sample count
+    ['--study', '-o', 'out', '--frobnicate'],        # unknown option
+])
+def test_bad_arguments_exit_2(argv, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert report_main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('biped_report: error: ')
+    assert not (tmp_path / 'out').exists()
+
+
+# -- sections on their own ------------------------------------------------------------------
+def test_workspace_alone_adds_to_an_existing_report(report_dir, tmp_path, capsys):
+    out = tmp_path / 'out'
+    shutil.copytree(report_dir, out)
+    (out / report.WORKSPACE_FIGURE).unlink()
+    assert report_main(['--workspace', '--samples', '2e4', '--seed', '3', '-o', str(out)]) == 0
+    assert (out / report.WORKSPACE_FIGURE).is_file()
+    merged = json.loads((out / report.SUMMARY_FILE).read_text())
+    assert merged['workspace']['samples_per_leg'] == 20_000
+    assert 'run' in merged and 'study' in merged, 'earlier sections were dropped'
+    assert f']({report.FIG08})' in (out / report.REPORT_FILE).read_text()
+    assert not [p for p in out.iterdir() if p.name.endswith('.tmp')]
+
+    fresh = tmp_path / 'fresh'
+    assert report_main(['--workspace', '--samples', '2e4', '-o', str(fresh)]) == 0
+    written = {p.name for p in fresh.iterdir()}
+    assert written == {report.WORKSPACE_FIGURE, report.SUMMARY_FILE, report.REPORT_FILE}
+    alone = json.loads((fresh / report.SUMMARY_FILE).read_text())
+    assert 'run' not in alone and 'static_torques' in alone
+
+
+def test_run_info_states_mode_and_overrides(recorded_bag, tmp_path):
+    info = tmp_path / 'run.json'
+    info.write_text(json.dumps({'mode': 'realtime', 'real_time_factor': 1.0,
+                                'duration': DURATION,
+                                'overrides': ['torque_limit:=15.0', 'use_sim_time:=true']}))
+    summary = report.build_report(tmp_path / 'out', bag=recorded_bag, run_info=info,
+                                  log=lambda _: None)
+    assert summary['run']['mode'] == {'value': 'realtime', 'source': 'stated in the run info'}
+    assert summary['parameters']['torque_limit_Nm'] == 15.0
+    assert summary['run']['overrides_ignored'] == ['use_sim_time:=true']
+    assert summary['run']['run_info']['real_time_factor'] == 1.0
+
+
+def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
+    target = tmp_path / 'summary.json'
+    target.write_text('old')
+
+    def broken(tmp: Path) -> None:
+        tmp.write_text('half')
+        raise OSError('disk full')
+
+    with pytest.raises(OSError):
+        report.write_atomic(target, broken)
+    assert target.read_text() == 'old'
+    assert [p.name for p in tmp_path.iterdir()] == ['summary.json']
