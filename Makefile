@@ -1,6 +1,6 @@
 # biped_control: one command each to set up, run the demo, test and benchmark.
 #
-#   make demo    the pipeline on the paper's sweep, recorded, tracking table (creates .venv)
+#   make demo    the pipeline on the paper's sweep, recorded, and its report (creates .venv)
 #   make test    the test suite (creates .venv first if needed)
 #   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
@@ -85,15 +85,17 @@ $(PKG_STAMP): $(REQ_STAMP) $(PKG_INPUTS)
 # Removed with .venv when the venv is recreated; the package stamp is then remade anyway.
 $(PKG_DIRS_FILE): ;
 
-# The ROS pipeline on the paper's sweep (three nodes, recorded), then the tracking table
-# computed from the bag. DEMO_ARGS go to biped_launch (e.g. DEMO_ARGS="-p mode:=realtime").
+# The ROS pipeline on the paper's sweep (three nodes, recorded), then the report made from
+# the bag (figs. 8-12, workspace, static torques, the disturbance study) and its tables.
+# DEMO_ARGS go to biped_launch (e.g. DEMO_ARGS="-p mode:=realtime").
 DEMO_DURATION ?= 6.0
 demo: venv
 	@set -e; run=runs/$$(date +%Y%m%d-%H%M%S); \
 	echo "Running the pipeline for $(DEMO_DURATION) s of sim time, recording into $$run/bag"; \
 	$(VENV)/bin/biped_launch --duration $(DEMO_DURATION) --record $$run/bag --quiet $(DEMO_ARGS); \
-	$(VENV_PY) -m biped_control.bag_analysis $$run/bag; \
-	echo "Run written to $$run"
+	echo "Writing the report into $$run"; \
+	$(VENV)/bin/biped_report $$run/bag -o $$run --workspace --study; \
+	echo "Report: $$run/report.md"
 
 test: venv
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import collections
 import ctypes
+import json
 import os
 import signal
 import subprocess
@@ -216,8 +217,22 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         launch.stop()
     if args.record is not None and status == 0:
+        _write_run_info(args, params_file)
         print(f'[biped_launch] bag written to {args.record}', flush=True)
     return status
+
+
+def _write_run_info(args: argparse.Namespace, params_file: Path) -> None:
+    """Write run.json into the bag: what a bag does not carry (parameter file, overrides)."""
+    config = load_config(params_file)
+    mode = config.plant.mode
+    for override in args.param:
+        name, value = override.split(':=', 1)
+        if name.rsplit(':', 1)[-1] == 'mode':
+            mode = value
+    info = {'mode': mode, 'duration': args.duration, 'params_file': str(params_file),
+            'overrides': list(args.param)}
+    (args.record / 'run.json').write_text(json.dumps(info, indent=2) + '\n')
 
 
 if __name__ == '__main__':

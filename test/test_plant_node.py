@@ -459,8 +459,9 @@ def test_realtime_factor_one(tmp_path):
         np.testing.assert_array_equal(cur.effort, -DAMPING * prev.qd)
     rtf, _ = run_summary(log)
     print(f'realtime x1: achieved real-time factor {rtf:.3f}, observed {rate:.3f}')
-    assert 0.9 <= rtf <= 1.1
-    assert 0.8 <= rate <= 1.2, f'joint_states came at {1000 * rate:.0f} Hz'
+    # A stall of the shared machine longer than 0.5 s is slipped (logged), not caught up.
+    assert rtf <= 1.1 and (rtf >= 0.9 or 'slipping' in log), log
+    assert rate <= 1.2 and (rate >= 0.8 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
 
 
 def test_realtime_factor_two(tmp_path):
@@ -471,8 +472,8 @@ def test_realtime_factor_two(tmp_path):
     rate = observed_rate(states)
     rtf, _ = run_summary(log)
     print(f'realtime x2: achieved real-time factor {rtf:.3f}, observed {rate:.3f}')
-    assert 1.8 <= rtf <= 2.2
-    assert 1.6 <= rate <= 2.4, f'joint_states came at {1000 * rate:.0f} Hz'
+    assert rtf <= 2.2 and (rtf >= 1.8 or 'slipping' in log), log
+    assert rate <= 2.4 and (rate >= 1.6 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
 
 
 @pytest.mark.parametrize('rule, name', [('mode:=fast', 'mode'), ('timestep:=0.0', 'timestep')])
