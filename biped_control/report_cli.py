@@ -19,8 +19,9 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import Sequence
 
+from biped_control.cli_support import OneLineParser, UsageError, sample_count
 from biped_control.config import ConfigError, default_config_path
 from biped_control.report import (
     DEFAULT_TOE_FORCE, DEFAULT_WORKSPACE_SAMPLES, REPORT_FILE, RUN_INFO_FILE, SUMMARY_FILE,
@@ -31,30 +32,8 @@ _EXIT_ERROR = 1
 _EXIT_USAGE = 2
 
 
-class _UsageError(Exception):
-    """A bad command-line argument or parameter file (exit code 2)."""
-
-
 class _InputError(Exception):
     """An unusable bag or run info, or a file that cannot be written (exit code 1)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line (no usage block) and exit with 2."""
-
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(f'{message} (see --help)')
-
-
-def _sample_count(text: str) -> int:
-    """Parse a sample count such as ``100000`` or ``1e6``: a whole number >= 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not math.isfinite(value) or value < 1 or value != int(value):
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}')
-    return int(value)
 
 
 def _finite(text: str) -> float:
@@ -69,7 +48,7 @@ def _finite(text: str) -> float:
 
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of `biped_report`."""
-    parser = _Parser(
+    parser = OneLineParser(
         prog=PROG,
         description='Write the paper\'s result figures (figs. 8-12), tracking and torque '
                     f'tables, static holding torques, {SUMMARY_FILE} and {REPORT_FILE} into '
@@ -90,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
                              f'{RUN_INFO_FILE} beside BAG, if present)')
     parser.add_argument('--workspace', action='store_true',
                         help='also sample and plot the toe workspace of each leg')
-    parser.add_argument('--samples', type=_sample_count, default=DEFAULT_WORKSPACE_SAMPLES,
+    parser.add_argument('--samples', type=sample_count, default=DEFAULT_WORKSPACE_SAMPLES,
                         metavar='N', help='workspace joint samples per leg, e.g. 1e6 '
                                           f'(default: {DEFAULT_WORKSPACE_SAMPLES:,})')
     parser.add_argument('--seed', type=int, default=0,
@@ -107,9 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
 def run(args: argparse.Namespace) -> int:
     """Build the report of parsed arguments; raises on bad inputs (see main)."""
     if args.bag is None and not (args.workspace or args.study):
-        raise _UsageError('nothing to do: give a BAG, --workspace or --study (see --help)')
+        raise UsageError('nothing to do: give a BAG, --workspace or --study (see --help)')
     if args.output.exists() and not args.output.is_dir():
-        raise _UsageError(f'-o {args.output}: exists and is not a directory')
+        raise UsageError(f'-o {args.output}: exists and is not a directory')
     bag_errors: tuple[type[BaseException], ...] = ()
     if args.bag is not None:
         try:
@@ -175,7 +154,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SystemExit as done:   # --help
             return int(done.code or 0)
         return run(args)
-    except (_UsageError, ConfigError) as err:
+    except (UsageError, ConfigError) as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return _EXIT_USAGE
     except _InputError as err:

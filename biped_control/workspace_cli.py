@@ -13,12 +13,12 @@ file end the program with a one-line message and exit code 2.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import Sequence
 
+from biped_control.cli_support import OneLineParser, UsageError, sample_count
 from biped_control.config import LEGS, ConfigError, default_config_path, load_config
 from biped_control.workspace import Workspace, plot_workspace, sample_workspace
 
@@ -26,31 +26,9 @@ PROG = 'biped_workspace'
 _EXIT_USAGE = 2
 
 
-class _UsageError(Exception):
-    """A bad command-line argument or parameter file (exit code 2)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line (no usage block) and exit with 2."""
-
-    def error(self, message: str) -> NoReturn:
-        raise _UsageError(f'{message} (see --help)')
-
-
-def _sample_count(text: str) -> int:
-    """Parse a sample count such as ``100000`` or ``1e6``: a whole number >= 1."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not math.isfinite(value) or value < 1 or value != int(value):
-        raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}')
-    return int(value)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the argument parser of `biped_workspace`."""
-    parser = _Parser(
+    parser = OneLineParser(
         prog=PROG,
         description="Compute each leg's toe workspace (the paper's DH workspace: joints sampled "
                     'uniformly within their limits), print the bounding boxes in the torso '
@@ -58,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
                     'planes.')
     parser.add_argument('--params-file', type=Path, default=None, metavar='PATH',
                         help=f'ROS parameter file of the robot (default: {default_config_path()})')
-    parser.add_argument('--samples', type=_sample_count, default=1_000_000, metavar='N',
+    parser.add_argument('--samples', type=sample_count, default=1_000_000, metavar='N',
                         help='joint samples per leg, e.g. 100000 or 1e6 (default: 1e6)')
     parser.add_argument('--output', type=Path, default=Path('workspace.png'),
                         metavar='PATH.png', help='PNG to write (default: workspace.png)')
@@ -80,11 +58,11 @@ def format_bounding_boxes(workspaces: dict[str, Workspace]) -> str:
 
 
 def run(params_file: Path | None, samples: int, output: Path, seed: int) -> int:
-    """Sample, print and plot; raises _UsageError or ConfigError for bad inputs."""
+    """Sample, print and plot; raises UsageError or ConfigError for bad inputs."""
     if output.suffix.lower() != '.png':
-        raise _UsageError(f'--output: expected a .png path, got {str(output)!r}')
+        raise UsageError(f'--output: expected a .png path, got {str(output)!r}')
     if not output.parent.is_dir():
-        raise _UsageError(f'--output: directory {str(output.parent)!r} does not exist')
+        raise UsageError(f'--output: directory {str(output.parent)!r} does not exist')
     description = load_config(params_file).robot
     start = time.perf_counter()
     # The same joint samples for both legs: their clouds are exact mirror images (DESIGN §1).
@@ -106,7 +84,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SystemExit as done:   # --help
             return int(done.code or 0)
         return run(args.params_file, args.samples, args.output, args.seed)
-    except (_UsageError, ConfigError) as err:
+    except (UsageError, ConfigError) as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
         return _EXIT_USAGE
     except OSError as err:
