@@ -1,0 +1,339 @@
+"""
+The report.md text of a report summary: Markdown tables, embedded figures, the paper's claims.
+
+:func:`render_markdown` turns the summary :func:`biped_control.report.build_report` writes
+to summary.json into report.md: one section per part of the report (a part the summary does
+not hold is named with the command that adds it), the figures linked by relative file name,
+and one paragraph per paper claim with the measured numbers that bear on it. It reads only
+the summary, so a report.md can be rendered again from any summary.json.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from biped_control.control import TERM_NAMES
+from biped_control.report_figures import (
+    FIG08, FIG09, FIG10, FIG11, FIG12, TRACKING_ERROR_FIGURE)
+
+#: The Markdown report, written next to the summary it is rendered from.
+REPORT_FILE = 'report.md'
+#: The summary (every number, SI units) that report.md is rendered from and points to.
+SUMMARY_FILE = 'summary.json'
+
+
+# -- formatting -----------------------------------------------------------------------------
+def _table(header: Sequence[str], rows: Sequence[Sequence[Any]],
+           align: Sequence[str] | None = None) -> str:
+    """Return a Markdown table; `align` per column, default: first left, the rest right."""
+    align = align or ['---'] + ['---:'] * (len(header) - 1)
+    lines = ['| ' + ' | '.join(header) + ' |', '|' + '|'.join(align) + '|']
+    lines += ['| ' + ' | '.join(str(c) for c in row) + ' |' for row in rows]
+    return '\n'.join(lines)
+
+
+def _num(value: float | None, digits: int = 4) -> str:
+    """Format `value` to `digits` significant digits; None (NaN/Inf in the summary) as '–'."""
+    if value is None:
+        return '–'
+    if value == 0.0:
+        return '0'
+    if abs(value) < 1e-9:
+        return f'{value:.1e}'
+    return f'{value:.{digits}g}'
+
+
+def _fixed(value: float, decimals: int = 4) -> str:
+    """Format `value` with `decimals` decimals, a value that rounds to zero as unsigned 0."""
+    if abs(value) < 0.5 * 10.0 ** -decimals:
+        value = 0.0   # no '-0.0000'
+    return f'{value:.{decimals}f}'
+
+
+def _image(name: str, alt: str) -> str:
+    """Embed the figure file `name` (relative to report.md) with the alt text `alt`."""
+    return f'![{alt}]({name})'
+
+
+def _worst(values: Sequence[float], names: Sequence[str]) -> tuple[str, float]:
+    """Return (name, value) of the largest of `values` (one per name)."""
+    j = int(np.argmax(values))
+    return names[j], float(values[j])
+
+
+# -- sections -------------------------------------------------------------------------------
+def _parameters_md(params: Mapping[str, Any]) -> str:
+    """Return the table of the report's parameters (the summary's ``parameters``)."""
+    rows = [
+        ('link lengths l1..l5', ', '.join(_num(v) for v in params['link_lengths_m']), 'm'),
+        ('link masses m1..m5', ', '.join(_num(v) for v in params['link_masses_kg']), 'kg'),
+        ('link radius', _num(params['link_radius_m']), 'm'),
+        ('gravity', _num(params['gravity_m_s2']), 'm/s²'),
+        ('joint limits j1..j5', ', '.join(
+            f'[{_num(lo)}, {_num(hi)}]' for lo, hi in zip(params['joint_lower_limits_deg'],
+                                                          params['joint_upper_limits_deg'])),
+         'deg'),
+        ('natural frequency f_n', _num(params['natural_frequency_hz']), 'Hz'),
+        ('damping ratio ζ', _num(params['damping_ratio']), '–'),
+        ('K_p = ω_n²', _num(params['kp_1_s2']), '1/s²'),
+        ('K_v = 2ζω_n', _num(params['kv_1_s']), '1/s'),
+        ('integral gain K_i', _num(params['integral_gain_1_s3']), '1/s³'),
+        ('torque limit', _num(params['torque_limit_Nm']), 'N·m'),
+        ("controller model mass scale", _num(params['model_mass_scale']), '–'),
+        ('plant mode', params['mode'], ''),
+        ('timestep', _num(params['timestep_s']), 's'),
+        ('real-time factor setting (realtime mode)', _num(params['real_time_factor_setting']),
+         '–'),
+        ('disturbance amplitude', ', '.join(_num(v) for v in
+                                            params['disturbance_amplitude_Nm']), 'N·m'),
+        ('sweep start j1..j5', ', '.join(_num(v) for v in params['sweep_start_deg']), 'deg'),
+        ('sweep goal j1..j5', ', '.join(_num(v) for v in params['sweep_goal_deg']), 'deg'),
+        ('sweep duration', _num(params['sweep_duration_s']), 's'),
+    ]
+    return _table(('parameter', 'value', 'unit'), rows, ('---', '---', '---'))
+
+
+def _run_md(run: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the recorded-run section: facts, errors, peaks, claims, figures."""
+    info = run['run_info']
+    rtf = run['real_time_factor']
+    # None stands for NaN/Inf in summary.json (a run that went unstable).
+    joints = [{key: math.nan if value is None else value for key, value in j.items()}
+              for j in run['tracking_error']['joints']]
+    names = [j['name'] for j in joints]
+    peaks = {term: {name: math.nan if value is None else value
+                    for name, value in values.items()}
+             for term, values in run['peak_torque_Nm'].items()}
+    duration = run['sim_time_s']
+    lines = ['## Recorded run (paper §VI, figs. 8–12)', '',
+             f"Bag `{run['bag']}`: {run['matched_samples']} control steps matched by stamp, "
+             f"sim time {_fixed(duration['start'], 3)}–{_fixed(duration['end'], 3)} s "
+             f"({_num(duration['duration'])} s). Messages: "
+             + ', '.join(f'{topic} {count}' for topic, count in run['message_counts'].items())
+             + '.', '']
+    facts = [('plant mode', f"{run['mode']['value']} — {run['mode']['source']}"),
+             ('duration (sim time spanned by the matched stamps)',
+              f"{_num(duration['duration'])} s"),
+             ('real-time factor, measured from the bag', f"{_num(rtf['value'])} "
+              f"({_num(rtf['sim_span_s'])} s sim in {_num(rtf['wall_span_s'])} s wall)")]
+    if info is not None:
+        for key in ('mode', 'real_time_factor', 'duration'):
+            if key in info:
+                facts.append((f'{key} stated by the caller ({run["run_info_file"]})',
+                              str(info[key])))
+        if run.get('overrides_applied'):
+            facts.append(('parameter overrides applied', ', '.join(
+                f'`{o}`' for o in run['overrides_applied'])))
+        if run.get('overrides_ignored'):
+            facts.append(('overrides that are no model/controller/plant parameter',
+                          ', '.join(f'`{o}`' for o in run['overrides_ignored'])))
+    lines += [_table(('fact', 'value'), facts, ('---', '---')), '',
+              f"The real-time factor is computed from the bag itself: {rtf['method']}.", '']
+    lines += ['### Tracking error and peak torques', '']
+    header = ('joint', 'RMS error [mrad]', 'max error [mrad]', 'final error [mrad]',
+              *(f'peak {t.replace("_", "/")} [N·m]' for t in TERM_NAMES))
+    rows = [(j['name'], _num(1e3 * j['rms_rad']), _num(1e3 * j['max_rad']),
+             _num(1e3 * j['final_rad']),
+             *(_num(peaks[t][j['name']]) for t in TERM_NAMES)) for j in joints]
+    lines += [_table(header, rows), '',
+              'Error e = q_desired − q_measured (1 mrad = 0.0573°); peaks are max |τ| over '
+              'every `torque_terms` message; "total" is the applied torque after saturation.',
+              '']
+    worst_joint, worst = _worst([j['max_rad'] for j in joints], names)
+    worst_rms_joint, worst_rms = _worst([j['rms_rad'] for j in joints], names)
+    gravity_joint, gravity_peak = _worst([peaks['gravity'][n] for n in names], names)
+    coriolis_joint, coriolis_peak = _worst([peaks['coriolis_centrifugal'][n] for n in names],
+                                           names)
+    total_joint, total_peak = _worst([peaks['total'][n] for n in names], names)
+    limit = f"the torque limit ({_num(run['torque_limit_Nm'])} N·m)"
+    saturation = (f"{limit} was reached in {run['saturated_samples']} joint samples"
+                  if run['saturated_samples'] else f'{limit} was never reached')
+    lines += [
+        '**Claim (fig. 12): the actual trajectory follows the desired one.** Measured: the '
+        f'largest tracking error of any joint is {_num(1e3 * worst)} mrad '
+        f'({_num(math.degrees(worst))}°, {worst_joint}); the largest RMS error '
+        f'{_num(1e3 * worst_rms)} mrad ({worst_rms_joint}).', '',
+        '**Claim (figs. 9–11): gravity varies with the pose and Coriolis/centrifugal terms '
+        'resist the motion, so the torque changes throughout.** Measured: the gravity torque '
+        f'peaks at {_num(gravity_peak)} N·m ({gravity_joint}), the Coriolis/centrifugal torque '
+        f'at {_num(coriolis_peak)} N·m ({coriolis_joint}), the total applied torque at '
+        f'{_num(total_peak)} N·m ({total_joint}); {saturation}.', '',
+        _image(FIG08, 'Fig. 8: desired joint positions'), '',
+        _image(FIG09, 'Fig. 9: gravity torque'), '',
+        _image(FIG10, 'Fig. 10: Coriolis and centrifugal torque'), '',
+        _image(FIG11, 'Fig. 11: total torque'), '',
+        _image(FIG12, 'Fig. 12: measured against desired joint positions'), '',
+        _image(TRACKING_ERROR_FIGURE, 'tracking error'), '',
+        f"Time axis of figs. 9–11: {run['torque_time_base']} (torque_terms carry no stamp).",
+        '']
+    return lines
+
+
+def _static_md(static: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the static holding torque section (poses and two torque tables)."""
+    names = static['joint_names']
+    force = static['toe_force']
+    poses = static['poses']
+    lines = ['## Static joint torques to hold a pose', '',
+             'Holding torque τ = G(q) − J_toe(q)ᵀ F: the torque each actuator applies to '
+             'hold the pose still [N·m]. Toe force F: '
+             f"{_num(force['value_N'])} N along +z of the {force['frame']} — {force['applied']}."
+             ' Both legs take the same joint angles (mirror-image poses).', '']
+    rows = [(p['name'], *(_num(v) for v in p['q_deg']),
+             ', '.join(_fixed(1e3 * c, 1) for c in p['toe_position_m']['right']))
+            for p in poses]
+    lines += [_table(('pose', 'j1 hip pitch [deg]', 'j2 hip yaw [deg]', 'j3 hip roll [deg]',
+                      'j4 knee [deg]', 'j5 ankle [deg]', 'right toe x, y, z [mm]'), rows), '']
+    for key, caption in (('gravity_only_Nm', 'gravity only (F = 0)'),
+                         ('with_toe_force_Nm', f"with F = {_num(force['value_N'])} N upward on "
+                                               'each toe')):
+        lines += [f'Holding torque [N·m], {caption}:', '']
+        rows = [(name, *(_fixed(p[key][j]) for p in poses)) for j, name in enumerate(names)]
+        lines += [_table(('joint', *(p['name'] for p in poses)), rows), '']
+    for label, key in (('gravity only', 'gravity_only_Nm'),
+                       ('with the toe force', 'with_toe_force_Nm')):
+        values = np.array([p[key] for p in poses])                  # (poses, n) N m
+        pose_index, joint = np.unravel_index(np.argmax(np.abs(values)), values.shape)
+        lines.append(f'Largest holding torque {label}: {_num(values[pose_index, joint])} N·m '
+                     f"({names[joint]}, pose \u201c{poses[pose_index]['name']}\u201d).")
+    lines.append('')
+    return lines
+
+
+def _workspace_md(workspace: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the workspace section: each leg's bounding box and the figure."""
+    lines = ['## Workspace of each leg (paper §II, DH workspace)', '',
+             f"{workspace['samples_per_leg']:,} joint vectors per leg drawn uniformly within "
+             f"the joint limits (seed {workspace['seed']}); toe positions in the "
+             f"{workspace['frame']} frame.", '']
+    rows = [(leg, *(f'{_fixed(1e3 * lo, 1)} … {_fixed(1e3 * hi, 1)}'
+                    for lo, hi in zip(box['min_m'], box['max_m'])),
+             ' × '.join(_fixed(1e3 * e, 1) for e in box['extent_m']))
+            for leg, box in workspace['bounding_box'].items()]
+    lines += [_table(('leg', 'x [mm]', 'y [mm]', 'z [mm]', 'extent x × y × z [mm]'), rows),
+              '', _image(workspace['figure'], 'toe workspace of each leg'), '']
+    return lines
+
+
+def _count_misses(values: Sequence[float], threshold: float) -> int:
+    """Count the `values` (final |error| per joint [rad]) above `threshold` [rad]."""
+    return int(np.sum(np.asarray(values) > threshold))
+
+
+def _study_md(study: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the study section: error tables, the claims, the gain limit."""
+    names = study['joint_names']
+    scenarios = {s['name']: s for s in study['scenarios']}
+    threshold = study['miss_threshold_rad']
+    n = len(names)
+    lines = ['## The discussion, measured (paper §VII–VIII)', '',
+             f"The paper's sweep plus a {_num(study['hold_after_sweep_s'])} s hold, in the "
+             f"in-process closed loop (same plant and law as the pipeline). Disturbance: "
+             f"{study['disturbance']}. Model mismatch: the controller's link masses scaled, "
+             'the plant keeps the true ones.', '']
+    header = ('joint', *scenarios)
+    for key, caption in (('final_rad', 'Final |error| [mrad] (end of the hold)'),
+                         ('max_rad', 'Max |error| over the run [mrad]')):
+        lines += [f'{caption}:', '']
+        rows = [(name, *(_num(1e3 * s[key][j], 3) for s in scenarios.values()))
+                for j, name in enumerate(names)]
+        lines += [_table(header, rows), '']
+    lines += [_image(study['figure'], 'final and max error per scenario'), '']
+
+    def finals(name: str) -> list[float] | None:
+        return scenarios[name]['final_rad'] if name in scenarios else None
+
+    t_mrad = _num(1e3 * threshold)
+    pd, pid = finals('disturbance, PD'), finals('disturbance, PID')
+    if pd is not None and pid is not None:
+        missed = _count_misses(pd, threshold)
+        worst_joint, worst = _worst(pd, names)
+        pid_missed = _count_misses(pid, threshold)
+        lines.append(
+            '**Claim: under a nonlinear disturbance some joints do not reach the desired '
+            f'position with PD.** Measured: with PD, {missed} of {n} joints end more than '
+            f'{t_mrad} mrad from their target under the disturbance (largest '
+            f'{_num(1e3 * worst)} mrad, {worst_joint}).')
+        pd_max = scenarios['disturbance, PD']['max_rad']
+        pid_max = scenarios['disturbance, PID']['max_rad']
+        lines += ['', '**Claim: the integral term of PID brings them back.** Measured: with PID '
+                  f'{pid_missed} of {n} joints miss by more than {t_mrad} mrad; the largest '
+                  f'final error is {_num(1e3 * max(pid))} mrad '
+                  f'(PD: {_num(1e3 * max(pd))} mrad). While the sweep runs the integral acts '
+                  f'only partly: the largest error during the run is '
+                  f'{_num(1e3 * max(pid_max))} mrad with PID against '
+                  f'{_num(1e3 * max(pd_max))} mrad with PD.', '']
+    mismatch = []
+    for label in ('masses x0.8', 'masses x1.2'):
+        pd, pid = finals(f'{label}, PD'), finals(f'{label}, PID')
+        if pd is not None and pid is not None:
+            mismatch.append(f'controller {label}: PD leaves {_count_misses(pd, threshold)} of '
+                            f'{n} joints beyond {t_mrad} mrad (largest {_num(1e3 * max(pd))} '
+                            f'mrad), PID {_count_misses(pid, threshold)} (largest '
+                            f'{_num(1e3 * max(pid))} mrad)')
+    if mismatch:
+        lines += ['**Model mismatch (the same claims with a wrong model).** Measured: '
+                  + '; '.join(mismatch) + '.', '']
+    exact = finals('exact model, PD')
+    if exact is not None:
+        lines += [f'With the exact model and no disturbance, PD ends within '
+                  f'{_num(1e3 * max(exact))} mrad on every joint.', '']
+    gain = study['gain_limit']
+    ratio = gain['simulated_hz'] / gain['configured_hz']
+    lines += [
+        '### Gain limit', '',
+        _table(('quantity', 'value'), [
+            ('timestep (control and physics)', f"{_num(gain['timestep_s'] * 1e3)} ms "
+                                               f"({_num(1 / gain['timestep_s'])} Hz)"),
+            ('damping ratio ζ', _num(gain['damping_ratio'])),
+            ('stability limit f_n, analytic (Jury test)', f"{_fixed(gain['analytic_hz'], 2)} Hz"),
+            ('stability limit f_n, simulated (bisection)',
+             f"{_fixed(gain['simulated_hz'], 2)} Hz"),
+            ('configured f_n', f"{_num(gain['configured_hz'])} Hz"),
+        ], ('---', '---:')), '',
+        '**Claim: if the gain increases, the system becomes unstable, so the gain must stay '
+        'within a limit.** Measured: the sampled loop at '
+        f"{_num(1 / gain['timestep_s'])} Hz goes unstable above f_n = "
+        f"{_fixed(gain['simulated_hz'], 1)} Hz (K_p = "
+        f"{_num((2 * math.pi * gain['simulated_hz']) ** 2)} 1/s²) in simulation; the analytic "
+        f"limit is {_fixed(gain['analytic_hz'], 1)} Hz (difference "
+        f"{_num(abs(gain['simulated_hz'] - gain['analytic_hz']), 2)} Hz). The configured "
+        f"f_n = {_num(gain['configured_hz'])} Hz is {_num(ratio, 3)}× below the limit.", '',
+        f"Method: {gain['method']}. MuJoCo instability warnings of the unstable trial runs, "
+        f"collected and not printed: {gain['mujoco_warnings']}.", '']
+    return lines
+
+
+def render_markdown(summary: Mapping[str, Any]) -> str:
+    """Return the report.md text of a summary (as written to summary.json)."""
+    lines = ['# biped_control report', '',
+             'Reproduction of Bharadwaj & Prateek (2019), "Kinematics and Dynamics of Lower Body '
+             'of Autonomous Humanoid Biped Robot": the recorded run (figs. 8–12), static '
+             'holding torques, the workspace and the discussion measured. Every number is '
+             f'in `{SUMMARY_FILE}` (SI units).', '',
+             f"Generated {summary['generated']} from the parameters in "
+             f"`{summary['params_file']}`.", '']
+    if 'run' in summary:
+        lines += _run_md(summary['run'])
+    else:
+        lines += ['## Recorded run (paper §VI, figs. 8–12)', '',
+                  'Not in this report: run `biped_report BAG -o OUT` on a bag written by '
+                  '`bag_recorder`.', '']
+    lines += _static_md(summary['static_torques'])
+    if 'workspace' in summary:
+        lines += _workspace_md(summary['workspace'])
+    else:
+        lines += ['## Workspace of each leg', '', 'Not in this report: run '
+                  '`biped_report --workspace -o OUT`.', '']
+    if 'study' in summary:
+        lines += _study_md(summary['study'])
+    else:
+        lines += ['## The discussion, measured (paper §VII–VIII)', '',
+                  'Not in this report: run `biped_report --study -o OUT`.', '']
+    lines += ['## Parameters', '', f"From `{summary['params_file']}`"
+              + (' with the run\'s overrides' if summary.get('overrides_applied') else '')
+              + '.', '', _parameters_md(summary['parameters']), '']
+    return '\n'.join(lines)
