@@ -77,11 +77,17 @@ class ComputedTorqueController:
         if not torque_limit > 0.0:
             raise ValueError(f'torque_limit must be > 0, got {torque_limit}')
         self.robot = robot
-        self.gains = gains          # the setter also notes whether the integral is on
-        self.torque_limit = float(torque_limit)
-        self.integral_limit = float(integral_limit)
         self._model, self._data = robot.model, robot.model.createData()
-        self.integral = np.zeros(robot.model.nv)
+        n = robot.model.nv
+        self.gains = gains          # the setter also notes whether the integral is on
+        self.torque_limit = torque_limit
+        self.integral_limit = float(integral_limit)
+        self.integral = np.zeros(n)
+        # Scratch of the per-step work (compute, compute_into): one call at a time.
+        self._error = np.empty(n)
+        self._servo = np.empty(n)
+        self._scratch = np.empty(n)
+        self._saturated = np.empty(n, dtype=bool)
 
     @property
     def gains(self) -> Gains:
@@ -91,7 +97,20 @@ class ComputedTorqueController:
     @gains.setter
     def gains(self, gains: Gains) -> None:
         self._gains = gains
+        self._kp, self._kv, self._ki = gains.kp, gains.kv, gains.ki
         self._integral_on = bool(np.any(gains.ki))
+
+    @property
+    def torque_limit(self) -> float:
+        """Symmetric saturation [N m] of every joint; it may be changed at run time."""
+        return self._torque_limit
+
+    @torque_limit.setter
+    def torque_limit(self, torque_limit: float) -> None:
+        self._torque_limit = float(torque_limit)
+        # As arrays: a ufunc with a Python-float operand costs several times one with arrays.
+        self._upper = np.full(self._model.nv, self._torque_limit)
+        self._lower = -self._upper
 
     @classmethod
     def from_config(cls, robot: Robot, config: ControllerConfig) -> ComputedTorqueController:
@@ -113,24 +132,70 @@ class ComputedTorqueController:
     def compute(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
                 qdd_ref: np.ndarray, dt: float) -> TorqueTerms:
         """Torques for state (q, qd) tracking (q_ref, qd_ref, qdd_ref); dt [s] integrates e."""
-        error = q_ref - q
-        servo = qdd_ref + self.gains.kv * (qd_ref - qd) + self.gains.kp * error
-        if self._integral_on:
-            servo = servo + self.gains.ki * self.integral
-        model, data = self._model, self._data
-        # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
-        law = pin.rnea(model, data, q, qd, servo).copy()
-        gravity = pin.computeGeneralizedGravity(model, data, q).copy()
-        nonlinear = pin.nonLinearEffects(model, data, q, qd)
-        coriolis = nonlinear - gravity
-        inertial = law - nonlinear
-        total = np.minimum(np.maximum(law, -self.torque_limit), self.torque_limit)
+        law, gravity, nonlinear = self._model_terms(q, qd, q_ref, qd_ref, qdd_ref)
+        total = np.maximum(law, self._lower)
+        np.minimum(total, self._upper, out=total)
         saturated = total != law
         if self._integral_on:
-            # Conditional integration: a saturated joint stops integrating outward.
-            winding = saturated & (np.sign(error) == np.sign(law))
-            self.integral = np.where(winding, self.integral,
-                                     np.clip(self.integral + error * dt,
-                                             -self.integral_limit, self.integral_limit))
-        return TorqueTerms(inertial=inertial, coriolis_centrifugal=coriolis, gravity=gravity,
-                           total=total, saturated=saturated)
+            self._integrate(law, saturated, dt)
+        return TorqueTerms(inertial=law - nonlinear, coriolis_centrifugal=nonlinear - gravity,
+                           gravity=gravity, total=total, saturated=saturated)
+
+    def compute_into(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
+                     qd_ref: np.ndarray, qdd_ref: np.ndarray, dt: float,
+                     out: np.ndarray) -> np.ndarray:
+        """
+        Write one step's torque terms into `out` (4, n), rows TERM_NAMES; return `saturated`.
+
+        The same numbers as :meth:`compute`, bit for bit, without building a
+        :class:`TorqueTerms`: the form for 1 kHz loops that record or publish the (4, n)
+        layout directly (``out[3]`` is the applied torque). The returned (n,) bool array is
+        scratch, overwritten by the next call: copy it to keep it.
+        """
+        law, gravity, nonlinear = self._model_terms(q, qd, q_ref, qd_ref, qdd_ref)
+        # The third argument of a ufunc is its output: no temporaries.
+        np.subtract(law, nonlinear, out[0])
+        np.subtract(nonlinear, gravity, out[1])
+        out[2] = gravity
+        total = out[3]
+        np.maximum(law, self._lower, out=total)
+        np.minimum(total, self._upper, out=total)
+        saturated = np.not_equal(total, law, out=self._saturated)
+        if self._integral_on:
+            self._integrate(law, saturated, dt)
+        return saturated
+
+    def _model_terms(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
+                     qd_ref: np.ndarray, qdd_ref: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return the unsaturated law M v + h + G, then G and h + G, each a new (n,) array.
+
+        Leaves the position error q_ref - q in ``self._error`` for the integrator.
+        """
+        error, servo, scratch = self._error, self._servo, self._scratch
+        # servo = qdd_ref + K_v (qd_ref - qd) + K_p e (+ K_i integral), in this order.
+        np.subtract(q_ref, q, error)
+        np.subtract(qd_ref, qd, scratch)
+        np.multiply(self._kv, scratch, scratch)
+        np.add(qdd_ref, scratch, servo)
+        np.multiply(self._kp, error, scratch)
+        np.add(servo, scratch, servo)
+        if self._integral_on:
+            np.multiply(self._ki, self.integral, scratch)
+            np.add(servo, scratch, servo)
+        model, data = self._model, self._data
+        # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
+        # (Pinocchio's Python bindings return new arrays, not views of `data`.)
+        return (pin.rnea(model, data, q, qd, servo),
+                pin.computeGeneralizedGravity(model, data, q),
+                pin.nonLinearEffects(model, data, q, qd))
+
+    def _integrate(self, law: np.ndarray, saturated: np.ndarray, dt: float) -> None:
+        """Integrate the error of this step (anti-windup: conditional integration)."""
+        error = self._error
+        # A saturated joint stops integrating outward.
+        winding = saturated & (np.sign(error) == np.sign(law))
+        self.integral = np.where(winding, self.integral,
+                                 np.clip(self.integral + error * dt,
+                                         -self.integral_limit, self.integral_limit))

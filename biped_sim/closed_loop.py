@@ -107,24 +107,32 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     steps = int(round(duration / dt))
     n = sim.model.nv
     rows = steps + 1
-    t = np.empty(rows)
-    q, qd, q_ref, qd_ref, qdd_ref, dist = (np.empty((rows, n)) for _ in range(6))
+    # The pipeline's clock: t_k = k * timestep in integer nanoseconds, as the plant stamps
+    # (the same float as the per-step k * dt_ns / 1e9 below).
+    dt_ns = int(round(dt * 1e9))
+    t = np.arange(rows) * dt_ns / 1e9
+    q, qd, q_ref, qd_ref, qdd_ref = (np.empty((rows, n)) for _ in range(5))
+    dist = np.zeros((rows, n))
     terms = np.empty((rows, len(TERM_NAMES), n))
     sim.reset(plan.sample(0.0)[0] if initial_q is None else initial_q)
     bar = tqdm(total=rows, unit='step', file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()))
-    dt_ns = int(round(dt * 1e9))
+    # The per-step work writes straight into the result's rows: no per-step allocation but
+    # the plan's and Pinocchio's results (compute_into is compute, bit for bit).
+    position, velocity = sim.q, sim.qd      # views of the plant's state
+    disturbed = bool(np.any(sim.disturbance_amplitude))
+    compute, sample, step = law.compute_into, plan.sample, sim.step
     for k in range(rows):
-        # The pipeline's clock: t_k = k * timestep in integer nanoseconds, as the plant stamps.
-        t[k] = k * dt_ns / 1e9
-        q[k], qd[k] = sim.q, sim.qd
-        q_ref[k], qd_ref[k], qdd_ref[k] = plan.sample(t[k])
-        step_terms = law.compute(q[k], qd[k], q_ref[k], qd_ref[k], qdd_ref[k],
-                                 dt if k else 0.0)
-        terms[k] = step_terms.as_array()
-        dist[k] = sim.disturbance()
+        q[k] = position
+        qd[k] = velocity
+        reference = sample(k * dt_ns / 1e9)
+        q_ref[k], qd_ref[k], qdd_ref[k] = reference
+        row = terms[k]
+        compute(position, velocity, *reference, dt if k else 0.0, row)
+        if disturbed:
+            dist[k] = sim.disturbance()
         if k < steps:
-            sim.step(step_terms.total)
+            step(row[3])
         if k % 1000 == 999:
             bar.update(1000)
     bar.update(rows - bar.n)

@@ -40,6 +40,8 @@ class MujocoPlant:
         self.model = load_model(description, timestep=config.timestep,
                                 hard_stop_margin_deg=config.hard_stop_margin_deg)
         self.data = mujoco.MjData(self.model)
+        # Views of the command inputs, taken once (each attribute access builds a new view).
+        self._ctrl, self._qfrc_applied = self.data.ctrl, self.data.qfrc_applied
         self.timestep = config.timestep
         self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
         self._disturbed = bool(np.any(self.disturbance_amplitude))
@@ -75,7 +77,7 @@ class MujocoPlant:
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques `tau` (10,) [N m] (plus the disturbance) for one timestep."""
-        self.data.ctrl[:] = tau
+        self._ctrl[:] = tau
         if self._disturbed:
-            self.data.qfrc_applied[:] = self.disturbance()
+            self._qfrc_applied[:] = self.disturbance()
         mujoco.mj_step(self.model, self.data)

@@ -1,0 +1,73 @@
+"""
+The benchmark scripts run: each ``--quick`` mode exits 0 and prints its header and figures.
+
+Benchmarks are scripts, not timed tests: nothing here checks a timing or a goal, only that
+every script runs and prints what RESULTS.md quotes (machine, date, command, its table and
+its ratio lines). The three scripts run side by side, so the module takes about as long as
+the slowest of them.
+"""
+
+from pathlib import Path
+import re
+import subprocess
+import sys
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = REPO / 'bench'
+TIMEOUT = 120  # s per script; a --quick run takes a few seconds
+
+#: Each script and the labels of the ratio lines it must print.
+SCRIPTS = {
+    'bench_closed_loop.py': ['closed loop / bare loop (steps/s)'],
+    'bench_controller.py': ['node callback / one rnea', 'proposed / one rnea'],
+    'bench_kinematics.py': ['toe_positions / Pinocchio FK per configuration',
+                            'IK position (3-vector) median / one FK + Jacobian',
+                            'Lagrange-Euler / Pinocchio, M qdd + h + G'],
+}
+#: Lines reporting a goal: the figure and whether the goal is met (not checked).
+GOALS = {
+    'bench_closed_loop.py': [r'ratio closed loop / bare loop \(steps/s\): .*; goal >= 0\.5: '],
+    'bench_controller.py': [r'goal node callback, four torque terms filled: \S+ us '
+                            r'\(goal <= 25 us\): '],
+    'bench_kinematics.py': [],
+}
+_NUMBER = r'[-+]?\d+(\.\d+)?([eE][-+]?\d+)?'
+
+
+@pytest.fixture(scope='module')
+def runs():
+    """Start every script with --quick at once; return {script: CompletedProcess}."""
+    procs = {name: subprocess.Popen(
+        [sys.executable, str(BENCH / name), '--quick'], cwd=REPO, stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for name in SCRIPTS}
+    done = {}
+    try:
+        for name, proc in procs.items():
+            stdout, stderr = proc.communicate(timeout=TIMEOUT)
+            done[name] = subprocess.CompletedProcess(proc.args, proc.returncode, stdout, stderr)
+    finally:
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return done
+
+
+@pytest.mark.parametrize('script', sorted(SCRIPTS))
+def test_quick_mode_runs_and_prints_its_figures(runs, script):
+    result = runs[script]
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    out = result.stdout
+    for field in ('machine', 'date', 'command', 'versions', 'mode'):
+        assert re.search(rf'^{field}: \S', out, re.MULTILINE), (field, out[:2000])
+    assert re.search(r'^mode: quick', out, re.MULTILINE)
+    assert re.search(rf'^command: .*{re.escape(script)} --quick$', out, re.MULTILINE)
+    assert re.search(r'^\| .+ \|$', out, re.MULTILINE), 'no result table'
+    for label in SCRIPTS[script]:
+        assert re.search(rf'^ratio {re.escape(label)}: {_NUMBER}', out, re.MULTILINE), \
+            (label, out)
+    for pattern in GOALS[script]:
+        assert re.search(rf'^{pattern}(met|MISSED)$', out, re.MULTILINE), (pattern, out)
+    assert 'nan' not in out.lower().replace('nanosec', ''), out
