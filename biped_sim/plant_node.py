@@ -135,6 +135,7 @@ class MujocoPlantNode(Node):
         self._phase = _WAITING
         self._k = 0                         # step index of the current state, t_k = k dt
         self._steps = 0                     # mj_steps since start (real-time factor)
+        self._last_step_wall = 0.0          # wall time of the latest step (the summary)
         self._paused = False
         self._unpublished = False           # the current state is still to be published
         self._in_flight = False             # lockstep: the last state is not answered yet
@@ -235,6 +236,7 @@ class MujocoPlantNode(Node):
         self._plant.step(tau)
         self._k += 1
         self._steps += 1
+        self._last_step_wall = time.monotonic()
         self._effort[:] = tau
         self._publish_or_hold()
 
@@ -520,7 +522,8 @@ class MujocoPlantNode(Node):
         if self._thread is not None:
             self._thread.join(_JOIN_TIMEOUT)
         if self._phase != _WAITING:
-            wall = (self._end_wall or time.monotonic()) - self._start_wall
+            # Up to the last step: the time a stop request takes is not the loop's.
+            wall = max(self._last_step_wall, self._start_wall) - self._start_wall
             # After Ctrl-C the context is gone: log to the console only, not to /rosout.
             logger = (self.get_logger() if self.context.ok()
                       else rclpy.logging.get_logger(f'{self.get_name()}.shutdown'))
