@@ -7,7 +7,14 @@ at start-up and creates its `joint_states` subscription and its publishers only 
 ready, that is when a plan has arrived or `plan_timeout` (wall) has passed without one (it
 then holds the posture of the first state it gets: gravity compensation + PD). For every
 state it samples the plan at the state's stamp (sim time), computes the law and publishes
-`effort_commands` first, then `desired_joint_states` and `torque_terms`.
+`effort_commands` first, then `desired_joint_states` and `torque_terms`. The stamps are its
+sim time: its node clock does not follow `/clock` (``use_sim_time`` is switched off for this
+node, as for the plant), which would cost a delivery and a wake-up per step.
+
+Per-step path: the executor dispatches a state, and the callback then keeps answering the
+next states directly (:class:`node_support.SubscriptionPump`) for up to ``_BURST`` (wall)
+before it returns to the executor, so that the executor's per-callback cost is paid once a
+burst instead of once a step.
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
 be changed at run time; the integrated error is kept across a change.
@@ -23,13 +30,14 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import ConfigError, with_changes
 from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES
 from biped_control.node_support import (
-    command_line_wins, declare_node_config, declare_robot, run_node)
+    SubscriptionPump, command_line_wins, declare_node_config, declare_robot, run_node)
 from biped_control.robot import Robot
 from biped_control.ros_interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
@@ -44,8 +52,10 @@ DYNAMIC_PARAMETERS = ('natural_frequency_hz', 'damping_ratio', 'integral_gain', 
 
 _LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
 _SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
-_READER_WAIT = 0.5            # s (wall), wait for the plant's effort reader to match
+_READER_WAIT = 5.0            # s (wall), wait for the plant's effort reader to match
 _MAX_THROTTLE_KEYS = 64       # distinct messages remembered by _Throttle
+_BURST = 0.02                 # s (wall), longest run of states answered without the executor
+_POLL = 0.002                 # s (wall), polling for the next state before blocking
 
 
 class _Throttle:
@@ -73,6 +83,15 @@ class ComputedTorqueControllerNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = declare_node_config(self, SECTION, dynamic=DYNAMIC_PARAMETERS)
+        if self.get_parameter('use_sim_time').value:
+            # Sim time here is the stamp of each state: the plan is sampled there. The node
+            # clock times nothing (timers and throttles run on the steady clock), and
+            # following /clock would cost a second delivery and wake-up per step in this
+            # process and in the plant's publish (~40 % of the lockstep rate).
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
+            self.get_logger().info('use_sim_time: the plan is sampled at the stamps of the '
+                                   'joint states (sim time); the node clock stays on system '
+                                   'time')
         self._names = description.joint_names
         self._name_list = list(self._names)
         self._n = len(self._names)
@@ -90,6 +109,7 @@ class ComputedTorqueControllerNode(Node):
         self._next_silence_log = 0.0
         self._await_reader = True      # check that the plant's effort reader has matched
         self._state_sub = None
+        self._pump: SubscriptionPump | None = None
         self._state_timer = None
         self._callback_count = 0
         self._skipped = 0                   # stale states passed over for a fresher one
@@ -138,6 +158,7 @@ class ComputedTorqueControllerNode(Node):
         self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
                                                    LOOP_QOS)
+        self._pump = SubscriptionPump(self, self._state_sub, poll=_POLL)
         period = min(self._config.state_timeout / 4.0, 0.25)
         self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
         self.get_logger().info(
@@ -173,6 +194,27 @@ class ComputedTorqueControllerNode(Node):
 
     # -- the control step -------------------------------------------------------------------
     def _on_state(self, msg: JointState) -> None:
+        self._answer(msg)
+        # Keep answering the next states directly, without the executor's per-callback cost,
+        # for up to _BURST; then the executor runs the timers and services again.
+        end = time.monotonic() + _BURST
+        pump = self._pump
+        while True:
+            remaining = end - time.monotonic()
+            if remaining <= 0.0:
+                return
+            msg = pump.take(remaining)
+            if msg is None:
+                return
+            try:
+                self._answer(msg)
+            except Exception:   # the context went down (Ctrl-C) between the take and a publish
+                if self.context.ok():
+                    raise
+                return
+
+    def _answer(self, msg: JointState) -> None:
+        """Publish the command (then the desired state and the terms) for the freshest state."""
         start = time.perf_counter()
         # Answer the freshest state: in realtime mode states can queue up behind a slow
         # callback, and answering stale ones only adds delay to the loop. In lockstep at most
@@ -256,7 +298,9 @@ class ComputedTorqueControllerNode(Node):
         Before the first command to a (new) plant, wait briefly until its reader matched.
 
         A plant that starts after this node may see our endpoints before our writer has
-        matched its reader; a command published in that window would be lost.
+        matched its reader; a command published in that window would be lost, and a lockstep
+        plant would then hold for good, waiting for it. On a busy machine the matching can
+        take more than half a second, hence the generous wait (it ends as soon as it matches).
         """
         self._await_reader = False
         deadline = time.monotonic() + _READER_WAIT
@@ -330,6 +374,8 @@ class ComputedTorqueControllerNode(Node):
         The report comes after the node is gone so that it goes to the console only: after
         Ctrl-C the context is shut down already and /rosout can no longer be published.
         """
+        if self._pump is not None:
+            self._pump.destroy()
         super().destroy_node()
         if self._callback_count:
             self.get_logger().info(

@@ -13,12 +13,14 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import time
 from typing import Any, Callable
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.callback_groups import CallbackGroup
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
 from biped_control.config import (
@@ -92,6 +94,148 @@ def use_package_dds_profile() -> None:
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
 
 
+class SubscriptionPump:
+    """
+    Wait for and take the messages of one subscription directly, bypassing the executor.
+
+    The SingleThreadedExecutor rebuilds its wait set in Python (every subscription, timer,
+    service and guard condition of the node, parameter services included) before each
+    callback it dispatches; in the lockstep loop, where one message in each direction makes a
+    step, that costs more than the step itself. A node's per-step callback therefore handles
+    its message and then keeps taking the next ones through this pump (a wait set of this one
+    subscription and the Ctrl-C guard condition, built once) for a bounded burst, after which
+    it returns to the executor so that timers and services run. Messages are still taken one
+    at a time, in order, from the same subscription: nothing is skipped or reordered.
+
+    Polling. On a small virtual machine a thread that blocks and is woken again pays for two
+    context switches and a cold cache, more than a step's work. With `poll` > 0 the pump
+    first polls the subscription for up to `poll` seconds (yielding the core between tries,
+    so that the DDS receive thread that delivers the message can run), and blocks only then.
+    It polls only while the previous message came within `engage` seconds (lockstep: the
+    answer comes back in ~0.2-0.4 ms); after a slower one (a paced stream such as the
+    realtime mode's 1 kHz, a paused plant) it blocks at once until a message comes quickly
+    again, so that a paced stream does not keep a core busy. Only a single-threaded caller
+    should poll: the polling thread keeps the GIL between its tries.
+
+    `rclpy.experimental.EventsExecutor` would cut the per-callback cost too, but the Jazzy
+    wheels' version (rclpy 7.1) never fired a timer here and spun a core at 100 % instead,
+    ignoring SIGINT; so the nodes keep the SingleThreadedExecutor.
+    """
+
+    def __init__(self, node: Node, subscription: Any, poll: float = 0.0,
+                 engage: float = 0.0005) -> None:
+        """Prepare a wait set for `subscription` of `node`; poll up to `poll` [s] per take."""
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.signals import SignalHandlerGuardCondition
+        self.poll = float(poll)
+        self.engage = min(float(engage), self.poll)
+        self._polling = False
+        self._subscription = subscription
+        self._context = node.context
+        self._guard = SignalHandlerGuardCondition(node.context)
+        self._wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, node.context.handle)
+
+    def take(self, timeout: float, poll: bool = True) -> Any:
+        """
+        Return the subscription's next message, waiting up to `timeout` [s] (wall) for it.
+
+        None when none came in time, on Ctrl-C or when the context is shut down. `poll`
+        False: block at once (see the class).
+        """
+        subscription = self._subscription
+        handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+        if not self._context.ok():
+            return None
+        with handle:
+            taken = handle.take_message(msg_type, raw)
+            if taken is not None:
+                return taken[0]
+            clock = time.perf_counter
+            start = clock()
+            if poll and self._polling:
+                end = start + min(self.poll, timeout)
+                while clock() < end:
+                    taken = handle.take_message(msg_type, raw)
+                    if taken is not None:
+                        self._polling = clock() - start < self.engage
+                        return taken[0]
+                    os.sched_yield()    # let this core's DDS receive thread run
+            if not self._context.ok():
+                return None
+            wait_set = self._wait_set
+            wait_set.clear_entities()
+            wait_set.add_subscription(handle)
+            with self._guard.handle:
+                wait_set.add_guard_condition(self._guard.handle)
+            wait_set.wait(max(0, int((timeout - (clock() - start)) * 1e9)))
+            if not wait_set.is_ready('subscription', 0):
+                return None
+            taken = handle.take_message(msg_type, raw)
+            if self.poll > 0.0:
+                self._polling = clock() - start < self.engage
+        return None if taken is None else taken[0]
+
+    def destroy(self) -> None:
+        """Release the Ctrl-C guard condition (call before the node is destroyed)."""
+        self._guard.destroy()
+
+
+class NeverExecuted(CallbackGroup):
+    """
+    A callback group whose entities the executor never waits for nor runs.
+
+    For a subscription that a thread of the node takes from itself (SubscriptionPump) or
+    that is read on demand (SimTimeOnDemand).
+    """
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+class SimTimeOnDemand:
+    """
+    The latest `/clock` time, read when asked: for a node that needs sim time now and then.
+
+    rclpy's time source follows `/clock` with a callback per message, which in the lockstep
+    loop is one executor wake-up per step (a few hundred microseconds of Python) in a node
+    that otherwise idles: on two cores the trajectory planner's `/clock` callbacks cost the
+    loop about a third of its rate. This keeps a `/clock` reader (best effort, depth 1, like
+    rclpy's time source) in a callback group that the executor never runs, and takes its
+    newest message when :meth:`now_ns` is called. Switch the node's own ``use_sim_time`` off,
+    or the time source subscribes `/clock` as well.
+    """
+
+    def __init__(self, node: Node, topic: str = '/clock') -> None:
+        """Subscribe `topic` (rosgraph_msgs/Clock) for `node`, outside its executor."""
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        # rclpy's time source profile: it matches every /clock writer.
+        qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        self._subscription = node.create_subscription(
+            Clock, topic, lambda _msg: None, qos, callback_group=NeverExecuted())
+        self._latest: int | None = None
+
+    def now_ns(self) -> int | None:
+        """Return the newest `/clock` time [ns], or None if none has been received yet."""
+        handle = self._subscription.handle
+        with handle:
+            while (taken := handle.take_message(self._subscription.msg_type, False)) is not None:
+                stamp = taken[0].clock
+                self._latest = stamp.sec * 1_000_000_000 + stamp.nanosec
+        return self._latest
+
+
+def create_executor(context: Any = None) -> Executor:
+    """Create the executor that spins a node (see :class:`SubscriptionPump` for the choice)."""
+    return SingleThreadedExecutor(context=context)
+
+
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              node_name: str | None = None) -> int:
     """
@@ -106,7 +250,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     node = None
     try:
         node = factory()
-        executor = SingleThreadedExecutor()
+        executor = create_executor()
         executor.add_node(node)
         executor.spin()
     except ParameterError as err:

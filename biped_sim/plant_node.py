@@ -10,18 +10,21 @@ lockstep protocol of DESIGN.md section 2:
 - start-up: wait (wall time, up to ``controller_wait``) until a controller is matched in both
   directions and a plan has arrived, then reset MuJoCo at rest to the plan's first knot (the
   zero pose without a plan) at t = 0;
-- ``lockstep``: per step k publish `/clock` (t_k) then `joint_states` (stamp t_k, effort = the
-  joint torque applied during the step that led to this state, disturbance excluded), then
-  step once when the controller's `effort_commands` answer arrives (event-driven, in the
-  subscription callback). No command within ``command_timeout`` (wall) while a controller is
-  matched: the plant holds (sim time stops, so nothing moves) and warns until the answer comes
-  or the controller leaves — it never steps without the answer, so exactly one command is in
-  flight and a late answer cannot be applied to a newer state. No controller matched: run the
-  passive dynamics with zero torque + joint damping (``timeout_damping``), paced at real time
-  x ``real_time_factor``, and return to lockstep as soon as a controller is matched again;
-- ``realtime``: step on the wall clock at ``real_time_factor`` in a thread (sleep to
-  deadline), applying the latest valid command, or the safe torque once the latest command is
-  older than ``command_timeout``.
+- ``lockstep``: per step k publish `joint_states` (stamp t_k, effort = the joint torque
+  applied during the step that led to this state, disturbance excluded) then `/clock` (t_k;
+  the state goes first because the controller waits for it), then step once when the
+  controller's `effort_commands` answer arrives (event-driven: the executor dispatches a
+  command, and the callback then takes the next ones itself for a short burst, see
+  :class:`node_support.SubscriptionPump`). No command within ``command_timeout`` (wall)
+  while a controller is matched: the plant holds (sim time stops, so nothing moves) and
+  warns until the answer comes or the controller leaves — it never steps without the
+  answer, so exactly one command is in flight and a late answer cannot be applied to a newer
+  state. No controller matched: run the passive dynamics with zero torque + joint damping
+  (``timeout_damping``), paced at real time x ``real_time_factor``, and return to lockstep
+  as soon as a controller is matched again;
+- ``realtime``: step on the wall clock at ``real_time_factor`` in a thread, which waits for
+  commands until each step's deadline and takes them itself; it applies the latest valid
+  one, or the safe torque once the latest command is older than ``command_timeout``.
 
 A refused command (wrong length, NaN/Inf) is answered by applying the last valid one. The
 achieved real-time factor is logged every ~5 s (wall) and at shutdown. Services: ``~/reset``
@@ -57,7 +60,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from biped_control.node_support import declare_node_config, declare_robot, run_node
+from biped_control.node_support import (
+    NeverExecuted, SubscriptionPump, declare_node_config, declare_robot, run_node)
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
@@ -72,6 +76,8 @@ _MAX_LAG = 0.5                # s (wall): a pacer catches up this much, then sli
 _VIEWER_PERIOD = 1.0 / 60.0   # s (wall), shortest interval between viewer syncs
 _THROTTLE = 1.0               # s (wall), throttle of repeated warnings and errors
 _JOIN_TIMEOUT = 2.0           # s (wall), wait for the realtime thread at shutdown
+_BURST = 0.02                 # s (wall), longest run of commands taken without the executor
+_POLL = 0.002                 # s (wall), polling for the next command before blocking
 
 # Phases of the plant.
 _WAITING = 'waiting'          # start-up: waiting for a controller and a plan
@@ -155,8 +161,12 @@ class MujocoPlantNode(Node):
 
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
+        # Lockstep: the executor dispatches a command, and the callback takes the next ones
+        # itself (_burst). Realtime: only the stepping thread takes them (_run_realtime).
         self._command_sub = self.create_subscription(
-            Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS)
+            Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS,
+            callback_group=NeverExecuted() if config.mode == 'realtime' else None)
+        self._pump = SubscriptionPump(self, self._command_sub, poll=_POLL)
         self._plan_sub = self.create_subscription(
             Float64MultiArray, JOINT_REFERENCE, self._on_plan, PLAN_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -258,7 +268,7 @@ class MujocoPlantNode(Node):
         self._advance(self._safe)
 
     def _publish_or_hold(self) -> None:
-        """Publish `/clock` then `joint_states` of the current state (held while paused)."""
+        """Publish `joint_states` then `/clock` of the current state (held while paused)."""
         if self._paused:
             self._unpublished = True
             return
@@ -270,8 +280,10 @@ class MujocoPlantNode(Node):
         header.sec, header.nanosec = sec, nanosec
         self._position[:] = self._plant.q
         self._velocity[:] = self._plant.qd
-        self._clock_pub.publish(self._clock_msg)
+        # The state first: it is what the controller waits for, and a publish to a reader
+        # costs ~0.1 ms here, which /clock would add to every lockstep step.
         self._state_pub.publish(self._state_msg)
+        self._clock_pub.publish(self._clock_msg)
         if self._phase in (_LOCKSTEP, _DRAINING):
             self._in_flight = True
             self._watchdog.reset()
@@ -297,6 +309,10 @@ class MujocoPlantNode(Node):
         return self._last_valid
 
     def _on_command(self, msg: Float64MultiArray) -> None:
+        self._handle_command(msg)
+        self._burst()
+
+    def _handle_command(self, msg: Float64MultiArray) -> None:
         with self._lock:
             tau = self._validated(msg)
             if self._phase == _DRAINING:
@@ -315,6 +331,32 @@ class MujocoPlantNode(Node):
                 self._pending = tau.copy()
             else:
                 self._advance(tau)
+
+    def _burst(self) -> None:
+        """
+        Lockstep: keep taking commands directly, without the executor, while the loop runs.
+
+        While a state is in flight, for up to ``_BURST`` (wall), the next command is polled
+        for briefly and then waited for (see :class:`SubscriptionPump`); then the executor
+        runs the timers and services again. The commands are handled exactly as if the
+        executor had dispatched them.
+        """
+        end = time.monotonic() + _BURST
+        while self._phase == _LOCKSTEP:
+            if not self._in_flight or self._paused or self._end_wall is not None:
+                return
+            remaining = end - time.monotonic()
+            if remaining <= 0.0:
+                return
+            msg = self._pump.take(remaining)
+            if msg is None:
+                return
+            try:
+                self._handle_command(msg)
+            except Exception:   # the context went down (Ctrl-C) between the take and a publish
+                if self.context.ok():
+                    raise
+                return
 
     def _on_watchdog(self) -> None:
         """Handle command_timeout without a command: hold, start lockstep or go lone."""
@@ -380,19 +422,20 @@ class MujocoPlantNode(Node):
 
     # -- realtime -----------------------------------------------------------------------------
     def _run_realtime(self) -> None:
-        """Step on the wall clock at real_time_factor: sleep to each step's deadline."""
+        """Step on the wall clock at real_time_factor: wait for commands to each deadline."""
         period = self._dt / self._config.real_time_factor
         timeout = self._config.command_timeout
         deadline = time.monotonic()
         with self._lock:
             self._publish_or_hold()
+        while self._pump.take(0.0, False) is not None:
+            pass                        # nothing from before the start answers our states
         while not self._stop.is_set():
             deadline += period
+            if not self._take_commands_until(deadline):
+                break
             delay = deadline - time.monotonic()
-            if delay > 0.0:
-                if self._stop.wait(delay):
-                    break
-            elif -delay > _MAX_LAG:     # a stall: slip instead of racing to catch up
+            if -delay > _MAX_LAG:       # a stall: slip instead of racing to catch up
                 self._slip(-delay)
                 deadline = time.monotonic()
             try:
@@ -413,6 +456,25 @@ class MujocoPlantNode(Node):
                 if self._stop.is_set() or not self.context.ok():
                     break
                 raise
+
+    def _take_commands_until(self, deadline: float) -> bool:
+        """
+        Realtime: take the commands that arrive until `deadline` (monotonic); False to stop.
+
+        The stepping thread waits on the command subscription itself instead of sleeping, so
+        that a command is taken the moment it arrives, without waking the executor's thread
+        (which does not see this subscription in realtime mode) and handing it the GIL.
+        """
+        while True:
+            delay = deadline - time.monotonic()
+            if delay <= 0.0:
+                return True
+            msg = self._pump.take(delay, False)
+            if self._stop.is_set() or not self.context.ok():
+                return False
+            if msg is not None:
+                with self._lock:
+                    self._validated(msg)
 
     # -- subscriptions and services -----------------------------------------------------------
     def _on_plan(self, msg: Float64MultiArray) -> None:
@@ -531,6 +593,7 @@ class MujocoPlantNode(Node):
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+        self._pump.destroy()
         super().destroy_node()
 
 

@@ -1,0 +1,73 @@
+"""
+The pipeline benchmarks run: each script's ``--quick`` mode exits 0 and prints its figures.
+
+Benchmarks are scripts, not timed tests: nothing here asserts a speed. Each script starts the
+pipeline's nodes as processes of its own and ends them; it inherits the test run's
+`ROS_DOMAIN_ID` and `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (conftest.py).
+"""
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+BENCH = REPO / 'bench'
+
+
+def _run(script: str, *args: str, timeout: float = 120.0) -> str:
+    proc = subprocess.run([sys.executable, str(BENCH / script), *args], cwd=REPO,
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                          timeout=timeout)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert proc.stdout.startswith('# '), proc.stdout[:500]
+    for header in ('machine: ', 'date: ', 'command: '):
+        assert f'\n{header}' in proc.stdout
+    return proc.stdout
+
+
+@pytest.mark.slow
+def test_pingpong_prints_its_round_trips():
+    proc = subprocess.run([sys.executable, str(BENCH / 'pingpong.py'), '--round-trips', '200',
+                           '--warmup', '20'], cwd=REPO, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert re.search(r'ping-pong \(executor\): \d+ round trips/s, rtt median \d+ us',
+                     proc.stdout), proc.stdout
+
+
+@pytest.mark.slow
+def test_bench_pipeline_quick_prints_benchmarks_2_and_7():
+    out = _run('bench_pipeline.py', '--quick')
+    assert '## 2. Lockstep pipeline' in out and '## 7. Growth' in out
+    assert re.search(r'\| pipeline +\| +\d+ \|', out), out
+    assert re.search(r'\| pipeline \+ bag_recorder +\| +\d+ \|', out), out
+    assert re.search(r'goal lockstep rate: [\d.e+]+ steps/s \(goal >= 3000 steps/s\): '
+                     r'(met|MISSED)', out), out
+    assert re.search(r'ratio pipeline / ping-pong \(executor\): \d+\.\d+', out), out
+    assert re.search(r'recorded: nothing dropped: (met|MISSED)', out), out
+    assert re.search(r'loop wall = [\d.-]+ s \+ [\d.-]+ s per sim s', out), out
+    assert 'CPU per step [us]' in out
+
+
+@pytest.mark.slow
+def test_bench_realtime_quick_prints_benchmark_3():
+    out = _run('bench_realtime.py', '--quick')
+    assert re.search(r'goal real-time factor \(without recorder\): [\d.e+]+ .*(met|MISSED)',
+                     out), out
+    assert re.search(r'goal fresh commands \(without recorder\): [\d.e+]+ %', out), out
+    assert re.search(r'latency state -> command \(without recorder\): p50 \d+ us', out), out
+    assert re.search(r'goal latency p99 \(without recorder\): [\d.e+]+ us', out), out
+
+
+@pytest.mark.slow
+def test_bench_memory_quick_prints_benchmark_6():
+    out = _run('bench_memory.py', '--quick')
+    assert '## 6a. Peak RSS' in out and '## 6b. bag_recorder RSS' in out
+    for process in ('trajectory_planner', 'computed_torque_controller', 'mujoco_plant',
+                    'bag_recorder'):
+        assert re.search(rf'\| {process} +\| +\d+\.\d \|', out), out
+    assert re.search(r'goal recorder RSS growth: [\d.e+-]+ MB \(goal <= 20 MB\): (met|MISSED)',
+                     out), out
