@@ -59,7 +59,7 @@ COALESCE_PAUSE = 0.002  # s
 #: How often the graph is searched for topics still missing [s].
 DISCOVERY_PERIOD = 0.2
 #: Time allowed at shutdown to take what DDS received but the executor did not [s].
-DRAIN_TIMEOUT = 1.0
+DRAIN_TIMEOUT = 5.0
 
 
 def default_topics() -> list[str]:
@@ -278,12 +278,15 @@ class BagRecorder(Node):
             subscription = topic.subscription
             batch = []
             with subscription.handle:
-                while time.monotonic() < deadline:
-                    taken = subscription.handle.take_message(subscription.msg_type, True)
-                    if taken is None:
-                        break
+                while (taken := subscription.handle.take_message(
+                        subscription.msg_type, True)) is not None:
                     self._announce_topic(topic)
                     batch.append(self._received(topic, *taken))
+                    if time.monotonic() > deadline:
+                        self.get_logger().error(
+                            f'{topic.name}: gave up taking the last messages after '
+                            f'{DRAIN_TIMEOUT:g} s; some were not recorded')
+                        break
             self._bag.write_batch(batch)
 
     def summary(self, counts: dict[str, int]) -> list[str]:

@@ -37,7 +37,8 @@ from std_msgs.msg import Float64MultiArray
 from biped_control.config import ConfigError, with_changes
 from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES
 from biped_control.node_support import (
-    SubscriptionPump, command_line_wins, declare_node_config, declare_robot, run_node)
+    SubscriptionPump, command_line_wins, declare_node_config, declare_robot, peer_matched,
+    run_node)
 from biped_control.robot import Robot
 from biped_control.ros_interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
@@ -301,10 +302,12 @@ class ComputedTorqueControllerNode(Node):
         matched its reader; a command published in that window would be lost, and a lockstep
         plant would then hold for good, waiting for it. On a busy machine the matching can
         take more than half a second, hence the generous wait (it ends as soon as it matches).
+        Another reader of the commands (`bag_recorder`) does not count: the process that sends
+        the states must be matched (see :func:`~biped_control.node_support.peer_matched`).
         """
         self._await_reader = False
         deadline = time.monotonic() + _READER_WAIT
-        while self._effort_pub.get_subscription_count() == 0:
+        while not peer_matched(self, self._effort_pub, self._state_sub.topic_name):
             if time.monotonic() > deadline:
                 self.get_logger().warning(
                     f'nobody subscribes {self._effort_pub.topic_name}: commands go nowhere')

@@ -19,13 +19,21 @@ from typing import Any, Callable
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.callback_groups import CallbackGroup
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from biped_control.config import (
     NODE_SECTIONS, SHARED_SECTION, ConfigError, RobotDescription, build_section,
     default_config_path, read_parameter_file)
+from biped_control.graceful_stop import STOP
+
+#: Longest wait of the main loop before it looks at the stop request [s].
+STOP_POLL = 0.1
+#: Longest a stopping node waits for its readers to acknowledge what it published [s].
+FLUSH_TIMEOUT = 3.0
 
 
 class ParameterError(ConfigError):
@@ -94,6 +102,34 @@ def use_package_dds_profile() -> None:
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
 
 
+def _participant(info: Any) -> tuple[int, ...]:
+    """Return the DDS participant of a graph endpoint: the 12-byte prefix of its GUID."""
+    return tuple(info.endpoint_gid[:12])
+
+
+def peer_matched(node: Node, writer: Any, peer_writes: str, reader: Any = None) -> bool:
+    """
+    Tell whether a peer reads what `writer` publishes and publishes topic `peer_writes`.
+
+    For a lockstep pair whose readers are volatile: a message sent before the other side's
+    reader is matched never reaches it, and the loop stalls at its first step. A reader of
+    `writer`'s topic is not necessarily the peer (`bag_recorder` and `topic_echo` read the
+    same topics), so a process that publishes `peer_writes` must also read `writer`'s topic
+    in the graph, and every such reader the graph knows must be matched by `writer` (and,
+    with `reader`, every writer of `peer_writes` by `reader`). Processes are told apart by
+    their DDS participant, not by node name: the graph reports endpoints whose node it has
+    not learnt yet under one placeholder name.
+    """
+    readers = node.get_subscriptions_info_by_topic(writer.topic_name)
+    writers = node.get_publishers_info_by_topic(peer_writes)
+    if writer.get_subscription_count() < len(readers):
+        return False
+    if reader is not None and reader.get_publisher_count() < len(writers):
+        return False
+    reading = {_participant(info) for info in readers}
+    return any(_participant(info) in reading for info in writers)
+
+
 class SubscriptionPump:
     """
     Wait for and take the messages of one subscription directly, bypassing the executor.
@@ -103,8 +139,9 @@ class SubscriptionPump:
     callback it dispatches; in the lockstep loop, where one message in each direction makes a
     step, that costs more than the step itself. A node's per-step callback therefore handles
     its message and then keeps taking the next ones through this pump (a wait set of this one
-    subscription and the Ctrl-C guard condition, built once) for a bounded burst, after which
-    it returns to the executor so that timers and services run. Messages are still taken one
+    subscription, built once) for a bounded burst, after which it returns to the executor so
+    that timers and services run; a stop request (:data:`~biped_control.graceful_stop.STOP`)
+    ends a burst at its next take. Messages are still taken one
     at a time, in order, from the same subscription: nothing is skipped or reordered.
 
     Polling. On a small virtual machine a thread that blocks and is woken again pays for two
@@ -126,25 +163,23 @@ class SubscriptionPump:
                  engage: float = 0.0005) -> None:
         """Prepare a wait set for `subscription` of `node`; poll up to `poll` [s] per take."""
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-        from rclpy.signals import SignalHandlerGuardCondition
         self.poll = float(poll)
         self.engage = min(float(engage), self.poll)
         self._polling = False
         self._subscription = subscription
         self._context = node.context
-        self._guard = SignalHandlerGuardCondition(node.context)
-        self._wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, node.context.handle)
+        self._wait_set = _rclpy.WaitSet(1, 0, 0, 0, 0, 0, node.context.handle)
 
     def take(self, timeout: float, poll: bool = True) -> Any:
         """
         Return the subscription's next message, waiting up to `timeout` [s] (wall) for it.
 
-        None when none came in time, on Ctrl-C or when the context is shut down. `poll`
-        False: block at once (see the class).
+        None when none came in time, on a stop request or when the context is shut down.
+        `poll` False: block at once (see the class).
         """
         subscription = self._subscription
         handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
-        if not self._context.ok():
+        if STOP.is_set() or not self._context.ok():
             return None
         with handle:
             taken = handle.take_message(msg_type, raw)
@@ -165,8 +200,6 @@ class SubscriptionPump:
             wait_set = self._wait_set
             wait_set.clear_entities()
             wait_set.add_subscription(handle)
-            with self._guard.handle:
-                wait_set.add_guard_condition(self._guard.handle)
             wait_set.wait(max(0, int((timeout - (clock() - start)) * 1e9)))
             if not wait_set.is_ready('subscription', 0):
                 return None
@@ -176,8 +209,8 @@ class SubscriptionPump:
         return None if taken is None else taken[0]
 
     def destroy(self) -> None:
-        """Release the Ctrl-C guard condition (call before the node is destroyed)."""
-        self._guard.destroy()
+        """Release the wait set (call before the node is destroyed)."""
+        self._wait_set.destroy_when_not_in_use()
 
 
 class NeverExecuted(CallbackGroup):
@@ -243,26 +276,47 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
 
     A parameter error ends the process with status 2 and one line on stderr naming the
     parameter, without a traceback. With `node_name`, plain ``-p name:=value`` rules win over
-    the parameter file's section of that node (see :func:`command_line_wins`).
+    the parameter file's section of that node (see :func:`command_line_wins`). On a stop
+    request the node's publishers first wait up to FLUSH_TIMEOUT for their readers'
+    acknowledgements (see :mod:`biped_control.graceful_stop`), so nothing it published is
+    lost to a reader that was still catching up.
     """
     use_package_dds_profile()
-    rclpy.init(args=args if node_name is None else command_line_wins(args, node_name))
+    rclpy.init(args=args if node_name is None else command_line_wins(args, node_name),
+               signal_handler_options=SignalHandlerOptions.NO)
+    STOP.install()
     node = None
     try:
         node = factory()
         executor = create_executor()
         executor.add_node(node)
-        executor.spin()
+        while not STOP.is_set() and rclpy.ok():
+            executor.spin_once(timeout_sec=STOP_POLL)
     except ParameterError as err:
         print(f'[FATAL] parameter error: {err}', file=sys.stderr, flush=True)
         return 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         pass
     finally:
         if node is not None:
+            if rclpy.ok():
+                flush_publishers(node, FLUSH_TIMEOUT)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def flush_publishers(node: Node, timeout: float) -> bool:
+    """Wait up to `timeout` [s] in all for every reliable reader to acknowledge `node`'s data."""
+    deadline = time.monotonic() + timeout
+    acknowledged = True
+    for publisher in node.publishers:
+        remaining = max(0.0, deadline - time.monotonic())
+        acknowledged &= publisher.wait_for_all_acked(Duration(seconds=remaining))
+    if not acknowledged:
+        node.get_logger().warning(
+            f'stopping: not every reader acknowledged the last messages within {timeout:g} s')
+    return acknowledged
 
 
 def command_line_wins(args: list[str] | None, node_name: str) -> list[str]:

@@ -60,8 +60,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
+from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
-    NeverExecuted, SubscriptionPump, declare_node_config, declare_robot, run_node)
+    NeverExecuted, SubscriptionPump, declare_node_config, declare_robot, peer_matched, run_node)
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
@@ -195,8 +196,8 @@ class MujocoPlantNode(Node):
     # -- start-up -----------------------------------------------------------------------------
     def _matched(self) -> bool:
         """Tell whether a controller is matched both ways (reads states, sends commands)."""
-        return (self._state_pub.get_subscription_count() > 0
-                and self._command_sub.get_publisher_count() > 0)
+        return peer_matched(self, self._state_pub, self._command_sub.topic_name,
+                            self._command_sub)
 
     def _on_startup_tick(self) -> None:
         matched = self._matched()
@@ -470,7 +471,7 @@ class MujocoPlantNode(Node):
             if delay <= 0.0:
                 return True
             msg = self._pump.take(delay, False)
-            if self._stop.is_set() or not self.context.ok():
+            if self._stop.is_set() or STOP.is_set() or not self.context.ok():
                 return False
             if msg is not None:
                 with self._lock:

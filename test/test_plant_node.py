@@ -276,6 +276,28 @@ def test_lockstep_one_state_per_command_matches_in_process(tmp_path):
     assert_stable(sim)
 
 
+def test_lockstep_waits_for_the_controllers_own_reader(tmp_path):
+    """
+    Another reader of the states (a recorder) and a command writer are not yet a controller.
+
+    The plant must not publish its first state before the node that sends commands reads the
+    states: that reader is volatile, the state would never reach it and lockstep would stall
+    at step 0 (seen with `biped_launch --record` when the recorder was matched first).
+    """
+    with (processes(tmp_path) as start, probe_node('plant_test_recorder') as recorder,
+          probe_node('plant_test_late_reader') as node):
+        Controller(recorder)                        # reads the states, publishes the plan
+        node.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT, controller_wait=30.0))
+        plant.wait_for_log('waiting up to', DISCOVERY)
+        time.sleep(3.0)                             # discovery is done well within this
+        assert 'starting at' not in plant.log()
+        ctrl = Controller(node, lambda k, s: hold_command(k, s.q, s.qd), plan_start=None)
+        wait_until(lambda: ctrl.count() > 100, 15, 'lockstep with the late reader')
+        states = ctrl.snapshot()
+    assert_consecutive(states)
+
+
 def test_lone_plant_joins_lockstep_and_leaves_it(tmp_path):
     """A controller that appears gets lockstep (after a drain); when it leaves: lone again."""
     with processes(tmp_path) as start, probe_node('plant_test_join') as node:

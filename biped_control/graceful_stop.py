@@ -1,0 +1,59 @@
+"""
+Ctrl-C and SIGTERM as a request to stop that a node can finish on, before its context ends.
+
+rclpy's own signal handlers shut the context down the moment the signal arrives. After that a
+publisher can no longer wait for its readers to acknowledge what it sent, so the last samples
+of a run that a slower reliable reader (`bag_recorder` on a busy machine) had not yet
+acknowledged, or that needed a repair, die with the process: a recorded run then ends a few
+dozen steps early. `run_node` therefore initialises rclpy without its handlers and installs
+these instead:
+
+- the first SIGINT or SIGTERM only sets :data:`STOP`; the main thread's waits are bounded
+  (the executor is spun with a timeout, the subscription pumps take with one), so the node
+  sees it within a fraction of a second, stops its work, lets its publishers wait (bounded)
+  for their acknowledgements, and only then is destroyed and the context shut down;
+- a second signal ends the process at once (exit status 128 + signal number), as a second
+  Ctrl-C does in `ros2 launch`.
+
+Python runs signal handlers in the main thread between bytecodes, so the handler itself does
+nothing but set the flag.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from types import FrameType
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class StopRequest:
+    """The process-wide stop request, set by the first SIGINT/SIGTERM once installed."""
+
+    def __init__(self) -> None:
+        """Create the request, not yet installed (the signals keep their handlers)."""
+        self._event = threading.Event()
+
+    def install(self) -> None:
+        """Take SIGINT and SIGTERM in this process (call from the main thread)."""
+        for signum in _SIGNALS:
+            signal.signal(signum, self._on_signal)
+
+    def is_set(self) -> bool:
+        """Return True once a stop was requested."""
+        return self._event.is_set()
+
+    def request(self) -> None:
+        """Request the stop, as the first signal does."""
+        self._event.set()
+
+    def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
+        if self._event.is_set():
+            os._exit(128 + signum)
+        self._event.set()
+
+
+#: The stop request of this process (installed by `run_node`).
+STOP = StopRequest()
