@@ -22,7 +22,6 @@ be changed at run time; the integrated error is kept across a change.
 
 from __future__ import annotations
 
-import array
 import sys
 import time
 
@@ -35,16 +34,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import ConfigError, with_changes
-from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES
+from biped_control.control import ComputedTorqueController, Gains
+from biped_control.controller_step import ControllerStep
 from biped_control.node_support import (
     SubscriptionPump, command_line_wins, declare_node_config, declare_robot, peer_matched,
     run_node)
 from biped_control.robot import Robot
 from biped_control.ros_interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
-    LOOP_QOS, PLAN_QOS,
-    TORQUE_TERMS, MessageError, effort_command, joint_state_arrays, plan_table,
-    torque_terms_message)
+    LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
 from biped_control.trajectory import KnotTable
 
 NODE_NAME = SECTION = 'computed_torque_controller'
@@ -101,10 +99,9 @@ class ComputedTorqueControllerNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._throttle = _Throttle(_LOG_PERIOD)
 
-        self._plan: KnotTable | None = None
+        self._step = ControllerStep(self._law, self._names)
         self._holding = False          # the plan is the held start posture
         self._ready = False
-        self._previous_stamp: int | None = None
         self._last_state_time: float | None = None   # time.monotonic() of the last state
         self._silent = False
         self._next_silence_log = 0.0
@@ -116,13 +113,6 @@ class ComputedTorqueControllerNode(Node):
         self._skipped = 0                   # stale states passed over for a fresher one
         self._callback_total = 0.0     # s
         self._callback_max = 0.0       # s
-
-        # Messages reused for every step: their layouts and names are set once here.
-        self._effort_msg = effort_command(np.zeros(self._n))
-        self._terms_msg = torque_terms_message(np.zeros((len(TERM_NAMES), self._n)))
-        self._terms_buffer = np.zeros((len(TERM_NAMES), self._n))
-        self._desired_msg = JointState()
-        self._desired_msg.name = list(self._names)
 
         self._log_gains('computed torque')
         self._plan_sub = self.create_subscription(
@@ -172,11 +162,11 @@ class ComputedTorqueControllerNode(Node):
         try:
             table = plan_table(msg, self._n)
         except MessageError as err:
-            kept = 'keeping the current plan' if self._plan is not None else 'no plan yet'
+            kept = 'keeping the current plan' if self._step.plan is not None else 'no plan yet'
             self.get_logger().error(f'refused plan on {JOINT_REFERENCE}: {err} ({kept})')
             return
-        replaced = self._plan is not None and not self._holding
-        self._plan = table
+        replaced = self._step.plan is not None and not self._holding
+        self._step.plan = table
         self._holding = False
         self.get_logger().info(
             f"{'new plan' if replaced else 'plan'} received: {table.n_knots} knots, "
@@ -224,75 +214,36 @@ class ComputedTorqueControllerNode(Node):
             while (newer := self._state_sub.handle.take_message(JointState, False)) is not None:
                 msg = newer[0]
                 self._skipped += 1
+        step = self._step
         try:
-            stamp_ns, q, qd = self._decode(msg)
+            stamp_ns, q, qd = step.decode(msg)
         except MessageError as err:
             text = f'refused {JOINT_STATES}: {err} (no command sent)'
             if self._throttle.ready(text):
                 self.get_logger().error(text)
             return
         self._note_state_arrival()
-        plan = self._plan
-        if plan is None:
-            plan = self._plan = self._hold(stamp_ns, q)
-        previous = self._previous_stamp
-        if previous is None:
-            dt = 0.0
-        elif stamp_ns < previous:
-            self._law.reset()
-            dt = 0.0
+        if step.plan is None:
+            step.plan = self._hold(stamp_ns, q)
+        dt, went_back_from = step.elapsed(stamp_ns)
+        if went_back_from is not None:
             self.get_logger().warning(
-                f'{JOINT_STATES} stamp went back from {previous / 1e9:.3f} s to '
+                f'{JOINT_STATES} stamp went back from {went_back_from / 1e9:.3f} s to '
                 f'{stamp_ns / 1e9:.3f} s (plant reset): integrator reset')
-        else:
-            dt = (stamp_ns - previous) / 1e9
-        self._previous_stamp = stamp_ns
-
-        q_ref, qd_ref, qdd_ref = plan.sample(stamp_ns / 1e9)
-        terms = self._law.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
-
-        effort = self._effort_msg
-        effort.data = array.array('d', terms.total.tobytes())
+        saturated = step.fill(msg.header.stamp, stamp_ns, q, qd, dt)
         if self._await_reader:
             self._wait_for_command_reader()
-        self._effort_pub.publish(effort)
-        desired = self._desired_msg
-        desired.header.stamp = msg.header.stamp
-        desired.position = array.array('d', q_ref.tobytes())
-        desired.velocity = array.array('d', qd_ref.tobytes())
-        self._desired_pub.publish(desired)
-        buffer = self._terms_buffer
-        buffer[0] = terms.inertial
-        buffer[1] = terms.coriolis_centrifugal
-        buffer[2] = terms.gravity
-        buffer[3] = terms.total
-        self._terms_msg.data = array.array('d', buffer.tobytes())
-        self._terms_pub.publish(self._terms_msg)
-        if terms.saturated.any():
-            self._warn_saturation(terms.saturated)
+        self._effort_pub.publish(step.effort_msg)
+        self._desired_pub.publish(step.desired_msg)
+        self._terms_pub.publish(step.terms_msg)
+        if saturated.any():
+            self._warn_saturation(saturated)
 
         elapsed = time.perf_counter() - start
         self._callback_count += 1
         self._callback_total += elapsed
         if elapsed > self._callback_max:
             self._callback_max = elapsed
-
-    def _decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
-        """
-        Return (stamp [ns], q, qd) of a state; raise MessageError if it is malformed.
-
-        The plant's own layout (our names in our order, finite values) is read in place;
-        anything else goes through the general joint_state_arrays (reordering, reasons).
-        """
-        if msg.name == self._name_list:
-            position, velocity = msg.position, msg.velocity
-            if len(position) == self._n and len(velocity) == self._n:
-                q = np.frombuffer(position, dtype=float)
-                qd = np.frombuffer(velocity, dtype=float)
-                if np.isfinite(q).all() and np.isfinite(qd).all():
-                    stamp = msg.header.stamp
-                    return stamp.sec * 1_000_000_000 + stamp.nanosec, q, qd
-        return joint_state_arrays(msg, self._names)
 
     def _wait_for_command_reader(self) -> None:
         """
@@ -374,8 +325,7 @@ class ComputedTorqueControllerNode(Node):
         """
         Destroy the node, then report the cost of the control step.
 
-        The report comes after the node is gone so that it goes to the console only: after
-        Ctrl-C the context is shut down already and /rosout can no longer be published.
+        The report comes after the node is gone, so it goes to the console only.
         """
         if self._pump is not None:
             self._pump.destroy()

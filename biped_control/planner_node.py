@@ -10,7 +10,10 @@ from the current reference (q, qd, qdd of the current plan at the node's sim tim
 goal at rest after `move_duration`, i.e. the two-knot plan [now: (q, qd, qdd)],
 [now + move_duration: (goal, 0, 0)]. Joints the goal does not name keep their current
 reference position. Goals that are malformed or leave the joint limits are refused with the
-reason in the log, and the current motion goes on::
+reason in the log, and the current motion goes on. With ``use_sim_time`` "now" is the newest
+`/clock` time, read only when a goal arrives (:class:`node_support.SimTimeOnDemand`): rclpy's
+time source would wake this otherwise idle node for every step of the plant, which on two
+cores costs the lockstep loop a large share of its rate::
 
     ros2 topic pub --once joint_goal sensor_msgs/JointState "{name: [right_knee], position: [1.0]}"
 """
@@ -22,11 +25,13 @@ import sys
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.node_support import (
-    ParameterError, command_line_wins, declare_node_config, declare_robot, run_node)
+    ParameterError, SimTimeOnDemand, command_line_wins, declare_node_config, declare_robot,
+    run_node)
 from biped_control.ros_interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep
@@ -51,6 +56,10 @@ class TrajectoryPlannerNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = declare_node_config(self, SECTION)
+        self._sim_time: SimTimeOnDemand | None = None
+        if self.get_parameter('use_sim_time').value:
+            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
+            self._sim_time = SimTimeOnDemand(self)
         self._names = description.joint_names
         self._index = {name: i for i, name in enumerate(self._names)}
         self._lower = np.tile(description.lower_limits, 2)
@@ -77,8 +86,14 @@ class TrajectoryPlannerNode(Node):
             f'goals on {self._goal_sub.topic_name} (move_duration '
             f'{self._config.move_duration:g} s)')
 
+    def _now(self) -> float:
+        """Return the node's current time [s]: sim time (0 before any /clock) or system time."""
+        if self._sim_time is None:
+            return self.get_clock().now().nanoseconds / 1e9
+        return (self._sim_time.now_ns() or 0) / 1e9
+
     def _on_goal(self, msg: JointState) -> None:
-        now = self.get_clock().now().nanoseconds / 1e9
+        now = self._now()
         try:
             table, moved = self._plan_goal(msg, now)
         except GoalError as err:

@@ -1,0 +1,99 @@
+"""
+ControllerStep, the controller node's per-state work, against the law computed directly.
+
+Truth: :meth:`ComputedTorqueController.compute` on the same state and the plan sampled at the
+same stamp, from a second controller with the same gains; the three messages must carry
+exactly its numbers, step after step (the integrator included), reused in place.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Float64MultiArray
+
+from biped_control import load_config
+from biped_control.config import with_changes
+from biped_control.control import ComputedTorqueController
+from biped_control.controller_step import ControllerStep
+from biped_control.robot import Robot
+from biped_control.ros_interface import MessageError, joint_state, torque_terms_array
+from biped_control.scenarios import paper_sweep
+
+CONFIG = load_config()
+NAMES = list(CONFIG.robot.joint_names)
+DT_NS = 1_000_000
+
+
+@pytest.fixture(scope='module')
+def robot():
+    return Robot(CONFIG.robot)
+
+
+def _pair(robot, **changes):
+    """Return a ControllerStep on the sweep and an independent law with the same settings."""
+    config = with_changes(CONFIG.controller, **changes)
+    step = ControllerStep(ComputedTorqueController.from_config(robot, config), tuple(NAMES))
+    step.plan = paper_sweep(CONFIG.planner).to_knots()
+    return step, ComputedTorqueController.from_config(robot, config)
+
+
+def _states(count: int, start_ns: int = 2_000_000_000):
+    rng = np.random.default_rng(3)
+    plan = paper_sweep(CONFIG.planner).to_knots()
+    for k in range(count):
+        stamp = start_ns + k * DT_NS
+        q, qd, _ = plan.sample(stamp / 1e9)
+        yield stamp, q + 1e-3 * rng.standard_normal(10), qd + 1e-3 * rng.standard_normal(10)
+
+
+def test_messages_carry_the_laws_numbers_step_after_step(robot):
+    step, law = _pair(robot, integral_gain=50.0, torque_limit=0.5)
+    saturated_steps = 0
+    for stamp, q, qd in _states(200):
+        msg = joint_state(NAMES, stamp, q, qd)
+        stamp_ns, q_in, qd_in = step.decode(msg)
+        assert stamp_ns == stamp
+        dt, went_back = step.elapsed(stamp_ns)
+        assert went_back is None
+        saturated = step.fill(msg.header.stamp, stamp_ns, q_in, qd_in, dt)
+        q_ref, qd_ref, qdd_ref = step.plan.sample(stamp / 1e9)
+        terms = law.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
+        np.testing.assert_array_equal(step.effort_msg.data, terms.total)
+        np.testing.assert_array_equal(step.desired_msg.position, q_ref)
+        np.testing.assert_array_equal(step.desired_msg.velocity, qd_ref)
+        assert step.desired_msg.header.stamp == msg.header.stamp
+        np.testing.assert_array_equal(saturated, terms.saturated)
+        wire = deserialize_message(serialize_message(step.terms_msg), Float64MultiArray)
+        np.testing.assert_array_equal(torque_terms_array(wire), np.stack(
+            [terms.inertial, terms.coriolis_centrifugal, terms.gravity, terms.total]))
+        saturated_steps += bool(saturated.any())
+    assert 0 < saturated_steps < 200        # the 0.5 N*m limit is met on part of the sweep
+    np.testing.assert_array_equal(step.law.integral, law.integral)
+
+
+def test_first_dt_is_zero_and_a_stamp_going_back_resets_the_integrator(robot):
+    step, _ = _pair(robot, integral_gain=50.0)
+    assert step.elapsed(5 * DT_NS) == (0.0, None)
+    assert step.elapsed(6 * DT_NS) == (pytest.approx(1e-3, abs=0), None)
+    step.law.integral[:] = 0.01
+    assert step.elapsed(0) == (0.0, 6 * DT_NS)
+    assert not step.law.integral.any()
+
+
+def test_decode_reorders_and_refuses_like_the_general_reader(robot):
+    step, _ = _pair(robot)
+    stamp, q, qd = next(_states(1))
+    order = list(reversed(range(10)))
+    msg = joint_state([NAMES[i] for i in order], stamp, q[order], qd[order])
+    stamp_ns, q_in, qd_in = step.decode(msg)
+    assert stamp_ns == stamp
+    np.testing.assert_array_equal(q_in, q)
+    np.testing.assert_array_equal(qd_in, qd)
+    bad = q.copy()
+    bad[4] = math.nan
+    with pytest.raises(MessageError, match='finite|NaN|nan'):
+        step.decode(joint_state(NAMES, stamp, bad, qd))
+    with pytest.raises(MessageError):
+        step.decode(joint_state(NAMES[:9], stamp, q[:9], qd[:9]))
