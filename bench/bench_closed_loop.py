@@ -9,7 +9,9 @@ every step's plan sampling, control law (four torque terms), MuJoCo step and rec
 limit is a bare loop in the same process: ``mj_step`` of the same model plus one Pinocchio
 ``rnea`` per step (``tau = rnea(q, qd, 0)`` written to ``ctrl``), nothing recorded. The two
 alternate in every repeat; the ratio is the median of the per-repeat ratios of steps/s.
-Goal: >= 0.5.
+Goal: >= 0.5. The same run with ``terms=False`` (the applied torque from one RNEA, the same
+motion bit for bit, no split into the four terms: what stability searches and long studies
+use) is timed and compared too.
 
 Also printed: the set-up cost (a one-step run), the loop rate without it, the cost of each
 part of a step, and a check that no state value went subnormal (a state that settles to
@@ -171,6 +173,8 @@ def main(argv: list[str] | None = None) -> int:
 
     cases = {
         'run_closed_loop': timed_candidate,
+        'run_closed_loop, torque only': lambda: rows / common.time_once(
+            lambda: run_closed_loop(plan, duration, config=config, terms=False)),
         'bare mj_step + rnea': lambda: steps / common.time_once(lambda: bare.run(steps)),
         'set-up (one-step run)': lambda: common.time_once(
             lambda: run_closed_loop(plan, dt, config=config)),
@@ -193,6 +197,9 @@ def main(argv: list[str] | None = None) -> int:
          ['set-up: plant + controller (one-step run) [ms]', f'{1e3 * setup:.2f}',
           common.spread([1e3 * x for x in figures['set-up (one-step run)']], '.2f')],
          ['run_closed_loop, loop without set-up [steps/s]', f'{loop_only:,.0f}', ''],
+         ['run_closed_loop, torque only (terms=False) [steps/s]',
+          f"{common.median(figures['run_closed_loop, torque only']):,.0f}",
+          common.spread(figures['run_closed_loop, torque only'], ',.0f')],
          ['limit: bare mj_step + rnea [steps/s]', f'{bare_rate:,.0f}',
           common.spread(bare_rates, ',.0f')],
          ['limit, per step [us]', f'{1e6 / bare_rate:.2f}', '']])
@@ -204,6 +211,11 @@ def main(argv: list[str] | None = None) -> int:
     met = common.ratio_line(
         'closed loop / bare loop (steps/s)', ratio, goal=GOAL,
         detail=f'end to end; {loop_only / bare_rate:.3f} without set-up')
+    common.ratio_line(
+        'closed loop, torque only / bare loop (steps/s)',
+        common.median(common.paired_ratios(figures['run_closed_loop, torque only'],
+                                           bare_rates)),
+        goal=GOAL, detail='end to end, terms=False: one RNEA per step')
 
     print('\ncost of the parts of a step [us], replayed on the recorded run, '
           'interleaved medians:')

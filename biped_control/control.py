@@ -165,11 +165,44 @@ class ComputedTorqueController:
             self._integrate(law, saturated, dt)
         return saturated
 
+    def torque_into(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
+                    qd_ref: np.ndarray, qdd_ref: np.ndarray, dt: float,
+                    out: np.ndarray) -> np.ndarray:
+        """
+        Write the applied (saturated) torque into `out` (n,); return `saturated`.
+
+        The torque of :meth:`compute_into` (its ``out[3]``), bit for bit, and the same
+        integrator update, from one Pinocchio pass: for loops that need the command but not
+        its split into terms (stability searches, long studies). The returned (n,) bool array
+        is scratch, overwritten by the next call.
+        """
+        law = self._law(q, qd, q_ref, qd_ref, qdd_ref)
+        np.maximum(law, self._lower, out=out)
+        np.minimum(out, self._upper, out=out)
+        saturated = np.not_equal(out, law, out=self._saturated)
+        if self._integral_on:
+            self._integrate(law, saturated, dt)
+        return saturated
+
     def _model_terms(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
                      qd_ref: np.ndarray, qdd_ref: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return the unsaturated law M v + h + G, then G and h + G, each a new (n,) array.
+
+        Leaves the position error q_ref - q in ``self._error`` for the integrator.
+        """
+        model, data = self._model, self._data
+        # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
+        # (Pinocchio's Python bindings return new arrays, not views of `data`.)
+        return (self._law(q, qd, q_ref, qd_ref, qdd_ref),
+                pin.computeGeneralizedGravity(model, data, q),
+                pin.nonLinearEffects(model, data, q, qd))
+
+    def _law(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
+             qdd_ref: np.ndarray) -> np.ndarray:
+        """
+        Return the unsaturated law M v + h + G as a new (n,) array: one RNEA.
 
         Leaves the position error q_ref - q in ``self._error`` for the integrator.
         """
@@ -184,12 +217,7 @@ class ComputedTorqueController:
         if self._integral_on:
             np.multiply(self._ki, self.integral, scratch)
             np.add(servo, scratch, servo)
-        model, data = self._model, self._data
-        # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
-        # (Pinocchio's Python bindings return new arrays, not views of `data`.)
-        return (pin.rnea(model, data, q, qd, servo),
-                pin.computeGeneralizedGravity(model, data, q),
-                pin.nonLinearEffects(model, data, q, qd))
+        return pin.rnea(self._model, self._data, q, qd, servo)
 
     def _integrate(self, law: np.ndarray, saturated: np.ndarray, dt: float) -> None:
         """Integrate the error of this step (anti-windup: conditional integration)."""

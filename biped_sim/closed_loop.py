@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from biped_control.config import BipedConfig, ControllerConfig, PlantConfig, load_config
@@ -23,10 +24,10 @@ from biped_sim.plant import MujocoPlant
 
 
 class Plan(Protocol):
-    """Anything that gives the reference (q, qd, qdd), each (10,), at time t."""
+    """Anything that gives the reference (q, qd, qdd) at times t: each t.shape + (10,)."""
 
-    def sample(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Return the reference at time t [s]."""
+    def sample(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the reference at time(s) t [s]."""
 
 
 @dataclass(frozen=True)
@@ -50,7 +51,8 @@ class ClosedLoopResult:
     q_ref: np.ndarray        # (N+1, 10) rad
     qd_ref: np.ndarray       # (N+1, 10) rad/s
     qdd_ref: np.ndarray      # (N+1, 10) rad/s^2
-    terms: np.ndarray        # (N+1, 4, 10) N m, rows TERM_NAMES (total = applied)
+    terms: np.ndarray        # (N+1, 4, 10) N m, rows TERM_NAMES (total = applied); NaN
+    #                          but the total when the run was asked for no terms
     disturbance: np.ndarray  # (N+1, 10) N m, applied by the plant on top of the command
 
     @property
@@ -86,7 +88,7 @@ class ClosedLoopResult:
 def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None = None,
                     controller: ControllerConfig | None = None,
                     plant: PlantConfig | None = None, initial_q: np.ndarray | None = None,
-                    progress: bool = False) -> ClosedLoopResult:
+                    terms: bool = True, progress: bool = False) -> ClosedLoopResult:
     """
     Simulate `duration` seconds of the plant tracking `plan` under computed torque.
 
@@ -94,7 +96,9 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     sections (e.g. ``dataclasses.replace(config.controller, model_mass_scale=0.8)``). The
     plant always uses the true description; the controller's model is scaled by
     ``model_mass_scale``. The plant starts at rest on the plan's reference at t = 0, or at
-    `initial_q` (10,) when given.
+    `initial_q` (10,) when given. With `terms` False only the applied torque is computed
+    (one RNEA per step instead of three; the same torque and trajectory, bit for bit) and
+    the other three term rows are NaN: for studies that need the motion, not the split.
     """
     config = config or load_config()
     controller_config = controller or config.controller
@@ -111,24 +115,28 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     # (the same float as the per-step k * dt_ns / 1e9 below).
     dt_ns = int(round(dt * 1e9))
     t = np.arange(rows) * dt_ns / 1e9
-    q, qd, q_ref, qd_ref, qdd_ref = (np.empty((rows, n)) for _ in range(5))
+    q, qd = np.empty((rows, n)), np.empty((rows, n))
+    # The whole reference at once: the plan is known in advance, and one vectorised call
+    # costs far less than a call per step.
+    q_ref, qd_ref, qdd_ref = plan.sample(t)
     dist = np.zeros((rows, n))
-    terms = np.empty((rows, len(TERM_NAMES), n))
+    split = np.empty((rows, len(TERM_NAMES), n))
+    if not terms:
+        split[:, :3] = np.nan
     sim.reset(plan.sample(0.0)[0] if initial_q is None else initial_q)
     bar = tqdm(total=rows, unit='step', file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()))
     # The per-step work writes straight into the result's rows: no per-step allocation but
-    # the plan's and Pinocchio's results (compute_into is compute, bit for bit).
+    # Pinocchio's results (compute_into is compute, bit for bit; torque_into its total).
     position, velocity = sim.q, sim.qd      # views of the plant's state
     disturbed = bool(np.any(sim.disturbance_amplitude))
-    compute, sample, step = law.compute_into, plan.sample, sim.step
+    step, control = sim.step, law.compute_into if terms else law.torque_into
     for k in range(rows):
         q[k] = position
         qd[k] = velocity
-        reference = sample(k * dt_ns / 1e9)
-        q_ref[k], qd_ref[k], qdd_ref[k] = reference
-        row = terms[k]
-        compute(position, velocity, *reference, dt if k else 0.0, row)
+        row = split[k]
+        control(position, velocity, q_ref[k], qd_ref[k], qdd_ref[k], dt if k else 0.0,
+                row if terms else row[3])
         if disturbed:
             dist[k] = sim.disturbance()
         if k < steps:
@@ -138,4 +146,4 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     bar.update(rows - bar.n)
     bar.close()
     return ClosedLoopResult(joint_names=config.robot.joint_names, t=t, q=q, qd=qd, q_ref=q_ref,
-                            qd_ref=qd_ref, qdd_ref=qdd_ref, terms=terms, disturbance=dist)
+                            qd_ref=qd_ref, qdd_ref=qdd_ref, terms=split, disturbance=dist)

@@ -105,7 +105,7 @@ def is_stable(config: BipedConfig, natural_frequency_hz: float, duration: float 
     hold = KnotTable([0.0], [mid], [np.zeros(10)], [np.zeros(10)])
     with np.errstate(all='ignore'):
         run = run_closed_loop(hold, duration, config=config, controller=controller,
-                              initial_q=mid + offset)
+                              initial_q=mid + offset, terms=False)
     final = np.abs(run.error[-1])
     return bool(np.all(np.isfinite(final)) and np.max(final) < offset)
 

@@ -54,6 +54,20 @@ def test_terms_add_up_to_the_applied_torque(exact):
     assert np.all(np.abs(exact.terms[:, 3]) <= load_config().controller.torque_limit)
 
 
+def test_torque_only_run_moves_exactly_like_the_full_one(config, sweep):
+    """terms=False: one RNEA per step, the same torque and motion bit for bit, PID included."""
+    controller = with_changes(config.controller, integral_gain=STUDY_KI, torque_limit=0.5)
+    plant = with_changes(config.plant, disturbance_amplitude=(0.05,) * 10)
+    full = run_closed_loop(sweep, 1.0, config=config, controller=controller, plant=plant)
+    lean = run_closed_loop(sweep, 1.0, config=config, controller=controller, plant=plant,
+                           terms=False)
+    assert np.any(np.abs(full.terms[:, 3]) == 0.5)          # saturation was exercised
+    np.testing.assert_array_equal(lean.q, full.q)
+    np.testing.assert_array_equal(lean.qd, full.qd)
+    np.testing.assert_array_equal(lean.terms[:, 3], full.terms[:, 3])
+    assert np.isnan(lean.terms[:, :3]).all()
+
+
 def test_runs_are_deterministic(config, sweep, exact):
     again = run_closed_loop(sweep, sweep.duration + 1.0, config=config)
     np.testing.assert_array_equal(again.q, exact.q)
