@@ -1,7 +1,7 @@
 """
 Benchmark 3: the pipeline in realtime mode at 1 kHz: real-time factor, freshness, latency.
 
-    python bench/bench_realtime.py [--quick] [--duration S] [--no-record]
+    python bench/bench_realtime.py [--quick] [--duration S] [--no-record] [--priority P]
 
 The three nodes run as `biped_launch -p mode:=realtime` starts them, for 10 s of sim time
 (1 s with ``--quick``), once alone and once with `bag_recorder` recording every pipeline
@@ -19,7 +19,8 @@ desired state's stamp. Figures:
 - latency: the command's publish time minus the state's publish time, p50 and p99.
 
 Goals: RTF >= 0.99, >= 99 % fresh, p99 < 1 ms. The probe is one more reader of the three
-topics (as a recorder would be).
+topics (as a recorder would be). ``--priority P`` runs the plant and the controller with
+``realtime_priority:=P`` (SCHED_FIFO; needs root, CAP_SYS_NICE or an rtprio limit).
 """
 
 from __future__ import annotations
@@ -134,13 +135,17 @@ def analyse(probe: Probe) -> dict:
             'max': latencies[-1] if latencies else float('nan')}
 
 
-def run_case(duration: float, record: bool) -> None:
+def run_case(duration: float, record: bool, priority: int = 0) -> None:
     """One realtime run with the probe; print its figures and goal lines."""
     label = 'with bag_recorder' if record else 'without recorder'
+    params = ('mode:=realtime',)
+    if priority:
+        label += f', SCHED_FIFO {priority}'
+        params += (f'realtime_priority:={priority}',)
     probe = Probe()
     try:
         with tempfile.TemporaryDirectory(prefix='bench_realtime_') as tmp:
-            run = run_pipeline(duration, params=('mode:=realtime',),
+            run = run_pipeline(duration, params=params,
                                record=Path(tmp) / 'bag' if record else None)
     finally:
         probe.close()
@@ -172,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
                                  f'{QUICK_DURATION:g})')
         parser.add_argument('--no-record', action='store_true',
                             help='skip the run with bag_recorder')
+        parser.add_argument('--priority', type=int, default=0, metavar='P',
+                            help='realtime_priority of plant and controller (SCHED_FIFO 1-98)')
     args = common.parse_args(__doc__.split('\n\n')[0].strip(), add, argv)
     isolate_dds()
     common.print_header('Benchmark 3: realtime pipeline at 1 kHz', args)
@@ -179,9 +186,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     duration = args.duration or (QUICK_DURATION if args.quick else DURATION)
     start = time.monotonic()
-    run_case(duration, record=False)
+    run_case(duration, record=False, priority=args.priority)
     if not (args.quick or args.no_record):
-        run_case(duration, record=True)
+        run_case(duration, record=True, priority=args.priority)
     print(f'\n(benchmark wall time {time.monotonic() - start:.1f} s)')
     return 0
 

@@ -39,6 +39,13 @@ def _spec(description: str, unit: str = '', *, kind: str = 'float', length: int 
         'low': low, 'high': high, 'positive': positive, 'choices': choices})
 
 
+def _check_integer(key: str, value: Any, meta: Mapping[str, Any]) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f'{key}: expected an integer, got {value!r}')
+    _check_number(key, value, meta)
+    return value
+
+
 def _check_number(key: str, value: Any, meta: Mapping[str, Any]) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f'{key}: expected a number, got {value!r}')
@@ -59,6 +66,8 @@ def _coerce(key: str, value: Any, meta: Mapping[str, Any]) -> Any:
     kind = meta['kind']
     if kind == 'float':
         return _check_number(key, value, meta)
+    if kind == 'int':
+        return _check_integer(key, value, meta)
     if kind == 'bool':
         if not isinstance(value, bool):
             raise ConfigError(f'{key}: expected true or false, got {value!r}')
@@ -196,6 +205,9 @@ class PlantConfig:
                                     'studies; 1 = the description)', positive=True, high=100.0)
     end_time: float = _spec('stop stepping at this sim time (0: run until stopped)', 's',
                             low=0.0, high=1e9)
+    realtime_priority: int = _spec(
+        'realtime mode: SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an '
+        'rtprio limit); 0: normal scheduling', kind='int', low=0, high=98)
 
 
 @dataclass(frozen=True)
@@ -218,6 +230,9 @@ class ControllerConfig:
                                  high=60.0)
     plan_timeout: float = _spec('wait this long for the first plan, then hold the start '
                                 'posture', 's (wall)', low=0.0, high=3600.0)
+    realtime_priority: int = _spec(
+        'SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an rtprio limit); '
+        '0: normal scheduling', kind='int', low=0, high=98)
 
 
 @dataclass(frozen=True)

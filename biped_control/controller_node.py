@@ -43,6 +43,7 @@ from biped_control.robot import Robot
 from biped_control.ros_interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
+from biped_control.scheduling import use_fifo_priority
 from biped_control.trajectory import KnotTable
 
 NODE_NAME = SECTION = 'computed_torque_controller'
@@ -91,6 +92,17 @@ class ComputedTorqueControllerNode(Node):
             self.get_logger().info('use_sim_time: the plan is sampled at the stamps of the '
                                    'joint states (sim time); the node clock stays on system '
                                    'time')
+        self._poll = _POLL
+        if self._config.realtime_priority:
+            error = use_fifo_priority(self._config.realtime_priority)
+            if error is None:
+                # A FIFO thread that polls would keep normally scheduled processes (the
+                # recorder) off its core: block for each state instead.
+                self._poll = 0.0
+                self.get_logger().info('realtime scheduling: SCHED_FIFO priority '
+                                       f'{self._config.realtime_priority}; no polling')
+            else:
+                self.get_logger().warning(f'{error}: normal scheduling')
         self._names = description.joint_names
         self._name_list = list(self._names)
         self._n = len(self._names)
@@ -149,7 +161,7 @@ class ComputedTorqueControllerNode(Node):
         self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
                                                    LOOP_QOS)
-        self._pump = SubscriptionPump(self, self._state_sub, poll=_POLL)
+        self._pump = SubscriptionPump(self, self._state_sub, poll=self._poll)
         period = min(self._config.state_timeout / 4.0, 0.25)
         self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
         self.get_logger().info(

@@ -17,7 +17,7 @@ import time
 from typing import Any, Callable
 
 import rclpy
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.callback_groups import CallbackGroup
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
@@ -48,6 +48,9 @@ def _descriptor(name: str, meta: dict[str, Any], read_only: bool) -> ParameterDe
         low = 0.0 if meta['positive'] else meta['low']
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(low), to_value=float(meta['high']), step=0.0)]
+    if meta['kind'] == 'int':
+        descriptor.integer_range = [IntegerRange(
+            from_value=int(meta['low']), to_value=int(meta['high']), step=1)]
     if meta['choices']:
         descriptor.additional_constraints = f"one of: {', '.join(meta['choices'])}"
     return descriptor

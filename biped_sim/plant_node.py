@@ -66,6 +66,7 @@ from biped_control.node_support import (
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
+from biped_control.scheduling import use_fifo_priority
 from biped_sim.plant import MujocoPlant
 
 NODE_NAME = 'mujoco_plant'
@@ -115,6 +116,12 @@ class MujocoPlantNode(Node):
             self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
             self.get_logger().info('use_sim_time: the plant publishes /clock itself; its own '
                                    'node clock stays on system time')
+        if config.realtime_priority:
+            if config.mode == 'realtime':
+                self._use_fifo(config.realtime_priority)
+            else:
+                self.get_logger().info('realtime_priority applies to realtime mode only: '
+                                       'lockstep keeps normal scheduling')
         # MuJoCo's warnings (e.g. an unstable simulation) go to the node's log, not to stderr
         # and MUJOCO_LOG.TXT in the working directory.
         mujoco.set_mju_user_warning(self._on_mujoco_warning)
@@ -194,6 +201,13 @@ class MujocoPlantNode(Node):
         self.get_logger().warning(f'MuJoCo: {text.strip()}', throttle_duration_sec=_THROTTLE)
 
     # -- start-up -----------------------------------------------------------------------------
+    def _use_fifo(self, priority: int) -> None:
+        error = use_fifo_priority(priority)
+        if error is None:
+            self.get_logger().info(f'realtime scheduling: SCHED_FIFO priority {priority}')
+        else:
+            self.get_logger().warning(f'{error}: normal scheduling')
+
     def _matched(self) -> bool:
         """Tell whether a controller is matched both ways (reads states, sends commands)."""
         return peer_matched(self, self._state_pub, self._command_sub.topic_name,

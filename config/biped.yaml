@@ -61,6 +61,9 @@ mujoco_plant:
     plant_mass_scale: 1.0
     # Stop stepping at this sim time [s] and say so (biped_launch --duration); 0 = never.
     end_time: 0.0
+    # Realtime mode: run the process under SCHED_FIFO at this priority (1-98; needs root,
+    # CAP_SYS_NICE or an rtprio limit, else a warning); 0 = normal scheduling.
+    realtime_priority: 0
 
 computed_torque_controller:
   ros__parameters:
@@ -76,6 +79,8 @@ computed_torque_controller:
     state_timeout: 0.1          # s (wall) without joint_states before a warning
     # Wait this long (wall) for the first plan before holding the start posture instead.
     plan_timeout: 15.0          # s
+    # Run the process under SCHED_FIFO at this priority (1-98, as the plant's); 0 = normal.
+    realtime_priority: 0
 
 trajectory_planner:
   ros__parameters:

@@ -112,6 +112,12 @@ def test_node_sections_validate_choices_and_ranges(sections):
     bad = dict(sections['computed_torque_controller'], damping_ratio=-1.0)
     with pytest.raises(ConfigError, match=r'damping_ratio: must be > 0'):
         node_config_from_parameters('computed_torque_controller', bad)
+    for value, message in ((2.5, r'realtime_priority: expected an integer, got 2.5'),
+                           (True, r'realtime_priority: expected an integer'),
+                           (99, r'realtime_priority: must be <= 98')):
+        bad = dict(sections['computed_torque_controller'], realtime_priority=value)
+        with pytest.raises(ConfigError, match=message):
+            node_config_from_parameters('computed_torque_controller', bad)
 
 
 def test_ros_parameter_dicts_may_carry_use_sim_time(sections):

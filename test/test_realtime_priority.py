@@ -1,0 +1,62 @@
+"""
+`realtime_priority`: the plant (realtime mode) and the controller run under SCHED_FIFO.
+
+Real processes; the truth is the kernel's own record of each thread's policy
+(`os.sched_getscheduler` on every thread in /proc/PID/task). Whether this machine grants
+SCHED_FIFO at all is found out first in a throwaway process: if it does, every thread of the
+node must be FIFO; if not, the node must say so and keep normal scheduling.
+"""
+
+import os
+import subprocess
+import sys
+
+import pytest
+from ros_harness import processes
+
+PRIORITY = 5
+DISCOVERY = 10.0       # s (wall), start-up of a node on a loaded machine
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def _fifo_permitted() -> bool:
+    probe = subprocess.run(
+        [sys.executable, '-c', 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, '
+         f'os.sched_param({PRIORITY}))'], capture_output=True, timeout=30)
+    return probe.returncode == 0
+
+
+def _policies(pid: int) -> set[int]:
+    return {os.sched_getscheduler(int(tid)) for tid in os.listdir(f'/proc/{pid}/task')}
+
+
+def _rules(**params: object) -> list[str]:
+    args = ['--ros-args', '--params-file', 'config/biped.yaml']
+    for name, value in params.items():
+        args += ['-p', f'{name}:={value}']
+    return args
+
+
+@pytest.mark.parametrize('module, params', [
+    ('biped_sim.plant_node', {'mode': 'realtime', 'controller_wait': 0.0}),
+    ('biped_control.controller_node', {'plan_timeout': 0.0}),
+], ids=['plant', 'controller'])
+def test_node_runs_under_sched_fifo_when_permitted(module, params, tmp_path):
+    permitted = _fifo_permitted()
+    with processes(tmp_path) as start:
+        node = start(module, *_rules(realtime_priority=PRIORITY, **params))
+        if permitted:
+            node.wait_for_log(f'SCHED_FIFO priority {PRIORITY}', DISCOVERY)
+            assert _policies(node.proc.pid) == {os.SCHED_FIFO}
+            assert os.sched_getparam(node.proc.pid).sched_priority == PRIORITY
+        else:
+            node.wait_for_log('not permitted', DISCOVERY)
+            assert _policies(node.proc.pid) == {os.SCHED_OTHER}
+
+
+def test_lockstep_plant_keeps_normal_scheduling(tmp_path):
+    with processes(tmp_path) as start:
+        plant = start('biped_sim.plant_node', *_rules(realtime_priority=PRIORITY))
+        plant.wait_for_log('realtime mode only', DISCOVERY)
+        assert _policies(plant.proc.pid) == {os.SCHED_OTHER}
