@@ -6,10 +6,11 @@ Benchmark 4: the controller's cost per step (plan sampling + law + messages), in
 Measured in process, without DDS, on the node's own code: the per-state work of the
 `computed_torque_controller` callback is :class:`biped_control.controller_step.ControllerStep`
 (decode the state, the step's dt, sample the plan at the stamp, compute the law with its four
-torque terms into the `torque_terms` buffer, fill `effort_commands` and
+torque terms into the serialized `torque_terms`, fill the serialized `effort_commands` and
 `desired_joint_states`), timed on JointState messages as the plant sends them. The second
-line adds what publishing the three messages costs in Python before DDS takes over: their
-conversion and serialisation (rclpy's ``serialize_message``). The limit is one Pinocchio
+line adds taking the three messages' bytes, which is all the node hands to ``publish``; the
+third shows, for comparison, what rclpy's conversion and serialisation of the same three
+messages as objects would cost (``serialize_message``). The limit is one Pinocchio
 ``rnea`` on the same states, interleaved with them; the ratio is the median of the per-repeat
 ratios. Goal: <= 25 us with the four torque terms published.
 """
@@ -19,8 +20,9 @@ from __future__ import annotations
 import common
 import numpy as np
 import pinocchio as pin
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
 from biped_control.control import ComputedTorqueController
@@ -40,12 +42,12 @@ def answer(step: ControllerStep, msg: JointState) -> None:
     step.fill(msg.header.stamp, stamp_ns, q, qd, dt).any()
 
 
-def answer_and_serialise(step: ControllerStep, msg: JointState) -> None:
-    """Do the same, plus the conversion and serialisation of the three messages."""
+def answer_with_bytes(step: ControllerStep, msg: JointState) -> None:
+    """Do the same, plus taking the bytes of the three messages, as the node publishes."""
     answer(step, msg)
-    serialize_message(step.effort_msg)
-    serialize_message(step.desired_msg)
-    serialize_message(step.terms_msg)
+    step.effort.data
+    step.desired.data
+    step.terms.data
 
 
 def _states(config, plan, count: int) -> list[JointState]:
@@ -99,26 +101,27 @@ def main(argv: list[str] | None = None) -> int:
     refs = [plan.sample(t) for t in stamps]
     terms = np.zeros((4, len(names)))
     filled = step()
-    filled.decode(messages[0])
+    objects = [deserialize_message(m.data, kind) for m, kind in (
+        (filled.effort, Float64MultiArray), (filled.desired, JointState),
+        (filled.terms, Float64MultiArray))]
     node_step, published = step(), step()
     each_msg = [(msg,) for msg in messages]
     cases = {
         'callback (ControllerStep)': lambda: _each(
             lambda msg: answer(node_step, msg), each_msg),
-        'callback + serialise 3 messages': lambda: _each(
-            lambda msg: answer_and_serialise(published, msg), each_msg),
+        'callback + bytes of 3 messages': lambda: _each(
+            lambda msg: answer_with_bytes(published, msg), each_msg),
         'limit: one rnea': lambda: _each(
             pin.rnea, [(model, data, q, qd, accel) for q, qd in arrays]),
         'part: decode': lambda: _each(filled.decode, each_msg),
         'part: KnotTable.sample': lambda: _each(plan.sample, [(t,) for t in stamps]),
         'part: law.compute_into': lambda: _each(
             law.compute_into, [(q, qd, *ref, 1e-3, terms) for (q, qd), ref in zip(arrays, refs)]),
-        'part: serialise 3 messages': lambda: _each(
-            serialize_message, [(m,) for m in (filled.effort_msg, filled.desired_msg,
-                                               filled.terms_msg)] * (count // 3)),
+        'compare: rclpy serialise 3 objects': lambda: 3 * _each(
+            serialize_message, [(m,) for m in objects] * (count // 3)),
     }
     print(f'{count} distinct states along the paper sweep; {repeats} interleaved repeats, '
-          'medians of the mean per state (serialise: per message)')
+          'medians of the mean per state')
     figures = {name: [1e6 * x for x in values]
                for name, values in common.interleave(cases, repeats).items()}
     rnea = figures['limit: one rnea']
@@ -131,13 +134,11 @@ def main(argv: list[str] | None = None) -> int:
                       common.median(common.paired_ratios(figures['callback (ControllerStep)'],
                                                          rnea)),
                       detail="the callback's work in units of the one-rnea limit")
-    common.ratio_line('callback + serialise / one rnea',
+    common.ratio_line('callback + bytes / one rnea',
                       common.median(common.paired_ratios(
-                          figures['callback + serialise 3 messages'], rnea)))
-    common.goal_line('callback, four torque terms filled',
-                     common.median(figures['callback (ControllerStep)']), GOAL_US, 'us')
-    common.goal_line('callback + serialise, four torque terms published',
-                     common.median(figures['callback + serialise 3 messages']), GOAL_US, 'us')
+                          figures['callback + bytes of 3 messages'], rnea)))
+    common.goal_line('callback + bytes, four torque terms published',
+                     common.median(figures['callback + bytes of 3 messages']), GOAL_US, 'us')
     return 0
 
 

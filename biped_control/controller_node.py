@@ -245,9 +245,9 @@ class ComputedTorqueControllerNode(Node):
         saturated = step.fill(msg.header.stamp, stamp_ns, q, qd, dt)
         if self._await_reader:
             self._wait_for_command_reader()
-        self._effort_pub.publish(step.effort_msg)
-        self._desired_pub.publish(step.desired_msg)
-        self._terms_pub.publish(step.terms_msg)
+        self._effort_pub.publish(step.effort.data)
+        self._desired_pub.publish(step.desired.data)
+        self._terms_pub.publish(step.terms.data)
         if saturated.any():
             self._warn_saturation(saturated)
 

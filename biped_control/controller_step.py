@@ -10,10 +10,11 @@ stamp, the law computes its four torque terms, and the `effort_commands`,
 controller benchmark (bench/bench_controller.py) times exactly this.
 
 At 1 kHz the Python around a 4 us `rnea` is what costs, so nothing here is built per step:
-each message keeps one float64 buffer per array field for its whole life, numpy views of those
-buffers receive the numbers (rclpy's publish serialises a message before it returns, so the
-buffers may be rewritten afterwards), and the law writes its four rows straight into the
-`torque_terms` buffer (:meth:`ComputedTorqueController.compute_into`).
+the three messages are kept serialized (:class:`~biped_control.serialized.SerializedMessage`,
+bytes identical to rclpy's), numpy views on their float64 arrays receive the numbers, and the
+law writes its four rows straight into the `torque_terms` bytes
+(:meth:`ComputedTorqueController.compute_into`). Publishing bytes skips rclpy's conversion of
+a message object, 4-5 us per message here.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from sensor_msgs.msg import JointState
 
 from biped_control.control import TERM_NAMES, ComputedTorqueController
 from biped_control.ros_interface import effort_command, joint_state_arrays, torque_terms_message
+from biped_control.serialized import SerializedMessage
 from biped_control.trajectory import KnotTable
 
 
@@ -35,7 +37,7 @@ def _float_view(field: object) -> np.ndarray:
 
 
 class ControllerStep:
-    """The plan, the law, and the three per-step messages with views on their buffers."""
+    """The plan, the law, and the three per-step messages, serialized, with numpy views."""
 
     def __init__(self, law: ComputedTorqueController, names: tuple[str, ...]) -> None:
         """Prepare the messages for joints `names` (their order is the command's order)."""
@@ -47,16 +49,19 @@ class ControllerStep:
         self._n = n
         self._previous_stamp: int | None = None
 
-        self.effort_msg = effort_command(np.zeros(n))
-        self.terms_msg = torque_terms_message(np.zeros((len(TERM_NAMES), n)))
-        self.desired_msg = JointState()
-        self.desired_msg.name = list(names)
-        self.desired_msg.position = [0.0] * n
-        self.desired_msg.velocity = [0.0] * n
-        self._effort = _float_view(self.effort_msg.data)
-        self._terms = _float_view(self.terms_msg.data).reshape(len(TERM_NAMES), n)
-        self._position = _float_view(self.desired_msg.position)
-        self._velocity = _float_view(self.desired_msg.velocity)
+        desired = JointState()
+        desired.name = list(names)
+        desired.position = desired.velocity = [0.0] * n
+        #: `effort_commands`, `torque_terms` and `desired_joint_states`, ready to publish.
+        self.effort = SerializedMessage(effort_command(np.zeros(n)), ('data',))
+        self.terms = SerializedMessage(torque_terms_message(np.zeros((len(TERM_NAMES), n))),
+                                       ('data',))
+        self.desired = SerializedMessage(desired, ('position', 'velocity'),
+                                         stamp='header.stamp')
+        self._effort = self.effort.arrays['data']
+        self._terms = self.terms.arrays['data'].reshape(len(TERM_NAMES), n)
+        self._position = self.desired.arrays['position']
+        self._velocity = self.desired.arrays['velocity']
 
     def decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
         """
@@ -104,7 +109,7 @@ class ControllerStep:
         terms = self._terms
         saturated = self.law.compute_into(q, qd, q_ref, qd_ref, qdd_ref, dt, terms)
         self._effort[:] = terms[3]
-        self.desired_msg.header.stamp = stamp
+        self.desired.set_stamp(stamp)
         self._position[:] = q_ref
         self._velocity[:] = qd_ref
         return saturated

@@ -42,7 +42,6 @@ for this node; stamps are k * timestep and the timers run on the steady clock). 
 
 from __future__ import annotations
 
-import array
 import math
 import os
 import sys
@@ -67,6 +66,7 @@ from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
 from biped_control.scheduling import use_fifo_priority
+from biped_control.serialized import SerializedMessage
 from biped_sim.plant import MujocoPlant
 
 NODE_NAME = 'mujoco_plant'
@@ -87,13 +87,6 @@ _LOCKSTEP = 'lockstep'        # a controller is matched: one step per command
 _DRAINING = 'draining'        # a controller was just matched: drop answers to lone states
 _LONE = 'lone'                # no controller: passive dynamics at real time x rtf
 _REALTIME = 'realtime'        # realtime mode: the stepping thread runs
-
-
-def _buffer_view(msg: object, field: str, size: int) -> np.ndarray:
-    """Set `msg.<field>` (float64[]) to `size` zeros and return a numpy view writing into it."""
-    setattr(msg, field, array.array('d', bytes(8 * size)))
-    # The setter may store a copy: view the array the message holds.
-    return np.frombuffer(getattr(msg, field), dtype=np.float64)
 
 
 def display_available(environ: dict[str, str] | None = None) -> bool:
@@ -134,13 +127,17 @@ class MujocoPlantNode(Node):
         self._damping = -config.timeout_damping
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-        # Preallocated messages: the per-step work only writes numbers into them.
-        self._clock_msg = ClockMsg()
-        self._state_msg = JointState()
-        self._state_msg.name = list(self._description.joint_names)
-        self._position = _buffer_view(self._state_msg, 'position', n)
-        self._velocity = _buffer_view(self._state_msg, 'velocity', n)
-        self._effort = _buffer_view(self._state_msg, 'effort', n)
+        # The per-step messages, kept serialized: a step writes numbers into them and
+        # publishes their bytes (no conversion of a message object per publish).
+        state = JointState()
+        state.name = list(self._description.joint_names)
+        state.position = state.velocity = state.effort = [0.0] * n
+        self._clock_msg = SerializedMessage(ClockMsg(), stamp='clock')
+        self._state_msg = SerializedMessage(state, ('position', 'velocity', 'effort'),
+                                            stamp='header.stamp')
+        self._position = self._state_msg.arrays['position']
+        self._velocity = self._state_msg.arrays['velocity']
+        self._effort = self._state_msg.arrays['effort']
         self._last_valid = np.zeros(n)      # N m, last accepted command
         self._safe = np.zeros(n)            # N m, safe-behaviour torque buffer
 
@@ -288,17 +285,15 @@ class MujocoPlantNode(Node):
             self._unpublished = True
             return
         self._unpublished = False
-        sec, nanosec = divmod(self._k * self._dt_ns, 1_000_000_000)
-        stamp = self._clock_msg.clock
-        stamp.sec, stamp.nanosec = sec, nanosec
-        header = self._state_msg.header.stamp
-        header.sec, header.nanosec = sec, nanosec
+        stamp_ns = self._k * self._dt_ns
+        self._clock_msg.set_stamp_ns(stamp_ns)
+        self._state_msg.set_stamp_ns(stamp_ns)
         self._position[:] = self._plant.q
         self._velocity[:] = self._plant.qd
         # The state first: it is what the controller waits for, and a publish to a reader
         # costs ~0.1 ms here, which /clock would add to every lockstep step.
-        self._state_pub.publish(self._state_msg)
-        self._clock_pub.publish(self._clock_msg)
+        self._state_pub.publish(self._state_msg.data)
+        self._clock_pub.publish(self._clock_msg.data)
         if self._phase in (_LOCKSTEP, _DRAINING):
             self._in_flight = True
             self._watchdog.reset()

@@ -21,7 +21,7 @@ TIMEOUT = 120  # s per script; a --quick run takes a few seconds
 #: Each script and the labels of the ratio lines it must print.
 SCRIPTS = {
     'bench_closed_loop.py': ['closed loop / bare loop (steps/s)'],
-    'bench_controller.py': ['callback / one rnea', 'callback + serialise / one rnea'],
+    'bench_controller.py': ['callback / one rnea', 'callback + bytes / one rnea'],
     'bench_kinematics.py': ['toe_positions / Pinocchio FK per configuration',
                             'IK position (3-vector) median / one FK + Jacobian',
                             'Lagrange-Euler / Pinocchio, M qdd + h + G'],
@@ -29,7 +29,7 @@ SCRIPTS = {
 #: Lines reporting a goal: the figure and whether the goal is met (not checked).
 GOALS = {
     'bench_closed_loop.py': [r'ratio closed loop / bare loop \(steps/s\): .*; goal >= 0\.5: '],
-    'bench_controller.py': [r'goal callback \+ serialise, four torque terms published: \S+ us '
+    'bench_controller.py': [r'goal callback \+ bytes, four torque terms published: \S+ us '
                             r'\(goal <= 25 us\): '],
     'bench_kinematics.py': [],
 }

@@ -3,14 +3,16 @@ ControllerStep, the controller node's per-state work, against the law computed d
 
 Truth: :meth:`ComputedTorqueController.compute` on the same state and the plan sampled at the
 same stamp, from a second controller with the same gains; the three messages must carry
-exactly its numbers, step after step (the integrator included), reused in place.
+exactly its numbers, step after step (the integrator included), read back from the bytes
+that are published with ROS's own deserializer.
 """
 
 import math
 
 import numpy as np
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
@@ -60,12 +62,15 @@ def test_messages_carry_the_laws_numbers_step_after_step(robot):
         saturated = step.fill(msg.header.stamp, stamp_ns, q_in, qd_in, dt)
         q_ref, qd_ref, qdd_ref = step.plan.sample(stamp / 1e9)
         terms = law.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
-        np.testing.assert_array_equal(step.effort_msg.data, terms.total)
-        np.testing.assert_array_equal(step.desired_msg.position, q_ref)
-        np.testing.assert_array_equal(step.desired_msg.velocity, qd_ref)
-        assert step.desired_msg.header.stamp == msg.header.stamp
+        effort = deserialize_message(step.effort.data, Float64MultiArray)
+        desired = deserialize_message(step.desired.data, JointState)
+        np.testing.assert_array_equal(effort.data, terms.total)
+        assert effort.layout.dim[0].label == 'joint'
+        np.testing.assert_array_equal(desired.position, q_ref)
+        np.testing.assert_array_equal(desired.velocity, qd_ref)
+        assert desired.header.stamp == msg.header.stamp and desired.name == NAMES
         np.testing.assert_array_equal(saturated, terms.saturated)
-        wire = deserialize_message(serialize_message(step.terms_msg), Float64MultiArray)
+        wire = deserialize_message(step.terms.data, Float64MultiArray)
         np.testing.assert_array_equal(torque_terms_array(wire), np.stack(
             [terms.inertial, terms.coriolis_centrifugal, terms.gravity, terms.total]))
         saturated_steps += bool(saturated.any())

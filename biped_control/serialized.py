@@ -1,0 +1,154 @@
+"""
+Messages kept in their serialized (CDR) form and updated in place, for per-step publishing.
+
+rclpy's ``publish`` of a message object converts it field by field into its C struct and
+serialises that: 5-7 us for a JointState of ten joints here, against 2 us for publishing the
+same message as bytes. A per-step message keeps its layout from step to step (the same
+names, the same array lengths, the same frame_id), so only numbers change, at fixed places
+in its CDR buffer. :class:`SerializedMessage` serialises a template once, finds where its
+float64 arrays and its stamp lie by writing sentinel values into them, and exposes numpy
+views on those places: a step writes its numbers there and publishes
+:attr:`SerializedMessage.data`.
+
+The template is serialised with rosbags' CDR encoder, not `rclpy.serialization`: rclpy's
+returns the buffer padded to a multiple of 8 bytes with uninitialised padding (a JointState
+whose last array is empty gets 4 stray bytes at its end, which strict readers such as
+rosbags refuse), while rosbags writes the length Fast DDS itself sends for a published
+message object, with zeroed padding where Fast DDS leaves whatever its buffer held
+(test_serialized.py checks both against a real publish). Zeroed padding also makes the
+recorded bytes of two identical runs identical.
+"""
+
+from __future__ import annotations
+
+import copy
+import struct
+import sys
+from typing import Any, Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from rosbags.typesys import Stores, get_typestore
+
+#: The CDR encapsulation header of little-endian plain CDR, what rclpy writes on x86/ARM.
+_CDR_LE = b'\x00\x01'
+_STAMP = struct.Struct('<iI')
+_STAMP_SENTINEL = (0x1BADB002, 0x0D15EA5E)
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+#: numpy dtypes of the primitive element types of ROS 2 sequences and arrays.
+_DTYPES = {'double': np.float64, 'float': np.float32, 'int8': np.int8, 'uint8': np.uint8,
+           'octet': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
+           'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64, 'boolean': np.bool_}
+
+
+def _typename(msg: Any) -> str:
+    """Return 'pkg/msg/Name' of an rclpy message object."""
+    return f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
+
+
+def _element_type(field_type: str) -> str | None:
+    """Return the element type of 'sequence<T>', 'sequence<T, N>' or 'T[N]'; else None."""
+    if field_type.startswith('sequence<'):
+        return field_type[len('sequence<'):-1].split(',')[0]
+    if field_type.endswith(']'):
+        return field_type[:field_type.index('[')]
+    return None
+
+
+def _to_rosbags(msg: Any) -> Any:
+    """Convert an rclpy message object into the equivalent rosbags message, recursively."""
+    values = {}
+    for name, field_type in msg.get_fields_and_field_types().items():
+        value = getattr(msg, name)
+        element = _element_type(field_type)
+        if hasattr(value, 'get_fields_and_field_types'):
+            values[name] = _to_rosbags(value)
+        elif element in _DTYPES:
+            values[name] = np.asarray(value, dtype=_DTYPES[element])
+        elif element is not None:
+            values[name] = [item if isinstance(item, str) else _to_rosbags(item)
+                            for item in value]
+        else:
+            values[name] = value
+    return _TYPESTORE.types[_typename(msg)](**values)
+
+
+def cdr_bytes(msg: Any) -> bytes:
+    """Serialise an rclpy message object exactly as Fast DDS sends it (little-endian CDR)."""
+    return bytes(_TYPESTORE.serialize_cdr(_to_rosbags(msg), _typename(msg)))
+
+
+def _sentinel(index: int, length: int) -> np.ndarray:
+    """Return `length` float64 values that occur nowhere else in a buffer (by construction)."""
+    return 1e6 * (index + 1) + np.arange(length) + 0.123456789012345
+
+
+def _locate(buffer: bytes, pattern: bytes, what: str) -> int:
+    offset = buffer.find(pattern)
+    if offset < 0 or buffer.rfind(pattern) != offset:
+        raise ValueError(f'{what}: not found exactly once in the serialized template')
+    return offset
+
+
+def _resolve(msg: Any, path: str) -> tuple[Any, str]:
+    """Return (object, attribute) of a dotted field path such as 'header.stamp'."""
+    *parents, name = path.split('.')
+    for parent in parents:
+        msg = getattr(msg, parent)
+    return msg, name
+
+
+class SerializedMessage:
+    """One message in CDR form with writable views on its float64 arrays and its stamp."""
+
+    def __init__(self, template: Any, arrays: Sequence[str] = (),
+                 stamp: str | None = None) -> None:
+        """
+        Serialise `template` and locate the float64[] fields `arrays` and the Time `stamp`.
+
+        `arrays` name fields of `template` that hold the per-step numbers (their lengths are
+        fixed from now on); `stamp` is the dotted path of a builtin_interfaces/Time field
+        (e.g. ``'header.stamp'``, ``'clock'``). Every other field keeps the template's value.
+        """
+        if sys.byteorder != 'little':
+            raise NotImplementedError('SerializedMessage needs a little-endian host')
+        msg = copy.deepcopy(template)
+        sentinels = {}
+        for index, name in enumerate(arrays):
+            length = len(getattr(msg, name))
+            if length == 0:
+                raise ValueError(f'{name}: the template array is empty')
+            sentinels[name] = _sentinel(index, length)
+            setattr(msg, name, sentinels[name].tolist())
+        if stamp is not None:
+            holder, field = _resolve(msg, stamp)
+            setattr(holder, field, Time(sec=_STAMP_SENTINEL[0], nanosec=_STAMP_SENTINEL[1]))
+        buffer = bytearray(cdr_bytes(msg))
+        if buffer[:2] != _CDR_LE:
+            raise NotImplementedError(f'unexpected CDR encapsulation {bytes(buffer[:2])!r}')
+        self._buffer = buffer
+        #: Writable float64 views into the buffer, by field name.
+        self.arrays = {
+            name: np.frombuffer(buffer, dtype=float, count=values.size,
+                                offset=_locate(buffer, values.tobytes(), name))
+            for name, values in sentinels.items()}
+        self._stamp_offset = (None if stamp is None else
+                              _locate(buffer, _STAMP.pack(*_STAMP_SENTINEL), stamp))
+        if stamp is not None:
+            self.set_stamp(Time())
+        for view in self.arrays.values():
+            view[:] = 0.0
+
+    def set_stamp(self, stamp: Time) -> None:
+        """Write the stamp (sec, nanosec of a builtin_interfaces/Time)."""
+        _STAMP.pack_into(self._buffer, self._stamp_offset, stamp.sec, stamp.nanosec)
+
+    def set_stamp_ns(self, nanoseconds: int) -> None:
+        """Write the stamp from integer nanoseconds."""
+        sec, nanosec = divmod(nanoseconds, 1_000_000_000)
+        _STAMP.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
+
+    @property
+    def data(self) -> bytes:
+        """The serialized message as it stands, for ``Publisher.publish``."""
+        return bytes(self._buffer)
