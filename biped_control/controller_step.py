@@ -10,9 +10,9 @@ stamp, the law computes its four torque terms, and the `effort_commands`,
 controller benchmark (bench/bench_controller.py) times exactly this.
 
 At 1 kHz the Python around a 4 us `rnea` is what costs, so nothing here is built per step:
-the three messages are kept serialized (:class:`~biped_control.serialized.SerializedMessage`,
-bytes identical to rclpy's), numpy views on their float64 arrays receive the numbers, and the
-law writes its four rows straight into the `torque_terms` bytes
+the three messages are kept serialized (:class:`~biped_control.serialized.SerializedMessage`:
+the bytes Fast DDS sends, padding zeroed), numpy views on their float64 arrays receive the
+numbers, and the law writes its four rows straight into the `torque_terms` bytes
 (:meth:`ComputedTorqueController.compute_into`). Publishing bytes skips rclpy's conversion of
 a message object, 4-5 us per message here.
 """
@@ -26,13 +26,13 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from biped_control.control import TERM_NAMES, ComputedTorqueController
-from biped_control.ros_interface import effort_command, joint_state_arrays, torque_terms_message
+from biped_control.messages import effort_command, joint_state_arrays, torque_terms_message
 from biped_control.serialized import SerializedMessage
 from biped_control.trajectory import KnotTable
 
 
 def _float_view(field: object) -> np.ndarray:
-    """Return a writable numpy view of a message's float64[] field (an array.array)."""
+    """Return a numpy view (no copy) of a message's float64[] field (an array.array)."""
     return np.frombuffer(field, dtype=float)
 
 

@@ -1,9 +1,10 @@
 """
 The pipeline's ROS 2 interface: topic names, types, QoS profiles and message layouts.
 
-One place for the contract of DESIGN.md §2, shared by every node and tool. Conversions
-between messages and numpy arrays live here too, so nodes stay thin. This module imports
-message packages and `rclpy.qos` but creates no node.
+One place for the contract of DESIGN.md §2, shared by every node and tool. The message
+layouts and their conversions to numpy arrays are :mod:`biped_control.messages` (free of
+rclpy) and re-exported here, so nodes stay thin. This module imports message packages and
+`rclpy.qos` but creates no node.
 
 QoS (Fast DDS semantics): RELIABLE + KEEP_LAST(N) drops the oldest sample when a reader
 falls N behind, so the lockstep topics (one message in flight per step) use a depth that
@@ -16,17 +17,15 @@ controller answers new states only, never the history.
 
 from __future__ import annotations
 
-import numpy as np
-from builtin_interfaces.msg import Time
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from biped_control.control import TERM_NAMES
+from biped_control.messages import (  # noqa: F401 - re-exported: the interface in one place
+    JOINT_LABEL, KNOT_LABEL, ROW_LABEL, TERM_LABEL, MessageError, effort_command,
+    effort_values, joint_state, joint_state_arrays, ns_from_time, plan_message, plan_table,
+    seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
 from biped_control.topics import (  # noqa: F401 - re-exported: the interface in one place
     CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES,
     PIPELINE_TOPICS, TORQUE_TERMS)
-from biped_control.trajectory import KnotTable
 
 # -- QoS ------------------------------------------------------------------------------------
 #: Depth of the per-step readers: far more than the one message in flight per step.
@@ -65,131 +64,3 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     TORQUE_TERMS: LOOP_PUB_QOS,
     JOINT_GOAL: GOAL_QOS,
 }
-
-# -- layouts --------------------------------------------------------------------------------
-KNOT_LABEL = 'knot'
-ROW_LABEL = 't_q_qd_qdd'
-TERM_LABEL = 'term'
-JOINT_LABEL = 'joint'
-
-
-class MessageError(ValueError):
-    """A received message does not have the layout or values the contract requires."""
-
-
-def time_from_ns(nanoseconds: int) -> Time:
-    """builtin_interfaces/Time from integer nanoseconds."""
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
-
-
-def ns_from_time(stamp: Time) -> int:
-    """Integer nanoseconds of a builtin_interfaces/Time."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def seconds_to_ns(seconds: float) -> int:
-    """Nanoseconds nearest to `seconds` (sim times are multiples of the timestep)."""
-    return int(round(seconds * 1e9))
-
-
-def joint_state(names: list[str], stamp_ns: int, position: np.ndarray,
-                velocity: np.ndarray, effort: np.ndarray | None = None) -> JointState:
-    """Build a JointState with the given stamp [ns] and arrays (effort optional)."""
-    msg = JointState()
-    msg.header.stamp = time_from_ns(stamp_ns)
-    msg.name = names
-    msg.position = position.tolist()
-    msg.velocity = velocity.tolist()
-    if effort is not None:
-        msg.effort = effort.tolist()
-    return msg
-
-
-def _finite_vector(name: str, values: object, size: int) -> np.ndarray:
-    array = np.asarray(values, dtype=float)
-    if array.shape != (size,):
-        raise MessageError(f'{name}: expected {size} values, got {array.size}')
-    if not np.all(np.isfinite(array)):
-        raise MessageError(f'{name}: contains NaN or Inf')
-    return array
-
-
-def joint_state_arrays(msg: JointState, names: tuple[str, ...]
-                       ) -> tuple[int, np.ndarray, np.ndarray]:
-    """
-    (stamp [ns], q (n,), qd (n,)) of a JointState, in the order of `names`.
-
-    Messages in the pipeline's own order are taken as they are; others are reordered by
-    name. Missing joints, wrong lengths or non-finite values raise MessageError.
-    """
-    n = len(names)
-    if tuple(msg.name) == names:
-        q = _finite_vector('position', msg.position, n)
-        qd = _finite_vector('velocity', msg.velocity, n)
-    else:
-        index = {name: i for i, name in enumerate(msg.name)}
-        missing = [name for name in names if name not in index]
-        if missing:
-            raise MessageError(f"joint state lacks joint '{missing[0]}'")
-        order = [index[name] for name in names]
-        position = _finite_vector('position', msg.position, len(msg.name))
-        velocity = _finite_vector('velocity', msg.velocity, len(msg.name))
-        q, qd = position[order], velocity[order]
-    return ns_from_time(msg.header.stamp), q, qd
-
-
-def effort_command(tau: np.ndarray) -> Float64MultiArray:
-    """effort_commands message: the joint torques [N m], one dimension 'joint'."""
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=JOINT_LABEL, size=tau.size, stride=tau.size)]
-    msg.data = tau.tolist()
-    return msg
-
-
-def effort_values(msg: Float64MultiArray, n_joints: int) -> np.ndarray:
-    """Return the torques (n,) of an effort command; wrong length or NaN/Inf raise MessageError."""
-    return _finite_vector('effort command', msg.data, n_joints)
-
-
-def torque_terms_message(terms: np.ndarray) -> Float64MultiArray:
-    """torque_terms message: (4, n) rows inertial, coriolis_centrifugal, gravity, total."""
-    rows, cols = terms.shape
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=TERM_LABEL, size=rows, stride=rows * cols),
-                      MultiArrayDimension(label=JOINT_LABEL, size=cols, stride=cols)]
-    msg.data = terms.ravel().tolist()
-    return msg
-
-
-def torque_terms_array(msg: Float64MultiArray) -> np.ndarray:
-    """Return the (4, n) array of a torque_terms message."""
-    dims = msg.layout.dim
-    if len(dims) != 2 or dims[0].size != len(TERM_NAMES):
-        raise MessageError(f'torque_terms: expected dims ({TERM_LABEL}: 4, {JOINT_LABEL}: n)')
-    return np.asarray(msg.data, dtype=float).reshape(dims[0].size, dims[1].size)
-
-
-def plan_message(table: KnotTable) -> Float64MultiArray:
-    """joint_reference message: the knot table, dims 'knot' (K) and 't_q_qd_qdd' (1 + 3n)."""
-    rows = table.to_rows()
-    k, width = rows.shape
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=KNOT_LABEL, size=k, stride=k * width),
-                      MultiArrayDimension(label=ROW_LABEL, size=width, stride=width)]
-    msg.data = rows.ravel().tolist()
-    return msg
-
-
-def plan_table(msg: Float64MultiArray, n_joints: int) -> KnotTable:
-    """Decode a joint_reference message; a malformed plan raises MessageError."""
-    dims = msg.layout.dim
-    width = 1 + 3 * n_joints
-    if len(dims) != 2 or dims[0].label != KNOT_LABEL or dims[1].label != ROW_LABEL:
-        raise MessageError(f"plan: expected dims '{KNOT_LABEL}', '{ROW_LABEL}'")
-    if dims[1].size != width or len(msg.data) != dims[0].size * width:
-        raise MessageError(f'plan: expected {dims[0].size} rows of {width} values, '
-                           f'got {len(msg.data)} values')
-    try:
-        return KnotTable.from_rows(np.asarray(msg.data).reshape(dims[0].size, width), n_joints)
-    except ValueError as err:
-        raise MessageError(f'plan: {err}') from err

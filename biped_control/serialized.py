@@ -74,7 +74,7 @@ def _to_rosbags(msg: Any) -> Any:
 
 
 def cdr_bytes(msg: Any) -> bytes:
-    """Serialise an rclpy message object exactly as Fast DDS sends it (little-endian CDR)."""
+    """Serialise an rclpy message object as Fast DDS sends it (LE CDR; padding zeroed)."""
     return bytes(_TYPESTORE.serialize_cdr(_to_rosbags(msg), _typename(msg)))
 
 

@@ -1,0 +1,37 @@
+"""
+The pure computation stays free of rclpy, so it runs without a ROS context or a DDS stack.
+
+The truth is the interpreter's own `sys.modules`: a fresh process imports each module of the
+pure core in turn, and rclpy must not have been loaded by any of them.
+"""
+
+import subprocess
+import sys
+
+PURE = [
+    'biped_control.config', 'biped_control.kinematics', 'biped_control.structure',
+    'biped_control.model', 'biped_control.urdf', 'biped_control.ik', 'biped_control.robot',
+    'biped_control.lagrange_euler', 'biped_control.trajectory', 'biped_control.cartesian',
+    'biped_control.control', 'biped_control.controller_step', 'biped_control.messages',
+    'biped_control.serialized', 'biped_control.workspace', 'biped_control.scenarios',
+    'biped_control.topics', 'biped_control.bag_analysis', 'biped_control.report',
+    'biped_control.report_figures', 'biped_control.report_markdown',
+    'biped_control.scheduling', 'biped_control.graceful_stop',
+    'biped_sim.mjcf', 'biped_sim.plant', 'biped_sim.closed_loop', 'biped_sim.studies',
+]
+
+_SCRIPT = '''
+import importlib, sys
+for name in sys.argv[1:]:
+    importlib.import_module(name)
+    if 'rclpy' in sys.modules:
+        print(name)
+        break
+'''
+
+
+def test_pure_modules_do_not_import_rclpy():
+    result = subprocess.run([sys.executable, '-c', _SCRIPT, *PURE], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == '', f'{result.stdout.strip()} imports rclpy'
