@@ -437,23 +437,30 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
     """
     Run the plant in realtime mode for `seconds`, stop it with `sig`.
 
-    Return every state the probe received (also those it was late for), the plant's log and
-    the command the probe sent every 10 ms during the first `command_for` seconds.
+    Return every state the probe received (also those it was late for), the plant's log,
+    the command the probe sent every 10 ms for `command_for` seconds from the moment its
+    writer matched the plant's reader (on a loaded machine that can be a second after the
+    plant's first state; what the plant applies before is not what is tested), and the
+    monotonic time of the last one sent.
     """
     with processes(tmp_path) as start, probe_node('plant_test_realtime') as node:
         command = np.full(10, 0.01)
         ctrl = Controller(node)
+        sending: list[float] = []       # monotonic time the writer was first seen matched
         if command_for > 0.0:       # a controller that sends `command` every 10 ms
             publisher = node.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
 
             def send():
-                states = ctrl.snapshot()
-                if not states or time.monotonic() - states[0].wall < command_for:
+                if not sending and publisher.get_subscription_count() > 0:
+                    sending.append(time.monotonic())
+                if sending and time.monotonic() - sending[0] < command_for:
                     publisher.publish(effort_command(command))
 
             node.create_timer(0.01, send)
         plant = start(PLANT, *plant_args(mode='realtime', real_time_factor=rtf, **params))
         wait_until(lambda: ctrl.count() > 0, 15, 'the first realtime state')
+        if command_for > 0.0:
+            wait_until(lambda: bool(sending), 15, "the probe's writer to match the plant")
         time.sleep(seconds)
         stopping = time.monotonic()
         assert plant.stop(sig) == 0
@@ -464,18 +471,28 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
                    'the probe to receive the last state')
         states = ctrl.snapshot()
     assert stopped < 5.0, f'the plant took {stopped:.1f} s to stop'
-    return states, log, command
+    last_sent = sending[0] + command_for if sending else None
+    return states, log, command, last_sent
 
 
 def test_realtime_factor_one(tmp_path):
     """realtime, real_time_factor 1: ~1 kHz states, the latest command applied, RTF ~1."""
     # The probe is a controller: the plant starts as soon as it is matched (and has a plan).
-    states, log, command = _realtime_run(tmp_path, 1.0, 2.5, command_for=1.0,
-                                         controller_wait=2 * DISCOVERY, command_timeout=0.5)
+    states, log, command, last_sent = _realtime_run(
+        tmp_path, 1.0, 2.5, command_for=1.0, controller_wait=2 * DISCOVERY, command_timeout=0.5)
     assert_consecutive(states, states[0].stamp // DT_NS)    # every state, up to the last
     rate = observed_rate(states)
-    applied = [s for s in states if 0.2 <= (s.stamp - states[0].stamp) * 1e-9 <= 0.9]
-    assert all(np.array_equal(s.effort, command) for s in applied)
+    # From the first state that applied the probe's command until the probe stopped sending
+    # (1 s after its writer matched; the plant's reader may match it later), every state
+    # applies it: at least 0.2 s of states (more unless a loaded machine delays discovery).
+    first = next((i for i, s in enumerate(states) if np.array_equal(s.effort, command)), None)
+    assert first is not None, 'the command was never applied'
+    window = [((s.stamp - states[first].stamp) * 1e-9, s) for s in states[first:]
+              if s.wall <= last_sent]
+    assert len(window) >= 200, f'{len(window)} states between the first and last command'
+    missed = [f'{t:.3f} s: {s.effort[0]:.4g}' for t, s in window
+              if not np.array_equal(s.effort, command)]
+    assert not missed, f'{len(missed)} states without the latest command: {missed[:8]}'
     assert 'no command for' in log          # the matched probe went silent after 1 s
     for prev, cur in zip(states[-100:], states[-99:]):
         np.testing.assert_array_equal(cur.effort, -DAMPING * prev.qd)
@@ -488,8 +505,8 @@ def test_realtime_factor_one(tmp_path):
 
 def test_realtime_factor_two(tmp_path):
     """realtime, real_time_factor 2: ~2 kHz states, RTF ~2; SIGTERM stops it cleanly."""
-    states, log, _ = _realtime_run(tmp_path, 2.0, 1.0, sig=signal.SIGTERM,
-                                   controller_wait=0.5)
+    states, log, _, _ = _realtime_run(tmp_path, 2.0, 1.0, sig=signal.SIGTERM,
+                                      controller_wait=0.5)
     assert_consecutive(states, states[0].stamp // DT_NS)
     rate = observed_rate(states)
     rtf, _ = run_summary(log)
