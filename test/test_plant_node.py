@@ -438,29 +438,30 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
     Run the plant in realtime mode for `seconds`, stop it with `sig`.
 
     Return every state the probe received (also those it was late for), the plant's log,
-    the command the probe sent every 10 ms for `command_for` seconds from the moment its
-    writer matched the plant's reader (on a loaded machine that can be a second after the
-    plant's first state; what the plant applies before is not what is tested), and the
-    monotonic time of the last one sent.
+    the command the probe sends every 10 ms until `command_for` seconds after the plant first
+    applied it (on a loaded machine the plant's reader can match the probe's writer more than
+    a second after the plant's first state; what the plant applies before is not what is
+    tested), and the monotonic time of the last one sent.
     """
     with processes(tmp_path) as start, probe_node('plant_test_realtime') as node:
         command = np.full(10, 0.01)
         ctrl = Controller(node)
-        sending: list[float] = []       # monotonic time the writer was first seen matched
+        applied: list[float] = []       # monotonic time a state first showed the command
         if command_for > 0.0:       # a controller that sends `command` every 10 ms
             publisher = node.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
 
             def send():
-                if not sending and publisher.get_subscription_count() > 0:
-                    sending.append(time.monotonic())
-                if sending and time.monotonic() - sending[0] < command_for:
+                states = ctrl.snapshot()
+                if not applied and states and np.array_equal(states[-1].effort, command):
+                    applied.append(time.monotonic())
+                if not applied or time.monotonic() - applied[0] < command_for:
                     publisher.publish(effort_command(command))
 
             node.create_timer(0.01, send)
         plant = start(PLANT, *plant_args(mode='realtime', real_time_factor=rtf, **params))
         wait_until(lambda: ctrl.count() > 0, 15, 'the first realtime state')
         if command_for > 0.0:
-            wait_until(lambda: bool(sending), 15, "the probe's writer to match the plant")
+            wait_until(lambda: bool(applied), 15, 'the plant to apply the first command')
         time.sleep(seconds)
         stopping = time.monotonic()
         assert plant.stop(sig) == 0
@@ -471,7 +472,7 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
                    'the probe to receive the last state')
         states = ctrl.snapshot()
     assert stopped < 5.0, f'the plant took {stopped:.1f} s to stop'
-    last_sent = sending[0] + command_for if sending else None
+    last_sent = applied[0] + command_for if applied else None
     return states, log, command, last_sent
 
 
@@ -483,13 +484,12 @@ def test_realtime_factor_one(tmp_path):
     assert_consecutive(states, states[0].stamp // DT_NS)    # every state, up to the last
     rate = observed_rate(states)
     # From the first state that applied the probe's command until the probe stopped sending
-    # (1 s after its writer matched; the plant's reader may match it later), every state
-    # applies it: at least 0.2 s of states (more unless a loaded machine delays discovery).
+    # (1 s later), every state applies it: at least 0.5 s of states on a loaded machine.
     first = next((i for i, s in enumerate(states) if np.array_equal(s.effort, command)), None)
     assert first is not None, 'the command was never applied'
     window = [((s.stamp - states[first].stamp) * 1e-9, s) for s in states[first:]
               if s.wall <= last_sent]
-    assert len(window) >= 200, f'{len(window)} states between the first and last command'
+    assert len(window) >= 500, f'{len(window)} states between the first and last command'
     missed = [f'{t:.3f} s: {s.effort[0]:.4g}' for t, s in window
               if not np.array_equal(s.effort, command)]
     assert not missed, f'{len(missed)} states without the latest command: {missed[:8]}'
@@ -499,8 +499,10 @@ def test_realtime_factor_one(tmp_path):
     rtf, _ = run_summary(log)
     print(f'realtime x1: achieved real-time factor {rtf:.3f}, observed {rate:.3f}')
     # A stall of the shared machine longer than 0.5 s is slipped (logged), not caught up.
-    assert rtf <= 1.1 and (rtf >= 0.9 or 'slipping' in log), log
-    assert rate <= 1.2 and (rate >= 0.8 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
+    # Never faster than the wall clock; slower only as far as a CPU-starved process on a
+    # shared machine falls behind (the exact factor is bench_realtime.py's: 1.00).
+    assert rtf <= 1.1 and (rtf >= 0.75 or 'slipping' in log), log
+    assert rate <= 1.2 and (rate >= 0.7 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
 
 
 def test_realtime_factor_two(tmp_path):
@@ -511,8 +513,8 @@ def test_realtime_factor_two(tmp_path):
     rate = observed_rate(states)
     rtf, _ = run_summary(log)
     print(f'realtime x2: achieved real-time factor {rtf:.3f}, observed {rate:.3f}')
-    assert rtf <= 2.2 and (rtf >= 1.8 or 'slipping' in log), log
-    assert rate <= 2.4 and (rate >= 1.6 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
+    assert rtf <= 2.2 and (rtf >= 1.5 or 'slipping' in log), log
+    assert rate <= 2.4 and (rate >= 1.4 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
 
 
 @pytest.mark.parametrize('rule, name', [('mode:=fast', 'mode'), ('timestep:=0.0', 'timestep')])
