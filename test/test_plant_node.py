@@ -210,6 +210,8 @@ def test_lone_plant_falls_like_mujoco_in_process(tmp_path):
                                  PROBE_QOS)
         plant = start(PLANT, *plant_args(controller_wait=DISCOVERY))
         wait_until(lambda: listener.count() > steps, 15, f'{steps} lone states')
+        # /clock is published right after each state: it may be one behind at this moment.
+        wait_until(lambda: len(clocks) > steps, 5, f'{steps} /clock messages')
         states = listener.snapshot()[:steps + 1]
         log = plant.log()
     assert "starting at the plan's first knot" in log
