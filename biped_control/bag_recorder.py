@@ -58,8 +58,9 @@ SMALL_BATCH = 16
 COALESCE_PAUSE = 0.002  # s
 #: How often the graph is searched for topics still missing [s].
 DISCOVERY_PERIOD = 0.2
-#: Time allowed at shutdown to take what DDS received but the executor did not [s].
-DRAIN_TIMEOUT = 5.0
+#: Time allowed at shutdown to take what DDS received but the executor did not [s]: well
+#: within the 5 s that biped_launch (like ros2 launch) grants before SIGKILL.
+DRAIN_TIMEOUT = 3.0
 
 
 def default_topics() -> list[str]:
@@ -283,11 +284,13 @@ class BagRecorder(Node):
                     self._announce_topic(topic)
                     batch.append(self._received(topic, *taken))
                     if time.monotonic() > deadline:
-                        self.get_logger().error(
-                            f'{topic.name}: gave up taking the last messages after '
-                            f'{DRAIN_TIMEOUT:g} s; some were not recorded')
                         break
             self._bag.write_batch(batch)
+            if time.monotonic() > deadline:
+                self.get_logger().error(
+                    f'gave up taking the last messages after {DRAIN_TIMEOUT:g} s (at '
+                    f'{topic.name}); some may not be recorded')
+                return
 
     def summary(self, counts: dict[str, int]) -> list[str]:
         """Lines reporting messages per topic and the stamp gaps."""

@@ -36,8 +36,9 @@ from std_msgs.msg import Float64MultiArray
 from biped_control.config import ConfigError, with_changes
 from biped_control.control import ComputedTorqueController, Gains
 from biped_control.controller_step import ControllerStep
+from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
-    SubscriptionPump, command_line_wins, declare_node_config, declare_robot, peer_matched,
+    PeerMatch, SubscriptionPump, command_line_wins, declare_node_config, declare_robot,
     run_node)
 from biped_control.robot import Robot
 from biped_control.ros_interface import (
@@ -104,7 +105,6 @@ class ComputedTorqueControllerNode(Node):
             else:
                 self.get_logger().warning(f'{error}: normal scheduling')
         self._names = description.joint_names
-        self._name_list = list(self._names)
         self._n = len(self._names)
         self._law = ComputedTorqueController.from_config(Robot(description), self._config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -161,6 +161,7 @@ class ComputedTorqueControllerNode(Node):
         self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
                                                    LOOP_QOS)
+        self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub.topic_name)
         self._pump = SubscriptionPump(self, self._state_sub, poll=self._poll)
         period = min(self._config.state_timeout / 4.0, 0.25)
         self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
@@ -211,7 +212,7 @@ class ComputedTorqueControllerNode(Node):
                 return
             try:
                 self._answer(msg)
-            except Exception:   # the context went down (Ctrl-C) between the take and a publish
+            except Exception:   # the context was shut down from outside during the burst
                 if self.context.ok():
                     raise
                 return
@@ -266,11 +267,13 @@ class ComputedTorqueControllerNode(Node):
         plant would then hold for good, waiting for it. On a busy machine the matching can
         take more than half a second, hence the generous wait (it ends as soon as it matches).
         Another reader of the commands (`bag_recorder`) does not count: the process that sends
-        the states must be matched (see :func:`~biped_control.node_support.peer_matched`).
+        the states must be matched (see :class:`~biped_control.node_support.PeerMatch`).
         """
         self._await_reader = False
         deadline = time.monotonic() + _READER_WAIT
-        while not peer_matched(self, self._effort_pub, self._state_sub.topic_name):
+        while not self._plant_matched():
+            if STOP.is_set():
+                return
             if time.monotonic() > deadline:
                 self.get_logger().warning(
                     f'nobody subscribes {self._effort_pub.topic_name}: commands go nowhere')

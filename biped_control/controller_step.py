@@ -4,7 +4,7 @@ The per-state work of `computed_torque_controller`: one state in, three messages
 Free of rclpy (message types only), so that the node and the benchmark run the same code.
 
 A joint state is decoded (the plant's own layout in place, anything else through the
-general :func:`~biped_control.ros_interface.joint_state_arrays`), the plan is sampled at its
+general :func:`~biped_control.messages.joint_state_arrays`), the plan is sampled at its
 stamp, the law computes its four torque terms, and the `effort_commands`,
 `desired_joint_states` and `torque_terms` messages are filled. The node publishes them; the
 controller benchmark (bench/bench_controller.py) times exactly this.

@@ -12,11 +12,12 @@ these instead:
   (the executor is spun with a timeout, the subscription pumps take with one), so the node
   sees it within a fraction of a second, stops its work, lets its publishers wait (bounded)
   for their acknowledgements, and only then is destroyed and the context shut down;
-- a second signal ends the process at once (exit status 128 + signal number), as a second
-  Ctrl-C does in `ros2 launch`.
+- a second signal ends the process (exit status 128 + signal number), as a second Ctrl-C
+  does in `ros2 launch`.
 
 Python runs signal handlers in the main thread between bytecodes, so the handler itself does
-nothing but set the flag.
+nothing but set the flag, and a second signal takes effect once the main thread is back in
+Python: at the latest when the flush's wait (FLUSH_TIMEOUT) ends.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import os
 import signal
 import threading
 from types import FrameType
+from typing import Any
 
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -35,19 +37,23 @@ class StopRequest:
     def __init__(self) -> None:
         """Create the request, not yet installed (the signals keep their handlers)."""
         self._event = threading.Event()
+        self._previous: dict[int, Any] = {}
 
     def install(self) -> None:
-        """Take SIGINT and SIGTERM in this process (call from the main thread)."""
+        """Take SIGINT and SIGTERM in this process (call from the main thread), not stopped."""
+        self._event.clear()
         for signum in _SIGNALS:
-            signal.signal(signum, self._on_signal)
+            self._previous[signum] = signal.signal(signum, self._on_signal)
+
+    def uninstall(self) -> None:
+        """Give SIGINT and SIGTERM back the handlers they had before :meth:`install`."""
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
 
     def is_set(self) -> bool:
         """Return True once a stop was requested."""
         return self._event.is_set()
-
-    def request(self) -> None:
-        """Request the stop, as the first signal does."""
-        self._event.set()
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
         if self._event.is_set():

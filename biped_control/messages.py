@@ -10,6 +10,8 @@ the topic names and QoS profiles.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
@@ -23,6 +25,12 @@ KNOT_LABEL = 'knot'
 ROW_LABEL = 't_q_qd_qdd'
 TERM_LABEL = 'term'
 JOINT_LABEL = 'joint'
+
+
+def type_name(message: Any) -> str:
+    """Return 'pkg/msg/Name' of a message class or message object (rosidl's Python types)."""
+    cls = message if isinstance(message, type) else type(message)
+    return f"{cls.__module__.split('.')[0]}/msg/{cls.__name__}"
 
 
 class MessageError(ValueError):

@@ -11,6 +11,7 @@ with one line naming the parameter.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 import time
@@ -29,6 +30,7 @@ from biped_control.config import (
     NODE_SECTIONS, SHARED_SECTION, ConfigError, RobotDescription, build_section,
     default_config_path, read_parameter_file)
 from biped_control.graceful_stop import STOP
+from biped_control.messages import type_name
 
 #: Longest wait of the main loop before it looks at the stop request [s].
 STOP_POLL = 0.1
@@ -110,7 +112,7 @@ def _participant(info: Any) -> tuple[int, ...]:
     return tuple(info.endpoint_gid[:12])
 
 
-def peer_matched(node: Node, writer: Any, peer_writes: str, reader: Any = None) -> bool:
+class PeerMatch:
     """
     Tell whether a peer reads what `writer` publishes and publishes topic `peer_writes`.
 
@@ -118,19 +120,54 @@ def peer_matched(node: Node, writer: Any, peer_writes: str, reader: Any = None) 
     reader is matched never reaches it, and the loop stalls at its first step. A reader of
     `writer`'s topic is not necessarily the peer (`bag_recorder` and `topic_echo` read the
     same topics), so a process that publishes `peer_writes` must also read `writer`'s topic
-    in the graph, and every such reader the graph knows must be matched by `writer` (and,
-    with `reader`, every writer of `peer_writes` by `reader`). Processes are told apart by
-    their DDS participant, not by node name: the graph reports endpoints whose node it has
-    not learnt yet under one placeholder name.
+    in the graph, and every reader of the same type that the graph knows must be matched by
+    `writer` (and, with `reader`, every such writer of `peer_writes` by `reader`). Processes
+    are told apart by their DDS participant, not by node name: the graph reports endpoints
+    whose node it has not learnt yet under one placeholder name. (A reader of the same type
+    with a QoS that can never match would hold it False; the graph's QoS of remote endpoints
+    reports infinite durations in a form that `qos_check_compatible` misreads, so it is not
+    filtered on.)
+
+    Asking the graph costs ~60 us, so while the match counts stay the same the answer is
+    reused for up to REFRESH seconds; no reader or no writer matched is answered at once.
     """
-    readers = node.get_subscriptions_info_by_topic(writer.topic_name)
-    writers = node.get_publishers_info_by_topic(peer_writes)
-    if writer.get_subscription_count() < len(readers):
-        return False
-    if reader is not None and reader.get_publisher_count() < len(writers):
-        return False
-    reading = {_participant(info) for info in readers}
-    return any(_participant(info) in reading for info in writers)
+
+    REFRESH = 0.02     # s (wall)
+
+    def __init__(self, node: Node, writer: Any, peer_writes: str, reader: Any = None) -> None:
+        """Watch `writer` (and `reader`, whose topic is `peer_writes`) of `node`."""
+        self._node, self._writer, self._reader = node, writer, reader
+        self._peer_writes = peer_writes
+        self._type = type_name(writer.msg_type)
+        self._counts: tuple[int, int] | None = None
+        self._checked = -math.inf
+        self._answer = False
+
+    def __call__(self) -> bool:
+        """Return True when the peer is matched both ways."""
+        counts = (self._writer.get_subscription_count(),
+                  1 if self._reader is None else self._reader.get_publisher_count())
+        if 0 in counts:
+            return False
+        now = time.monotonic()
+        if counts != self._counts or now - self._checked > self.REFRESH:
+            self._counts, self._checked = counts, now
+            self._answer = self._ask_graph(counts)
+        return self._answer
+
+    def _ask_graph(self, counts: tuple[int, int]) -> bool:
+        writer, reader = self._writer, self._reader
+        readers = [info for info in self._node.get_subscriptions_info_by_topic(writer.topic_name)
+                   if info.topic_type == self._type]
+        writers = self._node.get_publishers_info_by_topic(self._peer_writes)
+        if reader is not None:
+            writers = [info for info in writers if info.topic_type == type_name(reader.msg_type)]
+            if counts[1] < len(writers):
+                return False
+        if counts[0] < len(readers):
+            return False
+        reading = {_participant(info) for info in readers}
+        return any(_participant(info) in reading for info in writers)
 
 
 class SubscriptionPump:
@@ -280,9 +317,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     A parameter error ends the process with status 2 and one line on stderr naming the
     parameter, without a traceback. With `node_name`, plain ``-p name:=value`` rules win over
     the parameter file's section of that node (see :func:`command_line_wins`). On a stop
-    request the node's publishers first wait up to FLUSH_TIMEOUT for their readers'
-    acknowledgements (see :mod:`biped_control.graceful_stop`), so nothing it published is
-    lost to a reader that was still catching up.
+    request the node's own threads are stopped first (its ``stop_work()``, if it has one),
+    then its publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
+    :mod:`biped_control.graceful_stop`), so nothing it published is lost to a reader that was
+    still catching up.
     """
     use_package_dds_profile()
     rclpy.init(args=args if node_name is None else command_line_wins(args, node_name),
@@ -302,10 +340,13 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         pass
     finally:
         if node is not None:
+            if hasattr(node, 'stop_work'):
+                node.stop_work()
             if rclpy.ok():
                 flush_publishers(node, FLUSH_TIMEOUT)
             node.destroy_node()
         rclpy.try_shutdown()
+        STOP.uninstall()
     return 0
 
 

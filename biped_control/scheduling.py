@@ -19,21 +19,25 @@ def use_fifo_priority(priority: int) -> str | None:
     """
     Put every thread of this process under SCHED_FIFO at `priority` (1-98).
 
-    Returns None on success, or the reason it could not be done (nothing is changed then,
-    except threads already switched before the failure, which are switched back).
+    Returns None on success, or the reason it could not be done (nothing is changed then:
+    threads already switched before the failure get their previous policy back).
     """
     if not 1 <= priority <= 98:
         raise ValueError(f'priority must be 1..98, got {priority}')
-    switched = []
+    switched: list[tuple[int, int, os.sched_param]] = []
     for tid in (int(name) for name in os.listdir('/proc/self/task')):
         try:
+            previous = (tid, os.sched_getscheduler(tid), os.sched_getparam(tid))
             os.sched_setscheduler(tid, os.SCHED_FIFO, os.sched_param(priority))
         except ProcessLookupError:
             continue            # the thread ended meanwhile
         except PermissionError as err:
-            for done in switched:
-                os.sched_setscheduler(done, os.SCHED_OTHER, os.sched_param(0))
+            for done, policy, param in switched:
+                try:
+                    os.sched_setscheduler(done, policy, param)
+                except ProcessLookupError:
+                    pass
             return (f'SCHED_FIFO priority {priority} not permitted ({err.strerror}); needs '
                     'root, CAP_SYS_NICE or an rtprio limit (ulimit -r)')
-        switched.append(tid)
+        switched.append(previous)
     return None

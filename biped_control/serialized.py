@@ -30,6 +30,8 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from rosbags.typesys import Stores, get_typestore
 
+from biped_control.messages import type_name
+
 #: The CDR encapsulation header of little-endian plain CDR, what rclpy writes on x86/ARM.
 _CDR_LE = b'\x00\x01'
 _STAMP = struct.Struct('<iI')
@@ -39,11 +41,6 @@ _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _DTYPES = {'double': np.float64, 'float': np.float32, 'int8': np.int8, 'uint8': np.uint8,
            'octet': np.uint8, 'int16': np.int16, 'uint16': np.uint16, 'int32': np.int32,
            'uint32': np.uint32, 'int64': np.int64, 'uint64': np.uint64, 'boolean': np.bool_}
-
-
-def _typename(msg: Any) -> str:
-    """Return 'pkg/msg/Name' of an rclpy message object."""
-    return f"{type(msg).__module__.split('.')[0]}/msg/{type(msg).__name__}"
 
 
 def _element_type(field_type: str) -> str | None:
@@ -70,12 +67,12 @@ def _to_rosbags(msg: Any) -> Any:
                             for item in value]
         else:
             values[name] = value
-    return _TYPESTORE.types[_typename(msg)](**values)
+    return _TYPESTORE.types[type_name(msg)](**values)
 
 
 def cdr_bytes(msg: Any) -> bytes:
     """Serialise an rclpy message object as Fast DDS sends it (LE CDR; padding zeroed)."""
-    return bytes(_TYPESTORE.serialize_cdr(_to_rosbags(msg), _typename(msg)))
+    return bytes(_TYPESTORE.serialize_cdr(_to_rosbags(msg), type_name(msg)))
 
 
 def _sentinel(index: int, length: int) -> np.ndarray:
@@ -123,32 +120,39 @@ class SerializedMessage:
         if stamp is not None:
             holder, field = _resolve(msg, stamp)
             setattr(holder, field, Time(sec=_STAMP_SENTINEL[0], nanosec=_STAMP_SENTINEL[1]))
-        buffer = bytearray(cdr_bytes(msg))
-        if buffer[:2] != _CDR_LE:
-            raise NotImplementedError(f'unexpected CDR encapsulation {bytes(buffer[:2])!r}')
-        self._buffer = buffer
+        serialized = cdr_bytes(msg)
+        if serialized[:2] != _CDR_LE:
+            raise NotImplementedError(f'unexpected CDR encapsulation {serialized[:2]!r}')
+        # CDR aligns the payload after its 4-byte encapsulation header: 4 bytes of slack in
+        # front put every float64 on an 8-byte boundary (numpy writes aligned data faster).
+        storage = np.zeros(len(serialized) + 4, dtype=np.uint8)
+        self._buffer = buffer = storage[4:]
+        buffer[:] = np.frombuffer(serialized, dtype=np.uint8)
         #: Writable float64 views into the buffer, by field name.
-        self.arrays = {
-            name: np.frombuffer(buffer, dtype=float, count=values.size,
-                                offset=_locate(buffer, values.tobytes(), name))
-            for name, values in sentinels.items()}
-        self._stamp_offset = (None if stamp is None else
-                              _locate(buffer, _STAMP.pack(*_STAMP_SENTINEL), stamp))
+        self.arrays: dict[str, np.ndarray] = {}
+        for name, values in sentinels.items():
+            offset = _locate(serialized, values.tobytes(), name)
+            self.arrays[name] = buffer[offset:offset + 8 * values.size].view(np.float64)
+            self.arrays[name][:] = 0.0
+        self._stamp_offset: int | None = None
         if stamp is not None:
+            self._stamp_offset = _locate(serialized, _STAMP.pack(*_STAMP_SENTINEL), stamp)
             self.set_stamp(Time())
-        for view in self.arrays.values():
-            view[:] = 0.0
 
     def set_stamp(self, stamp: Time) -> None:
         """Write the stamp (sec, nanosec of a builtin_interfaces/Time)."""
-        _STAMP.pack_into(self._buffer, self._stamp_offset, stamp.sec, stamp.nanosec)
+        self._pack_stamp(stamp.sec, stamp.nanosec)
 
     def set_stamp_ns(self, nanoseconds: int) -> None:
         """Write the stamp from integer nanoseconds."""
-        sec, nanosec = divmod(nanoseconds, 1_000_000_000)
+        self._pack_stamp(*divmod(nanoseconds, 1_000_000_000))
+
+    def _pack_stamp(self, sec: int, nanosec: int) -> None:
+        if self._stamp_offset is None:
+            raise TypeError('this SerializedMessage was built without a stamp field')
         _STAMP.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
 
     @property
     def data(self) -> bytes:
         """The serialized message as it stands, for ``Publisher.publish``."""
-        return bytes(self._buffer)
+        return self._buffer.tobytes()

@@ -112,7 +112,7 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     n = sim.model.nv
     rows = steps + 1
     # The pipeline's clock: t_k = k * timestep in integer nanoseconds, as the plant stamps
-    # (the same float as the per-step k * dt_ns / 1e9 below).
+    # (the same floats as the controller's stamp_ns / 1e9).
     dt_ns = int(round(dt * 1e9))
     t = np.arange(rows) * dt_ns / 1e9
     q, qd = np.empty((rows, n)), np.empty((rows, n))

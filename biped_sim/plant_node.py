@@ -61,7 +61,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
-    NeverExecuted, SubscriptionPump, declare_node_config, declare_robot, peer_matched, run_node)
+    NeverExecuted, PeerMatch, SubscriptionPump, declare_node_config, declare_robot, run_node)
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
@@ -171,6 +171,8 @@ class MujocoPlantNode(Node):
         self._command_sub = self.create_subscription(
             Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS,
             callback_group=NeverExecuted() if config.mode == 'realtime' else None)
+        self._peer = PeerMatch(self, self._state_pub, self._command_sub.topic_name,
+                               self._command_sub)
         self._pump = SubscriptionPump(self, self._command_sub, poll=_POLL)
         self._plan_sub = self.create_subscription(
             Float64MultiArray, JOINT_REFERENCE, self._on_plan, PLAN_QOS)
@@ -207,8 +209,7 @@ class MujocoPlantNode(Node):
 
     def _matched(self) -> bool:
         """Tell whether a controller is matched both ways (reads states, sends commands)."""
-        return peer_matched(self, self._state_pub, self._command_sub.topic_name,
-                            self._command_sub)
+        return self._peer()
 
     def _on_startup_tick(self) -> None:
         matched = self._matched()
@@ -363,7 +364,7 @@ class MujocoPlantNode(Node):
                 return
             try:
                 self._handle_command(msg)
-            except Exception:   # the context went down (Ctrl-C) between the take and a publish
+            except Exception:   # the context was shut down from outside during the burst
                 if self.context.ok():
                     raise
                 return
@@ -440,7 +441,7 @@ class MujocoPlantNode(Node):
             self._publish_or_hold()
         while self._pump.take(0.0, False) is not None:
             pass                        # nothing from before the start answers our states
-        while not self._stop.is_set():
+        while not (self._stop.is_set() or STOP.is_set()):
             deadline += period
             if not self._take_commands_until(deadline):
                 break
@@ -462,7 +463,7 @@ class MujocoPlantNode(Node):
                             f'no command for {silent:.3f} s: zero torque + damping',
                             throttle_duration_sec=_THROTTLE)
                     self._safe_step()
-            except Exception:       # the context went down under the thread at shutdown
+            except Exception:       # the context was shut down from outside under the thread
                 if self._stop.is_set() or not self.context.ok():
                     break
                 raise
@@ -588,11 +589,15 @@ class MujocoPlantNode(Node):
         if not self._paused:
             self.get_logger().info(self._rtf_line(now - mark_wall, steps - mark_steps))
 
-    def destroy_node(self) -> None:
-        """Stop the stepping thread, log the run's summary, close the viewer."""
+    def stop_work(self) -> None:
+        """Stop the stepping thread (before the publishers are flushed; idempotent)."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(_JOIN_TIMEOUT)
+
+    def destroy_node(self) -> None:
+        """Stop the stepping thread, log the run's summary, close the viewer."""
+        self.stop_work()
         if self._phase != _WAITING:
             # Up to the last step: the time a stop request takes is not the loop's.
             wall = max(self._last_step_wall, self._start_wall) - self._start_wall

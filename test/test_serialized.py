@@ -133,3 +133,13 @@ def test_templates_start_at_zero_and_bad_templates_are_refused():
     assert serialized.data == cdr_bytes(template)
     with pytest.raises(ValueError, match='velocity: the template array is empty'):
         SerializedMessage(template, ('velocity',))
+
+
+def test_array_views_are_aligned_and_stamps_need_a_stamp_field():
+    serialized = SerializedMessage(_joint_state(('position', 'velocity', 'effort')),
+                                   ('position', 'velocity', 'effort'), stamp='header.stamp')
+    assert all(view.flags.aligned and view.flags.writeable
+               for view in serialized.arrays.values())
+    effort = SerializedMessage(effort_command(np.zeros(10)), ('data',))
+    with pytest.raises(TypeError, match='without a stamp field'):
+        effort.set_stamp_ns(0)
