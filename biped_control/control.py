@@ -157,13 +157,7 @@ class ComputedTorqueController:
         np.subtract(law, nonlinear, out[0])
         np.subtract(nonlinear, gravity, out[1])
         out[2] = gravity
-        total = out[3]
-        np.maximum(law, self._lower, out=total)
-        np.minimum(total, self._upper, out=total)
-        saturated = np.not_equal(total, law, out=self._saturated)
-        if self._integral_on:
-            self._integrate(law, saturated, dt)
-        return saturated
+        return self._saturate_into(law, dt, out[3])
 
     def torque_into(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
                     qd_ref: np.ndarray, qdd_ref: np.ndarray, dt: float,
@@ -176,10 +170,13 @@ class ComputedTorqueController:
         its split into terms (stability searches, long studies). The returned (n,) bool array
         is scratch, overwritten by the next call.
         """
-        law = self._law(q, qd, q_ref, qd_ref, qdd_ref)
-        np.maximum(law, self._lower, out=out)
-        np.minimum(out, self._upper, out=out)
-        saturated = np.not_equal(out, law, out=self._saturated)
+        return self._saturate_into(self._law(q, qd, q_ref, qd_ref, qdd_ref), dt, out)
+
+    def _saturate_into(self, law: np.ndarray, dt: float, total: np.ndarray) -> np.ndarray:
+        """Write the law clamped to the torque limit into `total`, integrate; return the mask."""
+        np.maximum(law, self._lower, out=total)
+        np.minimum(total, self._upper, out=total)
+        saturated = np.not_equal(total, law, out=self._saturated)
         if self._integral_on:
             self._integrate(law, saturated, dt)
         return saturated

@@ -39,12 +39,11 @@ from biped_control.controller_step import ControllerStep
 from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
     PeerMatch, SubscriptionPump, command_line_wins, declare_node_config, declare_robot,
-    run_node)
+    run_node, use_realtime_priority)
 from biped_control.robot import Robot
 from biped_control.ros_interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
-from biped_control.scheduling import use_fifo_priority
 from biped_control.trajectory import KnotTable
 
 NODE_NAME = SECTION = 'computed_torque_controller'
@@ -93,17 +92,11 @@ class ComputedTorqueControllerNode(Node):
             self.get_logger().info('use_sim_time: the plan is sampled at the stamps of the '
                                    'joint states (sim time); the node clock stays on system '
                                    'time')
-        self._poll = _POLL
-        if self._config.realtime_priority:
-            error = use_fifo_priority(self._config.realtime_priority)
-            if error is None:
-                # A FIFO thread that polls would keep normally scheduled processes (the
-                # recorder) off its core: block for each state instead.
-                self._poll = 0.0
-                self.get_logger().info('realtime scheduling: SCHED_FIFO priority '
-                                       f'{self._config.realtime_priority}; no polling')
-            else:
-                self.get_logger().warning(f'{error}: normal scheduling')
+        # A FIFO thread that polls would keep normally scheduled processes (the recorder) off
+        # its core: under SCHED_FIFO the pump blocks for each state instead.
+        fifo = (self._config.realtime_priority > 0
+                and use_realtime_priority(self, self._config.realtime_priority))
+        self._poll = 0.0 if fifo else _POLL
         self._names = description.joint_names
         self._n = len(self._names)
         self._law = ComputedTorqueController.from_config(Robot(description), self._config)

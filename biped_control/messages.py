@@ -111,14 +111,20 @@ def effort_values(msg: Float64MultiArray, n_joints: int) -> np.ndarray:
     return _finite_vector('effort command', msg.data, n_joints)
 
 
+def _matrix_message(values: np.ndarray, row_label: str, column_label: str
+                    ) -> Float64MultiArray:
+    """Return a row-major 2-D Float64MultiArray of `values` with labelled dimensions."""
+    rows, cols = values.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=row_label, size=rows, stride=rows * cols),
+                      MultiArrayDimension(label=column_label, size=cols, stride=cols)]
+    msg.data = values.ravel().tolist()
+    return msg
+
+
 def torque_terms_message(terms: np.ndarray) -> Float64MultiArray:
     """torque_terms message: (4, n) rows inertial, coriolis_centrifugal, gravity, total."""
-    rows, cols = terms.shape
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=TERM_LABEL, size=rows, stride=rows * cols),
-                      MultiArrayDimension(label=JOINT_LABEL, size=cols, stride=cols)]
-    msg.data = terms.ravel().tolist()
-    return msg
+    return _matrix_message(terms, TERM_LABEL, JOINT_LABEL)
 
 
 def torque_terms_array(msg: Float64MultiArray) -> np.ndarray:
@@ -131,13 +137,7 @@ def torque_terms_array(msg: Float64MultiArray) -> np.ndarray:
 
 def plan_message(table: KnotTable) -> Float64MultiArray:
     """joint_reference message: the knot table, dims 'knot' (K) and 't_q_qd_qdd' (1 + 3n)."""
-    rows = table.to_rows()
-    k, width = rows.shape
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=KNOT_LABEL, size=k, stride=k * width),
-                      MultiArrayDimension(label=ROW_LABEL, size=width, stride=width)]
-    msg.data = rows.ravel().tolist()
-    return msg
+    return _matrix_message(table.to_rows(), KNOT_LABEL, ROW_LABEL)
 
 
 def plan_table(msg: Float64MultiArray, n_joints: int) -> KnotTable:

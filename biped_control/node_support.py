@@ -31,6 +31,7 @@ from biped_control.config import (
     default_config_path, read_parameter_file)
 from biped_control.graceful_stop import STOP
 from biped_control.messages import type_name
+from biped_control.scheduling import use_fifo_priority
 
 #: Longest wait of the main loop before it looks at the stop request [s].
 STOP_POLL = 0.1
@@ -107,6 +108,16 @@ def use_package_dds_profile() -> None:
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
 
 
+def use_realtime_priority(node: Node, priority: int) -> bool:
+    """Run `node`'s process under SCHED_FIFO at `priority`; log the outcome, True if done."""
+    error = use_fifo_priority(priority)
+    if error is None:
+        node.get_logger().info(f'realtime scheduling: SCHED_FIFO priority {priority}')
+    else:
+        node.get_logger().warning(f'{error}: normal scheduling')
+    return error is None
+
+
 def _participant(info: Any) -> tuple[int, ...]:
     """Return the DDS participant of a graph endpoint: the 12-byte prefix of its GUID."""
     return tuple(info.endpoint_gid[:12])
@@ -139,6 +150,7 @@ class PeerMatch:
         self._node, self._writer, self._reader = node, writer, reader
         self._peer_writes = peer_writes
         self._type = type_name(writer.msg_type)
+        self._peer_type = None if reader is None else type_name(reader.msg_type)
         self._counts: tuple[int, int] | None = None
         self._checked = -math.inf
         self._answer = False
@@ -161,7 +173,7 @@ class PeerMatch:
                    if info.topic_type == self._type]
         writers = self._node.get_publishers_info_by_topic(self._peer_writes)
         if reader is not None:
-            writers = [info for info in writers if info.topic_type == type_name(reader.msg_type)]
+            writers = [info for info in writers if info.topic_type == self._peer_type]
             if counts[1] < len(writers):
                 return False
         if counts[0] < len(readers):

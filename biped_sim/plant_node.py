@@ -61,11 +61,11 @@ from std_srvs.srv import SetBool, Trigger
 
 from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
-    NeverExecuted, PeerMatch, SubscriptionPump, declare_node_config, declare_robot, run_node)
+    NeverExecuted, PeerMatch, SubscriptionPump, declare_node_config, declare_robot, run_node,
+    use_realtime_priority)
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
-from biped_control.scheduling import use_fifo_priority
 from biped_control.serialized import SerializedMessage
 from biped_sim.plant import MujocoPlant
 
@@ -111,7 +111,7 @@ class MujocoPlantNode(Node):
                                    'node clock stays on system time')
         if config.realtime_priority:
             if config.mode == 'realtime':
-                self._use_fifo(config.realtime_priority)
+                use_realtime_priority(self, config.realtime_priority)
             else:
                 self.get_logger().info('realtime_priority applies to realtime mode only: '
                                        'lockstep keeps normal scheduling')
@@ -200,13 +200,6 @@ class MujocoPlantNode(Node):
         self.get_logger().warning(f'MuJoCo: {text.strip()}', throttle_duration_sec=_THROTTLE)
 
     # -- start-up -----------------------------------------------------------------------------
-    def _use_fifo(self, priority: int) -> None:
-        error = use_fifo_priority(priority)
-        if error is None:
-            self.get_logger().info(f'realtime scheduling: SCHED_FIFO priority {priority}')
-        else:
-            self.get_logger().warning(f'{error}: normal scheduling')
-
     def _matched(self) -> bool:
         """Tell whether a controller is matched both ways (reads states, sends commands)."""
         return self._peer()
