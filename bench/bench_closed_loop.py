@@ -119,9 +119,16 @@ def _parts(config, plan, result, repeats: int) -> list[tuple[str, float]]:
         for k in rows:
             plan.sample(times[k])
 
+    states = np.concatenate([q, qd], axis=1)
+    references = np.concatenate([q_ref, qd_ref], axis=1)
+
     def compute_into() -> None:
         for k in rows:
-            law.compute_into(q[k], qd[k], q_ref[k], qd_ref[k], qdd_ref[k], 1e-3, out)
+            law.compute_into(states[k], references[k], qdd_ref[k], 1e-3, out)
+
+    def torque_into() -> None:
+        for k in rows:
+            law.torque_into(states[k], references[k], qdd_ref[k], 1e-3, out[3])
 
     def compute() -> None:
         for k in rows:
@@ -130,6 +137,7 @@ def _parts(config, plan, result, repeats: int) -> list[tuple[str, float]]:
     parts = {'mj_step': mj_step, 'restoring the recorded state (subtracted)': restore,
              'rnea': rnea, 'plan.sample (scalar t)': sample,
              'law.compute_into (4 terms into a row)': compute_into,
+             'law.torque_into (the applied torque only)': torque_into,
              'law.compute (TorqueTerms, the node\'s call)': compute}
     figures = common.interleave(
         {name: (lambda f: lambda: common.time_once(f) / len(rows))(f)

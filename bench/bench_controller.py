@@ -115,8 +115,9 @@ def main(argv: list[str] | None = None) -> int:
             pin.rnea, [(model, data, q, qd, accel) for q, qd in arrays]),
         'part: decode': lambda: _each(filled.decode, each_msg),
         'part: KnotTable.sample': lambda: _each(plan.sample, [(t,) for t in stamps]),
-        'part: law.compute_into': lambda: _each(
-            law.compute_into, [(q, qd, *ref, 1e-3, terms) for (q, qd), ref in zip(arrays, refs)]),
+        'part: law.compute_into': lambda: _each(law.compute_into, [
+            (np.concatenate([q, qd]), np.concatenate(ref[:2]), ref[2], 1e-3, terms)
+            for (q, qd), ref in zip(arrays, refs)]),
         'compare: rclpy serialise 3 objects': lambda: 3 * _each(
             serialize_message, [(m,) for m in objects] * (count // 3)),
     }

@@ -68,6 +68,14 @@ class TorqueTerms:
         return np.stack([self.inertial, self.coriolis_centrifugal, self.gravity, self.total])
 
 
+def stack_state(positions: np.ndarray, velocities: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Write [positions; velocities] (each (n,)) into `out` (2n,) and return it."""
+    n = len(positions)
+    out[:n] = positions
+    out[n:] = velocities
+    return out
+
+
 class ComputedTorqueController:
     """The control law on a Pinocchio model (possibly a mismatched one, for studies)."""
 
@@ -83,8 +91,15 @@ class ComputedTorqueController:
         self.torque_limit = torque_limit
         self.integral_limit = float(integral_limit)
         self.integral = np.zeros(n)
-        # Scratch of the per-step work (compute, compute_into): one call at a time.
-        self._error = np.empty(n)
+        # Scratch of the per-step work: one call at a time. The servo works on stacked
+        # [positions; velocities] vectors (2n,), which halves its numpy calls (each costs
+        # far more than its ten multiplications) and keeps every element's rounding.
+        self._n = n
+        self._state, self._reference = np.empty(2 * n), np.empty(2 * n)   # for compute()
+        self._state_error = np.empty(2 * n)         # [q_ref - q; qd_ref - qd]
+        self._error = self._state_error[:n]         # a view: the integrator's input
+        self._weighted = np.empty(2 * n)            # [K_p e; K_v e_dot]
+        self._p_term, self._v_term = self._weighted[:n], self._weighted[n:]
         self._servo = np.empty(n)
         self._scratch = np.empty(n)
         self._saturated = np.empty(n, dtype=bool)
@@ -97,7 +112,8 @@ class ComputedTorqueController:
     @gains.setter
     def gains(self, gains: Gains) -> None:
         self._gains = gains
-        self._kp, self._kv, self._ki = gains.kp, gains.kv, gains.ki
+        self._ki = gains.ki
+        self._kpv = np.concatenate([gains.kp, gains.kv])   # multiplies [e; e_dot]
         self._integral_on = bool(np.any(gains.ki))
 
     @property
@@ -132,89 +148,96 @@ class ComputedTorqueController:
     def compute(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
                 qdd_ref: np.ndarray, dt: float) -> TorqueTerms:
         """Torques for state (q, qd) tracking (q_ref, qd_ref, qdd_ref); dt [s] integrates e."""
-        law, gravity, nonlinear = self._model_terms(q, qd, q_ref, qd_ref, qdd_ref)
-        total = np.maximum(law, self._lower)
-        np.minimum(total, self._upper, out=total)
+        state, reference = self._state, self._reference
+        stack_state(q, qd, state)
+        stack_state(q_ref, qd_ref, reference)
+        law, gravity, nonlinear = self._model_terms(state, reference, qdd_ref)
+        total = np.empty_like(law)
+        self._clamp_into(law, total)
         saturated = total != law
         if self._integral_on:
             self._integrate(law, saturated, dt)
         return TorqueTerms(inertial=law - nonlinear, coriolis_centrifugal=nonlinear - gravity,
                            gravity=gravity, total=total, saturated=saturated)
 
-    def compute_into(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
-                     qd_ref: np.ndarray, qdd_ref: np.ndarray, dt: float,
-                     out: np.ndarray) -> np.ndarray:
+    def compute_into(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray,
+                     dt: float, out: np.ndarray) -> np.ndarray:
         """
         Write one step's torque terms into `out` (4, n), rows TERM_NAMES; return `saturated`.
 
-        The same numbers as :meth:`compute`, bit for bit, without building a
-        :class:`TorqueTerms`: the form for 1 kHz loops that record or publish the (4, n)
-        layout directly (``out[3]`` is the applied torque). The returned (n,) bool array is
-        scratch, overwritten by the next call: copy it to keep it.
+        `state` is [q; qd] and `reference` [q_ref; qd_ref], each (2n,) (see
+        :func:`stack_state`). The same numbers as :meth:`compute`, bit for bit, without
+        building a :class:`TorqueTerms`: the form for 1 kHz loops that record or publish the
+        (4, n) layout directly (``out[3]`` is the applied torque). The returned (n,) bool
+        array is scratch, overwritten by the next call: copy it to keep it.
         """
-        law, gravity, nonlinear = self._model_terms(q, qd, q_ref, qd_ref, qdd_ref)
+        law, gravity, nonlinear = self._model_terms(state, reference, qdd_ref)
         # The third argument of a ufunc is its output: no temporaries.
         np.subtract(law, nonlinear, out[0])
         np.subtract(nonlinear, gravity, out[1])
         out[2] = gravity
-        return self._saturate_into(law, dt, out[3])
-
-    def torque_into(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
-                    qd_ref: np.ndarray, qdd_ref: np.ndarray, dt: float,
-                    out: np.ndarray) -> np.ndarray:
-        """
-        Write the applied (saturated) torque into `out` (n,); return `saturated`.
-
-        The torque of :meth:`compute_into` (its ``out[3]``), bit for bit, and the same
-        integrator update, from one Pinocchio pass: for loops that need the command but not
-        its split into terms (stability searches, long studies). The returned (n,) bool array
-        is scratch, overwritten by the next call.
-        """
-        return self._saturate_into(self._law(q, qd, q_ref, qd_ref, qdd_ref), dt, out)
-
-    def _saturate_into(self, law: np.ndarray, dt: float, total: np.ndarray) -> np.ndarray:
-        """Write the law clamped to the torque limit into `total`, integrate; return the mask."""
-        np.maximum(law, self._lower, out=total)
-        np.minimum(total, self._upper, out=total)
-        saturated = np.not_equal(total, law, out=self._saturated)
+        self._clamp_into(law, out[3])
+        saturated = np.not_equal(out[3], law, out=self._saturated)
         if self._integral_on:
             self._integrate(law, saturated, dt)
         return saturated
 
-    def _model_terms(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray,
-                     qd_ref: np.ndarray, qdd_ref: np.ndarray
+    def torque_into(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray,
+                    dt: float, out: np.ndarray) -> None:
+        """
+        Write the applied (saturated) torque into `out` (n,).
+
+        Arguments as :meth:`compute_into`, whose ``out[3]`` this is, bit for bit, with the
+        same integrator update, from one Pinocchio pass and no saturation mask unless the
+        integrator needs it: for loops that need the command but not its split into terms
+        (the in-process closed loop's stability searches and long studies).
+        """
+        law = self._law(state, reference, qdd_ref)
+        # _clamp_into, inline: this runs once per step of the in-process loop.
+        np.maximum(law, self._lower, out=out)
+        np.minimum(out, self._upper, out=out)
+        if self._integral_on:
+            self._integrate(law, np.not_equal(out, law, out=self._saturated), dt)
+
+    def _clamp_into(self, law: np.ndarray, total: np.ndarray) -> None:
+        """Write the law clamped to +-torque_limit into `total`."""
+        np.maximum(law, self._lower, out=total)
+        np.minimum(total, self._upper, out=total)
+
+    def _model_terms(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         Return the unsaturated law M v + h + G, then G and h + G, each a new (n,) array.
 
         Leaves the position error q_ref - q in ``self._error`` for the integrator.
         """
-        model, data = self._model, self._data
+        model, data, n = self._model, self._data, self._n
+        q = state[:n]
         # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
         # (Pinocchio's Python bindings return new arrays, not views of `data`.)
-        return (self._law(q, qd, q_ref, qd_ref, qdd_ref),
+        return (self._law(state, reference, qdd_ref),
                 pin.computeGeneralizedGravity(model, data, q),
-                pin.nonLinearEffects(model, data, q, qd))
+                pin.nonLinearEffects(model, data, q, state[n:]))
 
-    def _law(self, q: np.ndarray, qd: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
-             qdd_ref: np.ndarray) -> np.ndarray:
+    def _law(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray
+             ) -> np.ndarray:
         """
         Return the unsaturated law M v + h + G as a new (n,) array: one RNEA.
 
         Leaves the position error q_ref - q in ``self._error`` for the integrator.
         """
-        error, servo, scratch = self._error, self._servo, self._scratch
-        # servo = qdd_ref + K_v (qd_ref - qd) + K_p e (+ K_i integral), in this order.
-        np.subtract(q_ref, q, error)
-        np.subtract(qd_ref, qd, scratch)
-        np.multiply(self._kv, scratch, scratch)
-        np.add(qdd_ref, scratch, servo)
-        np.multiply(self._kp, error, scratch)
-        np.add(servo, scratch, servo)
+        servo, n = self._servo, self._n
+        # servo = qdd_ref + K_v (qd_ref - qd) + K_p e (+ K_i integral), in this order: the
+        # rounding every implementation of the law (node, closed loop, tests) shares.
+        np.subtract(reference, state, self._state_error)
+        np.multiply(self._kpv, self._state_error, self._weighted)
+        np.add(qdd_ref, self._v_term, servo)
+        np.add(servo, self._p_term, servo)
         if self._integral_on:
+            scratch = self._scratch
             np.multiply(self._ki, self.integral, scratch)
             np.add(servo, scratch, servo)
-        return pin.rnea(self._model, self._data, q, qd, servo)
+        return pin.rnea(self._model, self._data, state[:n], state[n:], servo)
 
     def _integrate(self, law: np.ndarray, saturated: np.ndarray, dt: float) -> None:
         """Integrate the error of this step (anti-windup: conditional integration)."""

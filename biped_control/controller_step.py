@@ -62,6 +62,10 @@ class ControllerStep:
         self._terms = self.terms.arrays['data'].reshape(len(TERM_NAMES), n)
         self._position = self.desired.arrays['position']
         self._velocity = self.desired.arrays['velocity']
+        # The law's stacked inputs [q; qd] and [q_ref; qd_ref], with views of their halves.
+        self._state, self._reference = np.empty(2 * n), np.empty(2 * n)
+        self._state_halves = self._state[:n], self._state[n:]
+        self._reference_halves = self._reference[:n], self._reference[n:]
 
     def decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
         """
@@ -106,8 +110,14 @@ class ControllerStep:
         the (n,) bool mask of saturated joints (scratch, overwritten by the next call).
         """
         q_ref, qd_ref, qdd_ref = self.plan.sample(stamp_ns / 1e9)
+        position, velocity = self._state_halves
+        position[:] = q
+        velocity[:] = qd
+        position, velocity = self._reference_halves
+        position[:] = q_ref
+        velocity[:] = qd_ref
         terms = self._terms
-        saturated = self.law.compute_into(q, qd, q_ref, qd_ref, qdd_ref, dt, terms)
+        saturated = self.law.compute_into(self._state, self._reference, qdd_ref, dt, terms)
         self._effort[:] = terms[3]
         self.desired.set_stamp(stamp)
         self._position[:] = q_ref

@@ -20,7 +20,11 @@ from tqdm import tqdm
 from biped_control.config import BipedConfig, ControllerConfig, PlantConfig, load_config
 from biped_control.control import TERM_NAMES, ComputedTorqueController
 from biped_control.robot import Robot
-from biped_sim.plant import MujocoPlant
+from biped_sim.plant import MujocoPlant, disturbance_torque
+
+
+#: Rows run between two updates of the progress bar.
+PROGRESS_CHUNK = 1000
 
 
 class Plan(Protocol):
@@ -115,11 +119,13 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     # (the same floats as the controller's stamp_ns / 1e9).
     dt_ns = int(round(dt * 1e9))
     t = np.arange(rows) * dt_ns / 1e9
-    q, qd = np.empty((rows, n)), np.empty((rows, n))
+    # States and references are kept stacked, [q; qd] per row: the law's own layout
+    # (ComputedTorqueController.compute_into), and the plant writes a row in one call.
+    states = np.empty((rows, 2 * n))
     # The whole reference at once: the plan is known in advance, and one vectorised call
     # costs far less than a call per step.
     q_ref, qd_ref, qdd_ref = plan.sample(t)
-    dist = np.zeros((rows, n))
+    references = np.concatenate([q_ref, qd_ref], axis=1)
     split = np.empty((rows, len(TERM_NAMES), n))
     if not terms:
         split[:, :3] = np.nan
@@ -128,22 +134,26 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
                disable=not (progress and sys.stderr.isatty()))
     # The per-step work writes straight into the result's rows: no per-step allocation but
     # Pinocchio's results (compute_into is compute, bit for bit; torque_into its total).
-    position, velocity = sim.q, sim.qd      # views of the plant's state
-    disturbed = bool(np.any(sim.disturbance_amplitude))
-    step, control = sim.step, law.compute_into if terms else law.torque_into
-    for k in range(rows):
-        q[k] = position
-        qd[k] = velocity
-        row = split[k]
-        control(position, velocity, q_ref[k], qd_ref[k], qdd_ref[k], dt if k else 0.0,
-                row if terms else row[3])
-        if disturbed:
-            dist[k] = sim.disturbance()
-        if k < steps:
-            step(row[3])
-        if k % 1000 == 999:
-            bar.update(1000)
-    bar.update(rows - bar.n)
+    record, step = sim.state_into, sim.step
+    control = law.compute_into if terms else law.torque_into
+    outputs = split if terms else split[:, 3]
+    steps_dt = [0.0] + [dt] * steps        # the integrator's dt: none before the first state
+    # The last row is stepped too, though its result is not recorded: one step more than
+    # needed costs less than a test in every step. Progress is counted per chunk of rows.
+    for chunk in range(0, rows, PROGRESS_CHUNK):
+        part = slice(chunk, chunk + PROGRESS_CHUNK)
+        for state, reference, acceleration, output, torque, dt_k in zip(
+                states[part], references[part], qdd_ref[part], outputs[part], split[part, 3],
+                steps_dt[part]):
+            record(state)
+            control(state, reference, acceleration, dt_k, output)
+            step(torque)
+        bar.update(len(steps_dt[part]))
     bar.close()
+    q, qd = np.ascontiguousarray(states[:, :n]), np.ascontiguousarray(states[:, n:])
+    # What the plant added at each state (MujocoPlant.step applies it): the same function
+    # of the same q, after the loop, so that undisturbed runs do not pay for it per step.
+    dist = (np.array([disturbance_torque(sim.disturbance_amplitude, q_k) for q_k in q])
+            if np.any(sim.disturbance_amplitude) else np.zeros((rows, n)))
     return ClosedLoopResult(joint_names=config.robot.joint_names, t=t, q=q, qd=qd, q_ref=q_ref,
                             qd_ref=qd_ref, qdd_ref=qdd_ref, terms=split, disturbance=dist)

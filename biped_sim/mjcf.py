@@ -18,6 +18,8 @@ in DESIGN.md joint order, so ``qpos``, ``qvel`` and ``ctrl`` index = joint index
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import xml.etree.ElementTree as ET
 from typing import Iterable
@@ -151,8 +153,16 @@ def load_model(description: RobotDescription, **kwargs: float) -> mujoco.MjModel
     Compile :func:`build_mjcf` (same keyword arguments) and check the joint order.
 
     Raises RuntimeError unless joint, dof and actuator k are all joint k of DESIGN.md
-    (so ``qpos``, ``qvel`` and ``ctrl`` are indexed in joint order).
+    (so ``qpos``, ``qvel`` and ``ctrl`` are indexed in joint order). Each call returns a
+    model of its own (a copy of a compiled one kept for the same arguments: compiling
+    takes about 3 ms, a copy 0.2 ms, and batch studies build a plant per run).
     """
+    return copy.copy(_compiled_model(description, **kwargs))
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled_model(description: RobotDescription, **kwargs: float) -> mujoco.MjModel:
+    """Compile and check the model of :func:`load_model` (kept: not to be modified)."""
     model = mujoco.MjModel.from_xml_string(build_mjcf(description, **kwargs))
     names = tuple(description.joint_names)
     n = len(names)

@@ -13,6 +13,9 @@ import numpy as np
 from biped_control.config import PlantConfig, RobotDescription
 from biped_sim.mjcf import load_model
 
+#: mj_getState's selection of [qpos; qvel], in that order.
+_POSITION_VELOCITY = mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+
 
 def disturbance_torque(amplitude: np.ndarray, q: np.ndarray) -> np.ndarray:
     """
@@ -68,6 +71,11 @@ class MujocoPlant:
     def qd(self) -> np.ndarray:
         """Joint velocities (10,) [rad/s] (a view: copy it to keep it)."""
         return self.data.qvel
+
+    def state_into(self, out: np.ndarray) -> np.ndarray:
+        """Write the state [q; qd] (20,) into `out` in one call and return it (a copy)."""
+        mujoco.mj_getState(self.model, self.data, out, _POSITION_VELOCITY)
+        return out
 
     def disturbance(self) -> np.ndarray:
         """Return the disturbance torque (10,) [N m] at the current state."""

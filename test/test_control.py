@@ -4,10 +4,11 @@ import dataclasses
 import math
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from biped_control import load_config, load_robot
-from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES
+from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES, stack_state
 
 
 @pytest.fixture(scope='module')
@@ -111,3 +112,29 @@ def test_integral_does_not_wind_up_while_saturated(robot):
         terms = law.compute(q, np.zeros(10), q + 0.3, np.zeros(10), np.zeros(10), 0.01)
     assert terms.saturated[0]
     assert law.integral[0] == 0.0
+
+
+def test_torque_is_rnea_of_the_servo_in_its_documented_order(robot, rng):
+    """
+    Every path (compute, compute_into, torque_into) gives the same bits as the plain formula.
+
+    The node and the in-process loop must produce identical numbers, so the servo's rounding
+    is part of the contract: qdd_ref + K_v (qd_ref - qd), then + K_p (q_ref - q).
+    """
+    law = ComputedTorqueController(robot, Gains.from_natural_frequency(10.0, 1.0), 2.0)
+    for _ in range(20):
+        q, qd = _random_state(robot, rng)
+        q_ref, qd_ref = q + rng.normal(0, 0.01, 10), qd + rng.normal(0, 0.1, 10)
+        qdd_ref = rng.normal(0, 1.0, 10)
+        servo = (qdd_ref + law.gains.kv * (qd_ref - qd)) + law.gains.kp * (q_ref - q)
+        expected = np.clip(pin.rnea(robot.model, robot.model.createData(), q, qd, servo),
+                           -2.0, 2.0)
+        state, reference = stack_state(q, qd, np.empty(20)), np.concatenate([q_ref, qd_ref])
+        rows, torque = np.empty((4, 10)), np.empty(10)
+        saturated = law.compute_into(state, reference, qdd_ref, 1e-3, rows).copy()
+        law.torque_into(state, reference, qdd_ref, 1e-3, torque)
+        np.testing.assert_array_equal(law.compute(q, qd, q_ref, qd_ref, qdd_ref, 1e-3).total,
+                                      expected)
+        np.testing.assert_array_equal(rows[3], expected)
+        np.testing.assert_array_equal(torque, expected)
+        np.testing.assert_array_equal(saturated, np.abs(expected) == 2.0)
