@@ -4,18 +4,22 @@ Benchmark 4: the controller's cost per step (plan sampling + law + messages), in
     python bench/bench_controller.py [--quick] [--repeats N]
 
 Measured in process, without DDS, on the node's own code: the per-state work of the
-`computed_torque_controller` callback is :class:`biped_control.controller_step.ControllerStep`
-(decode the state, the step's dt, sample the plan at the stamp, compute the law with its four
-torque terms into the serialized `torque_terms`, fill the serialized `effort_commands` and
-`desired_joint_states`), timed on JointState messages as the plant sends them. The second
-line adds taking the three messages' bytes, which is all the node hands to ``publish``; the
-third shows, for comparison, what rclpy's conversion and serialisation of the same three
-messages as objects would cost (``serialize_message``). The limit is one Pinocchio
-``rnea`` on the same states, interleaved with them; the ratio is the median of the per-repeat
-ratios. Goal: <= 25 us with the four torque terms published.
+`computed_torque_controller` callback is
+:class:`biped_control.controller_step.ControllerStep` (read the state in place from its
+bytes, the step's dt, sample the plan at the stamp, the command into the serialized
+`effort_commands`, then its split into the four torque terms of the serialized
+`torque_terms` and the serialized `desired_joint_states`), timed on the bytes of joint
+states as the plant sends them. The second line adds taking the three messages' bytes, which
+is all the node hands to ``publish``; the "compare" lines show, for comparison, what rclpy's
+conversion and serialisation of the same three messages as objects would cost
+(``serialize_message``) and its deserialization of one state (``deserialize_message``).
+The limit is one Pinocchio ``rnea`` on the same states, interleaved with them; the ratio is
+the median of the per-repeat ratios. Goal: <= 25 us with the four torque terms published.
 """
 
 from __future__ import annotations
+
+import functools
 
 import common
 import numpy as np
@@ -27,27 +31,43 @@ from std_msgs.msg import Float64MultiArray
 from biped_control import load_config
 from biped_control.control import ComputedTorqueController
 from biped_control.controller_step import ControllerStep
+from biped_control.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.robot import Robot
 from biped_control.ros_interface import joint_state, plan_message, plan_table
 from biped_control.scenarios import paper_sweep
+from biped_control.serialized import SerializedMessage
 
 GOAL_US = 25.0           # us per step, the callback's work with the four torque terms
 STATES = 1000            # distinct states cycled through (1 s of the sweep at 1 kHz)
 
 
-def answer(step: ControllerStep, msg: JointState) -> None:
+def answer(step: ControllerStep, data: bytes) -> None:
     """Do the callback's work for one state, as ``ComputedTorqueControllerNode._answer``."""
-    stamp_ns, q, qd = step.decode(msg)
+    stamp_ns, q, qd = step.decode(data)
     dt, _ = step.elapsed(stamp_ns)
-    step.fill(msg.header.stamp, stamp_ns, q, qd, dt).any()
+    step.command(stamp_ns, q, qd, dt)
+    step.complete().any()
 
 
-def answer_with_bytes(step: ControllerStep, msg: JointState) -> None:
-    """Do the same, plus taking the bytes of the three messages, as the node publishes."""
-    answer(step, msg)
+def answer_with_bytes(step: ControllerStep, data: bytes) -> None:
+    """Do the same, taking the bytes of each message where the node publishes it."""
+    stamp_ns, q, qd = step.decode(data)
+    dt, _ = step.elapsed(stamp_ns)
+    step.command(stamp_ns, q, qd, dt)
     step.effort.data
+    step.complete().any()
     step.desired.data
     step.terms.data
+
+
+def _plant_bytes(names: tuple[str, ...], msg: JointState) -> bytes:
+    """Return the bytes the plant publishes for `msg` (its serialized layout)."""
+    state = SerializedMessage(joint_state_template(names), JOINT_STATE_ARRAYS,
+                              stamp='header.stamp')
+    state.set_stamp(msg.header.stamp)
+    for field in JOINT_STATE_ARRAYS:
+        state.arrays[field][:] = getattr(msg, field)
+    return state.data
 
 
 def _states(config, plan, count: int) -> list[JointState]:
@@ -89,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def step() -> ControllerStep:
         controller_step = ControllerStep(
-            ComputedTorqueController.from_config(robot, config.controller), names)
+            ComputedTorqueController.from_config(robot, config.controller), names,
+            functools.partial(deserialize_message, message_type=JointState))
         controller_step.plan = plan
         return controller_step
 
@@ -105,21 +126,23 @@ def main(argv: list[str] | None = None) -> int:
         (filled.effort, Float64MultiArray), (filled.desired, JointState),
         (filled.terms, Float64MultiArray))]
     node_step, published = step(), step()
-    each_msg = [(msg,) for msg in messages]
+    each_state = [(_plant_bytes(names, msg),) for msg in messages]
     cases = {
         'callback (ControllerStep)': lambda: _each(
-            lambda msg: answer(node_step, msg), each_msg),
+            lambda data: answer(node_step, data), each_state),
         'callback + bytes of 3 messages': lambda: _each(
-            lambda msg: answer_with_bytes(published, msg), each_msg),
+            lambda data: answer_with_bytes(published, data), each_state),
         'limit: one rnea': lambda: _each(
             pin.rnea, [(model, data, q, qd, accel) for q, qd in arrays]),
-        'part: decode': lambda: _each(filled.decode, each_msg),
+        'part: decode (in place)': lambda: _each(filled.decode, each_state),
         'part: KnotTable.sample': lambda: _each(plan.sample, [(t,) for t in stamps]),
         'part: law.compute_into': lambda: _each(law.compute_into, [
             (np.concatenate([q, qd]), np.concatenate(ref[:2]), ref[2], 1e-3, terms)
             for (q, qd), ref in zip(arrays, refs)]),
         'compare: rclpy serialise 3 objects': lambda: 3 * _each(
             serialize_message, [(m,) for m in objects] * (count // 3)),
+        'compare: rclpy deserialise a state': lambda: _each(
+            deserialize_message, [(data, JointState) for (data,) in each_state]),
     }
     print(f'{count} distinct states along the paper sweep; {repeats} interleaved repeats, '
           'medians of the mean per state')

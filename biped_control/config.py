@@ -208,6 +208,10 @@ class PlantConfig:
     realtime_priority: int = _spec(
         'realtime mode: SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an '
         'rtprio limit); 0: normal scheduling', kind='int', low=0, high=98)
+    deadline_spin: float = _spec(
+        'realtime mode: poll for commands instead of blocking for this long before each '
+        "step's deadline (a blocked thread wakes late); 0: block until the deadline",
+        's (wall)', low=0.0, high=0.1)
 
 
 @dataclass(frozen=True)

@@ -103,6 +103,7 @@ class ComputedTorqueController:
         self._servo = np.empty(n)
         self._scratch = np.empty(n)
         self._saturated = np.empty(n, dtype=bool)
+        self._last_step: tuple[np.ndarray, np.ndarray] | None = None   # (law, applied)
 
     @property
     def gains(self) -> Gains:
@@ -151,14 +152,10 @@ class ComputedTorqueController:
         state, reference = self._state, self._reference
         stack_state(q, qd, state)
         stack_state(q_ref, qd_ref, reference)
-        law, gravity, nonlinear = self._model_terms(state, reference, qdd_ref)
-        total = np.empty_like(law)
-        self._clamp_into(law, total)
-        saturated = total != law
-        if self._integral_on:
-            self._integrate(law, saturated, dt)
-        return TorqueTerms(inertial=law - nonlinear, coriolis_centrifugal=nonlinear - gravity,
-                           gravity=gravity, total=total, saturated=saturated)
+        rows = np.empty((len(TERM_NAMES), self._n))
+        saturated = self.compute_into(state, reference, qdd_ref, dt, rows).copy()
+        return TorqueTerms(inertial=rows[0], coriolis_centrifugal=rows[1], gravity=rows[2],
+                           total=rows[3], saturated=saturated)
 
     def compute_into(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray,
                      dt: float, out: np.ndarray) -> np.ndarray:
@@ -171,16 +168,8 @@ class ComputedTorqueController:
         (4, n) layout directly (``out[3]`` is the applied torque). The returned (n,) bool
         array is scratch, overwritten by the next call: copy it to keep it.
         """
-        law, gravity, nonlinear = self._model_terms(state, reference, qdd_ref)
-        # The third argument of a ufunc is its output: no temporaries.
-        np.subtract(law, nonlinear, out[0])
-        np.subtract(nonlinear, gravity, out[1])
-        out[2] = gravity
-        self._clamp_into(law, out[3])
-        saturated = np.not_equal(out[3], law, out=self._saturated)
-        if self._integral_on:
-            self._integrate(law, saturated, dt)
-        return saturated
+        self.torque_into(state, reference, qdd_ref, dt, out[3])
+        return self.terms_into(state, out)
 
     def torque_into(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray,
                     dt: float, out: np.ndarray) -> None:
@@ -190,34 +179,39 @@ class ComputedTorqueController:
         Arguments as :meth:`compute_into`, whose ``out[3]`` this is, bit for bit, with the
         same integrator update, from one Pinocchio pass and no saturation mask unless the
         integrator needs it: for loops that need the command but not its split into terms
-        (the in-process closed loop's stability searches and long studies).
+        (the in-process closed loop's stability searches and long studies), or that send
+        the command before they split it (:meth:`terms_into`).
         """
         law = self._law(state, reference, qdd_ref)
-        # _clamp_into, inline: this runs once per step of the in-process loop.
         np.maximum(law, self._lower, out=out)
         np.minimum(out, self._upper, out=out)
+        self._last_step = law, out
         if self._integral_on:
             self._integrate(law, np.not_equal(out, law, out=self._saturated), dt)
 
-    def _clamp_into(self, law: np.ndarray, total: np.ndarray) -> None:
-        """Write the law clamped to +-torque_limit into `total`."""
-        np.maximum(law, self._lower, out=total)
-        np.minimum(total, self._upper, out=total)
-
-    def _model_terms(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def terms_into(self, state: np.ndarray, out: np.ndarray) -> np.ndarray:
         """
-        Return the unsaturated law M v + h + G, then G and h + G, each a new (n,) array.
+        Write the torque terms of the last :meth:`torque_into` into `out` (4, n).
 
-        Leaves the position error q_ref - q in ``self._error`` for the integrator.
+        `state` is that call's. Rows 0-2 are the split of its unsaturated law, row 3 its
+        applied torque: together what :meth:`compute_into` writes, bit for bit. Returns
+        the (n,) bool mask of saturated joints (scratch, overwritten by the next call).
         """
+        if self._last_step is None:
+            raise RuntimeError('terms_into splits the step of a torque_into: none was made')
+        law, total = self._last_step
         model, data, n = self._model, self._data, self._n
         q = state[:n]
-        # One RNEA gives the law M v + h + G; the split needs h + G and G on their own.
-        # (Pinocchio's Python bindings return new arrays, not views of `data`.)
-        return (self._law(state, reference, qdd_ref),
-                pin.computeGeneralizedGravity(model, data, q),
-                pin.nonLinearEffects(model, data, q, state[n:]))
+        # The law is M v + h + G; the split needs h + G and G on their own. (Pinocchio's
+        # Python bindings return new arrays, not views of `data`.)
+        gravity = pin.computeGeneralizedGravity(model, data, q)
+        nonlinear = pin.nonLinearEffects(model, data, q, state[n:])
+        # The third argument of a ufunc is its output: no temporaries.
+        np.subtract(law, nonlinear, out[0])
+        np.subtract(nonlinear, gravity, out[1])
+        out[2] = gravity
+        out[3] = total
+        return np.not_equal(total, law, out=self._saturated)
 
     def _law(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray
              ) -> np.ndarray:

@@ -22,6 +22,7 @@ be changed at run time; the integrated error is kept across a change.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 
@@ -30,6 +31,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -104,7 +106,9 @@ class ComputedTorqueControllerNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._throttle = _Throttle(_LOG_PERIOD)
 
-        self._step = ControllerStep(self._law, self._names)
+        self._step = ControllerStep(self._law, self._names,
+                                    functools.partial(deserialize_message,
+                                                      message_type=JointState))
         self._holding = False          # the plan is the held start posture
         self._ready = False
         self._last_state_time: float | None = None   # time.monotonic() of the last state
@@ -152,8 +156,9 @@ class ComputedTorqueControllerNode(Node):
         self._desired_pub = self.create_publisher(JointState, DESIRED_JOINT_STATES,
                                                   LOOP_PUB_QOS)
         self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
+        # Raw: the plant's states are read in place from their bytes (ControllerStep.decode).
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
-                                                   LOOP_QOS)
+                                                   LOOP_QOS, raw=True)
         self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub.topic_name)
         self._pump = SubscriptionPump(self, self._state_sub, poll=self._poll)
         period = min(self._config.state_timeout / 4.0, 0.25)
@@ -190,8 +195,8 @@ class ComputedTorqueControllerNode(Node):
         return table
 
     # -- the control step -------------------------------------------------------------------
-    def _on_state(self, msg: JointState) -> None:
-        self._answer(msg)
+    def _on_state(self, data: bytes) -> None:
+        self._answer(data)
         # Keep answering the next states directly, without the executor's per-callback cost,
         # for up to _BURST; then the executor runs the timers and services again.
         end = time.monotonic() + _BURST
@@ -200,29 +205,29 @@ class ComputedTorqueControllerNode(Node):
             remaining = end - time.monotonic()
             if remaining <= 0.0:
                 return
-            msg = pump.take(remaining)
-            if msg is None:
+            data = pump.take(remaining)
+            if data is None:
                 return
             try:
-                self._answer(msg)
+                self._answer(data)
             except Exception:   # the context was shut down from outside during the burst
                 if self.context.ok():
                     raise
                 return
 
-    def _answer(self, msg: JointState) -> None:
+    def _answer(self, data: bytes) -> None:
         """Publish the command (then the desired state and the terms) for the freshest state."""
         start = time.perf_counter()
         # Answer the freshest state: in realtime mode states can queue up behind a slow
         # callback, and answering stale ones only adds delay to the loop. In lockstep at most
         # one state is in flight, so nothing is ever skipped there.
         with self._state_sub.handle:
-            while (newer := self._state_sub.handle.take_message(JointState, False)) is not None:
-                msg = newer[0]
+            while (newer := self._state_sub.handle.take_message(JointState, True)) is not None:
+                data = newer[0]
                 self._skipped += 1
         step = self._step
         try:
-            stamp_ns, q, qd = step.decode(msg)
+            stamp_ns, q, qd = step.decode(data)
         except MessageError as err:
             text = f'refused {JOINT_STATES}: {err} (no command sent)'
             if self._throttle.ready(text):
@@ -236,10 +241,12 @@ class ComputedTorqueControllerNode(Node):
             self.get_logger().warning(
                 f'{JOINT_STATES} stamp went back from {went_back_from / 1e9:.3f} s to '
                 f'{stamp_ns / 1e9:.3f} s (plant reset): integrator reset')
-        saturated = step.fill(msg.header.stamp, stamp_ns, q, qd, dt)
+        step.command(stamp_ns, q, qd, dt)
         if self._await_reader:
             self._wait_for_command_reader()
+        # The command first: the plant waits for it; the split and the reference after.
         self._effort_pub.publish(step.effort.data)
+        saturated = step.complete()
         self._desired_pub.publish(step.desired.data)
         self._terms_pub.publish(step.terms.data)
         if saturated.any():

@@ -3,55 +3,65 @@ The per-state work of `computed_torque_controller`: one state in, three messages
 
 Free of rclpy (message types only), so that the node and the benchmark run the same code.
 
-A joint state is decoded (the plant's own layout in place, anything else through the
-general :func:`~biped_control.messages.joint_state_arrays`), the plan is sampled at its
-stamp, the law computes its four torque terms, and the `effort_commands`,
-`desired_joint_states` and `torque_terms` messages are filled. The node publishes them; the
-controller benchmark (bench/bench_controller.py) times exactly this.
+A joint state arrives as its serialized bytes. The plant's own layout (our names in our
+order, the bytes :class:`~biped_control.serialized.SerializedMessage` writes) is recognised
+and read in place (:class:`~biped_control.serialized.SerializedLayout`); anything else is
+deserialized and reordered or refused with a reason by
+:func:`~biped_control.messages.joint_state_arrays`. Then, in the order the node publishes:
+:meth:`ControllerStep.command` samples the plan at the state's stamp and writes the applied
+torque (one RNEA) into the `effort_commands` bytes, and :meth:`ControllerStep.complete`
+splits it into the four torque terms of `torque_terms` and fills `desired_joint_states`, so
+that the command leaves before the work that only the other two topics need. The controller
+benchmark (bench/bench_controller.py) times exactly this.
 
 At 1 kHz the Python around a 4 us `rnea` is what costs, so nothing here is built per step:
-the three messages are kept serialized (:class:`~biped_control.serialized.SerializedMessage`:
-the bytes Fast DDS sends, padding zeroed), numpy views on their float64 arrays receive the
-numbers, and the law writes its four rows straight into the `torque_terms` bytes
-(:meth:`ComputedTorqueController.compute_into`). Publishing bytes skips rclpy's conversion of
-a message object, 4-5 us per message here.
+the three messages are kept serialized (the bytes Fast DDS sends, padding zeroed), numpy
+views on their float64 arrays receive the numbers, and the law writes straight into them.
+Publishing bytes skips rclpy's conversion of a message object, 4-5 us per message here;
+reading bytes in place skips its 13 us deserialization of a JointState.
 """
 
 from __future__ import annotations
 
-import math
+from typing import Callable
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from biped_control.control import TERM_NAMES, ComputedTorqueController
-from biped_control.messages import effort_command, joint_state_arrays, torque_terms_message
-from biped_control.serialized import SerializedMessage
+from biped_control.messages import (
+    JOINT_STATE_ARRAYS, MessageError, effort_command, joint_state_arrays, joint_state_template,
+    torque_terms_message)
+from biped_control.serialized import SerializedLayout, SerializedMessage
 from biped_control.trajectory import KnotTable
-
-
-def _float_view(field: object) -> np.ndarray:
-    """Return a numpy view (no copy) of a message's float64[] field (an array.array)."""
-    return np.frombuffer(field, dtype=float)
 
 
 class ControllerStep:
     """The plan, the law, and the three per-step messages, serialized, with numpy views."""
 
-    def __init__(self, law: ComputedTorqueController, names: tuple[str, ...]) -> None:
-        """Prepare the messages for joints `names` (their order is the command's order)."""
+    def __init__(self, law: ComputedTorqueController, names: tuple[str, ...],
+                 deserialize: Callable[[bytes], JointState]) -> None:
+        """
+        Prepare the messages for joints `names` (their order is the command's order).
+
+        `deserialize` turns the bytes of a state in another writer's layout into a
+        JointState (the node passes rclpy's ``deserialize_message``).
+        """
         n = len(names)
         self.law = law
+        self._deserialize = deserialize
         self.plan: KnotTable | None = None
         self._names = tuple(names)
-        self._name_list = list(names)
         self._n = n
         self._previous_stamp: int | None = None
 
         desired = JointState()
         desired.name = list(names)
         desired.position = desired.velocity = [0.0] * n
+        # The plant's joint states, recognised and read in place.
+        self._layout = SerializedLayout(joint_state_template(names), JOINT_STATE_ARRAYS,
+                                        stamp='header.stamp')
+        self._stamp_ns = 0                  # of the state of the last command
         #: `effort_commands`, `torque_terms` and `desired_joint_states`, ready to publish.
         self.effort = SerializedMessage(effort_command(np.zeros(n)), ('data',))
         self.terms = SerializedMessage(torque_terms_message(np.zeros((len(TERM_NAMES), n))),
@@ -67,22 +77,24 @@ class ControllerStep:
         self._state_halves = self._state[:n], self._state[n:]
         self._reference_halves = self._reference[:n], self._reference[n:]
 
-    def decode(self, msg: JointState) -> tuple[int, np.ndarray, np.ndarray]:
+    def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
         """
-        Return (stamp [ns], q, qd) of a state; raise MessageError if it is malformed.
+        Return (stamp [ns], q, qd) of a serialized JointState; raise MessageError if bad.
 
-        The plant's layout (our names in our order, finite values) is read in place, its
-        finiteness tested on the array fields themselves; anything else is reordered or
-        refused with a reason by :func:`joint_state_arrays`.
+        The plant's layout is read in place (q and qd are read-only views of `data`), its
+        values tested for finiteness; anything else is deserialized and reordered or refused
+        with a reason by :func:`joint_state_arrays`.
         """
-        if msg.name == self._name_list:
-            position, velocity = msg.position, msg.velocity
-            if (len(position) == self._n and len(velocity) == self._n
-                    and all(map(math.isfinite, position))
-                    and all(map(math.isfinite, velocity))):
-                stamp = msg.header.stamp
-                return (stamp.sec * 1_000_000_000 + stamp.nanosec,
-                        _float_view(position), _float_view(velocity))
+        plant_layout = self._layout.read(data)
+        if plant_layout is not None:
+            stamp_ns, arrays = plant_layout
+            q, qd = arrays['position'], arrays['velocity']
+            if np.isfinite(q).all() and np.isfinite(qd).all():
+                return stamp_ns, q, qd
+        try:
+            msg = self._deserialize(data)
+        except Exception as err:    # rclpy raises a bare RuntimeError on malformed bytes
+            raise MessageError(f'not a JointState: {err}') from None
         return joint_state_arrays(msg, self._names)
 
     def elapsed(self, stamp_ns: int) -> tuple[float, int | None]:
@@ -101,13 +113,12 @@ class ControllerStep:
             return 0.0, previous
         return (stamp_ns - previous) / 1e9, None
 
-    def fill(self, stamp: Time, stamp_ns: int, q: np.ndarray, qd: np.ndarray,
-             dt: float) -> np.ndarray:
+    def command(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, dt: float) -> None:
         """
-        Compute the law at the plan's reference for `stamp_ns` and fill the three messages.
+        Write the command for the state (q, qd) at `stamp_ns` into :attr:`effort`.
 
-        `stamp` is the state's header stamp (copied into `desired_joint_states`). Returns
-        the (n,) bool mask of saturated joints (scratch, overwritten by the next call).
+        Samples the plan at the stamp; `dt` [s] integrates the error (see :meth:`elapsed`).
+        Publish :attr:`effort` now, then call :meth:`complete` for the other two messages.
         """
         q_ref, qd_ref, qdd_ref = self.plan.sample(stamp_ns / 1e9)
         position, velocity = self._state_halves
@@ -116,10 +127,19 @@ class ControllerStep:
         position, velocity = self._reference_halves
         position[:] = q_ref
         velocity[:] = qd_ref
-        terms = self._terms
-        saturated = self.law.compute_into(self._state, self._reference, qdd_ref, dt, terms)
-        self._effort[:] = terms[3]
-        self.desired.set_stamp(stamp)
-        self._position[:] = q_ref
-        self._velocity[:] = qd_ref
+        self._stamp_ns = stamp_ns
+        self.law.torque_into(self._state, self._reference, qdd_ref, dt, self._effort)
+
+    def complete(self) -> np.ndarray:
+        """
+        Fill :attr:`terms` and :attr:`desired` for the state of the last :meth:`command`.
+
+        Returns the (n,) bool mask of saturated joints (scratch, overwritten by the next
+        call).
+        """
+        saturated = self.law.terms_into(self._state, self._terms)
+        self.desired.set_stamp_ns(self._stamp_ns)
+        position, velocity = self._reference_halves
+        self._position[:] = position
+        self._velocity[:] = velocity
         return saturated

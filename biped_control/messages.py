@@ -98,6 +98,23 @@ def joint_state_arrays(msg: JointState, names: tuple[str, ...]
     return ns_from_time(msg.header.stamp), q, qd
 
 
+#: The float64[] fields of the plant's per-step JointState, in wire order.
+JOINT_STATE_ARRAYS = ('position', 'velocity', 'effort')
+
+
+def joint_state_template(names: tuple[str, ...] | list[str]) -> JointState:
+    """
+    Return the plant's per-step JointState: `names`, zero position, velocity and effort.
+
+    The layout the plant keeps serialized and the controller recognises (its arrays
+    ``position``, ``velocity`` and ``effort``, stamp ``header.stamp``, frame_id empty).
+    """
+    state = JointState()
+    state.name = list(names)
+    state.position = state.velocity = state.effort = [0.0] * len(names)
+    return state
+
+
 def effort_command(tau: np.ndarray) -> Float64MultiArray:
     """effort_commands message: the joint torques [N m], one dimension 'joint'."""
     msg = Float64MultiArray()

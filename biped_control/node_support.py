@@ -227,7 +227,7 @@ class SubscriptionPump:
         Return the subscription's next message, waiting up to `timeout` [s] (wall) for it.
 
         None when none came in time, on a stop request or when the context is shut down.
-        `poll` False: block at once (see the class).
+        `poll` False: block at once (see the class). A `timeout` <= 0 makes one try.
         """
         subscription = self._subscription
         handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
@@ -237,6 +237,8 @@ class SubscriptionPump:
             taken = handle.take_message(msg_type, raw)
             if taken is not None:
                 return taken[0]
+            if timeout <= 0.0:
+                return None
             clock = time.perf_counter
             start = clock()
             if poll and self._polling:

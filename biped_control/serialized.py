@@ -8,7 +8,10 @@ names, the same array lengths, the same frame_id), so only numbers change, at fi
 in its CDR buffer. :class:`SerializedMessage` serialises a template once, finds where its
 float64 arrays and its stamp lie by writing sentinel values into them, and exposes numpy
 views on those places: a step writes its numbers there and publishes
-:attr:`SerializedMessage.data`.
+:attr:`SerializedMessage.data`. :class:`SerializedLayout` is the reading side: it recognises
+bytes with a template's layout (a message from such a writer) by comparing every byte but
+the numbers, and reads the numbers in place, without building a message object (13 us for a
+JointState of ten joints).
 
 The template is serialised with rosbags' CDR encoder, not `rclpy.serialization`: rclpy's
 returns the buffer padded to a multiple of 8 bytes with uninitialised padding (a JointState
@@ -130,10 +133,12 @@ class SerializedMessage:
         buffer[:] = np.frombuffer(serialized, dtype=np.uint8)
         #: Writable float64 views into the buffer, by field name.
         self.arrays: dict[str, np.ndarray] = {}
+        self._array_offsets: dict[str, tuple[int, int]] = {}     # (byte offset, length)
         for name, values in sentinels.items():
             offset = _locate(serialized, values.tobytes(), name)
             self.arrays[name] = buffer[offset:offset + 8 * values.size].view(np.float64)
             self.arrays[name][:] = 0.0
+            self._array_offsets[name] = (offset, values.size)
         self._stamp_offset: int | None = None
         if stamp is not None:
             self._stamp_offset = _locate(serialized, _STAMP.pack(*_STAMP_SENTINEL), stamp)
@@ -156,3 +161,44 @@ class SerializedMessage:
     def data(self) -> bytes:
         """The serialized message as it stands, for ``Publisher.publish``."""
         return self._buffer.tobytes()
+
+
+class SerializedLayout:
+    """Recognise and read, in place, messages serialized with a template's exact layout."""
+
+    def __init__(self, template: Any, arrays: Sequence[str], stamp: str) -> None:
+        """
+        Learn the layout of `template` with float64[] fields `arrays` and Time `stamp`.
+
+        The same arguments as :class:`SerializedMessage` (whose bytes this reads): every
+        byte outside the arrays and the stamp must then equal the template's (names,
+        frame_id, lengths, padding), which is how a message is recognised.
+        """
+        message = SerializedMessage(template, arrays, stamp)
+        self._template = message.data
+        self._arrays = message._array_offsets
+        self._stamp_offset = message._stamp_offset
+        spans = sorted([(offset, offset + 8 * size) for offset, size in self._arrays.values()]
+                       + [(self._stamp_offset, self._stamp_offset + _STAMP.size)])
+        edges = [0] + [edge for span in spans for edge in span] + [len(self._template)]
+        #: Byte ranges that must equal the template's: all but the numbers and the stamp.
+        self._fixed = [(start, end) for start, end in zip(edges[::2], edges[1::2])
+                       if end > start]
+
+    def read(self, data: bytes) -> tuple[int, dict[str, np.ndarray]] | None:
+        """
+        Return (stamp [ns], read-only float64 views by field) of `data`, or None.
+
+        None when `data` does not have the template's layout (another writer's names,
+        lengths or padding): such a message must be deserialized the general way.
+        """
+        template = self._template
+        if len(data) != len(template):
+            return None
+        for start, end in self._fixed:
+            if data[start:end] != template[start:end]:
+                return None
+        sec, nanosec = _STAMP.unpack_from(data, self._stamp_offset)
+        return (sec * 1_000_000_000 + nanosec,
+                {name: np.frombuffer(data, np.float64, size, offset)
+                 for name, (offset, size) in self._arrays.items()})

@@ -66,6 +66,7 @@ from biped_control.node_support import (
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
+from biped_control.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.serialized import SerializedMessage
 from biped_sim.plant import MujocoPlant
 
@@ -125,16 +126,14 @@ class MujocoPlantNode(Node):
         self._end_k = round(config.end_time / config.timestep) if config.end_time > 0 else None
         self._end_wall: float | None = None
         self._damping = -config.timeout_damping
+        self._spin = min(config.deadline_spin, self._dt / config.real_time_factor)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
 
         # The per-step messages, kept serialized: a step writes numbers into them and
         # publishes their bytes (no conversion of a message object per publish).
-        state = JointState()
-        state.name = list(self._description.joint_names)
-        state.position = state.velocity = state.effort = [0.0] * n
         self._clock_msg = SerializedMessage(ClockMsg(), stamp='clock')
-        self._state_msg = SerializedMessage(state, ('position', 'velocity', 'effort'),
-                                            stamp='header.stamp')
+        self._state_msg = SerializedMessage(joint_state_template(self._description.joint_names),
+                                            JOINT_STATE_ARRAYS, stamp='header.stamp')
         self._position = self._state_msg.arrays['position']
         self._velocity = self._state_msg.arrays['velocity']
         self._effort = self._state_msg.arrays['effort']
@@ -467,18 +466,25 @@ class MujocoPlantNode(Node):
 
         The stepping thread waits on the command subscription itself instead of sleeping, so
         that a command is taken the moment it arrives, without waking the executor's thread
-        (which does not see this subscription in realtime mode) and handing it the GIL.
+        (which does not see this subscription in realtime mode) and handing it the GIL. It
+        blocks only until ``deadline_spin`` before the deadline and polls from there: a
+        blocked thread wakes 0.1-0.3 ms after its timeout or its message on a virtual
+        machine, time the controller's answer to the next state would lose.
         """
+        spin_from = deadline - self._spin
+        pump = self._pump
         while True:
-            delay = deadline - time.monotonic()
-            if delay <= 0.0:
+            now = time.monotonic()
+            if now >= deadline:
                 return True
-            msg = self._pump.take(delay, False)
+            msg = pump.take(spin_from - now if now < spin_from else 0.0, False)
             if self._stop.is_set() or STOP.is_set() or not self.context.ok():
                 return False
             if msg is not None:
                 with self._lock:
                     self._validated(msg)
+            elif now >= spin_from:
+                os.sched_yield()        # let this core's DDS receive thread run
 
     # -- subscriptions and services -----------------------------------------------------------
     def _on_plan(self, msg: Float64MultiArray) -> None:

@@ -64,6 +64,10 @@ mujoco_plant:
     # Realtime mode: run the process under SCHED_FIFO at this priority (1-98; needs root,
     # CAP_SYS_NICE or an rtprio limit, else a warning); 0 = normal scheduling.
     realtime_priority: 0
+    # Realtime mode: for this long before each step's deadline the stepping thread polls for
+    # commands instead of blocking (a blocked thread wakes 0.1-0.3 ms late on a virtual
+    # machine, time the controller's answer would lose); 0 = block until the deadline.
+    deadline_spin: 0.0003       # s (wall), about a third of a core at 1 kHz
 
 computed_torque_controller:
   ros__parameters:

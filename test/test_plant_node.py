@@ -478,11 +478,13 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
     return states, log, command, last_sent
 
 
-def test_realtime_factor_one(tmp_path):
+@pytest.mark.parametrize('spin', [0.0005, 0.0], ids=['polling before deadlines', 'blocking'])
+def test_realtime_factor_one(tmp_path, spin):
     """realtime, real_time_factor 1: ~1 kHz states, the latest command applied, RTF ~1."""
     # The probe is a controller: the plant starts as soon as it is matched (and has a plan).
     states, log, command, last_sent = _realtime_run(
-        tmp_path, 1.0, 2.5, command_for=1.0, controller_wait=2 * DISCOVERY, command_timeout=0.5)
+        tmp_path, 1.0, 2.5, command_for=1.0, controller_wait=2 * DISCOVERY, command_timeout=0.5,
+        deadline_spin=spin)
     assert_consecutive(states, states[0].stamp // DT_NS)    # every state, up to the last
     rate = observed_rate(states)
     # From the first state that applied the probe's command until the probe stopped sending

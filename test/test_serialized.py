@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 
 from biped_control import load_config
 from biped_control.ros_interface import effort_command, torque_terms_message
-from biped_control.serialized import SerializedMessage, cdr_bytes
+from biped_control.serialized import SerializedLayout, SerializedMessage, cdr_bytes
 
 NAMES = list(load_config().robot.joint_names)
 RNG = np.random.default_rng(11)
@@ -143,3 +143,29 @@ def test_array_views_are_aligned_and_stamps_need_a_stamp_field():
     effort = SerializedMessage(effort_command(np.zeros(10)), ('data',))
     with pytest.raises(TypeError, match='without a stamp field'):
         effort.set_stamp_ns(0)
+
+
+def test_layout_reads_its_writers_bytes_and_recognises_no_other():
+    """SerializedLayout: what a SerializedMessage wrote is read back; anything else is None."""
+    fields = ('position', 'velocity', 'effort')
+    layout = SerializedLayout(_joint_state(fields), fields, stamp='header.stamp')
+    writer = SerializedMessage(_joint_state(fields), fields, stamp='header.stamp')
+    values = {field: RNG.standard_normal(len(NAMES)) for field in fields}
+    for field, array in values.items():
+        writer.arrays[field][:] = array
+    writer.set_stamp_ns(12_345_678_901)
+    stamp, arrays = layout.read(writer.data)
+    assert stamp == 12_345_678_901
+    for field in fields:
+        np.testing.assert_array_equal(arrays[field], values[field])
+    # Another frame_id, another name of the same length, another length: not this layout.
+    other_frame = SerializedMessage(_joint_state(fields, frame_id='torsa'), fields,
+                                    stamp='header.stamp')
+    renamed = _joint_state(fields)
+    renamed.name = NAMES[:-1] + [NAMES[-1][:-1] + 'X']
+    shorter = _joint_state(fields)
+    shorter.name = NAMES[:-1]
+    for field in fields:
+        setattr(shorter, field, [0.0] * (len(NAMES) - 1))
+    for data in (other_frame.data, cdr_bytes(renamed), cdr_bytes(shorter), b''):
+        assert layout.read(data) is None
