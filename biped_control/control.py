@@ -182,7 +182,20 @@ class ComputedTorqueController:
         (the in-process closed loop's stability searches and long studies), or that send
         the command before they split it (:meth:`terms_into`).
         """
-        law = self._law(state, reference, qdd_ref)
+        servo, n = self._servo, self._n
+        # servo = qdd_ref + K_v (qd_ref - qd) + K_p e (+ K_i integral), in this order: the
+        # rounding every user of the law (node, closed loop, tests) shares. The position
+        # error q_ref - q stays in self._error for the integrator.
+        np.subtract(reference, state, self._state_error)
+        np.multiply(self._kpv, self._state_error, self._weighted)
+        np.add(qdd_ref, self._v_term, servo)
+        np.add(servo, self._p_term, servo)
+        if self._integral_on:
+            scratch = self._scratch
+            np.multiply(self._ki, self.integral, scratch)
+            np.add(servo, scratch, servo)
+        # One RNEA: the unsaturated law M v + h + G (a new array).
+        law = pin.rnea(self._model, self._data, state[:n], state[n:], servo)
         np.maximum(law, self._lower, out=out)
         np.minimum(out, self._upper, out=out)
         self._last_step = law, out
@@ -212,26 +225,6 @@ class ComputedTorqueController:
         out[2] = gravity
         out[3] = total
         return np.not_equal(total, law, out=self._saturated)
-
-    def _law(self, state: np.ndarray, reference: np.ndarray, qdd_ref: np.ndarray
-             ) -> np.ndarray:
-        """
-        Return the unsaturated law M v + h + G as a new (n,) array: one RNEA.
-
-        Leaves the position error q_ref - q in ``self._error`` for the integrator.
-        """
-        servo, n = self._servo, self._n
-        # servo = qdd_ref + K_v (qd_ref - qd) + K_p e (+ K_i integral), in this order: the
-        # rounding every implementation of the law (node, closed loop, tests) shares.
-        np.subtract(reference, state, self._state_error)
-        np.multiply(self._kpv, self._state_error, self._weighted)
-        np.add(qdd_ref, self._v_term, servo)
-        np.add(servo, self._p_term, servo)
-        if self._integral_on:
-            scratch = self._scratch
-            np.multiply(self._ki, self.integral, scratch)
-            np.add(servo, scratch, servo)
-        return pin.rnea(self._model, self._data, state[:n], state[n:], servo)
 
     def _integrate(self, law: np.ndarray, saturated: np.ndarray, dt: float) -> None:
         """Integrate the error of this step (anti-windup: conditional integration)."""

@@ -9,6 +9,8 @@ leg is a chain of five revolute joints whose bodies, axes and inertias come from
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pinocchio as pin
 
@@ -42,7 +44,18 @@ def _add_leg(model: pin.Model, leg: LegStructure) -> None:
 
 
 def build_model(description: RobotDescription) -> pin.Model:
-    """Return the Pinocchio model; q and v are the 10 joints in DESIGN.md order."""
+    """
+    Return the Pinocchio model; q and v are the 10 joints in DESIGN.md order.
+
+    Each call returns a model of its own (a copy, 6 us, of one built for the same
+    description and kept: building takes about 1 ms, and batch studies build one per run).
+    """
+    return pin.Model(_built_model(description))
+
+
+@functools.lru_cache(maxsize=16)
+def _built_model(description: RobotDescription) -> pin.Model:
+    """Build the model of :func:`build_model` (kept: not to be modified)."""
     model = pin.Model()
     model.name = 'biped_lower_body'
     for leg in biped_structure(description):

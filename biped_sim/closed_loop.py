@@ -119,38 +119,45 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     # (the same floats as the controller's stamp_ns / 1e9).
     dt_ns = int(round(dt * 1e9))
     t = np.arange(rows) * dt_ns / 1e9
-    # States and references are kept stacked, [q; qd] per row: the law's own layout
-    # (ComputedTorqueController.compute_into), and the plant writes a row in one call.
-    states = np.empty((rows, 2 * n))
+    # One record per row, [q; qd; command before this state], written by the plant in one
+    # call; the law reads the state part, [q; qd], which is its own stacked layout
+    # (ComputedTorqueController.torque_into), and writes the command into the plant's input.
+    records = np.empty((rows, 3 * n))
+    states = records[:, :2 * n]
     # The whole reference at once: the plan is known in advance, and one vectorised call
     # costs far less than a call per step.
     q_ref, qd_ref, qdd_ref = plan.sample(t)
     references = np.concatenate([q_ref, qd_ref], axis=1)
     split = np.empty((rows, len(TERM_NAMES), n))
-    if not terms:
-        split[:, :3] = np.nan
+    split_rows = split if terms else [None] * rows
     sim.reset(plan.sample(0.0)[0] if initial_q is None else initial_q)
     bar = tqdm(total=rows, unit='step', file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()))
-    # The per-step work writes straight into the result's rows: no per-step allocation but
-    # Pinocchio's results (compute_into is compute, bit for bit; torque_into its total).
-    record, step = sim.state_into, sim.step
-    control = law.compute_into if terms else law.torque_into
-    outputs = split if terms else split[:, 3]
+    # No per-step allocation but Pinocchio's results (torque_into then terms_into is
+    # compute_into, bit for bit).
+    record_into, step, command = sim.record_into, sim.step_command, sim.command
+    torque_into, terms_into = law.torque_into, law.terms_into
     steps_dt = [0.0] + [dt] * steps        # the integrator's dt: none before the first state
     # The last row is stepped too, though its result is not recorded: one step more than
     # needed costs less than a test in every step. Progress is counted per chunk of rows.
     for chunk in range(0, rows, PROGRESS_CHUNK):
         part = slice(chunk, chunk + PROGRESS_CHUNK)
-        for state, reference, acceleration, output, torque, dt_k in zip(
-                states[part], references[part], qdd_ref[part], outputs[part], split[part, 3],
-                steps_dt[part]):
-            record(state)
-            control(state, reference, acceleration, dt_k, output)
-            step(torque)
+        for record, state, reference, acceleration, dt_k, split_row in zip(
+                records[part], states[part], references[part], qdd_ref[part],
+                steps_dt[part], split_rows[part]):
+            record_into(record)
+            torque_into(state, reference, acceleration, dt_k, command)
+            if terms:
+                terms_into(state, split_row)
+            step()
         bar.update(len(steps_dt[part]))
     bar.close()
-    q, qd = np.ascontiguousarray(states[:, :n]), np.ascontiguousarray(states[:, n:])
+    if not terms:
+        split[:, :3] = np.nan
+        # Row k's command was recorded with the state of row k + 1; the last is still set.
+        split[:-1, 3] = records[1:, 2 * n:]
+        split[-1, 3] = command
+    q, qd = np.ascontiguousarray(records[:, :n]), np.ascontiguousarray(records[:, n:2 * n])
     # What the plant added at each state (MujocoPlant.step applies it): the same function
     # of the same q, after the loop, so that undisturbed runs do not pay for it per step.
     dist = (np.array([disturbance_torque(sim.disturbance_amplitude, q_k) for q_k in q])

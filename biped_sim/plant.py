@@ -13,8 +13,9 @@ import numpy as np
 from biped_control.config import PlantConfig, RobotDescription
 from biped_sim.mjcf import load_model
 
-#: mj_getState's selection of [qpos; qvel], in that order.
-_POSITION_VELOCITY = mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+#: mj_getState's selection of [qpos; qvel; ctrl], in that order.
+_RECORD = (mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+           | mujoco.mjtState.mjSTATE_CTRL)
 
 
 def disturbance_torque(amplitude: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -72,9 +73,18 @@ class MujocoPlant:
         """Joint velocities (10,) [rad/s] (a view: copy it to keep it)."""
         return self.data.qvel
 
-    def state_into(self, out: np.ndarray) -> np.ndarray:
-        """Write the state [q; qd] (20,) into `out` in one call and return it (a copy)."""
-        mujoco.mj_getState(self.model, self.data, out, _POSITION_VELOCITY)
+    @property
+    def command(self) -> np.ndarray:
+        """
+        The joint torques (10,) [N m] the next :meth:`step_command` applies (a view).
+
+        MuJoCo's own ``ctrl``: a loop can write the torques here and skip a copy.
+        """
+        return self._ctrl
+
+    def record_into(self, out: np.ndarray) -> np.ndarray:
+        """Write [q; qd; command] (30,) into `out` in one call and return it (a copy)."""
+        mujoco.mj_getState(self.model, self.data, out, _RECORD)
         return out
 
     def disturbance(self) -> np.ndarray:
@@ -86,6 +96,10 @@ class MujocoPlant:
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques `tau` (10,) [N m] (plus the disturbance) for one timestep."""
         self._ctrl[:] = tau
+        self.step_command()
+
+    def step_command(self) -> None:
+        """Apply :attr:`command` (plus the disturbance) for one timestep."""
         if self._disturbed:
             self._qfrc_applied[:] = self.disturbance()
         mujoco.mj_step(self.model, self.data)
