@@ -13,6 +13,8 @@ states as the plant sends them. The second line adds taking the three messages' 
 is all the node hands to ``publish``; the "compare" lines show, for comparison, what rclpy's
 conversion and serialisation of the same three messages as objects would cost
 (``serialize_message``) and its deserialization of one state (``deserialize_message``).
+A last table times the same work on states handed over every millisecond, the process
+sleeping or spinning in between: what one state costs the node in realtime mode.
 The limit is one Pinocchio ``rnea`` on the same states, interleaved with them; the ratio is
 the median of the per-repeat ratios. Goal: <= 25 us with the four torque terms published.
 """
@@ -20,6 +22,7 @@ the median of the per-repeat ratios. Goal: <= 25 us with the four torque terms p
 from __future__ import annotations
 
 import functools
+import time
 
 import common
 import numpy as np
@@ -39,6 +42,7 @@ from biped_control.serialized import SerializedMessage
 
 GOAL_US = 25.0           # us per step, the callback's work with the four torque terms
 STATES = 1000            # distinct states cycled through (1 s of the sweep at 1 kHz)
+PACE = 0.001             # s between states in the paced measurement (realtime mode, 1 kHz)
 
 
 def answer(step: ControllerStep, data: bytes) -> None:
@@ -84,6 +88,29 @@ def _states(config, plan, count: int) -> list[JointState]:
         messages.append(joint_state(names, stamp, q + offset[0], qd + offset[1],
                                     effort=np.zeros(q.size)))
     return messages
+
+
+def paced(step: ControllerStep, states: list[bytes], waiting: str) -> np.ndarray:
+    """
+    Return the wall time [s] of each state's callback work when states come every PACE.
+
+    Between two states the process either sleeps (`waiting` 'sleep', as a node blocked on
+    its subscription does) or spins on the clock ('spin'). On a virtual machine a process
+    that sleeps finds its caches cold at the next state.
+    """
+    times = []
+    clock = time.perf_counter
+    for data in states:
+        if waiting == 'sleep':
+            time.sleep(PACE)
+        else:
+            end = clock() + PACE
+            while clock() < end:
+                pass
+        start = clock()
+        answer_with_bytes(step, data)
+        times.append(clock() - start)
+    return np.array(times)
 
 
 def _each(function, arguments: list[tuple]) -> float:
@@ -163,6 +190,16 @@ def main(argv: list[str] | None = None) -> int:
                           figures['callback + bytes of 3 messages'], rnea)))
     common.goal_line('callback + bytes, four torque terms published',
                      common.median(figures['callback + bytes of 3 messages']), GOAL_US, 'us')
+    paced_count = min(count, 300 if args.quick else STATES)
+    print(f'\npaced at {1 / PACE:g} Hz (wall time per state, {paced_count} states; the node '
+          'blocks between states in realtime mode):')
+    rows = []
+    for waiting, label in (('sleep', 'sleeping'), ('spin', 'spinning')):
+        values = 1e6 * paced(step(), [data for (data,) in each_state[:paced_count]], waiting)
+        rows.append([f'callback + bytes, {label} between states',
+                     f'{np.median(values):.1f}', f'{np.percentile(values, 90):.1f}',
+                     f'{np.percentile(values, 99):.1f}'])
+    common.print_table(['per state', 'p50 [us]', 'p90 [us]', 'p99 [us]'], rows)
     return 0
 
 
