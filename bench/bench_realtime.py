@@ -2,6 +2,7 @@
 Benchmark 3: the pipeline in realtime mode at 1 kHz: real-time factor, freshness, latency.
 
     python bench/bench_realtime.py [--quick] [--duration S] [--no-record] [--priority P]
+                                   [--cpu-latency US]
 
 The three nodes run as `biped_launch -p mode:=realtime` starts them, for 10 s of sim time
 (1 s with ``--quick``), once alone and once with `bag_recorder` recording every pipeline
@@ -20,7 +21,9 @@ desired state's stamp. Figures:
 
 Goals: RTF >= 0.99, >= 99 % fresh, p99 < 1 ms. The probe is one more reader of the three
 topics (as a recorder would be). ``--priority P`` runs the plant and the controller with
-``realtime_priority:=P`` (SCHED_FIFO; needs root, CAP_SYS_NICE or an rtprio limit).
+``realtime_priority:=P`` (SCHED_FIFO; needs root, CAP_SYS_NICE or an rtprio limit);
+``--cpu-latency US`` with ``cpu_latency_us:=US`` (a PM QoS CPU wake-up latency bound held
+while they run; 0 keeps idle CPUs polling; needs root).
 """
 
 from __future__ import annotations
@@ -135,13 +138,16 @@ def analyse(probe: Probe) -> dict:
             'max': latencies[-1] if latencies else float('nan')}
 
 
-def run_case(duration: float, record: bool, priority: int = 0) -> None:
+def run_case(duration: float, record: bool, priority: int = 0, cpu_latency: int = -1) -> None:
     """One realtime run with the probe; print its figures and goal lines."""
     label = 'with bag_recorder' if record else 'without recorder'
     params = ('mode:=realtime',)
     if priority:
         label += f', SCHED_FIFO {priority}'
         params += (f'realtime_priority:={priority}',)
+    if cpu_latency >= 0:
+        label += f', CPU latency {cpu_latency} us'
+        params += (f'cpu_latency_us:={cpu_latency}',)
     probe = Probe()
     try:
         with tempfile.TemporaryDirectory(prefix='bench_realtime_') as tmp:
@@ -179,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
                             help='skip the run with bag_recorder')
         parser.add_argument('--priority', type=int, default=0, metavar='P',
                             help='realtime_priority of plant and controller (SCHED_FIFO 1-98)')
+        parser.add_argument('--cpu-latency', type=int, default=-1, metavar='US',
+                            help='cpu_latency_us of plant and controller (PM QoS bound, us)')
     args = common.parse_args(__doc__.split('\n\n')[0].strip(), add, argv)
     isolate_dds()
     common.print_header('Benchmark 3: realtime pipeline at 1 kHz', args)
@@ -186,9 +194,9 @@ def main(argv: list[str] | None = None) -> int:
           f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     duration = args.duration or (QUICK_DURATION if args.quick else DURATION)
     start = time.monotonic()
-    run_case(duration, record=False, priority=args.priority)
+    run_case(duration, record=False, priority=args.priority, cpu_latency=args.cpu_latency)
     if not (args.quick or args.no_record):
-        run_case(duration, record=True, priority=args.priority)
+        run_case(duration, record=True, priority=args.priority, cpu_latency=args.cpu_latency)
     print(f'\n(benchmark wall time {time.monotonic() - start:.1f} s)')
     return 0
 

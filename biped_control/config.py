@@ -208,6 +208,10 @@ class PlantConfig:
     realtime_priority: int = _spec(
         'realtime mode: SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an '
         'rtprio limit); 0: normal scheduling', kind='int', low=0, high=98)
+    cpu_latency_us: int = _spec(
+        'realtime mode: hold a PM QoS request bounding every CPU\'s wake-up latency to this '
+        'many us while the node runs (/dev/cpu_dma_latency, needs root; idle CPUs then poll: '
+        'power); -1: no request', 'us', kind='int', low=-1, high=1_000_000)
     deadline_spin: float = _spec(
         'realtime mode: poll for commands instead of blocking for this long before each '
         "step's deadline (a blocked thread wakes late); 0: block until the deadline",
@@ -237,6 +241,10 @@ class ControllerConfig:
     realtime_priority: int = _spec(
         'SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an rtprio limit); '
         '0: normal scheduling', kind='int', low=0, high=98)
+    cpu_latency_us: int = _spec(
+        "hold a PM QoS request bounding every CPU's wake-up latency to this many us while "
+        'the node runs (/dev/cpu_dma_latency, needs root; idle CPUs then poll: power); '
+        '-1: no request', 'us', kind='int', low=-1, high=1_000_000)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from biped_control.controller_step import ControllerStep
 from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
     PeerMatch, SubscriptionPump, command_line_wins, declare_node_config, declare_robot,
-    run_node, use_realtime_priority)
+    run_node, use_cpu_latency, use_realtime_priority)
 from biped_control.robot import Robot
 from biped_control.ros_interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
@@ -99,6 +99,8 @@ class ComputedTorqueControllerNode(Node):
         fifo = (self._config.realtime_priority > 0
                 and use_realtime_priority(self, self._config.realtime_priority))
         self._poll = 0.0 if fifo else _POLL
+        self._cpu_latency = (use_cpu_latency(self, self._config.cpu_latency_us)
+                             if self._config.cpu_latency_us >= 0 else None)
         self._names = description.joint_names
         self._n = len(self._names)
         self._law = ComputedTorqueController.from_config(Robot(description), self._config)
@@ -344,6 +346,8 @@ class ComputedTorqueControllerNode(Node):
         """
         if self._pump is not None:
             self._pump.destroy()
+        if self._cpu_latency is not None:
+            self._cpu_latency.close()
         super().destroy_node()
         if self._callback_count:
             self.get_logger().info(

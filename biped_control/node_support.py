@@ -31,7 +31,7 @@ from biped_control.config import (
     default_config_path, read_parameter_file)
 from biped_control.graceful_stop import STOP
 from biped_control.messages import type_name
-from biped_control.scheduling import use_fifo_priority
+from biped_control.scheduling import CPU_LATENCY_DEVICE, CpuLatencyRequest, use_fifo_priority
 
 #: Longest wait of the main loop before it looks at the stop request [s].
 STOP_POLL = 0.1
@@ -106,6 +106,20 @@ def use_package_dds_profile() -> None:
             return
     profile = default_config_path().parent / 'fastdds.xml'
     os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
+
+
+def use_cpu_latency(node: Node, microseconds: int) -> CpuLatencyRequest | None:
+    """Hold a CPU wake-up latency request for `node`; log the outcome, None if refused."""
+    try:
+        request = CpuLatencyRequest(microseconds)
+    except OSError as err:
+        node.get_logger().warning(
+            f'cannot request a CPU wake-up latency of {microseconds} us ({CPU_LATENCY_DEVICE}: '
+            f'{err.strerror}; needs root): CPUs idle as usual')
+        return None
+    node.get_logger().info(f'CPU wake-up latency bounded to {microseconds} us while this node '
+                           f'runs ({CPU_LATENCY_DEVICE})')
+    return request
 
 
 def use_realtime_priority(node: Node, priority: int) -> bool:

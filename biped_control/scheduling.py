@@ -1,5 +1,5 @@
 """
-Real-time scheduling of a whole process: SCHED_FIFO for every thread, as ros2_control does.
+Real-time scheduling: SCHED_FIFO for every thread of a process, a CPU wake-up latency bound.
 
 At 1 kHz on a shared machine the loop's worst steps are the ones where the plant or the
 controller is not running when its message arrives. Under SCHED_FIFO a woken thread runs
@@ -8,11 +8,25 @@ policy (the DDS receive threads deliver the messages; threads started later inhe
 so that a polling thread that yields the core yields it to them. Linux grants it to root,
 to CAP_SYS_NICE, or up to the RLIMIT_RTPRIO of the user (``ulimit -r``); otherwise the
 process keeps normal scheduling and the caller is told why.
+
+The second knob is the machine's idle behaviour. A process that sleeps between two 1 kHz
+steps wakes on a CPU that idled: on a virtual machine the idle vCPU was handed back to the
+host, and the process finds its caches cold (the controller's step after a 1 ms sleep took
+146 us instead of 31 us here). A PM QoS request for a CPU wake-up latency (the kernel's
+``/dev/cpu_dma_latency``, which cyclictest and real-time setups hold at 0) keeps idle CPUs
+in shallow states: under KVM's haltpoll idle driver they poll instead of halting, and the
+caches stay warm. It costs power (idle CPUs spin, for every process of the machine) while it
+is held, and it is held as long as the file is open: until :meth:`CpuLatencyRequest.close`,
+or the end of the process, however it ends.
 """
 
 from __future__ import annotations
 
 import os
+import struct
+
+#: The kernel's PM QoS interface for the CPU wake-up latency of the whole machine [us].
+CPU_LATENCY_DEVICE = '/dev/cpu_dma_latency'
 
 
 def use_fifo_priority(priority: int) -> str | None:
@@ -41,3 +55,39 @@ def use_fifo_priority(priority: int) -> str | None:
                     'root, CAP_SYS_NICE or an rtprio limit (ulimit -r)')
         switched.append(previous)
     return None
+
+
+class CpuLatencyRequest:
+    """A PM QoS request bounding every CPU's wake-up latency, held until :meth:`close`."""
+
+    def __init__(self, microseconds: int, device: str = CPU_LATENCY_DEVICE) -> None:
+        """
+        Ask that no CPU take longer than `microseconds` to wake from idle.
+
+        Raises OSError where the request is not permitted (the device is root's) or not
+        supported, ValueError for a negative bound.
+        """
+        if microseconds < 0:
+            raise ValueError(f'the latency bound must be >= 0 us, got {microseconds}')
+        self.microseconds = microseconds
+        self._fd: int | None = os.open(device, os.O_WRONLY | os.O_CLOEXEC)
+        try:
+            os.write(self._fd, struct.pack('=i', microseconds))
+        except OSError:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        """Withdraw the request (idempotent)."""
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+def current_cpu_latency(device: str = CPU_LATENCY_DEVICE) -> int:
+    """Return the machine's effective CPU wake-up latency bound [us] (needs read access)."""
+    fd = os.open(device, os.O_RDONLY | os.O_CLOEXEC)
+    try:
+        return struct.unpack('=i', os.read(fd, 4))[0]
+    finally:
+        os.close(fd)

@@ -62,11 +62,12 @@ from std_srvs.srv import SetBool, Trigger
 from biped_control.graceful_stop import STOP
 from biped_control.node_support import (
     NeverExecuted, PeerMatch, SubscriptionPump, declare_node_config, declare_robot, run_node,
-    use_realtime_priority)
+    use_cpu_latency, use_realtime_priority)
 from biped_control.ros_interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
 from biped_control.messages import JOINT_STATE_ARRAYS, joint_state_template
+from biped_control.scheduling import CpuLatencyRequest
 from biped_control.serialized import SerializedMessage
 from biped_sim.plant import MujocoPlant
 
@@ -116,6 +117,13 @@ class MujocoPlantNode(Node):
             else:
                 self.get_logger().info('realtime_priority applies to realtime mode only: '
                                        'lockstep keeps normal scheduling')
+        self._cpu_latency: CpuLatencyRequest | None = None
+        if config.cpu_latency_us >= 0:
+            if config.mode == 'realtime':
+                self._cpu_latency = use_cpu_latency(self, config.cpu_latency_us)
+            else:
+                self.get_logger().info('cpu_latency_us applies to realtime mode only: no '
+                                       'request in lockstep')
         # MuJoCo's warnings (e.g. an unstable simulation) go to the node's log, not to stderr
         # and MUJOCO_LOG.TXT in the working directory.
         mujoco.set_mju_user_warning(self._on_mujoco_warning)
@@ -608,6 +616,8 @@ class MujocoPlantNode(Node):
             self._viewer.close()
             self._viewer = None
         self._pump.destroy()
+        if self._cpu_latency is not None:
+            self._cpu_latency.close()
         super().destroy_node()
 
 

@@ -68,6 +68,11 @@ mujoco_plant:
     # commands instead of blocking (a blocked thread wakes 0.1-0.3 ms late on a virtual
     # machine, time the controller's answer would lose); 0 = block until the deadline.
     deadline_spin: 0.0003       # s (wall), about a third of a core at 1 kHz
+    # Realtime mode: bound every CPU's wake-up latency [us] while the plant runs (a PM QoS
+    # request on /dev/cpu_dma_latency, as cyclictest makes; needs root). 0 keeps idle CPUs
+    # polling, so that a process sleeping between steps finds its caches warm: on a virtual
+    # machine this is what lets 1 kHz answers arrive in time. Costs power; -1 = no request.
+    cpu_latency_us: -1
 
 computed_torque_controller:
   ros__parameters:
@@ -85,6 +90,8 @@ computed_torque_controller:
     plan_timeout: 15.0          # s
     # Run the process under SCHED_FIFO at this priority (1-98, as the plant's); 0 = normal.
     realtime_priority: 0
+    # Bound every CPU's wake-up latency [us] while the controller runs (as the plant's).
+    cpu_latency_us: -1
 
 trajectory_planner:
   ros__parameters:
