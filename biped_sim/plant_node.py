@@ -457,8 +457,10 @@ class MujocoPlantNode(Node):
                     if time.monotonic() - self._command_wall <= timeout:
                         self._advance(self._last_valid)
                         continue
-                    if self._matched():
-                        silent = time.monotonic() - max(self._command_wall, self._start_wall)
+                    # Warn of a matched controller once it has been silent for a timeout
+                    # (not on the first steps, before its first answer could arrive).
+                    silent = time.monotonic() - max(self._command_wall, self._start_wall)
+                    if silent > timeout and self._matched():
                         self.get_logger().warning(
                             f'no command for {silent:.3f} s: zero torque + damping',
                             throttle_duration_sec=_THROTTLE)
