@@ -45,23 +45,21 @@ STATES = 1000            # distinct states cycled through (1 s of the sweep at 1
 PACE = 0.001             # s between states in the paced measurement (realtime mode, 1 kHz)
 
 
-def answer(step: ControllerStep, data: bytes) -> None:
-    """Do the callback's work for one state, as ``ComputedTorqueControllerNode._answer``."""
+def answer(step: ControllerStep, data: bytes, take_bytes: bool = False) -> None:
+    """
+    Do the callback's work for one state, as ``ComputedTorqueControllerNode._answer``.
+
+    With `take_bytes`, also take each message's bytes where the node publishes it.
+    """
     stamp_ns, q, qd = step.decode(data)
     dt, _ = step.elapsed(stamp_ns)
     step.command(stamp_ns, q, qd, dt)
+    if take_bytes:
+        step.effort.data
     step.complete().any()
-
-
-def answer_with_bytes(step: ControllerStep, data: bytes) -> None:
-    """Do the same, taking the bytes of each message where the node publishes it."""
-    stamp_ns, q, qd = step.decode(data)
-    dt, _ = step.elapsed(stamp_ns)
-    step.command(stamp_ns, q, qd, dt)
-    step.effort.data
-    step.complete().any()
-    step.desired.data
-    step.terms.data
+    if take_bytes:
+        step.desired.data
+        step.terms.data
 
 
 def _plant_bytes(names: tuple[str, ...], msg: JointState) -> bytes:
@@ -108,7 +106,7 @@ def paced(step: ControllerStep, states: list[bytes], waiting: str) -> np.ndarray
             while clock() < end:
                 pass
         start = clock()
-        answer_with_bytes(step, data)
+        answer(step, data, take_bytes=True)
         times.append(clock() - start)
     return np.array(times)
 
@@ -158,7 +156,7 @@ def main(argv: list[str] | None = None) -> int:
         'callback (ControllerStep)': lambda: _each(
             lambda data: answer(node_step, data), each_state),
         'callback + bytes of 3 messages': lambda: _each(
-            lambda data: answer_with_bytes(published, data), each_state),
+            lambda data: answer(published, data, True), each_state),
         'limit: one rnea': lambda: _each(
             pin.rnea, [(model, data, q, qd, accel) for q, qd in arrays]),
         'part: decode (in place)': lambda: _each(filled.decode, each_state),

@@ -177,6 +177,19 @@ class RobotDescription:
         return dataclasses.replace(self, link_masses=tuple(m * scale for m in self.link_masses))
 
 
+def _realtime_priority(scope: str = '') -> Any:
+    """Return the `realtime_priority` field of a node's settings, its text after `scope`."""
+    return _spec(f'{scope}SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an '
+                 'rtprio limit); 0: normal scheduling', kind='int', low=0, high=98)
+
+
+def _cpu_latency(scope: str = '') -> Any:
+    """Return the `cpu_latency_us` field of a node's settings, its text after `scope`."""
+    return _spec(f"{scope}hold a PM QoS request bounding every CPU's wake-up latency to this "
+                 'many us while the node runs (/dev/cpu_dma_latency, needs root; idle CPUs '
+                 'then poll: power); -1: no request', 'us', kind='int', low=-1, high=1_000_000)
+
+
 @dataclass(frozen=True)
 class PlantConfig:
     """Settings of the MuJoCo plant (node `mujoco_plant`)."""
@@ -205,13 +218,8 @@ class PlantConfig:
                                     'studies; 1 = the description)', positive=True, high=100.0)
     end_time: float = _spec('stop stepping at this sim time (0: run until stopped)', 's',
                             low=0.0, high=1e9)
-    realtime_priority: int = _spec(
-        'realtime mode: SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an '
-        'rtprio limit); 0: normal scheduling', kind='int', low=0, high=98)
-    cpu_latency_us: int = _spec(
-        'realtime mode: hold a PM QoS request bounding every CPU\'s wake-up latency to this '
-        'many us while the node runs (/dev/cpu_dma_latency, needs root; idle CPUs then poll: '
-        'power); -1: no request', 'us', kind='int', low=-1, high=1_000_000)
+    realtime_priority: int = _realtime_priority('realtime mode: ')
+    cpu_latency_us: int = _cpu_latency('realtime mode: ')
     deadline_spin: float = _spec(
         'realtime mode: poll for commands instead of blocking for this long before each '
         "step's deadline (a blocked thread wakes late); 0: block until the deadline",
@@ -238,13 +246,8 @@ class ControllerConfig:
                                  high=60.0)
     plan_timeout: float = _spec('wait this long for the first plan, then hold the start '
                                 'posture', 's (wall)', low=0.0, high=3600.0)
-    realtime_priority: int = _spec(
-        'SCHED_FIFO priority of the process (needs CAP_SYS_NICE or an rtprio limit); '
-        '0: normal scheduling', kind='int', low=0, high=98)
-    cpu_latency_us: int = _spec(
-        "hold a PM QoS request bounding every CPU's wake-up latency to this many us while "
-        'the node runs (/dev/cpu_dma_latency, needs root; idle CPUs then poll: power); '
-        '-1: no request', 'us', kind='int', low=-1, high=1_000_000)
+    realtime_priority: int = _realtime_priority()
+    cpu_latency_us: int = _cpu_latency()
 
 
 @dataclass(frozen=True)

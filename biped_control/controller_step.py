@@ -28,7 +28,7 @@ from typing import Callable
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from biped_control.control import TERM_NAMES, ComputedTorqueController
+from biped_control.control import TERM_NAMES, ComputedTorqueController, stack_state
 from biped_control.messages import (
     JOINT_STATE_ARRAYS, MessageError, effort_command, joint_state_arrays, joint_state_template,
     torque_terms_message)
@@ -72,10 +72,8 @@ class ControllerStep:
         self._terms = self.terms.arrays['data'].reshape(len(TERM_NAMES), n)
         self._position = self.desired.arrays['position']
         self._velocity = self.desired.arrays['velocity']
-        # The law's stacked inputs [q; qd] and [q_ref; qd_ref], with views of their halves.
+        # The law's stacked inputs [q; qd] and [q_ref; qd_ref].
         self._state, self._reference = np.empty(2 * n), np.empty(2 * n)
-        self._state_halves = self._state[:n], self._state[n:]
-        self._reference_halves = self._reference[:n], self._reference[n:]
 
     def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
         """
@@ -121,12 +119,8 @@ class ControllerStep:
         Publish :attr:`effort` now, then call :meth:`complete` for the other two messages.
         """
         q_ref, qd_ref, qdd_ref = self.plan.sample(stamp_ns / 1e9)
-        position, velocity = self._state_halves
-        position[:] = q
-        velocity[:] = qd
-        position, velocity = self._reference_halves
-        position[:] = q_ref
-        velocity[:] = qd_ref
+        stack_state(q, qd, self._state)
+        stack_state(q_ref, qd_ref, self._reference)
         self._stamp_ns = stamp_ns
         self.law.torque_into(self._state, self._reference, qdd_ref, dt, self._effort)
 
@@ -139,7 +133,7 @@ class ControllerStep:
         """
         saturated = self.law.terms_into(self._state, self._terms)
         self.desired.set_stamp_ns(self._stamp_ns)
-        position, velocity = self._reference_halves
-        self._position[:] = position
-        self._velocity[:] = velocity
+        n = self._n
+        self._position[:] = self._reference[:n]
+        self._velocity[:] = self._reference[n:]
         return saturated
