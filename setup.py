@@ -10,16 +10,16 @@ package_name = 'biped_control'
 # lib/biped_control/ (see setup.cfg), which is where `ros2 run biped_control <name>` looks.
 console_scripts = [
     # The pipeline (DESIGN.md section 2).
-    'trajectory_planner = biped_control.planner_node:main',
-    'computed_torque_controller = biped_control.controller_node:main',
+    'trajectory_planner = biped_control.ros.planner_node:main',
+    'computed_torque_controller = biped_control.ros.controller_node:main',
     'mujoco_plant = biped_sim.plant_node:main',
-    'bag_recorder = biped_control.bag_recorder:main',
-    'topic_echo = biped_control.topic_echo:main',
-    'biped_launch = biped_control.launch_tool:main',
+    'bag_recorder = biped_control.cli.bag_recorder:main',
+    'topic_echo = biped_control.cli.topic_echo:main',
+    'biped_launch = biped_control.cli.launch:main',
     # Tools on the pure core.
     'biped_closed_loop = biped_sim.closed_loop_cli:main',
-    'biped_workspace = biped_control.workspace_cli:main',
-    'biped_report = biped_control.report_cli:main',
+    'biped_workspace = biped_control.cli.workspace:main',
+    'biped_report = biped_control.cli.report:main',
 ]
 
 

@@ -5,7 +5,7 @@ Benchmark 4: the controller's cost per step (plan sampling + law + messages), in
 
 Measured in process, without DDS, on the node's own code: the per-state work of the
 `computed_torque_controller` callback is
-:class:`biped_control.controller_step.ControllerStep` (read the state in place from its
+:class:`biped_control.ros.controller_step.ControllerStep` (read the state in place from its
 bytes, the step's dt, sample the plan at the stamp, the command into the serialized
 `effort_commands`, then its split into the four torque terms of the serialized
 `torque_terms` and the serialized `desired_joint_states`), timed on the bytes of joint
@@ -33,12 +33,12 @@ from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
 from biped_control.control import ComputedTorqueController
-from biped_control.controller_step import ControllerStep
-from biped_control.messages import JOINT_STATE_ARRAYS, joint_state_template
+from biped_control.ros.controller_step import ControllerStep
+from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.robot import Robot
-from biped_control.ros_interface import joint_state, plan_message, plan_table
+from biped_control.ros.interface import joint_state, plan_message, plan_table
 from biped_control.scenarios import paper_sweep
-from biped_control.serialized import SerializedMessage
+from biped_control.ros.serialized import SerializedMessage
 
 GOAL_US = 25.0           # us per step, the callback's work with the four torque terms
 STATES = 1000            # distinct states cycled through (1 s of the sweep at 1 kHz)

@@ -44,11 +44,11 @@ import pingpong
 from biped_control.config import default_config_path
 
 NODES = (
-    ('trajectory_planner', 'biped_control.planner_node'),
-    ('computed_torque_controller', 'biped_control.controller_node'),
+    ('trajectory_planner', 'biped_control.ros.planner_node'),
+    ('computed_torque_controller', 'biped_control.ros.controller_node'),
     ('mujoco_plant', 'biped_sim.plant_node'),
 )
-RECORDER = ('bag_recorder', 'biped_control.bag_recorder')
+RECORDER = ('bag_recorder', 'biped_control.cli.bag_recorder')
 SWEEP = 5.0                  # s of sim time: the paper's sweep
 GOAL_RATE = 3000.0           # steps/s, unrecorded
 GOAL_RATIO = 0.8             # of the executor ping-pong

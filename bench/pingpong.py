@@ -15,7 +15,7 @@ Two ways to dispatch the messages:
 - ``executor`` (the reference of benchmark 2): what a bare rclpy program does, a callback
   per message spun by rclpy's SingleThreadedExecutor;
 - ``pump``: the messages are taken directly from a prebuilt wait set
-  (:class:`biped_control.node_support.SubscriptionPump`), as the pipeline's nodes do on their
+  (:class:`biped_control.ros.node_support.SubscriptionPump`), as the pipeline's nodes do on their
   per-step path: the transport's own limit in rclpy.
 
 The processes set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of their
@@ -78,7 +78,7 @@ class _Role:
 
     def __init__(self, name: str, dispatch: str) -> None:
         import rclpy
-        from biped_control.node_support import create_executor, use_package_dds_profile
+        from biped_control.ros.node_support import create_executor, use_package_dds_profile
         use_package_dds_profile()
         rclpy.init()
         self.rclpy = rclpy
@@ -89,8 +89,8 @@ class _Role:
         self.pump = None
 
     def subscribe(self, msg_type: type, topic: str, callback) -> object:
-        from biped_control.node_support import SubscriptionPump
-        from biped_control.ros_interface import LOOP_QOS
+        from biped_control.ros.node_support import SubscriptionPump
+        from biped_control.ros.interface import LOOP_QOS
         subscription = self.node.create_subscription(msg_type, topic, callback, LOOP_QOS)
         if self.dispatch in ('pump', 'poll'):
             self.pump = SubscriptionPump(self.node, subscription,
@@ -122,7 +122,7 @@ def run_pong(dispatch: str, count: int) -> None:
     import numpy as np
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
-    from biped_control.ros_interface import LOOP_PUB_QOS, effort_command
+    from biped_control.ros.interface import LOOP_PUB_QOS, effort_command
     role = _Role('pingpong_pong', dispatch)
     answer = effort_command(np.zeros(_N))
     publisher = role.node.create_publisher(Float64MultiArray, _ANSWER_TOPIC, LOOP_PUB_QOS)
@@ -152,7 +152,7 @@ def run_ping(dispatch: str, round_trips: int, warmup: int) -> dict:
     """Run `warmup` + `round_trips` round trips against a pong; return the figures."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
-    from biped_control.ros_interface import LOOP_PUB_QOS
+    from biped_control.ros.interface import LOOP_PUB_QOS
     role = _Role('pingpong_ping', dispatch)
     state = JointState()
     state.name = [f'joint_{i}' for i in range(_N)]

@@ -1,12 +1,32 @@
 """
 biped_control: kinematics, dynamics, trajectories and control of a 10-DOF biped lower body.
 
-The pure core (no rclpy): :mod:`config` (the description), :mod:`kinematics`, :mod:`ik`,
-:mod:`model` (Pinocchio), :mod:`robot` (the facade), :mod:`trajectory`, :mod:`control`.
+The layers, bottom up:
+
+- the pure core, here (no rclpy): :mod:`.config` (the one description), :mod:`.structure`
+  (the kinematic tree every model is built from), :mod:`.kinematics`, :mod:`.ik`,
+  :mod:`.model` (Pinocchio), :mod:`.urdf`, :mod:`.robot` (the facade),
+  :mod:`.lagrange_euler`, :mod:`.trajectory`, :mod:`.cartesian`, :mod:`.control`,
+  :mod:`.workspace`, :mod:`.scenarios`;
+- :mod:`.report`: the paper's figures and tables from a recorded bag (no rclpy);
+- :mod:`.ros`: the wire formats and the ROS 2 nodes;
+- :mod:`.cli`: the command-line tools.
+
+`Robot` and `load_robot` are imported on first use, so that importing a light module of the
+package (a wire format, a tool) does not load Pinocchio.
 """
 
+from typing import Any
+
 from biped_control.config import BipedConfig, ConfigError, RobotDescription, load_config
-from biped_control.robot import Robot, load_robot
 
 __all__ = ['BipedConfig', 'ConfigError', 'Robot', 'RobotDescription', 'load_config',
            'load_robot']
+
+
+def __getattr__(name: str) -> Any:
+    """Import `Robot` and `load_robot` (Pinocchio) when first asked for."""
+    if name in ('Robot', 'load_robot'):
+        from biped_control import robot
+        return getattr(robot, name)
+    raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

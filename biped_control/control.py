@@ -25,9 +25,9 @@ import pinocchio as pin
 
 from biped_control.config import ControllerConfig
 from biped_control.robot import Robot
+from biped_control.ros.topics import TERM_NAMES
 
 #: Row order of the torque terms (the `torque_terms` topic and the paper's figs. 9-11).
-TERM_NAMES = ('inertial', 'coriolis_centrifugal', 'gravity', 'total')
 
 
 @dataclass(frozen=True)

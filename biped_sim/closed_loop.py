@@ -18,7 +18,8 @@ from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from biped_control.config import BipedConfig, ControllerConfig, PlantConfig, load_config
-from biped_control.control import TERM_NAMES, ComputedTorqueController
+from biped_control.control import ComputedTorqueController
+from biped_control.ros.topics import TERM_NAMES
 from biped_control.robot import Robot
 from biped_sim.plant import MujocoPlant, disturbance_torque
 

@@ -59,16 +59,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
-from biped_control.graceful_stop import STOP
-from biped_control.node_support import (
+from biped_control.ros.graceful_stop import STOP
+from biped_control.ros.node_support import (
     NeverExecuted, PeerMatch, SubscriptionPump, declare_node_config, declare_robot, run_node,
     use_cpu_latency, use_realtime_priority)
-from biped_control.ros_interface import (
+from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, MessageError, effort_values, plan_table, seconds_to_ns)
-from biped_control.messages import JOINT_STATE_ARRAYS, joint_state_template
-from biped_control.scheduling import CpuLatencyRequest
-from biped_control.serialized import SerializedMessage
+from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
+from biped_control.ros.scheduling import CpuLatencyRequest
+from biped_control.ros.serialized import SerializedMessage
 from biped_sim.plant import MujocoPlant
 
 NODE_NAME = 'mujoco_plant'

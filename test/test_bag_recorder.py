@@ -33,11 +33,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-from biped_control import bag_format, ros_interface as ri
+from biped_control.ros import bag_format, interface as ri
 
 pytestmark = pytest.mark.timeout(60)
 
-MODULE = 'biped_control.bag_recorder'
+MODULE = 'biped_control.cli.bag_recorder'
 NAMES = ['right_hip_pitch', 'right_hip_yaw', 'right_hip_roll', 'right_knee', 'right_ankle',
          'left_hip_pitch', 'left_hip_yaw', 'left_hip_roll', 'left_knee', 'left_ankle']
 STEP_NS = 1_000_000  # 1 ms, the plant's default timestep

@@ -8,7 +8,8 @@ import pinocchio as pin
 import pytest
 
 from biped_control import load_config, load_robot
-from biped_control.control import ComputedTorqueController, Gains, TERM_NAMES, stack_state
+from biped_control.control import ComputedTorqueController, Gains, stack_state
+from biped_control.ros.topics import TERM_NAMES
 
 
 @pytest.fixture(scope='module')

@@ -25,7 +25,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from biped_control.config import load_config, with_changes
 from biped_control.control import ComputedTorqueController, Gains
 from biped_control.robot import Robot
-from biped_control.ros_interface import (
+from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS, PLAN_QOS,
     TORQUE_TERMS, effort_values, joint_state, ns_from_time, plan_message, torque_terms_array)
 from biped_control.scenarios import paper_sweep
@@ -34,7 +34,7 @@ from ros_harness import REPO, probe_node, processes, wait_until
 
 pytestmark = pytest.mark.timeout(20)
 
-MODULE = 'biped_control.controller_node'
+MODULE = 'biped_control.ros.controller_node'
 NODE = 'computed_torque_controller'
 CONFIG = load_config()
 NAMES = CONFIG.robot.joint_names

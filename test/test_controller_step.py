@@ -21,12 +21,12 @@ from std_msgs.msg import Float64MultiArray
 from biped_control import load_config
 from biped_control.config import with_changes
 from biped_control.control import ComputedTorqueController
-from biped_control.controller_step import ControllerStep
-from biped_control.messages import JOINT_STATE_ARRAYS, joint_state_template
+from biped_control.ros.controller_step import ControllerStep
+from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.robot import Robot
-from biped_control.ros_interface import MessageError, joint_state, torque_terms_array
+from biped_control.ros.interface import MessageError, joint_state, torque_terms_array
 from biped_control.scenarios import paper_sweep
-from biped_control.serialized import SerializedMessage
+from biped_control.ros.serialized import SerializedMessage
 
 CONFIG = load_config()
 NAMES = list(CONFIG.robot.joint_names)

@@ -57,7 +57,7 @@ def test_first_signal_requests_the_stop_and_the_second_ends_the_process():
     """The stop request as a process sees it: flag first, exit 128 + signal on the second."""
     script = (
         'import os, signal, sys, time\n'
-        'from biped_control.graceful_stop import STOP\n'
+        'from biped_control.ros.graceful_stop import STOP\n'
         'STOP.install()\n'
         'os.kill(os.getpid(), signal.SIGTERM)\n'
         'time.sleep(0.2)\n'

@@ -23,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
-from biped_control.ros_interface import PIPELINE_TOPICS
+from biped_control.ros.interface import PIPELINE_TOPICS
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
 from ros_harness import REPO, processes
@@ -37,7 +37,7 @@ MESSAGE_TYPES = {'sensor_msgs/msg/JointState': JointState,
 
 def _launch(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     """Run biped_launch; past `timeout` it gets Ctrl-C (it stops its nodes), then fail."""
-    proc = subprocess.Popen([sys.executable, '-m', 'biped_control.launch_tool', *args],
+    proc = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch', *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
     try:
         out, err = proc.communicate(timeout=timeout)
@@ -175,7 +175,7 @@ def test_topic_echo_prints_a_joint_state_from_the_plant(tmp_path):
     with processes(tmp_path) as start:
         start('biped_sim.plant_node', '--ros-args', '--params-file',
               str(REPO / 'config' / 'biped.yaml'), '-p', 'controller_wait:=0.0')
-        echo = subprocess.run([sys.executable, '-m', 'biped_control.topic_echo',
+        echo = subprocess.run([sys.executable, '-m', 'biped_control.cli.topic_echo',
                                'joint_states', '--once', '--timeout', '20'],
                               capture_output=True, text=True, timeout=60, cwd=REPO)
     assert echo.returncode == 0, echo.stderr
@@ -187,19 +187,19 @@ def test_topic_echo_prints_a_joint_state_from_the_plant(tmp_path):
 def test_stopping_the_controller_and_restarting_it_resumes_tracking(tmp_path):
     params = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
     with processes(tmp_path) as start:
-        start('biped_control.planner_node', *params)
-        controller = start('biped_control.controller_node', *params)
+        start('biped_control.ros.planner_node', *params)
+        controller = start('biped_control.ros.controller_node', *params)
         plant = start('biped_sim.plant_node', *params, '-p', 'command_timeout:=0.05')
         plant.wait_for_log('real-time factor', timeout=30)
         assert controller.stop() == 0
         plant.wait_for_log('no controller matched: passive dynamics (zero torque + damping)',
                            timeout=20)
-        start('biped_control.controller_node', *params)
+        start('biped_control.ros.controller_node', *params)
         plant.wait_for_log('controller matched: lockstep', timeout=30)
         # After the restart the controller tracks the plan's final hold again.
         time.sleep(3.0)
         state = subprocess.run(
-            [sys.executable, '-m', 'biped_control.topic_echo', 'joint_states', '--once',
+            [sys.executable, '-m', 'biped_control.cli.topic_echo', 'joint_states', '--once',
              '--field', 'position', '--timeout', '20'],
             capture_output=True, text=True, timeout=60, cwd=REPO)
     goal = paper_sweep(load_config().planner).goal

@@ -21,7 +21,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import load_config
-from biped_control.ros_interface import (
+from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, JOINT_GOAL, JOINT_REFERENCE, PLAN_QOS, plan_table, time_from_ns)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError, check_limits
@@ -29,7 +29,7 @@ from ros_harness import REPO, probe_node, processes, wait_until
 
 pytestmark = pytest.mark.timeout(20)
 
-MODULE = 'biped_control.planner_node'
+MODULE = 'biped_control.ros.planner_node'
 CONFIG = load_config()
 NAMES = CONFIG.robot.joint_names
 N = len(NAMES)

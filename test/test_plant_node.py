@@ -30,9 +30,9 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control import load_config
-from biped_control.node_support import command_line_wins
+from biped_control.ros.node_support import command_line_wins
 from biped_control.robot import Robot
-from biped_control.ros_interface import (
+from biped_control.ros.interface import (
     CLOCK, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS, PLAN_QOS,
     effort_command, ns_from_time, plan_message)
 from biped_control.trajectory import quintic

@@ -5,6 +5,7 @@ The truth is the interpreter's own `sys.modules`: a fresh process imports each m
 pure core in turn, and rclpy must not have been loaded by any of them.
 """
 
+
 import subprocess
 import sys
 
@@ -12,11 +13,11 @@ PURE = [
     'biped_control.config', 'biped_control.kinematics', 'biped_control.structure',
     'biped_control.model', 'biped_control.urdf', 'biped_control.ik', 'biped_control.robot',
     'biped_control.lagrange_euler', 'biped_control.trajectory', 'biped_control.cartesian',
-    'biped_control.control', 'biped_control.controller_step', 'biped_control.messages',
-    'biped_control.serialized', 'biped_control.workspace', 'biped_control.scenarios',
-    'biped_control.topics', 'biped_control.bag_analysis', 'biped_control.report',
-    'biped_control.report_figures', 'biped_control.report_markdown',
-    'biped_control.scheduling', 'biped_control.graceful_stop',
+    'biped_control.control', 'biped_control.ros.controller_step', 'biped_control.ros.messages',
+    'biped_control.ros.serialized', 'biped_control.workspace', 'biped_control.scenarios',
+    'biped_control.ros.topics', 'biped_control.report.bag_analysis', 'biped_control.report.build',
+    'biped_control.report.figures', 'biped_control.report.markdown',
+    'biped_control.ros.scheduling', 'biped_control.ros.graceful_stop',
     'biped_sim.mjcf', 'biped_sim.plant', 'biped_sim.closed_loop', 'biped_sim.studies',
 ]
 
@@ -35,3 +36,20 @@ def test_pure_modules_do_not_import_rclpy():
                             text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == '', f'{result.stdout.strip()} imports rclpy'
+
+
+_LOADED = '''
+import importlib, sys
+importlib.import_module(sys.argv[1])
+print(' '.join(name for name in sys.argv[2:] if name in sys.modules))
+'''
+
+
+def test_the_echo_tool_loads_neither_pinocchio_nor_mujoco():
+    # A wire-format user (topic_echo, bag tools) must start without the dynamics stack.
+    result = subprocess.run(
+        [sys.executable, '-c', _LOADED, 'biped_control.cli.topic_echo', 'pinocchio', 'mujoco',
+         'biped_sim'], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == ''
+

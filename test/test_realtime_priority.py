@@ -18,7 +18,7 @@ import sys
 import pytest
 from ros_harness import processes
 
-from biped_control.scheduling import CPU_LATENCY_DEVICE, current_cpu_latency
+from biped_control.ros.scheduling import CPU_LATENCY_DEVICE, current_cpu_latency
 
 PRIORITY = 5
 DISCOVERY = 10.0       # s (wall), start-up of a node on a loaded machine
@@ -46,7 +46,7 @@ def _rules(**params: object) -> list[str]:
 
 @pytest.mark.parametrize('module, params', [
     ('biped_sim.plant_node', {'mode': 'realtime', 'controller_wait': 0.0}),
-    ('biped_control.controller_node', {'plan_timeout': 0.0}),
+    ('biped_control.ros.controller_node', {'plan_timeout': 0.0}),
 ], ids=['plant', 'controller'])
 def test_node_runs_under_sched_fifo_when_permitted(module, params, tmp_path):
     permitted = _fifo_permitted()
@@ -74,7 +74,7 @@ def _cpu_latency_permitted() -> bool:
 
 @pytest.mark.parametrize('module, params', [
     ('biped_sim.plant_node', {'mode': 'realtime', 'controller_wait': 0.0}),
-    ('biped_control.controller_node', {'plan_timeout': 0.0}),
+    ('biped_control.ros.controller_node', {'plan_timeout': 0.0}),
 ], ids=['plant', 'controller'])
 def test_node_holds_its_cpu_latency_bound_while_it_runs(module, params, tmp_path):
     bound = 7              # us: not a value the machine holds by itself
@@ -98,6 +98,6 @@ def test_lockstep_plant_makes_no_cpu_latency_request(tmp_path):
 
 
 def test_cpu_latency_request_refuses_a_negative_bound():
-    from biped_control.scheduling import CpuLatencyRequest
+    from biped_control.ros.scheduling import CpuLatencyRequest
     with pytest.raises(ValueError, match='>= 0'):
         CpuLatencyRequest(-1)

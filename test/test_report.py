@@ -25,10 +25,10 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from biped_control import report
+from biped_control.report import build as report
 from biped_control.config import load_config
-from biped_control.control import TERM_NAMES
-from biped_control.report_cli import main as report_main
+from biped_control.ros.topics import TERM_NAMES
+from biped_control.cli.report import main as report_main
 from biped_control.robot import Robot
 from biped_sim.studies import SCENARIOS
 from ros_harness import NodeProcess
@@ -41,7 +41,7 @@ TOL = 1e-12
 
 
 def _report_cli(*args, cwd):
-    return subprocess.run([sys.executable, '-m', 'biped_control.report_cli', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'biped_control.cli.report', *map(str, args)],
                           capture_output=True, text=True, timeout=REPORT_TIMEOUT, cwd=cwd)
 
 
@@ -56,7 +56,7 @@ def recorded_bag(tmp_path_factory) -> Path:
     """Record the real pipeline: `biped_launch --duration 1.5 --record` (fails if broken)."""
     root = tmp_path_factory.mktemp('recorded')
     bag = root / 'bag'
-    launch = NodeProcess('biped_control.launch_tool',
+    launch = NodeProcess('biped_control.cli.launch',
                          ['--duration', str(DURATION), '--record', str(bag)],
                          root / 'launch.log')
     try:

@@ -22,8 +22,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from biped_control import load_config
-from biped_control.ros_interface import effort_command, torque_terms_message
-from biped_control.serialized import SerializedLayout, SerializedMessage, cdr_bytes
+from biped_control.ros.interface import effort_command, torque_terms_message
+from biped_control.ros.serialized import SerializedLayout, SerializedMessage, cdr_bytes
 
 NAMES = list(load_config().robot.joint_names)
 RNG = np.random.default_rng(11)

@@ -22,11 +22,12 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from biped_control import ros_interface as ri, topic_echo
+from biped_control.cli import topic_echo
+from biped_control.ros import interface as ri
 
 pytestmark = pytest.mark.timeout(60)
 
-MODULE = 'biped_control.topic_echo'
+MODULE = 'biped_control.cli.topic_echo'
 NAMES = ['right_hip_pitch', 'right_hip_yaw', 'right_hip_roll', 'right_knee', 'right_ankle',
          'left_hip_pitch', 'left_hip_yaw', 'left_hip_roll', 'left_knee', 'left_ankle']
 POSITIONS = [0.1 * i for i in range(10)]

@@ -23,7 +23,7 @@ from biped_control.config import LEGS, load_config, read_parameter_file
 from biped_control.kinematics import LegKinematics
 from biped_control.workspace import (LEG_COLOURS, Workspace, plot_workspace, sample_workspace,
                                      toe_positions)
-from biped_control.workspace_cli import main
+from biped_control.cli.workspace import main
 
 N = 100_000
 SEED = 2019
@@ -252,7 +252,7 @@ def test_cli_bad_params_file_exits_2_naming_the_key(tmp_path, capsys):
 
 def test_cli_runs_as_a_module(tmp_path):
     output = tmp_path / 'module.png'
-    done = subprocess.run([sys.executable, '-m', 'biped_control.workspace_cli', '--samples',
+    done = subprocess.run([sys.executable, '-m', 'biped_control.cli.workspace', '--samples',
                            '1000', '--output', str(output)], cwd=REPO, capture_output=True,
                           text=True, timeout=60, env={**os.environ, 'PYTHONPATH': str(REPO)})
     assert done.returncode == 0, done.stderr

@@ -2,7 +2,7 @@
 The pipeline's topic names and types (DESIGN.md section 2), without any ROS import.
 
 Relative names, so that namespaces and remapping apply. Pure, so that bag readers and
-reports use the same names without rclpy; :mod:`biped_control.ros_interface` adds the QoS
+reports use the same names without rclpy; :mod:`biped_control.ros.interface` adds the QoS
 profiles and message conversions.
 """
 
@@ -13,6 +13,10 @@ JOINT_GOAL = 'joint_goal'
 DESIRED_JOINT_STATES = 'desired_joint_states'
 EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'
+
+#: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
+#: tau = M(q) v + h(q, qd) + G(q), and the total.
+TERM_NAMES = ('inertial', 'coriolis_centrifugal', 'gravity', 'total')
 
 #: Every pipeline topic and its type, as `ros2 topic list -t` would print them.
 PIPELINE_TOPICS: dict[str, str] = {

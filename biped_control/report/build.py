@@ -26,9 +26,9 @@ Every file is written atomically (a temporary file renamed over the target), so 
 midway leaves every file already written intact; the bag is read before anything is written.
 
 This module computes the numbers and writes the files; the figures are drawn by
-:mod:`biped_control.report_figures` and report.md is rendered from the summary by
-:mod:`biped_control.report_markdown`, whose file names it re-exports. Nothing here imports
-rclpy; the bag is read by :func:`biped_control.bag_analysis.read_run`, imported only when a
+:mod:`biped_control.report.figures` and report.md is rendered from the summary by
+:mod:`biped_control.report.markdown`, whose file names it re-exports. Nothing here imports
+rclpy; the bag is read by :func:`biped_control.report.bag_analysis.read_run`, imported only when a
 bag is reported.
 """
 
@@ -50,15 +50,15 @@ import numpy as np
 import yaml
 
 from biped_control.config import LEGS, BipedConfig, default_config_path, load_config, with_changes
-from biped_control.control import TERM_NAMES
-from biped_control.report_figures import (
+from biped_control.ros.topics import TERM_NAMES
+from biped_control.report.figures import (
     FIG08, FIGURE_SIZES, RUN_FIGURES, STUDY_FIGURE, WORKSPACE_FIGURE, run_figures, save_figure,
     save_workspace_figure, study_figure)
-from biped_control.report_markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
+from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
 from biped_control.workspace import sample_workspace
 
 if TYPE_CHECKING:
-    from biped_control.bag_analysis import RecordedRun
+    from biped_control.report.bag_analysis import RecordedRun
 
 # -- files ----------------------------------------------------------------------------------
 #: Facts about a run that the bag cannot hold, written by its caller next to the bag:
@@ -241,7 +241,7 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
     """
     Tracking errors [rad], peak torques [N m], durations and real-time factor of a run.
 
-    `run` is a :class:`biped_control.bag_analysis.RecordedRun`; `config` gives the torque
+    `run` is a :class:`biped_control.report.bag_analysis.RecordedRun`; `config` gives the torque
     limit that counts as saturated.
     """
     names = list(run.state.names)
@@ -464,7 +464,7 @@ def build_report(out: str | Path, *, bag: str | Path | None = None,
     if bag is not None:
         if not bag.exists():
             raise ReportError(f'{bag}: no such bag directory')
-        from biped_control.bag_analysis import read_run
+        from biped_control.report.bag_analysis import read_run
         run = read_run(bag, progress=progress)
     info, info_path = load_run_info(bag, None if run_info is None else Path(run_info))
     params_path, config, applied, ignored = _parameters(params_file, info, info_path)

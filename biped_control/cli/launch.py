@@ -35,11 +35,11 @@ from biped_control.config import ConfigError, default_config_path, load_config
 
 #: Node executables in start order: (name, module).
 NODES = (
-    ('trajectory_planner', 'biped_control.planner_node'),
-    ('computed_torque_controller', 'biped_control.controller_node'),
+    ('trajectory_planner', 'biped_control.ros.planner_node'),
+    ('computed_torque_controller', 'biped_control.ros.controller_node'),
     ('mujoco_plant', 'biped_sim.plant_node'),
 )
-RECORDER = ('bag_recorder', 'biped_control.bag_recorder')
+RECORDER = ('bag_recorder', 'biped_control.cli.bag_recorder')
 
 #: Line the plant logs when it reaches `end_time` (the launcher waits for it).
 END_MARKER = 'end_time reached'

@@ -4,7 +4,7 @@ The pipeline's message layouts and their conversions to and from numpy arrays.
 The layouts of DESIGN.md section 2 (the `effort_commands`, `torque_terms` and
 `joint_reference` Float64MultiArray layouts, JointState by name), free of rclpy: message
 packages only, so that the controller's per-step code, the reports and the tests can use them
-without a ROS context. :mod:`biped_control.ros_interface` re-exports everything here, next to
+without a ROS context. :mod:`biped_control.ros.interface` re-exports everything here, next to
 the topic names and QoS profiles.
 """
 
@@ -17,7 +17,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from biped_control.control import TERM_NAMES
+from biped_control.ros.topics import TERM_NAMES
 from biped_control.trajectory import KnotTable
 
 # -- layouts --------------------------------------------------------------------------------

@@ -15,8 +15,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from biped_control.control import TERM_NAMES
-from biped_control.report_figures import (
+from biped_control.ros.topics import TERM_NAMES
+from biped_control.report.figures import (
     FIG08, FIG09, FIG10, FIG11, FIG12, TRACKING_ERROR_FIGURE)
 
 #: The Markdown report, written next to the summary it is rendered from.

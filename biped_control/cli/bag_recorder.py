@@ -1,7 +1,7 @@
 """
 Record topics to a rosbag2 bag (MCAP storage, metadata version 9), like `ros2 bag record`.
 
-    python -m biped_control.bag_recorder -o DIR [TOPIC ...] [--ros-args ...]
+    python -m biped_control.cli.bag_recorder -o DIR [TOPIC ...] [--ros-args ...]
 
 Without topics it records the pipeline (`ros_interface.PIPELINE_TOPICS` and `joint_goal`).
 Subscriptions are raw: the serialized CDR bytes go into the bag as they arrived, never decoded
@@ -44,8 +44,8 @@ from rclpy.utilities import remove_ros_args
 from rosbags.rosbag2 import WriterError
 from rosbags.typesys import TypesysError
 
-from biped_control import bag_format, ros_interface
-from biped_control.node_support import ParameterError, run_node
+from biped_control.ros import bag_format, interface as ros_interface
+from biped_control.ros.node_support import ParameterError, run_node
 
 NODE_NAME = 'bag_recorder'
 #: Reader history per topic [messages]: seconds of buffering at the pipeline's rates.

@@ -33,7 +33,7 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from rosbags.typesys import Stores, get_typestore
 
-from biped_control.messages import type_name
+from biped_control.ros.messages import type_name
 
 #: The CDR encapsulation header of little-endian plain CDR, what rclpy writes on x86/ARM.
 _CDR_LE = b'\x00\x01'

@@ -4,7 +4,7 @@ The report's figures: the recorded run (figs. 8-12, tracking error), the workspa
 Each figure is a bare :class:`matplotlib.figure.Figure` rendered by Agg, of the pixel size
 FIGURE_SIZES gives for its file: no pyplot and no display, so drawing leaves pyplot's global
 state and backend alone. The functions here draw from numbers already computed and render to
-the path they are given; :mod:`biped_control.report` computes the numbers, chooses the paths
+the path they are given; :mod:`biped_control.report.build` computes the numbers, chooses the paths
 and makes every write atomic. matplotlib is imported only when a figure is drawn.
 """
 
@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from biped_control.config import LEGS, N_LEG_JOINTS
-from biped_control.control import TERM_NAMES
+from biped_control.ros.topics import TERM_NAMES
 from biped_control.workspace import Workspace, plot_workspace
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from biped_control.bag_analysis import RecordedRun
+    from biped_control.report.bag_analysis import RecordedRun
 
 #: Resolution of every figure [dots per inch].
 FIGURE_DPI = 100

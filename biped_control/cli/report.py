@@ -6,9 +6,9 @@ Usage::
     biped_report [BAG] -o OUT [--params-file biped.yaml] [--run-info run.json]
                  [--workspace [--samples N] [--seed S]] [--study] [--toe-force N]
 
-Also runnable as ``python -m biped_control.report_cli``. BAG is a bag directory written by
+Also runnable as ``python -m biped_control.cli.report``. BAG is a bag directory written by
 `bag_recorder`; at least one of BAG, ``--workspace`` and ``--study`` is needed. Output files
-are listed in :mod:`biped_control.report`. Exit codes: 0 done; 1 the bag or another input
+are listed in :mod:`biped_control.report.build`. Exit codes: 0 done; 1 the bag or another input
 is unusable or a file cannot be written (one line ``biped_report: error: ...``, no
 traceback, every file already in OUT intact); 2 bad arguments or a bad parameter file.
 """
@@ -21,9 +21,9 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from biped_control.cli_support import OneLineParser, UsageError, sample_count
+from biped_control.cli.support import OneLineParser, UsageError, sample_count
 from biped_control.config import ConfigError, default_config_path
-from biped_control.report import (
+from biped_control.report.build import (
     DEFAULT_TOE_FORCE, DEFAULT_WORKSPACE_SAMPLES, REPORT_FILE, RUN_INFO_FILE, SUMMARY_FILE,
     ReportError, build_report)
 
@@ -92,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
     bag_errors: tuple[type[BaseException], ...] = ()
     if args.bag is not None:
         try:
-            from biped_control.bag_analysis import BagError
+            from biped_control.report.bag_analysis import BagError
         except ImportError as err:   # reading a bag needs the rosbags reader
             raise _InputError(f'cannot read bags: {err}') from err
         bag_errors = (BagError,)

@@ -37,13 +37,13 @@ from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import ConfigError, with_changes
 from biped_control.control import ComputedTorqueController, Gains
-from biped_control.controller_step import ControllerStep
-from biped_control.graceful_stop import STOP
-from biped_control.node_support import (
+from biped_control.ros.controller_step import ControllerStep
+from biped_control.ros.graceful_stop import STOP
+from biped_control.ros.node_support import (
     PeerMatch, SubscriptionPump, command_line_wins, declare_node_config, declare_robot,
     run_node, use_cpu_latency, use_realtime_priority)
 from biped_control.robot import Robot
-from biped_control.ros_interface import (
+from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
 from biped_control.trajectory import KnotTable
@@ -269,7 +269,7 @@ class ComputedTorqueControllerNode(Node):
         plant would then hold for good, waiting for it. On a busy machine the matching can
         take more than half a second, hence the generous wait (it ends as soon as it matches).
         Another reader of the commands (`bag_recorder`) does not count: the process that sends
-        the states must be matched (see :class:`~biped_control.node_support.PeerMatch`).
+        the states must be matched (see :class:`~biped_control.ros.node_support.PeerMatch`).
         """
         self._await_reader = False
         deadline = time.monotonic() + _READER_WAIT

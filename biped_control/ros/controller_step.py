@@ -4,10 +4,10 @@ The per-state work of `computed_torque_controller`: one state in, three messages
 Free of rclpy (message types only), so that the node and the benchmark run the same code.
 
 A joint state arrives as its serialized bytes. The plant's own layout (our names in our
-order, the bytes :class:`~biped_control.serialized.SerializedMessage` writes) is recognised
-and read in place (:class:`~biped_control.serialized.SerializedLayout`); anything else is
+order, the bytes :class:`~biped_control.ros.serialized.SerializedMessage` writes) is recognised
+and read in place (:class:`~biped_control.ros.serialized.SerializedLayout`); anything else is
 deserialized and reordered or refused with a reason by
-:func:`~biped_control.messages.joint_state_arrays`. Then, in the order the node publishes:
+:func:`~biped_control.ros.messages.joint_state_arrays`. Then, in the order the node publishes:
 :meth:`ControllerStep.command` samples the plan at the state's stamp and writes the applied
 torque (one RNEA) into the `effort_commands` bytes, and :meth:`ControllerStep.complete`
 splits it into the four torque terms of `torque_terms` and fills `desired_joint_states`, so
@@ -28,11 +28,12 @@ from typing import Callable
 import numpy as np
 from sensor_msgs.msg import JointState
 
-from biped_control.control import TERM_NAMES, ComputedTorqueController, stack_state
-from biped_control.messages import (
+from biped_control.control import ComputedTorqueController, stack_state
+from biped_control.ros.topics import TERM_NAMES
+from biped_control.ros.messages import (
     JOINT_STATE_ARRAYS, MessageError, effort_command, joint_state_arrays, joint_state_template,
     torque_terms_message)
-from biped_control.serialized import SerializedLayout, SerializedMessage
+from biped_control.ros.serialized import SerializedLayout, SerializedMessage
 from biped_control.trajectory import KnotTable
 
 

@@ -29,9 +29,9 @@ from rclpy.signals import SignalHandlerOptions
 from biped_control.config import (
     NODE_SECTIONS, SHARED_SECTION, ConfigError, RobotDescription, build_section,
     default_config_path, read_parameter_file)
-from biped_control.graceful_stop import STOP
-from biped_control.messages import type_name
-from biped_control.scheduling import CPU_LATENCY_DEVICE, CpuLatencyRequest, use_fifo_priority
+from biped_control.ros.graceful_stop import STOP
+from biped_control.ros.messages import type_name
+from biped_control.ros.scheduling import CPU_LATENCY_DEVICE, CpuLatencyRequest, use_fifo_priority
 
 #: Longest wait of the main loop before it looks at the stop request [s].
 STOP_POLL = 0.1
@@ -206,7 +206,7 @@ class SubscriptionPump:
     step, that costs more than the step itself. A node's per-step callback therefore handles
     its message and then keeps taking the next ones through this pump (a wait set of this one
     subscription, built once) for a bounded burst, after which it returns to the executor so
-    that timers and services run; a stop request (:data:`~biped_control.graceful_stop.STOP`)
+    that timers and services run; a stop request (:data:`~biped_control.ros.graceful_stop.STOP`)
     ends a burst at its next take. Messages are still taken one
     at a time, in order, from the same subscription: nothing is skipped or reordered.
 
@@ -347,7 +347,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     the parameter file's section of that node (see :func:`command_line_wins`). On a stop
     request the node's own threads are stopped first (its ``stop_work()``, if it has one),
     then its publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
-    :mod:`biped_control.graceful_stop`), so nothing it published is lost to a reader that was
+    :mod:`biped_control.ros.graceful_stop`), so nothing it published is lost to a reader that was
     still catching up.
     """
     use_package_dds_profile()

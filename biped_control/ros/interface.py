@@ -2,7 +2,7 @@
 The pipeline's ROS 2 interface: topic names, types, QoS profiles and message layouts.
 
 One place for the contract of DESIGN.md §2, shared by every node and tool. The message
-layouts and their conversions to numpy arrays are :mod:`biped_control.messages` (free of
+layouts and their conversions to numpy arrays are :mod:`biped_control.ros.messages` (free of
 rclpy) and re-exported here, so nodes stay thin. This module imports message packages and
 `rclpy.qos` but creates no node.
 
@@ -19,11 +19,11 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from biped_control.messages import (  # noqa: F401 - re-exported: the interface in one place
+from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interface in one place
     JOINT_LABEL, KNOT_LABEL, ROW_LABEL, TERM_LABEL, MessageError, effort_command,
     effort_values, joint_state, joint_state_arrays, ns_from_time, plan_message, plan_table,
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
-from biped_control.topics import (  # noqa: F401 - re-exported: the interface in one place
+from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interface in one place
     CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES,
     PIPELINE_TOPICS, TORQUE_TERMS)
 

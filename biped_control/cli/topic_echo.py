@@ -1,7 +1,7 @@
 """
 Print the messages of any topic, like `ros2 topic echo`.
 
-    python -m biped_control.topic_echo TOPIC [TYPE] [--once] [--count N] [--field a.b]
+    python -m biped_control.cli.topic_echo TOPIC [TYPE] [--once] [--count N] [--field a.b]
         [--csv] [--no-arr] [--no-str] [--flow-style] [--truncate-length L | --full-length]
         [--timeout S] [--ros-args ...]
 
@@ -43,9 +43,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from rosidl_parser import definition
 
-from biped_control.bag_format import adapted_policies
-from biped_control.node_support import use_package_dds_profile
-from biped_control.ros_interface import STREAM_TOPICS
+from biped_control.ros.bag_format import adapted_policies
+from biped_control.ros.node_support import use_package_dds_profile
+from biped_control.ros.interface import STREAM_TOPICS
 
 DEFAULT_TRUNCATE_LENGTH = 128
 DEFAULT_TIMEOUT = 10.0  # s

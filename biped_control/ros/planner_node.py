@@ -29,10 +29,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from biped_control.node_support import (
+from biped_control.ros.node_support import (
     ParameterError, SimTimeOnDemand, command_line_wins, declare_node_config, declare_robot,
     run_node)
-from biped_control.ros_interface import (
+from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import (

@@ -6,7 +6,7 @@ Usage::
     biped_workspace [--params-file biped.yaml] [--samples 1e6] [--output workspace.png]
                     [--seed 0]
 
-Also runnable as ``python -m biped_control.workspace_cli``. Bad arguments or a bad parameter
+Also runnable as ``python -m biped_control.cli.workspace``. Bad arguments or a bad parameter
 file end the program with a one-line message and exit code 2.
 """
 
@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from biped_control.cli_support import OneLineParser, UsageError, sample_count
+from biped_control.cli.support import OneLineParser, UsageError, sample_count
 from biped_control.config import LEGS, ConfigError, default_config_path, load_config
 from biped_control.workspace import Workspace, plot_workspace, sample_workspace
 

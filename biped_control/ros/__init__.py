@@ -1,0 +1,10 @@
+"""
+The ROS 2 layer: the wire formats and the nodes that wire the pure core to topics.
+
+Wire formats, free of rclpy (message packages only): :mod:`.topics` (names, types, the
+`torque_terms` row labels), :mod:`.messages` (layouts and numpy conversions),
+:mod:`.serialized` (per-step messages written in place as CDR bytes), :mod:`.bag_format`.
+Wiring, on rclpy: :mod:`.interface` (QoS profiles), the node plumbing, the per-step logic of
+the controller (:mod:`.controller_step`, pure) and the nodes :mod:`.planner_node` and
+:mod:`.controller_node`. Importing this package imports none of them.
+"""
