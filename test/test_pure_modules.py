@@ -52,4 +52,3 @@ def test_the_echo_tool_loads_neither_pinocchio_nor_mujoco():
          'biped_sim'], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == ''
-
