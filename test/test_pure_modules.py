@@ -5,7 +5,6 @@ The truth is the interpreter's own `sys.modules`: a fresh process imports each m
 pure core in turn, and rclpy must not have been loaded by any of them.
 """
 
-
 import subprocess
 import sys
 
