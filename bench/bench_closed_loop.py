@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
     common.print_header('Benchmark 1: in-process closed loop (run_closed_loop)', args)
     repeats = args.repeats or (3 if args.quick else 9)
     config = load_config()
-    plan = paper_sweep(config.planner)
+    plan = paper_sweep(config.robot, config.planner)
     duration = QUICK_DURATION if args.quick else plan.end_time + HOLD
     dt = config.plant.timestep
     steps = int(round(duration / dt))

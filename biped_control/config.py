@@ -252,27 +252,19 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class PlannerConfig:
-    """Settings of the trajectory planner (node `trajectory_planner`)."""
+    """
+    Settings of the trajectory planner (node `trajectory_planner`).
 
-    sweep_start_deg: tuple[float, ...] = _spec(
-        "start of the paper's sweep per DH joint (both legs)", 'deg', kind='float_list',
-        length=N_LEG_JOINTS, low=-360.0, high=360.0)
-    sweep_goal_deg: tuple[float, ...] = _spec(
-        "goal of the paper's sweep per DH joint (both legs)", 'deg', kind='float_list',
-        length=N_LEG_JOINTS, low=-360.0, high=360.0)
+    The sweep's start and goal are not settings: the paper's sweep runs every joint from its
+    lower to its upper limit, so they are the description's joint limits
+    (:func:`biped_control.scenarios.paper_sweep`).
+    """
+
     sweep_duration: float = _spec('duration of the sweep', 's', positive=True, high=3600.0)
     sweep_start_time: float = _spec('sim time of the first knot of the sweep', 's',
                                     low=0.0, high=1e6)
     move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
                                  positive=True, high=3600.0)
-
-    def sweep_start(self) -> np.ndarray:
-        """(10,) sweep start for both legs [rad]."""
-        return np.tile(np.radians(self.sweep_start_deg), 2)
-
-    def sweep_goal(self) -> np.ndarray:
-        """(10,) sweep goal for both legs [rad]."""
-        return np.tile(np.radians(self.sweep_goal_deg), 2)
 
 
 #: Section name of each node in the parameter file and the dataclass of its settings.

@@ -33,7 +33,6 @@ __all__ = [
     'Trajectory',
     'TrajectoryLimitError',
     'check_limits',
-    'paper_sweep',
     'quintic',
     'via_points',
 ]
@@ -587,30 +586,6 @@ def quintic(q_start: ArrayLike, q_goal: ArrayLike, duration: float,
 
     """
     return Quintic(q_start, q_goal, duration, t0)
-
-
-def paper_sweep(start: ArrayLike, goal: ArrayLike, duration: float = 5.0,
-                t0: float = 0.0) -> Quintic:
-    """
-    Plan the paper's joint sweep (Section IV, eqs. 11-15): a quintic of 5 s by default.
-
-    The paper sweeps each joint over its full range, from the lower to the upper limit of
-    ``config/biped.yaml`` (which holds those numbers; they are not repeated here). With
-    start (-45, -15, 0, 0, -20) deg and goal (45, 100, 45, 120, 40) deg,
-    ``np.degrees(paper_sweep(...).coefficients)`` are the printed coefficients, e.g.
-    q1 = -45 + 7.2 t^3 - 2.16 t^4 + 0.1728 t^5.
-
-    Parameters
-    ----------
-    start, goal : array_like, shape (n,)
-        Positions [rad].
-    duration : float
-        Sweep time [s].
-    t0 : float
-        Start time [s].
-
-    """
-    return quintic(start, goal, duration, t0)
 
 
 def via_points(waypoints: ArrayLike, durations: ArrayLike, t0: float = 0.0) -> KnotTable:

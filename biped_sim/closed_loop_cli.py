@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.disturbance is not None:
             plant = with_changes(plant, disturbance_amplitude=(args.disturbance,) * 10)
         config = dataclasses.replace(config, controller=controller, plant=plant)
-        sweep = paper_sweep(config.planner)
+        sweep = paper_sweep(config.robot, config.planner)
         duration = args.duration or (sweep.t0 + sweep.duration + 1.0)
         if not duration > 0.0:
             raise ConfigError(f'--duration: must be > 0, got {duration}')

@@ -70,7 +70,7 @@ def run_scenario(config: BipedConfig, scenario: Scenario) -> ScenarioResult:
     controller = with_changes(config.controller, model_mass_scale=scenario.mass_scale,
                               integral_gain=scenario.integral_gain)
     plant = with_changes(config.plant, disturbance_amplitude=(scenario.disturbance,) * 10)
-    sweep = paper_sweep(config.planner)
+    sweep = paper_sweep(config.robot, config.planner)
     run = run_closed_loop(sweep, sweep.end_time + STUDY_HOLD, config=config,
                           controller=controller, plant=plant)
     err = np.abs(run.error)

@@ -36,6 +36,7 @@
     # 5 ankle). Table 2 labels its rows inconsistently with the DH frames (it calls joint 1
     # "roll" and joint 3 "yaw"); these are its lower-body ranges assigned so that the paper's
     # own sweep (eqs. 11-15, each joint travels its full range in 5 s) stays inside them.
+    # The planner's sweep starts on the lower and ends on the upper limits.
     joint_lower_limits_deg: [-45.0, -15.0, 0.0, 0.0, -20.0]
     joint_upper_limits_deg: [45.0, 100.0, 45.0, 120.0, 40.0]
     # Magnitude of gravity [m/s^2], acting along -z of the torso frame.
@@ -95,9 +96,8 @@ computed_torque_controller:
 
 trajectory_planner:
   ros__parameters:
-    # The paper's sweep (eqs. 11-15), per DH joint, applied to both legs.
-    sweep_start_deg: [-45.0, -15.0, 0.0, 0.0, -20.0]
-    sweep_goal_deg: [45.0, 100.0, 45.0, 120.0, 40.0]
+    # The paper's sweep (eqs. 11-15) runs every joint of both legs from its lower to its
+    # upper limit (joint_lower_limits_deg, joint_upper_limits_deg above) in sweep_duration.
     sweep_duration: 5.0         # s
     sweep_start_time: 0.0       # s, sim time of the first knot
     move_duration: 2.0          # s, duration of a move to a goal from joint_goal

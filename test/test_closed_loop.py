@@ -25,7 +25,7 @@ def config():
 
 @pytest.fixture(scope='module')
 def sweep(config):
-    return paper_sweep(config.planner)
+    return paper_sweep(config.robot, config.planner)
 
 
 @pytest.fixture(scope='module')

@@ -11,6 +11,7 @@ import yaml
 from biped_control.config import (
     ConfigError, PlantConfig, default_config_path, load_config, node_config_from_parameters,
     read_parameter_file, robot_from_parameters)
+from biped_control.scenarios import paper_sweep
 
 # Table 4 of the paper, typed in from the paper (the truth the file must hold).
 PAPER_LENGTHS = [0.05, 0.02, 0.01, 0.03, 0.02]
@@ -45,9 +46,11 @@ def test_default_file_holds_the_papers_numbers():
     np.testing.assert_allclose(np.degrees(table[:, 3]), [90, -90, 90, 0, 0])
     np.testing.assert_allclose(np.degrees(table[:, 0]), [0, 90, -90, 0, 0])
     assert robot.gravity == 9.81
-    # The paper's sweep travels every joint's full range.
-    assert config.planner.sweep_start_deg == robot.joint_lower_limits_deg
-    assert config.planner.sweep_goal_deg == robot.joint_upper_limits_deg
+    # The paper's sweep travels every joint's full range, on both legs.
+    sweep = paper_sweep(robot, config.planner)
+    np.testing.assert_array_equal(sweep.start, np.radians([-45, -15, 0, 0, -20] * 2))
+    np.testing.assert_array_equal(sweep.goal, np.radians([45, 100, 45, 120, 40] * 2))
+    assert (sweep.duration, sweep.t0) == (5.0, 0.0)
 
 
 def test_default_path_is_the_source_tree_file_outside_an_install():
@@ -123,8 +126,18 @@ def test_node_sections_validate_choices_and_ranges(sections):
 def test_ros_parameter_dicts_may_carry_use_sim_time(sections):
     values = dict(sections['trajectory_planner'], use_sim_time=True)
     planner = node_config_from_parameters('trajectory_planner', values)
-    np.testing.assert_allclose(planner.sweep_start()[:5], np.radians([-45, -15, 0, 0, -20]))
-    np.testing.assert_allclose(planner.sweep_goal()[5:], np.radians([45, 100, 45, 120, 40]))
+    assert (planner.sweep_duration, planner.sweep_start_time) == (5.0, 0.0)
+
+
+def test_the_sweep_follows_the_joint_limits(sections):
+    sections['/**']['joint_lower_limits_deg'] = [-30.0, -10.0, 5.0, 10.0, -15.0]
+    sections['/**']['joint_upper_limits_deg'] = [30.0, 90.0, 40.0, 110.0, 35.0]
+    robot = robot_from_parameters(sections['/**'])
+    planner = node_config_from_parameters('trajectory_planner', sections['trajectory_planner'])
+    sweep = paper_sweep(robot, planner)
+    np.testing.assert_array_equal(sweep.start, np.tile(robot.lower_limits, 2))
+    np.testing.assert_array_equal(sweep.goal, np.tile(robot.upper_limits, 2))
+    np.testing.assert_allclose(np.degrees(sweep.goal[8]), 110.0)
 
 
 def test_another_file_loads_and_is_validated(tmp_path, sections):

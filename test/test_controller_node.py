@@ -39,7 +39,7 @@ NODE = 'computed_torque_controller'
 CONFIG = load_config()
 NAMES = CONFIG.robot.joint_names
 N = len(NAMES)
-SWEEP = paper_sweep(CONFIG.planner).to_knots()
+SWEEP = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
 ROBOT = Robot(CONFIG.robot)
 
 

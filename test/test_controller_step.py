@@ -43,7 +43,7 @@ def _pair(robot, **changes):
     config = with_changes(CONFIG.controller, **changes)
     step = ControllerStep(ComputedTorqueController.from_config(robot, config), tuple(NAMES),
                           functools.partial(deserialize_message, message_type=JointState))
-    step.plan = paper_sweep(CONFIG.planner).to_knots()
+    step.plan = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
     return step, ComputedTorqueController.from_config(robot, config)
 
 
@@ -60,7 +60,7 @@ def _plant_bytes(stamp: int, q: np.ndarray, qd: np.ndarray) -> bytes:
 
 def _states(count: int, start_ns: int = 2_000_000_000):
     rng = np.random.default_rng(3)
-    plan = paper_sweep(CONFIG.planner).to_knots()
+    plan = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
     for k in range(count):
         stamp = start_ns + k * DT_NS
         q, qd, _ = plan.sample(stamp / 1e9)

@@ -112,7 +112,7 @@ def test_pipeline_reproduces_the_in_process_loop(recorded):
     _, topics = recorded[0]
     q = np.array([m.position for m in _decode(topics['joint_states'])])
     config = load_config()
-    reference = run_closed_loop(paper_sweep(config.planner), DURATION, config=config)
+    reference = run_closed_loop(paper_sweep(config.robot, config.planner), DURATION, config=config)
     np.testing.assert_allclose(q, reference.q, rtol=0, atol=1e-12)
 
 
@@ -202,7 +202,8 @@ def test_stopping_the_controller_and_restarting_it_resumes_tracking(tmp_path):
             [sys.executable, '-m', 'biped_control.cli.topic_echo', 'joint_states', '--once',
              '--field', 'position', '--timeout', '20'],
             capture_output=True, text=True, timeout=60, cwd=REPO)
-    goal = paper_sweep(load_config().planner).goal
+    config = load_config()
+    goal = paper_sweep(config.robot, config.planner).goal
     position = np.array([float(v) for v in re.findall(r'-?\d+\.\d+(?:e-?\d+)?', state.stdout)])
     assert position.shape == (10,), state.stdout
     np.testing.assert_allclose(position, goal, atol=1e-3)

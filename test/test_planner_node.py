@@ -8,8 +8,6 @@ on `joint_reference`, publishes `/clock` and sends goals on `joint_goal`.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import threading
 import time
 
@@ -33,7 +31,7 @@ MODULE = 'biped_control.ros.planner_node'
 CONFIG = load_config()
 NAMES = CONFIG.robot.joint_names
 N = len(NAMES)
-SWEEP = paper_sweep(CONFIG.planner).to_knots()
+SWEEP = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
 LOWER = np.tile(CONFIG.robot.lower_limits, 2)
 UPPER = np.tile(CONFIG.robot.upper_limits, 2)
 MOVE = CONFIG.planner.move_duration
@@ -106,7 +104,7 @@ def test_publishes_the_paper_sweep_to_late_subscribers(tmp_path):
         np.testing.assert_array_equal(plan.to_rows(), SWEEP.to_rows())
         times = np.array([0.0, 0.3, 1.0, 1.7, 2.5, 3.2, 4.4, 4.99, 5.0])
         q, qd, qdd = plan.sample(times)
-        q_ref, qd_ref, qdd_ref = paper_sweep(CONFIG.planner).sample(times)
+        q_ref, qd_ref, qdd_ref = paper_sweep(CONFIG.robot, CONFIG.planner).sample(times)
         np.testing.assert_array_equal(q, q_ref)
         np.testing.assert_array_equal(qd, qd_ref)
         np.testing.assert_array_equal(qdd, qdd_ref)
@@ -192,14 +190,15 @@ def test_bad_goals_are_refused_with_the_reason(tmp_path):
         assert user.count() == 1, 'a refused goal produced a plan'
 
 
-def test_sweep_outside_the_limits_ends_the_node():
-    """A sweep goal beyond the knee limit: exit 2, one line naming the joint."""
-    proc = subprocess.run(
-        [sys.executable, '-m', MODULE,
-         *args(sweep_goal_deg='[45.0,100.0,45.0,130.0,40.0]')],
-        cwd=REPO, capture_output=True, text=True, timeout=15)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith('[FATAL] parameter error: sweep_start_deg/sweep_goal_deg: ')
-    assert 'right_knee at t=' in lines[0] and 'above upper limit' in lines[0]
+def test_the_sweep_runs_between_the_joint_limits(tmp_path):
+    """The sweep's start and goal are the joint limits: a changed knee limit moves its goal."""
+    upper = [45.0, 100.0, 45.0, 130.0, 40.0]
+    with processes(tmp_path) as start, probe_node('probe_user') as node:
+        user = ProbeUser(node)
+        user.subscribe_plans()
+        planner = start(MODULE, *args(joint_upper_limits_deg=str(upper).replace(' ', '')))
+        log = planner.wait_for_log('published the sweep')
+        plan, = user.wait_plans(1)
+    np.testing.assert_array_equal(plan.q[0], LOWER)
+    np.testing.assert_array_equal(plan.q[-1], np.tile(np.radians(upper), 2))
+    assert '(-45, -15, 0, 0, -20) deg to (45, 100, 45, 130, 40) deg' in log

@@ -43,7 +43,7 @@ CONFIG = load_config()
 DT = CONFIG.plant.timestep                          # s
 DT_NS = int(round(DT * 1e9))
 DAMPING = CONFIG.plant.timeout_damping              # N m s / rad
-Q0 = CONFIG.planner.sweep_start()                   # rad, first knot of the test plan
+Q0 = np.tile(CONFIG.robot.lower_limits, 2)          # rad, first knot of the test plan
 NAMES = list(CONFIG.robot.joint_names)
 
 #: The probe's readers: deep enough that a hiccup of the test process (2 kHz in the
@@ -115,7 +115,7 @@ class Controller:
                      if policy is not None else None)
         self._plan_pub = node.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
         if plan_start is not None:
-            goal = CONFIG.planner.sweep_goal()
+            goal = np.tile(CONFIG.robot.upper_limits, 2)
             self._plan_pub.publish(plan_message(quintic(plan_start, goal, 5.0).to_knots()))
         self._node = node
         self._sub = node.create_subscription(JointState, JOINT_STATES, self._on_state, PROBE_QOS)

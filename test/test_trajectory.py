@@ -3,8 +3,10 @@
 import math
 import re
 
-from biped_control.trajectory import (check_limits, KnotTable, paper_sweep, quintic, Quintic,
-                                      Trajectory, TrajectoryLimitError, via_points)
+from biped_control.config import load_config
+from biped_control.scenarios import paper_sweep
+from biped_control.trajectory import (check_limits, KnotTable, quintic, Quintic, Trajectory,
+                                      TrajectoryLimitError, via_points)
 import numpy as np
 import pytest
 
@@ -109,13 +111,21 @@ def test_quintic_peak_velocity_and_acceleration(move):
     np.testing.assert_allclose(np.abs(qdd).max(axis=0), a_peak, rtol=1e-6, atol=1e-15)
 
 
+def paper_quintic() -> Quintic:
+    """The paper's sweep of one leg, built from the numbers typed in above."""
+    return quintic(np.radians(SWEEP_START_DEG), np.radians(SWEEP_GOAL_DEG), SWEEP_DURATION)
+
+
 def test_paper_sweep_coefficients_are_eqs_11_to_15():
-    sweep = paper_sweep(np.radians(SWEEP_START_DEG), np.radians(SWEEP_GOAL_DEG))
+    config = load_config()
+    sweep = paper_sweep(config.robot, config.planner)
     assert sweep.duration == SWEEP_DURATION and sweep.t0 == 0.0
     coefficients = np.degrees(sweep.coefficients)
-    assert coefficients.shape == (6, 5)
+    assert coefficients.shape == (6, 10)
     np.testing.assert_array_equal(coefficients[1:3], 0.0)
-    np.testing.assert_allclose(coefficients, PAPER_COEFFICIENTS_DEG, rtol=1e-12, atol=0)
+    for leg in (slice(0, 5), slice(5, 10)):
+        np.testing.assert_allclose(coefficients[:, leg], PAPER_COEFFICIENTS_DEG, rtol=1e-12,
+                                   atol=0)
 
 
 def test_coefficients_evaluate_to_the_samples(move):
@@ -228,7 +238,7 @@ def test_two_knot_table_reproduces_the_quintic(move):
 
 
 def test_paper_sweep_two_knot_table_is_exact():
-    sweep = paper_sweep(np.radians(SWEEP_START_DEG), np.radians(SWEEP_GOAL_DEG))
+    sweep = paper_quintic()
     table = sweep.to_knots()
     np.testing.assert_array_equal(table.t, [0.0, 5.0])
     tau = np.linspace(0.0, 5.0, 501)
@@ -437,7 +447,7 @@ def test_via_points_validate(waypoints, durations, message):
 
 def test_paper_sweep_exactly_on_its_limits_passes():
     lower, upper = np.radians(SWEEP_START_DEG), np.radians(SWEEP_GOAL_DEG)
-    sweep = paper_sweep(lower, upper)
+    sweep = paper_quintic()
     check_limits(sweep, lower, upper)
     check_limits(sweep.to_knots(), lower, upper)
     names = ['hip_pitch', 'hip_yaw', 'hip_roll', 'knee', 'ankle']

@@ -30,8 +30,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.ros.node_support import (
-    ParameterError, SimTimeOnDemand, command_line_wins, declare_node_config, declare_robot,
-    run_node)
+    SimTimeOnDemand, command_line_wins, declare_node_config, declare_robot, run_node)
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep
@@ -65,21 +64,15 @@ class TrajectoryPlannerNode(Node):
         self._lower = np.tile(description.lower_limits, 2)
         self._upper = np.tile(description.upper_limits, 2)
 
-        sweep = paper_sweep(self._config).to_knots()
-        try:
-            check_limits(sweep, self._lower, self._upper, joint_names=self._names)
-        except TrajectoryLimitError as err:
-            raise ParameterError(
-                f'sweep_start_deg/sweep_goal_deg: the sweep leaves the joint limits: {err} '
-                f'({_degrees(err.value)} vs limit {_degrees(err.limit)})') from err
+        sweep = paper_sweep(description, self._config).to_knots()
 
         self._publisher = self.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
         self._goal_sub = self.create_subscription(JointState, JOINT_GOAL, self._on_goal,
                                                   GOAL_QOS)
         self._plan = sweep
         self._publisher.publish(plan_message(sweep))
-        start = ', '.join(f'{v:g}' for v in self._config.sweep_start_deg)
-        goal = ', '.join(f'{v:g}' for v in self._config.sweep_goal_deg)
+        start = ', '.join(f'{v:g}' for v in description.joint_lower_limits_deg)
+        goal = ', '.join(f'{v:g}' for v in description.joint_upper_limits_deg)
         self.get_logger().info(
             f'published the sweep on {self._publisher.topic_name}: ({start}) deg to '
             f'({goal}) deg, t = {sweep.start_time:g} .. {sweep.end_time:g} s; listening for '
