@@ -126,13 +126,14 @@ def _add_link(robot: ET.Element, link: LinkSpec, radius: float) -> None:
                   length=_num(np.linalg.norm(link.segment)))
 
 
-def build_urdf(description: RobotDescription, *, torque_limit: float = 20.0,
+def build_urdf(description: RobotDescription, *, torque_limit: float,
                velocity_limit: float = 10.0) -> str:
     """
     Return the URDF XML text of the biped.
 
-    `torque_limit` [N m] and `velocity_limit` [rad/s] fill every revolute joint's
-    ``<limit effort velocity>``; position limits [rad] come from the description.
+    `torque_limit` [N m] (the controller's saturation, ``ControllerConfig.torque_limit``)
+    and `velocity_limit` [rad/s] fill every revolute joint's ``<limit effort velocity>``;
+    position limits [rad] come from the description.
     """
     if not torque_limit > 0.0:
         raise ValueError(f'torque_limit: must be > 0, got {torque_limit}')

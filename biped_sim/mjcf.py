@@ -109,13 +109,14 @@ def _add_leg(parent: ET.Element, leg: LegStructure, radius: float,
     return joints
 
 
-def build_mjcf(description: RobotDescription, *, timestep: float = 0.001,
-               hard_stop_margin_deg: float = 5.0) -> str:
+def build_mjcf(description: RobotDescription, *, timestep: float,
+               hard_stop_margin_deg: float) -> str:
     """
     Return the MJCF XML text of the biped for MuJoCo.
 
     `timestep` [s] is the physics step (Euler integrator); `hard_stop_margin_deg` [deg] is
-    how far outside the description's joint limits the joint ranges (hard stops) sit.
+    how far outside the description's joint limits the joint ranges (hard stops) sit. Both
+    are the plant's settings (:class:`biped_control.config.PlantConfig`).
     """
     if not timestep > 0.0:
         raise ValueError(f'timestep: must be > 0, got {timestep}')
@@ -148,22 +149,25 @@ def build_mjcf(description: RobotDescription, *, timestep: float = 0.001,
     return ET.tostring(root, encoding='unicode')
 
 
-def load_model(description: RobotDescription, **kwargs: float) -> mujoco.MjModel:
+def load_model(description: RobotDescription, *, timestep: float,
+               hard_stop_margin_deg: float) -> mujoco.MjModel:
     """
-    Compile :func:`build_mjcf` (same keyword arguments) and check the joint order.
+    Compile :func:`build_mjcf` (same arguments) and check the joint order.
 
     Raises RuntimeError unless joint, dof and actuator k are all joint k of DESIGN.md
     (so ``qpos``, ``qvel`` and ``ctrl`` are indexed in joint order). Each call returns a
-    model of its own (a copy of a compiled one kept for the same arguments: compiling
-    takes about 3 ms, a copy 0.2 ms, and batch studies build a plant per run).
+    model of its own, a copy of a compiled one kept for the same arguments: copying costs
+    a small fraction of compiling, and batch studies build a plant per run.
     """
-    return copy.copy(_compiled_model(description, **kwargs))
+    return copy.copy(_compiled_model(description, timestep, hard_stop_margin_deg))
 
 
 @functools.lru_cache(maxsize=16)
-def _compiled_model(description: RobotDescription, **kwargs: float) -> mujoco.MjModel:
+def _compiled_model(description: RobotDescription, timestep: float,
+                    hard_stop_margin_deg: float) -> mujoco.MjModel:
     """Compile and check the model of :func:`load_model` (kept: not to be modified)."""
-    model = mujoco.MjModel.from_xml_string(build_mjcf(description, **kwargs))
+    model = mujoco.MjModel.from_xml_string(build_mjcf(
+        description, timestep=timestep, hard_stop_margin_deg=hard_stop_margin_deg))
     names = tuple(description.joint_names)
     n = len(names)
     joint_names = tuple(model.joint(k).name for k in range(model.njnt))

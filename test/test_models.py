@@ -46,9 +46,15 @@ def robot(description) -> Robot:
 
 
 @pytest.fixture(scope='module')
-def mj_model(config) -> mujoco.MjModel:
-    return load_model(config.robot, timestep=config.plant.timestep,
-                      hard_stop_margin_deg=config.plant.hard_stop_margin_deg)
+def mjcf_options(config) -> dict[str, float]:
+    """The plant's settings that the MJCF depends on."""
+    return {'timestep': config.plant.timestep,
+            'hard_stop_margin_deg': config.plant.hard_stop_margin_deg}
+
+
+@pytest.fixture(scope='module')
+def mj_model(config, mjcf_options) -> mujoco.MjModel:
+    return load_model(config.robot, **mjcf_options)
 
 
 @pytest.fixture()
@@ -200,9 +206,9 @@ def test_mjcf_passive_drop_one_euler_step(mj_model, mj_data, robot):
 
 
 @pytest.mark.parametrize('margin_deg', [5.0, 1.5, 0.0])
-def test_mjcf_hard_stops_outside_limits(description, margin_deg):
+def test_mjcf_hard_stops_outside_limits(description, mjcf_options, margin_deg):
     """Joint ranges = limits widened by the margin; at the limits the stops are not hit."""
-    model = load_model(description, hard_stop_margin_deg=margin_deg)
+    model = load_model(description, **dict(mjcf_options, hard_stop_margin_deg=margin_deg))
     data = mujoco.MjData(model)
     margin = math.radians(margin_deg)
     lower = np.tile(description.lower_limits, 2)
@@ -219,9 +225,9 @@ def test_mjcf_hard_stops_outside_limits(description, margin_deg):
     assert np.all(data.efc_type == mujoco.mjtConstraint.mjCNSTR_LIMIT_JOINT)
 
 
-def test_mjcf_xml_attributes(description):
+def test_mjcf_xml_attributes(description, mjcf_options):
     """The compiler, option and joint attributes that the plant relies on."""
-    root = ET.fromstring(build_mjcf(description, timestep=0.002))
+    root = ET.fromstring(build_mjcf(description, **dict(mjcf_options, timestep=0.002)))
     assert root.find('compiler').attrib == {'angle': 'radian', 'inertiafromgeom': 'false',
                                             'autolimits': 'true'}
     assert root.find('option').get('timestep') == '0.002'
@@ -231,7 +237,7 @@ def test_mjcf_xml_attributes(description):
             ('true', '0', '0')
     assert [s.get('name') for s in root.iter('site')] == ['right_toe', 'left_toe']
     with pytest.raises(ValueError, match='timestep'):
-        build_mjcf(description, timestep=0.0)
+        build_mjcf(description, **dict(mjcf_options, timestep=0.0))
 
 
 def test_quaternion_conversion():
@@ -248,8 +254,8 @@ def test_quaternion_conversion():
 
 # -- URDF ----------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
-def urdf_text(description) -> str:
-    return build_urdf(description)
+def urdf_text(config) -> str:
+    return build_urdf(config.robot, torque_limit=config.controller.torque_limit)
 
 
 @pytest.fixture(scope='module')
@@ -324,7 +330,7 @@ def test_urdf_frames_coincide(urdf_model, robot, description):
                                        rtol=0.0, atol=1e-15)
 
 
-def test_urdf_limits(description):
+def test_urdf_limits(config, description):
     """Position limits from the description; effort and velocity from the arguments."""
     model = pin.buildModelFromXML(build_urdf(description, torque_limit=7.5,
                                              velocity_limit=3.25))
@@ -335,9 +341,11 @@ def test_urdf_limits(description):
                                   np.tile(description.upper_limits, 2))
     np.testing.assert_array_equal(model.effortLimit, 7.5)
     np.testing.assert_array_equal(model.velocityLimit, 3.25)
-    default = ET.fromstring(build_urdf(description))
-    for limit in default.iter('limit'):
-        assert (limit.get('effort'), limit.get('velocity')) == ('20.0', '10.0')
+    configured = ET.fromstring(build_urdf(description,
+                                          torque_limit=config.controller.torque_limit))
+    for limit in configured.iter('limit'):
+        assert (limit.get('effort'), limit.get('velocity')) == (
+            repr(config.controller.torque_limit), '10.0')
 
 
 def test_urdf_structure(urdf_text, description):
@@ -386,11 +394,11 @@ def test_rpy_round_trip():
 
 
 # -- generated from the description, not from copies of its numbers ------------------------
-def test_models_follow_a_changed_description(description):
+def test_models_follow_a_changed_description(config, description, mjcf_options):
     """Changing masses, lengths, radius, limits and gravity changes every model alike."""
     changed = _perturbed(description)
     robot = Robot(changed)
-    model = load_model(changed)
+    model = load_model(changed, **mjcf_options)
     data = mujoco.MjData(model)
     masses = [model.body(link.body_name).mass[0]
               for leg in biped_structure(changed) for link in leg.links]
@@ -408,14 +416,16 @@ def test_models_follow_a_changed_description(description):
             np.testing.assert_allclose(data.site(f'{leg}_toe').xpos,
                                        robot.fk(q[robot.leg_slice(leg)], leg)[:3, 3],
                                        rtol=0.0, atol=1e-15)
-    assert _check_urdf_model(pin.buildModelFromXML(build_urdf(changed)), robot, 12) < RTOL
+    urdf = build_urdf(changed, torque_limit=config.controller.torque_limit)
+    assert _check_urdf_model(pin.buildModelFromXML(urdf), robot, 12) < RTOL
 
 
-def test_only_mass_change_changes_only_masses(description):
+def test_only_mass_change_changes_only_masses(description, mjcf_options):
     """dataclasses.replace(link_masses) changes exactly the body masses (and inertias)."""
-    base = load_model(description)
+    base = load_model(description, **mjcf_options)
     heavier = load_model(dataclasses.replace(
-        description, link_masses=tuple(2.0 * m for m in description.link_masses)))
+        description, link_masses=tuple(2.0 * m for m in description.link_masses)),
+        **mjcf_options)
     np.testing.assert_array_equal(heavier.body_mass, 2.0 * base.body_mass)
     np.testing.assert_allclose(heavier.body_inertia, 2.0 * base.body_inertia, rtol=1e-14)
     np.testing.assert_array_equal(heavier.body_pos, base.body_pos)
