@@ -4,7 +4,8 @@ The kinematic tree and inertias of the biped, derived once from the DH descripti
 Every generated model — Pinocchio (:mod:`biped_control.model`), URDF
 (:mod:`biped_control.urdf`) and MuJoCo MJCF (:mod:`biped_sim.mjcf`) — is assembled from the
 :class:`LegStructure` computed here, so the three carry the same placements, axes and
-inertias by construction.
+inertias by construction. The two XML models write their numbers with :func:`xml_number`, so
+their readers get the very bits of the structure, and draw the same torso box.
 
 Body frames: the body of joint i is DH frame i-1 turned by the joint offset,
 ``J_i = F_{i-1} Rz(offset_i)``, so the joint turns about the body's z axis (about -z on the
@@ -16,11 +17,15 @@ which in the body frame runs from the origin to ``(a_i, 0, d_i)``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterable
 
 import numpy as np
 
 from biped_control.config import LEGS, N_LEG_JOINTS, RobotDescription
 from biped_control.kinematics import base_transform, dh_matrix, leg_sign
+
+#: Half sizes of the torso box drawn by the models (visual only), in units of l1.
+_TORSO_HALF_SIZE = np.array([0.6, 1.2, 0.6])
 
 
 @dataclass(frozen=True)
@@ -94,3 +99,18 @@ def leg_structure(description: RobotDescription, leg: str) -> LegStructure:
 def biped_structure(description: RobotDescription) -> tuple[LegStructure, LegStructure]:
     """Both legs, right first (the joint order of DESIGN.md)."""
     return tuple(leg_structure(description, leg) for leg in LEGS)
+
+
+def torso_half_size(description: RobotDescription) -> np.ndarray:
+    """Half sizes (3,) [m] of the torso box, scaled with the hip offset l1 (visual only)."""
+    return description.link_lengths[0] * _TORSO_HALF_SIZE
+
+
+def xml_number(value: float) -> str:
+    """Write one number as the shortest string that reads back as the same double (repr)."""
+    return repr(float(value) + 0.0)     # + 0.0 writes -0.0 as 0.0
+
+
+def xml_vector(values: Iterable[float]) -> str:
+    """Write numbers as a space-separated list, the vector attribute of URDF and MJCF."""
+    return ' '.join(xml_number(v) for v in values)

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from typing import Iterable
 
 import numpy as np
 
 from biped_control.config import RobotDescription
-from biped_control.structure import LinkSpec, biped_structure
+from biped_control.structure import (
+    LinkSpec, biped_structure, torso_half_size, xml_number, xml_vector)
 
 _ROBOT_NAME = 'biped_lower_body'
 _ROOT_LINK = 'torso'
@@ -39,17 +39,6 @@ _ROOT_LINK = 'torso'
 #: rounding level; above it yaw = atan2(R10, R00), however noisy, is compensated by roll.
 _GIMBAL_TOLERANCE = 1e-15
 _PARALLEL_TOLERANCE = 1e-12             # |sin| below which a visual segment is along +-z
-_TORSO_HALF_SIZE = (0.6, 1.2, 0.6)      # torso box half sizes, in units of l1 (visual only)
-
-
-def _num(value: float) -> str:
-    """Format one number with repr precision (shortest round-trip form of the double)."""
-    return repr(float(value) + 0.0)     # + 0.0 writes -0.0 as 0.0
-
-
-def _vec(values: Iterable[float]) -> str:
-    """Format a vector as URDF's space-separated list."""
-    return ' '.join(_num(v) for v in values)
 
 
 def rpy_to_rotation(rpy: np.ndarray) -> np.ndarray:
@@ -85,8 +74,8 @@ def rotation_to_rpy(rotation: np.ndarray) -> np.ndarray:
 
 def _origin(parent: ET.Element, transform: np.ndarray) -> ET.Element:
     """Add ``<origin xyz rpy>`` [m, rad] of a 4x4 homogeneous transform."""
-    return ET.SubElement(parent, 'origin', xyz=_vec(transform[:3, 3]),
-                         rpy=_vec(rotation_to_rpy(transform[:3, :3])))
+    return ET.SubElement(parent, 'origin', xyz=xml_vector(transform[:3, 3]),
+                         rpy=xml_vector(rotation_to_rpy(transform[:3, :3])))
 
 
 def _segment_cylinder_pose(segment: np.ndarray) -> np.ndarray:
@@ -114,16 +103,17 @@ def _add_link(robot: ET.Element, link: LinkSpec, radius: float) -> None:
     """Add the link of `link`: inertial [kg, m, kg m^2] and a cylinder visual of `radius`."""
     element = ET.SubElement(robot, 'link', name=link.body_name)
     inertial = ET.SubElement(element, 'inertial')
-    ET.SubElement(inertial, 'origin', xyz=_vec(link.com), rpy='0 0 0')
-    ET.SubElement(inertial, 'mass', value=_num(link.mass))
+    ET.SubElement(inertial, 'origin', xyz=xml_vector(link.com), rpy='0 0 0')
+    ET.SubElement(inertial, 'mass', value=xml_number(link.mass))
     i = link.inertia
-    ET.SubElement(inertial, 'inertia', ixx=_num(i[0, 0]), ixy=_num(i[0, 1]),
-                  ixz=_num(i[0, 2]), iyy=_num(i[1, 1]), iyz=_num(i[1, 2]), izz=_num(i[2, 2]))
+    ET.SubElement(inertial, 'inertia', ixx=xml_number(i[0, 0]), ixy=xml_number(i[0, 1]),
+                  ixz=xml_number(i[0, 2]), iyy=xml_number(i[1, 1]), iyz=xml_number(i[1, 2]),
+                  izz=xml_number(i[2, 2]))
     visual = ET.SubElement(element, 'visual')
     _origin(visual, _segment_cylinder_pose(link.segment))
     geometry = ET.SubElement(visual, 'geometry')
-    ET.SubElement(geometry, 'cylinder', radius=_num(radius),
-                  length=_num(np.linalg.norm(link.segment)))
+    ET.SubElement(geometry, 'cylinder', radius=xml_number(radius),
+                  length=xml_number(np.linalg.norm(link.segment)))
 
 
 def build_urdf(description: RobotDescription, *, torque_limit: float,
@@ -144,8 +134,7 @@ def build_urdf(description: RobotDescription, *, torque_limit: float,
     visual = ET.SubElement(torso, 'visual')
     ET.SubElement(visual, 'origin', xyz='0 0 0', rpy='0 0 0')
     geometry = ET.SubElement(visual, 'geometry')
-    hip_offset = description.link_lengths[0]
-    ET.SubElement(geometry, 'box', size=_vec(2.0 * hip_offset * s for s in _TORSO_HALF_SIZE))
+    ET.SubElement(geometry, 'box', size=xml_vector(2.0 * torso_half_size(description)))
     joint_names = []
     for leg in biped_structure(description):
         parent = _ROOT_LINK
@@ -155,9 +144,10 @@ def build_urdf(description: RobotDescription, *, torque_limit: float,
             ET.SubElement(joint, 'parent', link=parent)
             ET.SubElement(joint, 'child', link=link.body_name)
             _origin(joint, link.placement)
-            ET.SubElement(joint, 'axis', xyz=_vec(link.axis))
-            ET.SubElement(joint, 'limit', lower=_num(link.lower), upper=_num(link.upper),
-                          effort=_num(torque_limit), velocity=_num(velocity_limit))
+            ET.SubElement(joint, 'axis', xyz=xml_vector(link.axis))
+            ET.SubElement(joint, 'limit', lower=xml_number(link.lower),
+                          upper=xml_number(link.upper), effort=xml_number(torque_limit),
+                          velocity=xml_number(velocity_limit))
             joint_names.append(link.joint_name)
             parent = link.body_name
         toe = f'{leg.leg}_toe'

@@ -22,33 +22,22 @@ import copy
 import functools
 import math
 import xml.etree.ElementTree as ET
-from typing import Iterable
 
 import mujoco
 import numpy as np
 
 from biped_control.config import RobotDescription
-from biped_control.structure import LegStructure, LinkSpec, biped_structure
+from biped_control.structure import (
+    LegStructure, LinkSpec, biped_structure, torso_half_size, xml_number, xml_vector)
 
 _MODEL_NAME = 'biped_lower_body'
 _VISUAL_GROUP = 1                                  # geom group of the visual geoms
-_TORSO_HALF_SIZE = (0.6, 1.2, 0.6)                 # torso box half sizes, in units of l1
 _JOINT_MARK_SCALE = 1.6                            # joint cylinder radius / link radius
 _TOE_SITE_SCALE = 1.5                              # toe site radius / link radius
 _LEG_RGBA = {'right': (0.85, 0.33, 0.10, 1.0),     # visual colour of each leg
              'left': (0.00, 0.45, 0.74, 1.0)}
 _TORSO_RGBA = (0.6, 0.6, 0.6, 1.0)
 _JOINT_RGBA = (0.2, 0.2, 0.2, 1.0)
-
-
-def _num(value: float) -> str:
-    """Format one number with repr precision (shortest round-trip form of the double)."""
-    return repr(float(value) + 0.0)     # + 0.0 writes -0.0 as 0.0
-
-
-def _vec(values: Iterable[float]) -> str:
-    """Format a vector as MJCF's space-separated list."""
-    return ' '.join(_num(v) for v in values)
 
 
 def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
@@ -60,15 +49,15 @@ def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
 
 def _pose_attributes(transform: np.ndarray) -> dict[str, str]:
     """MJCF ``pos`` [m] and ``quat`` of a 4x4 homogeneous transform."""
-    return {'pos': _vec(transform[:3, 3]),
-            'quat': _vec(rotation_to_quaternion(transform[:3, :3]))}
+    return {'pos': xml_vector(transform[:3, 3]),
+            'quat': xml_vector(rotation_to_quaternion(transform[:3, :3]))}
 
 
 def _inertial_attributes(link: LinkSpec) -> dict[str, str]:
     """``inertial`` attributes: com [m], mass [kg], full inertia about the com [kg m^2]."""
     i = link.inertia
-    return {'pos': _vec(link.com), 'mass': _num(link.mass),
-            'fullinertia': _vec((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]))}
+    return {'pos': xml_vector(link.com), 'mass': xml_number(link.mass),
+            'fullinertia': xml_vector((i[0, 0], i[1, 1], i[2, 2], i[0, 1], i[0, 2], i[1, 2]))}
 
 
 def _visual(parent: ET.Element, **attributes: str) -> ET.Element:
@@ -85,7 +74,7 @@ def _add_leg(parent: ET.Element, leg: LegStructure, radius: float,
     `radius` [m] is the link radius (visual geoms), `margin` [rad] how far the hard stops
     sit outside the joint limits.
     """
-    rgba = _vec(_LEG_RGBA[leg.leg])
+    rgba = xml_vector(_LEG_RGBA[leg.leg])
     joints = []
     body = parent
     for link in leg.links:
@@ -93,18 +82,19 @@ def _add_leg(parent: ET.Element, leg: LegStructure, radius: float,
                              **_pose_attributes(link.placement))
         ET.SubElement(body, 'inertial', **_inertial_attributes(link))
         ET.SubElement(body, 'joint', name=link.joint_name, type='hinge',
-                      axis=_vec(link.axis), range=_vec((link.lower - margin,
-                                                        link.upper + margin)),
+                      axis=xml_vector(link.axis),
+                      range=xml_vector((link.lower - margin, link.upper + margin)),
                       limited='true', damping='0', armature='0')
         half_axis = _JOINT_MARK_SCALE * radius * np.asarray(link.axis)
         _visual(body, name=f'{link.body_name}_joint_mark', type='cylinder',
-                size=_num(_JOINT_MARK_SCALE * radius),
-                fromto=_vec(np.concatenate((-half_axis, half_axis))), rgba=_vec(_JOINT_RGBA))
-        _visual(body, name=f'{link.body_name}_geom', type='capsule', size=_num(radius),
-                fromto=_vec(np.concatenate((np.zeros(3), link.segment))), rgba=rgba)
+                size=xml_number(_JOINT_MARK_SCALE * radius),
+                fromto=xml_vector(np.concatenate((-half_axis, half_axis))),
+                rgba=xml_vector(_JOINT_RGBA))
+        _visual(body, name=f'{link.body_name}_geom', type='capsule', size=xml_number(radius),
+                fromto=xml_vector(np.concatenate((np.zeros(3), link.segment))), rgba=rgba)
         joints.append(link.joint_name)
     ET.SubElement(body, 'site', name=f'{leg.leg}_toe', type='sphere',
-                  size=_num(_TOE_SITE_SCALE * radius), rgba=rgba,
+                  size=xml_number(_TOE_SITE_SCALE * radius), rgba=rgba,
                   **_pose_attributes(leg.toe_placement))
     return joints
 
@@ -126,16 +116,17 @@ def build_mjcf(description: RobotDescription, *, timestep: float,
     root = ET.Element('mujoco', model=_MODEL_NAME)
     ET.SubElement(root, 'compiler', angle='radian', inertiafromgeom='false',
                   autolimits='true')
-    option = ET.SubElement(root, 'option', timestep=_num(timestep),
-                           gravity=_vec((0.0, 0.0, -description.gravity)), integrator='Euler')
+    option = ET.SubElement(root, 'option', timestep=xml_number(timestep),
+                           gravity=xml_vector((0.0, 0.0, -description.gravity)),
+                           integrator='Euler')
     ET.SubElement(option, 'flag', contact='disable')
     world = ET.SubElement(root, 'worldbody')
     hip_offset = description.link_lengths[0]
-    ET.SubElement(world, 'light', name='top', pos=_vec((0.0, 0.0, 20.0 * hip_offset)),
+    ET.SubElement(world, 'light', name='top', pos=xml_vector((0.0, 0.0, 20.0 * hip_offset)),
                   dir='0 0 -1', directional='true')
     torso = ET.SubElement(world, 'body', name='torso')
     _visual(torso, name='torso_geom', type='box',
-            size=_vec(hip_offset * s for s in _TORSO_HALF_SIZE), rgba=_vec(_TORSO_RGBA))
+            size=xml_vector(torso_half_size(description)), rgba=xml_vector(_TORSO_RGBA))
     joints: list[str] = []
     for leg in biped_structure(description):
         joints += _add_leg(torso, leg, description.link_radius, margin)
