@@ -342,11 +342,6 @@ def load_config(path: str | Path | None = None) -> BipedConfig:
                        planner=nodes['trajectory_planner'])
 
 
-def field_docs(cls: type) -> dict[str, Mapping[str, Any]]:
-    """Return {field name: metadata} of a config dataclass (for parameter descriptors)."""
-    return {f.name: f.metadata for f in dataclasses.fields(cls)}
-
-
 def with_changes(settings: Any, **changes: Any) -> Any:
     """Copy of a config dataclass with `changes` applied, validated like a file's values."""
     cls = type(settings)
