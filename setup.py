@@ -19,7 +19,7 @@ console_scripts = [
     # Tools on the pure core.
     'biped_closed_loop = biped_sim.closed_loop_cli:main',
     'biped_workspace = biped_control.cli.workspace:main',
-    'biped_report = biped_control.cli.report:main',
+    'biped_report = biped_sim.report_cli:main',
 ]
 
 

@@ -4,7 +4,9 @@ The paper's discussion, measured: disturbance, model mismatch, PD against PID, g
 Section VII and VIII of the paper claim, without numbers, that under a nonlinear disturbance
 some joints miss their targets with PD, that an integral term brings them back, and that too
 high a gain destabilises the loop. These studies run the in-process closed loop (the same
-plant and law as the pipeline) over those scenarios and find the gain limit.
+plant and law as the pipeline) over those scenarios and find the gain limit;
+:func:`run_discussion_study` puts it all in the section `biped_report --study` adds to a
+report (:func:`biped_control.report.build.build_report` draws and renders it).
 
 Gain limit, analytically: with an exact model the law leaves the error dynamics
 ``e'' = -K_p e - K_v e'``; sampled with the torque held over each step and MuJoCo's
@@ -17,9 +19,13 @@ stability iff ``x < 1 / zeta`` and ``4 - 4 zeta x - x^2 > 0``. For zeta = 1 that
 
 from __future__ import annotations
 
+import contextlib
 import math
+import time
 from dataclasses import dataclass
+from typing import Any, Iterator
 
+import mujoco
 import numpy as np
 
 from biped_control.config import BipedConfig, with_changes
@@ -33,6 +39,8 @@ STUDY_INTEGRAL_GAIN = 1e5
 STUDY_DISTURBANCE = 0.01
 #: Hold after the sweep, so that final errors are settled values [s].
 STUDY_HOLD = 2.0
+#: A joint "misses its target" when its final |error| exceeds this [rad] (1 mrad = 0.057 deg).
+MISS_THRESHOLD = 1e-3
 
 
 @dataclass(frozen=True)
@@ -119,3 +127,66 @@ def find_gain_limit_hz(config: BipedConfig, low: float = 10.0, high: float = 400
         mid = 0.5 * (low + high)
         low, high = (mid, high) if is_stable(config, mid) else (low, mid)
     return 0.5 * (low + high)
+
+
+@contextlib.contextmanager
+def quiet_mujoco() -> Iterator[list[str]]:
+    """
+    Collect MuJoCo's warnings instead of printing them and writing MUJOCO_LOG.TXT.
+
+    Yields the list the warnings are appended to, through ``mujoco.set_mju_user_warning``
+    (as the plant node does); the previous handler is restored on exit.
+    """
+    messages: list[str] = []
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(messages.append)
+    try:
+        yield messages
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def run_discussion_study(config: BipedConfig) -> dict[str, Any]:
+    """
+    Run the disturbance / mismatch / PID study and find the gain limit; numbers in SI.
+
+    Per scenario of SCENARIOS the final and max |tracking error| [rad] per joint; the
+    analytic (Jury's test) and simulated (bisection) natural frequency [Hz] at which the
+    sampled loop goes unstable. Returns the report's study section, as JSON-ready data.
+    """
+    start = time.perf_counter()
+    with quiet_mujoco() as warnings, np.errstate(all='ignore'):
+        results = run_study(config)
+        study_s = time.perf_counter() - start
+        timestep, zeta = config.plant.timestep, config.controller.damping_ratio
+        analytic = analytic_gain_limit_hz(timestep, zeta)
+        gain_start = time.perf_counter()
+        simulated = find_gain_limit_hz(config)
+        gain_s = time.perf_counter() - gain_start
+    scenarios = []
+    for result in results:
+        scenario = result.scenario
+        scenarios.append({
+            'name': scenario.name, 'mass_scale': scenario.mass_scale,
+            'disturbance_Nm': scenario.disturbance, 'integral_gain_1_s3': scenario.integral_gain,
+            'law': 'PID' if scenario.integral_gain > 0.0 else 'PD',
+            'final_rad': result.final.tolist(), 'max_rad': result.max.tolist(),
+            'duration_s': float(result.run.t[-1] - result.run.t[0]),
+        })
+    return {
+        'joint_names': list(config.robot.joint_names),
+        'disturbance': 'tau_d = amplitude * (1 + 0.5 sin q) on every joint, applied by the '
+                       'plant on top of the command',
+        'hold_after_sweep_s': STUDY_HOLD,
+        'miss_threshold_rad': MISS_THRESHOLD,
+        'scenarios': scenarios,
+        'gain_limit': {
+            'timestep_s': timestep, 'damping_ratio': zeta,
+            'analytic_hz': analytic, 'simulated_hz': simulated,
+            'configured_hz': config.controller.natural_frequency_hz,
+            'method': 'analytic: Jury test of the sampled exact-model error dynamics; '
+                      'simulated: bisection of the closed loop rejecting a 1 mrad offset',
+            'mujoco_warnings': len(warnings),
+        },
+        'run_s': {'study': study_s, 'gain_search': gain_s},
+    }

@@ -5,8 +5,10 @@ The truth is the interpreter's own `sys.modules`: a fresh process imports each m
 pure core in turn, and rclpy must not have been loaded by any of them.
 """
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 PURE = [
     'biped_control.config', 'biped_control.kinematics', 'biped_control.structure',
@@ -15,7 +17,10 @@ PURE = [
     'biped_control.control', 'biped_control.ros.controller_step', 'biped_control.ros.messages',
     'biped_control.ros.serialized', 'biped_control.workspace', 'biped_control.scenarios',
     'biped_control.ros.topics', 'biped_control.report.bag_analysis', 'biped_control.report.build',
-    'biped_control.report.figures', 'biped_control.report.markdown',
+    'biped_control.report.errors', 'biped_control.report.figures', 'biped_control.report.files',
+    'biped_control.report.markdown', 'biped_control.report.parameters',
+    'biped_control.report.run_info', 'biped_control.report.static_torques',
+    'biped_control.report.workspace_section',
     'biped_control.ros.scheduling', 'biped_control.ros.graceful_stop',
     'biped_sim.mjcf', 'biped_sim.plant', 'biped_sim.closed_loop', 'biped_sim.studies',
 ]
@@ -51,3 +56,23 @@ def test_the_echo_tool_loads_neither_pinocchio_nor_mujoco():
          'biped_sim'], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert result.stdout.strip() == ''
+
+
+def _imported_modules(path: Path) -> set[str]:
+    """Every module name an `import` or `from ... import` in `path` names (absolute)."""
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def test_no_module_of_biped_control_imports_biped_sim_or_mujoco():
+    # The arrow points one way: the simulation builds on the control package, never back.
+    package = Path(__file__).resolve().parents[1] / 'biped_control'
+    offenders = {str(path.relative_to(package)): sorted(
+        name for name in _imported_modules(path) if name.split('.')[0] in ('biped_sim', 'mujoco'))
+        for path in package.rglob('*.py')}
+    assert {path: names for path, names in offenders.items() if names} == {}

@@ -25,12 +25,18 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from biped_control.report import build as report
 from biped_control.config import load_config
+from biped_control.report.build import build_report, read_inputs
+from biped_control.report.figures import (
+    FIG08, FIGURE_SIZES, RUN_FIGURES, STUDY_FIGURE, WORKSPACE_FIGURE)
+from biped_control.report.files import write_atomic
+from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
+from biped_control.report.run_info import RUN_INFO_FILE, read_run_info, write_run_info
+from biped_control.report.static_torques import DEFAULT_TOE_FORCE, NAMED_POSES
 from biped_control.ros.topics import TERM_NAMES
-from biped_control.cli.report import main as report_main
 from biped_control.robot import Robot
-from biped_sim.studies import SCENARIOS
+from biped_sim.report_cli import main as report_main
+from biped_sim.studies import MISS_THRESHOLD, SCENARIOS
 from ros_harness import NodeProcess
 
 DURATION = 1.5            # s of sim time recorded
@@ -41,7 +47,7 @@ TOL = 1e-12
 
 
 def _report_cli(*args, cwd):
-    return subprocess.run([sys.executable, '-m', 'biped_control.cli.report', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'biped_sim.report_cli', *map(str, args)],
                           capture_output=True, text=True, timeout=REPORT_TIMEOUT, cwd=cwd)
 
 
@@ -133,12 +139,11 @@ def report_dir(recorded_bag, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope='module')
 def summary(report_dir) -> dict:
-    return json.loads((report_dir / report.SUMMARY_FILE).read_text())
+    return json.loads((report_dir / SUMMARY_FILE).read_text())
 
 
 def test_report_has_every_file(report_dir):
-    expected = {*report.RUN_FIGURES, report.WORKSPACE_FIGURE, report.STUDY_FIGURE,
-                report.SUMMARY_FILE, report.REPORT_FILE}
+    expected = {*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE, SUMMARY_FILE, REPORT_FILE}
     assert expected == {p.name for p in report_dir.iterdir()}
 
 
@@ -179,21 +184,20 @@ def test_real_time_factor_and_parameters(summary, from_bag):
     assert summary['run']['mode']['value'] == config.plant.mode
 
 
-@pytest.mark.parametrize('name', [*report.RUN_FIGURES, report.WORKSPACE_FIGURE,
-                                  report.STUDY_FIGURE])
+@pytest.mark.parametrize('name', [*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE])
 def test_figures_have_their_size_and_are_not_blank(report_dir, summary, name):
     with Image.open(report_dir / name) as image:
         assert image.format == 'PNG'
-        assert image.size == report.FIGURE_SIZES[name]
+        assert image.size == FIGURE_SIZES[name]
         pixels = np.asarray(image.convert('L'), dtype=float)
     assert pixels.std() > 10.0, f'{name} looks blank'
     assert np.mean(pixels < 200) > 0.01, f'{name} has almost no ink'
-    assert summary['figures'][name] == list(report.FIGURE_SIZES[name])
+    assert summary['figures'][name] == list(FIGURE_SIZES[name])
 
 
 def test_report_md_embeds_every_figure_and_states_units(report_dir):
-    text = (report_dir / report.REPORT_FILE).read_text()
-    for name in [*report.RUN_FIGURES, report.WORKSPACE_FIGURE, report.STUDY_FIGURE]:
+    text = (report_dir / REPORT_FILE).read_text()
+    for name in [*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE]:
         assert f']({name})' in text, name
     for unit in ('[mrad]', '[N·m]', '[deg]', '[mm]', 'Hz'):
         assert unit in text
@@ -208,7 +212,7 @@ def test_study_table_and_gain_limit(summary):
     assert list(rows) == [s.name for s in SCENARIOS]
     pd, pid = rows['disturbance, PD'], rows['disturbance, PID']
     assert np.all(np.array(pd['final_rad']) > np.array(pid['final_rad']))
-    assert np.any(np.array(pd['final_rad']) > report.MISS_THRESHOLD)
+    assert np.any(np.array(pd['final_rad']) > MISS_THRESHOLD)
     gain = study['gain_limit']
     assert abs(gain['simulated_hz'] - gain['analytic_hz']) < 1.0
     assert gain['configured_hz'] < gain['simulated_hz']
@@ -234,9 +238,9 @@ def _toe_jacobian_fd(robot: Robot, q: np.ndarray, leg: str, h: float = 1e-6) -> 
 
 def test_static_torques_hold_the_named_poses(summary):
     static = summary['static_torques']
-    assert [p['name'] for p in static['poses']] == [p[0] for p in report.NAMED_POSES]
+    assert [p['name'] for p in static['poses']] == [p[0] for p in NAMED_POSES]
     force = np.array(static['toe_force']['vector_N'])
-    np.testing.assert_allclose(force, [0.0, 0.0, report.DEFAULT_TOE_FORCE])
+    np.testing.assert_allclose(force, [0.0, 0.0, DEFAULT_TOE_FORCE])
     robot = Robot(load_config().robot)
     for pose in static['poses']:
         leg_q = np.radians(pose['q_deg'])
@@ -321,20 +325,20 @@ def test_bad_arguments_exit_2(argv, capsys, tmp_path, monkeypatch):
 def test_workspace_alone_adds_to_an_existing_report(report_dir, tmp_path, capsys):
     out = tmp_path / 'out'
     shutil.copytree(report_dir, out)
-    (out / report.WORKSPACE_FIGURE).unlink()
+    (out / WORKSPACE_FIGURE).unlink()
     assert report_main(['--workspace', '--samples', '2e4', '--seed', '3', '-o', str(out)]) == 0
-    assert (out / report.WORKSPACE_FIGURE).is_file()
-    merged = json.loads((out / report.SUMMARY_FILE).read_text())
+    assert (out / WORKSPACE_FIGURE).is_file()
+    merged = json.loads((out / SUMMARY_FILE).read_text())
     assert merged['workspace']['samples_per_leg'] == 20_000
     assert 'run' in merged and 'study' in merged, 'earlier sections were dropped'
-    assert f']({report.FIG08})' in (out / report.REPORT_FILE).read_text()
+    assert f']({FIG08})' in (out / REPORT_FILE).read_text()
     assert not [p for p in out.iterdir() if p.name.endswith('.tmp')]
 
     fresh = tmp_path / 'fresh'
     assert report_main(['--workspace', '--samples', '2e4', '-o', str(fresh)]) == 0
     written = {p.name for p in fresh.iterdir()}
-    assert written == {report.WORKSPACE_FIGURE, report.SUMMARY_FILE, report.REPORT_FILE}
-    alone = json.loads((fresh / report.SUMMARY_FILE).read_text())
+    assert written == {WORKSPACE_FIGURE, SUMMARY_FILE, REPORT_FILE}
+    alone = json.loads((fresh / SUMMARY_FILE).read_text())
     assert 'run' not in alone and 'static_torques' in alone
 
 
@@ -343,12 +347,22 @@ def test_run_info_states_mode_and_overrides(recorded_bag, tmp_path):
     info.write_text(json.dumps({'mode': 'realtime', 'real_time_factor': 1.0,
                                 'duration': DURATION,
                                 'overrides': ['torque_limit:=15.0', 'use_sim_time:=true']}))
-    summary = report.build_report(tmp_path / 'out', bag=recorded_bag, run_info=info,
-                                  log=lambda _: None)
+    summary = build_report(tmp_path / 'out', read_inputs(bag=recorded_bag, run_info=info),
+                           log=lambda _: None)
     assert summary['run']['mode'] == {'value': 'realtime', 'source': 'stated in the run info'}
     assert summary['parameters']['torque_limit_Nm'] == 15.0
     assert summary['run']['overrides_ignored'] == ['use_sim_time:=true']
     assert summary['run']['run_info']['real_time_factor'] == 1.0
+
+
+def test_the_launcher_writes_the_run_info_the_report_reads(recorded_bag, tmp_path):
+    info, path = read_run_info(recorded_bag)
+    assert path == recorded_bag / RUN_INFO_FILE
+    assert set(info) == {'mode', 'duration', 'params_file', 'overrides'}
+    assert info['duration'] == DURATION
+    again = write_run_info(tmp_path, mode=info['mode'], duration=info['duration'],
+                           params_file=Path(info['params_file']), overrides=info['overrides'])
+    assert again.read_text() == path.read_text()
 
 
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
@@ -360,6 +374,6 @@ def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
         raise OSError('disk full')
 
     with pytest.raises(OSError):
-        report.write_atomic(target, broken)
+        write_atomic(target, broken)
     assert target.read_text() == 'old'
     assert [p.name for p in tmp_path.iterdir()] == ['summary.json']

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import collections
 import ctypes
-import json
 import os
 import signal
 import subprocess
@@ -32,6 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from biped_control.config import ConfigError, default_config_path, load_config
+from biped_control.report.run_info import write_run_info
 
 #: Node executables in start order: (name, module).
 NODES = (
@@ -223,16 +223,15 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _write_run_info(args: argparse.Namespace, params_file: Path) -> None:
-    """Write run.json into the bag: what a bag does not carry (parameter file, overrides)."""
+    """Write the run info into the bag: what a bag does not carry (parameter file, overrides)."""
     config = load_config(params_file)
     mode = config.plant.mode
     for override in args.param:
         name, value = override.split(':=', 1)
         if name.rsplit(':', 1)[-1] == 'mode':
             mode = value
-    info = {'mode': mode, 'duration': args.duration, 'params_file': str(params_file),
-            'overrides': list(args.param)}
-    (args.record / 'run.json').write_text(json.dumps(info, indent=2) + '\n')
+    write_run_info(args.record, mode=mode, duration=args.duration, params_file=params_file,
+                   overrides=args.param)
 
 
 if __name__ == '__main__':

@@ -10,195 +10,57 @@ The paper's results from a recorded run, and the rest of them computed: figures 
   ``tracking_error.png``; per joint RMS / max / final tracking error, peak torque of each
   term, the run's parameters and its real-time factor;
 - always: the static joint torques that hold a set of named poses, without and with a given
-  toe force (the paper's "static forces on the joint to hold a particular position");
+  toe force (:mod:`.static_torques`);
 - with ``workspace=True``: ``workspace.png``, the toe workspace of each leg (section II) and
-  its bounding box;
-- with ``study=True``: the discussion (sections VII-VIII) measured: the sweep under a
-  nonlinear disturbance and under controller model mismatch (masses x0.8, x1.2), with PD and
-  PID (:func:`biped_sim.studies.run_study`), as tables and ``disturbance_study.png``, and
-  the gain at which the sampled loop goes unstable (analytic and simulated);
+  its bounding box (:mod:`.workspace_section`);
+- given a ``study`` section: the discussion (sections VII-VIII) measured, as tables and
+  ``disturbance_study.png``. The study runs the simulator, which this package does not
+  import: the caller computes the section (:func:`biped_sim.studies.run_discussion_study`)
+  with the configuration :func:`read_inputs` loaded, and the report renders and merges it;
 - ``summary.json`` (every number, SI units) and ``report.md`` (the figures embedded with
   relative links, Markdown tables, one paragraph per paper claim derived from the numbers).
 
 Sections not computed in a call are kept from the folder's previous ``summary.json``, so
 ``--workspace`` or ``--study`` alone adds to an existing report instead of replacing it.
-Every file is written atomically (a temporary file renamed over the target), so a failure
-midway leaves every file already written intact; the bag is read before anything is written.
+Every file is written atomically (:mod:`.files`), so a failure midway leaves every file
+already written intact; :func:`read_inputs` reads the bag before anything is written.
 
-This module computes the numbers and writes the files; the figures are drawn by
-:mod:`biped_control.report.figures` and report.md is rendered from the summary by
-:mod:`biped_control.report.markdown`, whose file names it re-exports. Nothing here imports
-rclpy; the bag is read by :func:`biped_control.report.bag_analysis.read_run`, imported only when a
-bag is reported.
+This module computes the run's numbers and puts the report together; the figures are drawn
+by :mod:`.figures` and report.md is rendered from the summary by :mod:`.markdown`. Nothing
+here imports rclpy; the bag is read by :func:`biped_control.report.bag_analysis.read_run`,
+imported only when a bag is reported.
 """
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
 import json
 import math
-import os
 import sys
-import tempfile
 import time
+from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
-import yaml
 
-from biped_control.config import LEGS, BipedConfig, default_config_path, load_config, with_changes
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.config import BipedConfig
+from biped_control.report.errors import ReportError
 from biped_control.report.figures import (
-    FIG08, FIGURE_SIZES, RUN_FIGURES, STUDY_FIGURE, WORKSPACE_FIGURE, run_figures, save_figure,
-    save_workspace_figure, study_figure)
+    FIGURE_SIZES, STUDY_FIGURE, WORKSPACE_FIGURE, run_figures, save_figure, study_figure)
+from biped_control.report.files import write_atomic, write_text_atomic
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
-from biped_control.workspace import sample_workspace
+from biped_control.report.parameters import load_parameters, parameters_summary
+from biped_control.report.run_info import read_run_info
+from biped_control.report.static_torques import DEFAULT_TOE_FORCE, static_torques
+from biped_control.report.workspace_section import DEFAULT_WORKSPACE_SAMPLES, write_workspace
+from biped_control.ros.topics import TERM_NAMES
 
 if TYPE_CHECKING:
     from biped_control.report.bag_analysis import RecordedRun
 
-# -- files ----------------------------------------------------------------------------------
-#: Facts about a run that the bag cannot hold, written by its caller next to the bag:
-#: ``{"mode", "real_time_factor", "duration", "params_file", "overrides": ["name:=value"]}``.
-RUN_INFO_FILE = 'run.json'
 #: Marks a summary.json written by this module (older or foreign files are not merged).
 SUMMARY_SCHEMA = 'biped_report/1'
-
-# -- analysis settings ----------------------------------------------------------------------
-#: A joint "misses its target" when its final |error| exceeds this [rad] (1 mrad = 0.057 deg).
-MISS_THRESHOLD = 1e-3
-#: Default toe force of the static-torque table [N], upward (+z of the torso frame).
-DEFAULT_TOE_FORCE = 50.0
-#: Default number of joint samples per leg of the workspace.
-DEFAULT_WORKSPACE_SAMPLES = 1_000_000
-
-#: Named poses of the static-torque table: (name, joint angles per DH joint [deg], what it is).
-#: Both legs take the same joint vector (mirror-image poses).
-NAMED_POSES: tuple[tuple[str, tuple[float, ...], str], ...] = (
-    ('zero (hanging)', (0.0, 0.0, 0.0, 0.0, 0.0), 'every joint at 0: the leg hangs straight'),
-    ('hip pitch 45°', (45.0, 0.0, 0.0, 0.0, 0.0), 'hip pitch 45°, the rest at 0'),
-    ('knee bent 90°', (0.0, 0.0, 0.0, 90.0, 0.0), 'knee 90°, the rest at 0'),
-    ('stance (crouch)', (30.0, 0.0, 0.0, 60.0, -30.0),
-     'hip pitch 30°, knee 60°, ankle −30°: the toe straight under the hip'),
-    ('sweep start', (-45.0, -15.0, 0.0, 0.0, -20.0), "the sweep's start (eqs. 11–15 at t = 0)"),
-    ('sweep goal', (45.0, 100.0, 45.0, 120.0, 40.0), "the sweep's goal (eqs. 11–15 at t = 5 s)"),
-)
-
-
-class ReportError(ValueError):
-    """An input of the report other than the bag is unusable; the message says which."""
-
-
-# -- writing --------------------------------------------------------------------------------
-def write_atomic(path: Path, write: Callable[[Path], None]) -> Path:
-    """
-    Write `path` by calling ``write(tmp)`` on a temporary file beside it, then renaming it.
-
-    A failure in `write` removes the temporary file and leaves any existing `path` as it was.
-    """
-    path = Path(path)
-    fd, tmp_name = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
-
-
-def write_text_atomic(path: Path, text: str) -> Path:
-    """Write `text` (UTF-8) to `path` atomically."""
-    return write_atomic(path, lambda tmp: tmp.write_text(text, encoding='utf-8'))
-
-
-# -- parameters -----------------------------------------------------------------------------
-def load_run_info(bag: Path | None, path: Path | None = None) -> tuple[dict | None, Path | None]:
-    """
-    Read the run's facts (RUN_INFO_FILE): `path` if given, else BAG/run.json, else beside BAG.
-
-    Returns (info, the file read) or (None, None) when there is none; a file that is not a
-    JSON object raises ReportError.
-    """
-    if path is None:
-        candidates = [] if bag is None else [bag / RUN_INFO_FILE, bag.parent / RUN_INFO_FILE]
-        path = next((c for c in candidates if c.is_file()), None)
-        if path is None:
-            return None, None
-    try:
-        info = json.loads(Path(path).read_text(encoding='utf-8'))
-    except OSError as err:
-        raise ReportError(f'{path}: cannot read the run info ({err.strerror})') from err
-    except json.JSONDecodeError as err:
-        raise ReportError(f'{path}: the run info is not valid JSON ({err})') from err
-    if not isinstance(info, dict):
-        raise ReportError(f'{path}: the run info must be a JSON object, got '
-                          f'{type(info).__name__}')
-    return info, Path(path)
-
-
-def apply_overrides(config: BipedConfig, overrides: Sequence[str]
-                    ) -> tuple[BipedConfig, list[str], list[str]]:
-    """
-    Apply ``name:=value`` overrides (as given to ``biped_launch -p``) to `config`.
-
-    Each name is looked up in the robot description and every node's settings; values are
-    parsed as YAML, like ROS does. Returns (config, applied, ignored): names that no section
-    knows (e.g. ``end_time``) are ignored and listed. A bad value raises ConfigError.
-    """
-    sections = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
-    applied, ignored = [], []
-    for override in overrides:
-        name, sep, text = str(override).partition(':=')
-        if not sep:
-            raise ReportError(f'override {override!r}: expected NAME:=VALUE')
-        value = yaml.safe_load(text)
-        owners = [key for key, section in sections.items()
-                  if name in {f.name for f in dataclasses.fields(section)}]
-        if not owners:
-            ignored.append(str(override))
-            continue
-        for key in owners:
-            sections[key] = with_changes(sections[key], **{name: value})
-        applied.append(str(override))
-    return BipedConfig(**sections), applied, ignored
-
-
-def parameters_summary(config: BipedConfig) -> dict[str, Any]:
-    """Return the parameters a report states, units in the keys (SI; angles as named)."""
-    robot, controller, plant, planner = (config.robot, config.controller, config.plant,
-                                         config.planner)
-    wn = 2.0 * math.pi * controller.natural_frequency_hz
-    return {
-        'link_lengths_m': list(robot.link_lengths),
-        'link_masses_kg': list(robot.link_masses),
-        'link_radius_m': robot.link_radius,
-        'gravity_m_s2': robot.gravity,
-        'joint_lower_limits_deg': list(robot.joint_lower_limits_deg),
-        'joint_upper_limits_deg': list(robot.joint_upper_limits_deg),
-        'natural_frequency_hz': controller.natural_frequency_hz,
-        'damping_ratio': controller.damping_ratio,
-        'kp_1_s2': wn ** 2,
-        'kv_1_s': 2.0 * controller.damping_ratio * wn,
-        'integral_gain_1_s3': controller.integral_gain,
-        'integral_limit_rad_s': controller.integral_limit,
-        'torque_limit_Nm': controller.torque_limit,
-        'model_mass_scale': controller.model_mass_scale,
-        'mode': plant.mode,
-        'timestep_s': plant.timestep,
-        'real_time_factor_setting': plant.real_time_factor,
-        'disturbance_amplitude_Nm': list(plant.disturbance_amplitude),
-        'plant_mass_scale': plant.plant_mass_scale,
-        'sweep_start_deg': list(planner.sweep_start_deg),
-        'sweep_goal_deg': list(planner.sweep_goal_deg),
-        'sweep_duration_s': planner.sweep_duration,
-    }
 
 
 # -- the recorded run -----------------------------------------------------------------------
@@ -270,128 +132,40 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
     }
 
 
-# -- static torques -------------------------------------------------------------------------
-def static_torques(config: BipedConfig, toe_force: float = DEFAULT_TOE_FORCE
-                   ) -> dict[str, Any]:
+# -- the inputs -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ReportInputs:
+    """What a report is made from, read and checked before anything is written."""
+
+    bag: Path | None
+    run: RecordedRun | None
+    run_info: dict | None
+    run_info_file: Path | None
+    params_file: Path
+    config: BipedConfig
+    overrides_applied: list[str]
+    overrides_ignored: list[str]
+
+
+def read_inputs(*, bag: str | Path | None = None, params_file: str | Path | None = None,
+                run_info: str | Path | None = None, progress: bool = False) -> ReportInputs:
     """
-    Joint torques [N m] that hold each of NAMED_POSES, without and with a toe force.
+    Read `bag` (if any), the run info and the parameters a report is made with.
 
-    The force is `toe_force` [N] along +z of the torso frame (up: the ground pushing) on each
-    toe, at the origin of DH frame 5. The holding torque is ``G(q) - J_toe^T F``
-    (:meth:`biped_control.robot.Robot.static_torques`).
+    The bag is read first (BagError if unusable). The parameters come from `params_file`,
+    else the run info's ``params_file``, else the package config, with the run info's
+    ``overrides`` applied. Raises BagError, ReportError or ConfigError.
     """
-    from biped_control.robot import Robot
-
-    robot = Robot(config.robot)
-    force = np.array([0.0, 0.0, float(toe_force)])
-    poses = []
-    for name, degrees, description in NAMED_POSES:
-        leg_q = np.radians(degrees)
-        q = np.tile(leg_q, 2)
-        poses.append({
-            'name': name, 'description': description, 'q_deg': list(degrees),
-            'toe_position_m': {leg: robot.fk(leg_q, leg)[:3, 3].tolist() for leg in LEGS},
-            'gravity_only_Nm': robot.gravity(q).tolist(),
-            'with_toe_force_Nm': robot.static_torques(q, {leg: force for leg in LEGS}).tolist(),
-        })
-    return {
-        'joint_names': list(config.robot.joint_names),
-        'toe_force': {'value_N': float(toe_force), 'vector_N': force.tolist(),
-                      'frame': 'torso (x forward, y left, z up)',
-                      'applied': 'on each toe (origin of DH frame 5), by the environment: '
-                                 'positive = upward, the ground pushing'},
-        'definition': 'joint torques the actuators apply to hold the pose still: '
-                      'tau = G(q) - J_toe(q)^T F',
-        'poses': poses,
-    }
-
-
-# -- workspace ------------------------------------------------------------------------------
-def write_workspace(config: BipedConfig, out: Path, samples: int = DEFAULT_WORKSPACE_SAMPLES,
-                    seed: int = 0) -> dict[str, Any]:
-    """Sample both legs' toe workspaces, write WORKSPACE_FIGURE and return the bounding boxes."""
-    start = time.perf_counter()
-    # The same joint samples for both legs: their clouds are exact mirror images.
-    workspaces = {leg: sample_workspace(config.robot, leg, samples, rng=seed) for leg in LEGS}
-    elapsed = time.perf_counter() - start
-    write_atomic(out / WORKSPACE_FIGURE, partial(save_workspace_figure, workspaces))
-    boxes = {}
-    for leg, workspace in workspaces.items():
-        low, high = workspace.bounding_box
-        boxes[leg] = {'min_m': low.tolist(), 'max_m': high.tolist(),
-                      'extent_m': workspace.extent.tolist(), 'hip_m': workspace.hip.tolist()}
-    return {'frame': 'torso (x forward, y left, z up)', 'samples_per_leg': int(samples),
-            'seed': int(seed), 'sampling_s': elapsed, 'bounding_box': boxes,
-            'figure': WORKSPACE_FIGURE}
-
-
-# -- the discussion, measured ---------------------------------------------------------------
-@contextlib.contextmanager
-def quiet_mujoco() -> Iterator[list[str]]:
-    """
-    Collect MuJoCo's warnings instead of printing them and writing MUJOCO_LOG.TXT.
-
-    Yields the list the warnings are appended to, through ``mujoco.set_mju_user_warning``
-    (as the plant node does); the previous handler is restored on exit.
-    """
-    import mujoco
-
-    messages: list[str] = []
-    previous = mujoco.get_mju_user_warning()
-    mujoco.set_mju_user_warning(messages.append)
-    try:
-        yield messages
-    finally:
-        mujoco.set_mju_user_warning(previous)
-
-
-def run_discussion_study(config: BipedConfig) -> dict[str, Any]:
-    """
-    Run the disturbance / mismatch / PID study and find the gain limit; numbers in SI.
-
-    Per scenario of :data:`biped_sim.studies.SCENARIOS` the final and max |tracking error|
-    [rad] per joint; the analytic (Jury's test) and simulated (bisection) natural frequency
-    [Hz] at which the sampled loop goes unstable.
-    """
-    from biped_sim import studies
-
-    start = time.perf_counter()
-    with quiet_mujoco() as warnings, np.errstate(all='ignore'):
-        results = studies.run_study(config)
-        study_s = time.perf_counter() - start
-        timestep, zeta = config.plant.timestep, config.controller.damping_ratio
-        analytic = studies.analytic_gain_limit_hz(timestep, zeta)
-        gain_start = time.perf_counter()
-        simulated = studies.find_gain_limit_hz(config)
-        gain_s = time.perf_counter() - gain_start
-    scenarios = []
-    for result in results:
-        scenario = result.scenario
-        scenarios.append({
-            'name': scenario.name, 'mass_scale': scenario.mass_scale,
-            'disturbance_Nm': scenario.disturbance, 'integral_gain_1_s3': scenario.integral_gain,
-            'law': 'PID' if scenario.integral_gain > 0.0 else 'PD',
-            'final_rad': result.final.tolist(), 'max_rad': result.max.tolist(),
-            'duration_s': float(result.run.t[-1] - result.run.t[0]),
-        })
-    return {
-        'joint_names': list(config.robot.joint_names),
-        'disturbance': 'tau_d = amplitude * (1 + 0.5 sin q) on every joint, applied by the '
-                       'plant on top of the command',
-        'hold_after_sweep_s': studies.STUDY_HOLD,
-        'miss_threshold_rad': MISS_THRESHOLD,
-        'scenarios': scenarios,
-        'gain_limit': {
-            'timestep_s': timestep, 'damping_ratio': zeta,
-            'analytic_hz': analytic, 'simulated_hz': simulated,
-            'configured_hz': config.controller.natural_frequency_hz,
-            'method': 'analytic: Jury test of the sampled exact-model error dynamics; '
-                      'simulated: bisection of the closed loop rejecting a 1 mrad offset',
-            'mujoco_warnings': len(warnings),
-        },
-        'run_s': {'study': study_s, 'gain_search': gain_s},
-        'figure': STUDY_FIGURE,
-    }
+    bag = None if bag is None else Path(bag)
+    run = None
+    if bag is not None:
+        if not bag.exists():
+            raise ReportError(f'{bag}: no such bag directory')
+        from biped_control.report.bag_analysis import read_run
+        run = read_run(bag, progress=progress)
+    info, info_path = read_run_info(bag, None if run_info is None else Path(run_info))
+    params_path, config, applied, ignored = load_parameters(params_file, info, info_path)
+    return ReportInputs(bag, run, info, info_path, params_path, config, applied, ignored)
 
 
 # -- the whole report -----------------------------------------------------------------------
@@ -420,96 +194,68 @@ def _log_default(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
-def _parameters(params_file: str | Path | None, info: dict | None, info_path: Path | None
-                ) -> tuple[Path, BipedConfig, list[str], list[str]]:
-    """
-    Find the parameter file and load it with the run info's ``overrides`` applied.
-
-    The file is `params_file` if given, else the run info's ``params_file`` (relative to the
-    run info's folder), else the package config. Returns (the file, the configuration, the
-    overrides applied, the overrides ignored); raises ReportError or ConfigError.
-    """
-    if params_file is None and info is not None and info.get('params_file'):
-        params_file = Path(info['params_file'])
-        if not params_file.is_absolute() and info_path is not None:
-            params_file = info_path.parent / params_file
-    params_path = Path(params_file) if params_file is not None else default_config_path()
-    config = load_config(params_path)
-    overrides = info.get('overrides', []) if info is not None else []
-    if not isinstance(overrides, list):
-        raise ReportError(f'{info_path}: "overrides" must be a list of NAME:=VALUE strings')
-    config, applied, ignored = apply_overrides(config, overrides)
-    return params_path, config, applied, ignored
+def _run_section(inputs: ReportInputs) -> dict[str, Any]:
+    """Return the summary's run section: the run's numbers and where its parameters came from."""
+    info, config = inputs.run_info, inputs.config
+    section = analyse_run(inputs.run, config)
+    mode_stated = info is not None and 'mode' in info
+    section.update({
+        'mode': {'value': info['mode'] if mode_stated else config.plant.mode,
+                 'source': 'stated in the run info' if mode_stated else
+                           'from the parameter file; a bag does not record parameters'},
+        'run_info': info,
+        'run_info_file': None if inputs.run_info_file is None else str(inputs.run_info_file),
+        'overrides_applied': inputs.overrides_applied,
+        'overrides_ignored': inputs.overrides_ignored,
+        'torque_limit_Nm': config.controller.torque_limit,
+        'params_file': str(inputs.params_file),
+    })
+    return section
 
 
-def build_report(out: str | Path, *, bag: str | Path | None = None,
-                 params_file: str | Path | None = None, run_info: str | Path | None = None,
-                 workspace: bool = False, study: bool = False,
-                 toe_force: float = DEFAULT_TOE_FORCE,
+def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = False,
+                 study: Mapping[str, Any] | None = None, toe_force: float = DEFAULT_TOE_FORCE,
                  workspace_samples: int = DEFAULT_WORKSPACE_SAMPLES, seed: int = 0,
-                 progress: bool = False,
                  log: Callable[[str], None] = _log_default) -> dict[str, Any]:
     """
-    Write the report into `out` (created if missing) and return its summary.
+    Write the report of `inputs` into `out` (created if missing) and return its summary.
 
-    `bag` is read first (BagError if unusable, before anything is written). The parameters
-    come from `params_file`, else the run info's ``params_file``, else the package config,
-    with the run info's ``overrides`` applied. Sections not computed now (no bag, no
-    `workspace`, no `study`) are kept from the folder's previous summary.json.
-    Raises BagError, ReportError, ConfigError or OSError.
+    `study` is the study section computed by the caller for ``inputs.config``; it is
+    drawn and merged as given. Sections not computed now (no bag, no `workspace`, no `study`)
+    are kept from the folder's previous summary.json. Raises ReportError or OSError.
     """
     out = Path(out)
-    bag = None if bag is None else Path(bag)
-    run = None
-    if bag is not None:
-        if not bag.exists():
-            raise ReportError(f'{bag}: no such bag directory')
-        from biped_control.report.bag_analysis import read_run
-        run = read_run(bag, progress=progress)
-    info, info_path = load_run_info(bag, None if run_info is None else Path(run_info))
-    params_path, config, applied, ignored = _parameters(params_file, info, info_path)
     if out.exists() and not out.is_dir():
         raise ReportError(f'{out}: exists and is not a directory')
     out.mkdir(parents=True, exist_ok=True)
+    config, params_file = inputs.config, str(inputs.params_file)
 
     summary = _previous_summary(out)
     summary.update({
         'schema': SUMMARY_SCHEMA,
         'generated': time.strftime('%Y-%m-%d %H:%M:%S %Z'),
-        'params_file': str(params_path),
-        'overrides_applied': applied,
+        'params_file': params_file,
+        'overrides_applied': inputs.overrides_applied,
         'parameters': parameters_summary(config),
     })
     figures = dict(summary.get('figures', {}))
-    if run is not None:
-        section = analyse_run(run, config)
-        mode_stated = info is not None and 'mode' in info
-        section.update({
-            'mode': {'value': info['mode'] if mode_stated else config.plant.mode,
-                     'source': 'stated in the run info' if mode_stated else
-                               'from the parameter file; a bag does not record parameters'},
-            'run_info': info, 'run_info_file': None if info_path is None else str(info_path),
-            'overrides_applied': applied, 'overrides_ignored': ignored,
-            'torque_limit_Nm': config.controller.torque_limit,
-            'params_file': str(params_path),
-        })
-        log(f'writing figs. 8-12 of {bag} into {out}')
-        t_terms, terms, _ = terms_time_base(run)
-        for name, fig in run_figures(run, t_terms, terms, config.controller.torque_limit):
+    if inputs.run is not None:
+        section = _run_section(inputs)
+        log(f'writing figs. 8-12 of {inputs.bag} into {out}')
+        t_terms, terms, _ = terms_time_base(inputs.run)
+        for name, fig in run_figures(inputs.run, t_terms, terms, config.controller.torque_limit):
             write_atomic(out / name, partial(save_figure, fig))
             figures[name] = list(FIGURE_SIZES[name])
         summary['run'] = section
     summary['static_torques'] = static_torques(config, toe_force)
-    summary['static_torques']['params_file'] = str(params_path)
+    summary['static_torques']['params_file'] = params_file
     if workspace:
         log(f'sampling the workspace ({workspace_samples:,} joint vectors per leg)')
         summary['workspace'] = write_workspace(config, out, workspace_samples, seed)
-        summary['workspace']['params_file'] = str(params_path)
+        summary['workspace']['params_file'] = params_file
         figures[WORKSPACE_FIGURE] = list(FIGURE_SIZES[WORKSPACE_FIGURE])
-    if study:
-        log('running the disturbance / mismatch / PID study and the gain search')
-        section = run_discussion_study(config)
-        section['params_file'] = str(params_path)
+    if study is not None:
+        section = {**study, 'figure': STUDY_FIGURE, 'params_file': params_file}
         write_atomic(out / STUDY_FIGURE, partial(save_figure, study_figure(section)))
         figures[STUDY_FIGURE] = list(FIGURE_SIZES[STUDY_FIGURE])
         summary['study'] = section
@@ -520,10 +266,3 @@ def build_report(out: str | Path, *, bag: str | Path | None = None,
                                                      allow_nan=False) + '\n')
     write_text_atomic(out / REPORT_FILE, render_markdown(summary))
     return summary
-
-
-__all__ = ['ReportError', 'build_report', 'static_torques', 'analyse_run', 'write_workspace',
-           'run_discussion_study', 'quiet_mujoco', 'write_atomic',
-           # The names of the files build_report writes (defined where they are made).
-           'FIG08', 'RUN_FIGURES', 'WORKSPACE_FIGURE', 'STUDY_FIGURE', 'FIGURE_SIZES',
-           'SUMMARY_FILE', 'REPORT_FILE']

@@ -4,8 +4,8 @@ The report's figures: the recorded run (figs. 8-12, tracking error), the workspa
 Each figure is a bare :class:`matplotlib.figure.Figure` rendered by Agg, of the pixel size
 FIGURE_SIZES gives for its file: no pyplot and no display, so drawing leaves pyplot's global
 state and backend alone. The functions here draw from numbers already computed and render to
-the path they are given; :mod:`biped_control.report.build` computes the numbers, chooses the paths
-and makes every write atomic. matplotlib is imported only when a figure is drawn.
+the path they are given; :mod:`biped_control.report.build` computes the numbers, chooses the
+paths and makes every write atomic. matplotlib is imported only when a figure is drawn.
 """
 
 from __future__ import annotations
@@ -133,7 +133,7 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
     Draw figs. 8-12 and the tracking error of `run`: yields (file name, figure), RUN_FIGURES.
 
     `t_terms` (M,) [s] and `terms` (M, 4, n) [N m] are the torque terms on the sim time axis
-    (:func:`biped_control.report.terms_time_base`); `torque_limit` [N m] is drawn on fig. 11
+    (:func:`biped_control.report.build.terms_time_base`); `torque_limit` [N m] is drawn on fig. 11
     when the total torque comes within half of it.
     """
     names = list(run.state.names)
@@ -170,9 +170,9 @@ def study_figure(study: Mapping[str, Any]) -> Figure:
     """
     Draw grouped bars per scenario of the final and max |error| per joint [mrad], log axis.
 
-    `study` is the summary's study section, as ``run_discussion_study`` returns it. Errors
-    below the axis floor (_LOG_FLOOR_MRAD, numerically zero) get no bar; their group is
-    marked "all < floor" instead.
+    `study` is the summary's study section (:func:`biped_sim.studies.run_discussion_study`
+    computes it). Errors below the axis floor (_LOG_FLOOR_MRAD, numerically zero) get no
+    bar; their group is marked "all < floor" instead.
     """
     from matplotlib.patches import Patch
 

@@ -1,11 +1,11 @@
 """
 The report.md text of a report summary: Markdown tables, embedded figures, the paper's claims.
 
-:func:`render_markdown` turns the summary :func:`biped_control.report.build_report` writes
-to summary.json into report.md: one section per part of the report (a part the summary does
-not hold is named with the command that adds it), the figures linked by relative file name,
-and one paragraph per paper claim with the measured numbers that bear on it. It reads only
-the summary, so a report.md can be rendered again from any summary.json.
+:func:`render_markdown` turns the summary :func:`biped_control.report.build.build_report`
+writes to summary.json into report.md: one section per part of the report (a part the
+summary does not hold is named with the command that adds it), the figures linked by
+relative file name, and one paragraph per paper claim with the measured numbers that bear on
+it. It reads only the summary, so a report.md can be rendered again from any summary.json.
 """
 
 from __future__ import annotations

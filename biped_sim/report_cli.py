@@ -6,11 +6,15 @@ Usage::
     biped_report [BAG] -o OUT [--params-file biped.yaml] [--run-info run.json]
                  [--workspace [--samples N] [--seed S]] [--study] [--toe-force N]
 
-Also runnable as ``python -m biped_control.cli.report``. BAG is a bag directory written by
+Also runnable as ``python -m biped_sim.report_cli``. BAG is a bag directory written by
 `bag_recorder`; at least one of BAG, ``--workspace`` and ``--study`` is needed. Output files
 are listed in :mod:`biped_control.report.build`. Exit codes: 0 done; 1 the bag or another input
 is unusable or a file cannot be written (one line ``biped_report: error: ...``, no
 traceback, every file already in OUT intact); 2 bad arguments or a bad parameter file.
+
+The tool lives in biped_sim, not with the report in biped_control, because ``--study`` runs
+the simulator (:func:`biped_sim.studies.run_discussion_study`): this module is where the two
+packages meet, so that biped_control never imports biped_sim.
 """
 
 from __future__ import annotations
@@ -19,13 +23,17 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 from biped_control.cli.support import OneLineParser, UsageError, sample_count
-from biped_control.config import ConfigError, default_config_path
-from biped_control.report.build import (
-    DEFAULT_TOE_FORCE, DEFAULT_WORKSPACE_SAMPLES, REPORT_FILE, RUN_INFO_FILE, SUMMARY_FILE,
-    ReportError, build_report)
+from biped_control.config import BipedConfig, ConfigError, default_config_path
+from biped_control.report.build import build_report, read_inputs
+from biped_control.report.errors import ReportError
+from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
+from biped_control.report.run_info import RUN_INFO_FILE
+from biped_control.report.static_torques import DEFAULT_TOE_FORCE
+from biped_control.report.workspace_section import DEFAULT_WORKSPACE_SAMPLES
+from biped_sim.studies import run_discussion_study
 
 PROG = 'biped_report'
 _EXIT_ERROR = 1
@@ -97,10 +105,12 @@ def run(args: argparse.Namespace) -> int:
             raise _InputError(f'cannot read bags: {err}') from err
         bag_errors = (BagError,)
     try:
-        summary = build_report(args.output, bag=args.bag, params_file=args.params_file,
-                               run_info=args.run_info, workspace=args.workspace,
-                               study=args.study, toe_force=args.toe_force,
-                               workspace_samples=args.samples, seed=args.seed, progress=True)
+        inputs = read_inputs(bag=args.bag, params_file=args.params_file,
+                             run_info=args.run_info, progress=True)
+        study = _study(inputs.config) if args.study else None
+        summary = build_report(args.output, inputs, workspace=args.workspace, study=study,
+                               toe_force=args.toe_force, workspace_samples=args.samples,
+                               seed=args.seed)
     except ConfigError:
         raise
     except (*bag_errors, ReportError, OSError) as err:
@@ -111,6 +121,13 @@ def run(args: argparse.Namespace) -> int:
     print(f'wrote {args.output / REPORT_FILE}')
     print(console_tables(summary))
     return 0
+
+
+def _study(config: BipedConfig) -> dict[str, Any]:
+    """Run the study for `config` and return its section of the report."""
+    print('running the disturbance / mismatch / PID study and the gain search',
+          file=sys.stderr, flush=True)
+    return run_discussion_study(config)
 
 
 def console_tables(summary: dict) -> str:
