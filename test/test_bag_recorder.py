@@ -33,7 +33,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-from biped_control.ros import bag_format, interface as ri
+from biped_control.ros import interface as ri
+from biped_control.ros.bag_writer import BagWriter, rosbags_qos
+from biped_control.ros.qos_match import adapted_policies
+from biped_control.ros.stamps import StampGaps, header_stamp_ns
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -342,12 +345,12 @@ def test_after_sigkill_the_closed_chunks_are_readable(tmp_path):
 def test_header_stamp_is_read_from_the_cdr_bytes():
     msg = state(0)
     msg.header.stamp = ri.time_from_ns(12 * 10**9 + 345)
-    assert bag_format.header_stamp_ns(serialize_message(msg)) == 12 * 10**9 + 345
-    assert bag_format.header_stamp_ns(b'\x00\x01\x00\x00') is None
+    assert header_stamp_ns(serialize_message(msg)) == 12 * 10**9 + 345
+    assert header_stamp_ns(b'\x00\x01\x00\x00') is None
 
 
 def test_stamp_gaps_count_steps_longer_than_one_and_a_half_typical_ones():
-    gaps = bag_format.StampGaps()
+    gaps = StampGaps()
     found = [gaps.add(t) for t in (0, 2, 3, 4, 6, 7, 10, 5, 6)]
     # The first gap (0 -> 2) is only known as one once the typical step 1 has been seen.
     assert found == [None, None, None, None, 2, None, 3, None, None]
@@ -355,22 +358,22 @@ def test_stamp_gaps_count_steps_longer_than_one_and_a_half_typical_ones():
 
 
 def test_qos_conversion_and_adaptation():
-    qos = bag_format.rosbags_qos(ri.PLAN_QOS)
+    qos = rosbags_qos(ri.PLAN_QOS)
     assert (qos.history.name, qos.depth, qos.reliability.name, qos.durability.name) == (
         'KEEP_LAST', 1, 'RELIABLE', 'TRANSIENT_LOCAL')
     best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-    assert bag_format.adapted_policies([ri.PLAN_QOS])[:2] == ('RELIABLE', 'TRANSIENT_LOCAL')
-    reliability, durability, warnings = bag_format.adapted_policies([ri.PLAN_QOS, best_effort])
+    assert adapted_policies([ri.PLAN_QOS])[:2] == ('RELIABLE', 'TRANSIENT_LOCAL')
+    reliability, durability, warnings = adapted_policies([ri.PLAN_QOS, best_effort])
     assert (reliability, durability, len(warnings)) == ('BEST_EFFORT', 'VOLATILE', 2)
-    assert bag_format.adapted_policies([])[:2] == ('BEST_EFFORT', 'VOLATILE')
+    assert adapted_policies([])[:2] == ('BEST_EFFORT', 'VOLATILE')
 
 
 def test_the_writer_closes_small_chunks_that_survive_without_a_footer(tmp_path):
     bag = tmp_path / 'bag'
-    writer = bag_format.BagWriter(bag, chunk_bytes=16 * 1024, flush_period=0.05)
+    writer = BagWriter(bag, chunk_bytes=16 * 1024, flush_period=0.05)
     assert writer.small_chunks
     writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState',
-                     [bag_format.rosbags_qos(PROBE_QOS)])
+                     [rosbags_qos(PROBE_QOS)])
     sent = [serialize_message(state(k)) for k in range(2000)]
     writer.write_batch([('/joint_states', k, raw) for k, raw in enumerate(sent)])
     wait_until(lambda: read_unfinished(bag / 'bag.mcap').get('/joint_states') == 2000, 5.0,

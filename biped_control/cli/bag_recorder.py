@@ -18,7 +18,8 @@ callback and hands it to a writer thread (file I/O never blocks the executor), a
 logged as they happen and counted in the summary. SIGINT or SIGTERM: the remaining received
 messages are taken, the bag is closed (MCAP summary and footer, `metadata.yaml`) and the
 per-topic counts and the gap count are logged. Chunks are closed every `flush_period` so that
-a killed recorder loses only the last fraction of a second (see :mod:`bag_format`).
+a killed recorder loses only the last fraction of a second (see
+:mod:`biped_control.ros.bag_writer`).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from rclpy.utilities import remove_ros_args
 from rosbags.rosbag2 import WriterError
 from rosbags.typesys import TypesysError
 
-from biped_control.ros import bag_format, interface as ros_interface
+from biped_control.ros import bag_writer, interface as ros_interface, qos_match, stamps
 from biped_control.ros.node_support import ParameterError, run_node
 
 NODE_NAME = 'bag_recorder'
@@ -100,7 +101,7 @@ class _Recorded:
     subscription: Subscription | None = None
     received: int = 0
     announced: bool = False
-    gaps: bag_format.StampGaps | None = None
+    gaps: stamps.StampGaps | None = None
     offered: list[Any] = field(default_factory=list)
     lost: int = 0
     first_stamp: int | None = None
@@ -114,18 +115,18 @@ class BagRecorder(Node):
         """Open the bag in `output` (must not exist) and subscribe to `topics`."""
         super().__init__(NODE_NAME)
         chunk_bytes = self._declare(
-            'chunk_size', bag_format.CHUNK_BYTES, ParameterDescriptor(
+            'chunk_size', bag_writer.CHUNK_BYTES, ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER, read_only=True,
                 description='close an MCAP chunk once it holds this many bytes [bytes]',
                 integer_range=[IntegerRange(from_value=4096, to_value=64 * 2**20, step=1)]))
         flush_period = self._declare(
-            'flush_period', bag_format.FLUSH_PERIOD, ParameterDescriptor(
+            'flush_period', bag_writer.FLUSH_PERIOD, ParameterDescriptor(
                 type=ParameterType.PARAMETER_DOUBLE, read_only=True,
                 description='close the open chunk and flush the file at least this often: '
                             'the most a killed recorder loses [s]',
                 floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
         self._output = output
-        self._bag = bag_format.BagWriter(output, chunk_bytes=chunk_bytes,
+        self._bag = bag_writer.BagWriter(output, chunk_bytes=chunk_bytes,
                                          flush_period=flush_period)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._topics: dict[str, _Recorded] = {}
@@ -167,7 +168,7 @@ class BagRecorder(Node):
             return
         topic = _Recorded(name, msgtype, contract)
         if name.rsplit('/', 1)[-1] == ros_interface.JOINT_STATES:
-            topic.gaps = bag_format.StampGaps()
+            topic.gaps = stamps.StampGaps()
         events = SubscriptionEventCallbacks(
             matched=lambda status: self._on_matched(topic, status),
             message_lost=lambda status: self._on_lost(topic, status))
@@ -212,7 +213,7 @@ class BagRecorder(Node):
             if len(msgtypes) > 1:
                 self.get_logger().warn(f'{name} has several types {msgtypes}: recording '
                                        f'{msgtypes[0]}')
-            reliability, durability, warnings = bag_format.adapted_policies(
+            reliability, durability, warnings = qos_match.adapted_policies(
                 [p.qos_profile for p in publishers])
             for warning in warnings:
                 self.get_logger().warn(f'{name}: {warning}')
@@ -230,7 +231,7 @@ class BagRecorder(Node):
         offered = topic.offered
         if not offered and topic.contract_qos is not None:
             offered = [topic.contract_qos]
-        return [bag_format.rosbags_qos(p) for p in offered]
+        return [bag_writer.rosbags_qos(p) for p in offered]
 
     def _announce_topic(self, topic: _Recorded) -> None:
         """Queue the bag connection of `topic` (once, before its first message)."""
@@ -258,7 +259,7 @@ class BagRecorder(Node):
     def _received(self, topic: _Recorded, data: bytes, info: dict) -> tuple[str, int, bytes]:
         topic.received += 1
         if topic.gaps is not None:
-            stamp = bag_format.header_stamp_ns(data)
+            stamp = stamps.header_stamp_ns(data)
             step = None
             if stamp is not None:
                 if topic.first_stamp is None:

@@ -1,36 +1,34 @@
 """
-Pure helpers of the bag recorder and the echo tool: QoS, CDR stamps, gaps, the bag writer.
+The bag writer: a rosbag2 bag (version 9, MCAP storage) written by a thread of its own.
 
-Nothing here imports rclpy, so it is tested without DDS. QoS profiles are read duck-typed
-(anything with rclpy's `QoSProfile` attributes: `.reliability.name`, `.deadline.nanoseconds`,
-...). The writer wraps `rosbags.rosbag2.Writer` (rosbag2 format version 9, MCAP storage) in a
-thread of its own, so that file I/O never blocks the ROS executor that feeds it.
+:class:`BagWriter` wraps `rosbags.rosbag2.Writer` in a thread, so that file I/O never blocks
+the ROS executor that feeds it; :func:`rosbags_qos` turns a publisher's rclpy `QoSProfile`
+(read duck-typed: `.reliability.name`, `.deadline.nanoseconds`, ...) into the `Qos` that the
+bag's metadata stores. Pure: no rclpy, so it is tested without DDS.
 
 Small chunks. The rosbags MCAP writer buffers messages in ~1 MiB chunks and writes the
 summary, the footer and `metadata.yaml` only on close, so a killed recorder loses its open
 chunk. rosbags has no setting for the chunk size; :class:`BagWriter` closes the pending chunk
 itself (`McapWriter.close_chunk()`, then flushes the file) once it holds `chunk_bytes` or is
-`flush_period` old. After a SIGKILL, a non-seeking MCAP read (`mcap.stream_reader`) recovers
-every closed chunk; at most the last `flush_period` of messages is lost.
+`flush_period` old. After a SIGKILL, a non-seeking MCAP read (`mcap.stream_reader`)
+recovers every closed chunk; at most the last `flush_period` of messages is lost.
 """
 
 from __future__ import annotations
 
-import os
 import queue
-import struct
-import sys
 import threading
 import time
-from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 from rosbags.interfaces import (
-    Nodetype, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+    Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
+from rosbags.typesys import Stores, get_typestore
+
+from biped_control.ros.bag_types import register_type
 
 #: rosbag2 metadata version written (Jazzy's).
 BAG_VERSION = 9
@@ -39,15 +37,10 @@ CHUNK_BYTES = 128 * 1024  # bytes
 #: ... or once its oldest message is this old, so a killed recorder loses little.
 FLUSH_PERIOD = 0.2  # s
 
-_NS_PER_S = 1_000_000_000
-_STAMP_LE = struct.Struct('<iI')
-_STAMP_BE = struct.Struct('>iI')
 
-
-# -- QoS ------------------------------------------------------------------------------------
 def _qos_time(duration: Any) -> QosTime:
-    nanoseconds = int(duration.nanoseconds)
-    return QosTime(sec=nanoseconds // _NS_PER_S, nsec=nanoseconds % _NS_PER_S)
+    sec, nsec = divmod(int(duration.nanoseconds), 1_000_000_000)
+    return QosTime(sec=sec, nsec=nsec)
 
 
 def _enum(cls: Any, policy: Any) -> Any:
@@ -71,144 +64,6 @@ def rosbags_qos(profile: Any) -> Qos:
         avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
 
 
-def adapted_policies(offered: Sequence[Any]) -> tuple[str, str, list[str]]:
-    """
-    Choose the reliability and durability that match every offered profile.
-
-    The rule of `ros2 topic echo` and `ros2 bag record`: RELIABLE only if every publisher
-    offers it, else BEST_EFFORT; TRANSIENT_LOCAL only if every publisher offers it, else
-    VOLATILE. With no publisher: BEST_EFFORT, VOLATILE (matches any later publisher).
-    Returns (reliability name, durability name, warnings about mixed offers).
-    """
-    if not offered:
-        return 'BEST_EFFORT', 'VOLATILE', []
-    reliable = sum(p.reliability.name == 'RELIABLE' for p in offered)
-    latched = sum(p.durability.name == 'TRANSIENT_LOCAL' for p in offered)
-    warnings = []
-    if 0 < reliable < len(offered):
-        warnings.append('some, but not all, publishers offer RELIABLE: using BEST_EFFORT')
-    if 0 < latched < len(offered):
-        warnings.append('some, but not all, publishers offer TRANSIENT_LOCAL: using VOLATILE')
-    return ('RELIABLE' if reliable == len(offered) else 'BEST_EFFORT',
-            'TRANSIENT_LOCAL' if latched == len(offered) else 'VOLATILE', warnings)
-
-
-# -- CDR ------------------------------------------------------------------------------------
-def header_stamp_ns(data: bytes | memoryview) -> int | None:
-    """
-    Read the header stamp [ns] of a serialized message that starts with a std_msgs/Header.
-
-    CDR layout: a 4-byte encapsulation header (byte 1: 0 big-endian, 1 little-endian), then
-    int32 sec, uint32 nanosec. None if `data` is too short.
-    """
-    if len(data) < 12:
-        return None
-    layout = _STAMP_BE if data[1] == 0 else _STAMP_LE
-    sec, nanosec = layout.unpack_from(data, 4)
-    return sec * _NS_PER_S + nanosec
-
-
-class StampGaps:
-    """
-    Counts gaps in a stream of stamps [ns]: a step longer than 1.5x the typical one.
-
-    The typical step is the smallest positive step seen so far. A gap found before a smaller
-    step showed up is counted too (the counts are kept per step size and evaluated on read).
-    Steps <= 0 (duplicate stamps, a plant reset) are no gaps; they are counted as `resets`.
-    """
-
-    _MAX_STEP_SIZES = 4096
-
-    def __init__(self) -> None:
-        self._steps: Counter[int] = Counter()
-        self._last: int | None = None
-        self.min_step: int | None = None
-        self.resets = 0
-
-    def add(self, stamp: int) -> int | None:
-        """Take the next stamp; return the step [ns] if it is a gap now, else None."""
-        last, self._last = self._last, stamp
-        if last is None:
-            return None
-        step = stamp - last
-        if step <= 0:
-            self.resets += 1
-            return None
-        self._steps[step] += 1
-        if self.min_step is None or step < self.min_step:
-            self.min_step = step
-        if len(self._steps) > self._MAX_STEP_SIZES:
-            self._prune()
-        return step if self._is_gap(step) else None
-
-    def _is_gap(self, step: int) -> bool:
-        return self.min_step is not None and 2 * step > 3 * self.min_step
-
-    def _prune(self) -> None:
-        # Keep memory bounded when steps jitter: merge the non-gap step sizes into one.
-        assert self.min_step is not None
-        regular = sum(n for s, n in self._steps.items() if not self._is_gap(s))
-        self._steps = Counter({s: n for s, n in self._steps.items() if self._is_gap(s)})
-        self._steps[self.min_step] += regular
-
-    @property
-    def gaps(self) -> int:
-        """Number of steps longer than 1.5x the smallest step."""
-        return sum(n for s, n in self._steps.items() if self._is_gap(s))
-
-    @property
-    def missing(self) -> int:
-        """Estimated number of messages missing in the gaps (step / smallest step - 1 each)."""
-        if self.min_step is None:
-            return 0
-        return sum(n * (round(s / self.min_step) - 1)
-                   for s, n in self._steps.items() if self._is_gap(s))
-
-
-# -- message types --------------------------------------------------------------------------
-def _share_dirs() -> list[Path]:
-    prefixes = [p for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep) if p]
-    return [Path(p) / 'share' for p in (*prefixes, sys.prefix)]
-
-
-def _name_references(fielddefs: Any) -> Iterable[str]:
-    """Names of the message types the fields of one message refer to."""
-    def walk(node: Any) -> Iterable[str]:
-        kind, detail = node
-        if kind == Nodetype.NAME:
-            yield detail
-        elif kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
-            yield from walk(detail[0])
-    for _, node in fielddefs[1]:
-        yield from walk(node)
-
-
-def register_type(typestore: Any, msgtype: str) -> None:
-    """
-    Make sure `typestore` knows `msgtype` ('pkg/msg/Name'), with every type it refers to.
-
-    Types the Jazzy store lacks are read from `share/<pkg>/msg/<Name>.msg` of the ament
-    prefixes (and this Python's prefix). Raises TypesysError if a definition is not found.
-    """
-    todo = [msgtype]
-    while todo:
-        name = todo.pop()
-        if name in typestore.fielddefs:
-            continue
-        package, _, short = name.partition('/msg/')
-        for share in _share_dirs():
-            path = share / package / 'msg' / f'{short}.msg'
-            if path.is_file():
-                types = get_types_from_msg(path.read_text(), name)
-                typestore.register(types)
-                todo.extend(_name_references(types[name]))
-                break
-        else:
-            raise TypesysError(f"message type '{name}' is unknown (no {package}/msg/{short}.msg"
-                               f' in the ament prefixes)')
-
-
-# -- the writer -----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class _Topic:
     name: str
