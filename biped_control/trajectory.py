@@ -15,7 +15,8 @@ radians, velocities in rad/s, accelerations in rad/s^2.
 
 All trajectories share one sampler: a per-interval coefficient matrix precomputed at
 construction, so sampling one scalar time is a bisection, six powers and one small
-matrix-vector product (a few microseconds for 10 joints, for a 1 kHz controller).
+matrix-vector product, cheap enough for every step of a 1 kHz controller (bench/RESULTS.md
+has the measured cost).
 """
 
 from __future__ import annotations

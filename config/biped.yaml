@@ -66,8 +66,9 @@ mujoco_plant:
     # CAP_SYS_NICE or an rtprio limit, else a warning); 0 = normal scheduling.
     realtime_priority: 0
     # Realtime mode: for this long before each step's deadline the stepping thread polls for
-    # commands instead of blocking (a blocked thread wakes 0.1-0.3 ms late on a virtual
-    # machine, time the controller's answer would lose); 0 = block until the deadline.
+    # commands instead of blocking (a blocked thread wakes late on a virtual machine, and
+    # the controller's answer would lose that time: bench/RESULTS.md); 0 = block until the
+    # deadline.
     deadline_spin: 0.0003       # s (wall), about a third of a core at 1 kHz
     # Realtime mode: bound every CPU's wake-up latency [us] while the plant runs (a PM QoS
     # request on /dev/cpu_dma_latency, as cyclictest makes; needs root). 0 keeps idle CPUs
