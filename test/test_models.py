@@ -47,7 +47,7 @@ def robot(description) -> Robot:
 
 @pytest.fixture(scope='module')
 def mjcf_options(config) -> dict[str, float]:
-    """The plant's settings that the MJCF depends on."""
+    """Return the plant's settings that the MJCF depends on."""
     return {'timestep': config.plant.timestep,
             'hard_stop_margin_deg': config.plant.hard_stop_margin_deg}
 

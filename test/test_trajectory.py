@@ -112,7 +112,7 @@ def test_quintic_peak_velocity_and_acceleration(move):
 
 
 def paper_quintic() -> Quintic:
-    """The paper's sweep of one leg, built from the numbers typed in above."""
+    """Return the paper's sweep of one leg, built from the numbers typed in above."""
     return quintic(np.radians(SWEEP_START_DEG), np.radians(SWEEP_GOAL_DEG), SWEEP_DURATION)
 
 
