@@ -15,7 +15,7 @@ Two ways to dispatch the messages:
 - ``executor`` (the reference of benchmark 2): what a bare rclpy program does, a callback
   per message spun by rclpy's SingleThreadedExecutor;
 - ``pump``: the messages are taken directly from a prebuilt wait set
-  (:class:`biped_control.ros.node_support.SubscriptionPump`), as the pipeline's nodes do on their
+  (:class:`biped_control.ros.lockstep.SubscriptionPump`), as the pipeline's nodes do on their
   per-step path: the transport's own limit in rclpy.
 
 The processes set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of their
@@ -46,7 +46,6 @@ _RESEND = 0.1          # s (wall): the first state is repeated until an answer a
 _MATCH_TIMEOUT = 20.0  # s (wall) for discovery and the first answer
 _QUIET = 2.0           # s (wall): the pong gives up once the ping is silent this long
 _N = 10                # joints
-_POLL = 0.002          # s (wall) of polling before blocking, dispatch 'poll' (as the nodes)
 
 
 def isolate_dds(default_domain: int) -> None:
@@ -78,7 +77,8 @@ class _Role:
 
     def __init__(self, name: str, dispatch: str) -> None:
         import rclpy
-        from biped_control.ros.node_support import create_executor, use_package_dds_profile
+        from biped_control.ros.dds_profile import use_package_dds_profile
+        from biped_control.ros.runner import create_executor
         use_package_dds_profile()
         rclpy.init()
         self.rclpy = rclpy
@@ -89,12 +89,12 @@ class _Role:
         self.pump = None
 
     def subscribe(self, msg_type: type, topic: str, callback) -> object:
-        from biped_control.ros.node_support import SubscriptionPump
+        from biped_control.ros.lockstep import POLL, SubscriptionPump
         from biped_control.ros.interface import LOOP_QOS
         subscription = self.node.create_subscription(msg_type, topic, callback, LOOP_QOS)
         if self.dispatch in ('pump', 'poll'):
             self.pump = SubscriptionPump(self.node, subscription,
-                                         poll=_POLL if self.dispatch == 'poll' else 0.0)
+                                         poll=POLL if self.dispatch == 'poll' else 0.0)
         return subscription
 
     def spin_once(self, timeout: float, callback) -> None:

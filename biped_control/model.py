@@ -47,8 +47,8 @@ def build_model(description: RobotDescription) -> pin.Model:
     """
     Return the Pinocchio model; q and v are the 10 joints in DESIGN.md order.
 
-    Each call returns a model of its own (a copy, 6 us, of one built for the same
-    description and kept: building takes about 1 ms, and batch studies build one per run).
+    Each call returns a model of its own: a copy of one built for the same description and
+    kept, because copying is far cheaper than building and batch studies build one per run.
     """
     return pin.Model(_built_model(description))
 

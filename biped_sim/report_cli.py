@@ -25,7 +25,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from biped_control.cli.support import OneLineParser, UsageError, sample_count
+from biped_control.cli.support import OneLineParser, UsageError, run_tool, sample_count
 from biped_control.config import BipedConfig, ConfigError, default_config_path
 from biped_control.report.build import build_report, read_inputs
 from biped_control.report.errors import ReportError
@@ -33,11 +33,8 @@ from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.run_info import RUN_INFO_FILE
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE
 from biped_control.report.workspace_section import DEFAULT_WORKSPACE_SAMPLES
-from biped_sim.studies import run_discussion_study
 
 PROG = 'biped_report'
-_EXIT_ERROR = 1
-_EXIT_USAGE = 2
 
 
 class _InputError(Exception):
@@ -72,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='ROS parameter file the run used (default: the run info\'s '
                              f'params_file, else {default_config_path()})')
     parser.add_argument('--run-info', type=Path, default=None, metavar='PATH',
-                        help=f'JSON facts about the run (mode, real_time_factor, duration, '
+                        help=f'JSON facts about the run (mode, duration, '
                              f'params_file, overrides) (default: BAG/{RUN_INFO_FILE} or '
                              f'{RUN_INFO_FILE} beside BAG, if present)')
     parser.add_argument('--workspace', action='store_true',
@@ -125,6 +122,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _study(config: BipedConfig) -> dict[str, Any]:
     """Run the study for `config` and return its section of the report."""
+    # Imported here: MuJoCo and Pinocchio load only when a study runs, not for --help.
+    from biped_sim.studies import run_discussion_study
     print('running the disturbance / mismatch / PID study and the gain search',
           file=sys.stderr, flush=True)
     return run_discussion_study(config)
@@ -165,20 +164,7 @@ def console_tables(summary: dict) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `biped_report`; returns the exit code (0, 1 bad input, 2 usage)."""
-    try:
-        try:
-            args = build_parser().parse_args(argv)
-        except SystemExit as done:   # --help
-            return int(done.code or 0)
-        return run(args)
-    except (UsageError, ConfigError) as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
-        return _EXIT_USAGE
-    except _InputError as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
-        return _EXIT_ERROR
-    except KeyboardInterrupt:
-        return 130
+    return run_tool(PROG, build_parser(), run, argv, failures=(_InputError,))
 
 
 if __name__ == '__main__':

@@ -30,7 +30,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control import load_config
-from biped_control.ros.node_support import command_line_wins
+from biped_control.ros.runner import command_line_wins
 from biped_control.robot import Robot
 from biped_control.ros.interface import (
     CLOCK, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS, PLAN_QOS,

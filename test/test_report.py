@@ -32,7 +32,7 @@ from biped_control.report.figures import (
 from biped_control.report.files import write_atomic
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.run_info import RUN_INFO_FILE, read_run_info, write_run_info
-from biped_control.report.static_torques import DEFAULT_TOE_FORCE, NAMED_POSES
+from biped_control.report.static_torques import DEFAULT_TOE_FORCE, table_poses
 from biped_control.ros.topics import TERM_NAMES
 from biped_control.robot import Robot
 from biped_sim.report_cli import main as report_main
@@ -238,7 +238,7 @@ def _toe_jacobian_fd(robot: Robot, q: np.ndarray, leg: str, h: float = 1e-6) -> 
 
 def test_static_torques_hold_the_named_poses(summary):
     static = summary['static_torques']
-    assert [p['name'] for p in static['poses']] == [p[0] for p in NAMED_POSES]
+    assert [p['name'] for p in static['poses']] == [p[0] for p in table_poses(load_config())]
     force = np.array(static['toe_force']['vector_N'])
     np.testing.assert_allclose(force, [0.0, 0.0, DEFAULT_TOE_FORCE])
     robot = Robot(load_config().robot)

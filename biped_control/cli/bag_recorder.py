@@ -46,7 +46,8 @@ from rosbags.rosbag2 import WriterError
 from rosbags.typesys import TypesysError
 
 from biped_control.ros import bag_writer, interface as ros_interface, qos_match, stamps
-from biped_control.ros.node_support import ParameterError, run_node
+from biped_control.ros.parameters import ParameterError
+from biped_control.ros.runner import run_node
 
 NODE_NAME = 'bag_recorder'
 #: Reader history per topic [messages]: seconds of buffering at the pipeline's rates.
@@ -356,7 +357,7 @@ def main(args: list[str] | None = None) -> int:
         return 1
     topics = options.topics or default_topics()
     try:
-        return run_node(lambda: BagRecorder(output, topics), argv)
+        return run_node(lambda: BagRecorder(output, topics), NODE_NAME, argv)
     except WriterError as err:
         print(f'[ERROR] bag_recorder: {err}', file=sys.stderr, flush=True)
         return 1

@@ -1,10 +1,22 @@
-"""Command-line plumbing shared by the package's tools (argument errors in one line)."""
+"""
+Command-line plumbing shared by the package's tools: errors in one line, one set of exit codes.
+
+Exit codes: 0 done, 1 failure at run time, 2 bad usage or configuration, 130 interrupted.
+"""
 
 from __future__ import annotations
 
 import argparse
 import math
-from typing import NoReturn
+import sys
+from typing import Any, Callable, NoReturn
+
+from biped_control.config import ConfigError
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(Exception):
@@ -27,3 +39,27 @@ def sample_count(text: str) -> int:
     if not math.isfinite(value) or value < 1 or value != int(value):
         raise argparse.ArgumentTypeError(f'expected a whole number >= 1, got {text!r}')
     return int(value)
+
+
+def run_tool(prog: str, parser: argparse.ArgumentParser, run: Callable[[Any], int],
+             argv: Any = None, failures: tuple[type[BaseException], ...] = (OSError,)) -> int:
+    """
+    Parse `argv` with `parser` and return ``run(args)``, turning errors into exit codes.
+
+    A usage or configuration error is one line on stderr and exit 2, an exception of
+    `failures` one line and exit 1, Ctrl-C exit 130, ``--help`` exit 0: never a traceback.
+    """
+    try:
+        try:
+            args = parser.parse_args(argv)
+        except SystemExit as done:   # --help
+            return int(done.code or 0)
+        return run(args)
+    except (UsageError, ConfigError) as err:
+        print(f'{prog}: error: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    except failures as err:
+        print(f'{prog}: error: {err}', file=sys.stderr)
+        return EXIT_FAILURE
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED

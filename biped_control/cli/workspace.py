@@ -18,12 +18,11 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from biped_control.cli.support import OneLineParser, UsageError, sample_count
-from biped_control.config import LEGS, ConfigError, default_config_path, load_config
+from biped_control.cli.support import OneLineParser, UsageError, run_tool, sample_count
+from biped_control.config import LEGS, default_config_path, load_config
 from biped_control.workspace import Workspace, plot_workspace, sample_workspace
 
 PROG = 'biped_workspace'
-_EXIT_USAGE = 2
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -78,20 +77,8 @@ def run(params_file: Path | None, samples: int, output: Path, seed: int) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of `biped_workspace`; returns the exit code (0, 1 on I/O errors, 2 usage)."""
-    try:
-        try:
-            args = build_parser().parse_args(argv)
-        except SystemExit as done:   # --help
-            return int(done.code or 0)
-        return run(args.params_file, args.samples, args.output, args.seed)
-    except (UsageError, ConfigError) as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
-        return _EXIT_USAGE
-    except OSError as err:
-        print(f'{PROG}: error: {err}', file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        return 130
+    return run_tool(PROG, build_parser(), lambda args: run(
+        args.params_file, args.samples, args.output, args.seed), argv)
 
 
 if __name__ == '__main__':

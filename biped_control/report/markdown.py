@@ -89,8 +89,6 @@ def _parameters_md(params: Mapping[str, Any]) -> str:
          '–'),
         ('disturbance amplitude', ', '.join(_num(v) for v in
                                             params['disturbance_amplitude_Nm']), 'N·m'),
-        ('sweep start j1..j5', ', '.join(_num(v) for v in params['sweep_start_deg']), 'deg'),
-        ('sweep goal j1..j5', ', '.join(_num(v) for v in params['sweep_goal_deg']), 'deg'),
         ('sweep duration', _num(params['sweep_duration_s']), 's'),
     ]
     return _table(('parameter', 'value', 'unit'), rows, ('---', '---', '---'))

@@ -98,7 +98,5 @@ def parameters_summary(config: BipedConfig) -> dict[str, Any]:
         'plant_mass_scale': plant.plant_mass_scale,
         # The paper's sweep runs every joint from its lower to its upper limit
         # (biped_control.scenarios.paper_sweep).
-        'sweep_start_deg': list(robot.joint_lower_limits_deg),
-        'sweep_goal_deg': list(robot.joint_upper_limits_deg),
         'sweep_duration_s': planner.sweep_duration,
     }

@@ -8,13 +8,12 @@ ready, that is when a plan has arrived or `plan_timeout` (wall) has passed witho
 then holds the posture of the first state it gets: gravity compensation + PD). For every
 state it samples the plan at the state's stamp (sim time), computes the law and publishes
 `effort_commands` first, then `desired_joint_states` and `torque_terms`. The stamps are its
-sim time: its node clock does not follow `/clock` (``use_sim_time`` is switched off for this
-node, as for the plant), which would cost a delivery and a wake-up per step.
+sim time: its node clock does not follow `/clock`
+(:func:`~biped_control.ros.lockstep.stamps_are_sim_time`).
 
 Per-step path: the executor dispatches a state, and the callback then keeps answering the
-next states directly (:class:`node_support.SubscriptionPump`) for up to ``_BURST`` (wall)
-before it returns to the executor, so that the executor's per-callback cost is paid once a
-burst instead of once a step.
+next states itself for a short burst (:meth:`.lockstep.SubscriptionPump.burst`), so that the
+executor's per-callback cost is paid once a burst instead of once a step.
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
 be changed at run time; the integrated error is kept across a change.
@@ -30,7 +29,6 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -38,14 +36,16 @@ from std_msgs.msg import Float64MultiArray
 from biped_control.config import ConfigError, with_changes
 from biped_control.control import ComputedTorqueController, Gains
 from biped_control.ros.controller_step import ControllerStep
-from biped_control.ros.graceful_stop import STOP
-from biped_control.ros.node_support import (
-    PeerMatch, SubscriptionPump, command_line_wins, declare_node_config, declare_robot,
-    run_node, use_cpu_latency, use_realtime_priority)
 from biped_control.robot import Robot
+from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
+from biped_control.ros.lockstep import POLL, PeerMatch, SubscriptionPump, stamps_are_sim_time
+from biped_control.ros.parameters import declare_node_config, declare_robot
+from biped_control.ros.runner import run_node
+from biped_control.ros.scheduling import use_cpu_latency, use_realtime_priority
+from biped_control.ros.throttle import LogThrottle
 from biped_control.trajectory import KnotTable
 
 NODE_NAME = SECTION = 'computed_torque_controller'
@@ -55,27 +55,6 @@ DYNAMIC_PARAMETERS = ('natural_frequency_hz', 'damping_ratio', 'integral_gain', 
 _LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
 _SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
 _READER_WAIT = 5.0            # s (wall), wait for the plant's effort reader to match
-_MAX_THROTTLE_KEYS = 64       # distinct messages remembered by _Throttle
-_BURST = 0.02                 # s (wall), longest run of states answered without the executor
-_POLL = 0.002                 # s (wall), polling for the next state before blocking
-
-
-class _Throttle:
-    """Throttle per message text (wall clock), so that different reasons each get logged."""
-
-    def __init__(self, period: float) -> None:
-        self._period = period
-        self._next: dict[str, float] = {}
-
-    def ready(self, key: str) -> bool:
-        """Return True if `key` was not logged within the last period (and mark it logged)."""
-        now = time.monotonic()
-        if now < self._next.get(key, 0.0):
-            return False
-        if len(self._next) >= _MAX_THROTTLE_KEYS:
-            self._next.clear()
-        self._next[key] = now + self._period
-        return True
 
 
 class ComputedTorqueControllerNode(Node):
@@ -85,20 +64,12 @@ class ComputedTorqueControllerNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = declare_node_config(self, SECTION, dynamic=DYNAMIC_PARAMETERS)
-        if self.get_parameter('use_sim_time').value:
-            # Sim time here is the stamp of each state: the plan is sampled there. The node
-            # clock times nothing (timers and throttles run on the steady clock), and
-            # following /clock would cost a second delivery and wake-up per step in this
-            # process and in the plant's publish (~40 % of the lockstep rate).
-            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
-            self.get_logger().info('use_sim_time: the plan is sampled at the stamps of the '
-                                   'joint states (sim time); the node clock stays on system '
-                                   'time')
+        stamps_are_sim_time(self, 'the plan is sampled at the stamps of the joint states')
         # A FIFO thread that polls would keep normally scheduled processes (the recorder) off
         # its core: under SCHED_FIFO the pump blocks for each state instead.
         fifo = (self._config.realtime_priority > 0
                 and use_realtime_priority(self, self._config.realtime_priority))
-        self._poll = 0.0 if fifo else _POLL
+        self._poll = 0.0 if fifo else POLL
         self._cpu_latency = (use_cpu_latency(self, self._config.cpu_latency_us)
                              if self._config.cpu_latency_us >= 0 else None)
         self._names = description.joint_names
@@ -106,7 +77,7 @@ class ComputedTorqueControllerNode(Node):
         self._law = ComputedTorqueController.from_config(Robot(description), self._config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._throttle = _Throttle(_LOG_PERIOD)
+        self._throttled = LogThrottle(self.get_logger(), _LOG_PERIOD)
 
         self._step = ControllerStep(self._law, self._names,
                                     functools.partial(deserialize_message,
@@ -199,23 +170,7 @@ class ComputedTorqueControllerNode(Node):
     # -- the control step -------------------------------------------------------------------
     def _on_state(self, data: bytes) -> None:
         self._answer(data)
-        # Keep answering the next states directly, without the executor's per-callback cost,
-        # for up to _BURST; then the executor runs the timers and services again.
-        end = time.monotonic() + _BURST
-        pump = self._pump
-        while True:
-            remaining = end - time.monotonic()
-            if remaining <= 0.0:
-                return
-            data = pump.take(remaining)
-            if data is None:
-                return
-            try:
-                self._answer(data)
-            except Exception:   # the context was shut down from outside during the burst
-                if self.context.ok():
-                    raise
-                return
+        self._pump.burst(self._answer)
 
     def _answer(self, data: bytes) -> None:
         """Publish the command (then the desired state and the terms) for the freshest state."""
@@ -231,9 +186,7 @@ class ComputedTorqueControllerNode(Node):
         try:
             stamp_ns, q, qd = step.decode(data)
         except MessageError as err:
-            text = f'refused {JOINT_STATES}: {err} (no command sent)'
-            if self._throttle.ready(text):
-                self.get_logger().error(text)
+            self._throttled.error(f'refused {JOINT_STATES}: {err} (no command sent)')
             return
         self._note_state_arrival()
         if step.plan is None:
@@ -269,7 +222,7 @@ class ComputedTorqueControllerNode(Node):
         plant would then hold for good, waiting for it. On a busy machine the matching can
         take more than half a second, hence the generous wait (it ends as soon as it matches).
         Another reader of the commands (`bag_recorder`) does not count: the process that sends
-        the states must be matched (see :class:`~biped_control.ros.node_support.PeerMatch`).
+        the states must be matched (see :class:`~biped_control.ros.lockstep.PeerMatch`).
         """
         self._await_reader = False
         deadline = time.monotonic() + _READER_WAIT
@@ -284,9 +237,8 @@ class ComputedTorqueControllerNode(Node):
 
     def _warn_saturation(self, saturated: np.ndarray) -> None:
         names = ', '.join(name for name, hit in zip(self._names, saturated) if hit)
-        self.get_logger().warning(
-            f'torque saturated at +-{self._law.torque_limit:g} N*m on: {names}',
-            throttle_duration_sec=_LOG_PERIOD)
+        self._throttled.warning(
+            f'torque saturated at +-{self._law.torque_limit:g} N*m on: {names}', key='saturated')
 
     # -- liveliness of the plant --------------------------------------------------------------
     def _note_state_arrival(self) -> None:
@@ -358,7 +310,7 @@ class ComputedTorqueControllerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the controller until Ctrl-C or SIGTERM."""
-    return run_node(ComputedTorqueControllerNode, command_line_wins(args, NODE_NAME))
+    return run_node(ComputedTorqueControllerNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -14,11 +14,12 @@ splits it into the four torque terms of `torque_terms` and fills `desired_joint_
 that the command leaves before the work that only the other two topics need. The controller
 benchmark (bench/bench_controller.py) times exactly this.
 
-At 1 kHz the Python around a 4 us `rnea` is what costs, so nothing here is built per step:
-the three messages are kept serialized (the bytes Fast DDS sends, padding zeroed), numpy
-views on their float64 arrays receive the numbers, and the law writes straight into them.
-Publishing bytes skips rclpy's conversion of a message object, 4-5 us per message here;
-reading bytes in place skips its 13 us deserialization of a JointState.
+At 1 kHz the Python around one `rnea` is what costs, so nothing here is built per step: the
+three messages are kept serialized (the bytes Fast DDS sends, padding zeroed), numpy views
+on their float64 arrays receive the numbers, and the law writes straight into them.
+Publishing bytes skips rclpy's field-by-field conversion of a message object, and reading
+bytes in place skips its deserialization of a JointState (figures: bench/RESULTS.md,
+benchmark 4).
 """
 
 from __future__ import annotations

@@ -11,9 +11,8 @@ goal at rest after `move_duration`, i.e. the two-knot plan [now: (q, qd, qdd)],
 [now + move_duration: (goal, 0, 0)]. Joints the goal does not name keep their current
 reference position. Goals that are malformed or leave the joint limits are refused with the
 reason in the log, and the current motion goes on. With ``use_sim_time`` "now" is the newest
-`/clock` time, read only when a goal arrives (:class:`node_support.SimTimeOnDemand`): rclpy's
-time source would wake this otherwise idle node for every step of the plant, which on two
-cores costs the lockstep loop a large share of its rate::
+`/clock` time, read only when a goal arrives (:mod:`biped_control.ros.sim_time`): rclpy's time
+source would wake this otherwise idle node for every step of the plant::
 
     ros2 topic pub --once joint_goal sensor_msgs/JointState "{name: [right_knee], position: [1.0]}"
 """
@@ -25,12 +24,13 @@ import sys
 
 import numpy as np
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from biped_control.ros.node_support import (
-    SimTimeOnDemand, command_line_wins, declare_node_config, declare_robot, run_node)
+from biped_control.ros.lockstep import stamps_are_sim_time
+from biped_control.ros.parameters import declare_node_config, declare_robot
+from biped_control.ros.runner import run_node
+from biped_control.ros.sim_time import SimTimeOnDemand
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep
@@ -55,10 +55,8 @@ class TrajectoryPlannerNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = declare_node_config(self, SECTION)
-        self._sim_time: SimTimeOnDemand | None = None
-        if self.get_parameter('use_sim_time').value:
-            self.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
-            self._sim_time = SimTimeOnDemand(self)
+        self._sim_time = (SimTimeOnDemand(self) if stamps_are_sim_time(
+            self, 'sim time is the newest /clock, read when a goal comes') else None)
         self._names = description.joint_names
         self._index = {name: i for i, name in enumerate(self._names)}
         self._lower = np.tile(description.lower_limits, 2)
@@ -141,7 +139,7 @@ class TrajectoryPlannerNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the planner until Ctrl-C or SIGTERM."""
-    return run_node(TrajectoryPlannerNode, command_line_wins(args, NODE_NAME))
+    return run_node(TrajectoryPlannerNode, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -11,19 +11,23 @@ process keeps normal scheduling and the caller is told why.
 
 The second knob is the machine's idle behaviour. A process that sleeps between two 1 kHz
 steps wakes on a CPU that idled: on a virtual machine the idle vCPU was handed back to the
-host, and the process finds its caches cold (the controller's step after a 1 ms sleep took
-146 us instead of 31 us here). A PM QoS request for a CPU wake-up latency (the kernel's
+host, and the process finds its caches cold, so its step takes several times longer
+(bench/RESULTS.md, benchmark 4). A PM QoS request for a CPU wake-up latency (the kernel's
 ``/dev/cpu_dma_latency``, which cyclictest and real-time setups hold at 0) keeps idle CPUs
 in shallow states: under KVM's haltpoll idle driver they poll instead of halting, and the
 caches stay warm. It costs power (idle CPUs spin, for every process of the machine) while it
 is held, and it is held as long as the file is open: until :meth:`CpuLatencyRequest.close`,
 or the end of the process, however it ends.
+
+:func:`use_realtime_priority` and :func:`use_cpu_latency` apply them for a node and log the
+outcome; they take anything with rclpy's `get_logger()`, so this module needs no rclpy.
 """
 
 from __future__ import annotations
 
 import os
 import struct
+from typing import Any
 
 #: The kernel's PM QoS interface for the CPU wake-up latency of the whole machine [us].
 CPU_LATENCY_DEVICE = '/dev/cpu_dma_latency'
@@ -91,3 +95,27 @@ def current_cpu_latency(device: str = CPU_LATENCY_DEVICE) -> int:
         return struct.unpack('=i', os.read(fd, 4))[0]
     finally:
         os.close(fd)
+
+
+def use_cpu_latency(node: Any, microseconds: int) -> CpuLatencyRequest | None:
+    """Hold a CPU wake-up latency request for `node`; log the outcome, None if refused."""
+    try:
+        request = CpuLatencyRequest(microseconds)
+    except OSError as err:
+        node.get_logger().warning(
+            f'cannot request a CPU wake-up latency of {microseconds} us ({CPU_LATENCY_DEVICE}: '
+            f'{err.strerror}; needs root): CPUs idle as usual')
+        return None
+    node.get_logger().info(f'CPU wake-up latency bounded to {microseconds} us while this node '
+                           f'runs ({CPU_LATENCY_DEVICE})')
+    return request
+
+
+def use_realtime_priority(node: Any, priority: int) -> bool:
+    """Run `node`'s process under SCHED_FIFO at `priority`; log the outcome, True if done."""
+    error = use_fifo_priority(priority)
+    if error is None:
+        node.get_logger().info(f'realtime scheduling: SCHED_FIFO priority {priority}')
+    else:
+        node.get_logger().warning(f'{error}: normal scheduling')
+    return error is None

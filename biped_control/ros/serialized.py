@@ -2,16 +2,15 @@
 Messages kept in their serialized (CDR) form and updated in place, for per-step publishing.
 
 rclpy's ``publish`` of a message object converts it field by field into its C struct and
-serialises that: 5-7 us for a JointState of ten joints here, against 2 us for publishing the
-same message as bytes. A per-step message keeps its layout from step to step (the same
+serialises that, several times the cost of publishing the same message as bytes
+(bench/RESULTS.md). A per-step message keeps its layout from step to step (the same
 names, the same array lengths, the same frame_id), so only numbers change, at fixed places
 in its CDR buffer. :class:`SerializedMessage` serialises a template once, finds where its
 float64 arrays and its stamp lie by writing sentinel values into them, and exposes numpy
 views on those places: a step writes its numbers there and publishes
 :attr:`SerializedMessage.data`. :class:`SerializedLayout` is the reading side: it recognises
 bytes with a template's layout (a message from such a writer) by comparing every byte but
-the numbers, and reads the numbers in place, without building a message object (13 us for a
-JointState of ten joints).
+the numbers, and reads the numbers in place, without building a message object.
 
 The template is serialised with rosbags' CDR encoder, not `rclpy.serialization`: rclpy's
 returns the buffer padded to a multiple of 8 bytes with uninitialised padding (a JointState

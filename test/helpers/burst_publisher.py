@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt8MultiArray
 
-from biped_control.ros.node_support import run_node
+from biped_control.ros.runner import run_node
 
 TOPIC = 'burst'
 QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
@@ -43,4 +43,4 @@ class BurstPublisher(Node):
 
 if __name__ == '__main__':
     count, size = int(sys.argv[1]), int(sys.argv[2])
-    sys.exit(run_node(lambda: BurstPublisher(count, size), sys.argv[:1]))
+    sys.exit(run_node(lambda: BurstPublisher(count, size), 'burst_publisher', sys.argv[:1]))

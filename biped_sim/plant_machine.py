@@ -1,0 +1,378 @@
+"""
+The plant's logic without DDS: when it steps, with which torque, and when a state goes out.
+
+The `mujoco_plant` node is this machine wired to topics, timers and services. The machine owns
+the physics (:class:`~biped_sim.plant.MujocoPlant`), the phase of the run and every decision
+of DESIGN.md section 2's timing; it tells the node what to do through :class:`PlantOutputs`
+(publish a state, arm or disarm the command watchdog, run or stop the lone-plant pacer) and
+reads wall time and "is a controller matched?" through the callables it is given, so that a
+test drives it directly, step by step, with a clock of its own.
+
+Phases (:class:`Phase`):
+
+- ``WAITING``: start-up. :meth:`PlantMachine.startup_tick` starts the run once a controller
+  is matched both ways and a plan has arrived, or after ``controller_wait``: at rest in the
+  plan's first knot (the zero pose without a plan), t = 0.
+- ``LOCKSTEP``: per step k the state of t_k is published and the plant steps once when the
+  answer arrives (:meth:`~PlantMachine.command`). It never steps without the answer, so
+  exactly one command is in flight and a late answer cannot be applied to a newer state. No
+  answer within ``command_timeout`` while the controller is matched: hold (sim time stops)
+  and warn (:meth:`~PlantMachine.watchdog`); the controller gone: ``LONE``.
+- ``LONE``: no controller matched: passive dynamics (zero torque + joint damping
+  ``timeout_damping``) paced at real time x ``real_time_factor`` (:meth:`~PlantMachine.pace`).
+- ``DRAINING``: a controller was matched next to a lone plant. Commands carry no stamp, so its
+  answers to lone states are dropped until none has come for one ``command_timeout``; then
+  lockstep starts.
+- ``REALTIME``: the node's stepping thread calls :meth:`~PlantMachine.realtime_step` at each
+  wall-clock deadline; it applies the latest valid command, or the safe torque once that is
+  older than ``command_timeout``.
+- ``ENDED``: ``end_time`` reached; nothing steps any more.
+
+Orthogonal to the phase, :meth:`~PlantMachine.pause` holds stepping and publishing, and
+:meth:`~PlantMachine.reset` returns to the initial pose at rest, t = 0 (in lockstep after
+the answer in flight, so that it cannot answer the new state). A refused command (the node
+passes None) is answered by applying the last valid one. Every step goes through one place,
+:meth:`PlantMachine._advance`. The machine is not thread-safe: the node serialises its calls.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+import time
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from biped_control.config import PlantConfig
+from biped_control.ros.throttle import LogThrottle
+from biped_sim.plant import MujocoPlant
+
+#: A pacer catches up at most this much wall time, then slips (a stall) [s].
+MAX_LAG = 0.5
+#: Throttle of the repeated warnings (holding, slipping, silent controller) [s, wall].
+THROTTLE = 1.0
+
+
+class Phase(enum.Enum):
+    """The phase of a plant run (see the module docstring)."""
+
+    WAITING = 'waiting'
+    LOCKSTEP = 'lockstep'
+    DRAINING = 'draining'
+    LONE = 'lone'
+    REALTIME = 'realtime'
+    ENDED = 'ended'
+
+
+class PlantOutputs(Protocol):
+    """What the machine asks of its node."""
+
+    def publish_state(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray,
+                      effort: np.ndarray) -> None:
+        """Publish `joint_states` (and `/clock`) of sim time `stamp_ns`; arrays (10,)."""
+
+    def arm_watchdog(self, armed: bool) -> None:
+        """(Re)start the ``command_timeout`` countdown, or stop it; on expiry, `watchdog()`."""
+
+    def pace_lone(self, running: bool) -> None:
+        """Start or stop calling `pace()` every ``timestep / real_time_factor`` (wall)."""
+
+
+def rtf_line(timestep: float, wall: float, steps: int) -> str:
+    """Return the real-time factor of `steps` steps of `timestep` [s] in `wall` [s], as logged."""
+    sim = steps * timestep
+    rtf = sim / wall if wall > 0.0 else 0.0
+    return f'real-time factor {rtf:.2f} (sim {sim:.3f} s in wall {wall:.3f} s, {steps} steps)'
+
+
+class PlantMachine:
+    """The plant's phases and stepping rules over one :class:`MujocoPlant`."""
+
+    def __init__(self, plant: MujocoPlant, config: PlantConfig, outputs: PlantOutputs,
+                 logger: Any, matched: Callable[[], bool],
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        """
+        Drive `plant` with the settings `config`, acting through `outputs`.
+
+        `logger` has a logger's ``info`` and ``warning`` (repeated warnings are throttled
+        here, per reason); `matched()` tells whether a controller is matched both
+        ways; `clock()` is wall time [s] (monotonic).
+        """
+        self.plant, self.config = plant, config
+        self._out, self._log, self._matched, self._clock = outputs, logger, matched, clock
+        self._throttled = LogThrottle(logger, THROTTLE, clock)
+        n = plant.model.nv
+        self._dt = config.timestep
+        self._dt_ns = int(round(config.timestep * 1e9))
+        self._end_k = round(config.end_time / config.timestep) if config.end_time > 0 else None
+        self._damping = -config.timeout_damping
+        self._rtf = config.real_time_factor
+
+        self.phase = Phase.WAITING
+        self.paused = False
+        self.k = 0                          # step index of the current state, t_k = k dt
+        self.steps = 0                      # steps since the start (the real-time factor)
+        self.in_flight = False              # lockstep: the last state is not answered yet
+        self._unpublished = False           # the current state is still to be published
+        self._pending: np.ndarray | None = None   # an answer received while paused
+        self._reset_requested = False
+        self._effort = np.zeros(n)          # N m, the torque of the step that led here
+        self._last_valid = np.zeros(n)      # N m, the last accepted command
+        self._safe = np.zeros(n)            # N m, the safe-behaviour torque
+        self._initial_q = np.zeros(n)       # rad, the pose of t = 0
+        self._plan_q: np.ndarray | None = None    # rad, the first knot of the latest plan
+        self._created = clock()
+        self.start_wall = math.nan
+        self.last_step_wall = math.nan
+        self.end_wall: float | None = None
+        self._command_wall = -math.inf      # arrival of the latest valid command
+        self._lone_anchor = (0.0, 0)        # (wall, steps): origin of the lone pacing
+        self._rtf_mark = (0.0, 0)           # (wall, steps) at the last real-time factor log
+
+    @property
+    def time(self) -> float:
+        """Sim time of the current state [s]."""
+        return self.k * self._dt
+
+    # -- inputs -------------------------------------------------------------------------------
+    def plan(self, first_q: np.ndarray) -> None:
+        """Take the first knot (10,) [rad] of a new plan: the pose of the next start or reset."""
+        self._plan_q = np.array(first_q, dtype=float)
+
+    def accept(self, tau: np.ndarray | None) -> np.ndarray:
+        """Record command `tau` (10,) [N m] as the latest valid one (None: refused); return it."""
+        if tau is not None:
+            self._last_valid[:] = tau
+            self._command_wall = self._clock()
+        return self._last_valid
+
+    def command(self, tau: np.ndarray | None) -> None:
+        """Handle a lockstep answer `tau` (None: refused, so the last valid one applies)."""
+        tau = self.accept(tau)
+        if self.phase is Phase.DRAINING:
+            self._out.arm_watchdog(True)    # an answer to a lone state: quiet period again
+            return
+        if self.phase is not Phase.LOCKSTEP:
+            return                          # answers no state of ours (realtime reads _last_valid)
+        self.in_flight = False
+        if self._reset_requested:
+            self._reset_state()
+            self.publish()
+        elif self.paused:
+            self._pending = tau.copy()
+        else:
+            self._advance(tau)
+
+    # -- start-up -----------------------------------------------------------------------------
+    def startup_tick(self) -> bool:
+        """Start the run when a controller and a plan are there or waiting is over; True if so."""
+        matched = self._matched()
+        waited = self._clock() - self._created
+        if not (matched and self._plan_q is not None) and waited < self.config.controller_wait:
+            return False
+        if self._plan_q is not None:
+            self._initial_q = self._plan_q.copy()
+        origin = "the plan's first knot" if self._plan_q is not None else 'the zero pose (no plan)'
+        self._reset_state()
+        self.start_wall = self._clock()
+        self._rtf_mark = (self.start_wall, 0)
+        if self.config.mode == 'realtime':
+            self.phase = Phase.REALTIME
+        else:
+            self.phase = Phase.LOCKSTEP if matched else Phase.LONE
+        self._log.info(f'starting at {origin}, t = 0; controller '
+                       f'{"matched" if matched else "not matched"} after {waited:.2f} s')
+        if self.phase is not Phase.REALTIME:    # the stepping thread publishes its first state
+            self.publish()
+            if self.phase is Phase.LONE:
+                self._enter_lone()
+        return True
+
+    # -- timers -------------------------------------------------------------------------------
+    def watchdog(self) -> None:
+        """``command_timeout`` passed without a command: hold, start lockstep, or go lone."""
+        if self.paused or self.phase not in (Phase.LOCKSTEP, Phase.DRAINING):
+            self._out.arm_watchdog(False)
+            return
+        if not self._matched():
+            self._out.arm_watchdog(False)
+            self.phase = Phase.LONE
+            self._enter_lone()
+            return
+        if self.phase is Phase.DRAINING:
+            # Answers to the states published before the controller was matched are gone.
+            self.phase = Phase.LOCKSTEP
+            self._log.info('controller matched: lockstep')
+            self._safe_step()               # a fresh state for the controller to answer
+        elif self._reset_requested:
+            self._reset_state()
+            self.publish()
+        else:
+            silent = self._clock() - max(self._command_wall, self.start_wall)
+            self._throttled.warning(f'no command for {silent:.3f} s: holding at t = '
+                                    f'{self.time:.3f} s until the controller answers or leaves',
+                                    key='holding')
+
+    def pace(self) -> None:
+        """Lone plant: take the passive steps due by now at real time x real_time_factor."""
+        if self.paused or self.phase is not Phase.LONE:
+            self._out.pace_lone(False)
+            return
+        if self._matched():
+            # Its answers to the states published so far may still arrive: drop them for one
+            # command_timeout (DRAINING), then step and run in lockstep.
+            self._out.pace_lone(False)
+            self.phase = Phase.DRAINING
+            self._out.arm_watchdog(True)
+            return
+        now = self._clock()
+        anchor_wall, anchor_steps = self._lone_anchor
+        todo = anchor_steps + int((now - anchor_wall) * self._rtf / self._dt) - self.steps
+        lag = todo * self._dt / self._rtf
+        if lag > MAX_LAG:
+            self.slipped(lag)
+            self._lone_anchor = (now, self.steps)
+            todo = 1
+        for _ in range(todo):
+            self._safe_step()
+
+    def realtime_step(self) -> bool:
+        """Realtime: step once at a deadline with the latest command or the safe torque."""
+        if self.paused or self.phase is not Phase.REALTIME:
+            return False
+        now = self._clock()
+        timeout = self.config.command_timeout
+        if now - self._command_wall <= timeout:
+            self._advance(self._last_valid)
+            return True
+        # Warn of a matched controller only once it has been silent for a timeout (not on the
+        # first steps, before its first answer could arrive).
+        silent = now - max(self._command_wall, self.start_wall)
+        if silent > timeout and self._matched():
+            self._throttled.warning(f'no command for {silent:.3f} s: zero torque + damping',
+                                    key='silent')
+        self._safe_step()
+        return True
+
+    def slipped(self, lag: float) -> None:
+        """Log that a pacer fell `lag` [s] (wall) behind real time and slips instead."""
+        self._throttled.warning(f'{lag:.3f} s (wall) behind real time x {self._rtf:g}: '
+                                'slipping', key='slipping')
+
+    # -- services -----------------------------------------------------------------------------
+    def reset(self) -> tuple[bool, str]:
+        """Back to the latest plan's first knot at rest, t = 0; return (success, message)."""
+        if self.phase is Phase.WAITING:
+            return False, 'not started yet: waiting for a controller and a plan'
+        if self.phase is Phase.ENDED:
+            return False, 'end_time reached: the run is over'
+        if self._plan_q is not None:
+            self._initial_q = self._plan_q.copy()
+        if self.phase is Phase.LOCKSTEP and self.in_flight:
+            # A command is on its way for the last state: reset when it arrives, so that it
+            # does not answer the state of t = 0.
+            self._reset_requested = True
+        else:
+            self._reset_state()
+            if self.phase is Phase.LONE:
+                self._lone_anchor = (self._clock(), self.steps)
+            self.publish()
+        return True, 'reset to the initial pose at rest, t = 0'
+
+    def pause(self, paused: bool) -> str:
+        """Pause (True) or resume (False) stepping and publishing; return the outcome."""
+        if paused == self.paused:
+            return 'already paused' if paused else 'already running'
+        self.paused = paused
+        if paused:
+            self._out.arm_watchdog(False)
+            self._out.pace_lone(False)
+        elif self.phase in (Phase.LOCKSTEP, Phase.DRAINING):
+            if self._unpublished:
+                self.publish()
+            elif self._pending is not None:
+                pending, self._pending = self._pending, None
+                self._advance(pending)
+            else:
+                self._out.arm_watchdog(True)
+        elif self.phase is Phase.LONE:
+            self._lone_anchor = (self._clock(), self.steps)
+            if self._unpublished:
+                self.publish()
+            self._out.pace_lone(True)
+        elif self._unpublished:
+            self.publish()
+        return f"{'paused' if paused else 'resumed'} at t = {self.time:.3f} s"
+
+    # -- reports ------------------------------------------------------------------------------
+    def rtf_report(self) -> str | None:
+        """Return the real-time factor since the last report (None: not running)."""
+        if self.phase in (Phase.WAITING, Phase.ENDED):
+            return None
+        now = self._clock()
+        mark_wall, mark_steps = self._rtf_mark
+        self._rtf_mark = (now, self.steps)
+        return None if self.paused else rtf_line(self._dt, now - mark_wall,
+                                                 self.steps - mark_steps)
+
+    def summary(self) -> str | None:
+        """Return the whole run's real-time factor, up to its last step (None: not started)."""
+        if self.phase is Phase.WAITING:
+            return None
+        last = self.last_step_wall if self.steps else self.start_wall
+        return rtf_line(self._dt, last - self.start_wall, self.steps)
+
+    # -- stepping -----------------------------------------------------------------------------
+    def publish(self) -> None:
+        """Publish the current state (held back while paused, published on resume)."""
+        if self.paused:
+            self._unpublished = True
+            return
+        self._unpublished = False
+        self._out.publish_state(self.k * self._dt_ns, self.plant.q, self.plant.qd, self._effort)
+        if self.phase in (Phase.LOCKSTEP, Phase.DRAINING):
+            self.in_flight = True
+            self._out.arm_watchdog(True)
+
+    def _advance(self, tau: np.ndarray) -> None:
+        """Step once with torque `tau` (10,) [N m], then publish: the one place that steps."""
+        if self._end_k is not None and self.k >= self._end_k:
+            self._finish()
+            return
+        self.plant.step(tau)
+        self.k += 1
+        self.steps += 1
+        self.last_step_wall = self._clock()
+        self._effort[:] = tau
+        self.publish()
+
+    def _safe_step(self) -> None:
+        """One step of the safe behaviour: zero torque + joint damping."""
+        np.multiply(self.plant.qd, self._damping, out=self._safe)
+        self._advance(self._safe)
+
+    def _reset_state(self) -> None:
+        """Back to the initial pose at rest, t = 0 (nothing published)."""
+        self.plant.reset(self._initial_q)
+        self.k = 0
+        self._effort[:] = 0.0
+        self._pending = None
+        self._reset_requested = False
+
+    def _enter_lone(self) -> None:
+        self._log.info('no controller matched: passive dynamics (zero torque + damping) at '
+                       f'real time x {self._rtf:g}')
+        self._lone_anchor = (self._clock(), self.steps)
+        if not self.paused:
+            self._out.pace_lone(True)
+
+    def _finish(self) -> None:
+        """Stop stepping for good at end_time and say so once (biped_launch waits for it)."""
+        self.phase = Phase.ENDED
+        self.in_flight = False
+        self.end_wall = self._clock()
+        self._out.arm_watchdog(False)
+        self._out.pace_lone(False)
+        self._log.info(f'end_time reached at t = {self.time:.3f} s: '
+                       f'{rtf_line(self._dt, self.end_wall - self.start_wall, self.steps)}')
