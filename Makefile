@@ -30,6 +30,13 @@ PKG_INPUTS := setup.py setup.cfg package.xml $(wildcard $(PKG_DIRS_FILE))
 # Run from / after the editable install: the package must not depend on the current directory.
 export CHECK_IMPORT := import importlib.util as u, sys; sys.exit(u.find_spec('biped_control') is None)
 
+# The real ROS 2 Jazzy command-line tools (ros2 run/topic/param/launch), for the tests that
+# drive the package as a ROS user would. PyPI has no wheels of them; where their sources are
+# beside this checkout they are installed into .venv for the tests (see ROS2_TOOLS), and the
+# tests that need them skip, saying why, where they are absent.
+ROS2_TOOLS ?= ../shared/ros2-jazzy-tools
+ROS2_STAMP := $(VENV)/.ros2-tools.stamp
+
 # Per-test limit [s] (pytest-timeout).
 TEST_TIMEOUT ?= 600
 PYTEST_ARGS ?=
@@ -46,7 +53,7 @@ endif
 RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
-.PHONY: help venv demo test bench clean
+.PHONY: help venv demo test bench clean ros2-tools
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -97,7 +104,18 @@ demo: venv
 	$(VENV)/bin/biped_report $$run/bag -o $$run --workspace --study; \
 	echo "Report: $$run/report.md"
 
-test: venv
+# Install the real ROS 2 tools into .venv where their sources are present (once per venv).
+ros2-tools: venv
+	@set -e; \
+	if [ -f $(ROS2_STAMP) ]; then exit 0; fi; \
+	if [ -f "$(ROS2_TOOLS)/install.sh" ]; then \
+		echo "Installing the ROS 2 Jazzy command-line tools from $(ROS2_TOOLS) into $(VENV)"; \
+		sh "$(ROS2_TOOLS)/install.sh" $(VENV) && touch $(ROS2_STAMP); \
+	else \
+		echo "No ROS 2 command-line tools at $(ROS2_TOOLS): the tests that need them skip"; \
+	fi
+
+test: venv ros2-tools
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(VENV_PY) -m pytest test/ -q --timeout=$(TEST_TIMEOUT) $(PYTEST_ARGS)
 

@@ -1,6 +1,9 @@
 """Shared pytest setup for the biped_control tests."""
 
 import os
+import subprocess
+
+import pytest
 
 # --- DDS isolation (keep at the top; runs before any test module imports rclpy) -------------
 # DDS never leaves this machine, and each pytest run gets a domain of its own (1..101) so that
@@ -19,3 +22,18 @@ def pytest_configure(config):
     """Register the markers used by this test suite."""
     config.addinivalue_line('markers', 'slow: takes more than a few seconds (builds, long runs)')
     config.addinivalue_line('markers', 'linter: a static check of the sources (flake8, pep257)')
+
+
+@pytest.fixture(scope='session')
+def ros2_env(tmp_path_factory):
+    """
+    The environment of a sourced colcon install space of this package, with the real `ros2`.
+
+    Skips where the ROS 2 command-line tools are not installed. The ROS 2 daemon, which
+    `ros2` starts on demand, is stopped when the session ends.
+    """
+    from ros2_cli import colcon_build, require_ros2, sourced_environment
+    ros2 = require_ros2()
+    env = sourced_environment(colcon_build(tmp_path_factory.mktemp('ros2_ws')))
+    yield env
+    subprocess.run([str(ros2), 'daemon', 'stop'], env=env, capture_output=True, timeout=30)
