@@ -27,7 +27,7 @@ def pytest_configure(config):
 @pytest.fixture(scope='session')
 def ros2_env(tmp_path_factory):
     """
-    The environment of a sourced colcon install space of this package, with the real `ros2`.
+    Give the environment of a sourced colcon install space of this package (the real `ros2`).
 
     Skips where the ROS 2 command-line tools are not installed. The ROS 2 daemon, which
     `ros2` starts on demand, is stopped when the session ends.
