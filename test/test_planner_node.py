@@ -1,8 +1,9 @@
 """
 The `trajectory_planner` node as a real process over DDS.
 
-The test process plays the controller and the user with a probe node: it receives the plans
-on `joint_reference`, publishes `/clock` and sends goals on `joint_goal`.
+The test process plays the plant, the controller and the user with a probe node: it publishes
+stamped `joint_states`, receives the plans on `joint_reference` and sends goals on
+`joint_goal` and trajectories on `joint_trajectory`.
 """
 
 from __future__ import annotations
@@ -14,13 +15,16 @@ import time
 import numpy as np
 import pytest
 from rclpy.qos import QoSProfile
+from builtin_interfaces.msg import Duration
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from biped_control.config import load_config
 from biped_control.ros.interface import (
-    CLOCK, CLOCK_QOS, JOINT_GOAL, JOINT_REFERENCE, PLAN_QOS, plan_table, time_from_ns)
+    CLOCK, CLOCK_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY,
+    LOOP_PUB_QOS, PLAN_QOS, joint_state, plan_table, seconds_to_ns, time_from_ns)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError, check_limits
 from ros_harness import REPO, probe_node, processes, wait_until
@@ -50,13 +54,16 @@ def args(**parameters):
 
 
 class ProbeUser:
-    """Receives plans; publishes /clock and goals (QoS of `ros2 topic pub`: reliable, 1)."""
+    """Receives plans; publishes states, /clock and goals (`ros2 topic pub`'s QoS)."""
 
     def __init__(self, node):
         self.node = node
         self.lock = threading.Lock()
         self.plans = []
         self.goal_pub = node.create_publisher(JointState, JOINT_GOAL, QoSProfile(depth=1))
+        self.trajectory_pub = node.create_publisher(JointTrajectory, JOINT_TRAJECTORY,
+                                                    QoSProfile(depth=1))
+        self.state_pub = node.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
         self.clock_pub = node.create_publisher(Clock, CLOCK, CLOCK_QOS)
 
     def subscribe_plans(self):
@@ -77,11 +84,18 @@ class ProbeUser:
             return list(self.plans)
 
     def set_sim_time(self, seconds):
-        """Publish /clock at `seconds` until the planner surely runs on it."""
-        wait_until(lambda: self.clock_pub.get_subscription_count() >= 1, 10.0,
-                   "the planner's /clock subscription")
+        """Publish plant states stamped `seconds` until the planner surely has the newest."""
+        wait_until(lambda: self.state_pub.get_subscription_count() >= 1, 10.0,
+                   "the planner's joint_states subscription")
+        state = joint_state(list(NAMES), seconds_to_ns(seconds), np.zeros(N), np.zeros(N))
         for _ in range(30):
-            self.clock_pub.publish(Clock(clock=time_from_ns(round(seconds * 1e9))))
+            self.state_pub.publish(state)
+            time.sleep(0.01)
+
+    def set_clock(self, seconds):
+        """Publish /clock at `seconds` for a while (a clock that is not the plant's stamps)."""
+        for _ in range(30):
+            self.clock_pub.publish(Clock(clock=time_from_ns(seconds_to_ns(seconds))))
             time.sleep(0.01)
 
     def send_goal(self, names, positions):
@@ -91,6 +105,11 @@ class ProbeUser:
         msg.name = list(names)
         msg.position = [float(p) for p in positions]
         self.goal_pub.publish(msg)
+
+    def send_trajectory(self, msg):
+        wait_until(lambda: self.trajectory_pub.get_subscription_count() >= 1, 10.0,
+                   "the planner's joint_trajectory subscription")
+        self.trajectory_pub.publish(msg)
 
 
 def test_publishes_the_paper_sweep_to_late_subscribers(tmp_path):
@@ -164,8 +183,8 @@ def test_bad_goals_are_refused_with_the_reason(tmp_path):
         (['right_knee', 'nose'], [1.0, 0.0], "unknown joint 'nose'"),
         (['right_knee', 'right_knee'], [1.0, 1.1], "joint 'right_knee' is named twice"),
         (['right_knee', 'left_knee'], [1.0], '2 names but 1 positions'),
-        (['left_ankle'], [math.nan], 'left_ankle: goal position nan is not finite'),
-        (['left_ankle'], [math.inf], 'left_ankle: goal position inf is not finite'),
+        (['left_ankle'], [math.nan], 'left_ankle: goal nan is not finite'),
+        (['left_ankle'], [math.inf], 'left_ankle: goal inf is not finite'),
         (['right_knee'], [2.5], 'right_knee: goal 2.5000 rad (143.24 deg) is above the upper '
                                 'limit 2.0944 rad (120.00 deg)'),
         (['right_hip_roll'], [-0.1], 'right_hip_roll: goal -0.1000 rad (-5.73 deg) is below '
@@ -202,3 +221,77 @@ def test_the_sweep_runs_between_the_joint_limits(tmp_path):
     np.testing.assert_array_equal(plan.q[0], LOWER)
     np.testing.assert_array_equal(plan.q[-1], np.tile(np.radians(upper), 2))
     assert '(-45, -15, 0, 0, -20) deg to (45, 100, 45, 130, 40) deg' in log
+
+
+@pytest.mark.parametrize('use_sim_time', ['true', 'false'])
+def test_a_plan_is_timed_by_the_plant_stamps(tmp_path, use_sim_time):
+    """Whatever use_sim_time says, "now" is the newest joint_states stamp: not /clock, not wall."""
+    t_state = SWEEP.end_time + 1.0
+    with processes(tmp_path) as start, probe_node('probe_user') as node:
+        user = ProbeUser(node)
+        user.subscribe_plans()
+        planner = start(MODULE, *args(use_sim_time=use_sim_time))
+        user.wait_plans(1)
+        user.set_clock(100.0)              # a global clock that is not this plant's
+        user.set_sim_time(t_state)
+        user.send_goal(['right_knee'], [1.0])
+        planner.wait_for_log('accepted joint_goal')
+        new = user.wait_plans(2)[1]
+    np.testing.assert_array_equal(new.t, [t_state, t_state + MOVE])
+
+
+def test_a_goal_before_any_state_is_refused(tmp_path):
+    """Without a plant's state there is no time to plan from: one line says so."""
+    with processes(tmp_path) as start, probe_node('probe_user') as node:
+        user = ProbeUser(node)
+        user.subscribe_plans()
+        planner = start(MODULE, *args())
+        user.wait_plans(1)
+        user.send_goal(['right_knee'], [1.0])
+        planner.wait_for_log('refused joint_goal: no state on /joint_states yet')
+        time.sleep(0.3)
+        assert user.count() == 1
+
+
+def _trajectory_message(names, points):
+    msg = JointTrajectory(joint_names=names)
+    for seconds, positions, velocities in points:
+        msg.points.append(JointTrajectoryPoint(
+            positions=positions, velocities=velocities,
+            time_from_start=Duration(sec=int(seconds), nanosec=round(seconds % 1 * 1e9))))
+    return msg
+
+
+def test_joint_trajectory_becomes_the_plan(tmp_path):
+    """A JointTrajectory (subset, any order, stamp 0) is planned from now through its points."""
+    now = SWEEP.end_time + 1.0
+    rest, _, _ = SWEEP.sample(now)             # the sweep's end: every joint on its upper limit
+    msg = _trajectory_message(['left_knee', 'right_knee'], [
+        (0.5, [1.5, 1.8], [-0.5, -0.2]), (1.5, [1.0, 1.2], [])])
+    bad = _trajectory_message(['right_knee'], [(1.0, [2.5], [])])
+    with processes(tmp_path) as start, probe_node('probe_user') as node:
+        user = ProbeUser(node)
+        user.subscribe_plans()
+        planner = start(MODULE, *args())
+        user.wait_plans(1)
+        user.set_sim_time(now)
+        user.send_trajectory(msg)
+        planner.wait_for_log('accepted joint_trajectory: left_knee, right_knee: 2 points from '
+                             't = 6.000 s to 7.500 s')
+        new = user.wait_plans(2)[1]
+        user.send_trajectory(bad)
+        planner.wait_for_log('refused joint_trajectory: right_knee: point 0 position 2.5000 '
+                             'rad (143.24 deg) is above the upper limit 2.0944 rad (120.00 '
+                             'deg); keeping the current motion')
+        time.sleep(0.3)
+        assert user.count() == 2
+    right, left = NAMES.index('right_knee'), NAMES.index('left_knee')
+    np.testing.assert_array_equal(new.t, [now, now + 0.5, now + 1.5])
+    expected = np.stack([rest, rest, rest])
+    expected[1, [left, right]] = [1.5, 1.8]
+    expected[2, [left, right]] = [1.0, 1.2]
+    np.testing.assert_array_equal(new.q, expected)
+    velocity = np.zeros((3, N))
+    velocity[1, [left, right]] = [-0.5, -0.2]
+    np.testing.assert_array_equal(new.qd, velocity)
+    assert not new.qdd.any()

@@ -25,7 +25,7 @@ from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interf
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
 from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interface in one place
     CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES,
-    PIPELINE_TOPICS, TORQUE_TERMS)
+    JOINT_TRAJECTORY, PIPELINE_TOPICS, TORQUE_TERMS)
 
 # -- QoS ------------------------------------------------------------------------------------
 #: Depth of the per-step readers: far more than the one message in flight per step.
@@ -48,6 +48,8 @@ PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 #: /clock writer: like the per-step topics; rclpy's best-effort volatile time-source reader
 #: is compatible with it.
 CLOCK_QOS = LOOP_PUB_QOS
+#: Requests to the planner (`joint_goal`, `joint_trajectory`): reliable and volatile, which
+#: `ros2 topic pub` and JointTrajectoryController's clients both match.
 GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
@@ -62,5 +64,5 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     CLOCK: CLOCK_QOS, JOINT_STATES: LOOP_PUB_QOS, JOINT_REFERENCE: PLAN_QOS,
     DESIRED_JOINT_STATES: LOOP_PUB_QOS, EFFORT_COMMANDS: LOOP_PUB_QOS,
     TORQUE_TERMS: LOOP_PUB_QOS,
-    JOINT_GOAL: GOAL_QOS,
+    JOINT_GOAL: GOAL_QOS, JOINT_TRAJECTORY: GOAL_QOS,
 }

@@ -1,39 +1,54 @@
-"""Sim time on demand: the newest `/clock` time, read only when a node asks for it."""
+"""
+Sim time on demand: the newest stamp of the plant's `joint_states`, read when a node asks.
+
+The plan's times are in the time base of the plant's stamps, whatever ``use_sim_time`` says
+and however the nodes were started: the controller samples the plan at each state's stamp,
+so "now" for the planner is the stamp of the newest state. `/clock` would be the same
+number in a lone root-namespace pipeline, but it is a global topic that several plants
+would share, and a node started without ``use_sim_time`` would fall back on the wall clock.
+"""
 
 from __future__ import annotations
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 
 from biped_control.ros.lockstep import NeverExecuted
+from biped_control.ros.stamps import header_stamp_ns
+from biped_control.ros.topics import JOINT_STATES
 
 
-class SimTimeOnDemand:
+class StateStampOnDemand:
     """
-    The latest `/clock` time, read when asked: for a node that needs sim time now and then.
+    The stamp of the newest `joint_states` message, read when asked.
 
-    rclpy's time source follows `/clock` with a callback per message, which in the lockstep
-    loop is one executor wake-up per step in a node that otherwise idles, and on a small
-    machine those wake-ups take a large share of the loop's rate. This keeps a `/clock`
-    reader (best effort, depth 1, like rclpy's time source) in a callback group that the
-    executor never runs, and takes its newest message when :meth:`now_ns` is called. Switch
-    the node's own ``use_sim_time`` off, or the time source subscribes `/clock` as well.
+    A callback per state would be one executor wake-up per step in a node that otherwise
+    idles, and on a small machine those wake-ups take a large share of the lockstep loop's
+    rate. This keeps a raw reader (best effort, depth 1: only the newest state matters) in a
+    callback group that the executor never runs, and takes what it holds when
+    :meth:`now_ns` is called, reading the stamp straight from the serialized bytes.
     """
 
-    def __init__(self, node: Node, topic: str = '/clock') -> None:
-        """Subscribe `topic` (rosgraph_msgs/Clock) for `node`, outside its executor."""
-        # rclpy's time source profile: it matches every /clock writer.
+    def __init__(self, node: Node, topic: str = JOINT_STATES) -> None:
+        """Subscribe `topic` (sensor_msgs/JointState, relative: the node's namespace)."""
         qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._subscription = node.create_subscription(
-            Clock, topic, lambda _msg: None, qos, callback_group=NeverExecuted())
+            JointState, topic, lambda _msg: None, qos, raw=True,
+            callback_group=NeverExecuted())
         self._latest: int | None = None
 
+    @property
+    def topic_name(self) -> str:
+        """The resolved name of the state topic."""
+        return self._subscription.topic_name
+
     def now_ns(self) -> int | None:
-        """Return the newest `/clock` time [ns], or None if none has been received yet."""
-        handle = self._subscription.handle
+        """Return the newest state's stamp [ns], or None if no state was received yet."""
+        handle, msg_type = self._subscription.handle, self._subscription.msg_type
         with handle:
-            while (taken := handle.take_message(self._subscription.msg_type, False)) is not None:
-                stamp = taken[0].clock
-                self._latest = stamp.sec * 1_000_000_000 + stamp.nanosec
+            while (taken := handle.take_message(msg_type, True)) is not None:
+                stamp = header_stamp_ns(taken[0])
+                if stamp is not None:
+                    self._latest = stamp
         return self._latest

@@ -10,6 +10,9 @@ CLOCK = '/clock'
 JOINT_STATES = 'joint_states'
 JOINT_REFERENCE = 'joint_reference'
 JOINT_GOAL = 'joint_goal'
+#: trajectory_msgs/JointTrajectory, the topic interface of ros2_control's
+#: JointTrajectoryController.
+JOINT_TRAJECTORY = 'joint_trajectory'
 DESIRED_JOINT_STATES = 'desired_joint_states'
 EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'

@@ -1,0 +1,83 @@
+"""
+Commands of the real ROS 2 tools (`ros2 run`, `ros2 launch`) as processes of a test.
+
+`ros2 run` starts the executable as its child and counts on the terminal to deliver Ctrl-C
+to both, so every command here gets a process group of its own and is stopped by SIGINT to
+that group (SIGKILL to the group after a grace period), also when the test fails.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+from typing import Callable, Iterator
+
+
+class CommandProcess:
+    """One command in its own process group, its output captured to a file."""
+
+    def __init__(self, argv: list[str], log_path: Path, env: dict[str, str]) -> None:
+        """Start `argv` with environment `env`, stdout and stderr into `log_path`."""
+        self.argv = argv
+        self.log_path = log_path
+        self._log = open(log_path, 'wb')
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, env=env,
+                                     start_new_session=True)
+
+    def log(self) -> str:
+        """Everything the command printed so far."""
+        if not self._log.closed:
+            self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+    def wait_for_log(self, text: str, timeout: float = 30.0) -> str:
+        """Wait until `text` appears in the output; fail with the output if it does not."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            out = self.log()
+            if text in out:
+                return out
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'{" ".join(self.argv)}: {text!r} not seen within {timeout} s '
+                             f'(exit code {self.proc.poll()}); output:\n{self.log()}')
+
+    def stop(self, grace: float = 10.0) -> int:
+        """SIGINT the process group, wait up to `grace` s, then SIGKILL it; return the code."""
+        if self.proc.poll() is None:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(grace)
+            except subprocess.TimeoutExpired:
+                pass
+        # Children of `ros2 run` may outlive it: whatever is left of the group goes.
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+
+@contextlib.contextmanager
+def commands(tmp_path: Path, env: dict[str, str]) -> Iterator[Callable[..., CommandProcess]]:
+    """Yield `start(*argv)`; every started command is stopped when the context exits."""
+    started: list[CommandProcess] = []
+
+    def start(*argv: str) -> CommandProcess:
+        name = '_'.join(Path(arg).name for arg in argv[:3])
+        process = CommandProcess(list(argv), tmp_path / f'{len(started)}-{name}.log', env)
+        started.append(process)
+        return process
+
+    try:
+        yield start
+    finally:
+        for process in reversed(started):
+            process.stop()
