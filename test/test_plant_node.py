@@ -30,7 +30,6 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control import load_config
-from biped_control.ros.runner import command_line_wins
 from biped_control.robot import Robot
 from biped_control.ros.interface import (
     CLOCK, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS, PLAN_QOS,
@@ -542,14 +541,3 @@ def test_viewer_without_display_runs_headless(tmp_path):
         wait_until(lambda: listener.count() > 50, 15, 'states from the headless plant')
         log = plant.log()
     assert '[WARN]' in log and 'running headless' in log
-
-
-def test_command_line_parameters_win_over_the_file_section():
-    """`-p name:=value` rules are aimed at the node, so they beat its parameter-file section."""
-    args = ['exe', '--ros-args', '--params-file', 'f.yaml', '-p', 'mode:=fast',
-            '-p', 'other:x:=1', '--param', 'path:=a:b', '--', '-p', 'mine:=1']
-    assert command_line_wins(args, 'mujoco_plant') == [
-        'exe', '--ros-args', '--params-file', 'f.yaml', '-p', 'mujoco_plant:mode:=fast',
-        '-p', 'other:x:=1', '--param', 'mujoco_plant:path:=a:b', '--', '-p', 'mine:=1']
-    renamed = ['exe', '--ros-args', '-r', '__node:=plant2', '-p', 'mode:=fast']
-    assert command_line_wins(renamed, 'mujoco_plant')[-1] == 'plant2:mode:=fast'

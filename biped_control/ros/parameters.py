@@ -1,77 +1,107 @@
 """
-ROS parameters from the config schema: declared with descriptors, validated, one line on error.
+ROS parameters from the config schema: resolved from every source, validated, declared.
 
-Parameters are declared from the dataclass schema of :mod:`biped_control.config` (one
-description, unit and range per field), with defaults read from the installed
-`config/biped.yaml`, so `--params-file` and `-p` override exactly what the file holds. The
-declared values are then validated by the same schema; a bad value raises
-:class:`ParameterError`, which :func:`biped_control.ros.runner.run_node` reports in one line
-naming the parameter.
+The values come from :mod:`biped_control.ros.param_sources` (the installed `biped.yaml`, the
+parameter files, the ``-p`` rules, in one documented order), are validated by the schema of
+:mod:`biped_control.config`, and are then declared with ``ignore_override``, so rcl's own
+merging (which :func:`biped_control.ros.runner.run_node` no longer feeds) plays no part.
+Every descriptor carries the field's description, unit and range, so ``ros2 param describe``
+and rqt_reconfigure show them. A bad value raises :class:`ParameterError`, which `run_node`
+reports in one line naming the parameter, the value and its source.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
-from rclpy.exceptions import ParameterException
+from rclpy.parameter import Parameter
 from rclpy.node import Node
 
-from biped_control.config import (
-    NODE_SECTIONS, SHARED_SECTION, ConfigError, RobotDescription, build_section,
-    read_parameter_file)
+from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
+from biped_control.ros.param_sources import (
+    CommandLine, ParameterError, Resolved, build_checked, check_ros_parameters, describe_range,
+    resolve)
+
+__all__ = ['ParameterError', 'declare_node_config', 'declare_robot', 'use_command_line']
+
+#: The command line and the kind (a key of NODE_SECTIONS) of this process's node: set by
+#: `run_node` before the node is created; a node created otherwise has only the installed file.
+_startup: dict[str, Any] = {'command_line': CommandLine(), 'kind': None}
 
 
-class ParameterError(ConfigError):
-    """A node's parameter is invalid; raised at start-up and reported in one line."""
+def use_command_line(command_line: CommandLine, kind: str) -> None:
+    """Make `command_line` the parameter sources of this process's node of `kind`."""
+    _startup.update(command_line=command_line, kind=kind)
 
 
 def _descriptor(name: str, meta: dict[str, Any], read_only: bool) -> ParameterDescriptor:
     unit = f" [{meta['unit']}]" if meta['unit'] else ''
     descriptor = ParameterDescriptor(name=name, description=f"{meta['description']}{unit}",
                                      read_only=read_only, dynamic_typing=True)
-    if meta['kind'] == 'float' and meta['low'] is not None and meta['high'] is not None:
-        low = 0.0 if meta['positive'] else meta['low']
+    low = 0.0 if meta['positive'] else meta['low']
+    if meta['kind'] == 'float' and (low is not None or meta['high'] is not None):
         descriptor.floating_point_range = [FloatingPointRange(
-            from_value=float(low), to_value=float(meta['high']), step=0.0)]
-    if meta['kind'] == 'int':
+            from_value=float(-math.inf if low is None else low),
+            to_value=float(math.inf if meta['high'] is None else meta['high']), step=0.0)]
+    elif meta['kind'] == 'int':
         descriptor.integer_range = [IntegerRange(
             from_value=int(meta['low']), to_value=int(meta['high']), step=1)]
-    if meta['choices']:
-        descriptor.additional_constraints = f"one of: {', '.join(meta['choices'])}"
+    words = describe_range(meta)
+    if meta['length']:
+        words = f"{meta['length']} values" + (f', each {words}' if words else '')
+    if words and (meta['positive'] or meta['kind'] not in ('float', 'int')):
+        descriptor.additional_constraints = words
     return descriptor
 
 
-def declare_section(node: Node, cls: type, section: str, *,
-                    dynamic: tuple[str, ...] = ()) -> Any:
-    """
-    Declare every field of config dataclass `cls` on `node` and return the validated value.
+def _resolved(node: Node, kind: str) -> Resolved:
+    return resolve(_startup['command_line'], kind, node.get_fully_qualified_name())
 
-    Defaults come from the package's parameter file, section `section`; fields named in
-    `dynamic` may be changed at run time (the caller validates them), the rest are read-only.
-    """
-    defaults = read_parameter_file()[section]
-    values = {}
+
+def _kind(node: Node) -> str:
+    kind = _startup['kind'] or node.get_name()
+    if kind not in NODE_SECTIONS:
+        raise ParameterError(f'{node.get_name()}: not a node of this package '
+                             f"({', '.join(NODE_SECTIONS)})")
+    return kind
+
+
+def _declare(node: Node, cls: type, section: str, resolved: Resolved,
+             dynamic: tuple[str, ...]) -> Any:
+    settings = build_checked(cls, section, resolved)
     for field in dataclasses.fields(cls):
-        descriptor = _descriptor(field.name, field.metadata, field.name not in dynamic)
-        default = defaults[field.name]
-        try:
-            parameter = node.declare_parameter(field.name, default, descriptor)
-        except ParameterException as err:
-            raise ParameterError(f'{field.name}: {err}') from err
-        values[field.name] = parameter.value
-    try:
-        return build_section(cls, values, section)
-    except ConfigError as err:
-        raise ParameterError(str(err)) from err
+        value = getattr(settings, field.name)
+        value = list(value) if isinstance(value, tuple) else value
+        node.declare_parameter(field.name, value,
+                               _descriptor(field.name, field.metadata,
+                                           field.name not in dynamic),
+                               ignore_override=True)
+    return settings
 
 
 def declare_robot(node: Node) -> RobotDescription:
-    """Declare the shared robot description parameters (read-only) and validate them."""
-    return declare_section(node, RobotDescription, SHARED_SECTION)
+    """
+    Declare the shared robot description (read-only) from every source and validate it.
+
+    Also checks every source of this node's parameters (unknown names, bad files), and gives
+    ``use_sim_time`` its resolved value (the installed file's without another source).
+    """
+    resolved = _resolved(node, _kind(node))
+    check_ros_parameters(resolved)
+    use_sim_time = resolved.values['use_sim_time']
+    if node.get_parameter('use_sim_time').value != use_sim_time:
+        node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
+    return _declare(node, RobotDescription, SHARED_SECTION, resolved, ())
 
 
 def declare_node_config(node: Node, section: str, *, dynamic: tuple[str, ...] = ()) -> Any:
-    """Declare and validate the settings of node `section` (a key of NODE_SECTIONS)."""
-    return declare_section(node, NODE_SECTIONS[section], section, dynamic=dynamic)
+    """
+    Declare and validate the settings of node `section` (a key of NODE_SECTIONS).
+
+    Fields named in `dynamic` may be changed at run time (the caller validates them), the
+    rest are read-only.
+    """
+    return _declare(node, NODE_SECTIONS[section], section, _resolved(node, section), dynamic)

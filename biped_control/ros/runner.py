@@ -2,8 +2,9 @@
 The body of every node's `main`: one way to start, spin and stop a node process.
 
 :func:`run_node` sets up the process (the package's Fast DDS profile, rclpy without its signal
-handlers, the graceful stop of :mod:`biped_control.ros.graceful_stop`), reports a bad
-parameter in one line (exit 2), and on Ctrl-C or SIGTERM stops the node's own threads, waits
+handlers, the graceful stop of :mod:`biped_control.ros.graceful_stop`), resolves the node's
+parameters itself (:mod:`biped_control.ros.param_sources`), reports a bad parameter in one line
+(exit 2), and on Ctrl-C or SIGTERM stops the node's own threads, waits
 for its readers to acknowledge what it published, and destroys it.
 """
 
@@ -16,12 +17,16 @@ from typing import Any, Callable
 import rclpy
 from rclpy.duration import Duration
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from biped_control.cli.support import EXIT_OK, EXIT_USAGE
 from biped_control.ros.dds_profile import use_package_dds_profile
 from biped_control.ros.graceful_stop import STOP
-from biped_control.ros.parameters import ParameterError
+from biped_control.ros.node_help import node_usage
+from biped_control.ros.param_sources import ParameterError, parse_command_line
+from biped_control.ros.parameters import use_command_line
 
 #: Longest wait of the main loop before it looks at the stop request [s].
 STOP_POLL = 0.1
@@ -39,28 +44,39 @@ def run_node(factory: Callable[[], Node], node_name: str,
     """
     Create the node and spin it until Ctrl-C or SIGTERM; the body of every node's `main`.
 
-    A parameter error ends the process with status 2 and one line on stderr naming the
-    parameter, without a traceback. Plain ``-p name:=value`` rules win over the parameter
-    file's section of node `node_name` (see :func:`command_line_wins`). On a stop
-    request the node's own threads are stopped first (its ``stop_work()``, if it has one),
-    then its publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
-    :mod:`biped_control.ros.graceful_stop`), so nothing it published is lost to a reader that was
-    still catching up.
+    `node_name` is the node's kind (its section of the parameter file). ``--help`` prints the
+    usage (every parameter with its unit, range and default) and returns 0. The parameters
+    are resolved from the command line by :mod:`biped_control.ros.param_sources` (rcl gets
+    the rest of the ROS arguments); a bad parameter, parameter file or ROS argument ends the
+    process with status 2 and one line on stderr, without a traceback. On a stop request the
+    node's own threads are stopped first (its ``stop_work()``, if it has one), then its
+    publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
+    :mod:`biped_control.ros.graceful_stop`), so nothing it published is lost to a reader that
+    was still catching up.
     """
+    try:
+        command_line = parse_command_line(list(sys.argv if args is None else args))
+    except ParameterError as err:
+        return _fatal(f'parameter error: {err}')
+    if command_line.help:
+        print(node_usage(node_name))
+        return EXIT_OK
+    use_command_line(command_line, node_name)
     use_package_dds_profile()
-    rclpy.init(args=command_line_wins(args, node_name),
-               signal_handler_options=SignalHandlerOptions.NO)
     STOP.install()
     node = None
     try:
+        rclpy.init(args=list(command_line.rcl_args),
+                   signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
         executor = create_executor()
         executor.add_node(node)
         while not STOP.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=STOP_POLL)
     except ParameterError as err:
-        print(f'[FATAL] parameter error: {err}', file=sys.stderr, flush=True)
-        return 2
+        return _fatal(f'parameter error: {err}')
+    except _rclpy.RCLError as err:
+        return _fatal(f'bad ROS arguments: {str(err).split(", at /")[0]}')
     except ExternalShutdownException:
         pass
     finally:
@@ -72,7 +88,13 @@ def run_node(factory: Callable[[], Node], node_name: str,
             node.destroy_node()
         rclpy.try_shutdown()
         STOP.uninstall()
-    return 0
+    return EXIT_OK
+
+
+def _fatal(message: str) -> int:
+    """Print `message` as the one [FATAL] line of a configuration error; return exit 2."""
+    print(f'[FATAL] {message}', file=sys.stderr, flush=True)
+    return EXIT_USAGE
 
 
 def flush_publishers(node: Node, timeout: float) -> bool:
@@ -86,32 +108,3 @@ def flush_publishers(node: Node, timeout: float) -> bool:
         node.get_logger().warning(
             f'stopping: not every reader acknowledged the last messages within {timeout:g} s')
     return acknowledged
-
-
-def command_line_wins(args: list[str] | None, node_name: str) -> list[str]:
-    """
-    Return `args` (default `sys.argv`) with plain `-p name:=value` rules aimed at `node_name`.
-
-    rcl files a plain `-p` rule under the `/**` wildcard, and rclpy lays a parameter file's
-    node section over `/**`, so `--params-file biped.yaml -p mode:=fast` would silently keep
-    the file's `mode` of section `mujoco_plant`. Prefixing each plain rule with the node's
-    name (`-p mujoco_plant:mode:=fast`, which rcl supports) makes the command line win, as
-    ROS users expect. A `-r __node:=other` remap in `args` is honoured.
-    """
-    args = list(sys.argv if args is None else args)
-    for i, arg in enumerate(args[:-1]):
-        if arg in ('-r', '--remap') and args[i + 1].startswith('__node:='):
-            node_name = args[i + 1].split(':=', 1)[1]
-    out, in_ros_args = [], False
-    for i, arg in enumerate(args):
-        previous = args[i - 1] if i > 0 else ''
-        if in_ros_args and previous in ('-p', '--param') and ':=' in arg:
-            name = arg.split(':=', 1)[0]
-            if ':' not in name:
-                arg = f'{node_name}:{arg}'
-        if arg == '--ros-args':
-            in_ros_args = True
-        elif arg == '--':
-            in_ros_args = False
-        out.append(arg)
-    return out
