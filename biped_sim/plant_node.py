@@ -18,7 +18,9 @@ the machine to DDS:
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
   log (every ``_RTF_LOG_PERIOD``, and a summary at shutdown) on the steady clock.
 
-The plant is the source of `/clock`: its own node clock does not follow it.
+The plant is the source of sim time on `clock`: the global `/clock` in the root namespace,
+`/<ns>/clock` for a plant in a namespace (so that two plants never interleave one clock;
+``-r clock:=/clock`` makes one of them the global clock). Its own node clock follows neither.
 """
 
 from __future__ import annotations

@@ -6,7 +6,11 @@ reports use the same names without rclpy; :mod:`biped_control.ros.interface` add
 profiles and message conversions.
 """
 
-CLOCK = '/clock'
+#: The plant's sim time (rosgraph_msgs/Clock). Relative like the rest: `/clock`, which
+#: rclpy's time source follows, in the root namespace; `/<ns>/clock` for a plant in a
+#: namespace, so that plants side by side do not interleave one global clock (remap one of
+#: them, ``-r clock:=/clock``, for a tool that needs a global one).
+CLOCK = 'clock'
 JOINT_STATES = 'joint_states'
 JOINT_REFERENCE = 'joint_reference'
 JOINT_GOAL = 'joint_goal'
