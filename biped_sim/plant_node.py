@@ -10,9 +10,14 @@ the machine to DDS:
 
 - `joint_states` (stamp t_k, effort = the torque applied during the step that led to this
   state, disturbance excluded) then `/clock`, both kept serialized and written in place;
-- `effort_commands`: in lockstep the executor dispatches a command and the callback takes
-  the next ones itself for a short burst (:mod:`biped_control.ros.lockstep`); in realtime a
-  stepping thread waits for them until each deadline;
+- `effort_commands`, of the matched controller only (by the writer's GID,
+  :class:`~biped_control.ros.lockstep.PeerMatch`; a foreign writer's commands are dropped
+  with one warning naming it, so they neither step nor move the plant): in lockstep the
+  executor dispatches a command and the callback takes the next ones itself for a short
+  burst (:mod:`biped_control.ros.lockstep`); in realtime a stepping thread waits for them
+  until each deadline. A killed controller is noticed one liveliness lease after its death;
+- `robot_description` (std_msgs/String, reliable + transient-local, as
+  robot_state_publisher publishes it): the URDF of the simulated robot, once;
 - `joint_reference`: the first knot of the latest plan (the pose of a start or reset);
 - services ``~/reset`` (std_srvs/Trigger) and ``~/pause`` (std_srvs/SetBool);
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
@@ -36,17 +41,19 @@ import numpy as np
 import rclpy.logging
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
-    PLAN_QOS, MessageError, effort_values, plan_table)
+    PLAN_QOS, ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_QOS, MessageError, effort_values,
+    plan_table)
 from biped_control.ros.lockstep import (
-    POLL, NeverExecuted, PeerMatch, SubscriptionPump, stamps_are_sim_time)
+    POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.ros.runner import run_node
@@ -54,6 +61,7 @@ from biped_control.ros.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
 from biped_control.ros.serialized import SerializedMessage
 from biped_control.ros.throttle import LogThrottle
+from biped_control.urdf import build_urdf
 from biped_sim.plant import MujocoPlant
 from biped_sim.plant_machine import MAX_LAG, THROTTLE, Phase, PlantMachine
 
@@ -112,14 +120,22 @@ class MujocoPlantNode(Node):
         self._velocity = self._state_msg.arrays['velocity']
         self._effort = self._state_msg.arrays['effort']
 
+        self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION,
+                                                      ROBOT_DESCRIPTION_QOS)
+        self._description_pub.publish(String(data=build_urdf(
+            description.with_mass_scale(config.plant_mass_scale))))
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
-        # Lockstep: the executor dispatches a command, and the callback takes the next ones
-        # itself. Realtime: only the stepping thread takes them (_run_realtime).
+        # Commands are taken as bytes with their writer's GID, only the controller's kept.
+        # Lockstep: the executor dispatches one (PumpDispatch), and the callback takes the
+        # next ones itself. Realtime: only the stepping thread takes them (_run_realtime).
         self._command_sub = self.create_subscription(
-            Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS,
-            callback_group=NeverExecuted() if realtime else None)
-        self._pump = SubscriptionPump(self, self._command_sub, poll=POLL)
+            Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS, raw=True,
+            callback_group=NeverExecuted())
+        self._controller = PeerMatch(self, self._state_pub, self._command_sub, 'controller')
+        self._pump = SubscriptionPump(self, self._command_sub, poll=POLL, peer=self._controller)
+        if not realtime:
+            PumpDispatch(self, self._pump, self._on_command)
         self.create_subscription(Float64MultiArray, JOINT_REFERENCE, self._on_plan, PLAN_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
@@ -134,9 +150,7 @@ class MujocoPlantNode(Node):
 
         # The machine's calls come from the executor and, in realtime, the stepping thread.
         self._lock = threading.Lock()
-        self._machine = PlantMachine(
-            plant, config, self, self.get_logger(),
-            PeerMatch(self, self._state_pub, self._command_sub.topic_name, self._command_sub))
+        self._machine = PlantMachine(plant, config, self, self.get_logger(), self._controller)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._viewer = None
@@ -191,22 +205,22 @@ class MujocoPlantNode(Node):
                                             name='mujoco_plant_realtime')
             self._thread.start()
 
-    def _validated(self, msg: Float64MultiArray) -> np.ndarray | None:
-        """Return the command's torques, or None (logged) when it is refused."""
+    def _validated(self, data: bytes) -> np.ndarray | None:
+        """Return the torques of a command (CDR bytes), or None (logged) when it is refused."""
         try:
-            return effort_values(msg, self._n)
+            return effort_values(deserialize_message(data, Float64MultiArray), self._n)
         except MessageError as err:
             self._throttled.error(f'refused {err}: applying the last valid command')
             return None
 
-    def _on_command(self, msg: Float64MultiArray) -> None:
-        self._handle_command(msg)
+    def _on_command(self, data: bytes) -> None:
+        self._handle_command(data)
         machine = self._machine
         self._pump.burst(self._handle_command, lambda: (
             machine.phase is Phase.LOCKSTEP and machine.in_flight and not machine.paused))
 
-    def _handle_command(self, msg: Float64MultiArray) -> None:
-        tau = self._validated(msg)
+    def _handle_command(self, data: bytes) -> None:
+        tau = self._validated(data)
         with self._lock:
             self._machine.command(tau)
 
@@ -347,6 +361,7 @@ class MujocoPlantNode(Node):
             self._viewer.close()
             self._viewer = None
         self._pump.destroy()
+        self._controller.destroy()
         if self._cpu_latency is not None:
             self._cpu_latency.close()
         super().destroy_node()

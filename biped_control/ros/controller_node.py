@@ -41,7 +41,8 @@ from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
-from biped_control.ros.lockstep import POLL, PeerMatch, SubscriptionPump, stamps_are_sim_time
+from biped_control.ros.lockstep import (
+    POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.ros.runner import run_node
 from biped_control.ros.scheduling import use_cpu_latency, use_realtime_priority
@@ -129,11 +130,16 @@ class ComputedTorqueControllerNode(Node):
         self._desired_pub = self.create_publisher(JointState, DESIRED_JOINT_STATES,
                                                   LOOP_PUB_QOS)
         self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
-        # Raw: the plant's states are read in place from their bytes (ControllerStep.decode).
+        # Raw: the plant's states are read in place from their bytes (ControllerStep.decode),
+        # taken with their writer's GID so that only the plant's are answered (PeerMatch).
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
-                                                   LOOP_QOS, raw=True)
-        self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub.topic_name)
-        self._pump = SubscriptionPump(self, self._state_sub, poll=self._poll)
+                                                   LOOP_QOS, raw=True,
+                                                   callback_group=NeverExecuted())
+        self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub, 'plant',
+                                        settle=_READER_WAIT)
+        self._pump = SubscriptionPump(self, self._state_sub, poll=self._poll,
+                                      peer=self._plant_matched)
+        PumpDispatch(self, self._pump, self._on_state)
         period = min(self._config.state_timeout / 4.0, 0.25)
         self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
         self.get_logger().info(
@@ -178,10 +184,9 @@ class ComputedTorqueControllerNode(Node):
         # Answer the freshest state: in realtime mode states can queue up behind a slow
         # callback, and answering stale ones only adds delay to the loop. In lockstep at most
         # one state is in flight, so nothing is ever skipped there.
-        with self._state_sub.handle:
-            while (newer := self._state_sub.handle.take_message(JointState, True)) is not None:
-                data = newer[0]
-                self._skipped += 1
+        while (newer := self._pump.take(0.0)) is not None:
+            data = newer
+            self._skipped += 1
         step = self._step
         try:
             stamp_ns, q, qd = step.decode(data)
@@ -251,6 +256,7 @@ class ComputedTorqueControllerNode(Node):
         self._last_state_time = now
 
     def _check_states(self) -> None:
+        self._plant_matched()           # notices (and logs) a plant that died or left
         if self._last_state_time is None:
             return
         now = time.monotonic()
@@ -298,6 +304,7 @@ class ComputedTorqueControllerNode(Node):
         """
         if self._pump is not None:
             self._pump.destroy()
+            self._plant_matched.destroy()
         if self._cpu_latency is not None:
             self._cpu_latency.close()
         super().destroy_node()

@@ -17,7 +17,9 @@ controller answers new states only, never the history.
 
 from __future__ import annotations
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
 
 from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interface in one place
     JOINT_LABEL, KNOT_LABEL, ROW_LABEL, TERM_LABEL, MessageError, effort_command,
@@ -25,7 +27,7 @@ from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interf
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
 from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interface in one place
     CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES,
-    JOINT_TRAJECTORY, PIPELINE_TOPICS, TORQUE_TERMS)
+    JOINT_TRAJECTORY, PIPELINE_TOPICS, ROBOT_DESCRIPTION, TORQUE_TERMS)
 
 # -- QoS ------------------------------------------------------------------------------------
 #: Depth of the per-step readers: far more than the one message in flight per step.
@@ -38,13 +40,25 @@ LOOP_HISTORY = 5000
 LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_DEPTH,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
+#: Liveliness lease of the per-step writers [s]. Fast DDS renews it by itself every 2/3 of
+#: it while the process lives (rmw_fastrtps's announcement period), so a killed plant or
+#: controller is reported not alive to its peer at most one lease after its death, where
+#: its endpoints would otherwise stay matched until its participant's lease (20 s) ends
+#: (:class:`~biped_control.ros.lockstep.PeerMatch`). A reader that asks for no lease (the
+#: default, as `topic_echo`, `bag_recorder` and the ros2 CLI do) matches it.
+LIVELINESS_LEASE = 0.75
 #: Writers of the per-step topics.
 LOOP_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_HISTORY,
                           reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                          liveliness=LivelinessPolicy.AUTOMATIC,
+                          liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE))
 PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: `robot_description`: reliable + transient-local with depth 1, as robot_state_publisher
+#: publishes it, so that RViz, Foxglove or a recorder started later still get the URDF.
+ROBOT_DESCRIPTION_QOS = PLAN_QOS
 #: /clock writer: like the per-step topics; rclpy's best-effort volatile time-source reader
 #: is compatible with it.
 CLOCK_QOS = LOOP_PUB_QOS

@@ -13,7 +13,10 @@ pieces:
 - :class:`NeverExecuted`, the callback group of a subscription that only a pump (or an
   on-demand reader) takes from;
 - :class:`PeerMatch` tells the peer (the process that reads what we write *and* writes what
-  we read) from a recorder or an echo tool on the same topics;
+  we read) from a recorder or an echo tool on the same topics, and from a foreign writer of
+  the peer's topic; it notices within a liveliness lease that the peer died. A pump given a
+  peer returns the peer's messages only, and :class:`PumpDispatch` is the executor's way in
+  to such a pump;
 - :func:`stamps_are_sim_time` switches a node's own clock off `/clock`: its sim time is the
   stamp of the messages it handles.
 
@@ -30,14 +33,22 @@ from typing import Any, Callable
 from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.waitable import NumberOfEntities, Waitable
 
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.messages import type_name
+from biped_control.ros.writer_take import WriterTake, gid_text
 
 #: Longest run of messages a callback handles itself before it returns to the executor [s].
 BURST = 0.02
 #: How long a single-threaded pump polls for the next message before it blocks [s].
 POLL = 0.002
+#: Leases at least this long are the "infinite" default of the graph's QoS [ns].
+_INFINITE_LEASE_NS = 10 ** 18
+#: The graph's node name of an endpoint whose node it has not learnt yet.
+_UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
+#: Bytes of a GID that name its DDS participant (the GUID prefix).
+_PREFIX = 12
 
 
 def stamps_are_sim_time(node: Node, reason: str) -> bool:
@@ -57,69 +68,178 @@ def stamps_are_sim_time(node: Node, reason: str) -> bool:
     return True
 
 
-def _participant(info: Any) -> tuple[int, ...]:
+def _participant(info: Any) -> bytes:
     """Return the DDS participant of a graph endpoint: the 12-byte prefix of its GUID."""
-    return tuple(info.endpoint_gid[:12])
+    return bytes(info.endpoint_gid[:_PREFIX])
+
+
+def _finite_lease(info: Any) -> bool:
+    """Tell whether a graph writer offers a liveliness lease (not the infinite default)."""
+    return info.qos_profile.liveliness_lease_duration.nanoseconds < _INFINITE_LEASE_NS
+
+
+def _node(info: Any) -> str | None:
+    """Return the full name of a graph endpoint's node, None while the graph does not know it."""
+    if info.node_name == _UNKNOWN_NODE:
+        return None
+    namespace = info.node_namespace.rstrip('/')
+    return f'{namespace}/{info.node_name}'
 
 
 class PeerMatch:
     """
-    Tell whether a peer reads what `writer` publishes and publishes topic `peer_writes`.
+    Tell the lockstep peer from every other endpoint, and notice within a lease that it died.
 
-    For a lockstep pair whose readers are volatile: a message sent before the other side's
-    reader is matched never reaches it, and the loop stalls at its first step. A reader of
+    The peer is the process that reads what `writer` publishes and publishes what `reader`
+    takes: for the plant, its controller; for the controller, its plant. A reader of
     `writer`'s topic is not necessarily the peer (`bag_recorder` and `topic_echo` read the
-    same topics), so a process that publishes `peer_writes` must also read `writer`'s topic
-    in the graph, and every reader of the same type that the graph knows must be matched by
-    `writer` (and, with `reader`, every such writer of `peer_writes` by `reader`). Processes
-    are told apart by their DDS participant, not by node name: the graph reports endpoints
-    whose node it has not learnt yet under one placeholder name. (A reader of the same type
-    with a QoS that can never match would hold it False; the graph's QoS of remote endpoints
-    reports infinite durations in a form that `qos_check_compatible` misreads, so it is not
-    filtered on.)
+    same topics), and a writer of `reader`'s topic is not either (a foreign node publishing
+    commands, a fake plant publishing states). Processes are told apart by their DDS
+    participant, not by node name: the graph reports endpoints whose node it has not learnt
+    yet under one placeholder name.
 
-    Asking the graph walks every endpoint it knows, too slow for every step, so while the
-    match counts stay the same the answer is reused for up to REFRESH seconds; no reader or no
-    writer matched is answered at once.
+    - :meth:`__call__`: the peer is matched both ways, so a message sent now reaches it
+      (every reader of the same type that the graph knows must be matched by `writer`, and
+      every such writer of the peer's topic by `reader`: the loop's readers are volatile,
+      and a state sent before the controller's reader matched would stall lockstep at step
+      0). A reader of the same type with a QoS that can never match would hold it False;
+      the graph's QoS of remote endpoints reports infinite durations in a form that
+      ``qos_check_compatible`` misreads, so it is not filtered on.
+    - :meth:`accepts`: a message taken from `reader` (:class:`SubscriptionPump`) comes from
+      the peer, by the writer GID it came with
+      (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12 bytes name the
+      writer's participant. A foreign writer gets one warning naming its node; its messages
+      are dropped.
+    - Liveliness: the loop's writers offer a short liveliness lease
+      (:data:`~biped_control.ros.interface.LIVELINESS_LEASE`), which Fast DDS renews by
+      itself while the process lives. A killed peer's endpoints stay in the graph until its
+      participant's lease ends (about 20 s), but its writer is reported not alive one lease
+      after its last renewal: from then on it is no longer the peer. rmw reports the number
+      of writers alive and not alive, not which ones; the writers offering a lease that were
+      heard from least recently are taken as the ones not alive.
+
+    The peer, once chosen, stays the peer while a writer of it is alive and in the graph, so
+    a second node of the same kind is foreign; among new candidates the participant with the
+    smallest GID prefix is chosen. Asking the graph walks every endpoint it knows, too slow
+    for every step, so while the match counts stay the same the answer is reused for up to
+    REFRESH seconds.
     """
 
     REFRESH = 0.02     # s (wall)
+    _NAME_WAIT = 1.0   # s (wall), wait this long for a foreign writer's node name to warn
 
-    def __init__(self, node: Node, writer: Any, peer_writes: str, reader: Any = None) -> None:
-        """Watch `writer` (and `reader`, whose topic is `peer_writes`) of `node`."""
+    def __init__(self, node: Node, writer: Any, reader: Any, role: str,
+                 settle: float = 0.0) -> None:
+        """
+        Watch `writer` and `reader` of `node`; `role` names the peer in the log ("controller").
+
+        `settle` [s, wall]: while there is no peer, how long :meth:`accepts` waits for the
+        graph to show a new writer as the peer before it drops its first message (the
+        controller's first state may come before the plant's command reader is known).
+        """
+        from rclpy.event_handler import QoSSubscriptionEventType
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         self._node, self._writer, self._reader = node, writer, reader
-        self._peer_writes = peer_writes
+        self._role, self._settle = role, settle
         self._type = type_name(writer.msg_type)
-        self._peer_type = None if reader is None else type_name(reader.msg_type)
+        self._peer_type = type_name(reader.msg_type)
+        with reader.handle:
+            self._liveliness = _rclpy.EventHandle(
+                reader.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_LIVELINESS_CHANGED)
         self._counts: tuple[int, int] | None = None
         self._checked = -math.inf
-        self._answer = False
+        self._ready = False
+        #: The peer's DDS participant (GUID prefix), None without a peer.
+        self.peer: bytes | None = None
+        self._names: dict[bytes, str] = {}
+        self._heard: dict[bytes, float] = {}      # writer GID: monotonic time of its last message
+        self._first_heard: dict[bytes, float] = {}
+        self._warned: set[bytes] = set()
+        self._settled: set[bytes] = set()
 
     def __call__(self) -> bool:
-        """Return True when the peer is matched both ways."""
-        counts = (self._writer.get_subscription_count(),
-                  1 if self._reader is None else self._reader.get_publisher_count())
-        if 0 in counts:
-            return False
-        now = time.monotonic()
-        if counts != self._counts or now - self._checked > self.REFRESH:
-            self._counts, self._checked = counts, now
-            self._answer = self._ask_graph(counts)
-        return self._answer
+        """Return True when the peer is alive and matched both ways."""
+        self._refresh()
+        return self.peer is not None and self._ready
 
-    def _ask_graph(self, counts: tuple[int, int]) -> bool:
-        writer, reader = self._writer, self._reader
-        readers = [info for info in self._node.get_subscriptions_info_by_topic(writer.topic_name)
-                   if info.topic_type == self._type]
-        writers = self._node.get_publishers_info_by_topic(self._peer_writes)
-        if reader is not None:
-            writers = [info for info in writers if info.topic_type == self._peer_type]
-            if counts[1] < len(writers):
-                return False
-        if counts[0] < len(readers):
-            return False
+    def accepts(self, gid: bytes) -> bool:
+        """Tell whether a message from writer `gid` comes from the peer (else drop it)."""
+        now = time.monotonic()
+        self._heard[gid] = now
+        participant = gid[:_PREFIX]
+        if participant == self.peer:
+            return True
+        self._refresh()
+        if self.peer is None and gid not in self._settled and self._settle > 0.0:
+            self._settled.add(gid)
+            deadline = now + self._settle
+            while not STOP.is_set() and time.monotonic() < deadline and not (
+                    self.peer == participant and self._ready):
+                time.sleep(0.001)
+                self._refresh(force=True)
+        if participant == self.peer:
+            return True
+        first = self._first_heard.setdefault(gid, now)
+        if gid not in self._warned and (gid in self._names or now - first > self._NAME_WAIT):
+            self._warned.add(gid)
+            name = self._names.get(gid, 'a node the graph does not know yet')
+            peer = 'none matched' if self.peer is None else f'it is {self._name(self.peer)}'
+            self._node.get_logger().warning(
+                f'ignoring {self._reader.topic_name} from {name} (writer {gid_text(gid)}): '
+                f'not the matched {self._role} ({peer})')
+        return False
+
+    def _refresh(self, force: bool = False) -> None:
+        counts = (self._writer.get_subscription_count(), self._reader.get_publisher_count())
+        now = time.monotonic()
+        if force or counts != self._counts or now - self._checked > self.REFRESH:
+            self._counts, self._checked = counts, now
+            self._ask_graph(counts)
+
+    def _ask_graph(self, counts: tuple[int, int]) -> None:
+        node = self._node
+        readers = [info for info in node.get_subscriptions_info_by_topic(
+            self._writer.topic_name) if info.topic_type == self._type]
+        writers = [info for info in node.get_publishers_info_by_topic(
+            self._reader.topic_name) if info.topic_type == self._peer_type]
+        self._ready = counts[0] >= len(readers) and counts[1] >= len(writers)
+        for info in writers:
+            name = _node(info)
+            if name is not None:
+                self._names[bytes(info.endpoint_gid)] = name
+                self._names[_participant(info)] = name
+        dead = self._not_alive(writers)
         reading = {_participant(info) for info in readers}
-        return any(_participant(info) in reading for info in writers)
+        alive = sorted({_participant(info) for info in writers if _participant(info) in reading
+                        and bytes(info.endpoint_gid) not in dead})
+        if self.peer in alive:
+            return
+        if self.peer is not None:
+            reason = ('it left the graph' if self.peer not in map(_participant, writers)
+                      else 'its liveliness lease ran out')
+            node.get_logger().warning(f'{self._role} {self._name(self.peer)} lost: {reason}')
+        self.peer = alive[0] if alive else None
+        if self.peer is not None:
+            node.get_logger().info(f'{self._role}: {self._name(self.peer)} (participant '
+                                   f'{gid_text(self.peer)})')
+
+    def _name(self, key: bytes) -> str:
+        """Return the node name of a writer GID or participant, else the bytes in hex."""
+        return self._names.get(key, gid_text(key))
+
+    def _not_alive(self, writers: list[Any]) -> set[bytes]:
+        """Return the GIDs of the writers taken as not alive (see the class docstring)."""
+        with self._reader.handle:
+            status = self._liveliness.take_event()
+        if status is None or status.not_alive_count <= 0:
+            return set()
+        leased = sorted((bytes(info.endpoint_gid) for info in writers if _finite_lease(info)),
+                        key=lambda gid: self._heard.get(gid, -math.inf))
+        return set(leased[:status.not_alive_count])
+
+    def destroy(self) -> None:
+        """Release the liveliness event (call before the node is destroyed)."""
+        self._liveliness.destroy_when_not_in_use()
 
 
 class SubscriptionPump:
@@ -153,9 +273,18 @@ class SubscriptionPump:
     """
 
     def __init__(self, node: Node, subscription: Any, poll: float = 0.0,
-                 engage: float = 0.0005) -> None:
-        """Prepare a wait set for `subscription` of `node`; poll up to `poll` [s] per take."""
+                 engage: float = 0.0005, peer: PeerMatch | None = None) -> None:
+        """
+        Prepare a wait set for `subscription` of `node`; poll up to `poll` [s] per take.
+
+        With `peer`, `subscription` must be raw: its messages are taken with their writers'
+        GIDs and only the peer's are returned (as bytes).
+        """
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        if peer is not None and not subscription.raw:
+            raise ValueError('a pump that filters by writer needs a raw subscription')
+        self._peer = peer
+        self._writer_take = None if peer is None else WriterTake(subscription)
         self.poll = float(poll)
         self.engage = min(float(engage), self.poll)
         self._polling = False
@@ -168,27 +297,26 @@ class SubscriptionPump:
         Return the subscription's next message, waiting up to `timeout` [s] (wall) for it.
 
         None when none came in time, on a stop request or when the context is shut down.
-        `poll` False: block at once (see the class). A `timeout` <= 0 makes one try.
+        `poll` False: block at once (see the class). A `timeout` <= 0 makes one try. With a
+        `peer`, messages from other writers are taken and dropped: they may end the wait
+        early (None).
         """
-        subscription = self._subscription
-        handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+        handle = self._subscription.handle
         if STOP.is_set() or not self._context.ok():
             return None
         with handle:
-            taken = handle.take_message(msg_type, raw)
-            if taken is not None:
-                return taken[0]
-            if timeout <= 0.0:
-                return None
+            taken = self._take_one()
+            if taken is not None or timeout <= 0.0:
+                return taken
             clock = time.perf_counter
             start = clock()
             if poll and self._polling:
                 end = start + min(self.poll, timeout)
                 while clock() < end:
-                    taken = handle.take_message(msg_type, raw)
+                    taken = self._take_one()
                     if taken is not None:
                         self._polling = clock() - start < self.engage
-                        return taken[0]
+                        return taken
                     os.sched_yield()    # let this core's DDS receive thread run
             if not self._context.ok():
                 return None
@@ -198,10 +326,21 @@ class SubscriptionPump:
             wait_set.wait(max(0, int((timeout - (clock() - start)) * 1e9)))
             if not wait_set.is_ready('subscription', 0):
                 return None
-            taken = handle.take_message(msg_type, raw)
+            taken = self._take_one()
             if self.poll > 0.0:
                 self._polling = clock() - start < self.engage
-        return None if taken is None else taken[0]
+        return taken
+
+    def _take_one(self) -> Any:
+        """Take the next message (of the peer, with one), None when there is none."""
+        if self._writer_take is None:
+            subscription = self._subscription
+            taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+            return None if taken is None else taken[0]
+        while (taken := self._writer_take.take()) is not None:
+            if self._peer.accepts(taken[1]):
+                return taken[0]
+        return None
 
     def burst(self, handle: Callable[[Any], None], keep_going: Callable[[], bool] | None = None,
               duration: float = BURST) -> None:
@@ -230,8 +369,53 @@ class SubscriptionPump:
                 return
 
     def destroy(self) -> None:
-        """Release the wait set (call before the node is destroyed)."""
+        """Release the wait set and the take buffer (call before the node is destroyed)."""
         self._wait_set.destroy_when_not_in_use()
+        if self._writer_take is not None:
+            self._writer_take.destroy()
+
+
+class PumpDispatch(Waitable):
+    """
+    The executor's entry into a filtering pump: dispatches the peer's messages to `callback`.
+
+    rclpy's executor takes a subscription's messages without their writers' GIDs, so a
+    subscription read through a :class:`SubscriptionPump` with a peer is put in
+    :class:`NeverExecuted` and this waitable stands in for it: ready when the subscription
+    has a message, it takes the next one of the peer through the pump (dropping the others)
+    and calls ``callback(data)`` from the executor, like a subscription callback.
+    """
+
+    def __init__(self, node: Node, pump: SubscriptionPump, callback: Callable[[Any], None]
+                 ) -> None:
+        """Add the waitable to `node` (its default callback group)."""
+        super().__init__(node.default_callback_group)
+        self._pump, self._callback = pump, callback
+        self._handle = pump._subscription.handle
+        self._index: int | None = None
+        node.add_waitable(self)
+
+    def __enter__(self) -> None:
+        self._handle.__enter__()
+
+    def __exit__(self, *exc: Any) -> None:
+        self._handle.__exit__(*exc)
+
+    def get_num_entities(self) -> NumberOfEntities:
+        return NumberOfEntities(num_subs=1)
+
+    def add_to_wait_set(self, wait_set: Any) -> None:
+        self._index = wait_set.add_subscription(self._handle)
+
+    def is_ready(self, wait_set: Any) -> bool:
+        return self._index is not None and wait_set.is_ready('subscription', self._index)
+
+    def take_data(self) -> Any:
+        return self._pump.take(0.0)
+
+    async def execute(self, taken_data: Any) -> None:
+        if taken_data is not None:
+            self._callback(taken_data)
 
 
 class NeverExecuted(CallbackGroup):
