@@ -16,9 +16,11 @@ console_scripts = [
     'bag_recorder = biped_control.cli.bag_recorder:main',
     'topic_echo = biped_control.cli.topic_echo:main',
     'biped_launch = biped_control.cli.launch:main',
+    'biped_bag = biped_control.cli.bag:main',
     # Tools on the pure core.
     'biped_closed_loop = biped_sim.closed_loop_cli:main',
     'biped_workspace = biped_control.cli.workspace:main',
+    'biped_urdf = biped_control.cli.urdf:main',
     'biped_report = biped_sim.report_cli:main',
 ]
 

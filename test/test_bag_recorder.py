@@ -4,16 +4,22 @@ bag_recorder as a real process over Fast DDS, fed by a probe node of the test.
 Truths checked: every requested topic is in the bag with its type; the counts are exact; each
 recorded message is byte for byte the CDR serialisation of what the probe published (raw
 recording, no re-encoding); a plan latched before the recorder started is recorded;
-metadata.yaml is version 9 with the offered QoS profiles; SIGINT and SIGTERM both close the
-bag within 5 s; a skipped stamp is counted and logged as a gap; a burst at the probe's full
-speed on three topics is recorded completely; an existing output directory is refused; after
-SIGKILL, the closed chunks are still readable by a non-seeking MCAP reader. The bags are read
-back with two independent readers: `mcap` and `rosbags`.
+metadata.yaml is version 9 (`ros_distro: jazzy`) with the offered QoS profiles and each
+type's RIHS01 hash, which the MCAP channels carry too (`topic_type_hash`, as rosbag2 0.26);
+the file's log times never go back in file order (what `mcap doctor --strict-message-order`
+checks); SIGINT and SIGTERM both close the bag within 5 s; a skipped stamp is counted and
+logged as a gap; a burst at the probe's full speed on three topics is recorded completely; an
+existing output directory is refused; after SIGKILL, the closed chunks are still readable by
+a non-seeking MCAP reader, at most ~0.5 s is lost, and `biped_bag reindex` makes the bag open
+in rosbags and in the report again. The bags are read back with two independent readers:
+`mcap` and `rosbags`.
 """
 
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -29,10 +35,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import deserialize_message, serialize_message
 from ros_harness import probe_node, processes, wait_until
 from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
+from biped_control.report.bag_analysis import BagError, read_run
 from biped_control.ros import interface as ri
 from biped_control.ros.bag_writer import BagWriter, rosbags_qos
 from biped_control.ros.qos_match import adapted_policies
@@ -84,6 +92,14 @@ def read_mcap(bag: Path) -> tuple[dict[str, str], dict[str, list[bytes]]]:
         for _, channel, message in reader.iter_messages(log_time_order=False):
             data[channel.topic].append(message.data)
     return types, data
+
+
+def log_times_in_file_order(bag: Path) -> list[int]:
+    """Return the log times of every message in the order the file stores them."""
+    [path] = bag.glob('*.mcap')
+    with path.open('rb') as stream:
+        return [message.log_time for record in StreamReader(stream).records
+                if isinstance(record, Message) for message in [record]]
 
 
 def read_rosbags(bag: Path) -> tuple[dict[str, str], dict[str, list[bytes]], list]:
@@ -180,6 +196,9 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
     all_types = {name if name.startswith('/') else f'/{name}': msgtype
                  for name, msgtype in ri.PIPELINE_TOPICS.items()}
     all_types['/joint_goal'] = 'sensor_msgs/msg/JointState'
+    # With joint_states recorded, the robot comes along (test_bag_robot.py checks it).
+    all_types.update({'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
+                      '/robot_description': 'std_msgs/msg/String'})
     for reader in (read_mcap, read_rosbags):
         types, data, *_ = reader(bag)
         assert types == all_types, reader.__name__
@@ -192,12 +211,27 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
             state(7)]
         for topic in ('/clock', '/desired_joint_states', '/torque_terms'):
             assert data[topic] == []
+    times = log_times_in_file_order(bag)
+    assert len(times) == 2 * n + 2 + n + 2   # the recorded ones, n /tf, /tf_static, URDF
+    assert all(b >= a for a, b in zip(times, times[1:])), 'log time goes back in the file'
 
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['version'] == 9
+    assert meta['ros_distro'] == 'jazzy'
     assert meta['storage_identifier'] == 'mcap'
-    assert meta['message_count'] == 2 * n + 2
+    assert meta['message_count'] == 2 * n + 2 + n + 2
     topics = {t['topic_metadata']['name']: t for t in meta['topics_with_message_count']}
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    [path] = bag.glob('*.mcap')
+    with path.open('rb') as stream:
+        channels = make_reader(stream).get_summary().channels.values()
+    for channel in channels:
+        expected_hash = typestore.hash_rihs01(all_types[channel.topic])
+        assert channel.metadata['topic_type_hash'] == expected_hash, channel.topic
+        assert topics[channel.topic]['topic_metadata']['type_description_hash'] == (
+            expected_hash)
+        assert yaml.safe_load(channel.metadata['offered_qos_profiles']) == (
+            topics[channel.topic]['topic_metadata']['offered_qos_profiles'])
     assert topics['/joint_states']['message_count'] == n
     assert topics['/clock']['message_count'] == 0
     offered = {name: t['topic_metadata']['offered_qos_profiles'] for name, t in topics.items()}
@@ -219,7 +253,7 @@ def test_sigterm_closes_the_bag_and_a_gap_is_reported(tmp_path):
     bag = tmp_path / 'bag'
     stamps = [k for k in range(200) if k != 120]  # one state missing
     with probe_node('recorder_probe') as node, processes(tmp_path) as start:
-        recorder = start(MODULE, '-o', str(bag), 'joint_states', '/clock')
+        recorder = start(MODULE, '-o', str(bag), 'joint_states', '/clock', '--no-robot')
         recorder.wait_for_log('recording 2 topics to')
         states = publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS)
         clock = publisher(node, Clock, ri.CLOCK, PROBE_QOS)
@@ -336,9 +370,22 @@ def test_after_sigkill_the_closed_chunks_are_readable(tmp_path):
     lost = killed_at - recovered
     size = len(serialize_message(state(0)))
     print(f'SIGKILL: {recovered}/{killed_at} messages recovered, {lost} lost '
-          f'(~{lost * size} bytes; {path.stat().st_size} bytes on disk)')
-    # The open chunk is closed at least every FLUSH_PERIOD (0.2 s): at most that much is lost.
-    assert lost <= 0.2 * rate, f'{lost} of {killed_at} messages lost on SIGKILL'
+          f'({lost / rate:.3f} s of the stream, ~{lost * size} bytes; '
+          f'{path.stat().st_size} bytes on disk)')
+    # Held at most the reorder window (0.1 s) plus the flush period (0.2 s), plus the
+    # executor's own delay: ~0.5 s of the stream at risk.
+    assert lost <= 0.5 * rate, f'{lost} of {killed_at} messages lost on SIGKILL'
+    with pytest.raises(BagError, match='biped_bag reindex'):
+        read_run(bag)
+
+    done = subprocess.run([sys.executable, '-m', 'biped_control.cli.bag', 'reindex', str(bag)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    _, data, _ = read_rosbags(bag)     # rosbags needs metadata.yaml and the summary
+    assert [deserialize_message(raw, JointState) for raw in data['/joint_states']] == [
+        state(k) for k in range(recovered)]
+    with pytest.raises(BagError, match="topic 'desired_joint_states' is missing"):
+        read_run(bag)      # opens now; this probe recorded no controller topics
 
 
 # -- the pure helpers (no DDS) --------------------------------------------------------------
@@ -371,11 +418,10 @@ def test_qos_conversion_and_adaptation():
 def test_the_writer_closes_small_chunks_that_survive_without_a_footer(tmp_path):
     bag = tmp_path / 'bag'
     writer = BagWriter(bag, chunk_bytes=16 * 1024, flush_period=0.05)
-    assert writer.small_chunks
     writer.add_topic('/joint_states', 'sensor_msgs/msg/JointState',
                      [rosbags_qos(PROBE_QOS)])
     sent = [serialize_message(state(k)) for k in range(2000)]
-    writer.write_batch([('/joint_states', k, raw) for k, raw in enumerate(sent)])
+    writer.write_batch([('/joint_states', k, k, raw) for k, raw in enumerate(sent)])
     wait_until(lambda: read_unfinished(bag / 'bag.mcap').get('/joint_states') == 2000, 5.0,
                'every message in a closed chunk on disk')
     assert writer.chunks_closed > 2000 * len(sent[0]) // (16 * 1024) - 2

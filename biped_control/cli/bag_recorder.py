@@ -1,25 +1,37 @@
 """
 Record topics to a rosbag2 bag (MCAP storage, metadata version 9), like `ros2 bag record`.
 
-    python -m biped_control.cli.bag_recorder -o DIR [TOPIC ...] [--ros-args ...]
+    bag_recorder -o DIR [TOPIC ...] [--use-sim-time] [--no-robot] [--ros-args ...]
 
 Without topics it records the pipeline (`ros_interface.PIPELINE_TOPICS` and `joint_goal`).
 Subscriptions are raw: the serialized CDR bytes go into the bag as they arrived, never decoded
 or re-encoded. Pipeline topics are subscribed at once with the contract's reliability and
 durability (RELIABLE; TRANSIENT_LOCAL for the plan, so a plan latched before the recorder
 started is recorded) and a deep history; other topics are waited for in the graph and
-subscribed with the type and QoS their publishers offer. Each message is stamped with its
-receive time (system clock, ns), as `ros2 bag record` does; `offered_qos_profiles` are those
-of the publishers seen at the first message (the contract's profile when none is known).
+subscribed with the type and QoS their publishers offer. Each message is logged at its
+receive time (system clock, ns), as `ros2 bag record` does, or with ``--use-sim-time`` at the
+sim time of the newest `/clock` received before it (as `ros2 bag record --use-sim-time`);
+the file is in log-time order (:mod:`biped_control.bag.reorder`). `offered_qos_profiles` are
+those of the publishers seen at the first message (the contract's profile when none is
+known).
+
+The robot in the bag: with `joint_states` recorded, the bag also gets `/robot_description`
+(the URDF, :mod:`biped_control.urdf`, of the robot in the recorder's ``--params-file``, the
+same file the launchers give every node; else the installed one), `/tf_static` and
+one `/tf` per joint state, the transforms robot_state_publisher would publish
+(:mod:`biped_control.bag.tf_frames`), so Foxglove shows the robot moving (``--no-robot``:
+not).
 
 Nothing is dropped silently: the executor takes every pending message of a topic in one
 callback and hands it to a writer thread (file I/O never blocks the executor), and the
-`joint_states` stamps are checked for gaps (a step > 1.5x the smallest step), which are
-logged as they happen and counted in the summary. SIGINT or SIGTERM: the remaining received
-messages are taken, the bag is closed (MCAP summary and footer, `metadata.yaml`) and the
-per-topic counts and the gap count are logged. Chunks are closed every `flush_period` so that
-a killed recorder loses only the last fraction of a second (see
-:mod:`biped_control.ros.bag_writer`).
+`joint_states` stamps are checked for gaps (a step > 1.5x the smallest step), per writer
+(:class:`biped_control.ros.stamps.WriterGaps`), which are logged as they happen and counted in
+the summary. SIGINT or SIGTERM: the remaining received messages are taken, the bag is closed
+(MCAP summary and footer, `metadata.yaml`) and the per-topic counts and the gap count are
+logged. Chunks are written at least every `flush_period`, so a killed recorder loses only the
+last fraction of a second and `biped_bag reindex` makes its bag whole again. A write error (a
+full disk) stops the recording at once with one line naming the file and the reason; the bag
+keeps what was written and the recorder exits with status 1.
 """
 
 from __future__ import annotations
@@ -37,15 +49,20 @@ from rcl_interfaces.msg import (
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
 from rclpy.logging import get_logger
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.subscription import Subscription
+from rclpy.serialization import deserialize_message
 from rclpy.utilities import remove_ros_args
-from rosbags.rosbag2 import WriterError
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import QosTime
 from rosbags.typesys import TypesysError
+from sensor_msgs.msg import JointState
 
 from biped_control.ros import bag_writer, interface as ros_interface, qos_match, stamps
+from biped_control.config import ConfigError, RobotDescription, load_config
 from biped_control.ros.parameters import ParameterError
 from biped_control.ros.runner import run_node
 
@@ -92,6 +109,27 @@ def _seconds(nanoseconds: int) -> str:
     return f'{nanoseconds / 1e9:.6f} s'
 
 
+#: QoS robot_state_publisher offers on what the recorder derives from joint_states.
+_ZERO = QosTime(sec=0, nsec=0)
+_INFINITE = QosTime(sec=2147483647, nsec=4294967295)
+
+
+def _derived_qos(depth: int, durability: QosDurability) -> list[Qos]:
+    return [Qos(history=QosHistory.KEEP_LAST, depth=depth, reliability=QosReliability.RELIABLE,
+                durability=durability, deadline=_INFINITE, lifespan=_INFINITE,
+                liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_INFINITE,
+                avoid_ros_namespace_conventions=False)]
+
+
+TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'
+ROBOT_DESCRIPTION = 'robot_description'
+_DERIVED = {TF_TOPIC: ('tf2_msgs/msg/TFMessage', _derived_qos(100, QosDurability.VOLATILE)),
+            TF_STATIC_TOPIC: ('tf2_msgs/msg/TFMessage',
+                              _derived_qos(1, QosDurability.TRANSIENT_LOCAL)),
+            ROBOT_DESCRIPTION: ('std_msgs/msg/String',
+                                _derived_qos(1, QosDurability.TRANSIENT_LOCAL))}
+
+
 @dataclass
 class _Recorded:
     """One recorded topic: its subscription, what was received, the stamp-gap check."""
@@ -102,41 +140,117 @@ class _Recorded:
     subscription: Subscription | None = None
     received: int = 0
     announced: bool = False
-    gaps: stamps.StampGaps | None = None
+    gaps: stamps.WriterGaps | None = None
     offered: list[Any] = field(default_factory=list)
     lost: int = 0
-    first_stamp: int | None = None
-    last_stamp: int | None = None
+    record: bool = True      # False: /clock read for sim time only
+
+
+class _RobotInBag:
+    """Turns batches of recorded joint states into /tf (and once /tf_static, the URDF)."""
+
+    def __init__(self, node: Node, description: RobotDescription, own_description: bool) -> None:
+        from biped_control.bag.tf_frames import RobotFrames, string_message
+        from biped_control.model import build_model
+        from biped_control.urdf import build_urdf
+
+        self.frames = RobotFrames(build_model(description))
+        self.urdf = string_message(build_urdf(description))
+        self.description_topic = node.resolve_topic_name(ROBOT_DESCRIPTION)
+        #: False when `robot_description` is recorded from the graph instead.
+        self.own_description = own_description
+        self._columns: dict[tuple[str, ...], Any] = {}
+        self._started = False
+        self._logger = node.get_logger()
+
+    def topics(self) -> list[tuple[str, str, list[Qos]]]:
+        """(name, type, offered QoS) of the derived topics."""
+        topics = [(TF_TOPIC, *_DERIVED[TF_TOPIC]), (TF_STATIC_TOPIC, *_DERIVED[TF_STATIC_TOPIC])]
+        if self.own_description:
+            topics.append((self.description_topic, *_DERIVED[ROBOT_DESCRIPTION]))
+        return topics
+
+    def derive(self, batch: list[tuple[str, int, int, bytes]]
+               ) -> list[tuple[str, int, int, bytes]]:
+        """Derive the /tf (etc.) messages of a batch of joint states, logged with each state."""
+        import numpy as np
+
+        times, stamps_ns, rows = [], [], []
+        for _, received, published, data in batch:
+            msg = deserialize_message(data, JointState)
+            names = tuple(msg.name)
+            columns = self._columns.get(names)
+            if columns is None:
+                try:
+                    columns = self._columns[names] = self.frames.order(names)
+                except KeyError as err:
+                    self._logger.warn(f'no /tf for joint states: {err.args[0]}',
+                                      throttle_duration_sec=5.0)
+                    continue
+            if len(msg.position) != len(names):
+                continue
+            times.append((received, published))
+            stamps_ns.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            rows.append(np.asarray(msg.position)[columns])
+        if not rows:
+            return []
+        out = []
+        if not self._started:
+            self._started = True
+            received, published = times[0]
+            out.append((TF_STATIC_TOPIC, received, published,
+                        self.frames.tf_static_message(stamps_ns[0])))
+            if self.own_description:
+                out.append((self.description_topic, received, published, self.urdf))
+        messages = self.frames.tf_messages(np.array(stamps_ns), np.array(rows))
+        out.extend((TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages))
+        return out
 
 
 class BagRecorder(Node):
     """Subscribes raw to the requested topics and writes every message to an MCAP bag."""
 
-    def __init__(self, output: Path, topics: list[str]) -> None:
-        """Open the bag in `output` (must not exist) and subscribe to `topics`."""
+    def __init__(self, output: Path, topics: list[str], *, sim_time: bool = False,
+                 robot: RobotDescription | None = None) -> None:
+        """
+        Open the bag in `output` (must not exist) and subscribe to `topics`.
+
+        With `robot`, recorded joint states also give /tf, /tf_static and the URDF.
+        """
         super().__init__(NODE_NAME)
         chunk_bytes = self._declare(
             'chunk_size', bag_writer.CHUNK_BYTES, ParameterDescriptor(
                 type=ParameterType.PARAMETER_INTEGER, read_only=True,
-                description='close an MCAP chunk once it holds this many bytes [bytes]',
+                description='write an MCAP chunk once it holds this many bytes [bytes]',
                 integer_range=[IntegerRange(from_value=4096, to_value=64 * 2**20, step=1)]))
         flush_period = self._declare(
             'flush_period', bag_writer.FLUSH_PERIOD, ParameterDescriptor(
                 type=ParameterType.PARAMETER_DOUBLE, read_only=True,
-                description='close the open chunk and flush the file at least this often: '
-                            'the most a killed recorder loses [s]',
+                description='write the open chunk at least this often: with the 0.1 s '
+                            'reorder window, the most a killed recorder loses [s]',
                 floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
+        known = {self.resolve_topic_name(name): (msgtype, ros_interface.TOPIC_QOS.get(name))
+                 for name, msgtype in _known_topics().items()}
+        states_topic = self.resolve_topic_name(ros_interface.JOINT_STATES)
+        requested = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
+        description_topic = self.resolve_topic_name(ROBOT_DESCRIPTION)
+        self._robot = (_RobotInBag(self, robot, description_topic not in requested)
+                       if robot is not None and states_topic in requested else None)
         self._output = output
         self._bag = bag_writer.BagWriter(output, chunk_bytes=chunk_bytes,
-                                         flush_period=flush_period)
+                                         flush_period=flush_period, sim_time=sim_time)
+        self._sim_time = sim_time
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._topics: dict[str, _Recorded] = {}
         self._waiting: list[str] = []
-        self._writer_error_logged = False
-        known = {self.resolve_topic_name(name): (msgtype, ros_interface.TOPIC_QOS.get(name))
-                 for name, msgtype in _known_topics().items()}
-        for requested in dict.fromkeys(topics):
-            name = self.resolve_topic_name(requested)
+        #: The first write error, reported once; the recorder then stops with status 1.
+        self.failure: str | None = None
+        clock = self.resolve_topic_name(ros_interface.CLOCK)
+        if sim_time and clock not in requested:
+            msgtype, contract = known[clock]
+            self._subscribe(clock, msgtype, subscription_qos('RELIABLE', 'TRANSIENT_LOCAL'),
+                            contract, record=False)
+        for name in requested:
             if name in self._topics or name in self._waiting:
                 continue
             if name in known:
@@ -148,6 +262,9 @@ class BagRecorder(Node):
             else:
                 self._waiting.append(name)
                 self.get_logger().info(f'waiting for topic {name}')
+        if self._robot is not None:
+            for name, msgtype, qos in self._robot.topics():
+                self._bag.add_topic(name, msgtype, qos)
         self._check_timer = self.create_timer(DISCOVERY_PERIOD, self._check,
                                               clock=self._wall)
         self._announce()
@@ -160,16 +277,16 @@ class BagRecorder(Node):
             raise ParameterError(f'{name}: {err}') from err
 
     def _subscribe(self, name: str, msgtype: str, qos: QoSProfile,
-                   contract: QoSProfile | None) -> None:
+                   contract: QoSProfile | None, record: bool = True) -> None:
         try:
             cls = message_class(msgtype)
             self._bag.check_type(msgtype)
         except (ImportError, AttributeError, ValueError, TypesysError) as err:
             self.get_logger().error(f'cannot record {name} ({msgtype}): {err}')
             return
-        topic = _Recorded(name, msgtype, contract)
+        topic = _Recorded(name, msgtype, contract, record=record)
         if name.rsplit('/', 1)[-1] == ros_interface.JOINT_STATES:
-            topic.gaps = stamps.StampGaps()
+            topic.gaps = stamps.WriterGaps()
         events = SubscriptionEventCallbacks(
             matched=lambda status: self._on_matched(topic, status),
             message_lost=lambda status: self._on_lost(topic, status))
@@ -193,13 +310,13 @@ class BagRecorder(Node):
 
     def _announce(self) -> None:
         if not self._waiting:
-            self.get_logger().info(f'recording {len(self._topics)} topics to {self._output}')
+            recorded = sum(t.record for t in self._topics.values())
+            self.get_logger().info(f'recording {recorded} topics to {self._output}')
 
     def _check(self) -> None:
-        """Wall-clock timer: subscribe topics that appeared; report writer errors."""
-        if self._bag.error is not None and not self._writer_error_logged:
-            self._writer_error_logged = True
-            self.get_logger().error(f'writing the bag failed: {self._bag.error!r}')
+        """Wall-clock timer: stop on a write error; subscribe topics that appeared."""
+        if self._bag.error is not None:
+            self._fail()
         for topic in self._topics.values():
             if not topic.announced:  # remember who publishes, for a topic still silent
                 self._offered_profiles(topic)
@@ -223,6 +340,19 @@ class BagRecorder(Node):
             if not self._waiting:
                 self._announce()
 
+    def _fail(self) -> None:
+        """Report the write error in one line and end the node (exit status 1)."""
+        bag = self._bag
+        line = (f'writing the bag failed: {bag_writer.describe_error(bag.error, bag.path)}; '
+                'stopped recording')
+        if bag.salvaged:
+            line += f'; {bag.path} holds the {sum(bag.counts.values())} messages written'
+        else:
+            line += f'; run `biped_bag reindex {bag.path}` once there is room'
+        self.failure = line
+        self.get_logger().error(line)
+        raise ExternalShutdownException()
+
     # -- recording ------------------------------------------------------------------------
     def _offered_profiles(self, topic: _Recorded) -> list[Any]:
         """Return the publishers' profiles (last seen if the graph is gone) or the contract's."""
@@ -238,7 +368,8 @@ class BagRecorder(Node):
         """Queue the bag connection of `topic` (once, before its first message)."""
         if not topic.announced:
             topic.announced = True
-            self._bag.add_topic(topic.name, topic.msgtype, self._offered_profiles(topic))
+            if topic.record:
+                self._bag.add_topic(topic.name, topic.msgtype, self._offered_profiles(topic))
 
     def _on_message(self, topic: _Recorded, data: bytes, info: dict) -> None:
         """Take this message and every other one pending on the topic; queue them."""
@@ -251,28 +382,47 @@ class BagRecorder(Node):
                 if taken is None:
                     break
                 batch.append(self._received(topic, *taken))
-        self._bag.write_batch(batch)
+        self._queue(topic, batch)
         if len(batch) < SMALL_BATCH:
             # A steady high-rate stream would wake the executor for every message (~0.1 ms
             # of Python each); a short pause lets the next messages gather into one batch.
             time.sleep(COALESCE_PAUSE)
 
-    def _received(self, topic: _Recorded, data: bytes, info: dict) -> tuple[str, int, bytes]:
+    def _queue(self, topic: _Recorded, batch: list[tuple[str, int, int, bytes]]) -> None:
+        """Hand a batch to the writer, with its sim times and what derives from it."""
+        if self._bag.error is not None or not batch:
+            return   # stopped: nothing more is kept
+        if self._sim_time and topic.name == self.resolve_topic_name(ros_interface.CLOCK):
+            self._bag.clock([(received, stamps.header_stamp_ns(data) or 0)
+                             for _, received, _, data in batch])
+        if topic.record:
+            self._bag.write_batch(batch)
+        if topic.gaps is not None and self._robot is not None:
+            self._bag.write_batch(self._robot.derive(batch))
+
+    def _received(self, topic: _Recorded, data: bytes,
+                  info: dict) -> tuple[str, int, int, bytes]:
         topic.received += 1
+        received = info.get('received_timestamp') or time.time_ns()
         if topic.gaps is not None:
             stamp = stamps.header_stamp_ns(data)
-            step = None
             if stamp is not None:
-                if topic.first_stamp is None:
-                    topic.first_stamp = stamp
-                topic.last_stamp = stamp
-                step = topic.gaps.add(stamp)
-            if step is not None and self.context.ok():  # at shutdown: the summary counts it
-                self.get_logger().warn(
-                    f'{topic.name}: stamp gap of {_seconds(step)} before {_seconds(stamp)} '
-                    f'(typical step {_seconds(topic.gaps.min_step)}): a message was dropped',
-                    throttle_duration_sec=1.0)
-        return topic.name, info.get('received_timestamp') or time.time_ns(), data
+                writers = len(topic.gaps.writers)
+                writer, step = topic.gaps.add(stamp, info.get('publication_sequence_number', 0))
+                if len(topic.gaps.writers) > writers and writers and self.context.ok():
+                    names = ', '.join(sorted(
+                        f'{p.node_namespace.rstrip("/")}/{p.node_name}'
+                        for p in self.get_publishers_info_by_topic(topic.name)))
+                    self.get_logger().warn(
+                        f'{topic.name}: writer {writer + 1} appeared (publishers: {names}); '
+                        'its stamps are counted apart')
+                if step is not None and self.context.ok():  # at shutdown: the summary counts
+                    gaps = topic.gaps.writers[writer].gaps
+                    self.get_logger().warn(
+                        f'{topic.name}: stamp gap of {_seconds(step)} before '
+                        f'{_seconds(stamp)} (typical step {_seconds(gaps.min_step)}): a '
+                        'message was dropped', throttle_duration_sec=1.0)
+        return topic.name, received, info.get('source_timestamp') or received, data
 
     def _drain(self) -> None:
         """Take what DDS received but the executor did not dispatch (at shutdown)."""
@@ -287,7 +437,7 @@ class BagRecorder(Node):
                     batch.append(self._received(topic, *taken))
                     if time.monotonic() > deadline:
                         break
-            self._bag.write_batch(batch)
+            self._queue(topic, batch)
             if time.monotonic() > deadline:
                 self.get_logger().error(
                     f'gave up taking the last messages after {DRAIN_TIMEOUT:g} s (at '
@@ -298,20 +448,25 @@ class BagRecorder(Node):
         """Lines reporting messages per topic and the stamp gaps."""
         lines = [f'bag {self._output} closed: {sum(counts.values())} messages']
         for name, topic in self._topics.items():
+            if not topic.record:
+                continue
             line = f'  {name} ({topic.msgtype}): {counts.get(name, 0)} messages'
             if counts.get(name, 0) != topic.received:
                 line += f' (received {topic.received})'
             if topic.gaps is not None:
-                line += (f', {topic.gaps.gaps} stamp gaps (~{topic.gaps.missing} messages '
-                         'missing)')
-                if topic.first_stamp is not None:
-                    line += (f', stamps {_seconds(topic.first_stamp)} to '
-                             f'{_seconds(topic.last_stamp)}')
+                line += _writers_summary(topic.gaps)
             if topic.lost:
                 line += f', {topic.lost} reported lost by DDS'
             lines.append(line)
+        if self._robot is not None:
+            for name, msgtype, _ in self._robot.topics():
+                lines.append(f'  {name} ({msgtype}, from joint_states): '
+                             f'{counts.get(name, 0)} messages')
         for name in self._waiting:
             lines.append(f'  {name}: never appeared, not recorded')
+        if self._bag.late:
+            lines.append(f'{self._bag.late} messages came later than the reorder window and '
+                         'were logged at the time of the message before them')
         gaps = sum(t.gaps.gaps for t in self._topics.values() if t.gaps is not None)
         lines.append(f'gaps: {gaps}')
         return lines
@@ -330,8 +485,23 @@ class BagRecorder(Node):
         logger = get_logger(NODE_NAME)
         for line in self.summary(counts):
             logger.info(line)
-        if self._bag.error is not None:
-            logger.error(f'the bag is incomplete: {self._bag.error!r}')
+        if self._bag.error is not None and self.failure is None:
+            self.failure = (f'the bag is incomplete: '
+                            f'{bag_writer.describe_error(self._bag.error, self._bag.path)}')
+            logger.error(self.failure)
+
+
+def _writers_summary(gaps: stamps.WriterGaps) -> str:
+    def one(writer: Any) -> str:
+        text = (f'{writer.gaps.gaps} stamp gaps (~{writer.gaps.missing} messages missing)')
+        if writer.first_stamp is not None:
+            text += f', stamps {_seconds(writer.first_stamp)} to {_seconds(writer.last_stamp)}'
+        return text
+    if len(gaps.writers) <= 1:
+        return ''.join(f', {one(w)}' for w in gaps.writers) or (
+            ', 0 stamp gaps (~0 messages missing)')
+    return f', {len(gaps.writers)} writers, counted apart: ' + '; '.join(
+        f'writer {i + 1}: {w.messages} messages, {one(w)}' for i, w in enumerate(gaps.writers))
 
 
 def parse_arguments(argv: list[str]) -> argparse.Namespace:
@@ -343,11 +513,31 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     parser.add_argument('-o', '--output', type=Path, default=None,
                         help='bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS); '
                              'it must not exist')
+    parser.add_argument('--use-sim-time', action='store_true',
+                        help='log each message at the sim time of the newest /clock received '
+                             'before it (as ros2 bag record --use-sim-time), not its receive '
+                             'time')
+    parser.add_argument('--no-robot', action='store_true',
+                        help='do not add /robot_description, /tf_static and /tf (computed from '
+                             'joint_states) to the bag')
     return parser.parse_args(remove_ros_args(argv)[1:])
 
 
+def robot_parameter_file(argv: list[str]) -> str | None:
+    """Return the last ``--params-file`` of the ROS arguments in `argv` (or None)."""
+    path, in_ros_args = None, False
+    for previous, arg in zip(argv, argv[1:]):
+        if previous == '--ros-args':
+            in_ros_args = True
+        elif previous == '--':
+            in_ros_args = False
+        if in_ros_args and previous == '--params-file':
+            path = arg
+    return path
+
+
 def main(args: list[str] | None = None) -> int:
-    """Record until Ctrl-C or SIGTERM; exit 1 if the output directory exists."""
+    """Record until Ctrl-C or SIGTERM; exit 1 if the output exists or a write fails."""
     argv = sys.argv if args is None else args
     options = parse_arguments(argv)
     output = options.output or Path(time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
@@ -356,11 +546,27 @@ def main(args: list[str] | None = None) -> int:
               'not overwriting it', file=sys.stderr, flush=True)
         return 1
     topics = options.topics or default_topics()
+    robot = None
+    if not options.no_robot:
+        try:
+            robot = load_config(robot_parameter_file(argv)).robot
+        except (ConfigError, OSError) as err:
+            print(f'[FATAL] parameter error: {err}', file=sys.stderr, flush=True)
+            return 2
+    recorders: list[BagRecorder] = []
+
+    def create() -> BagRecorder:
+        recorders.append(BagRecorder(output, topics, sim_time=options.use_sim_time,
+                                     robot=robot))
+        return recorders[-1]
+
     try:
-        return run_node(lambda: BagRecorder(output, topics), NODE_NAME, argv)
-    except WriterError as err:
-        print(f'[ERROR] bag_recorder: {err}', file=sys.stderr, flush=True)
+        code = run_node(create, NODE_NAME, argv)
+    except OSError as err:
+        print(f'[ERROR] bag_recorder: {bag_writer.describe_error(err, output)}',
+              file=sys.stderr, flush=True)
         return 1
+    return 1 if code == 0 and recorders and recorders[0].failure else code
 
 
 if __name__ == '__main__':

@@ -88,7 +88,7 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
     path = Path(path)
     if not (path / 'metadata.yaml').is_file():
         raise BagError(f'{path}: not a rosbag2 bag directory (no metadata.yaml); a recorder '
-                       'that was killed leaves none')
+                       f'that was killed leaves none: `biped_bag reindex {path}` rebuilds it')
     try:
         reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
         reader.open()
@@ -135,7 +135,8 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
                          msg.effort if len(msg.effort) else np.zeros(len(msg.name))))
         except Exception as err:  # rosbags raises several types for a truncated file
             raise BagError(f'{path}: the bag is truncated or corrupt ({err}); '
-                           f'{bar.n} of {total} messages read') from err
+                           f'{bar.n} of {total} messages read; `biped_bag reindex {path}` '
+                           'keeps what is whole') from err
         finally:
             bar.close()
     finally:

@@ -85,3 +85,63 @@ class StampGaps:
             return 0
         return sum(n * (round(s / self.min_step) - 1)
                    for s, n in self._steps.items() if self._is_gap(s))
+
+
+class _Writer:
+    """One writer's stream of stamps on a topic."""
+
+    def __init__(self) -> None:
+        self.gaps = StampGaps()
+        self.last_sequence = 0
+        self.messages = 0
+        self.first_stamp: int | None = None
+        self.last_stamp: int | None = None
+
+    def add(self, stamp: int, sequence: int) -> int | None:
+        self.messages += 1
+        self.last_sequence = sequence
+        if self.first_stamp is None:
+            self.first_stamp = stamp
+        self.last_stamp = stamp
+        return self.gaps.add(stamp)
+
+
+class WriterGaps:
+    """
+    Stamp gaps of one topic counted per writer, so a second publisher cannot fake gaps.
+
+    Two writers of `joint_states` (a stray fake plant) interleave two unrelated stamp
+    streams; counted as one, every switch looks like a gap. rclpy's message info carries no
+    writer id, but each writer numbers its samples 1, 2, 3... (the DDS publication sequence
+    number), so a sample continues the writer whose last number is the nearest below its
+    own (exactly one below, unless a sample was lost; among equals, the one with the nearest
+    stamp), and a sample numbered below every writer's last begins a new writer. Without
+    sequence numbers (0) every sample is taken as one writer's.
+    """
+
+    #: Further above a writer's last number than this, a sample is a new writer's.
+    _MAX_JUMP = 100_000
+
+    def __init__(self) -> None:
+        self.writers: list[_Writer] = []
+
+    def add(self, stamp: int, sequence: int) -> tuple[int, int | None]:
+        """Take a stamp [ns] with its sequence number; return (writer index, gap step)."""
+        best = None
+        if sequence > 0:
+            below = [(sequence - w.last_sequence,
+                      abs(stamp - (w.last_stamp if w.last_stamp is not None else stamp)), i)
+                     for i, w in enumerate(self.writers) if 0 < sequence - w.last_sequence
+                     <= self._MAX_JUMP]
+            best = min(below)[2] if below else None
+        elif self.writers:
+            best = 0
+        if best is None:
+            self.writers.append(_Writer())
+            best = len(self.writers) - 1
+        return best, self.writers[best].add(stamp, sequence)
+
+    @property
+    def gaps(self) -> int:
+        """Stamp gaps, summed over the writers."""
+        return sum(w.gaps.gaps for w in self.writers)

@@ -1,0 +1,166 @@
+"""
+The `/tf` and `/tf_static` that robot_state_publisher would publish, from joint positions.
+
+robot_state_publisher sends, for every joint state it receives, one TFMessage with the
+transform of each moving joint (parent link -> child link, stamped like the joint state),
+and once, on `/tf_static`, those of the fixed joints. tf2_msgs has no Python wheel here, so
+a recorder cannot run robot_state_publisher; :class:`RobotFrames` computes the same
+transforms from the robot's own Pinocchio model (a joint's transform is its placement
+times the rotation about its axis by q, which is what Pinocchio's forward kinematics
+composes) and writes the TFMessage bytes directly: the CDR layout of one message is fixed
+by the frame names, so a template serialised once with rosbags' CDR encoder is filled with
+the stamps and the 7 numbers of each transform, for a whole batch of states at once.
+
+Link names are those of the URDF (:mod:`biped_control.urdf`): ``torso``, ``{joint}_link``,
+``{leg}_toe``. Pure: no rclpy.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+from rosbags.typesys import Stores, get_typestore
+
+TF_TYPE = 'tf2_msgs/msg/TFMessage'
+ROOT_LINK = 'torso'
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_STAMP_SENTINEL = 0x1BAD0000   # sec of transform i is this + i in the template
+
+
+def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products of quaternions (..., 4) stored (x, y, z, w)."""
+    ax, ay, az, aw = np.moveaxis(a, -1, 0)
+    bx, by, bz, bw = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw,
+                     aw * bw - ax * bx - ay * by - az * bz], axis=-1)
+
+
+def _xyzw(rotation: np.ndarray) -> np.ndarray:
+    return np.asarray(pin.Quaternion(rotation).coeffs())   # Eigen order: x, y, z, w
+
+
+def _body_links(model: pin.Model) -> dict[int, str]:
+    links = {0: ROOT_LINK}
+    for frame in model.frames:
+        if frame.type == pin.FrameType.BODY:
+            links[frame.parentJoint] = frame.name
+    return links
+
+
+class _Template:
+    """A TFMessage with fixed frame names, serialised once; stamps and numbers in place."""
+
+    def __init__(self, pairs: Sequence[tuple[str, str]]) -> None:
+        types = _TYPESTORE.types
+        sentinels = 1e6 + np.arange(len(pairs) * 7, dtype=float).reshape(-1, 7) + 0.123456789
+        transforms = []
+        for i, (parent, child) in enumerate(pairs):
+            t = sentinels[i]
+            transforms.append(types['geometry_msgs/msg/TransformStamped'](
+                header=types['std_msgs/msg/Header'](
+                    stamp=types['builtin_interfaces/msg/Time'](sec=_STAMP_SENTINEL + i,
+                                                               nanosec=0),
+                    frame_id=parent),
+                child_frame_id=child,
+                transform=types['geometry_msgs/msg/Transform'](
+                    translation=types['geometry_msgs/msg/Vector3'](x=t[0], y=t[1], z=t[2]),
+                    rotation=types['geometry_msgs/msg/Quaternion'](x=t[3], y=t[4], z=t[5],
+                                                                   w=t[6]))))
+        data = bytes(_TYPESTORE.serialize_cdr(types[TF_TYPE](transforms=transforms), TF_TYPE))
+        self.bytes = np.frombuffer(data, dtype=np.uint8)
+        self.stamp_offsets = [self._find(data, np.array([_STAMP_SENTINEL + i, 0], '<i4'))
+                              for i in range(len(pairs))]
+        self.value_offsets = [self._find(data, sentinels[i]) for i in range(len(pairs))]
+
+    @staticmethod
+    def _find(data: bytes, values: np.ndarray) -> int:
+        pattern = values.tobytes()
+        offset = data.find(pattern)
+        if offset < 0 or data.rfind(pattern) != offset:
+            raise ValueError('TFMessage template: a sentinel is not found exactly once')
+        return offset
+
+    def fill(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
+        """Return the messages for stamps (N,) [ns] and values (N, n_transforms, 7)."""
+        n = len(stamps_ns)
+        rows = np.tile(self.bytes, (n, 1))
+        sec, nanosec = np.divmod(np.asarray(stamps_ns, dtype=np.int64), 1_000_000_000)
+        stamp = np.stack([sec.astype('<i4').view('<u4'), nanosec.astype('<u4')], axis=1)
+        stamp_bytes = np.ascontiguousarray(stamp).view(np.uint8).reshape(n, 8)
+        value_bytes = np.ascontiguousarray(values, dtype='<f8').view(np.uint8).reshape(
+            n, values.shape[1], 56)
+        for i, (s, v) in enumerate(zip(self.stamp_offsets, self.value_offsets)):
+            rows[:, s:s + 8] = stamp_bytes
+            rows[:, v:v + 56] = value_bytes[:, i]
+        return [row.tobytes() for row in rows]
+
+
+class RobotFrames:
+    """The transforms robot_state_publisher would send for a Pinocchio model's joints."""
+
+    def __init__(self, model: pin.Model) -> None:
+        """Read each joint's links, placement and axis, and each fixed frame, off `model`."""
+        links = _body_links(model)
+        self.joint_names = tuple(model.names[1:])
+        self._index = {name: i for i, name in enumerate(self.joint_names)}
+        pairs, translations, rotations, axes = [], [], [], []
+        for j in range(1, model.njoints):
+            joint = model.joints[j].extract()
+            if not hasattr(joint, 'axis'):
+                raise ValueError(f'joint {model.names[j]}: only revolute joints are supported')
+            placement = model.jointPlacements[j]
+            pairs.append((links[model.parents[j]], links[j]))
+            translations.append(placement.translation.copy())
+            rotations.append(_xyzw(placement.rotation))
+            axes.append(np.asarray(joint.axis, dtype=float))
+        #: (parent link, child link) of each moving joint, in joint order.
+        self.moving = tuple(pairs)
+        self._translations = np.array(translations)
+        self._rotations = np.array(rotations)
+        self._axes = np.array(axes)
+        static_pairs, static_values = [], []
+        for frame in model.frames:
+            if frame.type == pin.FrameType.OP_FRAME and frame.name.endswith('_toe'):
+                static_pairs.append((links[frame.parentJoint], frame.name))
+                static_values.append(np.concatenate([frame.placement.translation,
+                                                     _xyzw(frame.placement.rotation)]))
+        #: (parent link, child link) of each fixed joint (the toes).
+        self.fixed = tuple(static_pairs)
+        self._static_values = np.array(static_values)
+        self._moving = _Template(self.moving)
+        self._static = _Template(self.fixed)
+
+    def joint_values(self, positions: np.ndarray) -> np.ndarray:
+        """Return the transforms (N, n_joints, 7) (xyz [m], quaternion xyzw) for q (N, n)."""
+        q = np.atleast_2d(np.asarray(positions, dtype=float))
+        half = 0.5 * q[..., None]
+        turn = np.concatenate([np.sin(half) * self._axes, np.cos(half)], axis=-1)
+        rotation = _quaternion_product(np.broadcast_to(self._rotations, turn.shape), turn)
+        translation = np.broadcast_to(self._translations, (*q.shape, 3))
+        return np.concatenate([translation, rotation], axis=-1)
+
+    def order(self, names: Sequence[str]) -> np.ndarray:
+        """Return the columns of a JointState's `names` for the model's joints (or KeyError)."""
+        missing = [name for name in self.joint_names if name not in names]
+        if missing:
+            raise KeyError(f'joint states lack {", ".join(missing)}')
+        position = {name: i for i, name in enumerate(names)}
+        return np.array([position[name] for name in self.joint_names])
+
+    def tf_messages(self, stamps_ns: np.ndarray, positions: np.ndarray) -> list[bytes]:
+        """Serialize one /tf TFMessage per state: stamps (N,) [ns], q (N, n) in model order."""
+        return self._moving.fill(np.asarray(stamps_ns), self.joint_values(positions))
+
+    def tf_static_message(self, stamp_ns: int) -> bytes:
+        """Serialize the /tf_static TFMessage of the fixed joints, stamped `stamp_ns`."""
+        return self._static.fill(np.array([stamp_ns]), self._static_values[None])[0]
+
+
+def string_message(text: str) -> bytes:
+    """Serialize a std_msgs/String (the `robot_description` message)."""
+    msg = _TYPESTORE.types['std_msgs/msg/String'](data=text)
+    return bytes(_TYPESTORE.serialize_cdr(msg, 'std_msgs/msg/String'))
