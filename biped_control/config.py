@@ -139,6 +139,15 @@ class RobotDescription:
         low=-360.0, high=360.0)
     gravity: float = _spec('magnitude of gravity along -z of the torso frame', 'm/s^2',
                            low=0.0, high=100.0)
+    joint_effort_limit: float = _spec(
+        "every joint's actuator torque limit: the URDF's <limit effort>, the plant's clamp "
+        "and the ceiling of the controller's torque_limit", 'N*m', positive=True, high=1e4)
+    joint_velocity_limit: float = _spec(
+        "every joint's speed limit: the URDF's <limit velocity>; no plan may exceed it",
+        'rad/s', positive=True, high=1e3)
+    joint_acceleration_limit: float = _spec(
+        "every joint's acceleration limit; no plan may exceed it", 'rad/s^2', positive=True,
+        high=1e6)
 
     def __post_init__(self) -> None:
         """Check the relations between fields that single-field rules cannot."""
@@ -206,8 +215,12 @@ class PlantConfig:
     controller_wait: float = _spec('lockstep: wait this long at start-up for a controller '
                                    'before running the passive dynamics', 's (wall)',
                                    low=0.0, high=3600.0)
-    timeout_damping: float = _spec('joint damping applied while commands are missing',
+    timeout_damping: float = _spec('lone plant: joint damping of the passive dynamics',
                                    'N*m*s/rad', low=0.0, high=100.0)
+    hold_frequency_hz: float = _spec(
+        'realtime mode, commands older than command_timeout: the plant holds the position '
+        'it had then, gravity compensated, critically damped at this natural frequency',
+        'Hz', positive=True, high=100.0)
     viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
     hard_stop_margin_deg: float = _spec('hard stops sit this far outside the joint limits',
                                         'deg', low=0.0, high=90.0)
@@ -237,8 +250,16 @@ class ControllerConfig:
                                  '1/s^3', low=0.0, high=1e9)
     integral_limit: float = _spec('anti-windup clamp on each integrated error', 'rad*s',
                                   low=0.0, high=100.0)
-    torque_limit: float = _spec('symmetric torque saturation of every joint', 'N*m',
-                                positive=True, high=1e4)
+    torque_limit: float = _spec('symmetric torque saturation of every joint, at most the '
+                                'joint_effort_limit', 'N*m', positive=True, high=1e4)
+    timestep: float = _spec("period of the states answered (the plant's timestep): the "
+                            'gains must keep this sampled loop stable', 's', positive=True,
+                            high=0.1)
+    reengage_gap: float = _spec('a gap this long between answered states (or a restart, '
+                                'a reset) re-engages: the reference blends from the '
+                                'measured state back onto the plan', 's', positive=True,
+                                high=60.0)
+    reengage_duration: float = _spec('duration of that blend', 's', positive=True, high=60.0)
     model_mass_scale: float = _spec("factor on the controller model's link masses",
                                     positive=True, high=100.0)
     state_timeout: float = _spec('time without joint_states before the controller warns '

@@ -116,19 +116,16 @@ def _add_link(robot: ET.Element, link: LinkSpec, radius: float) -> None:
                   length=xml_number(np.linalg.norm(link.segment)))
 
 
-def build_urdf(description: RobotDescription, *, torque_limit: float,
-               velocity_limit: float = 10.0) -> str:
+def build_urdf(description: RobotDescription) -> str:
     """
     Return the URDF XML text of the biped.
 
-    `torque_limit` [N m] (the controller's saturation, ``ControllerConfig.torque_limit``)
-    and `velocity_limit` [rad/s] fill every revolute joint's ``<limit effort velocity>``;
-    position limits [rad] come from the description.
+    Every revolute joint's ``<limit>`` is the description's: position limits [rad],
+    ``effort`` = ``joint_effort_limit`` [N m] (the torque the plant clamps commands to) and
+    ``velocity`` = ``joint_velocity_limit`` [rad/s].
     """
-    if not torque_limit > 0.0:
-        raise ValueError(f'torque_limit: must be > 0, got {torque_limit}')
-    if not velocity_limit > 0.0:
-        raise ValueError(f'velocity_limit: must be > 0, got {velocity_limit}')
+    torque_limit = description.joint_effort_limit
+    velocity_limit = description.joint_velocity_limit
     robot = ET.Element('robot', name=_ROBOT_NAME)
     torso = ET.SubElement(robot, 'link', name=_ROOT_LINK)
     visual = ET.SubElement(torso, 'visual')

@@ -3,6 +3,12 @@ The MuJoCo plant: the biped's physics, stepped with joint torques.
 
 There is no controller in here: the plant takes torques and reports state, as a real robot
 would. The same class runs inside the in-process closed loop and inside the plant node.
+
+Like a real drive, the plant limits what it applies: every command is clamped to the
+description's ``joint_effort_limit`` (the URDF's ``<limit effort>``), and :meth:`step` tells
+which joints were clamped. A huge command therefore cannot blow the simulation up. Like a
+drive's position-hold mode, :meth:`hold_torque` gives the torque that keeps a posture while
+commands are missing.
 """
 
 from __future__ import annotations
@@ -43,7 +49,16 @@ class MujocoPlant:
             description = description.with_mass_scale(config.plant_mass_scale)
         self.model = load_model(description, timestep=config.timestep,
                                 hard_stop_margin_deg=config.hard_stop_margin_deg)
+        # The actuators' range is the joints' effort limit: MuJoCo clamps what it applies
+        # also when a loop writes `command` directly (this model is a copy of our own).
+        self.effort_limit = description.joint_effort_limit
+        self.model.actuator_ctrllimited[:] = 1
+        self.model.actuator_ctrlrange[:] = (-self.effort_limit, self.effort_limit)
         self.data = mujoco.MjData(self.model)
+        n = self.model.nv
+        self._upper, self._lower = np.full(n, self.effort_limit), np.full(n, -self.effort_limit)
+        self._clamped = np.zeros(n, dtype=bool)
+        self._hold_acc, self._hold = np.zeros(n), np.zeros(n)
         # Views of the command inputs, taken once (each attribute access builds a new view).
         self._ctrl, self._qfrc_applied = self.data.ctrl, self.data.qfrc_applied
         self.timestep = config.timestep
@@ -93,10 +108,37 @@ class MujocoPlant:
             return np.zeros(self.model.nv)
         return disturbance_torque(self.disturbance_amplitude, self.data.qpos)
 
-    def step(self, tau: np.ndarray) -> None:
-        """Apply joint torques `tau` (10,) [N m] (plus the disturbance) for one timestep."""
-        self._ctrl[:] = tau
+    def step(self, tau: np.ndarray) -> np.ndarray:
+        """
+        Apply joint torques `tau` (10,) [N m], clamped, (plus the disturbance) for one step.
+
+        The torque applied is :attr:`command` afterwards, `tau` clamped to
+        +-``effort_limit``. Returns the (10,) bool mask of the clamped joints (scratch,
+        overwritten by the next call).
+        """
+        np.maximum(tau, self._lower, out=self._ctrl)
+        np.minimum(self._ctrl, self._upper, out=self._ctrl)
+        np.not_equal(self._ctrl, tau, out=self._clamped)
         self.step_command()
+        return self._clamped
+
+    def hold_torque(self, q_hold: np.ndarray, frequency_hz: float) -> np.ndarray:
+        """
+        Return the torque (10,) [N m] that holds posture `q_hold` [rad] (a scratch array).
+
+        ``M(q) (wn^2 (q_hold - q) - 2 wn qd) + bias(q, qd)`` with wn = 2 pi `frequency_hz`:
+        gravity and Coriolis terms compensated, the error critically damped, from MuJoCo's
+        own model at the current state. Its speed decays without overshoot, so holding
+        cannot wind up energy, whatever the posture.
+        """
+        mujoco.mj_forward(self.model, self.data)
+        wn = 2.0 * np.pi * frequency_hz
+        np.subtract(q_hold, self.data.qpos, out=self._hold_acc)
+        self._hold_acc *= wn * wn
+        self._hold_acc -= 2.0 * wn * self.data.qvel
+        mujoco.mj_mulM(self.model, self.data, self._hold, self._hold_acc)
+        self._hold += self.data.qfrc_bias
+        return self._hold
 
     def step_command(self) -> None:
         """Apply :attr:`command` (plus the disturbance) for one timestep."""

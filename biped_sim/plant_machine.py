@@ -24,15 +24,20 @@ Phases (:class:`Phase`):
   answers to lone states are dropped until none has come for one ``command_timeout``; then
   lockstep starts.
 - ``REALTIME``: the node's stepping thread calls :meth:`~PlantMachine.realtime_step` at each
-  wall-clock deadline; it applies the latest valid command, or the safe torque once that is
-  older than ``command_timeout``.
+  wall-clock deadline; it applies the latest valid command, or, once that is older than
+  ``command_timeout``, holds the posture of that moment (gravity compensated, critically
+  damped at ``hold_frequency_hz``: :meth:`~biped_sim.plant.MujocoPlant.hold_torque`). A
+  starved controller thus finds the robot where it left it, at rest: zero torque would let
+  the legs fall and gather speed, which the controller would then meet with a slam.
 - ``ENDED``: ``end_time`` reached; nothing steps any more.
 
 Orthogonal to the phase, :meth:`~PlantMachine.pause` holds stepping and publishing, and
 :meth:`~PlantMachine.reset` returns to the initial pose at rest, t = 0 (in lockstep after
 the answer in flight, so that it cannot answer the new state). A refused command (the node
 passes None) is answered by applying the last valid one. Every step goes through one place,
-:meth:`PlantMachine._advance`. The machine is not thread-safe: the node serialises its calls.
+:meth:`PlantMachine._advance`, which clamps the torque to the joints' effort limit, reports
+the torque applied and warns (throttled) while it clamps. The machine is not thread-safe: the
+node serialises its calls.
 """
 
 from __future__ import annotations
@@ -107,6 +112,8 @@ class PlantMachine:
         self._dt_ns = int(round(config.timestep * 1e9))
         self._end_k = round(config.end_time / config.timestep) if config.end_time > 0 else None
         self._damping = -config.timeout_damping
+        self._hold_hz = config.hold_frequency_hz
+        self._names = tuple(plant.model.joint(k).name for k in range(n))
         self._rtf = config.real_time_factor
 
         self.phase = Phase.WAITING
@@ -122,6 +129,7 @@ class PlantMachine:
         self._safe = np.zeros(n)            # N m, the safe-behaviour torque
         self._initial_q = np.zeros(n)       # rad, the pose of t = 0
         self._plan_q: np.ndarray | None = None    # rad, the first knot of the latest plan
+        self._hold_q: np.ndarray | None = None    # rad, realtime: the posture held, if any
         self._created = clock()
         self.start_wall = math.nan
         self.last_step_wall = math.nan
@@ -244,15 +252,20 @@ class PlantMachine:
         now = self._clock()
         timeout = self.config.command_timeout
         if now - self._command_wall <= timeout:
+            if self._hold_q is not None:
+                self._hold_q = None
+                self._log.info(f'commands resumed at t = {self.time:.3f} s: hold released')
             self._advance(self._last_valid)
             return True
+        if self._hold_q is None:
+            self._hold_q = self.plant.q.copy()
         # Warn of a matched controller only once it has been silent for a timeout (not on the
         # first steps, before its first answer could arrive).
         silent = now - max(self._command_wall, self.start_wall)
         if silent > timeout and self._matched():
-            self._throttled.warning(f'no command for {silent:.3f} s: zero torque + damping',
-                                    key='silent')
-        self._safe_step()
+            self._throttled.warning(f'no command for {silent:.3f} s: holding the posture of '
+                                    f't = {self.time:.3f} s', key='silent')
+        self._advance(self.plant.hold_torque(self._hold_q, self._hold_hz))
         return True
 
     def slipped(self, lag: float) -> None:
@@ -340,12 +353,23 @@ class PlantMachine:
         if self._end_k is not None and self.k >= self._end_k:
             self._finish()
             return
-        self.plant.step(tau)
+        clamped = self.plant.step(tau)
         self.k += 1
         self.steps += 1
         self.last_step_wall = self._clock()
-        self._effort[:] = tau
+        self._effort[:] = self.plant.command
+        if clamped.any():
+            self._warn_clamped(tau, clamped)
         self.publish()
+
+    def _warn_clamped(self, tau: np.ndarray, clamped: np.ndarray) -> None:
+        """Warn (throttled) that commands beyond the effort limit were clamped."""
+        if not self._throttled.due('clamped'):
+            return
+        joints = ', '.join(f'{name} {value:.3g}' for name, value, hit
+                           in zip(self._names, tau, clamped) if hit)
+        self._log.warning(f'clamped commands to the effort limit +-{self.plant.effort_limit:g} '
+                          f'N*m: {joints} N*m')
 
     def _safe_step(self) -> None:
         """One step of the safe behaviour: zero torque + joint damping."""
@@ -356,6 +380,7 @@ class PlantMachine:
         """Back to the initial pose at rest, t = 0 (nothing published)."""
         self.plant.reset(self._initial_q)
         self.k = 0
+        self._hold_q = None
         self._effort[:] = 0.0
         self._pending = None
         self._reset_requested = False

@@ -41,6 +41,12 @@
     joint_upper_limits_deg: [45.0, 100.0, 45.0, 120.0, 40.0]
     # Magnitude of gravity [m/s^2], acting along -z of the torso frame.
     gravity: 9.81
+    # Every joint's actuator limits: the URDF's <limit effort velocity>; the plant clamps
+    # every command to the effort limit, the controller's torque_limit may not exceed it,
+    # and no plan may exceed the speed or acceleration limit.
+    joint_effort_limit: 20.0        # N*m
+    joint_velocity_limit: 10.0      # rad/s
+    joint_acceleration_limit: 100.0  # rad/s^2
 
 mujoco_plant:
   ros__parameters:
@@ -50,7 +56,11 @@ mujoco_plant:
     command_timeout: 0.05       # s (wall) without a command before the safe behaviour
     # Lockstep: at start-up wait this long (wall) for a controller before running passive.
     controller_wait: 10.0       # s
-    timeout_damping: 0.05       # N*m*s/rad joint damping applied while commands are missing
+    timeout_damping: 0.05       # N*m*s/rad joint damping of the lone plant's passive dynamics
+    # Realtime, commands older than command_timeout: hold the position of that moment
+    # (gravity compensated, critically damped at this frequency) instead of letting the legs
+    # fall: a starved controller then finds the robot where it left it.
+    hold_frequency_hz: 5.0      # Hz
     viewer: false
     # The sweep starts and ends exactly on the joint limits, so the hard stops sit this far
     # outside them [deg]; otherwise a constraint force fights the controller at both ends.
@@ -84,7 +94,15 @@ computed_torque_controller:
     damping_ratio: 1.0
     integral_gain: 0.0          # 1/s^3, 0 = partitioned PD (the paper's law)
     integral_limit: 0.05        # rad*s, anti-windup clamp on the integrated error
-    torque_limit: 20.0          # N*m, symmetric saturation of every joint
+    torque_limit: 20.0          # N*m, symmetric saturation, at most joint_effort_limit
+    # The plant's timestep [s]: the gains must keep the sampled loop stable (f_n below half
+    # of the Jury limit, 65.9 Hz at 1 kHz and zeta = 1); -p timestep:=... sets both nodes.
+    timestep: 0.001
+    # After a gap of this much sim time between answered states, a restart or a reset, the
+    # reference blends from the measured state (position, velocity, the acceleration of the
+    # torque applied) back onto the plan over reengage_duration: no torque step.
+    reengage_gap: 0.02          # s
+    reengage_duration: 0.5      # s
     # The controller's model masses = link_masses * model_mass_scale (mismatch studies).
     model_mass_scale: 1.0
     state_timeout: 0.1          # s (wall) without joint_states before a warning

@@ -255,7 +255,7 @@ def test_quaternion_conversion():
 # -- URDF ----------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def urdf_text(config) -> str:
-    return build_urdf(config.robot, torque_limit=config.controller.torque_limit)
+    return build_urdf(config.robot)
 
 
 @pytest.fixture(scope='module')
@@ -331,9 +331,10 @@ def test_urdf_frames_coincide(urdf_model, robot, description):
 
 
 def test_urdf_limits(config, description):
-    """Position limits from the description; effort and velocity from the arguments."""
-    model = pin.buildModelFromXML(build_urdf(description, torque_limit=7.5,
-                                             velocity_limit=3.25))
+    """Position, effort and velocity limits are the description's."""
+    changed = dataclasses.replace(description, joint_effort_limit=7.5,
+                                  joint_velocity_limit=3.25)
+    model = pin.buildModelFromXML(build_urdf(changed))
     idx = _urdf_index(model, description)
     np.testing.assert_array_equal(model.lowerPositionLimit[idx],
                                   np.tile(description.lower_limits, 2))
@@ -341,11 +342,9 @@ def test_urdf_limits(config, description):
                                   np.tile(description.upper_limits, 2))
     np.testing.assert_array_equal(model.effortLimit, 7.5)
     np.testing.assert_array_equal(model.velocityLimit, 3.25)
-    configured = ET.fromstring(build_urdf(description,
-                                          torque_limit=config.controller.torque_limit))
-    for limit in configured.iter('limit'):
+    for limit in ET.fromstring(build_urdf(config.robot)).iter('limit'):
         assert (limit.get('effort'), limit.get('velocity')) == (
-            repr(config.controller.torque_limit), '10.0')
+            repr(config.robot.joint_effort_limit), repr(config.robot.joint_velocity_limit))
 
 
 def test_urdf_structure(urdf_text, description):
@@ -416,7 +415,7 @@ def test_models_follow_a_changed_description(config, description, mjcf_options):
             np.testing.assert_allclose(data.site(f'{leg}_toe').xpos,
                                        robot.fk(q[robot.leg_slice(leg)], leg)[:3, 3],
                                        rtol=0.0, atol=1e-15)
-    urdf = build_urdf(changed, torque_limit=config.controller.torque_limit)
+    urdf = build_urdf(changed)
     assert _check_urdf_model(pin.buildModelFromXML(urdf), robot, 12) < RTOL
 
 

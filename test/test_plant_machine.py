@@ -4,7 +4,9 @@ The plant's step machine driven directly, without DDS: a clock of the test's own
 Truths: a :class:`MujocoPlant` built from the same description and stepped in process with
 the same torques (the machine must reproduce it bit for bit), the lockstep rules of
 DESIGN.md section 2 (one state per answer, never a step without one, stamps k * timestep),
-the passive-dynamics torque -damping * qd, and real time x real_time_factor for the pacer.
+the passive-dynamics torque -damping * qd, real time x real_time_factor for the pacer,
+Pinocchio's gravity torque for the realtime hold, and the effort limit of the description for
+the clamp.
 """
 
 from __future__ import annotations
@@ -14,10 +16,12 @@ import pytest
 
 from biped_control import load_config
 from biped_control.config import with_changes
+from biped_control.robot import Robot
 from biped_sim.plant import MujocoPlant
 from biped_sim.plant_machine import MAX_LAG, Phase, PlantMachine
 
 CONFIG = load_config()
+ROBOT = Robot(CONFIG.robot)
 N = 10
 
 
@@ -230,7 +234,7 @@ def test_end_time_stops_stepping_for_good():
 @pytest.mark.parametrize('fresh', [True, False])
 def test_realtime_applies_the_latest_command_while_it_is_fresh(fresh):
     rig = Rig(mode='realtime')
-    rig.start()
+    rig.start(Q0)
     assert rig.machine.phase is Phase.REALTIME and rig.out.states == []
     rig.machine.publish()
     rig.machine.accept(np.full(N, 0.1))
@@ -241,8 +245,54 @@ def test_realtime_applies_the_latest_command_while_it_is_fresh(fresh):
     if fresh:
         np.testing.assert_array_equal(effort, np.full(N, 0.1))
     else:
-        np.testing.assert_array_equal(effort, np.zeros(N))    # damping at rest
-        assert 'zero torque + damping' in rig.log.text()
+        # At rest the hold is gravity compensation: Pinocchio's G(q) of the same model.
+        np.testing.assert_allclose(effort, ROBOT.gravity(Q0), rtol=1e-9, atol=1e-12)
+        assert 'holding the posture of t = 0.000 s' in rig.log.text()
+
+
+def test_a_starved_realtime_controller_finds_the_robot_where_it_left_it():
+    """Commands stop mid-motion: the plant brakes and holds that posture, it does not fall."""
+    rig = Rig(mode='realtime')
+    rig.start(Q0)
+    rig.machine.publish()
+    rig.machine.accept(np.zeros(N))
+    for _ in range(30):                         # 30 ms of zero torque: the legs start to fall
+        rig.machine.realtime_step()
+    left = rig.machine.plant.q.copy()
+    assert np.abs(rig.machine.plant.qd).max() > 0.1
+    rig.clock.now += 2 * rig.config.command_timeout
+    speeds = []
+    for _ in range(2000):                       # 2 s without a command
+        rig.machine.realtime_step()
+        speeds.append(np.abs(rig.machine.plant.qd).max())
+    # Critically damped towards the posture of the moment the commands went stale.
+    assert max(speeds) <= speeds[0] + 1e-9, 'the hold gathered speed'
+    np.testing.assert_allclose(rig.machine.plant.q, left, atol=1e-6)
+    assert speeds[-1] < 1e-6
+    rig.machine.accept(np.full(N, 0.01))        # commands again: applied as they come
+    rig.machine.realtime_step()
+    np.testing.assert_array_equal(rig.out.states[-1][3], np.full(N, 0.01))
+    assert 'hold released' in rig.log.text()
+
+
+def test_commands_beyond_the_effort_limit_are_clamped_reported_and_warned():
+    rig = Rig()
+    rig.start(Q0)
+    limit = CONFIG.robot.joint_effort_limit
+    huge = np.array([1e6, -1e6, 1e12, -1e12, 0.5, 30.0, -limit, limit, 0.0, 1e300])
+    applied = np.clip(huge, -limit, limit)
+    for _ in range(3):
+        rig.machine.command(huge)
+    expected = reference_run(Q0, [applied] * 3)
+    for k in (1, 2, 3):
+        np.testing.assert_array_equal(rig.out.states[k][3], applied)
+        np.testing.assert_array_equal(rig.out.states[k][1], expected[k][0])
+    assert np.isfinite(rig.machine.plant.qd).all()
+    warnings = [text for level, text in rig.log.lines if 'clamped' in text]
+    assert len(warnings) == 1, 'the warning is throttled'
+    assert warnings[0].startswith(f'clamped commands to the effort limit +-{limit:g} N*m: '
+                                  'right_hip_pitch 1e+06, right_hip_yaw -1e+06')
+    assert 'left_hip_pitch 30' in warnings[0] and 'left_hip_roll' not in warnings[0]
 
 
 def test_real_time_factor_reports():

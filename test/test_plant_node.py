@@ -497,8 +497,16 @@ def test_realtime_factor_one(tmp_path, spin):
               if not np.array_equal(s.effort, command)]
     assert not missed, f'{len(missed)} states without the latest command: {missed[:8]}'
     assert 'no command for' in log          # the matched probe went silent after 1 s
-    for prev, cur in zip(states[-100:], states[-99:]):
-        np.testing.assert_array_equal(cur.effort, -DAMPING * prev.qd)
+    # Then the plant holds the posture of the last state with the command, by
+    # MujocoPlant.hold_torque, clamped (the same torque from an in-process plant).
+    stale = next(i for i in range(first, len(states))
+                 if not np.array_equal(states[i].effort, command))
+    twin, q_hold = MujocoPlant(CONFIG.robot, CONFIG.plant), states[stale - 1].q
+    limit = CONFIG.robot.joint_effort_limit
+    for prev, cur in zip(states[stale - 1:], states[stale:]):
+        twin.reset(prev.q, prev.qd)
+        hold = np.clip(twin.hold_torque(q_hold, CONFIG.plant.hold_frequency_hz), -limit, limit)
+        np.testing.assert_allclose(cur.effort, hold, rtol=0.0, atol=1e-9)
     rtf, _ = run_summary(log)
     print(f'realtime x1: achieved real-time factor {rtf:.3f}, observed {rate:.3f}')
     # A stall of the shared machine longer than 0.5 s is slipped (logged), not caught up.
