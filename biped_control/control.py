@@ -13,6 +13,15 @@ disturbance is more, integral control can be added") has anti-windup: each integ
 is clamped to +-integral_limit and is not integrated further while its joint is saturated in
 the direction that would wind it up. The PID error dynamics ``s^3 + K_v s^2 + K_p s + K_i``
 are stable for ``0 < K_i < K_v K_p``.
+
+Gain limit of the sampled loop: with an exact model the law leaves ``e'' = -K_p e - K_v e'``;
+with the torque held over each step and MuJoCo's semi-implicit Euler, one step maps (e, e')
+by ``A = [[1 - K_p h^2, h (1 - K_v h)], [-K_p h, 1 - K_v h]]`` (h the timestep). With
+``x = wn h``: det A = 1 - 2 zeta x and trace A = 2 - 2 zeta x - x^2, and Jury's test gives
+stability iff ``x < 1 / zeta`` and ``4 - 4 zeta x - x^2 > 0``; for zeta = 1 that is
+``wn h < 2 (sqrt 2 - 1)``, f_n < 131.85 Hz at 1 kHz (:func:`gain_limit_hz`). The controller
+node refuses gains above :data:`GAIN_MARGIN` of it (:func:`check_gains`): a model mismatch,
+the integral term and a realtime loop's delay all lower the real limit.
 """
 
 from __future__ import annotations
@@ -23,11 +32,60 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from biped_control.config import ControllerConfig
+from biped_control.config import ControllerConfig, RobotDescription
 from biped_control.robot import Robot
 from biped_control.ros.topics import TERM_NAMES
+from biped_control.trajectory import Trajectory, check_limits
 
-#: Row order of the torque terms (the `torque_terms` topic and the paper's figs. 9-11).
+#: Fraction of the sampled loop's stability limit that the gains may use.
+GAIN_MARGIN = 0.5
+
+
+def gain_limit_hz(timestep: float, damping_ratio: float) -> float:
+    """Highest stable natural frequency [Hz] of the sampled exact-model loop (Jury's test)."""
+    zeta = damping_ratio
+    # 4 - 4 zeta x - x^2 = 0  ->  x = -2 zeta + 2 sqrt(zeta^2 + 1); and x < 1 / zeta.
+    x = min(-2.0 * zeta + 2.0 * math.sqrt(zeta ** 2 + 1.0), 1.0 / zeta)
+    return x / (2.0 * math.pi * timestep)
+
+
+def check_gains(natural_frequency_hz: float, damping_ratio: float, timestep: float) -> None:
+    """
+    Raise ValueError, naming the limit, if the gains leave the stable region with margin.
+
+    The limit is :data:`GAIN_MARGIN` times :func:`gain_limit_hz` at `timestep` [s] and
+    `damping_ratio`; `natural_frequency_hz` [Hz] must stay below it.
+    """
+    limit = gain_limit_hz(timestep, damping_ratio)
+    allowed = GAIN_MARGIN * limit
+    if not natural_frequency_hz < allowed:
+        raise ValueError(
+            f'natural_frequency_hz: {natural_frequency_hz:g} Hz is not below {allowed:.2f} Hz, '
+            f'{GAIN_MARGIN:g} of the sampled loop\'s stability limit {limit:.2f} Hz at '
+            f'timestep {timestep:g} s and damping_ratio {damping_ratio:g} (Jury\'s test)')
+
+
+def check_plan(plan: Trajectory, description: RobotDescription) -> None:
+    """
+    Raise TrajectoryLimitError, naming joint, time and limit, if `plan` leaves the limits.
+
+    The limits are the description's: joint positions, ``joint_velocity_limit`` and
+    ``joint_acceleration_limit``, sampled every millisecond and at every knot
+    (:func:`biped_control.trajectory.check_limits`). The controller refuses such a plan and
+    the planner never publishes one.
+    """
+    check_limits(plan, np.tile(description.lower_limits, 2),
+                 np.tile(description.upper_limits, 2),
+                 velocity_limit=description.joint_velocity_limit,
+                 acceleration_limit=description.joint_acceleration_limit,
+                 joint_names=description.joint_names)
+
+
+def check_torque_limit(torque_limit: float, description: RobotDescription) -> None:
+    """Raise ValueError if the saturation `torque_limit` [N m] exceeds the effort limit."""
+    if torque_limit > description.joint_effort_limit:
+        raise ValueError(f'torque_limit: {torque_limit:g} N*m exceeds the joints\' effort '
+                         f'limit {description.joint_effort_limit:g} N*m (joint_effort_limit)')
 
 
 @dataclass(frozen=True)

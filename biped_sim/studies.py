@@ -8,19 +8,14 @@ plant and law as the pipeline) over those scenarios and find the gain limit;
 :func:`run_discussion_study` puts it all in the section `biped_report --study` adds to a
 report (:func:`biped_control.report.build.build_report` draws and renders it).
 
-Gain limit, analytically: with an exact model the law leaves the error dynamics
-``e'' = -K_p e - K_v e'``; sampled with the torque held over each step and MuJoCo's
-semi-implicit Euler, one step maps (e, e') by ``A = [[1 - K_p h^2, h (1 - K_v h)],
-[-K_p h, 1 - K_v h]]`` (h the timestep). With ``K_p = wn^2``, ``K_v = 2 zeta wn`` and
-``x = wn h``: det A = 1 - 2 zeta x and trace A = 2 - 2 zeta x - x^2, and Jury's test gives
-stability iff ``x < 1 / zeta`` and ``4 - 4 zeta x - x^2 > 0``. For zeta = 1 that is
-``wn h < 2 (sqrt 2 - 1) = 0.828``, i.e. f_n < 131.8 Hz at 1 kHz.
+Gain limit: analytically by Jury's test of the sampled exact-model error dynamics
+(:func:`biped_control.control.gain_limit_hz`, f_n < 131.85 Hz at 1 kHz and zeta = 1), and by
+bisection of the simulated closed loop (:func:`find_gain_limit_hz`).
 """
 
 from __future__ import annotations
 
 import contextlib
-import math
 import time
 from dataclasses import dataclass
 from typing import Any, Iterator
@@ -29,6 +24,7 @@ import mujoco
 import numpy as np
 
 from biped_control.config import BipedConfig, with_changes
+from biped_control.control import gain_limit_hz
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable
 from biped_sim.closed_loop import ClosedLoopResult, run_closed_loop
@@ -88,14 +84,6 @@ def run_scenario(config: BipedConfig, scenario: Scenario) -> ScenarioResult:
 def run_study(config: BipedConfig) -> list[ScenarioResult]:
     """Every scenario of SCENARIOS."""
     return [run_scenario(config, scenario) for scenario in SCENARIOS]
-
-
-def analytic_gain_limit_hz(timestep: float, damping_ratio: float) -> float:
-    """Highest stable natural frequency [Hz] of the sampled exact-model loop (Jury's test)."""
-    zeta = damping_ratio
-    # 4 - 4 zeta x - x^2 = 0  ->  x = -2 zeta + 2 sqrt(zeta^2 + 1); and x < 1 / zeta.
-    x = min(-2.0 * zeta + 2.0 * math.sqrt(zeta ** 2 + 1.0), 1.0 / zeta)
-    return x / (2.0 * math.pi * timestep)
 
 
 def is_stable(config: BipedConfig, natural_frequency_hz: float, duration: float = 0.5,
@@ -159,7 +147,7 @@ def run_discussion_study(config: BipedConfig) -> dict[str, Any]:
         results = run_study(config)
         study_s = time.perf_counter() - start
         timestep, zeta = config.plant.timestep, config.controller.damping_ratio
-        analytic = analytic_gain_limit_hz(timestep, zeta)
+        analytic = gain_limit_hz(timestep, zeta)
         gain_start = time.perf_counter()
         simulated = find_gain_limit_hz(config)
         gain_s = time.perf_counter() - gain_start

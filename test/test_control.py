@@ -1,4 +1,8 @@
-"""The computed-torque law against the model it inverts, and its saturation and integrator."""
+"""
+The computed-torque law against the model it inverts, its saturation and integrator, and the
+checks of gains, torque limit and plans (against the one-step map's eigenvalues and the
+description's limits).
+"""
 
 import dataclasses
 import math
@@ -8,8 +12,13 @@ import pinocchio as pin
 import pytest
 
 from biped_control import load_config, load_robot
-from biped_control.control import ComputedTorqueController, Gains, stack_state
+from biped_control.config import with_changes
+from biped_control.control import (
+    GAIN_MARGIN, ComputedTorqueController, Gains, check_gains, check_plan, check_torque_limit,
+    gain_limit_hz, stack_state)
 from biped_control.ros.topics import TERM_NAMES
+from biped_control.scenarios import paper_sweep
+from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 
 @pytest.fixture(scope='module')
@@ -139,3 +148,67 @@ def test_torque_is_rnea_of_the_servo_in_its_documented_order(robot, rng):
         np.testing.assert_array_equal(rows[3], expected)
         np.testing.assert_array_equal(torque, expected)
         np.testing.assert_array_equal(saturated, np.abs(expected) == 2.0)
+
+
+def _error_step_matrix(natural_frequency_hz, damping_ratio, h):
+    """One semi-implicit Euler step of e'' = -K_p e - K_v e' (torque held over the step)."""
+    wn = 2 * math.pi * natural_frequency_hz
+    kp, kv = wn ** 2, 2 * damping_ratio * wn
+    return np.array([[1 - kp * h ** 2, h * (1 - kv * h)], [-kp * h, 1 - kv * h]])
+
+
+@pytest.mark.parametrize('zeta', [0.3, 0.7, 1.0, 2.0, 5.0])
+@pytest.mark.parametrize('h', [1e-3, 5e-4])
+def test_gain_limit_is_where_the_sampled_error_dynamics_lose_stability(zeta, h):
+    """Truth: the spectral radius of the one-step map, not the closed-form Jury bound."""
+    limit = gain_limit_hz(h, zeta)
+    radius = [max(abs(np.linalg.eigvals(_error_step_matrix(f, zeta, h))))
+              for f in (0.999 * limit, 1.001 * limit)]
+    assert radius[0] < 1.0 < radius[1]
+
+
+def test_gain_limit_at_one_kilohertz_critically_damped():
+    jury = 2 * (math.sqrt(2) - 1) / (2 * math.pi * 1e-3)      # wn h < 2 (sqrt 2 - 1)
+    assert gain_limit_hz(1e-3, 1.0) == pytest.approx(jury)
+    assert round(gain_limit_hz(1e-3, 1.0), 2) == 131.85
+
+
+def test_gains_beyond_the_margin_are_refused_naming_the_limit():
+    check_gains(10.0, 1.0, 1e-3)
+    check_gains(0.99 * GAIN_MARGIN * 131.85, 1.0, 1e-3)
+    with pytest.raises(ValueError, match=r"natural_frequency_hz: 1000 Hz is not below "
+                                         r"65\.92 Hz, 0\.5 of the sampled loop's stability "
+                                         r"limit 131\.85 Hz"):
+        check_gains(1000.0, 1.0, 1e-3)
+    with pytest.raises(ValueError, match='not below'):
+        check_gains(70.0, 1.0, 1e-3)
+
+
+def test_plans_leaving_the_limits_are_refused():
+    config = load_config()
+    check_plan(paper_sweep(config.robot, config.planner).to_knots(), config.robot)
+    zero = np.zeros((2, 10))
+    at_3_rad = KnotTable([0.0, 1.0], np.full((2, 10), 3.0), zero, zero)
+    with pytest.raises(TrajectoryLimitError, match='right_hip_pitch at t=0.000 s: position '
+                                                   r'3\.0000 rad above upper limit 0\.7854'):
+        check_plan(at_3_rad, config.robot)
+    start = np.zeros(10)
+    goal = start.copy()
+    goal[3] = 2.0                           # the knee's full range in 0.2 s: too fast
+    fast = KnotTable([0.0, 0.2], np.stack([start, goal]), zero, zero)
+    with pytest.raises(TrajectoryLimitError, match='right_knee.*velocity .* exceeds limit '
+                                                   r'10\.0000 rad/s'):
+        check_plan(fast, with_changes(config.robot, joint_acceleration_limit=1e4))
+    slow = KnotTable([0.0, 0.5], np.stack([start, goal]), zero, zero)
+    with pytest.raises(TrajectoryLimitError,
+                       match=r'acceleration .* exceeds limit 10\.0000 rad/s\^2'):
+        check_plan(slow, with_changes(config.robot, joint_acceleration_limit=10.0))
+    check_plan(slow, config.robot)
+
+
+def test_torque_limit_above_the_effort_limit_is_refused():
+    description = load_config().robot
+    check_torque_limit(description.joint_effort_limit, description)
+    with pytest.raises(ValueError, match=r"torque_limit: 25 N\*m exceeds the joints' effort "
+                                         r'limit 20 N\*m \(joint_effort_limit\)'):
+        check_torque_limit(25.0, description)

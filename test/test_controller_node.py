@@ -46,6 +46,9 @@ ROBOT = Robot(CONFIG.robot)
 def args(**parameters):
     """Return the node's command line: the package's parameter file, then `-p` overrides."""
     out = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
+    # The probe's states jump in sim time as no plant does: these tests test the law, so
+    # no gap re-engages (re-engagement: test_controller_step, test_faults_control).
+    parameters = {'reengage_gap': 60.0, **parameters}
     for name, value in parameters.items():
         out += ['-p', f'{name}:={value}']
     return out

@@ -26,6 +26,7 @@ from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.robot import Robot
 from biped_control.ros.interface import MessageError, joint_state, torque_terms_array
 from biped_control.scenarios import paper_sweep
+from biped_control.trajectory import KnotTable
 from biped_control.ros.serialized import SerializedMessage
 
 CONFIG = load_config()
@@ -47,14 +48,15 @@ def _pair(robot, **changes):
     return step, ComputedTorqueController.from_config(robot, config)
 
 
-def _plant_bytes(stamp: int, q: np.ndarray, qd: np.ndarray) -> bytes:
+def _plant_bytes(stamp: int, q: np.ndarray, qd: np.ndarray, effort: float | np.ndarray = 0.3
+                 ) -> bytes:
     """Return the bytes the plant publishes for this state (its SerializedMessage layout)."""
     state = SerializedMessage(joint_state_template(NAMES), JOINT_STATE_ARRAYS,
                               stamp='header.stamp')
     state.set_stamp_ns(stamp)
     state.arrays['position'][:] = q
     state.arrays['velocity'][:] = qd
-    state.arrays['effort'][:] = 0.3
+    state.arrays['effort'][:] = effort
     return state.data
 
 
@@ -135,3 +137,100 @@ def test_terms_need_a_command_first(robot):
     step, _ = _pair(robot)
     with pytest.raises(RuntimeError, match='torque_into'):
         step.complete()
+
+
+def _blending_step(robot):
+    """Return a ControllerStep on the sweep that re-engages after 20 ms gaps, over 0.5 s."""
+    step = ControllerStep(ComputedTorqueController.from_config(robot, CONFIG.controller),
+                          tuple(NAMES),
+                          functools.partial(deserialize_message, message_type=JointState),
+                          reengage=(0.02, 0.5))
+    step.plan = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
+    return step
+
+
+def _answer(step, stamp, q, qd, effort):
+    """Feed one plant state; return (command, desired position, desired velocity, log line)."""
+    stamp_ns, q_in, qd_in = step.decode(_plant_bytes(stamp, q, qd, effort))
+    dt, _ = step.elapsed(stamp_ns)
+    line = step.command(stamp_ns, q_in, qd_in, dt)
+    command = np.array(deserialize_message(step.effort.data, Float64MultiArray).data)
+    step.complete()
+    desired = deserialize_message(step.desired.data, JointState)
+    return command, np.array(desired.position), np.array(desired.velocity), line
+
+
+def test_a_run_that_starts_on_the_plan_is_not_blended(robot):
+    """The start of a run (at rest on the first knot): the plain law, bit for bit."""
+    step, law = _blending_step(robot), ComputedTorqueController.from_config(robot,
+                                                                            CONFIG.controller)
+    plan = step.plan
+    q0 = plan.sample(0.0)[0]
+    command, position, _, line = _answer(step, 0, q0, np.zeros(10), np.zeros(10))
+    assert line is None
+    q_ref, qd_ref, qdd_ref = plan.sample(0.0)
+    np.testing.assert_array_equal(position, q_ref)
+    np.testing.assert_array_equal(
+        command, law.compute(q0, np.zeros(10), q_ref, qd_ref, qdd_ref, 0.0).total)
+
+
+@pytest.mark.parametrize('event', ['gap', 'reset', 'restart'])
+def test_reengagement_starts_at_the_reported_torque_and_blends_onto_the_plan(robot, event):
+    """
+    Off the plan after a gap, a reset or a restart: no PD slam, back on the plan in 0.5 s.
+
+    Truths: the measured state (the first reference), Pinocchio's h(q, qd) + G(q) (the first
+    command: the torque of the plant's hold at rest), and the plan from the blend's end on.
+    """
+    step = _blending_step(robot)
+    plan = step.plan
+    start = 2_000_000_000
+    if event != 'restart':
+        for k in range(5):                  # tracking, on the plan
+            stamp = start + k * DT_NS
+            q, qd, _ = plan.sample(stamp / 1e9)
+            assert _answer(step, stamp, q, qd, np.zeros(10))[3] is None
+    t0_ns = {'gap': start + 1_500_000_000, 'reset': start - 1_000_000_000,
+             'restart': start}[event]
+    t0 = t0_ns / 1e9
+    q_plan, qd_plan, _ = plan.sample(t0)
+    q = q_plan + np.linspace(-0.3, 0.3, 10)
+    qd = qd_plan + np.linspace(2.0, -1.0, 10)
+    reported = robot.gravity(q)             # the plant held the robot at rest
+    command, position, velocity, line = _answer(step, t0_ns, q, qd, reported)
+    assert line.startswith(f're-engaging at t = {t0:.3f} s, 0.3000 rad and 2.0000 rad/s off')
+    np.testing.assert_allclose(command, robot.gravity(q) + robot.coriolis_centrifugal(q, qd),
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(position, q, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(velocity, qd, rtol=0, atol=1e-15)
+    previous = position
+    for k in range(1, 700):                 # the reference moves on smoothly, onto the plan
+        stamp = t0_ns + k * DT_NS
+        q_ref, qd_ref, _ = plan.sample(stamp / 1e9)
+        _, position, velocity, line = _answer(step, stamp, q, qd, reported)
+        assert line is None
+        assert np.abs(position - previous).max() < 5e-3
+        previous = position
+        if k >= 500:
+            np.testing.assert_array_equal(position, q_ref)
+            np.testing.assert_array_equal(velocity, qd_ref)
+
+
+def test_a_new_plan_during_a_blend_becomes_its_end(robot):
+    step = _blending_step(robot)
+    t0_ns = 2_000_000_000
+    q, qd, _ = step.plan.sample(2.0)
+    _answer(step, t0_ns, q + 0.1, qd, np.zeros(10))
+    hold = np.full((1, 10), 0.2)
+    step.plan = KnotTable([0.0], hold, np.zeros((1, 10)), np.zeros((1, 10)))
+    for k in range(1, 501):
+        _, position, _, line = _answer(step, t0_ns + k * DT_NS, q, qd, np.zeros(10))
+        assert line is None
+    np.testing.assert_array_equal(position, hold[0])
+
+
+def test_a_short_gap_does_not_reengage(robot):
+    step = _blending_step(robot)
+    for k, stamp in enumerate((2_000_000_000, 2_010_000_000)):
+        q, qd, _ = step.plan.sample(stamp / 1e9)
+        assert _answer(step, stamp, q + 0.01 * k, qd, np.zeros(10))[3] is None

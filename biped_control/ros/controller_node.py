@@ -16,7 +16,14 @@ next states itself for a short burst (:meth:`.lockstep.SubscriptionPump.burst`),
 executor's per-callback cost is paid once a burst instead of once a step.
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
-be changed at run time; the integrated error is kept across a change.
+be changed at run time; the integrated error is kept across a change. Gains outside the
+stable region of the sampled loop (with a margin, :func:`biped_control.control.check_gains`)
+and a `torque_limit` above the joints' effort limit are refused, at start-up (exit 2) and at
+run time, with one line naming the limit. A plan that leaves the joint limits, or exceeds the
+joints' speed or acceleration limit, is refused with one line and the current plan kept
+(:func:`biped_control.control.check_plan`). After a gap in the states, a restart or a reset
+the reference blends from the measured state back onto the plan
+(:mod:`biped_control.ros.controller_step`).
 """
 
 from __future__ import annotations
@@ -33,8 +40,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from biped_control.config import ConfigError, with_changes
-from biped_control.control import ComputedTorqueController, Gains
+from biped_control.config import ControllerConfig, with_changes
+from biped_control.control import (
+    ComputedTorqueController, Gains, check_gains, check_plan, check_torque_limit)
 from biped_control.ros.controller_step import ControllerStep
 from biped_control.robot import Robot
 from biped_control.ros.graceful_stop import STOP
@@ -43,11 +51,11 @@ from biped_control.ros.interface import (
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
 from biped_control.ros.lockstep import (
     POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
-from biped_control.ros.parameters import declare_node_config, declare_robot
+from biped_control.ros.parameters import ParameterError, declare_node_config, declare_robot
 from biped_control.ros.runner import run_node
 from biped_control.ros.scheduling import use_cpu_latency, use_realtime_priority
 from biped_control.ros.throttle import LogThrottle
-from biped_control.trajectory import KnotTable
+from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'computed_torque_controller'
 #: Parameters that may change at run time (validated, then applied to the law).
@@ -63,8 +71,12 @@ class ComputedTorqueControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        description = declare_robot(self)
+        self._description = description = declare_robot(self)
         self._config = declare_node_config(self, SECTION, dynamic=DYNAMIC_PARAMETERS)
+        try:
+            self._check_limits(self._config)
+        except ValueError as err:
+            raise ParameterError(str(err)) from None
         stamps_are_sim_time(self, 'the plan is sampled at the stamps of the joint states')
         # A FIFO thread that polls would keep normally scheduled processes (the recorder) off
         # its core: under SCHED_FIFO the pump blocks for each state instead.
@@ -82,7 +94,9 @@ class ComputedTorqueControllerNode(Node):
 
         self._step = ControllerStep(self._law, self._names,
                                     functools.partial(deserialize_message,
-                                                      message_type=JointState))
+                                                      message_type=JointState),
+                                    reengage=(self._config.reengage_gap,
+                                              self._config.reengage_duration))
         self._holding = False          # the plan is the held start posture
         self._ready = False
         self._last_state_time: float | None = None   # time.monotonic() of the last state
@@ -155,6 +169,13 @@ class ComputedTorqueControllerNode(Node):
             kept = 'keeping the current plan' if self._step.plan is not None else 'no plan yet'
             self.get_logger().error(f'refused plan on {JOINT_REFERENCE}: {err} ({kept})')
             return
+        try:
+            check_plan(table, self._description)
+        except TrajectoryLimitError as err:
+            kept = 'keeping the current plan' if self._step.plan is not None else 'no plan yet'
+            self.get_logger().error(f'refused plan on {JOINT_REFERENCE}: it leaves the joint '
+                                    f'limits: {err} ({kept})')
+            return
         replaced = self._step.plan is not None and not self._holding
         self._step.plan = table
         self._holding = False
@@ -201,7 +222,9 @@ class ComputedTorqueControllerNode(Node):
             self.get_logger().warning(
                 f'{JOINT_STATES} stamp went back from {went_back_from / 1e9:.3f} s to '
                 f'{stamp_ns / 1e9:.3f} s (plant reset): integrator reset')
-        step.command(stamp_ns, q, qd, dt)
+        reengaged = step.command(stamp_ns, q, qd, dt)
+        if reengaged is not None:
+            self.get_logger().info(reengaged)
         if self._await_reader:
             self._wait_for_command_reader()
         # The command first: the plant waits for it; the split and the reference after.
@@ -277,7 +300,8 @@ class ComputedTorqueControllerNode(Node):
             return SetParametersResult(successful=True)
         try:
             config = with_changes(self._config, **changes)
-        except ConfigError as err:
+            self._check_limits(config)
+        except ValueError as err:       # a ConfigError too
             self.get_logger().warning(f'refused parameter change: {err}')
             return SetParametersResult(successful=False, reason=str(err))
         self._config = config
@@ -286,6 +310,11 @@ class ComputedTorqueControllerNode(Node):
         self._law.torque_limit = config.torque_limit
         self._log_gains('new gains')
         return SetParametersResult(successful=True)
+
+    def _check_limits(self, config: ControllerConfig) -> None:
+        """Raise ValueError, naming the limit, for unstable gains or too high a torque_limit."""
+        check_gains(config.natural_frequency_hz, config.damping_ratio, config.timestep)
+        check_torque_limit(config.torque_limit, self._description)
 
     def _log_gains(self, what: str) -> None:
         config, gains = self._config, self._law.gains

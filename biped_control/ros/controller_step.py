@@ -14,6 +14,23 @@ splits it into the four torque terms of `torque_terms` and fills `desired_joint_
 that the command leaves before the work that only the other two topics need. The controller
 benchmark (bench/bench_controller.py) times exactly this.
 
+Re-engagement. After a gap between the states it answers (longer than ``reengage_gap``: the
+controller was starved or the states were stale), a restart (its first state) or a plant
+reset (a stamp going back), the measured state may be far off the plan, and the plant has
+been applying a torque of its own (the realtime hold, the passive dynamics). Tracking the
+plan at once would slam the legs with the saturated torque. Instead, as ros2_control's
+JointTrajectoryController re-plans from the current state, the reference becomes a quintic
+Hermite blend from the measured state (position and velocity, zero acceleration) to the plan
+``reengage_duration`` later. The error starts at zero, so the first command is the model's
+h(q, qd) + G(q): what the plant's realtime hold applies once it has the robot at rest, so
+that re-engaging from the hold has no torque step. (Starting from the acceleration of the
+torque the plant reports would make the step zero in every case, but on links this light a
+stale saturated command means thousands of rad/s^2, and the quintic that starts there swings
+the reference by radians.) The integrator starts afresh. A state already on the plan (the
+start of a run, a reset onto the first knot) needs no blend and gets none: those runs stay
+those of the in-process loop, bit for bit; nor does one close to it (within
+:data:`REENGAGE_POSITION` and :data:`REENGAGE_VELOCITY`), which the servo takes back gently.
+
 At 1 kHz the Python around one `rnea` is what costs, so nothing here is built per step: the
 three messages are kept serialized (the bytes Fast DDS sends, padding zeroed), numpy views
 on their float64 arrays receive the numbers, and the law writes straight into them.
@@ -24,6 +41,7 @@ benchmark 4).
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
@@ -37,22 +55,49 @@ from biped_control.ros.messages import (
 from biped_control.ros.serialized import SerializedLayout, SerializedMessage
 from biped_control.trajectory import KnotTable
 
+#: A re-engaging state further off the plan than this in position [rad] or velocity
+#: [rad/s] blends back onto it; closer, the servo takes it back gently by itself.
+REENGAGE_POSITION = 0.05
+REENGAGE_VELOCITY = 0.5
+
+
+def blend_onto(plan: KnotTable, t0: float, q0: np.ndarray, qd0: np.ndarray,
+               qdd0: np.ndarray, duration: float) -> KnotTable:
+    """
+    Return the two-knot blend from (q0, qd0, qdd0) at `t0` onto `plan` at ``t0 + duration``.
+
+    Arrays (n,) [rad, rad/s, rad/s^2], times [s]; the quintic Hermite between the knots
+    matches position, velocity and acceleration at both ends.
+    """
+    t1 = t0 + duration
+    q1, qd1, qdd1 = plan.sample(t1)
+    return KnotTable([t0, t1], np.stack([q0, q1]), np.stack([qd0, qd1]),
+                     np.stack([qdd0, qdd1]))
+
 
 class ControllerStep:
     """The plan, the law, and the three per-step messages, serialized, with numpy views."""
 
     def __init__(self, law: ComputedTorqueController, names: tuple[str, ...],
-                 deserialize: Callable[[bytes], JointState]) -> None:
+                 deserialize: Callable[[bytes], JointState],
+                 reengage: tuple[float, float] | None = None) -> None:
         """
         Prepare the messages for joints `names` (their order is the command's order).
 
         `deserialize` turns the bytes of a state in another writer's layout into a
-        JointState (the node passes rclpy's ``deserialize_message``).
+        JointState (the node passes rclpy's ``deserialize_message``). `reengage` is
+        (``reengage_gap``, ``reengage_duration``) [s] (see the module docstring); None
+        never blends.
         """
         n = len(names)
         self.law = law
         self._deserialize = deserialize
-        self.plan: KnotTable | None = None
+        self._plan: KnotTable | None = None
+        self._gap, self._blend_duration = reengage if reengage is not None else (math.inf, 0.0)
+        self._blending = reengage is not None
+        self._reengage = self._blending     # the next state re-engages (the first one does)
+        self._blend: KnotTable | None = None    # the reference until the blend's end
+        self._blend_start: tuple[float, np.ndarray, np.ndarray, np.ndarray] | None = None
         self._names = tuple(names)
         self._n = n
         self._previous_stamp: int | None = None
@@ -76,6 +121,17 @@ class ControllerStep:
         self._velocity = self.desired.arrays['velocity']
         # The law's stacked inputs [q; qd] and [q_ref; qd_ref].
         self._state, self._reference = np.empty(2 * n), np.empty(2 * n)
+
+    @property
+    def plan(self) -> KnotTable | None:
+        """The plan; a new one replaces the end of a blend in progress (same start)."""
+        return self._plan
+
+    @plan.setter
+    def plan(self, plan: KnotTable | None) -> None:
+        self._plan = plan
+        if self._blend is not None and plan is not None:
+            self._blend = blend_onto(plan, *self._blend_start, self._blend_duration)
 
     def decode(self, data: bytes) -> tuple[int, np.ndarray, np.ndarray]:
         """
@@ -102,7 +158,8 @@ class ControllerStep:
         Return (dt [s] since the previous state, None), and remember this stamp.
 
         The first state has dt 0. A stamp earlier than the previous one (the plant was
-        reset) resets the law's integrator and returns (0, the previous stamp [ns]).
+        reset) resets the law's integrator and returns (0, the previous stamp [ns]). Either,
+        or a gap longer than ``reengage_gap``, makes the next :meth:`command` re-engage.
         """
         previous = self._previous_stamp
         self._previous_stamp = stamp_ns
@@ -110,21 +167,46 @@ class ControllerStep:
             return 0.0, None
         if stamp_ns < previous:
             self.law.reset()
+            self._reengage = self._blending
             return 0.0, previous
-        return (stamp_ns - previous) / 1e9, None
+        dt = (stamp_ns - previous) / 1e9
+        if dt > self._gap:
+            self._reengage = True
+        return dt, None
 
-    def command(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, dt: float) -> None:
+    def command(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray, dt: float) -> str | None:
         """
         Write the command for the state (q, qd) at `stamp_ns` into :attr:`effort`.
 
-        Samples the plan at the stamp; `dt` [s] integrates the error (see :meth:`elapsed`).
-        Publish :attr:`effort` now, then call :meth:`complete` for the other two messages.
+        Samples the plan (or a blend onto it) at the stamp; `dt` [s] integrates the error
+        (see :meth:`elapsed`). Publish :attr:`effort` now, then call :meth:`complete` for
+        the other two messages. Returns a line to log when this state starts a blend.
         """
-        q_ref, qd_ref, qdd_ref = self.plan.sample(stamp_ns / 1e9)
+        t = stamp_ns / 1e9
+        line = self._start_blend(t, q, qd) if self._reengage else None
+        if self._blend is not None and t >= self._blend.end_time:
+            self._blend = self._blend_start = None
+        reference = self._plan if self._blend is None else self._blend
+        q_ref, qd_ref, qdd_ref = reference.sample(t)
         stack_state(q, qd, self._state)
         stack_state(q_ref, qd_ref, self._reference)
         self._stamp_ns = stamp_ns
         self.law.torque_into(self._state, self._reference, qdd_ref, dt, self._effort)
+        return line
+
+    def _start_blend(self, t: float, q: np.ndarray, qd: np.ndarray) -> str | None:
+        """Re-engage at `t` [s]: blend from (q, qd) onto the plan if off it; say so."""
+        self._reengage = False
+        q_ref, qd_ref, _ = self._plan.sample(t)
+        off_q, off_qd = np.abs(q - q_ref).max(), np.abs(qd - qd_ref).max()
+        if off_q <= REENGAGE_POSITION and off_qd <= REENGAGE_VELOCITY:
+            return None
+        self._blend_start = (t, np.array(q), np.array(qd), np.zeros(self._n))
+        self._blend = blend_onto(self._plan, *self._blend_start, self._blend_duration)
+        self.law.reset()
+        return (f're-engaging at t = {t:.3f} s, {off_q:.4f} rad and {off_qd:.4f} rad/s off the '
+                f'plan: blending from the measured state onto the plan by t = '
+                f'{t + self._blend_duration:.3f} s')
 
     def complete(self) -> np.ndarray:
         """
