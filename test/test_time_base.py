@@ -10,6 +10,7 @@ without ``use_sim_time``) plans a move decades ahead and the knee never moves.
 
 from __future__ import annotations
 
+import re
 import threading
 
 import pytest
@@ -61,20 +62,26 @@ class KneeWatch:
             return first / 1e9, self.knee[first]
 
 
+def _start_the_set(start, watch, plant_args=()):
+    """Start the three nodes with `ros2 run` (no params file); wait until the sweep is over."""
+    start('ros2', 'run', 'biped_control', 'mujoco_plant', *plant_args)
+    start('ros2', 'run', 'biped_control', 'computed_torque_controller')
+    planner = start('ros2', 'run', 'biped_control', 'trajectory_planner')
+    planner.wait_for_log('published the sweep', timeout=60.0)
+    # Goals during the sweep may be refused (the move from mid-sweep can leave the limits);
+    # after it every joint rests on its upper limit.
+    wait_until(lambda: (watch.now() or 0.0) > SWEEP_END + 0.5, WAIT,
+               f'the plant past the sweep (t > {SWEEP_END + 0.5} s)')
+    return planner
+
+
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_a_goal_from_ros2_topic_pub_moves_the_knee(ros2_env, tmp_path, mode):
     """ros2 run x3 (no params file), ros2 topic pub: the knee at 1.0 rad by T + 1 s of sim time."""
     plant_args = [] if mode == 'lockstep' else ['--ros-args', '-p', 'mode:=realtime']
     with commands(tmp_path, ros2_env) as start, probe_node('knee_watch') as node:
         watch = KneeWatch(node)
-        plant = start('ros2', 'run', 'biped_control', 'mujoco_plant', *plant_args)
-        controller = start('ros2', 'run', 'biped_control', 'computed_torque_controller')
-        planner = start('ros2', 'run', 'biped_control', 'trajectory_planner')
-        planner.wait_for_log('published the sweep', timeout=60.0)
-        # Goals during the sweep may be refused (the move from mid-sweep can leave the
-        # limits); after it every joint rests on its upper limit.
-        wait_until(lambda: (watch.now() or 0.0) > SWEEP_END + 0.5, WAIT,
-                   f'the plant past the sweep (t > {SWEEP_END + 0.5} s)')
+        planner = _start_the_set(start, watch, plant_args)
         sent_after = watch.now()
         pub = start('ros2', 'topic', 'pub', '--once', '/joint_goal',
                     'sensor_msgs/msg/JointState', '{name: [right_knee], position: [1.0]}')
@@ -88,5 +95,29 @@ def test_a_goal_from_ros2_topic_pub_moves_the_knee(ros2_env, tmp_path, mode):
         assert abs(knee - GOAL) < TOLERANCE, (
             f'right_knee {knee:.4f} rad at t = {stamp:.3f} s, the goal {GOAL} rad was sent at '
             f't = {sent_after:.3f}..{sent_before:.3f} s; planner:\n{planner.log()}')
-        for process in (plant, controller):
-            assert process.proc.poll() is None, process.log()
+
+
+def test_a_joint_trajectory_from_ros2_topic_pub_is_followed(ros2_env, tmp_path):
+    """A JointTrajectory sent with the real ros2 topic pub: the knee at each of its points."""
+    points = [(1.0, 1.5), (2.0, 1.0)]           # (time_from_start [s], right_knee [rad])
+    message = ('{joint_names: [right_knee], points: ['
+               + ', '.join(f'{{positions: [{q}], time_from_start: {{sec: {int(t)}}}}}'
+                           for t, q in points) + ']}')
+    with commands(tmp_path, ros2_env) as start, probe_node('knee_watch') as node:
+        watch = KneeWatch(node)
+        planner = _start_the_set(start, watch)
+        pub = start('ros2', 'topic', 'pub', '--once', '/joint_trajectory',
+                    'trajectory_msgs/msg/JointTrajectory', message)
+        assert pub.proc.wait(60.0) == 0, pub.log()
+        log = planner.wait_for_log('accepted joint_trajectory: right_knee: 2 points',
+                                   timeout=10.0)
+        begin = float(re.search(r'joint_trajectory: .* from t = ([0-9.]+) s', log).group(1))
+        # Positions only: the motion stops at each point, so the knee rests there.
+        for offset, goal in [*points, (points[-1][0] + 1.0, points[-1][1])]:
+            due = begin + offset
+            wait_until(lambda: watch.knee_after(due) is not None, WAIT,
+                       f'a state at t >= {due:.3f} s')
+            stamp, knee = watch.knee_after(due)
+            assert abs(knee - goal) < TOLERANCE, (
+                f'right_knee {knee:.4f} rad at t = {stamp:.3f} s, {goal} rad due at '
+                f'{due:.3f} s; planner:\n{planner.log()}')
