@@ -343,8 +343,7 @@ class BagRecorder(Node):
     def _fail(self) -> None:
         """Report the write error in one line and end the node (exit status 1)."""
         bag = self._bag
-        line = (f'writing the bag failed: {bag_writer.describe_error(bag.error, bag.path)}; '
-                'stopped recording')
+        line = f'writing the bag failed: {bag.error_text()}; stopped recording'
         if bag.salvaged:
             line += f'; {bag.path} holds the {sum(bag.counts.values())} messages written'
         else:
@@ -486,8 +485,7 @@ class BagRecorder(Node):
         for line in self.summary(counts):
             logger.info(line)
         if self._bag.error is not None and self.failure is None:
-            self.failure = (f'the bag is incomplete: '
-                            f'{bag_writer.describe_error(self._bag.error, self._bag.path)}')
+            self.failure = f'the bag is incomplete: {self._bag.error_text()}'
             logger.error(self.failure)
 
 

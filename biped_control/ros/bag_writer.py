@@ -154,6 +154,12 @@ class BagWriter:
         index = self._file.index
         return {topic: index.counts.get(cid, 0) for topic, cid in self._channels.items()}
 
+    def error_text(self) -> str:
+        """Describe the first error in one line: the file and the reason ('' if none)."""
+        if self.error is None:
+            return ''
+        return describe_error(self.error, self.path / self.file_name)
+
     def check_type(self, msgtype: str) -> None:
         """Raise TypesysError now if `msgtype` cannot be described in the bag."""
         with self._types_lock:
