@@ -2,53 +2,56 @@
 Launch the biped pipeline: planner, computed-torque controller and MuJoCo plant.
 
 The standard ROS 2 launch file for full ROS installs (`ros2 launch biped_control
-biped.launch.py`); `biped_launch` does the same where the `launch` package is missing.
-
-Launch arguments:
-  params_file  ROS parameter file (default: the package's config/biped.yaml)
-  mode         plant mode: lockstep | realtime
-  end_time     sim time [s] at which the plant stops stepping (0: run until stopped)
-  record       'true' to record every pipeline topic with bag_recorder
-  bag          output directory of the recording
+biped.launch.py`); `biped_launch` does the same where the `launch` package is missing. Both
+take the node set and its launch arguments from :mod:`biped_control.ros.node_set`, so they
+start the same nodes with the same parameters (``ros2 launch -s`` lists the arguments):
+params_file, mode, end_time (empty: the parameter files decide), record, bag,
+robot_state_publisher.
 """
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
+from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch_ros.actions import Node
-from launch_ros.substitutions import FindPackageShare
+
+from biped_control.ros.node_set import (
+    LAUNCH_ARGUMENTS, NODES, PACKAGE, RECORDER, is_true, node_ros_arguments, recorder_arguments)
+
+
+def _robot_state_publisher(params_file: str) -> list:
+    """Return robot_state_publisher with the package's URDF, or a line saying it is missing."""
+    from ament_index_python.packages import PackageNotFoundError, get_package_prefix
+
+    from biped_control.config import load_config
+    from biped_control.urdf import build_urdf
+    try:
+        get_package_prefix('robot_state_publisher')
+    except PackageNotFoundError:
+        return [LogInfo(msg='robot_state_publisher:=true, but robot_state_publisher is not '
+                            'installed: not started (biped_urdf writes the URDF)')]
+    urdf = build_urdf(load_config(params_file or None).robot)
+    return [Node(package='robot_state_publisher', executable='robot_state_publisher',
+                 parameters=[{'robot_description': urdf}], output='screen')]
+
+
+def _node_set(context) -> list:
+    """Build the processes from the launch arguments' values, as biped_launch does."""
+    values = {argument.name: context.launch_configurations[argument.name]
+              for argument in LAUNCH_ARGUMENTS}
+    actions = []
+    if is_true(values['record']):
+        actions.append(Node(package=PACKAGE, executable=RECORDER.executable,
+                            arguments=recorder_arguments(values), output='screen'))
+    for spec in NODES:
+        actions.append(Node(package=PACKAGE, executable=spec.executable, output='screen',
+                            ros_arguments=node_ros_arguments(spec.executable, values)))
+    if is_true(values['robot_state_publisher']):
+        actions += _robot_state_publisher(values['params_file'])
+    return actions
 
 
 def generate_launch_description():
-    """Declare the arguments and the three nodes (plus the optional recorder)."""
-    params_file = LaunchConfiguration('params_file')
-    overrides = {'mode': LaunchConfiguration('mode'),
-                 'end_time': LaunchConfiguration('end_time')}
-    arguments = [
-        DeclareLaunchArgument(
-            'params_file',
-            default_value=PathJoinSubstitution(
-                [FindPackageShare('biped_control'), 'config', 'biped.yaml']),
-            description='ROS parameter file with the robot model and node settings'),
-        DeclareLaunchArgument('mode', default_value='lockstep',
-                              description='plant mode: lockstep or realtime'),
-        DeclareLaunchArgument('end_time', default_value='0.0',
-                              description='sim time [s] at which the plant stops (0: never)'),
-        DeclareLaunchArgument('record', default_value='false',
-                              description='record every pipeline topic into a bag'),
-        DeclareLaunchArgument('bag', default_value='biped_bag',
-                              description='output directory of the recording'),
-    ]
-    nodes = [
-        Node(package='biped_control', executable='bag_recorder', name='bag_recorder',
-             arguments=['-o', LaunchConfiguration('bag')], output='screen',
-             condition=IfCondition(LaunchConfiguration('record'))),
-        Node(package='biped_control', executable='trajectory_planner',
-             name='trajectory_planner', parameters=[params_file], output='screen'),
-        Node(package='biped_control', executable='computed_torque_controller',
-             name='computed_torque_controller', parameters=[params_file], output='screen'),
-        Node(package='biped_control', executable='mujoco_plant', name='mujoco_plant',
-             parameters=[params_file, overrides], output='screen'),
-    ]
-    return LaunchDescription(arguments + nodes)
+    """Declare the node set's launch arguments and build its nodes from their values."""
+    arguments = [DeclareLaunchArgument(argument.name, default_value=argument.default,
+                                       description=argument.description)
+                 for argument in LAUNCH_ARGUMENTS]
+    return LaunchDescription([*arguments, OpaqueFunction(function=_node_set)])

@@ -69,3 +69,20 @@ def test_first_signal_requests_the_stop_and_the_second_ends_the_process():
                             timeout=60)
     assert result.stdout.split() == ['requested'], result.stdout + result.stderr
     assert result.returncode == 128 + signal.SIGINT
+
+
+def test_parent_death_signals_request_the_stop_however_often_they_come():
+    """SIGHUP, once per thread of a dying launcher: a stop request, never "exit now"."""
+    script = (
+        'import os, signal, sys, time\n'
+        'from biped_control.ros.graceful_stop import PARENT_DEATH_SIGNAL, STOP\n'
+        'STOP.install()\n'
+        'for _ in range(5):\n'
+        '    os.kill(os.getpid(), PARENT_DEATH_SIGNAL)\n'
+        '    time.sleep(0.05)\n'
+        'print("requested" if STOP.is_set() else "not requested", flush=True)\n'
+        'print("still running", flush=True)\n')
+    result = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
+                            timeout=60)
+    assert result.stdout.split('\n')[:2] == ['requested', 'still running'], result.stderr
+    assert result.returncode == 0

@@ -6,7 +6,6 @@ pipeline must reproduce the in-process closed loop, give one `joint_states` per 
 deterministic. Every process is ended, also when a test fails.
 """
 
-import ast
 import re
 import signal
 import subprocess
@@ -154,11 +153,13 @@ def test_realtime_mode_holds_real_time(tmp_path):
     assert np.all(np.isfinite(err)) and np.max(np.abs(err)) < 2.0, np.max(np.abs(err), axis=0)
 
 
-def test_a_dying_node_stops_the_launch_with_its_last_lines():
+def test_a_bad_parameter_ends_the_launch_before_anything_starts():
     result = _launch('-p', 'mode:=fast', '--duration', '1.0', timeout=60)
-    assert result.returncode == 1
-    assert 'mujoco_plant died' in result.stderr
-    assert 'mode' in result.stderr
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == [
+        "biped_launch: error: mujoco_plant: mode: must be one of lockstep, realtime, got "
+        "'fast' (from -p mode:=fast)"]
+    assert result.stdout == ''
 
 
 def test_bad_launch_arguments_exit_2(tmp_path):
@@ -210,13 +211,13 @@ def test_stopping_the_controller_and_restarting_it_resumes_tracking(tmp_path):
 
 
 def test_launch_file_names_installed_executables():
+    from biped_control.ros.node_set import NODES, RECORDER
     source = (REPO / 'launch' / 'biped.launch.py').read_text()
-    tree = ast.parse(source)
-    executables = {kw.value.value for node in ast.walk(tree) if isinstance(node, ast.Call)
-                   for kw in node.keywords if kw.arg == 'executable'}
+    executables = {spec.executable for spec in (*NODES, RECORDER)}
     setup = (REPO / 'setup.py').read_text()
-    declared = set(re.findall(r"'(\w+) = [\w.]+:main'", setup))
+    declared = set(re.findall(r"'(\w+) = [\w.]+:\w+'", setup))
     assert executables == {'trajectory_planner', 'computed_torque_controller', 'mujoco_plant',
                            'bag_recorder'}
     assert executables <= declared
+    assert 'biped_control.ros.node_set' in source
     compile(source, 'biped.launch.py', 'exec')

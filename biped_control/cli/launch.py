@@ -2,18 +2,24 @@
 `biped_launch`: start the pipeline's nodes as separate processes, optionally record, stop.
 
 The Python launch script for machines without `ros2 launch` (the PyPI ROS 2 wheels have no
-`launch` package). It starts `trajectory_planner`, `computed_torque_controller` and
-`mujoco_plant` (and `bag_recorder` with ``--record``) as their own processes with the same
-parameter file and overrides, prefixes and forwards their output, and stops them all cleanly:
+`launch` package). It starts the node set of :mod:`biped_control.ros.node_set` — the same
+nodes with the same arguments as ``launch/biped.launch.py`` — as their own processes
+(``bag_recorder`` first with ``--record``), prefixes and forwards their output, and stops them
+all cleanly. It takes the launch file's arguments (``mode:=realtime end_time:=2.0``) and:
 
-- ``--duration S``: the plant stops stepping at sim time S (parameter ``end_time``) and says
-  so; the launcher then stops the nodes, the recorder last so that it has every message;
-- Ctrl-C or SIGTERM: stops everything the same way;
-- a node that dies: the launch stops the rest and exits with status 1, printing the dead
-  node's last log lines.
+- ``--params-file F`` (the ``params_file`` argument), ``-p NAME:=VALUE`` for every node;
+- ``--duration S``: the plant stops stepping at sim time S (``end_time``) and says so; the
+  launcher then stops the nodes, the recorder last so that it has every message;
+- ``--record DIR``: record every pipeline topic into the bag DIR.
 
-Each node gets SIGINT first and SIGKILL after 5 s, like ``ros2 launch``. ``launch/biped.launch.py``
-is the equivalent standard launch file for full ROS 2 installs.
+Every node's parameters are resolved and checked before anything starts: a bad one is one
+line and exit 2. Each child gets SIGTERM to stop (handled like Ctrl-C; a child still
+importing just ends), SIGKILL after 5 s, and SIGHUP from the kernel if the launcher dies (a
+stop request that the children honour however often it comes, so a killed launcher still
+leaves a closed bag). Every child's exit status is checked: one that died or failed is named
+in one line, the launcher exits non-zero, and a bag whose recorder failed is never reported
+as written. Exit status: 0 done, 1 a child failed, 2 bad configuration, 130 interrupted while
+starting.
 """
 
 from __future__ import annotations
@@ -30,22 +36,15 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from biped_control.config import ConfigError, default_config_path, load_config
-from biped_control.report.run_info import write_run_info
-
-#: Node executables in start order: (name, module).
-NODES = (
-    ('trajectory_planner', 'biped_control.ros.planner_node'),
-    ('computed_torque_controller', 'biped_control.ros.controller_node'),
-    ('mujoco_plant', 'biped_sim.plant_node'),
-)
-RECORDER = ('bag_recorder', 'biped_control.cli.bag_recorder')
+from biped_control.cli.support import (
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, OneLineParser, UsageError)
+from biped_control.ros.graceful_stop import PARENT_DEATH_SIGNAL
 
 #: Line the plant logs when it reaches `end_time` (the launcher waits for it).
 END_MARKER = 'end_time reached'
 #: Line the recorder logs once its subscriptions are in place.
 RECORDING_MARKER = 'recording'
-_STOP_GRACE = 5.0      # s, SIGINT -> SIGKILL, as ros2 launch
+_STOP_GRACE = 5.0      # s, SIGTERM -> SIGKILL, as ros2 launch
 _DRAIN_TIME = 0.5      # s between stopping the nodes and stopping the recorder
 _TAIL_LINES = 20
 _PR_SET_PDEATHSIG = 1  # prctl option: signal to get when the parent dies
@@ -63,6 +62,7 @@ class Child:
         maxlen=_TAIL_LINES))
     seen: threading.Event = field(default_factory=threading.Event)
     marker: str = ''
+    stopped: bool = False     # the launch asked it to stop
 
     def forward(self, quiet: bool) -> None:
         """
@@ -82,9 +82,8 @@ class Child:
 class Launch:
     """The set of processes of one run."""
 
-    def __init__(self, ros_args: list[str], quiet: bool = False) -> None:
-        """Prepare to start nodes with `ros_args` (``--ros-args ...``)."""
-        self.ros_args = ros_args
+    def __init__(self, quiet: bool = False) -> None:
+        """Prepare to start processes, forwarding all their output or (`quiet`) the gist."""
         self.children: list[Child] = []
         self.quiet = quiet
         self._stopping = False
@@ -103,19 +102,20 @@ class Launch:
         """Return a child that has exited (any exit before the launch stops it is a death)."""
         return next((c for c in self.children if c.proc.poll() is not None), None)
 
-    def stop(self) -> None:
-        """Stop nodes first and the recorder last: SIGINT, then SIGKILL after 5 s."""
+    def stop(self, recorder: str) -> None:
+        """Stop nodes first and the `recorder` last: SIGTERM, then SIGKILL after 5 s."""
         if self._stopping:
             return
         self._stopping = True
-        nodes = [c for c in self.children if c.name != RECORDER[0]]
-        recorders = [c for c in self.children if c.name == RECORDER[0]]
+        nodes = [c for c in self.children if c.name != recorder]
+        recorders = [c for c in self.children if c.name == recorder]
         for group in (list(reversed(nodes)), recorders):
             if group is recorders and recorders:
                 time.sleep(_DRAIN_TIME)     # let the recorder take in-flight messages
             for child in group:
                 if child.proc.poll() is None:
-                    child.proc.send_signal(signal.SIGINT)
+                    child.stopped = True
+                    child.proc.send_signal(signal.SIGTERM)
             deadline = time.monotonic() + _STOP_GRACE
             for child in group:
                 try:
@@ -126,22 +126,42 @@ class Launch:
                     child.proc.kill()
                     child.proc.wait()
 
+    def failures(self, interrupted: bool) -> list[Child]:
+        """
+        Return the children that did not end cleanly, once all have ended.
+
+        Clean is exit 0; after an interruption also the end of a child that was stopped while
+        still starting (130, or SIGTERM before it took the signal).
+        """
+        clean = {EXIT_OK}
+        if interrupted:
+            clean |= {EXIT_INTERRUPTED, -signal.SIGTERM}
+        return [c for c in self.children
+                if c.proc.returncode not in clean or (c.proc.returncode != EXIT_OK
+                                                      and not c.stopped)]
+
 
 def _die_with_parent() -> None:
-    """In the child before exec: get SIGTERM if the launcher dies (Linux), never orphans."""
+    """In the child before exec: get SIGHUP if the launcher dies (Linux), never orphans."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        libc.prctl(_PR_SET_PDEATHSIG, PARENT_DEATH_SIGNAL)
     except (OSError, AttributeError):
         pass
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog='biped_launch', description='Start the biped pipeline: planner, computed-torque '
-        'controller and MuJoCo plant as separate ROS 2 processes.')
+        'controller and MuJoCo plant as separate ROS 2 processes, as '
+        '`ros2 launch biped_control biped.launch.py` does.',
+        epilog='Exit status: 0 done, 1 a child failed, 2 bad configuration, 130 interrupted '
+               'while starting.')
+    parser.add_argument('arguments', nargs='*', metavar='NAME:=VALUE',
+                        help='launch arguments of launch/biped.launch.py: params_file, mode, '
+                             'end_time, record, bag, robot_state_publisher')
     parser.add_argument('--params-file', type=Path, default=None,
-                        help='ROS parameter file (default: the package config/biped.yaml)')
+                        help='ROS parameter file laid over the installed config/biped.yaml')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',
                         help='parameter override passed to every node (repeatable), e.g. '
                              '-p mode:=realtime')
@@ -154,59 +174,85 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _ros_args(params_file: Path, overrides: list[str], duration: float | None) -> list[str]:
-    args = ['--ros-args', '--params-file', str(params_file)]
-    for override in overrides:
-        args += ['-p', override]
-    if duration is not None:
-        args += ['-p', f'end_time:={duration!r}']
-    return args
+def _launch_arguments(args: argparse.Namespace) -> dict[str, str]:
+    """Return the launch arguments' values: NAME:=VALUE texts, then the options' values."""
+    from biped_control.ros.node_set import parse_launch_arguments
+    texts = list(args.arguments)
+    if args.params_file is not None:
+        texts.append(f'params_file:={args.params_file}')
+    if args.record is not None:
+        texts += ['record:=true', f'bag:={args.record}']
+    if args.duration is not None:
+        if not args.duration > 0.0:
+            raise UsageError(f'--duration must be > 0, got {args.duration}')
+        texts.append(f'end_time:={args.duration!r}')
+    values = parse_launch_arguments(texts)
+    for override in args.param:
+        if ':=' not in override:
+            raise UsageError(f'-p {override}: expected NAME:=VALUE')
+    return values
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the pipeline until --duration, Ctrl-C, SIGTERM or a node's death."""
-    parser = _parser()
-    args = parser.parse_args(argv)
-    params_file = args.params_file or default_config_path()
-    try:
-        load_config(params_file)
-    except ConfigError as err:
-        parser.exit(2, f'biped_launch: error: {err}\n')
-    for override in args.param:
-        if ':=' not in override:
-            parser.exit(2, f'biped_launch: error: -p {override}: expected NAME:=VALUE\n')
-    if args.duration is not None and not args.duration > 0.0:
-        parser.exit(2, f'biped_launch: error: --duration must be > 0, got {args.duration}\n')
-    if args.record is not None and args.record.exists():
-        parser.exit(2, f'biped_launch: error: --record {args.record}: already exists\n')
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-
-    launch = Launch(_ros_args(params_file, args.param, args.duration), quiet=args.quiet)
+    """Run the pipeline until --duration, Ctrl-C, SIGTERM or a child's death; the exit code."""
     interrupted = threading.Event()
 
     def on_signal(signum: int, _frame: object) -> None:
         interrupted.set()
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
-    status = 0
     try:
-        if args.record is not None:
-            recorder = launch.start(*RECORDER, ['-o', str(args.record)], RECORDING_MARKER)
-            while not (recorder.seen.wait(0.1) or interrupted.is_set()
-                       or launch.dead()):
+        signal.signal(signal.SIGINT, on_signal)
+        signal.signal(signal.SIGTERM, on_signal)
+        return _run(_parser(), argv, interrupted)
+    except (UsageError, ValueError) as err:   # ParameterError is a ValueError
+        print(f'biped_launch: error: {err}', file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
+
+
+def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
+         interrupted: threading.Event) -> int:
+    """Check everything, start the set, wait for its end, stop it; return the exit code."""
+    from biped_control.ros.node_set import (
+        NODES, RECORDER, check_node_set, is_true, node_ros_arguments, recorder_arguments)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:    # --help
+        return int(done.code or 0)
+    values = _launch_arguments(args)
+    effective = check_node_set(values, args.param)
+    if is_true(values['robot_state_publisher']):
+        raise UsageError('robot_state_publisher:=true needs ros2 launch '
+                         '(launch/biped.launch.py); biped_urdf writes the URDF')
+    record = Path(values['bag']) if is_true(values['record']) else None
+    if record is not None and record.exists():
+        raise UsageError(f'--record {record}: already exists')
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+    launch = Launch(quiet=args.quiet)
+    status = EXIT_OK
+    started = False
+    try:
+        if record is not None:
+            recorder = launch.start(RECORDER.executable, RECORDER.module,
+                                    recorder_arguments(values), RECORDING_MARKER)
+            while not (recorder.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
                 pass
         plant = None
-        for name, module in NODES:
+        for spec in NODES:
             if interrupted.is_set() or launch.dead():
                 break
-            child = launch.start(name, module, launch.ros_args,
-                                 END_MARKER if name == 'mujoco_plant' else '')
-            plant = child if name == 'mujoco_plant' else plant
+            child = launch.start(spec.executable, spec.module,
+                                 ['--ros-args', *node_ros_arguments(spec.executable, values,
+                                                                    args.param)],
+                                 END_MARKER if spec.executable == 'mujoco_plant' else '')
+            plant = child if spec.executable == 'mujoco_plant' else plant
+        started = plant is not None
         while not interrupted.is_set():
             dead = launch.dead()
             if dead is not None:
-                status = 1
+                status = EXIT_USAGE if dead.proc.returncode == EXIT_USAGE else EXIT_FAILURE
                 print(f'[biped_launch] {dead.name} died (exit code {dead.proc.returncode}); '
                       'its last lines:', file=sys.stderr)
                 for line in dead.tail:
@@ -215,23 +261,40 @@ def main(argv: list[str] | None = None) -> int:
             if plant is not None and plant.seen.wait(0.1):
                 break
     finally:
-        launch.stop()
-    if args.record is not None and status == 0:
-        _write_run_info(args, params_file)
-        print(f'[biped_launch] bag written to {args.record}', flush=True)
+        launch.stop(RECORDER.executable)
+    failed = launch.failures(interrupted.is_set())
+    if failed and status == EXIT_OK:
+        status = EXIT_FAILURE
+        names = ', '.join(f'{c.name} (exit code {c.proc.returncode})' for c in failed)
+        print(f'biped_launch: error: {names} did not end cleanly', file=sys.stderr, flush=True)
+    if status == EXIT_OK and interrupted.is_set() and not started:
+        status = EXIT_INTERRUPTED
+    if record is not None:
+        if status != EXIT_OK:
+            print(f'[biped_launch] the recording in {record} is incomplete', file=sys.stderr,
+                  flush=True)
+        elif not _write_run_info(record, args, values, effective):
+            status = EXIT_FAILURE
+        else:
+            print(f'[biped_launch] bag written to {record}', flush=True)
     return status
 
 
-def _write_run_info(args: argparse.Namespace, params_file: Path) -> None:
-    """Write the run info into the bag: what a bag does not carry (parameter file, overrides)."""
-    config = load_config(params_file)
-    mode = config.plant.mode
-    for override in args.param:
-        name, value = override.split(':=', 1)
-        if name.rsplit(':', 1)[-1] == 'mode':
-            mode = value
-    write_run_info(args.record, mode=mode, duration=args.duration, params_file=params_file,
-                   overrides=args.param)
+def _write_run_info(record: Path, args: argparse.Namespace, values: dict[str, str],
+                    effective: dict) -> bool:
+    """Write the run info into the bag (what a bag does not carry); False, said, on failure."""
+    from biped_control.config import default_config_path
+    from biped_control.report.run_info import write_run_info
+    params_file = Path(values['params_file']) if values['params_file'] else \
+        default_config_path()
+    try:
+        write_run_info(record, mode=effective['mujoco_plant']['mode'], duration=args.duration,
+                       params_file=params_file, overrides=args.param)
+    except OSError as err:
+        print(f'biped_launch: error: cannot write the run info into {record}: '
+              f'{err.strerror}', file=sys.stderr, flush=True)
+        return False
+    return True
 
 
 if __name__ == '__main__':

@@ -12,8 +12,13 @@ these instead:
   (the executor is spun with a timeout, the subscription pumps take with one), so the node
   sees it within a fraction of a second, stops its work, lets its publishers wait (bounded)
   for their acknowledgements, and only then is destroyed and the context shut down;
-- a second signal ends the process (exit status 128 + signal number), as a second Ctrl-C
-  does in `ros2 launch`.
+- a second SIGINT or SIGTERM ends the process (exit status 128 + signal number), as a
+  second Ctrl-C does in `ros2 launch`;
+- SIGHUP (:data:`PARENT_DEATH_SIGNAL`, which `biped_launch` asks the kernel to send its
+  children when it dies) requests the stop too, but never ends the process at once, however
+  often it comes: the kernel sends the parent-death signal once for every thread of the dying
+  parent (prctl's PR_SET_PDEATHSIG follows the thread that forked the child), and a recorder
+  that took the second one as "exit now" lost its bag's metadata.
 
 Python runs signal handlers in the main thread between bytecodes, so the handler itself does
 nothing but set the flag, and a second signal takes effect once the main thread is back in
@@ -28,11 +33,13 @@ import threading
 from types import FrameType
 from typing import Any
 
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+#: The signal a launched node gets when its launcher dies: a request to stop, never repeated.
+PARENT_DEATH_SIGNAL = signal.SIGHUP
+_SIGNALS = (signal.SIGINT, signal.SIGTERM, PARENT_DEATH_SIGNAL)
 
 
 class StopRequest:
-    """The process-wide stop request, set by the first SIGINT/SIGTERM once installed."""
+    """The process-wide stop request, set by the first SIGINT, SIGTERM or SIGHUP once installed."""
 
     def __init__(self) -> None:
         """Create the request, not yet installed (the signals keep their handlers)."""
@@ -40,13 +47,13 @@ class StopRequest:
         self._previous: dict[int, Any] = {}
 
     def install(self) -> None:
-        """Take SIGINT and SIGTERM in this process (call from the main thread), not stopped."""
+        """Take SIGINT, SIGTERM and SIGHUP in this process (call from the main thread)."""
         self._event.clear()
         for signum in _SIGNALS:
             self._previous[signum] = signal.signal(signum, self._on_signal)
 
     def uninstall(self) -> None:
-        """Give SIGINT and SIGTERM back the handlers they had before :meth:`install`."""
+        """Give the signals back the handlers they had before :meth:`install`."""
         for signum, handler in self._previous.items():
             signal.signal(signum, handler)
         self._previous.clear()
@@ -56,7 +63,7 @@ class StopRequest:
         return self._event.is_set()
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        if self._event.is_set():
+        if self._event.is_set() and signum != PARENT_DEATH_SIGNAL:
             os._exit(128 + signum)
         self._event.set()
 

@@ -1,0 +1,148 @@
+"""
+The pipeline's node set: which nodes run, with which arguments — for both launchers (no rclpy).
+
+`biped_launch` and `launch/biped.launch.py` both build their processes from here, so they
+cannot diverge: the same nodes, in the same order, each with the ROS arguments
+:func:`node_ros_arguments` gives for the same launch arguments (:data:`LAUNCH_ARGUMENTS`,
+``name:=value`` on either command line). A launch argument that sets a parameter becomes a
+``-p`` rule of the node it is for, after the parameter file, so it wins over every file
+(:mod:`biped_control.ros.param_sources`); left empty, the files decide. :func:`check_node_set`
+resolves and validates every node's parameters from those arguments without starting
+anything, as each node will.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
+from biped_control.ros.param_sources import (
+    ParameterError, build_checked, check_ros_parameters, parse_command_line, resolve)
+
+PACKAGE = 'biped_control'
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One process of the set: its executable (also its node name) and its Python module."""
+
+    executable: str
+    module: str
+
+
+#: The pipeline's nodes in start order.
+NODES = (
+    NodeSpec('trajectory_planner', 'biped_control.ros.planner_node'),
+    NodeSpec('computed_torque_controller', 'biped_control.ros.controller_node'),
+    NodeSpec('mujoco_plant', 'biped_sim.plant_node'),
+)
+#: The recorder, started first (and stopped last) when recording.
+RECORDER = NodeSpec('bag_recorder', 'biped_control.cli.bag_recorder')
+
+
+@dataclass(frozen=True)
+class LaunchArgument:
+    """A launch argument; `node` and `parameter` name the parameter it sets, if any."""
+
+    name: str
+    default: str
+    description: str
+    node: str | None = None
+    parameter: str | None = None
+
+
+LAUNCH_ARGUMENTS = (
+    LaunchArgument('params_file', '', 'ROS parameter file laid over the installed '
+                   'config/biped.yaml, which every node reads first (empty: none)'),
+    LaunchArgument('mode', '', "plant mode: lockstep or realtime (empty: the parameter "
+                   "files' value)", 'mujoco_plant', 'mode'),
+    LaunchArgument('end_time', '', 'sim time [s] at which the plant stops stepping, 0: '
+                   "never (empty: the parameter files' value)", 'mujoco_plant', 'end_time'),
+    LaunchArgument('record', 'false', 'true: record every pipeline topic with bag_recorder'),
+    LaunchArgument('bag', 'biped_bag', 'output directory of the recording'),
+    LaunchArgument('robot_state_publisher', 'false', 'true: also start robot_state_publisher '
+                   'with the URDF (where it is installed)'),
+)
+_BY_NAME = {argument.name: argument for argument in LAUNCH_ARGUMENTS}
+_BOOLEANS = ('true', 'false')
+
+
+def parse_launch_arguments(texts: Sequence[str]) -> dict[str, str]:
+    """
+    Return every launch argument's value from ``name:=value`` texts (defaults for the rest).
+
+    An unknown name or a bad boolean is a ParameterError naming it (and the nearest name).
+    """
+    values = {argument.name: argument.default for argument in LAUNCH_ARGUMENTS}
+    for text in texts:
+        name, sep, value = text.partition(':=')
+        if not sep:
+            raise ParameterError(f'{text}: expected NAME:=VALUE')
+        if name not in _BY_NAME:
+            close = difflib.get_close_matches(name, list(_BY_NAME), n=1)
+            hint = f'; did you mean {close[0]}?' if close else ''
+            raise ParameterError(f"{name}: unknown launch argument (known: "
+                                 f"{', '.join(_BY_NAME)}){hint}")
+        values[name] = value
+    for name in ('record', 'robot_state_publisher'):
+        if values[name].lower() not in _BOOLEANS:
+            raise ParameterError(f'{name}: expected true or false, got {values[name]!r}')
+    return values
+
+
+def is_true(value: str) -> bool:
+    """Return whether a boolean launch argument's text says true."""
+    return value.lower() == 'true'
+
+
+def node_ros_arguments(executable: str, arguments: Mapping[str, str],
+                       overrides: Sequence[str] = ()) -> list[str]:
+    """
+    Return the ROS arguments (after ``--ros-args``) of node `executable` of the set.
+
+    The parameter file first, then the parameters the launch arguments set for this node,
+    then `overrides` (``NAME:=VALUE`` rules for every node, ``biped_launch -p``).
+    """
+    args = []
+    if arguments.get('params_file'):
+        args += ['--params-file', arguments['params_file']]
+    for argument in LAUNCH_ARGUMENTS:
+        value = arguments.get(argument.name, argument.default)
+        if argument.node == executable and value != '':
+            args += ['-p', f'{argument.parameter}:={value}']
+    for override in overrides:
+        args += ['-p', override]
+    return args
+
+
+def check_node_set(arguments: Mapping[str, str],
+                   overrides: Sequence[str] = ()) -> dict[str, dict[str, Any]]:
+    """
+    Resolve and validate every node's parameters as the node will, without starting it.
+
+    Returns {executable: {parameter: value}}; a bad name, value or file anywhere is a
+    ParameterError naming the node.
+    """
+    effective = {}
+    for spec in NODES:
+        ros_args = node_ros_arguments(spec.executable, arguments, overrides)
+        line = parse_command_line([spec.executable, '--ros-args', *ros_args])
+        try:
+            resolved = resolve(line, spec.executable, f'/{spec.executable}')
+            check_ros_parameters(resolved)
+            build_checked(RobotDescription, SHARED_SECTION, resolved)
+            build_checked(NODE_SECTIONS[spec.executable], spec.executable, resolved)
+        except ParameterError as err:
+            raise ParameterError(f'{spec.executable}: {err}') from None
+        effective[spec.executable] = resolved.values
+    return effective
+
+
+def recorder_arguments(arguments: Mapping[str, str]) -> list[str]:
+    """Return the recorder's arguments: the bag directory and the parameter file, if any."""
+    args = ['-o', arguments['bag']]
+    if arguments.get('params_file'):
+        args += ['--ros-args', '--params-file', arguments['params_file']]
+    return args

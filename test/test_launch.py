@@ -1,0 +1,144 @@
+"""
+One node set for both launchers, and a launcher that never loses a bag or hides a failure.
+
+`biped_launch` and the launch file under the real `ros2 launch` start the set from the same
+launch arguments; every node's effective parameters, read through its own parameter services,
+must be the same both ways and must carry the launch arguments. Faults are injected from
+outside: SIGKILL of the launcher (the bag must still be closed, read back by the independent
+`rosbags` reader), a recorder that cannot write its bag's metadata, a node killed mid-run.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rosbags.rosbag2 import Reader
+
+from biped_control.ros.node_set import NODES, RECORDER
+from ros2_processes import commands
+from ros_harness import REPO, probe_node, processes, wait_until
+from ros_params import node_parameters
+
+pytestmark = pytest.mark.slow
+LAUNCH = 'biped_control.cli.launch'
+#: Launch arguments that differ from every file's values: today's files say lockstep, 0.
+ARGUMENTS = ('mode:=realtime', 'end_time:=1000.0')
+START_TIMEOUT = 90.0    # s (wall): three nodes importing on a shared 2-core machine
+
+
+def _effective_parameters(probe) -> dict[str, dict]:
+    """Every node's parameters, once all three answer."""
+    return {spec.executable: node_parameters(probe, f'/{spec.executable}') for spec in NODES}
+
+
+def _wait_for_nodes(probe) -> None:
+    names = {f'/{spec.executable}' for spec in NODES}
+
+    def up() -> bool:
+        found = {f"{ns.rstrip('/')}/{name}" for name, ns in probe.get_node_names_and_namespaces()}
+        return names <= found
+    wait_until(up, START_TIMEOUT, f'the nodes {sorted(names)}')
+
+
+def test_both_launchers_give_every_node_the_same_parameters(ros2_env, tmp_path):
+    runs = {}
+    with probe_node('launch_probe') as probe:
+        for way, argv in (('ros2 launch', ['ros2', 'launch', 'biped_control',
+                                           'biped.launch.py', *ARGUMENTS]),
+                          ('biped_launch', [sys.executable, '-m', LAUNCH, *ARGUMENTS])):
+            with commands(tmp_path, ros2_env) as start:
+                launched = start(*argv)
+                _wait_for_nodes(probe)
+                runs[way] = _effective_parameters(probe)
+                assert launched.proc.poll() is None, launched.log()
+            wait_until(lambda: not {f'/{s.executable}' for s in NODES} & {
+                f"{ns.rstrip('/')}/{n}" for n, ns in probe.get_node_names_and_namespaces()},
+                30.0, 'the first set to leave the graph')
+    plant = runs['ros2 launch']['mujoco_plant']
+    assert plant['mode'] == 'realtime' and plant['end_time'] == 1000.0
+    for spec in NODES:
+        assert runs['ros2 launch'][spec.executable] == runs['biped_launch'][spec.executable], (
+            spec.executable)
+
+
+def _children(pid: int) -> list[int]:
+    """Return the pids of the direct children of `pid` (every thread's)."""
+    found = []
+    for task in Path(f'/proc/{pid}/task').iterdir():
+        found += [int(c) for c in (task / 'children').read_text().split()]
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    status = Path(f'/proc/{pid}/status')
+    return status.exists() and 'State:\tZ' not in status.read_text()
+
+
+def test_a_killed_launcher_still_leaves_a_closed_bag(tmp_path):
+    bag = tmp_path / 'bag'
+    children: list[int] = []
+    with processes(tmp_path) as start:
+        launch = start(LAUNCH, '--duration', '1000', '--record', str(bag))
+        try:
+            launch.wait_for_log('real-time factor', timeout=START_TIMEOUT)
+            children = _children(launch.proc.pid)
+            assert len(children) == 1 + len(NODES), children
+            launch.proc.kill()
+            wait_until(lambda: not any(_alive(pid) for pid in children), 30.0,
+                       'every child to end after its launcher was killed')
+        finally:
+            for pid in children:
+                if _alive(pid):
+                    os.kill(pid, signal.SIGKILL)
+    assert (bag / 'metadata.yaml').is_file(), sorted(p.name for p in bag.iterdir())
+    with Reader(bag) as reader:
+        counts = {c.topic.lstrip('/'): c.msgcount for c in reader.connections}
+    assert counts.get('joint_states', 0) > 100, counts
+
+
+def test_a_recorder_that_fails_is_named_and_its_bag_not_reported(tmp_path):
+    """The bag's metadata.yaml cannot be written (a directory is in the way): exit 1, named."""
+    bag = tmp_path / 'bag'
+    proc = subprocess.Popen([sys.executable, '-m', LAUNCH, '--duration', '3', '--record',
+                             str(bag)], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        wait_until(bag.is_dir, START_TIMEOUT, 'the recorder to create its bag')
+        metadata = bag / 'metadata.yaml'
+        metadata.unlink(missing_ok=True)
+        metadata.mkdir()
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 1, out[-2000:] + err[-2000:]
+    assert 'bag written' not in out
+    lines = [line for line in err.splitlines() if line.startswith('biped_launch: error:')]
+    assert len(lines) == 1 and RECORDER.executable in lines[0], err[-2000:]
+    assert not (bag / 'run.json').exists()
+
+
+def test_a_node_killed_mid_run_stops_the_launch_with_its_last_lines(tmp_path):
+    with processes(tmp_path) as start:
+        launch = start(LAUNCH, '--duration', '1000')
+        launch.wait_for_log('real-time factor', timeout=START_TIMEOUT)
+        plant = next(pid for pid in _children(launch.proc.pid)
+                     if 'plant_node' in Path(f'/proc/{pid}/cmdline').read_text())
+        os.kill(plant, signal.SIGKILL)
+        deadline = time.monotonic() + 30.0
+        while launch.proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        log = launch.log()
+    assert launch.proc.returncode == 1, log[-2000:]
+    assert f'mujoco_plant died (exit code {-signal.SIGKILL})' in log
