@@ -5,7 +5,9 @@ The three nodes start one by one with the real `ros2 run` from a colcon install 
 no parameter file, and the goal goes out with the real `ros2 topic pub`. The truth is the
 plant's own `joint_states`: the right knee must be at the goal `move_duration` + 1 s of sim
 time after the goal was sent. A planner that timed its plan by the wall clock (the old one,
-without ``use_sim_time``) plans a move decades ahead and the knee never moves.
+without ``use_sim_time``) plans a move decades ahead and the knee never moves. The same goal
+must move the knee in a set started by the real `ros2 launch` or by `biped_launch`, and a
+JointTrajectory sent with `ros2 topic pub` must be followed point by point.
 """
 
 from __future__ import annotations
@@ -62,11 +64,25 @@ class KneeWatch:
             return first / 1e9, self.knee[first]
 
 
-def _start_the_set(start, watch, plant_args=()):
-    """Start the three nodes with `ros2 run` (no params file); wait until the sweep is over."""
-    start('ros2', 'run', 'biped_control', 'mujoco_plant', *plant_args)
-    start('ros2', 'run', 'biped_control', 'computed_torque_controller')
-    planner = start('ros2', 'run', 'biped_control', 'trajectory_planner')
+#: The ways to start the set: three `ros2 run` without a params file, or one launcher.
+STARTERS = {
+    'ros2 run': [['ros2', 'run', 'biped_control', 'mujoco_plant'],
+                 ['ros2', 'run', 'biped_control', 'computed_torque_controller'],
+                 ['ros2', 'run', 'biped_control', 'trajectory_planner']],
+    'ros2 launch': [['ros2', 'launch', 'biped_control', 'biped.launch.py']],
+    'biped_launch': [['ros2', 'run', 'biped_control', 'biped_launch']],
+}
+
+
+def _start_the_set(start, watch, starter='ros2 run', plant_args=()):
+    """
+    Start the set one of the STARTERS' ways; wait until the sweep is over.
+
+    Returns the process whose output holds the planner's log.
+    """
+    started = [start(*argv, *(plant_args if 'mujoco_plant' in argv else ()))
+               for argv in STARTERS[starter]]
+    planner = started[-1]
     planner.wait_for_log('published the sweep', timeout=60.0)
     # Goals during the sweep may be refused (the move from mid-sweep can leave the limits);
     # after it every joint rests on its upper limit.
@@ -75,26 +91,37 @@ def _start_the_set(start, watch, plant_args=()):
     return planner
 
 
+def _goal_moves_the_knee(start, watch, planner):
+    """Send the README's goal with ros2 topic pub; check the knee T + 1 s of sim time later."""
+    sent_after = watch.now()
+    pub = start('ros2', 'topic', 'pub', '--once', '/joint_goal',
+                'sensor_msgs/msg/JointState', '{name: [right_knee], position: [1.0]}')
+    assert pub.proc.wait(60.0) == 0, pub.log()
+    sent_before = watch.now()
+    planner.wait_for_log('accepted joint_goal: right_knee 1.0000 rad', timeout=10.0)
+    due = sent_before + MOVE + 1.0
+    wait_until(lambda: watch.knee_after(due) is not None, WAIT, f'a state at t >= {due:.3f} s')
+    stamp, knee = watch.knee_after(due)
+    assert abs(knee - GOAL) < TOLERANCE, (
+        f'right_knee {knee:.4f} rad at t = {stamp:.3f} s, the goal {GOAL} rad was sent at '
+        f't = {sent_after:.3f}..{sent_before:.3f} s; planner:\n{planner.log()}')
+
+
 @pytest.mark.parametrize('mode', ['lockstep', 'realtime'])
 def test_a_goal_from_ros2_topic_pub_moves_the_knee(ros2_env, tmp_path, mode):
     """ros2 run x3 (no params file), ros2 topic pub: the knee at 1.0 rad by T + 1 s of sim time."""
     plant_args = [] if mode == 'lockstep' else ['--ros-args', '-p', 'mode:=realtime']
     with commands(tmp_path, ros2_env) as start, probe_node('knee_watch') as node:
         watch = KneeWatch(node)
-        planner = _start_the_set(start, watch, plant_args)
-        sent_after = watch.now()
-        pub = start('ros2', 'topic', 'pub', '--once', '/joint_goal',
-                    'sensor_msgs/msg/JointState', '{name: [right_knee], position: [1.0]}')
-        assert pub.proc.wait(60.0) == 0, pub.log()
-        sent_before = watch.now()
-        planner.wait_for_log('accepted joint_goal: right_knee 1.0000 rad', timeout=10.0)
-        due = sent_before + MOVE + 1.0
-        wait_until(lambda: watch.knee_after(due) is not None, WAIT,
-                   f'a state at t >= {due:.3f} s')
-        stamp, knee = watch.knee_after(due)
-        assert abs(knee - GOAL) < TOLERANCE, (
-            f'right_knee {knee:.4f} rad at t = {stamp:.3f} s, the goal {GOAL} rad was sent at '
-            f't = {sent_after:.3f}..{sent_before:.3f} s; planner:\n{planner.log()}')
+        _goal_moves_the_knee(start, watch, _start_the_set(start, watch, plant_args=plant_args))
+
+
+@pytest.mark.parametrize('starter', ['ros2 launch', 'biped_launch'])
+def test_a_goal_moves_the_knee_under_either_launcher(ros2_env, tmp_path, starter):
+    """The same goal moves the knee in a set started by the real ros2 launch or biped_launch."""
+    with commands(tmp_path, ros2_env) as start, probe_node('knee_watch') as node:
+        watch = KneeWatch(node)
+        _goal_moves_the_knee(start, watch, _start_the_set(start, watch, starter))
 
 
 def test_a_joint_trajectory_from_ros2_topic_pub_is_followed(ros2_env, tmp_path):
