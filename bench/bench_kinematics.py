@@ -15,7 +15,10 @@ Benchmark 5: kinematics and dynamics — batched FK, IK, Lagrange-Euler against 
    random configurations within the limits, solved by :meth:`Robot.ik` with its default
    seeds; median, p99, success rate, iterations. The unit it is held against, timed in
    between the batches of solves: one FK + Jacobian evaluation (a solver iteration's
-   minimum). Also the paper's closed form (path 1) on path-1 poses.
+   minimum). The closed form of every joint (:meth:`Robot.ik_closed_form`, all solutions)
+   on the same poses, interleaved batch by batch with the numeric pose solves, and its ratio
+   to them; its largest FK round-trip error. Also the paper's path-1 closed form on path-1
+   poses.
 3. The paper's Lagrange-Euler dynamics (:mod:`biped_control.lagrange_euler`) against
    Pinocchio: M(q), G(q) and the inverse dynamics M qdd + h + G on random states, time per
    call of the :class:`Robot` methods (Pinocchio plus their numpy glue) and of the bare
@@ -122,6 +125,7 @@ def bench_ik(robot, kinematics: LegKinematics, count: int, repeats: int) -> None
 
     times = {kind: [] for kind in targets}
     results = {kind: [] for kind in targets}
+    closed_times, closed_batches, numeric_batches, closed_solutions = [], [], [], []
     units = []
     batches = np.array_split(np.arange(count), repeats)
     for number, batch in enumerate(batches):
@@ -133,7 +137,18 @@ def bench_ik(robot, kinematics: LegKinematics, count: int, repeats: int) -> None
                 result = robot.ik(targets[kind][i], LEG, FRAME)
                 times[kind].append(common.clock() - start)
                 results[kind].append(result)
+        batch_start = common.clock()
+        for i in batch:
+            start = common.clock()
+            closed_solutions.append(robot.ik_closed_form(poses[i], LEG, FRAME))
+            closed_times.append(common.clock() - start)
+        closed_batches.append(common.clock() - batch_start)
+        numeric_batches.append(sum(times['pose (4x4)'][-len(batch):]))
         units.append(unit())
+    closed_error = max(float(np.max(np.abs(kinematics.toe_pose(s, FRAME) - poses[i])))
+                       for i, found in enumerate(closed_solutions) for s in found)
+    closed_found = sum(any(np.max(np.abs(s - q[i])) < 1e-8 for s in found)
+                       for i, found in enumerate(closed_solutions))
     # Path-1 closed form: poses with q2 = q3 = 0.
     path1_q = q.copy()
     path1_q[:, 1:3] = 0.0
@@ -156,6 +171,10 @@ def bench_ik(robot, kinematics: LegKinematics, count: int, repeats: int) -> None
                      f'{common.percentile(us, 99):.0f}', f'{100 * success:.1f} %',
                      f'{np.mean([r.iterations for r in done]):.1f}',
                      f'{np.mean([r.seeds_tried for r in done]):.2f}'])
+    us = [1e6 * x for x in closed_times]
+    rows.append(['closed form, every joint (all solutions)', f'{common.median(us):.0f}',
+                 f'{common.percentile(us, 99):.0f}', f'{100 * closed_found / count:.1f} %',
+                 '', ''])
     us = [1e6 * x for x in path1_times]
     rows.append(['closed form, path 1 (both knee branches)', f'{common.median(us):.0f}',
                  f'{common.percentile(us, 99):.0f}', f'{100 * path1_found / count:.1f} %',
@@ -163,6 +182,12 @@ def bench_ik(robot, kinematics: LegKinematics, count: int, repeats: int) -> None
     rows.append(['unit: one FK + Jacobian', f'{unit_us:.1f}', '', '', '', ''])
     common.print_table(['solve', 'median [us]', 'p99 [us]', 'success', 'iterations',
                         'seeds tried'], rows)
+    print(f'closed form: the source configuration among the solutions for '
+          f'{closed_found:,} of {count:,} poses; largest FK round-trip error '
+          f'{closed_error:.1e}')
+    common.ratio_line('numeric pose IK / closed form, per batch', common.median(
+        common.paired_ratios(numeric_batches, closed_batches)), goal=10.0,
+        detail='time of the same poses, batch by batch')
     for kind in targets:
         common.ratio_line(f'IK {kind} median / one FK + Jacobian',
                           1e6 * common.median(times[kind]) / unit_us,

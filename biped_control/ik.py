@@ -1,5 +1,5 @@
 r"""
-Inverse kinematics of one leg: the paper's closed form for path 1 and a numeric solver.
+Inverse kinematics of one leg: the paper's closed forms (path 1, general pose), numeric solver.
 
 Both solvers work in the right leg's DH frame 0. A left-leg target is mirrored first: the
 left chain is ``S T_right(q) S`` with ``S = diag(1, -1, 1, 1)`` (see
@@ -28,11 +28,53 @@ The two signs of q4 are the two knee branches. The OCR'd paper prints ``tan^-1``
 ``(p_y - l5 n_y) / (p_x - l5 n_x)`` for theta_1, which is only the direction of w and
 ignores the knee, and mixes ``+ l5 n`` and ``- l5 n`` in theta_5; the forms above are the
 corrected ones and are checked against forward kinematics in the tests.
+
+Path 2 and the general pose: every joint, in closed form
+---------------------------------------------------------
+Multiplying out ``A_1 A_2 A_3`` of the DH table (theta_2 = q2 + 90 deg, theta_3 = q3 - 90 deg)
+gives the axes and origin of frame 3 in frame 0, with c_i = cos q_i, s_i = sin q_i:
+
+    x3 = (s1 c3 - c1 s2 s3,  -c1 c3 - s1 s2 s3,  c2 s3),
+    y3 = z2         = (-c1 c2,  -s1 c2,  -s2),
+    z3 = a          = (c1 s2 c3 + s1 s3,  s1 s2 c3 - c1 s3,  -c2 c3),
+    o3 = o2 + l3 x3,   o2 = (0, 0, l1) + l2 z1 = (l2 s1, -l2 c1, l1).
+
+Joints 3, 4, 5 are parallel (z3 = z4 = z5), so the toe's approach vector ``a = z5`` is z3,
+and the last two links lie in the plane through o3 normal to a:
+
+    w = p - l5 n = o3 + l4 (c4 x3 + s4 y3),   n = x5 = cos(q4 + q5) x3 + sin(q4 + q5) y3.
+
+The hip point o2 lies in that plane too (o3 - o2 = l3 x3 is normal to a), so
+``a . p = a . o2 = l2 s3 - l1 c2 c3``, and with ``a_z = -c2 c3``:
+
+    s3 = (a . p - l1 a_z) / l2                        -> q3 = asin(s3) or pi - asin(s3),
+    c2 = -a_z / c3,  |s2| = sqrt(a_x^2 + a_y^2 - s3^2) / |c3|   -> q2 = atan2(+-|s2|, c2),
+    (a_x, a_y) = Rz(q1) (c3 s2, -s3)                  -> q1 = atan2(a_y, a_x) - atan2(-s3, c3 s2),
+    q4 = atan2((w - o3) . y3, (w - o3) . x3),   q5 = atan2(n . y3, n . x3) - q4.
+
+That is up to four candidates (two of q3, two signs of s2), each checked against the target
+with the same closed form: a 5-joint leg reaches only a 5-dimensional set of poses, and a
+candidate is a solution when its ``|w - o3| = l4``. For a general pose exactly one passes
+(a search from hundreds of random starts over the whole circle finds no other); the second
+knee branch exists on the family where a is parallel to z0, into which the s2 = -|s2|
+candidate merges as q2, q3 -> 0. On that family a toe within l2 - l3 + l4 + l5 of the hip
+has two more, with the thigh folded back (q2 = q3 = pi, outside the limits).
+
+When a is parallel to z0 (a_x = a_y = 0: s3 = s2 = 0) joint 1 is parallel to joints 4 and 5
+and the orientation no longer fixes q1. Then (q2, q3) is (0, 0) or (pi, pi) for a = -z0,
+(0, pi) or (pi, 0) for a = +z0, x3 = c3 u(q1) and o3 = (l2 + c3 l3) u(q1) + (0, 0, l1): the
+two-link arm of path 1, ``|w_xy - L u(q1)| = l4`` with L = l2 + c3 l3, so
+``q1 = beta +- acos((r^2 + L^2 - l4^2) / (2 r L))``, r, beta the polar form of w_xy, and q4,
+q5 as above. Close to that family q1 from the orientation loses digits (its error grows as
+the rounding of a over |a_xy|); a candidate that misses the target by less than 1e-4 is
+therefore finished with at most three Gauss-Newton steps on the pose error.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+import math
 
 import numpy as np
 
@@ -43,6 +85,12 @@ from biped_control.kinematics import MIRROR, LegKinematics, check_leg
 _ORIENTATION_SCALE = 0.05
 _POSITION_TOL = 1e-7      # m
 _ORIENTATION_TOL = 1e-6   # rad
+#: A closed-form candidate is a solution when it meets the pose to this [m, rad].
+_EXACT_TOL = 1e-10
+#: A candidate closer than this [m, rad] but not exact gets Gauss-Newton steps.
+_POLISH_RANGE = 1e-4
+#: |a_xy| below which the approach vector counts as parallel to z0 (joints 1, 4, 5 parallel).
+_PARALLEL_TOL = 1e-12
 
 
 @dataclass(frozen=True)
@@ -95,6 +143,14 @@ class LegIK:
         self.lower = description.lower_limits
         self.upper = description.upper_limits
         self.lengths = np.asarray(description.link_lengths)
+        self._base_inverse = np.linalg.inv(self._own.base)
+        l1, l2, l3, l4, l5 = self.lengths
+        paper_table = np.array([[0.0, l1, 0.0, np.pi / 2], [np.pi / 2, l2, 0.0, -np.pi / 2],
+                                [-np.pi / 2, 0.0, l3, np.pi / 2], [0.0, 0.0, l4, 0.0],
+                                [0.0, 0.0, l5, 0.0]])
+        #: The closed forms are derived for Table 1's structure; another table has none here.
+        self.has_paper_table = bool(np.allclose(description.dh_table, paper_table,
+                                                atol=1e-12))
         self.max_iterations = max_iterations
         rng = np.random.default_rng(rng_seed)
         self._random_seeds = rng.uniform(self.lower, self.upper, size=(seeds, 5))
@@ -102,7 +158,7 @@ class LegIK:
     def _to_right_dh(self, target: np.ndarray, frame: str) -> np.ndarray:
         """Express a 4x4 target in the right leg's DH frame 0 (mirrored for the left leg)."""
         if frame == 'torso':
-            target = np.linalg.inv(self._own.base) @ target
+            target = self._base_inverse @ target
         elif frame != 'dh':
             raise ValueError(f"frame must be 'dh' or 'torso', got {frame!r}")
         return MIRROR @ target @ MIRROR if self.leg == 'left' else target
@@ -138,6 +194,122 @@ class LegIK:
                     and np.linalg.norm(_orientation_error(target[:3, :3], pose[:3, :3])) < 1e-9):
                 solutions.append(q)
         return solutions
+
+    def closed_form(self, target: np.ndarray, frame: str = 'dh') -> list[np.ndarray]:
+        """
+        Every exact solution (5,) of a 4x4 toe pose, in closed form (module docstring).
+
+        Angles are wrapped to (-pi, pi]; limits are not applied (use :meth:`within_limits`).
+        An empty list means the pose is not reachable by this leg, whatever the limits.
+        """
+        target = np.asarray(target, dtype=float)
+        if target.shape != (4, 4) or not np.all(np.isfinite(target)):
+            raise ValueError(f'closed-form IK needs a finite 4x4 pose, got shape {target.shape}')
+        if not self.has_paper_table:
+            raise ValueError("closed-form IK is derived for the paper's DH table (Table 1); "
+                             'this description has another one: use the numeric ik')
+        target = self._to_right_dh(target, frame)
+        lengths = tuple(float(x) for x in self.lengths)
+        l1, l2, l3, l4, l5 = lengths
+        # Python floats: the candidates are a few dozen scalar operations each.
+        p, n, a = target[:3, 3].tolist(), target[:3, 0].tolist(), target[:3, 2].tolist()
+        if math.hypot(a[0], a[1]) < _PARALLEL_TOL:
+            hips = self._parallel_hips([p[i] - l5 * n[i] for i in range(3)], a[2], l2, l3, l4)
+        else:
+            hips = self._general_hips(p, a, l1, l2)
+        solutions: list[np.ndarray] = []
+        for hip in hips:
+            q, miss = self._finish(hip, p, n, a, lengths)
+            if miss >= _EXACT_TOL:
+                q = self._polished(q, target) if miss < _POLISH_RANGE else None
+            if q is not None and not any(np.allclose(q, s, atol=1e-9) for s in solutions):
+                solutions.append(q)
+        return solutions
+
+    @staticmethod
+    def _general_hips(p: list[float], a: list[float], l1: float,
+                      l2: float) -> list[tuple[float, float, float]]:
+        """(q1, q2, q3) candidates from the approach vector `a` and a . p (a not along z0)."""
+        s3 = (a[0] * p[0] + a[1] * p[1] + a[2] * p[2] - l1 * a[2]) / l2
+        if abs(s3) > 1.0 + 1e-12:
+            return []
+        s3 = min(1.0, max(-1.0, s3))
+        a_xy2 = a[0] ** 2 + a[1] ** 2
+        hips = []
+        for q3 in (math.asin(s3), math.pi - math.asin(s3)):
+            c3 = math.cos(q3)
+            if abs(c3) < 1e-12 or abs(a[2] / c3) > 1.0 + 1e-9:
+                continue
+            c2 = -a[2] / c3
+            s2_abs = math.sqrt(max(a_xy2 - s3 * s3, 0.0)) / abs(c3)
+            for s2 in {s2_abs, -s2_abs}:
+                q1 = math.atan2(a[1], a[0]) - math.atan2(-s3, c3 * s2)
+                hips.append((q1, math.atan2(s2, c2), q3))
+        return hips
+
+    @staticmethod
+    def _parallel_hips(w: list[float], a_z: float, l2: float, l3: float,
+                       l4: float) -> list[tuple[float, float, float]]:
+        """(q1, q2, q3) candidates when a = +-z0: the planar two-link arm of path 1."""
+        r, beta = math.hypot(w[0], w[1]), math.atan2(w[0], -w[1])
+        pairs = ((0.0, 0.0), (math.pi, math.pi)) if a_z < 0 else ((0.0, math.pi),
+                                                                  (math.pi, 0.0))
+        hips = []
+        for q2, q3 in pairs:
+            thigh = l2 + math.cos(q3) * l3
+            if r == 0.0 or thigh == 0.0:
+                continue
+            cos_knee = (r * r + thigh * thigh - l4 * l4) / (2.0 * r * thigh)
+            if abs(cos_knee) > 1.0 + 1e-12:
+                continue
+            knee = math.acos(min(1.0, max(-1.0, cos_knee)))
+            hips += [(beta + knee, q2, q3), (beta - knee, q2, q3)]
+        return hips
+
+    @staticmethod
+    def _finish(hip: tuple[float, float, float], p: list[float], n: list[float],
+                a: list[float], lengths: tuple[float, ...]) -> tuple[np.ndarray, float]:
+        """
+        Knee and ankle from frame 3 of the `hip` angles: the planar end of the chain.
+
+        Returns the joint vector and how far its toe pose misses (p, n, a) [m, 1]: the
+        largest component of the position, x5 and z5 differences, from the same closed
+        form, so that no candidate costs a forward-kinematics call.
+        """
+        l1, l2, l3, l4, l5 = lengths
+        q1, q2, q3 = hip
+        c1, s1, c2, s2 = math.cos(q1), math.sin(q1), math.cos(q2), math.sin(q2)
+        c3, s3 = math.cos(q3), math.sin(q3)
+        x3 = (s1 * c3 - c1 * s2 * s3, -c1 * c3 - s1 * s2 * s3, c2 * s3)
+        y3 = (-c1 * c2, -s1 * c2, -s2)
+        z3 = (c1 * s2 * c3 + s1 * s3, s1 * s2 * c3 - c1 * s3, -c2 * c3)
+        o3 = (l2 * s1 + l3 * x3[0], -l2 * c1 + l3 * x3[1], l1 + l3 * x3[2])
+        d = [p[i] - l5 * n[i] - o3[i] for i in range(3)]
+        q4 = math.atan2(sum(d[i] * y3[i] for i in range(3)), sum(d[i] * x3[i] for i in range(3)))
+        q45 = math.atan2(sum(n[i] * y3[i] for i in range(3)), sum(n[i] * x3[i] for i in range(3)))
+        c4, s4, c45, s45 = math.cos(q4), math.sin(q4), math.cos(q45), math.sin(q45)
+        miss = 0.0
+        for i in range(3):
+            x5 = c45 * x3[i] + s45 * y3[i]
+            toe = o3[i] + l4 * (c4 * x3[i] + s4 * y3[i]) + l5 * x5
+            miss = max(miss, abs(toe - p[i]), abs(x5 - n[i]), abs(z3[i] - a[i]))
+        q = np.array([q1, q2, q3, q4, q45 - q4])
+        return np.pi - (np.pi - q) % (2.0 * np.pi), miss
+
+    def _pose_error(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """[position error; rotation vector] (6,) taking the toe pose of `q` to `target`."""
+        pose = self._right.toe_pose(q)
+        return np.concatenate([target[:3, 3] - pose[:3, 3],
+                               _orientation_error(target[:3, :3], pose[:3, :3])])
+
+    def _polished(self, q: np.ndarray, target: np.ndarray) -> np.ndarray | None:
+        """`q` after at most 3 Gauss-Newton steps if it then meets `target`; else None."""
+        for _ in range(3):
+            q = q + np.linalg.lstsq(self._right.jacobian(q), self._pose_error(q, target),
+                                    rcond=None)[0]
+        if float(np.max(np.abs(self._pose_error(q, target)))) < _EXACT_TOL:
+            return np.pi - (np.pi - q) % (2.0 * np.pi)
+        return None
 
     def within_limits(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         """Return True when every joint of `q` (5,) lies within the joint limits."""

@@ -85,6 +85,17 @@ class Robot:
         """Return the paper's closed-form path-1 solutions (q2 = q3 = 0), both knee branches."""
         return self._ik[check_leg(leg)].path1(pose, frame)
 
+    def ik_closed_form(self, pose: np.ndarray, leg: str = 'right',
+                       frame: str = 'torso') -> list[np.ndarray]:
+        """
+        Return every exact joint vector (5,) that puts `leg`'s toe on the 4x4 `pose`.
+
+        The paper's transform approach carried through for every joint (path 2 and any
+        reachable pose; derivation in :mod:`biped_control.ik`); both knee branches where
+        the pose has two. Angles in (-pi, pi], limits not applied; [] if unreachable.
+        """
+        return self._ik[check_leg(leg)].closed_form(pose, frame)
+
     # -- dynamics ---------------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia matrix M(q), (10, 10), symmetric positive definite."""
