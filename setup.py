@@ -10,12 +10,13 @@ package_name = 'biped_control'
 # lib/biped_control/ (see setup.cfg), which is where `ros2 run biped_control <name>` looks.
 console_scripts = [
     # The pipeline (DESIGN.md section 2).
-    'trajectory_planner = biped_control.ros.planner_node:main',
-    'computed_torque_controller = biped_control.ros.controller_node:main',
-    'mujoco_plant = biped_sim.plant_node:main',
+    # The long-starting ones through biped_control.entry: Ctrl-C while importing is exit 130.
+    'trajectory_planner = biped_control.entry:trajectory_planner',
+    'computed_torque_controller = biped_control.entry:computed_torque_controller',
+    'mujoco_plant = biped_control.entry:mujoco_plant',
     'bag_recorder = biped_control.cli.bag_recorder:main',
     'topic_echo = biped_control.cli.topic_echo:main',
-    'biped_launch = biped_control.cli.launch:main',
+    'biped_launch = biped_control.entry:biped_launch',
     'biped_bag = biped_control.cli.bag:main',
     # Tools on the pure core.
     'biped_closed_loop = biped_sim.closed_loop_cli:main',

@@ -13,20 +13,22 @@ The layers, bottom up:
 - :mod:`.cli`: the command-line tools.
 
 `Robot` and `load_robot` are imported on first use, so that importing a light module of the
-package (a wire format, a tool) does not load Pinocchio.
+package (a wire format, a tool) does not load Pinocchio; the config names too, so that the
+console scripts (:mod:`.entry`) start without numpy and can take an early Ctrl-C quietly.
 """
 
 from typing import Any
-
-from biped_control.config import BipedConfig, ConfigError, RobotDescription, load_config
 
 __all__ = ['BipedConfig', 'ConfigError', 'Robot', 'RobotDescription', 'load_config',
            'load_robot']
 
 
 def __getattr__(name: str) -> Any:
-    """Import `Robot` and `load_robot` (Pinocchio) when first asked for."""
+    """Import `Robot` and `load_robot` (Pinocchio) and the config names when first asked for."""
     if name in ('Robot', 'load_robot'):
         from biped_control import robot
         return getattr(robot, name)
+    if name in ('BipedConfig', 'ConfigError', 'RobotDescription', 'load_config'):
+        from biped_control import config
+        return getattr(config, name)
     raise AttributeError(f'module {__name__!r} has no attribute {name!r}')

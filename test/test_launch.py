@@ -142,3 +142,67 @@ def test_a_node_killed_mid_run_stops_the_launch_with_its_last_lines(tmp_path):
         log = launch.log()
     assert launch.proc.returncode == 1, log[-2000:]
     assert f'mujoco_plant died (exit code {-signal.SIGKILL})' in log
+
+
+def _installed(env: dict[str, str], executable: str) -> Path:
+    """Return the colcon-installed script `executable` of the package (what ros2 run runs)."""
+    for prefix in env['AMENT_PREFIX_PATH'].split(os.pathsep):
+        script = Path(prefix) / 'lib' / 'biped_control' / executable
+        if script.is_file():
+            return script
+    raise AssertionError(f'{executable} is not installed under AMENT_PREFIX_PATH')
+
+
+def _loaded(pid: int, library: str) -> bool:
+    """Return whether process `pid` has mapped a file whose path contains `library`."""
+    try:
+        return library in Path(f'/proc/{pid}/maps').read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+
+
+#: When Ctrl-C comes: once the process has loaded this (it is then importing the heavy
+#: stack, or in rclpy's start-up), or for the launcher once it has started this many
+#: children (they are importing). Not earlier: the script wrapper colcon generates spends
+#: its first moments in importlib.metadata, before any code of the package runs.
+STAGES = {'numpy': '_multiarray_umath', 'rclpy': '_rclpy_pybind11'}
+
+
+@pytest.mark.parametrize('stage', sorted(STAGES))
+@pytest.mark.parametrize('executable', [spec.executable for spec in NODES])
+def test_ctrl_c_while_a_node_starts_is_quiet(ros2_env, tmp_path, executable, stage):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) while still starting."""
+    code, output = _interrupt(ros2_env, tmp_path, executable,
+                              lambda pid: _loaded(pid, STAGES[stage]))
+    assert 'Traceback' not in output and 'KeyboardInterrupt' not in output, output
+    assert code in (0, 130), output
+
+
+@pytest.mark.parametrize('children', [1, len(NODES)])
+def test_ctrl_c_while_the_launcher_starts_is_quiet(ros2_env, tmp_path, children):
+    """Ctrl-C while the launcher starts its children: they end quietly, it says 130."""
+    code, output = _interrupt(ros2_env, tmp_path, 'biped_launch',
+                              lambda pid: len(_children(pid)) >= children)
+    assert 'Traceback' not in output and 'KeyboardInterrupt' not in output, output
+    assert code in (0, 130), output
+    assert 'did not end cleanly' not in output and 'died' not in output, output
+    if children < len(NODES):
+        assert code == 130, output     # interrupted before the set was up
+
+
+def _interrupt(env: dict[str, str], tmp_path: Path, executable: str, ready) -> tuple[int, str]:
+    """Start the installed `executable`, SIGINT its group once `ready(pid)`; (code, output)."""
+    log = tmp_path / 'out.log'
+    with open(log, 'wb') as out:
+        proc = subprocess.Popen([str(_installed(env, executable))], env=env, stdout=out,
+                                stderr=subprocess.STDOUT, start_new_session=True)
+        try:
+            wait_until(lambda: ready(proc.pid) or proc.poll() is not None, START_TIMEOUT,
+                       f'{executable} to reach the stage')
+            os.killpg(proc.pid, signal.SIGINT)
+            code = proc.wait(30)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+    return code, log.read_text(errors='replace')
