@@ -81,6 +81,7 @@ def test_a_full_disk_stops_the_recorder_in_one_line_and_leaves_a_readable_bag(
     assert len(lines) == 1, log
     assert str(bag / 'bag.mcap') in lines[0] and 'stopped recording' in lines[0]
     print(f'disk full: recorder stopped after {took:.2f} s and {len(sent)} messages sent')
+    assert (bag / 'metadata.yaml').is_file(), log
     with Reader(bag) as reader:      # rosbags: needs metadata.yaml and the summary
         kept = [deserialize_message(bytes(raw), Float64MultiArray)
                 for _, _, raw in reader.messages()]
@@ -100,8 +101,7 @@ def test_a_second_writer_of_joint_states_does_not_fake_gaps(tmp_path):
         stray = fake.create_publisher(JointState, ri.JOINT_STATES, QOS)
         wait_until(lambda: real.get_subscription_count() >= 1
                    and stray.get_subscription_count() >= 1, 10.0, 'the recorder')
-        wait_until(lambda: recorder.log().count('publisher matched') >= 2, 10.0,
-                   'both writers matched')
+        recorder.wait_for_log('/joint_states: publisher matched (2 in all)')
         wall = time.time_ns()
         for k in range(n):
             zeros = np.zeros(10)
@@ -110,11 +110,11 @@ def test_a_second_writer_of_joint_states_does_not_fake_gaps(tmp_path):
             stray.publish(ri.joint_state(NAMES, wall + k * 1_000_000, zeros, zeros, zeros))
         for pub in (real, stray):
             assert pub.wait_for_all_acked(Duration(seconds=15.0))
+        recorder.wait_for_log('writer 2 appeared')
         code = recorder.stop(signal.SIGINT)
         log = recorder.log()
     assert code == 0, log
     assert '2 writers, counted apart' in log, log
-    assert 'writer 2 appeared' in log and '/fake_plant' in log, log
     assert f'writer 1: {n - 1} messages, 1 stamp gaps (~1 messages missing)' in log, log
     assert f'writer 2: {n} messages, 0 stamp gaps (~0 messages missing)' in log, log
     assert 'gaps: 1' in log
@@ -129,8 +129,8 @@ def test_use_sim_time_logs_the_clock_of_each_message(tmp_path):
         clock = node.create_publisher(Clock, ri.CLOCK, QOS)
         data = node.create_publisher(String, 'probe_sim', QOS)
         recorder.wait_for_log('recording 1 topics to')
-        wait_until(lambda: recorder.log().count('publisher matched') >= 2, 10.0,
-                   'the recorder to match /clock and /probe_sim')
+        recorder.wait_for_log('/clock: publisher matched')
+        recorder.wait_for_log('/probe_sim: publisher matched')
         for k, t in enumerate(sim):
             clock.publish(Clock(clock=ri.time_from_ns(t)))
             time.sleep(0.01)

@@ -5,8 +5,9 @@ A killed recorder leaves its MCAP file without summary or footer (seeking reader
 rosbags refuse it) and no `metadata.yaml`. :func:`reindex` scans the file's complete chunks
 (:func:`biped_control.bag.mcap_file.scan`), cuts off only an incomplete tail, appends the
 summary in place (the chunks stay where they are, byte for byte) and writes `metadata.yaml`
-from the same index. A bag that was closed properly is reindexed to the same contents.
-Pure: no rclpy.
+from the same index. A space reserve the recorder left (`.space_reserve`, see
+:mod:`biped_control.ros.bag_writer`) is deleted first, which also gives the summary room on a
+full disk. A bag that was closed properly is reindexed to the same contents. Pure: no rclpy.
 """
 
 from __future__ import annotations
@@ -16,6 +17,9 @@ from pathlib import Path
 
 from biped_control.bag import metadata
 from biped_control.bag.mcap_file import McapError, finish_file, scan
+
+#: The space reserve a recorder keeps in its bag directory while it writes.
+RESERVE_FILE = '.space_reserve'
 
 
 @dataclass(frozen=True)
@@ -42,6 +46,7 @@ def bag_file(directory: Path) -> Path:
 def reindex(directory: Path) -> Reindexed:
     """Finish the bag's MCAP file in place and rewrite its `metadata.yaml`."""
     path = bag_file(directory)
+    (Path(directory) / RESERVE_FILE).unlink(missing_ok=True)
     size = path.stat().st_size
     index = scan(path)
     information = metadata.bag_metadata(index, path.name)

@@ -144,6 +144,7 @@ class _Recorded:
     offered: list[Any] = field(default_factory=list)
     lost: int = 0
     record: bool = True      # False: /clock read for sim time only
+    new_writers: list[int] = field(default_factory=list)   # not yet reported
 
 
 class _RobotInBag:
@@ -318,6 +319,9 @@ class BagRecorder(Node):
         if self._bag.error is not None:
             self._fail()
         for topic in self._topics.values():
+            if topic.new_writers:
+                self._report_writers(topic)
+        for topic in self._topics.values():
             if not topic.announced:  # remember who publishes, for a topic still silent
                 self._offered_profiles(topic)
         if not self._waiting:
@@ -339,6 +343,18 @@ class BagRecorder(Node):
             self._subscribe(name, msgtypes[0], subscription_qos(reliability, durability), None)
             if not self._waiting:
                 self._announce()
+
+    def _report_writers(self, topic: _Recorded) -> None:
+        """Warn that another writer publishes `topic`, naming the publishers DDS knows."""
+        names = ', '.join(sorted(
+            f'{p.node_namespace.rstrip("/")}/{p.node_name}'
+            for p in self.get_publishers_info_by_topic(topic.name)
+            if not p.node_name.startswith('_NODE_NAME_UNKNOWN')))
+        names = names or 'not yet known'
+        for writer in topic.new_writers:
+            self.get_logger().warn(f'{topic.name}: writer {writer} appeared (publishers: '
+                                   f'{names}); its stamps are counted apart')
+        topic.new_writers.clear()
 
     def _fail(self) -> None:
         """Report the write error in one line and end the node (exit status 1)."""
@@ -408,13 +424,8 @@ class BagRecorder(Node):
             if stamp is not None:
                 writers = len(topic.gaps.writers)
                 writer, step = topic.gaps.add(stamp, info.get('publication_sequence_number', 0))
-                if len(topic.gaps.writers) > writers and writers and self.context.ok():
-                    names = ', '.join(sorted(
-                        f'{p.node_namespace.rstrip("/")}/{p.node_name}'
-                        for p in self.get_publishers_info_by_topic(topic.name)))
-                    self.get_logger().warn(
-                        f'{topic.name}: writer {writer + 1} appeared (publishers: {names}); '
-                        'its stamps are counted apart')
+                if len(topic.gaps.writers) > writers and writers:
+                    topic.new_writers.append(writer + 1)   # reported by the timer
                 if step is not None and self.context.ok():  # at shutdown: the summary counts
                     gaps = topic.gaps.writers[writer].gaps
                     self.get_logger().warn(

@@ -15,13 +15,16 @@ old; what a SIGKILL can take is the reorder window plus the flush period (0.3 s 
 defaults). `biped_bag reindex` finishes such a file in place.
 
 Write errors. The first OSError (a full disk) stops the writing at once: the file is cut
-back to its complete chunks and finished in place if there is room for its summary (else
-`biped_bag reindex` finishes it later), everything queued after is dropped (memory stays
-bounded) and :attr:`BagWriter.error` says what happened, in one line.
+back to its complete chunks and finished in place, everything queued after is dropped (memory
+stays bounded) and :attr:`BagWriter.error` says what happened, in one line. The room that
+finishing needs (the summary grows with the chunks, then `metadata.yaml`) is held from the
+start in a reserve file, `RESERVE_FILE`, grown with the chunk count and deleted to finish, so a
+disk that fills up still gets a readable bag.
 """
 
 from __future__ import annotations
 
+import os
 import queue
 import threading
 import time
@@ -36,7 +39,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 
-from biped_control.bag import metadata as bag_metadata
+from biped_control.bag import metadata as bag_metadata, reindex
 from biped_control.bag.mcap_file import McapFileWriter, finish_file
 from biped_control.bag.reorder import REORDER_WINDOW, LogTimeOrder
 from biped_control.ros.bag_types import register_type
@@ -50,6 +53,37 @@ FLUSH_PERIOD = 0.2  # s
 #: Longest wait of the writer thread for work before it releases and flushes [s].
 _TICK = 0.02
 _LIBRARY = f'biped_control bag_writer (mcap {version("mcap")})'
+#: The space reserve in the bag directory (deleted on close; by `biped_bag reindex` if left).
+RESERVE_FILE = reindex.RESERVE_FILE
+#: Reserve kept: a base for metadata.yaml and the fixed records, and room per chunk index.
+_RESERVE_BASE = 64 * 1024     # bytes
+_RESERVE_PER_CHUNK = 256      # bytes, more than one chunk index with its per-channel offsets
+
+
+class _SpaceReserve:
+    """A file holding disk space for the end of the bag, grown ahead of need."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.size = 0
+        self.ensure(0)
+
+    def ensure(self, chunks: int) -> None:
+        """Hold room for the summary of `chunks` chunks (OSError if the disk is full)."""
+        need = _RESERVE_BASE + _RESERVE_PER_CHUNK * chunks
+        if need > self.size:
+            size = 2 * need
+            fd = os.open(self.path, os.O_WRONLY | os.O_CREAT, 0o644)
+            try:
+                os.posix_fallocate(fd, 0, size)
+            finally:
+                os.close(fd)
+            self.size = size
+
+    def release(self) -> None:
+        """Give the room back (before the end of the bag is written)."""
+        self.path.unlink(missing_ok=True)
+        self.size = 0
 
 
 class BagExistsError(FileExistsError):
@@ -128,6 +162,7 @@ class BagWriter:
         except FileExistsError:
             raise BagExistsError(f'{self.path} exists already, not overwriting') from None
         self.file_name = f'{self.path.name}.mcap'
+        self._reserve = _SpaceReserve(self.path / RESERVE_FILE)
         self._file = McapFileWriter(self.path / self.file_name, _LIBRARY)
         self._order = LogTimeOrder(int(reorder_window * 1e9), sim_time)
         self._schemas: dict[str, int] = {}
@@ -258,6 +293,7 @@ class BagWriter:
 
     def _flush(self) -> None:
         if self._file.pending_bytes:
+            self._reserve.ensure(len(self._file.index.chunk_indexes) + 1)
             self._file.flush()
             self.chunks_closed += 1
 
@@ -266,6 +302,7 @@ class BagWriter:
 
     def _finish(self) -> None:
         self._flush()
+        self._reserve.release()
         information = self._information()
         self._file.close({'serialized_metadata': bag_metadata.dump(information)})
         bag_metadata.write_metadata(self.path, information)
@@ -274,6 +311,7 @@ class BagWriter:
         """Stop writing: keep the error, finish the file's complete part if there is room."""
         self.error = error
         self._file.abort()
+        self._reserve.release()
         try:
             information = self._information()
             finish_file(self.path / self.file_name, self._file.index,
