@@ -87,7 +87,7 @@ class MujocoPlantNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = config = declare_node_config(self, NODE_NAME)
-        stamps_are_sim_time(self, 'the plant publishes /clock itself')
+        stamps_are_sim_time(self, f'the plant publishes {self.resolve_topic_name(CLOCK)} itself')
         realtime = config.mode == 'realtime'
         if config.realtime_priority:
             if realtime:
