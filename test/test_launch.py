@@ -67,6 +67,32 @@ def test_both_launchers_give_every_node_the_same_parameters(ros2_env, tmp_path):
             spec.executable)
 
 
+def test_ros2_launch_arguments_take_effect(ros2_env, tmp_path):
+    """The issue's command: the plant runs realtime and stops stepping at 2 s of sim time."""
+    with commands(tmp_path, ros2_env) as start:
+        launched = start('ros2', 'launch', 'biped_control', 'biped.launch.py',
+                         'mode:=realtime', 'end_time:=2.0')
+        log = launched.wait_for_log('end_time reached at t = 2.000 s', timeout=START_TIMEOUT)
+    assert 'realtime mode, timestep' in log, log
+
+
+@pytest.mark.parametrize('rule, line', [
+    ('natural_frequncy_hz:=5.0', 'natural_frequncy_hz: unknown parameter of the package '
+                                 '(-p natural_frequncy_hz:=5.0); did you mean '
+                                 'natural_frequency_hz?'),
+    ('natural_frequency_hz:=abc', "computed_torque_controller: natural_frequency_hz: expected "
+                                  "a number, got 'abc' (from -p natural_frequency_hz:=abc)"),
+    ('timestep:=abc', "timestep: expected a number, got 'abc' (from -p timestep:=abc)"),
+], ids=['typo', 'gain', 'timestep'])
+def test_biped_launch_refuses_a_bad_parameter_before_starting(rule, line):
+    proc = subprocess.run([sys.executable, '-m', LAUNCH, '-p', rule], cwd=REPO,
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('biped_launch: error: '), lines
+    assert line in lines[0] and proc.stdout == ''
+
+
 def _children(pid: int) -> list[int]:
     """Return the pids of the direct children of `pid` (every thread's)."""
     found = []
