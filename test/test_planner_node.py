@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from biped_control.config import load_config
 from biped_control.ros.interface import (
-    CLOCK, CLOCK_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY,
+    CLOCK_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY,
     LOOP_PUB_QOS, PLAN_QOS, joint_state, plan_table, seconds_to_ns, time_from_ns)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError, check_limits
@@ -56,19 +56,26 @@ def args(**parameters):
 class ProbeUser:
     """Receives plans; publishes states, /clock and goals (`ros2 topic pub`'s QoS)."""
 
-    def __init__(self, node):
+    def __init__(self, node, namespace=''):
+        """Use `node`'s topics under `namespace` ('' or '/robotN')."""
         self.node = node
+        self.namespace = namespace
         self.lock = threading.Lock()
         self.plans = []
-        self.goal_pub = node.create_publisher(JointState, JOINT_GOAL, QoSProfile(depth=1))
-        self.trajectory_pub = node.create_publisher(JointTrajectory, JOINT_TRAJECTORY,
-                                                    QoSProfile(depth=1))
-        self.state_pub = node.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
-        self.clock_pub = node.create_publisher(Clock, CLOCK, CLOCK_QOS)
+        self.goal_pub = node.create_publisher(JointState, self._topic(JOINT_GOAL),
+                                              QoSProfile(depth=1))
+        self.trajectory_pub = node.create_publisher(
+            JointTrajectory, self._topic(JOINT_TRAJECTORY), QoSProfile(depth=1))
+        self.state_pub = node.create_publisher(JointState, self._topic(JOINT_STATES),
+                                               LOOP_PUB_QOS)
+        self.clock_pub = node.create_publisher(Clock, '/clock', CLOCK_QOS)
+
+    def _topic(self, name):
+        return f'{self.namespace}/{name}' if self.namespace else name
 
     def subscribe_plans(self):
-        self.sub = self.node.create_subscription(Float64MultiArray, JOINT_REFERENCE,
-                                                 self._on_plan, PLAN_QOS)
+        self.sub = self.node.create_subscription(
+            Float64MultiArray, self._topic(JOINT_REFERENCE), self._on_plan, PLAN_QOS)
 
     def _on_plan(self, msg):
         with self.lock:
@@ -295,3 +302,23 @@ def test_joint_trajectory_becomes_the_plan(tmp_path):
     velocity[1, [left, right]] = [-0.5, -0.2]
     np.testing.assert_array_equal(new.qd, velocity)
     assert not new.qdd.any()
+
+
+def test_a_namespaced_planner_times_its_plan_by_its_own_plant(tmp_path):
+    """Two robots in one domain: /robot2's planner plans from /robot2's states, not /robot1's."""
+    with processes(tmp_path) as start, probe_node('probe_user') as node:
+        robot1, robot2 = (ProbeUser(node, f'/{robot}') for robot in ('robot1', 'robot2'))
+        robot2.subscribe_plans()
+        planner = start(MODULE, *args(), '-r', '__ns:=/robot2')
+        robot2.wait_plans(1)
+        wait_until(lambda: robot1.state_pub.get_subscription_count() == 0
+                   and robot2.state_pub.get_subscription_count() == 1, 10.0,
+                   "the planner's state reader on /robot2/joint_states only")
+        robot1.set_clock(100.0)
+        robot1.state_pub.publish(joint_state(list(NAMES), seconds_to_ns(50.0), np.zeros(N),
+                                             np.zeros(N)))
+        robot2.set_sim_time(SWEEP.end_time + 1.0)
+        robot2.send_goal(['right_knee'], [1.0])
+        planner.wait_for_log('accepted joint_goal')
+        new = robot2.wait_plans(2)[1]
+    assert new.t[0] == SWEEP.end_time + 1.0
