@@ -93,6 +93,15 @@ def test_biped_launch_refuses_a_bad_parameter_before_starting(rule, line):
     assert line in lines[0] and proc.stdout == ''
 
 
+def test_a_node_refusing_its_parameters_at_start_up_makes_the_launch_exit_2():
+    """Gains the schema allows but the controller's stability check refuses (exit 2)."""
+    proc = subprocess.run([sys.executable, '-m', LAUNCH, '--duration', '1', '-p',
+                           'natural_frequency_hz:=500.0'], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout[-2000:] + proc.stderr[-2000:]
+    assert 'computed_torque_controller died (exit code 2)' in proc.stderr, proc.stderr
+
+
 def _children(pid: int) -> list[int]:
     """Return the pids of the direct children of `pid` (every thread's)."""
     found = []
