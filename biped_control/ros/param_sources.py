@@ -43,6 +43,8 @@ ROS_PARAMETERS = ('use_sim_time',)
 _WRAPPER = 'ros__parameters'
 _PARAM_FLAGS = ('-p', '--param')
 _FILE_FLAG = '--params-file'
+#: libyaml's loader where PyYAML has it: every node reads two files or more at start-up.
+_LOADER = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
 
 class ParameterError(ConfigError):
@@ -126,7 +128,7 @@ def read_params_file(path: Path) -> list[tuple[str, dict[str, Any]]]:
     unreadable or malformed file is a ParameterError naming the file and the problem.
     """
     try:
-        raw = yaml.safe_load(Path(path).read_text())
+        raw = yaml.load(Path(path).read_text(), Loader=_LOADER)
     except OSError as err:
         raise ParameterError(f'{path}: cannot read parameter file ({err.strerror})') from None
     except yaml.YAMLError as err:

@@ -34,7 +34,7 @@ _startup: dict[str, Any] = {'command_line': CommandLine(), 'kind': None}
 
 def use_command_line(command_line: CommandLine, kind: str) -> None:
     """Make `command_line` the parameter sources of this process's node of `kind`."""
-    _startup.update(command_line=command_line, kind=kind)
+    _startup.update(command_line=command_line, kind=kind, key=None)
 
 
 def _descriptor(name: str, meta: dict[str, Any], read_only: bool) -> ParameterDescriptor:
@@ -58,7 +58,12 @@ def _descriptor(name: str, meta: dict[str, Any], read_only: bool) -> ParameterDe
 
 
 def _resolved(node: Node, kind: str) -> Resolved:
-    return resolve(_startup['command_line'], kind, node.get_fully_qualified_name())
+    """Resolve `node`'s parameters once (declare_robot and declare_node_config share it)."""
+    key = (id(node), kind)
+    if _startup.get('key') != key:
+        _startup.update(key=key, resolved=resolve(_startup['command_line'], kind,
+                                                  node.get_fully_qualified_name()))
+    return _startup['resolved']
 
 
 def _kind(node: Node) -> str:
