@@ -53,6 +53,8 @@ class FileIndex:
     start: int | None = None     # smallest log time [ns]
     end: int | None = None       # largest log time [ns]
     data_end: int = 0            # offset just after the last complete record group
+    #: Message indexes rebuilt for a last chunk whose own were cut off, written at data_end.
+    tail: bytes = b''
 
     def add_times(self, start: int, end: int) -> None:
         """Widen the log-time range by [start, end] [ns]."""
@@ -230,11 +232,12 @@ def finish_bytes(index: FileIndex, metadata: dict[str, str] | None) -> bytes:
     offsets, the footer and the closing magic.
     """
     offset = index.data_end
-    out = bytearray()
+    out = bytearray(index.tail)
     metadata_index = None
     if metadata is not None:
         record = _record_bytes(Metadata(name='rosbag2', metadata=metadata))
-        metadata_index = MetadataIndex(offset=offset, length=len(record), name='rosbag2')
+        metadata_index = MetadataIndex(offset=offset + len(out), length=len(record),
+                                       name='rosbag2')
         out += record
     out += _record_bytes(DataEnd(data_section_crc=0))
     summary_start = offset + len(out)
@@ -286,8 +289,8 @@ def _stream(content: memoryview) -> ReadDataStream:
     return ReadDataStream(io.BytesIO(bytes(content)))
 
 
-def _chunk_contents(chunk: Chunk, index: FileIndex) -> dict[int, int] | None:
-    """Read a chunk's schemas and channels into `index`; messages per channel, or None."""
+def _chunk_contents(chunk: Chunk, index: FileIndex) -> dict[int, list[tuple[int, int]]] | None:
+    """Read a chunk's schemas and channels into `index`; its message index, or None."""
     if chunk.compression == '':
         records = memoryview(chunk.data)
     elif chunk.compression == 'zstd':
@@ -296,23 +299,24 @@ def _chunk_contents(chunk: Chunk, index: FileIndex) -> dict[int, int] | None:
             chunk.data, max_output_size=chunk.uncompressed_size))
     else:
         raise McapError(f'chunks compressed with {chunk.compression!r} are not supported')
-    counts: dict[int, int] = {}
+    entries: dict[int, list[tuple[int, int]]] = {}
     offset = 0
     while offset < len(records):
+        start = offset
         record = _read_record(records, offset)
         if record is None:
             return None
         opcode, content, offset = record
         if opcode == Opcode.MESSAGE:
-            channel_id = struct.unpack_from('<H', content)[0]
-            counts[channel_id] = counts.get(channel_id, 0) + 1
+            channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(content)
+            entries.setdefault(channel_id, []).append((log_time, start))
         elif opcode == Opcode.SCHEMA:
             schema = Schema.read(_stream(content))
             index.schemas[schema.id] = schema
         elif opcode == Opcode.CHANNEL:
             channel = Channel.read(_stream(content))
             index.channels[channel.id] = channel
-    return counts
+    return entries
 
 
 def scan(path: Path) -> FileIndex:
@@ -320,9 +324,9 @@ def scan(path: Path) -> FileIndex:
     Rebuild the summary's contents from the complete chunk groups of an MCAP file.
 
     Reads the data section record by record and stops at the data end, at the first
-    record cut short or at a chunk whose message indexes are incomplete (what a killed
-    writer leaves); ``data_end`` is where the complete part ends. McapError if `path` is
-    not an MCAP file.
+    record cut short (what a killed writer leaves); a last chunk whose message indexes were
+    cut off is kept with indexes rebuilt (``tail``). ``data_end`` is where the complete part
+    ends. McapError if `path` is not an MCAP file.
     """
     with Path(path).open('rb') as stream:
         data = memoryview(stream.read())
@@ -348,9 +352,10 @@ def scan(path: Path) -> FileIndex:
             channel = Channel.read(_stream(content))
             index.channels[channel.id] = channel
             index.counts.setdefault(channel.id, 0)
-        elif opcode != Opcode.MESSAGE_INDEX:   # metadata, attachments: kept as they are
-            pass
+        # Other records (metadata, attachments) are kept as they are.
         offset = index.data_end = after
+        if index.tail:      # the last chunk, its message indexes rebuilt
+            break
     return index
 
 
@@ -359,22 +364,30 @@ def _chunk_group(data: memoryview, offset: int, content: memoryview, after: int,
     """Add the chunk at `offset` and its message indexes to `index`; the group's end."""
     chunk = Chunk.read(_stream(content))
     known = (dict(index.schemas), dict(index.channels))
-    counts = _chunk_contents(chunk, index)
-    if counts is None:
+    entries = _chunk_contents(chunk, index)
+    if entries is None:
         index.schemas, index.channels = known
         return None
+    counts = {channel_id: len(found) for channel_id, found in entries.items()}
     offsets: dict[int, int] = {}
     end = after
     while (record := _read_record(data, end)) is not None and record[0] == Opcode.MESSAGE_INDEX:
         offsets[MessageIndex.read(_stream(record[1])).channel_id] = end
         end = record[2]
     if set(offsets) != set(counts):
-        index.schemas, index.channels = known
-        return None
+        if record is not None:   # something else follows: not a cut tail, not ours to mend
+            index.schemas, index.channels = known
+            return None
+        # The file ends inside this chunk's message indexes: rebuild them after the chunk.
+        offsets, tail = {}, bytearray()
+        for channel_id, found in entries.items():
+            offsets[channel_id] = after + len(tail)
+            tail += _record_bytes(MessageIndex(channel_id=channel_id, records=found))
+        index.tail, end = bytes(tail), after
     index.chunk_indexes.append(ChunkIndex(
         message_start_time=chunk.message_start_time, message_end_time=chunk.message_end_time,
         chunk_start_offset=offset, chunk_length=after - offset,
-        message_index_offsets=offsets, message_index_length=end - after,
+        message_index_offsets=offsets, message_index_length=(end - after) or len(index.tail),
         compression=chunk.compression, compressed_size=len(chunk.data),
         uncompressed_size=chunk.uncompressed_size))
     for channel_id in index.channels:
