@@ -25,7 +25,7 @@ def _robot_state_publisher(params_file: str) -> list:
     from biped_control.urdf import build_urdf
     try:
         get_package_prefix('robot_state_publisher')
-    except PackageNotFoundError:
+    except (PackageNotFoundError, OSError):   # OSError: no AMENT_PREFIX_PATH at all
         return [LogInfo(msg='robot_state_publisher:=true, but robot_state_publisher is not '
                             'installed: not started (biped_urdf writes the URDF)')]
     urdf = build_urdf(load_config(params_file or None).robot)

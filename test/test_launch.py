@@ -76,6 +76,18 @@ def test_ros2_launch_arguments_take_effect(ros2_env, tmp_path):
     assert 'realtime mode, timestep' in log, log
 
 
+def test_robot_state_publisher_where_it_is_missing_is_said(ros2_env, tmp_path):
+    """robot_state_publisher has no wheel: asked for, the launch says so and runs the set."""
+    prefixes = ros2_env['AMENT_PREFIX_PATH'].split(os.pathsep)
+    if any((Path(p) / 'share' / 'robot_state_publisher').is_dir() for p in prefixes):
+        pytest.skip('robot_state_publisher is installed here: this checks the case without')
+    with commands(tmp_path, ros2_env) as start:
+        launched = start('ros2', 'launch', 'biped_control', 'biped.launch.py',
+                         'robot_state_publisher:=true', 'end_time:=0.5')
+        log = launched.wait_for_log('end_time reached', timeout=START_TIMEOUT)
+    assert 'robot_state_publisher is not installed: not started' in log, log
+
+
 @pytest.mark.parametrize('rule, line', [
     ('natural_frequncy_hz:=5.0', 'natural_frequncy_hz: unknown parameter of the package '
                                  '(-p natural_frequncy_hz:=5.0); did you mean '
