@@ -80,8 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--seed', type=int, default=0,
                         help='seed of the workspace samples (default: 0)')
     parser.add_argument('--study', action='store_true',
-                        help='also run the disturbance / mass-mismatch study with PD and PID '
-                             'and find the gain limit (a few seconds)')
+                        help='also run the disturbance / mass-mismatch study with PD and PID, '
+                             'find the gain limit and measure the paper\'s gain rule (error '
+                             'against excitation / natural frequency; a few seconds)')
     parser.add_argument('--toe-force', type=_finite, default=DEFAULT_TOE_FORCE, metavar='N',
                         help='upward force on each toe [N] of the static-torque table '
                              f'(default: {DEFAULT_TOE_FORCE:g})')
@@ -105,7 +106,9 @@ def run(args: argparse.Namespace) -> int:
         inputs = read_inputs(bag=args.bag, params_file=args.params_file,
                              run_info=args.run_info, progress=True)
         study = _study(inputs.config) if args.study else None
+        gain_rule = _gain_rule(inputs.config) if args.study else None
         summary = build_report(args.output, inputs, workspace=args.workspace, study=study,
+                               gain_rule=gain_rule,
                                toe_force=args.toe_force, workspace_samples=args.samples,
                                seed=args.seed)
     except ConfigError:
@@ -127,6 +130,14 @@ def _study(config: BipedConfig) -> dict[str, Any]:
     print('running the disturbance / mismatch / PID study and the gain search',
           file=sys.stderr, flush=True)
     return run_discussion_study(config)
+
+
+def _gain_rule(config: BipedConfig) -> dict[str, Any]:
+    """Measure the paper's gain rule for `config` and return its section of the report."""
+    from biped_sim.gain_rule import run_gain_rule
+    print('measuring the gain rule (sinusoids from 0.05 to 3 f_n)', file=sys.stderr,
+          flush=True)
+    return run_gain_rule(config)
 
 
 def console_tables(summary: dict) -> str:

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from mcap.reader import make_reader
 from PIL import Image
@@ -26,9 +27,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import load_config
-from biped_control.report.build import build_report, read_inputs
+from biped_control.report.build import build_report, read_inputs, terms_time_base
 from biped_control.report.figures import (
-    FIG08, FIGURE_SIZES, RUN_FIGURES, STUDY_FIGURE, WORKSPACE_FIGURE)
+    FIG08, FIG10, FIG11, FIG12, FIGURE_SIZES, GAIN_RULE_FIGURE, INERTIAL_FIGURE, RUN_FIGURES,
+    STUDY_FIGURE, WORKSPACE_FIGURE, mirror_pairs, run_figures)
+from biped_control.report.frames_figure import FRAMES_FIGURE, FRAMES_SIZE_PX
 from biped_control.report.files import write_atomic
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.run_info import RUN_INFO_FILE, read_run_info, write_run_info
@@ -117,7 +120,7 @@ def from_bag(recorded_bag) -> dict:
     desired_t = [_stamp(m) for _, m in messages['desired_joint_states']]
     receive = [t for t, _ in messages['torque_terms']]
     return {
-        'names': names, 'matched': len(pairs),
+        'names': names, 'matched': len(pairs), 'terms': terms, 'q': q, 'q_ref': q_ref,
         'rms': np.sqrt(np.mean(err ** 2, axis=0)), 'max': np.max(np.abs(err), axis=0),
         'final': np.abs(err[-1]), 'peaks': np.max(np.abs(terms), axis=0),
         'rtf': (desired_t[-1] - desired_t[0]) / (1e-9 * (receive[-1] - receive[0])),
@@ -143,7 +146,8 @@ def summary(report_dir) -> dict:
 
 
 def test_report_has_every_file(report_dir):
-    expected = {*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE, SUMMARY_FILE, REPORT_FILE}
+    expected = {*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE, GAIN_RULE_FIGURE, FRAMES_FIGURE,
+                SUMMARY_FILE, REPORT_FILE}
     assert expected == {p.name for p in report_dir.iterdir()}
 
 
@@ -184,20 +188,106 @@ def test_real_time_factor_and_parameters(summary, from_bag):
     assert summary['run']['mode']['value'] == config.plant.mode
 
 
-@pytest.mark.parametrize('name', [*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE])
+@pytest.mark.parametrize('name', [*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE,
+                                  GAIN_RULE_FIGURE, FRAMES_FIGURE])
 def test_figures_have_their_size_and_are_not_blank(report_dir, summary, name):
+    size = {**FIGURE_SIZES, FRAMES_FIGURE: FRAMES_SIZE_PX}[name]
     with Image.open(report_dir / name) as image:
         assert image.format == 'PNG'
-        assert image.size == FIGURE_SIZES[name]
+        assert image.size == size
         pixels = np.asarray(image.convert('L'), dtype=float)
     assert pixels.std() > 10.0, f'{name} looks blank'
     assert np.mean(pixels < 200) > 0.01, f'{name} has almost no ink'
-    assert summary['figures'][name] == list(FIGURE_SIZES[name])
+    assert summary['figures'][name] == list(size)
+
+
+@pytest.fixture(scope='module')
+def drawn(recorded_bag):
+    """The run figures as drawn from the bag: file name -> figure (read, not rendered)."""
+    run = read_inputs(bag=recorded_bag).run
+    t_terms, terms, _ = terms_time_base(run)
+    return dict(run_figures(run, t_terms, terms, load_config().controller.torque_limit))
+
+
+def _right(from_bag):
+    return [r for r, _ in mirror_pairs(from_bag['names'])]
+
+
+def _panel_lines(ax, count):
+    return np.array([line.get_ydata() for line in ax.get_lines()[:count]]).T
+
+
+def _assert_drawn(lines, expected, atol):
+    """The drawn lines equal `expected` row for row (the report drops no more than one)."""
+    assert len(expected) - 1 <= len(lines) <= len(expected)
+    np.testing.assert_allclose(lines, expected[:len(lines)], rtol=0, atol=atol)
+
+
+@pytest.mark.parametrize('name, row, unit', [(FIG10, 'coriolis_centrifugal', 'mN·m'),
+                                             (INERTIAL_FIGURE, 'inertial', 'mN·m')])
+def test_small_torque_terms_are_drawn_in_millinewton_metres(drawn, from_bag, name, row, unit):
+    ax = drawn[name].axes[0]
+    assert unit in ax.get_ylabel()
+    right = _right(from_bag)
+    expected = 1e3 * from_bag['terms'][:, TERM_NAMES.index(row)][:, right]
+    _assert_drawn(_panel_lines(ax, len(right)), expected, 1e-12)
+
+
+def test_fig11_shows_the_dynamic_part_on_its_own_axis(drawn, from_bag):
+    total_ax, dynamic_ax, diff_ax = drawn[FIG11].axes
+    right = _right(from_bag)
+    terms = from_bag['terms']
+    total = terms[:, TERM_NAMES.index('total')]
+    gravity = terms[:, TERM_NAMES.index('gravity')]
+    _assert_drawn(_panel_lines(total_ax, 5), total[:, right], 1e-15)
+    assert 'mN·m' in dynamic_ax.get_ylabel() and 'N·m' in total_ax.get_ylabel()
+    _assert_drawn(_panel_lines(dynamic_ax, 5), 1e3 * (total - gravity)[:, right], 1e-12)
+    # The dynamic part is what figs. 9 and 11 hide: small against gravity, yet not zero.
+    assert 1e-6 < np.max(np.abs(total - gravity)) < 0.01 * np.max(np.abs(gravity))
+    assert 'left − right' in diff_ax.get_title()
+
+
+def test_fig12_has_a_panel_per_joint_with_the_error_on_a_twin_axis(drawn, from_bag):
+    fig = drawn[FIG12]
+    right = _right(from_bag)
+    panels = [ax for ax in fig.axes if ax.get_visible() and ax.get_title() in
+              [from_bag['names'][j] for j in right]]
+    assert len(panels) == len(right)
+    twins = [ax for ax in fig.axes if ax.get_ylabel() == 'error [µrad]']
+    assert len(twins) == len(right)
+    q, q_ref = from_bag['q'], from_bag['q_ref']
+    for k, j in enumerate(right):
+        np.testing.assert_allclose(panels[k].get_lines()[0].get_ydata(), np.degrees(q[:, j]),
+                                   rtol=0, atol=1e-9)
+        np.testing.assert_allclose(twins[k].get_lines()[0].get_ydata(),
+                                   1e6 * (q_ref[:, j] - q[:, j]), rtol=0, atol=1e-9)
+
+
+def test_joint_ranges_and_their_side_effects(summary):
+    ranges = summary['joint_ranges']
+    config = load_config().robot
+    lower, upper = config.joint_lower_limits_deg, config.joint_upper_limits_deg
+    assert ranges['hip_yaw_travel_deg'] == pytest.approx(upper[1] - lower[1], abs=1e-12)
+    yaw = ranges['joints'][1]
+    assert yaw['role'] == 'hip yaw' and yaw['limits_deg'] == [lower[1], upper[1]]
+    assert all(j['table2_row'] is not None and j['inside_human_range']
+               for j in ranges['joints'])
+    # Toe and hip at the goal pose from Pinocchio's model, not the DH code the report uses.
+    robot = Robot(config)
+    q = np.concatenate([config.upper_limits, config.upper_limits])
+    pin.framesForwardKinematics(robot.model, robot.data, q)
+    toe = robot.data.oMf[robot.model.getFrameId('right_toe')].translation
+    hip = robot.data.oMi[robot.model.getJointId('right_hip_yaw')].translation
+    np.testing.assert_allclose(ranges['goal_toe_minus_hip_m'], toe - hip, rtol=0, atol=1e-12)
 
 
 def test_report_md_embeds_every_figure_and_states_units(report_dir):
     text = (report_dir / REPORT_FILE).read_text()
-    for name in [*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE]:
+    assert text.count('**Both legs are mirror images**') == 1
+    assert '**Side effects of the reconciled rows.**' in text
+    assert "**Does the paper's ½ hold for this plant and controller?**" in text
+    for name in [*RUN_FIGURES, WORKSPACE_FIGURE, STUDY_FIGURE, GAIN_RULE_FIGURE,
+                 FRAMES_FIGURE]:
         assert f']({name})' in text, name
     for unit in ('[mrad]', '[N·m]', '[deg]', '[mm]', 'Hz'):
         assert unit in text
@@ -337,7 +427,7 @@ def test_workspace_alone_adds_to_an_existing_report(report_dir, tmp_path, capsys
     fresh = tmp_path / 'fresh'
     assert report_main(['--workspace', '--samples', '2e4', '-o', str(fresh)]) == 0
     written = {p.name for p in fresh.iterdir()}
-    assert written == {WORKSPACE_FIGURE, SUMMARY_FILE, REPORT_FILE}
+    assert written == {WORKSPACE_FIGURE, FRAMES_FIGURE, SUMMARY_FILE, REPORT_FILE}
     alone = json.loads((fresh / SUMMARY_FILE).read_text())
     assert 'run' not in alone and 'static_torques' in alone
 

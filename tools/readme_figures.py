@@ -2,6 +2,9 @@
 Copy a report's figures, scaled down, into docs/figures/ for the README.
 
 Usage: ``python tools/readme_figures.py runs/<timestamp>`` (a folder written by `make demo`).
+
+The copies keep every colour: full RGB, losslessly compressed (PNG ``optimize``, no palette
+quantisation, which turned the blue teal and the ankle's purple grey).
 """
 
 import sys
@@ -12,7 +15,7 @@ from PIL import Image
 FIGURES = ('fig08_input_trajectory.png', 'fig09_gravity_torque.png',
            'fig10_coriolis_centrifugal_torque.png', 'fig11_total_torque.png',
            'fig12_actual_trajectory.png', 'tracking_error.png', 'workspace.png',
-           'disturbance_study.png')
+           'disturbance_study.png', 'inertial_torque.png', 'frames.png')
 WIDTH = 900  # px, README width
 TARGET = Path(__file__).resolve().parent.parent / 'docs' / 'figures'
 
@@ -32,7 +35,7 @@ def main(argv: list[str]) -> int:
         with Image.open(source) as image:
             height = round(image.height * WIDTH / image.width)
             small = image.convert('RGB').resize((WIDTH, height), Image.LANCZOS)
-            small.quantize(colors=128).save(TARGET / name, optimize=True)
+            small.save(TARGET / name, optimize=True)
         print(f'wrote {TARGET / name}')
     return 0
 

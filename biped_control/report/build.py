@@ -7,14 +7,18 @@ The paper's results from a recorded run, and the rest of them computed: figures 
   (desired joint positions), ``fig09_gravity_torque.png``,
   ``fig10_coriolis_centrifugal_torque.png``, ``fig11_total_torque.png`` (the `torque_terms`
   rows), ``fig12_actual_trajectory.png`` (measured against desired) and
-  ``tracking_error.png``; per joint RMS / max / final tracking error, peak torque of each
-  term, the run's parameters and its real-time factor;
+  ``tracking_error.png``, and ``inertial_torque.png`` (the inertial row M(q)v); per joint
+  RMS / max / final tracking error, peak torque of each term, the run's parameters and its
+  real-time factor;
 - always: the static joint torques that hold a set of named poses, without and with a given
-  toe force (:mod:`.static_torques`);
+  toe force (:mod:`.static_torques`), ``frames.png``, both legs with their DH frames
+  (:mod:`.frames_figure`), and Table 2's joint ranges, human and robot, against the
+  configured limits with the side effects of their reconciliation (:mod:`.joint_ranges`);
 - with ``workspace=True``: ``workspace.png``, the toe workspace of each leg (section II) and
   its bounding box (:mod:`.workspace_section`);
 - given a ``study`` section: the discussion (sections VII-VIII) measured, as tables and
-  ``disturbance_study.png``. The study runs the simulator, which this package does not
+  ``disturbance_study.png``; given a ``gain_rule`` section: the paper's gain rule measured,
+  ``gain_rule.png`` (error against f / f_n). Both run the simulator, which this package does not
   import: the caller computes the section (:func:`biped_sim.studies.run_discussion_study`)
   with the configuration :func:`read_inputs` loaded, and the report renders and merges it;
 - ``summary.json`` (every number, SI units) and ``report.md`` (the figures embedded with
@@ -47,8 +51,11 @@ import numpy as np
 from biped_control.config import BipedConfig
 from biped_control.report.errors import ReportError
 from biped_control.report.figures import (
-    FIGURE_SIZES, STUDY_FIGURE, WORKSPACE_FIGURE, run_figures, save_figure, study_figure)
+    FIGURE_SIZES, GAIN_RULE_FIGURE, STUDY_FIGURE, WORKSPACE_FIGURE, gain_rule_figure,
+    run_figures, save_figure, study_figure)
 from biped_control.report.files import write_atomic, write_text_atomic
+from biped_control.report.frames_figure import FRAMES_FIGURE, FRAMES_SIZE_PX, save_frames_figure
+from biped_control.report.joint_ranges import joint_ranges
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
 from biped_control.report.parameters import load_parameters, parameters_summary
 from biped_control.report.run_info import read_run_info
@@ -214,15 +221,18 @@ def _run_section(inputs: ReportInputs) -> dict[str, Any]:
 
 
 def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = False,
-                 study: Mapping[str, Any] | None = None, toe_force: float = DEFAULT_TOE_FORCE,
+                 study: Mapping[str, Any] | None = None,
+                 gain_rule: Mapping[str, Any] | None = None,
+                 toe_force: float = DEFAULT_TOE_FORCE,
                  workspace_samples: int = DEFAULT_WORKSPACE_SAMPLES, seed: int = 0,
                  log: Callable[[str], None] = _log_default) -> dict[str, Any]:
     """
     Write the report of `inputs` into `out` (created if missing) and return its summary.
 
-    `study` is the study section computed by the caller for ``inputs.config``; it is
-    drawn and merged as given. Sections not computed now (no bag, no `workspace`, no `study`)
-    are kept from the folder's previous summary.json. Raises ReportError or OSError.
+    `study` and `gain_rule` are sections computed by the caller for ``inputs.config``
+    (:func:`biped_sim.gain_rule.run_gain_rule`); they are drawn and merged as given.
+    Sections not computed now (no bag, no `workspace`, no `study`) are kept from the
+    folder's previous summary.json. Raises ReportError or OSError.
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -249,6 +259,9 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
         summary['run'] = section
     summary['static_torques'] = static_torques(config, toe_force)
     summary['static_torques']['params_file'] = params_file
+    write_atomic(out / FRAMES_FIGURE, partial(save_frames_figure, config.robot))
+    figures[FRAMES_FIGURE] = list(FRAMES_SIZE_PX)
+    summary['joint_ranges'] = {**joint_ranges(config.robot), 'figure': FRAMES_FIGURE}
     if workspace:
         log(f'sampling the workspace ({workspace_samples:,} joint vectors per leg)')
         summary['workspace'] = write_workspace(config, out, workspace_samples, seed)
@@ -259,6 +272,11 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
         write_atomic(out / STUDY_FIGURE, partial(save_figure, study_figure(section)))
         figures[STUDY_FIGURE] = list(FIGURE_SIZES[STUDY_FIGURE])
         summary['study'] = section
+    if gain_rule is not None:
+        section = {**gain_rule, 'figure': GAIN_RULE_FIGURE, 'params_file': params_file}
+        write_atomic(out / GAIN_RULE_FIGURE, partial(save_figure, gain_rule_figure(section)))
+        figures[GAIN_RULE_FIGURE] = list(FIGURE_SIZES[GAIN_RULE_FIGURE])
+        summary['gain_rule'] = section
     summary['figures'] = {name: figures[name] for name in sorted(figures)
                           if (out / name).is_file()}
     summary = _json_safe(summary)

@@ -1,5 +1,5 @@
 """
-The report's figures: the recorded run (figs. 8-12, tracking error), the workspace, the study.
+The report's figures: the recorded run (figs. 8-12, M(q)v, tracking error), workspace, study.
 
 Each figure is a bare :class:`matplotlib.figure.Figure` rendered by Agg, of the pixel size
 FIGURE_SIZES gives for its file: no pyplot and no display, so drawing leaves pyplot's global
@@ -37,13 +37,15 @@ FIG09 = 'fig09_gravity_torque.png'
 FIG10 = 'fig10_coriolis_centrifugal_torque.png'
 FIG11 = 'fig11_total_torque.png'
 FIG12 = 'fig12_actual_trajectory.png'
+INERTIAL_FIGURE = 'inertial_torque.png'
 TRACKING_ERROR_FIGURE = 'tracking_error.png'
 WORKSPACE_FIGURE = 'workspace.png'
 STUDY_FIGURE = 'disturbance_study.png'
+GAIN_RULE_FIGURE = 'gain_rule.png'
 #: Figures drawn from a bag, in report order.
-RUN_FIGURES = (FIG08, FIG09, FIG10, FIG11, FIG12, TRACKING_ERROR_FIGURE)
+RUN_FIGURES = (FIG08, FIG09, FIG10, INERTIAL_FIGURE, FIG11, FIG12, TRACKING_ERROR_FIGURE)
 #: (width, height) [px] of every figure file, by name.
-FIGURE_SIZES = {**dict.fromkeys((*RUN_FIGURES, STUDY_FIGURE), FIGURE_SIZE_PX),
+FIGURE_SIZES = {**dict.fromkeys((*RUN_FIGURES, STUDY_FIGURE, GAIN_RULE_FIGURE), FIGURE_SIZE_PX),
                 WORKSPACE_FIGURE: WORKSPACE_SIZE_PX}
 
 #: Errors below this [mrad] are drawn at it on the study figure's log axis (numerical zero).
@@ -71,6 +73,21 @@ def save_workspace_figure(workspaces: Mapping[str, Workspace], path: Path) -> No
 
 
 # -- the recorded run -----------------------------------------------------------------------
+def mirror_pairs(names: Sequence[str]) -> list[tuple[int, int]] | None:
+    """
+    (right index, left index) per joint when `names` are two legs of the same joints.
+
+    The legs are mirror images (DESIGN.md §1) and the sweep gives both the same joint
+    vector, so their curves coincide: a figure then shows the right leg and, in the space
+    the left would take, the left-minus-right difference. None when the names are not so.
+    """
+    right = {n[len('right_'):]: i for i, n in enumerate(names) if n.startswith('right_')}
+    left = {n[len('left_'):]: i for i, n in enumerate(names) if n.startswith('left_')}
+    if not right or set(right) != set(left) or len(right) + len(left) != len(names):
+        return None
+    return [(i, left[joint]) for joint, i in right.items()]
+
+
 def _leg_groups(names: Sequence[str]) -> list[tuple[str, list[int]]]:
     """(panel title, joint indices) per leg, from the `right_`/`left_` name prefixes."""
     groups = [(f'{leg} leg', [i for i, n in enumerate(names) if n.startswith(f'{leg}_')])
@@ -81,88 +98,202 @@ def _leg_groups(names: Sequence[str]) -> list[tuple[str, list[int]]]:
     return [('joints 1..', list(range(half))), ('joints ..n', list(range(half, len(names))))]
 
 
-def _leg_panels(fig: Figure, names: Sequence[str], title: str) -> list[tuple[Any, list[int]]]:
-    """Title `fig` and give it one panel per leg; returns (axes, joint indices) per panel."""
-    fig.suptitle(title, fontsize=15)
-    groups = _leg_groups(names)
-    axes = fig.subplots(1, len(groups), sharex=True, sharey=True, squeeze=False)[0]
-    for ax, (panel, _) in zip(axes, groups):
-        ax.set_title(panel, fontsize=13)
-        ax.grid(True, color='0.88', linewidth=0.7)
-        # Shared y axes hide the tick labels of all panels but the first: show them on each.
-        ax.tick_params(labelsize=11, labelleft=True)
-        ax.set_xlabel('time [s]', fontsize=12)
-    return [(ax, index) for ax, (_, index) in zip(axes, groups)]
+def _style(ax: Any, title: str, ylabel: str) -> None:
+    """Title, grid, tick labels and axis labels of one time panel."""
+    ax.set_title(title, fontsize=13)
+    ax.grid(True, color='0.88', linewidth=0.7)
+    ax.tick_params(labelsize=11, labelleft=True)
+    ax.set_xlabel('time [s]', fontsize=12)
+    ax.set_ylabel(ylabel, fontsize=12)
+
+
+def _knot_lines(ax: Any, t: np.ndarray, knots: Sequence[float]) -> None:
+    """Draw the plan's knot times [s] inside the span of `t` as faint vertical lines."""
+    for i, knot in enumerate(k for k in knots if t[0] < k < t[-1]):
+        ax.axvline(knot, color='0.55', linewidth=1.0, linestyle='-.',
+                   label=None if i else 'plan knot')
+
+
+def _finite(values: np.ndarray) -> np.ndarray:
+    """NaN/Inf (a run that went unstable) as NaN, which leaves a gap instead of breaking axes."""
+    return np.where(np.isfinite(values), values, np.nan)
+
+
+def _lines(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str],
+           index: Sequence[int], *, reference: np.ndarray | None = None) -> None:
+    """One line per joint of `index`; `reference` dashed over them."""
+    for colour, j in zip(_LEG_COLOURS * 2, index):
+        label = names[j] if reference is None else f'{names[j]} measured'
+        ax.plot(t, values[:, j], color=colour, linewidth=2.0, label=label)
+        if reference is not None:
+            ax.plot(t, reference[:, j], color='k', linewidth=1.0, linestyle=(0, (4, 3)),
+                    label='desired' if j == index[-1] else None)
+
+
+def _difference(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str],
+                pairs: Sequence[tuple[int, int]], scale: float, unit: str) -> None:
+    """Panel of left − right per joint, times `scale`, in `unit`."""
+    for colour, (r, left) in zip(_LEG_COLOURS, pairs):
+        ax.plot(t, scale * (values[:, left] - values[:, r]), color=colour, linewidth=1.6,
+                label=names[left].replace('left_', 'left − right '))
+    _style(ax, 'left − right (mirror image)', f'difference [{unit}]')
+    worst = float(np.nanmax(np.abs(values[:, [lf for _, lf in pairs]]
+                                   - values[:, [r for r, _ in pairs]]), initial=0.0))
+    ax.text(0.02, 0.95, f'max |left − right| = {scale * worst:.3g} {unit}',
+            transform=ax.transAxes, fontsize=11, va='top',
+            bbox={'facecolor': 'white', 'edgecolor': '0.7', 'alpha': 0.9})
 
 
 def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str], title: str,
-                        ylabel: str, reference: np.ndarray | None = None,
-                        limit: float | None = None, knots: Sequence[float] = ()) -> Figure:
+                        unit: str, *, scale: float = 1.0, diff: tuple[float, str] | None = None,
+                        reference: np.ndarray | None = None, limit: float | None = None,
+                        knots: Sequence[float] = ()) -> Figure:
     """
-    Draw one panel per leg, one line per joint: `values` (N, n) against `t` (N,) [s].
+    One line per joint of `values` (N, n) × `scale` in `unit` against `t` (N,) [s].
 
-    `reference` (N, n) is drawn dashed over the lines; `limit` as dotted lines at +-limit;
-    `knots` [s] (the plan's knot times) as faint vertical lines where inside the time span.
+    Two legs of the same joints: the right leg, then left − right (× diff[0] in diff[1]);
+    otherwise one panel per half of the joints. `reference` (N, n) dashed over the lines,
+    `limit` [N m] dotted at ±limit, the plan's `knots` [s] as faint vertical lines.
     """
     fig = _new_figure()
-    # NaN/Inf (a run that went unstable) would break the axis limits; NaN leaves a gap.
-    values = np.where(np.isfinite(values), values, np.nan)
-    inside = [k for k in knots if t[0] < k < t[-1]]
-    for ax, index in _leg_panels(fig, names, title):
-        for colour, j in zip(_LEG_COLOURS * 2, index):
-            label = names[j] if reference is None else f'{names[j]} measured'
-            ax.plot(t, values[:, j], color=colour, linewidth=2.0, label=label)
-            if reference is not None:
-                ax.plot(t, reference[:, j], color='k', linewidth=1.0, linestyle=(0, (4, 3)),
-                        label='desired' if j == index[-1] else None)
+    fig.suptitle(title, fontsize=15)
+    values = _finite(values) * scale
+    reference = None if reference is None else reference * scale
+    pairs = mirror_pairs(names)
+    groups = ([('right leg', [r for r, _ in pairs])] if pairs is not None
+              else _leg_groups(names))
+    axes = fig.subplots(1, 2, sharex=True, squeeze=False)[0]
+    for ax, (panel, index) in zip(axes, groups):
+        _lines(ax, t, values, names, index, reference=reference)
         if limit is not None:
             for sign in (1.0, -1.0):
-                ax.axhline(sign * limit, color='0.35', linewidth=1.0, linestyle=':',
+                ax.axhline(sign * limit * scale, color='0.35', linewidth=1.0, linestyle=':',
                            label='torque limit ±%g N·m' % limit if sign > 0 else None)
-        for i, knot in enumerate(inside):
-            ax.axvline(knot, color='0.55', linewidth=1.0, linestyle='-.',
-                       label=None if i else 'plan knot')
-        ax.set_ylabel(ylabel, fontsize=12)
+        _knot_lines(ax, t, knots)
+        _style(ax, panel, unit)
         ax.legend(fontsize=10, loc='best', framealpha=0.85)
+    if pairs is not None:
+        d_scale, d_unit = diff or (1.0, unit)
+        _difference(axes[1], t, values / scale, names, pairs, d_scale, d_unit)
+        axes[1].legend(fontsize=9, loc='lower right', framealpha=0.85)
+    return fig
+
+
+def _total_torque_figure(t: np.ndarray, total: np.ndarray, gravity: np.ndarray,
+                         names: Sequence[str], limit: float | None,
+                         knots: Sequence[float]) -> Figure:
+    """Fig. 11: the total torque [N m] and, on its own axis, its dynamic part τ − G [mN m]."""
+    fig = _new_figure()
+    fig.suptitle('Fig. 11 — total applied torque τ = M(q)v + h + G (after saturation), and '
+                 'its dynamic part τ − G', fontsize=15)
+    total, dynamic = _finite(total), 1e3 * _finite(total - gravity)
+    pairs = mirror_pairs(names)
+    index = [r for r, _ in pairs] if pairs is not None else list(range(len(names)))
+    axes = fig.subplots(1, 3 if pairs is not None else 2, sharex=True, squeeze=False)[0]
+    _lines(axes[0], t, total, names, index)
+    if limit is not None:
+        for sign in (1.0, -1.0):
+            axes[0].axhline(sign * limit, color='0.35', linewidth=1.0, linestyle=':',
+                            label='torque limit ±%g N·m' % limit if sign > 0 else None)
+    _style(axes[0], 'total τ' + (' (right leg)' if pairs else ''), 'torque [N·m]')
+    _lines(axes[1], t, dynamic, names, index)
+    _style(axes[1], 'τ − G = M(q)v + h: what is not gravity', 'torque [mN·m]')
+    for ax in axes[:2]:
+        _knot_lines(ax, t, knots)
+        ax.legend(fontsize=9, loc='best', framealpha=0.85)
+    if pairs is not None:
+        _difference(axes[2], t, total, names, pairs, 1e3, 'mN·m')
+        axes[2].legend(fontsize=9, loc='lower right', framealpha=0.85)
+    return fig
+
+
+def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
+                              names: Sequence[str]) -> Figure:
+    """
+    Fig. 12: one small panel per joint, desired and measured [deg], the error on a twin axis.
+
+    At micro-radian errors the measured line hides the desired one; the twin axis [µrad]
+    shows what separates them. With two mirror legs the panels are the right leg's and the
+    last is left − right of the measured positions.
+    """
+    fig = _new_figure()
+    fig.suptitle('Fig. 12 — actual joint trajectory: desired (dashed) and measured (solid) '
+                 '[deg]; tracking error q_desired − q on the right axis [µrad]', fontsize=14)
+    q, q_ref = _finite(q), _finite(q_ref)
+    pairs = mirror_pairs(names)
+    index = [r for r, _ in pairs] if pairs is not None else list(range(len(names)))
+    panels = len(index) + (pairs is not None)
+    cols = min(3, panels)
+    axes = fig.subplots(math.ceil(panels / cols), cols, sharex=True, squeeze=False).ravel()
+    for k, j in enumerate(index):
+        ax = axes[k]
+        colour = _LEG_COLOURS[k % len(_LEG_COLOURS)]
+        ax.plot(t, np.degrees(q[:, j]), color=colour, linewidth=2.2, label='measured')
+        ax.plot(t, np.degrees(q_ref[:, j]), color='k', linewidth=1.0, linestyle=(0, (4, 3)),
+                label='desired')
+        twin = ax.twinx()
+        twin.plot(t, 1e6 * (q_ref[:, j] - q[:, j]), color='0.45', linewidth=0.9,
+                  label='error')
+        twin.set_ylabel('error [µrad]', fontsize=10, color='0.35')
+        twin.tick_params(labelsize=9, colors='0.35')
+        ax.set_title(names[j], fontsize=12)
+        ax.grid(True, color='0.88', linewidth=0.7)
+        ax.tick_params(labelsize=10)
+        ax.set_ylabel('position [deg]', fontsize=10)
+        if k == 0:
+            handles = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
+            ax.legend(handles=handles, fontsize=9, loc='upper left', framealpha=0.85)
+    if pairs is not None:
+        ax = axes[len(index)]
+        _difference(ax, t, q, names, pairs, 1e6, 'µrad')
+        ax.set_title('left − right, measured', fontsize=12)
+        ax.legend(fontsize=8, loc='lower right', framealpha=0.85)
+    for ax in axes[panels:]:
+        ax.set_visible(False)
+    for ax in axes[-cols:]:
+        ax.set_xlabel('time [s]', fontsize=11)
     return fig
 
 
 def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
                 torque_limit: float) -> Iterator[tuple[str, Figure]]:
     """
-    Draw figs. 8-12 and the tracking error of `run`: yields (file name, figure), RUN_FIGURES.
+    Draw figs. 8-12, the inertial term and the tracking error: (file name, figure), RUN_FIGURES.
 
     `t_terms` (M,) [s] and `terms` (M, 4, n) [N m] are the torque terms on the sim time axis
     (:func:`biped_control.report.build.terms_time_base`); `torque_limit` [N m] is drawn on fig. 11
-    when the total torque comes within half of it.
+    when the total torque comes within half of it. Each figure shows the right leg and the
+    left − right difference (:func:`mirror_pairs`).
     """
     names = list(run.state.names)
     t, q, q_ref = run.tracking()
     knots = () if run.plan_rows is None else [float(k) for k in np.asarray(run.plan_rows)[:, 0]]
     yield FIG08, _joint_lines_figure(
-        run.desired.t, np.degrees(run.desired.position), run.desired.names,
+        run.desired.t, run.desired.position, run.desired.names,
         'Fig. 8 — input trajectory: desired joint positions (quintic sweep, eqs. 11–15)',
-        'desired joint position [deg]', knots=knots)
-    for name, term, what in ((FIG09, 'gravity', 'Fig. 9 — gravity torque G(q)'),
-                             (FIG10, 'coriolis_centrifugal',
-                              'Fig. 10 — Coriolis and centrifugal torque h(q, q̇)')):
-        yield name, _joint_lines_figure(t_terms, terms[:, TERM_NAMES.index(term)], names,
-                                        f'{what} computed by the controller', 'torque [N·m]',
-                                        knots=knots)
-    total = terms[:, TERM_NAMES.index('total')]
-    yield FIG11, _joint_lines_figure(
-        t_terms, total, names,
-        'Fig. 11 — total applied joint torque τ = M(q)v + h + G (after saturation)',
-        'torque [N·m]',
-        limit=torque_limit if np.max(np.abs(total)) > 0.5 * torque_limit else None,
+        'desired joint position [deg]', scale=math.degrees(1.0), diff=(1e6, 'µrad'),
         knots=knots)
-    yield FIG12, _joint_lines_figure(
-        t, np.degrees(q), names,
-        'Fig. 12 — actual joint trajectory: measured (solid) against desired (dashed)',
-        'joint position [deg]', reference=np.degrees(q_ref), knots=knots)
+    term = {name: terms[:, TERM_NAMES.index(name)] for name in TERM_NAMES}
+    yield FIG09, _joint_lines_figure(
+        t_terms, term['gravity'], names, 'Fig. 9 — gravity torque G(q) computed by the '
+        'controller', 'torque [N·m]', diff=(1e3, 'mN·m'), knots=knots)
+    yield FIG10, _joint_lines_figure(
+        t_terms, term['coriolis_centrifugal'], names, 'Fig. 10 — Coriolis and centrifugal '
+        'torque h(q, q̇) computed by the controller', 'torque [mN·m]', scale=1e3,
+        diff=(1e3, 'mN·m'), knots=knots)
+    yield INERTIAL_FIGURE, _joint_lines_figure(
+        t_terms, term['inertial'], names, 'Inertial torque M(q)v, v = q̈_d + K_v ė + K_p e '
+        '(the torque that accelerates the links)', 'torque [mN·m]', scale=1e3,
+        diff=(1e3, 'mN·m'), knots=knots)
+    total = term['total']
+    yield FIG11, _total_torque_figure(
+        t_terms, total, term['gravity'], names,
+        torque_limit if np.nanmax(np.abs(_finite(total)), initial=0.0) > 0.5 * torque_limit
+        else None, knots)
+    yield FIG12, _actual_trajectory_figure(t, q, q_ref, names)
     yield TRACKING_ERROR_FIGURE, _joint_lines_figure(
-        t, 1e3 * (q_ref - q), names, 'Tracking error e = q_desired − q_measured',
-        'tracking error [mrad]', knots=knots)
+        t, q_ref - q, names, 'Tracking error e = q_desired − q_measured',
+        'tracking error [mrad]', scale=1e3, diff=(1e6, 'µrad'), knots=knots)
 
 
 # -- the discussion, measured ---------------------------------------------------------------
@@ -222,4 +353,37 @@ def study_figure(study: Mapping[str, Any]) -> Figure:
                      hatch='///' if second_leg[j] else None, edgecolor='white',
                      label=names[j]) for j in range(n)]
     fig.legend(handles=handles, loc='outside right center', fontsize=10, frameon=False)
+    return fig
+
+
+def gain_rule_figure(section: Mapping[str, Any]) -> Figure:
+    """
+    Draw the error gain |E/A| against f / f_n per case, measured and linearised, log-log.
+
+    `section` is the summary's gain-rule section (:func:`biped_sim.gain_rule.run_gain_rule`);
+    the paper's rule f <= 0.5 f_n is shaded.
+    """
+    fig = _new_figure()
+    fig.suptitle('The paper\'s gain rule measured: tracking error gain |E / A| against '
+                 'excitation frequency / natural frequency (f_n = %g Hz, ζ = %g)'
+                 % (section['natural_frequency_hz'], section['damping_ratio']), fontsize=14)
+    ax = fig.subplots()
+    ratios = np.asarray(section['ratios'])
+    ax.axvspan(ratios[0] * 0.8, 0.5, color='0.93', label='paper: excitation ≤ 0.5 f_n')
+    ax.axvline(1.0, color='0.5', linewidth=1.0, linestyle=':')
+    for colour, case in zip(_LEG_COLOURS, section['cases']):
+        label = f"{case['name']} (ζ = {case['damping_ratio']:g})"
+        ax.plot(ratios, case['measured_gain'], color=colour, marker='o', linewidth=2.0,
+                label=f'{label}: measured')
+        if case['model_mass_scale'] != 1.0:
+            ax.plot(ratios, case['analytic_gain'], color=colour, linewidth=1.2,
+                    linestyle=(0, (4, 3)), label=f'{label}: linearised model')
+    ax.set_xscale('log')
+    ax.set_yscale('log')
+    ax.set_xlim(ratios[0] * 0.8, ratios[-1] * 1.2)
+    ax.set_xlabel('excitation frequency / natural frequency f / f_n', fontsize=12)
+    ax.set_ylabel('error amplitude / reference amplitude (worst joint)', fontsize=12)
+    ax.grid(True, which='both', color='0.9', linewidth=0.6)
+    ax.tick_params(labelsize=11)
+    ax.legend(fontsize=10, loc='lower right', framealpha=0.9)
     return fig

@@ -17,7 +17,7 @@ import numpy as np
 
 from biped_control.ros.topics import TERM_NAMES
 from biped_control.report.figures import (
-    FIG08, FIG09, FIG10, FIG11, FIG12, TRACKING_ERROR_FIGURE)
+    FIG08, FIG09, FIG10, FIG11, FIG12, INERTIAL_FIGURE, TRACKING_ERROR_FIGURE)
 
 #: The Markdown report, written next to the summary it is rendered from.
 REPORT_FILE = 'report.md'
@@ -159,15 +159,48 @@ def _run_md(run: Mapping[str, Any]) -> list[str]:
         f'peaks at {_num(gravity_peak)} N·m ({gravity_joint}), the Coriolis/centrifugal torque '
         f'at {_num(coriolis_peak)} N·m ({coriolis_joint}), the total applied torque at '
         f'{_num(total_peak)} N·m ({total_joint}); {saturation}.', '',
+        *_dynamic_part_md(peaks, names),
+        '**Both legs are mirror images** (the same joint vector gives mirror-image poses) and '
+        'the sweep moves them alike, so their curves coincide: each figure shows the right '
+        'leg and, where the left leg would be, the left − right difference with its largest '
+        f'value. Largest |left − right| tracking error: '
+        f"{_num(1e6 * _mirror_gap([j['max_rad'] for j in joints], names))} µrad.", '',
         _image(FIG08, 'Fig. 8: desired joint positions'), '',
         _image(FIG09, 'Fig. 9: gravity torque'), '',
-        _image(FIG10, 'Fig. 10: Coriolis and centrifugal torque'), '',
-        _image(FIG11, 'Fig. 11: total torque'), '',
-        _image(FIG12, 'Fig. 12: measured against desired joint positions'), '',
+        _image(FIG10, 'Fig. 10: Coriolis and centrifugal torque [mN·m]'), '',
+        _image(INERTIAL_FIGURE, 'inertial torque M(q)v [mN·m]'), '',
+        _image(FIG11, 'Fig. 11: total torque and its dynamic part τ − G [mN·m]'), '',
+        _image(FIG12, 'Fig. 12: desired and measured joint positions, one panel per joint, '
+                      'error on a twin axis'), '',
         _image(TRACKING_ERROR_FIGURE, 'tracking error'), '',
         f"Time axis of figs. 9–11: {run['torque_time_base']} (torque_terms carry no stamp).",
         '']
     return lines
+
+
+def _mirror_gap(values: Sequence[float], names: Sequence[str]) -> float:
+    """Largest |left − right| of per-joint `values` over the joints both legs have."""
+    by_name = dict(zip(names, values))
+    gaps = [abs(by_name[f'left_{n[6:]}'] - v) for n, v in by_name.items()
+            if n.startswith('right_') and f'left_{n[6:]}' in by_name]
+    return max(gaps, default=0.0)
+
+
+def _dynamic_part_md(peaks: Mapping[str, Mapping[str, float]],
+                     names: Sequence[str]) -> list[str]:
+    """Return the paragraph that puts the inertial and Coriolis peaks against gravity's."""
+    gravity_joint, gravity = _worst([peaks['gravity'][n] for n in names], names)
+    inertial_joint, inertial = _worst([peaks['inertial'][n] for n in names], names)
+    coriolis_joint, coriolis = _worst([peaks['coriolis_centrifugal'][n] for n in names],
+                                      names)
+    return [
+        '**Why fig. 11 looks like fig. 9.** The links are light and short and the sweep is '
+        f'slow: the inertial term M(q)v peaks at {_num(1e3 * inertial)} mN·m '
+        f'({inertial_joint}) and the Coriolis/centrifugal term at {_num(1e3 * coriolis)} mN·m '
+        f'({coriolis_joint}), against {_num(gravity)} N·m of gravity ({gravity_joint}): '
+        f'{_num(100 * max(inertial, coriolis) / gravity, 2)} % of it. That is the physics, '
+        'not a plotting slip, so the dynamic part τ − G is drawn on its own axis in mN·m next '
+        'to the total, fig. 10 is in mN·m and M(q)v has a figure of its own.', '']
 
 
 def _static_md(static: Mapping[str, Any]) -> list[str]:
@@ -198,6 +231,41 @@ def _static_md(static: Mapping[str, Any]) -> list[str]:
         lines.append(f'Largest holding torque {label}: {_num(values[pose_index, joint])} N·m '
                      f"({names[joint]}, pose \u201c{poses[pose_index]['name']}\u201d).")
     lines.append('')
+    return lines
+
+
+def _robot_md(ranges: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the robot section: its DH frames and Table 2 against the limits."""
+    lines = ['## The robot, its DH frames and its joint ranges (paper Fig. 4, Table 2)', '',
+             _image(ranges['figure'], 'both legs with every DH frame at the zero pose and '
+                                      'mid-sweep'), '',
+             'Table 2 labels its rows "joint 1 roll, joint 2 pitch, joint 3 yaw", but the DH '
+             'table makes joint 1 hip pitch, joint 2 hip yaw and joint 3 hip roll; the limits '
+             "take Table 2's robot ranges in the order that keeps the paper's sweep inside "
+             'them. Each DH joint, the Table 2 row its range comes from and that row\'s human '
+             'range:', '']
+
+    def span(values: Sequence[float] | None) -> str:
+        return '–' if values is None else f'{_num(values[0])} … {_num(values[1])}'
+
+    rows = [(f"{j['dh_joint']} {j['role']}", span(j['limits_deg']), j['table2_row'] or '–',
+             span(j['human_deg']),
+             {True: 'yes', False: 'no', None: '–'}[j['inside_human_range']])
+            for j in ranges['joints']]
+    lines += [_table(('DH joint', 'limits [deg]', 'Table 2 row', 'human leg [deg]',
+                      'within the human range'), rows), '']
+    toe = [1e3 * v for v in ranges['goal_toe_minus_hip_m']]
+    yaw = next(j for j in ranges['joints'] if j['role'] == 'hip yaw')
+    lines += [
+        '**Side effects of the reconciled rows.** The hip-yaw joint gets the flexion-like '
+        f"range {span(yaw['limits_deg'])}° of Table 2's \u201c{yaw['table2_row']}\u201d row, "
+        f"so the sweep yaws the hip by {_num(ranges['hip_yaw_travel_deg'])}°; at the goal pose "
+        '(every joint on its upper limit, '
+        + ', '.join(_num(v) for v in ranges['goal_pose_deg'])
+        + "°) the right toe is at x, y, z = " + ', '.join(_fixed(v, 1) for v in toe)
+        + f' mm from the hip (DH frame 1), {_fixed(abs(toe[2]), 1)} mm '
+        + ('above' if toe[2] > 0 else 'below') + ' it: a pose no human leg takes, though '
+        'every joint stays within its human range.', '']
     return lines
 
 
@@ -305,6 +373,48 @@ def _study_md(study: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _gain_rule_md(rule: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the gain-rule section: the table, the figure and the answer."""
+    ratios = rule['ratios']
+    cases = rule['cases']
+    lines = ['## The paper\'s gain rule, measured (excitation ≤ 0.5 f_n)', '',
+             f"Method: {rule['method']}. f_n = {_num(rule['natural_frequency_hz'])} Hz, "
+             f"timestep {_num(1e3 * rule['timestep_s'])} ms.", '',
+             'Error gain |E / A| (worst joint), measured [linearised model]:', '']
+    rows = [(_num(r, 3), *(_num(c['measured_gain'][k], 3)
+                           + ('' if c['model_mass_scale'] == 1.0
+                              else f" [{_num(c['analytic_gain'][k], 3)}]") for c in cases))
+            for k, r in enumerate(ratios)]
+    lines += [_table(('f / f_n', *(f"{c['name']}, ζ = {_num(c['damping_ratio'])}"
+                                   for c in cases)), rows), '',
+              _image(rule['figure'], 'error gain against excitation / natural frequency'), '']
+    if 0.5 in ratios and 1.0 in ratios:
+        half, one = ratios.index(0.5), ratios.index(1.0)
+        configured = [c for c in cases if c['damping_ratio'] == rule['damping_ratio']]
+        resonant = [c for c in cases if c['resonance']]
+        exact = next((c for c in configured if c['model_mass_scale'] == 1.0), None)
+        answer = ['**Does the paper\'s ½ hold for this plant and controller?** Measured: '
+                  + ('with the configured ζ = ' + _num(rule['damping_ratio']) + ' no case has '
+                     'a resonance: the error gain rises smoothly with the frequency '
+                     if not any(c in resonant for c in configured) else
+                     'the configured gains resonate ')
+                  + (f"(exact model: {_num(exact['measured_gain'][half], 3)} at 0.5 f_n, "
+                     f"{_num(exact['measured_gain'][one], 3)} at f_n — the sampling's error, "
+                     'the continuous loop has none). ' if exact else '. ')]
+        for case in resonant:
+            answer.append(f"With {case['name']} and ζ = {_num(case['damping_ratio'])} the "
+                          f"error peaks at f = {_num(case['peak_ratio'])} f_n "
+                          f"({_num(case['measured_gain'][ratios.index(case['peak_ratio'])], 3)}"
+                          f" of the amplitude, {_num(case['measured_gain'][half], 3)} at "
+                          '0.5 f_n): there the rule protects against resonance. ')
+        answer.append('So ½ is not a stability or resonance limit of this critically damped '
+                      'computed-torque loop (stability ends near 13× f_n, set by the '
+                      'sampling); it is a choice of how much error to accept, and it matters '
+                      'only for underdamped gains.')
+        lines += [''.join(answer), '']
+    return lines
+
+
 def render_markdown(summary: Mapping[str, Any]) -> str:
     """Return the report.md text of a summary (as written to summary.json)."""
     lines = ['# biped_control report', '',
@@ -320,6 +430,8 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         lines += ['## Recorded run (paper §VI, figs. 8–12)', '',
                   'Not in this report: run `biped_report BAG -o OUT` on a bag written by '
                   '`bag_recorder`.', '']
+    if 'joint_ranges' in summary:
+        lines += _robot_md(summary['joint_ranges'])
     lines += _static_md(summary['static_torques'])
     if 'workspace' in summary:
         lines += _workspace_md(summary['workspace'])
@@ -331,6 +443,8 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
     else:
         lines += ['## The discussion, measured (paper §VII–VIII)', '',
                   'Not in this report: run `biped_report --study -o OUT`.', '']
+    if 'gain_rule' in summary:
+        lines += _gain_rule_md(summary['gain_rule'])
     lines += ['## Parameters', '', f"From `{summary['params_file']}`"
               + (' with the run\'s overrides' if summary.get('overrides_applied') else '')
               + '.', '', _parameters_md(summary['parameters']), '']
