@@ -203,7 +203,7 @@ def test_figures_have_their_size_and_are_not_blank(report_dir, summary, name):
 
 @pytest.fixture(scope='module')
 def drawn(recorded_bag):
-    """The run figures as drawn from the bag: file name -> figure (read, not rendered)."""
+    """Draw the run figures from the bag: file name -> figure (read back, not rendered)."""
     run = read_inputs(bag=recorded_bag).run
     t_terms, terms, _ = terms_time_base(run)
     return dict(run_figures(run, t_terms, terms, load_config().controller.torque_limit))
@@ -218,7 +218,7 @@ def _panel_lines(ax, count):
 
 
 def _assert_drawn(lines, expected, atol):
-    """The drawn lines equal `expected` row for row (the report drops no more than one)."""
+    """Check the drawn lines equal `expected` row for row (the report drops at most one)."""
     assert len(expected) - 1 <= len(lines) <= len(expected)
     np.testing.assert_allclose(lines, expected[:len(lines)], rtol=0, atol=atol)
 
