@@ -46,7 +46,7 @@ PERIODS = 3
 SETTLE_TIME_CONSTANTS = 12.0
 #: (name, controller link-mass scale s, damping ratio or None for the configured one).
 CASES = (('exact model', 1.0, None), ('masses x0.8', 0.8, None),
-         ('masses x1.2', 1.2, None), ('masses x0.8, zeta 0.3', 0.8, 0.3))
+         ('masses x1.2', 1.2, None), ('masses x0.8, underdamped', 0.8, 0.3))
 
 
 @dataclass(frozen=True)

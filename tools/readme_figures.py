@@ -15,7 +15,7 @@ from PIL import Image
 FIGURES = ('fig08_input_trajectory.png', 'fig09_gravity_torque.png',
            'fig10_coriolis_centrifugal_torque.png', 'fig11_total_torque.png',
            'fig12_actual_trajectory.png', 'tracking_error.png', 'workspace.png',
-           'disturbance_study.png', 'inertial_torque.png', 'frames.png')
+           'disturbance_study.png', 'inertial_torque.png', 'frames.png', 'gain_rule.png')
 WIDTH = 900  # px, README width
 TARGET = Path(__file__).resolve().parent.parent / 'docs' / 'figures'
 

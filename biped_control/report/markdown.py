@@ -395,22 +395,31 @@ def _gain_rule_md(rule: Mapping[str, Any]) -> list[str]:
         exact = next((c for c in configured if c['model_mass_scale'] == 1.0), None)
         answer = ['**Does the paper\'s ½ hold for this plant and controller?** Measured: '
                   + ('with the configured ζ = ' + _num(rule['damping_ratio']) + ' no case has '
-                     'a resonance: the error gain rises smoothly with the frequency '
+                     'a resonance peak. '
                      if not any(c in resonant for c in configured) else
-                     'the configured gains resonate ')
-                  + (f"(exact model: {_num(exact['measured_gain'][half], 3)} at 0.5 f_n, "
-                     f"{_num(exact['measured_gain'][one], 3)} at f_n — the sampling's error, "
-                     'the continuous loop has none). ' if exact else '. ')]
+                     'the configured gains resonate. ')]
+        if exact is not None:
+            answer.append(f"With the exact model the error grows smoothly with f: "
+                          f"{_num(exact['measured_gain'][half], 3)} of the amplitude at "
+                          f"0.5 f_n, {_num(exact['measured_gain'][one], 3)} at f_n (the "
+                          'sampling\'s error; the continuous loop has none). ')
+        wrong = [c for c in configured if c['model_mass_scale'] != 1.0]
+        if wrong:
+            answer.append('With a wrong model the error is ' + '; '.join(
+                f"{_num(c['measured_gain'][0], 3)} at {_num(ratios[0])} f_n, "
+                f"{_num(c['measured_gain'][half], 3)} at 0.5 f_n and "
+                f"{_num(c['measured_gain'][one], 3)} at f_n ({c['name']})" for c in wrong)
+                + ': gravity sets it at low frequencies, inertia above. ')
         for case in resonant:
-            answer.append(f"With {case['name']} and ζ = {_num(case['damping_ratio'])} the "
-                          f"error peaks at f = {_num(case['peak_ratio'])} f_n "
-                          f"({_num(case['measured_gain'][ratios.index(case['peak_ratio'])], 3)}"
-                          f" of the amplitude, {_num(case['measured_gain'][half], 3)} at "
-                          '0.5 f_n): there the rule protects against resonance. ')
+            peak = case['measured_gain'][ratios.index(case['peak_ratio'])]
+            answer.append(f"Underdamped (ζ = {_num(case['damping_ratio'])}, model masses "
+                          f"×{_num(case['model_mass_scale'])}) the error peaks at f = "
+                          f"{_num(case['peak_ratio'])} f_n ({_num(peak, 3)} of the amplitude, "
+                          f"{_num(case['measured_gain'][half], 3)} at 0.5 f_n): there the "
+                          'rule keeps the excitation off the resonance. ')
         answer.append('So ½ is not a stability or resonance limit of this critically damped '
-                      'computed-torque loop (stability ends near 13× f_n, set by the '
-                      'sampling); it is a choice of how much error to accept, and it matters '
-                      'only for underdamped gains.')
+                      'computed-torque loop (its stability limit is the sampling\'s, see the '
+                      'gain limit); it bounds the error only for underdamped gains.')
         lines += [''.join(answer), '']
     return lines
 
