@@ -217,9 +217,13 @@ class PlantConfig:
                                    low=0.0, high=3600.0)
     timeout_damping: float = _spec('lone plant: joint damping of the passive dynamics',
                                    'N*m*s/rad', low=0.0, high=100.0)
+    command_age: float = _spec(
+        'realtime mode: a command is applied for at most this long after it arrived (longer '
+        'is open loop on this light robot); then the plant holds its posture', 's (wall)',
+        positive=True, high=60.0)
     hold_frequency_hz: float = _spec(
-        'realtime mode, commands older than command_timeout: the plant holds the position '
-        'it had then, gravity compensated, critically damped at this natural frequency',
+        'realtime mode, commands older than command_age: the plant holds the position it '
+        'had then, gravity compensated, critically damped at this natural frequency',
         'Hz', positive=True, high=100.0)
     viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
     hard_stop_margin_deg: float = _spec('hard stops sit this far outside the joint limits',

@@ -25,7 +25,7 @@ Phases (:class:`Phase`):
   lockstep starts.
 - ``REALTIME``: the node's stepping thread calls :meth:`~PlantMachine.realtime_step` at each
   wall-clock deadline; it applies the latest valid command, or, once that is older than
-  ``command_timeout``, holds the posture of that moment (gravity compensated, critically
+  ``command_age``, holds the posture of that moment (gravity compensated, critically
   damped at ``hold_frequency_hz``: :meth:`~biped_sim.plant.MujocoPlant.hold_torque`). A
   starved controller thus finds the robot where it left it, at rest: zero torque would let
   the legs fall and gather speed, which the controller would then meet with a slam.
@@ -130,6 +130,7 @@ class PlantMachine:
         self._initial_q = np.zeros(n)       # rad, the pose of t = 0
         self._plan_q: np.ndarray | None = None    # rad, the first knot of the latest plan
         self._hold_q: np.ndarray | None = None    # rad, realtime: the posture held, if any
+        self._hold_t = 0.0                  # s, sim time of that posture
         self._created = clock()
         self.start_wall = math.nan
         self.last_step_wall = math.nan
@@ -251,20 +252,20 @@ class PlantMachine:
             return False
         now = self._clock()
         timeout = self.config.command_timeout
-        if now - self._command_wall <= timeout:
+        if now - self._command_wall <= self.config.command_age:
             if self._hold_q is not None:
                 self._hold_q = None
                 self._log.info(f'commands resumed at t = {self.time:.3f} s: hold released')
             self._advance(self._last_valid)
             return True
         if self._hold_q is None:
-            self._hold_q = self.plant.q.copy()
+            self._hold_q, self._hold_t = self.plant.q.copy(), self.time
         # Warn of a matched controller only once it has been silent for a timeout (not on the
         # first steps, before its first answer could arrive).
         silent = now - max(self._command_wall, self.start_wall)
         if silent > timeout and self._matched():
             self._throttled.warning(f'no command for {silent:.3f} s: holding the posture of '
-                                    f't = {self.time:.3f} s', key='silent')
+                                    f't = {self._hold_t:.3f} s', key='silent')
         self._advance(self.plant.hold_torque(self._hold_q, self._hold_hz))
         return True
 

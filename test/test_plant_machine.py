@@ -306,3 +306,21 @@ def test_real_time_factor_reports():
     assert rig.machine.rtf_report() == line
     rig.clock.now += 1.0                        # idle time after the last step is not counted
     assert rig.machine.summary() == line
+
+
+def test_realtime_applies_a_command_for_command_age_only():
+    """Older than command_age, a command is no longer applied; the warning waits a timeout."""
+    rig = Rig(mode='realtime', command_age=0.01, command_timeout=0.05)
+    rig.start(Q0)
+    rig.machine.publish()
+    rig.machine.accept(np.full(N, 0.1))
+    rig.clock.now += 0.009
+    rig.machine.realtime_step()
+    np.testing.assert_array_equal(rig.out.states[-1][3], np.full(N, 0.1))
+    rig.clock.now += 0.002
+    rig.machine.realtime_step()
+    assert not np.array_equal(rig.out.states[-1][3], np.full(N, 0.1))
+    assert 'holding' not in rig.log.text()
+    rig.clock.now += 0.05
+    rig.machine.realtime_step()
+    assert 'no command for 0.061 s: holding the posture of t = 0.001 s' in rig.log.text()

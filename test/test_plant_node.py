@@ -483,7 +483,7 @@ def test_realtime_factor_one(tmp_path, spin):
     # The probe is a controller: the plant starts as soon as it is matched (and has a plan).
     states, log, command, last_sent = _realtime_run(
         tmp_path, 1.0, 2.5, command_for=1.0, controller_wait=2 * DISCOVERY, command_timeout=0.5,
-        deadline_spin=spin)
+        command_age=0.5, deadline_spin=spin)
     assert_consecutive(states, states[0].stamp // DT_NS)    # every state, up to the last
     rate = observed_rate(states)
     # From the first state that applied the probe's command until the probe stopped sending
