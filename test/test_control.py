@@ -1,7 +1,8 @@
 """
-The computed-torque law against the model it inverts, its saturation and integrator, and the
-checks of gains, torque limit and plans (against the one-step map's eigenvalues and the
-description's limits).
+The computed-torque law against the model it inverts, and the checks of gains and plans.
+
+Also its saturation and integrator; the gain limit against the eigenvalues of the sampled
+error dynamics' one-step map, plans and torque limit against the description's limits.
 """
 
 import dataclasses

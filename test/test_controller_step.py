@@ -149,10 +149,10 @@ def _blending_step(robot):
     return step
 
 
-def _answer(step, stamp, q, qd, effort):
+def _answer(step, stamp, q, qd, effort, wall=None):
     """Feed one plant state; return (command, desired position, desired velocity, log line)."""
     stamp_ns, q_in, qd_in = step.decode(_plant_bytes(stamp, q, qd, effort))
-    dt, _ = step.elapsed(stamp_ns)
+    dt, _ = step.elapsed(stamp_ns, stamp / 1e9 if wall is None else wall)
     line = step.command(stamp_ns, q_in, qd_in, dt)
     command = np.array(deserialize_message(step.effort.data, Float64MultiArray).data)
     step.complete()
@@ -234,3 +234,44 @@ def test_a_short_gap_does_not_reengage(robot):
     for k, stamp in enumerate((2_000_000_000, 2_010_000_000)):
         q, qd, _ = step.plan.sample(stamp / 1e9)
         assert _answer(step, stamp, q + 0.01 * k, qd, np.zeros(10))[3] is None
+
+
+def test_a_starved_controller_reengages_while_it_works_through_stale_states(robot):
+    """
+    Handled 0.5 s late, stamps 1 ms apart: stale states, each off the plan, each re-engages.
+
+    The plant held the posture of t = 2 s meanwhile (our commands had stopped), the plan
+    moved on: every stale state that reports the plant's torque, not ours, starts the blend
+    afresh from the posture measured, so the commands stay h + G of that posture instead of
+    growing with the plan's lead. Caught up (lag back to what it was), the blend runs on.
+    """
+    step = _blending_step(robot)
+    plan = step.plan
+    held, _, _ = plan.sample(2.0)
+    _answer(step, 2_000_000_000, held, plan.sample(2.0)[1], np.zeros(10), wall=10.0)
+    lines = []
+    for k in range(1, 151):                 # stale states, caught up at 4 ms a state
+        stamp = 2_000_000_000 + k * 5_000_000
+        hold = robot.gravity(held) + 1e-6  # the plant's hold torque, not a command of ours
+        command, position, _, line = _answer(step, stamp, held, np.zeros(10), hold,
+                                             wall=10.5 + k * 0.001)
+        lines.append(line)
+        if line is not None:
+            np.testing.assert_array_equal(position, held)
+            np.testing.assert_allclose(command, robot.gravity(held), rtol=1e-9, atol=1e-12)
+    # Behind by 0.5 - 0.004 k s: re-engaging up to k = 120, then caught up.
+    assert all(line is not None for line in lines[:119]), lines
+    assert all(line is None for line in lines[121:]), lines
+
+
+def test_behind_but_applying_our_commands_does_not_reengage(robot):
+    """Late states whose effort is our last command: the plant follows us, nothing to blend."""
+    step = _blending_step(robot)
+    plan = step.plan
+    q, qd, _ = plan.sample(2.0)
+    command = _answer(step, 2_000_000_000, q, qd, np.zeros(10), wall=10.0)[0]
+    for k in range(1, 20):
+        stamp = 2_000_000_000 + k * 1_000_000
+        q, qd, _ = plan.sample(stamp / 1e9)
+        command, _, _, line = _answer(step, stamp, q + 0.1, qd, command, wall=10.5 + k * 0.001)
+        assert line is None

@@ -217,7 +217,7 @@ class ComputedTorqueControllerNode(Node):
         self._note_state_arrival()
         if step.plan is None:
             step.plan = self._hold(stamp_ns, q)
-        dt, went_back_from = step.elapsed(stamp_ns)
+        dt, went_back_from = step.elapsed(stamp_ns, time.monotonic())
         if went_back_from is not None:
             self.get_logger().warning(
                 f'{JOINT_STATES} stamp went back from {went_back_from / 1e9:.3f} s to '

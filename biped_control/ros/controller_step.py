@@ -14,9 +14,13 @@ splits it into the four torque terms of `torque_terms` and fills `desired_joint_
 that the command leaves before the work that only the other two topics need. The controller
 benchmark (bench/bench_controller.py) times exactly this.
 
-Re-engagement. After a gap between the states it answers (longer than ``reengage_gap``: the
-controller was starved or the states were stale), a restart (its first state) or a plant
-reset (a stamp going back), the measured state may be far off the plan, and the plant has
+Re-engagement. After a gap longer than ``reengage_gap`` between the stamps of the states it
+answers (the plant ran on without us), on each state handled while the controller is
+behind (the stamps lag its own wall clock by more than ``reengage_gap`` beyond the smallest
+lag seen: it was starved and works through stale states) that reports a torque other than
+one of our last commands (the plant was holding, not applying ours), after a restart (its
+first state) or a plant reset (a stamp going back), the measured state may be far off the
+plan, and the plant has
 been applying a torque of its own (the realtime hold, the passive dynamics). Tracking the
 plan at once would slam the legs with the saturated torque. Instead, as ros2_control's
 JointTrajectoryController re-plans from the current state, the reference becomes a quintic
@@ -55,6 +59,8 @@ from biped_control.ros.messages import (
 from biped_control.ros.serialized import SerializedLayout, SerializedMessage
 from biped_control.trajectory import KnotTable
 
+#: Commands remembered to recognise the plant applying ours (realtime: the latest to arrive).
+_SENT_KEPT = 4
 #: A re-engaging state further off the plan than this in position [rad] or velocity
 #: [rad/s] blends back onto it; closer, the servo takes it back gently by itself.
 REENGAGE_POSITION = 0.05
@@ -101,6 +107,11 @@ class ControllerStep:
         self._names = tuple(names)
         self._n = n
         self._previous_stamp: int | None = None
+        self._least_lag = math.inf          # s, smallest wall time - stamp seen
+        self._behind = False                # the state being handled is stale
+        self._effort_in: np.ndarray | None = None      # N m, the torque the state reports
+        self._sent = np.full((_SENT_KEPT, n), np.nan)  # N m, our last commands
+        self._sent_next = 0
 
         desired = JointState()
         desired.name = list(names)
@@ -142,10 +153,12 @@ class ControllerStep:
         with a reason by :func:`joint_state_arrays`.
         """
         plant_layout = self._layout.read(data)
+        self._effort_in = None
         if plant_layout is not None:
             stamp_ns, arrays = plant_layout
             q, qd = arrays['position'], arrays['velocity']
             if np.isfinite(q).all() and np.isfinite(qd).all():
+                self._effort_in = arrays['effort']
                 return stamp_ns, q, qd
         try:
             msg = self._deserialize(data)
@@ -153,16 +166,25 @@ class ControllerStep:
             raise MessageError(f'not a JointState: {err}') from None
         return joint_state_arrays(msg, self._names)
 
-    def elapsed(self, stamp_ns: int) -> tuple[float, int | None]:
+    def elapsed(self, stamp_ns: int, wall: float | None = None) -> tuple[float, int | None]:
         """
         Return (dt [s] since the previous state, None), and remember this stamp.
 
-        The first state has dt 0. A stamp earlier than the previous one (the plant was
-        reset) resets the law's integrator and returns (0, the previous stamp [ns]). Either,
-        or a gap longer than ``reengage_gap``, makes the next :meth:`command` re-engage.
+        `wall` [s] is the (monotonic) time the state is handled (None: the controller is
+        never behind, for callers without a clock such as the benchmark). The first state
+        has dt 0. A stamp earlier than the previous one (the plant was reset) resets the
+        law's integrator and returns (0, the previous stamp [ns]). Either, a gap longer
+        than ``reengage_gap`` in the stamps, or a state handled behind (see the module
+        docstring) makes the next :meth:`command` re-engage.
         """
         previous = self._previous_stamp
         self._previous_stamp = stamp_ns
+        if previous is not None and stamp_ns < previous:
+            self._least_lag = math.inf      # a new time line
+        if wall is not None:
+            lag = wall - stamp_ns / 1e9
+            self._least_lag = min(lag, self._least_lag)
+            self._behind = lag - self._least_lag > self._gap
         if previous is None:
             return 0.0, None
         if stamp_ns < previous:
@@ -183,7 +205,8 @@ class ControllerStep:
         the other two messages. Returns a line to log when this state starts a blend.
         """
         t = stamp_ns / 1e9
-        line = self._start_blend(t, q, qd) if self._reengage else None
+        held = self._behind and not self._applied_ours()
+        line = self._start_blend(t, q, qd) if self._reengage or held else None
         if self._blend is not None and t >= self._blend.end_time:
             self._blend = self._blend_start = None
         reference = self._plan if self._blend is None else self._blend
@@ -192,7 +215,14 @@ class ControllerStep:
         stack_state(q_ref, qd_ref, self._reference)
         self._stamp_ns = stamp_ns
         self.law.torque_into(self._state, self._reference, qdd_ref, dt, self._effort)
+        self._sent[self._sent_next] = self._effort
+        self._sent_next = (self._sent_next + 1) % _SENT_KEPT
         return line
+
+    def _applied_ours(self) -> bool:
+        """Tell whether the state reports one of our last commands as the torque applied."""
+        effort = self._effort_in
+        return effort is not None and bool((self._sent == effort).all(axis=1).any())
 
     def _start_blend(self, t: float, q: np.ndarray, qd: np.ndarray) -> str | None:
         """Re-engage at `t` [s]: blend from (q, qd) onto the plan if off it; say so."""

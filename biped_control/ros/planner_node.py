@@ -37,7 +37,8 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from biped_control.ros.lockstep import stamps_are_sim_time
-from biped_control.ros.parameters import declare_node_config, declare_robot
+from biped_control.control import check_plan
+from biped_control.ros.parameters import ParameterError, declare_node_config, declare_robot
 from biped_control.ros.plan_requests import (
     JointSpace, PlanRequestError, plan_goal, plan_trajectory)
 from biped_control.ros.runner import run_node
@@ -45,7 +46,7 @@ from biped_control.ros.sim_time import StateStampOnDemand
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_TRAJECTORY, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep
-from biped_control.trajectory import KnotTable
+from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'trajectory_planner'
 
@@ -55,15 +56,19 @@ class TrajectoryPlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
-        description = declare_robot(self)
+        self._description = description = declare_robot(self)
         self._config = declare_node_config(self, SECTION)
+        sweep = paper_sweep(description, self._config).to_knots()
+        try:
+            check_plan(sweep, description)
+        except TrajectoryLimitError as err:
+            raise ParameterError(f'sweep_duration: {self._config.sweep_duration:g} s is too '
+                                 f'short for the joint limits: {err}') from None
         stamps_are_sim_time(self, "a plan's times are the stamps of the plant's joint_states")
         self._stamps = StateStampOnDemand(self)
         self._space = JointSpace(tuple(description.joint_names),
                                  np.tile(description.lower_limits, 2),
                                  np.tile(description.upper_limits, 2))
-
-        sweep = paper_sweep(description, self._config).to_knots()
 
         self._publisher = self.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
         self._goal_sub = self.create_subscription(JointState, JOINT_GOAL, self._on_goal,
@@ -99,7 +104,8 @@ class TrajectoryPlannerNode(Node):
                     f'no state on {self._stamps.topic_name} yet, and the plan\'s times are '
                     'its stamps (is mujoco_plant running in this namespace?)')
             table, described = planner(now_ns / 1e9)
-        except PlanRequestError as err:
+            check_plan(table, self._description)
+        except (PlanRequestError, TrajectoryLimitError) as err:
             self.get_logger().error(f'refused {topic}: {err}; keeping the current motion')
             return
         self._plan = table
