@@ -20,13 +20,13 @@ WIDTH = 900  # px, README width
 TARGET = Path(__file__).resolve().parent.parent / 'docs' / 'figures'
 
 
-def main(argv: list[str]) -> int:
-    """Scale every figure of the run folder `argv[0]` to WIDTH px into docs/figures."""
+def main(argv: list[str], target: Path = TARGET) -> int:
+    """Scale every figure of the run folder `argv[0]` to WIDTH px into `target`."""
     if len(argv) != 1:
         print(__doc__.strip(), file=sys.stderr)
         return 2
     run = Path(argv[0])
-    TARGET.mkdir(parents=True, exist_ok=True)
+    target.mkdir(parents=True, exist_ok=True)
     for name in FIGURES:
         source = run / name
         if not source.is_file():
@@ -35,8 +35,8 @@ def main(argv: list[str]) -> int:
         with Image.open(source) as image:
             height = round(image.height * WIDTH / image.width)
             small = image.convert('RGB').resize((WIDTH, height), Image.LANCZOS)
-            small.save(TARGET / name, optimize=True)
-        print(f'wrote {TARGET / name}')
+            small.save(target / name, optimize=True)
+        print(f'wrote {target / name}')
     return 0
 
 
