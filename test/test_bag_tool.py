@@ -6,7 +6,8 @@ non-seeking reader finds in the cut file, leaves those bytes where they were, an
 then opens the bag; `info` reports the counts, types, duration and QoS that metadata.yaml
 holds, and a bag without metadata.yaml gets one line naming `biped_bag reindex`; `play`
 publishes a bag back so that `bag_recorder` records the same bytes on the same topics with
-the same offered reliability and durability, no faster than the recording's pace at the given rate.
+the same offered reliability and durability, no faster than the recording's pace at the given rate,
+and with ``--clock`` publishes the bag's own time on /clock.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from rclpy.serialization import deserialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import processes
 from rosbags.rosbag2 import Reader
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from biped_control.bag.mcap_file import scan
@@ -185,3 +187,24 @@ def test_play_refuses_what_the_bag_lacks_in_one_line(tmp_path):
     shutil.rmtree(bag)
     done = bag_tool('play', str(bag))
     assert done.returncode == 1 and done.stderr.count('\n') == 1
+
+
+def test_play_with_clock_publishes_the_bag_time(tmp_path):
+    bag, again = tmp_path / 'bag', tmp_path / 'again'
+    write_bag(bag)
+    with processes(tmp_path) as start:
+        recorder = start('biped_control.cli.bag_recorder', '-o', str(again), '/clock',
+                         '--no-robot')
+        recorder.wait_for_log('recording 1 topics to')
+        player = start('biped_control.cli.bag', 'play', str(bag), '--rate', '0.25', '--clock',
+                       '200', '--topics', '/probe_status')
+        player.proc.wait(60)
+        assert player.proc.returncode == 0, player.log()
+        assert recorder.stop(signal.SIGINT) == 0, recorder.log()
+    with Reader(again) as reader:
+        clock = [deserialize_message(bytes(raw), Clock).clock for _, _, raw in reader.messages()]
+    times = [c.sec * 10**9 + c.nanosec for c in clock]
+    # 1.6 s of playback at 200 Hz; the bag's own time, from its start to its end.
+    assert len(times) > 50, times
+    assert all(START <= t <= START + 400_000_000 for t in times), times
+    assert times == sorted(times)
