@@ -17,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 
 import mujoco
@@ -26,7 +27,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from ros_harness import probe_node, processes, REPO, wait_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control import load_config
@@ -35,6 +36,7 @@ from biped_control.ros.interface import (
     CLOCK, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS, PLAN_QOS,
     effort_command, ns_from_time, plan_message)
 from biped_control.trajectory import quintic
+from biped_control.urdf import build_urdf
 from biped_sim.plant import MujocoPlant
 
 PLANT = 'biped_sim.plant_node'
@@ -549,3 +551,35 @@ def test_viewer_without_display_runs_headless(tmp_path):
         wait_until(lambda: listener.count() > 50, 15, 'states from the headless plant')
         log = plant.log()
     assert '[WARN]' in log and 'running headless' in log
+
+
+def test_robot_description_is_latched_for_late_readers(tmp_path):
+    """
+    The plant publishes the URDF on robot_description, reliable + transient-local.
+
+    A reader that subscribes after the plant published it (as RViz or Foxglove started
+    later do) still gets it, once: the URDF of the simulated robot, whose joints are the
+    pipeline's, in its order, with the configured limits.
+    """
+    latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    received: list[str] = []
+    with processes(tmp_path) as start, probe_node('plant_test_description') as node:
+        plant = start(PLANT, *plant_args(plant_mass_scale=1.5, controller_wait=DISCOVERY))
+        plant.wait_for_log('waiting up to', DISCOVERY)
+        time.sleep(1.0)                     # published long before the reader exists
+        node.create_subscription(String, 'robot_description',
+                                 lambda msg: received.append(msg.data), latched)
+        wait_until(lambda: bool(received), 10, 'robot_description')
+        time.sleep(0.5)
+    assert len(received) == 1
+    assert received[0] == build_urdf(CONFIG.robot.with_mass_scale(1.5))
+    joints = [joint for joint in ET.fromstring(received[0]).iter('joint')
+              if joint.get('type') == 'revolute']
+    assert [joint.get('name') for joint in joints] == NAMES
+    limits = [(float(j.find('limit').get('lower')), float(j.find('limit').get('upper')))
+              for j in joints]
+    np.testing.assert_allclose(limits, np.column_stack([np.tile(CONFIG.robot.lower_limits, 2),
+                                                        np.tile(CONFIG.robot.upper_limits, 2)]),
+                               atol=1e-9)

@@ -7,8 +7,10 @@ rclpy) and re-exported here, so nodes stay thin. This module imports message pac
 `rclpy.qos` but creates no node.
 
 QoS (Fast DDS semantics): RELIABLE + KEEP_LAST(N) drops the oldest sample when a reader
-falls N behind, so the lockstep topics (one message in flight per step) use a depth that
-cannot be outrun; the plan is RELIABLE + TRANSIENT_LOCAL so a late controller still gets it.
+falls N behind, and a reader's N is shared by every writer of its topic, so the loop's own
+readers are KEEP_ALL (a writer flooding the topic cannot push the peer's message out) and
+its writers keep a history that one message in flight per step cannot outrun; the plan is
+RELIABLE + TRANSIENT_LOCAL so a late controller still gets it.
 The per-step topics are written TRANSIENT_LOCAL with a deep history too: a recorder whose
 reader matches a moment after the loop started (discovery is asynchronous) still receives
 every sample from the first step. The loop's own readers are VOLATILE, so a restarted
@@ -30,29 +32,37 @@ from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interfac
     JOINT_TRAJECTORY, PIPELINE_TOPICS, ROBOT_DESCRIPTION, TORQUE_TERMS)
 
 # -- QoS ------------------------------------------------------------------------------------
-#: Depth of the per-step readers: far more than the one message in flight per step.
-LOOP_DEPTH = 100
 #: History of the per-step writers for late-matching (transient-local) readers: ~1.5 s of
 #: the fastest lockstep loop, longer than a participant announcement period (fastdds.xml).
 LOOP_HISTORY = 5000
 
-#: Readers of the per-step topics (the loop's own nodes).
-LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)
-#: Liveliness lease of the per-step writers [s]. Fast DDS renews it by itself every 2/3 of
-#: it while the process lives (rmw_fastrtps's announcement period), so a killed plant or
-#: controller is reported not alive to its peer at most one lease after its death, where
-#: its endpoints would otherwise stay matched until its participant's lease (20 s) ends
+#: Liveliness lease of the per-step writers and of the loop's own readers [s]. Fast DDS
+#: renews it by itself every 2/3 of it while the process lives (rmw_fastrtps's announcement
+#: period) and checks it at the reader's lease, so a killed plant or controller is reported
+#: not alive to its peer at most one lease after its death, where its endpoints would
+#: otherwise stay matched until its participant's lease (20 s) ends
 #: (:class:`~biped_control.ros.lockstep.PeerMatch`). A reader that asks for no lease (the
-#: default, as `topic_echo`, `bag_recorder` and the ros2 CLI do) matches it.
+#: default, as `topic_echo`, `bag_recorder` and the ros2 CLI do) matches these writers; a
+#: writer that offers none (``ros2 topic pub`` with its defaults) does not match the loop's
+#: readers: only a process with the loop's QoS can be the peer.
 LIVELINESS_LEASE = 0.75
+_LEASE = Duration(seconds=LIVELINESS_LEASE)
+#: Readers of the per-step topics (the loop's own nodes). KEEP_ALL: a reader's KEEP_LAST
+#: depth is shared by every writer of a topic, so a foreign writer flooding `effort_commands`
+#: would push the controller's one command out of the plant's queue while the plant waits
+#: for the CPU, and lockstep would hold for good; a KEEP_ALL reader refuses what it has no
+#: room for, and the reliable writer sends it again (the peer's writers keep a deep
+#: KEEP_LAST history, so they never block on it).
+LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      liveliness=LivelinessPolicy.AUTOMATIC, liveliness_lease_duration=_LEASE)
 #: Writers of the per-step topics.
 LOOP_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_HISTORY,
                           reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL,
                           liveliness=LivelinessPolicy.AUTOMATIC,
-                          liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE))
+                          liveliness_lease_duration=_LEASE)
 PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

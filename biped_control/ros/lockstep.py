@@ -110,13 +110,15 @@ class PeerMatch:
       (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12 bytes name the
       writer's participant. A foreign writer gets one warning naming its node; its messages
       are dropped.
-    - Liveliness: the loop's writers offer a short liveliness lease
-      (:data:`~biped_control.ros.interface.LIVELINESS_LEASE`), which Fast DDS renews by
-      itself while the process lives. A killed peer's endpoints stay in the graph until its
-      participant's lease ends (about 20 s), but its writer is reported not alive one lease
-      after its last renewal: from then on it is no longer the peer. rmw reports the number
-      of writers alive and not alive, not which ones; the writers offering a lease that were
-      heard from least recently are taken as the ones not alive.
+    - Liveliness: the loop's writers offer a short liveliness lease and its readers ask for
+      it (:data:`~biped_control.ros.interface.LIVELINESS_LEASE`; Fast DDS tracks a writer's
+      liveliness at the reader's lease, and a writer offering none cannot match such a
+      reader, so it is no candidate). Fast DDS renews the lease by itself while the process
+      lives. A killed peer's endpoints stay in the graph until its participant's lease ends
+      (about 20 s), but its writer is reported not alive one lease after its last renewal:
+      from then on it is no longer the peer. rmw reports the number of writers alive and
+      not alive, not which ones; the writers heard from (or, never heard, discovered) least
+      recently are taken as the ones not alive.
 
     The peer, once chosen, stays the peer while a writer of it is alive and in the graph, so
     a second node of the same kind is foreign; among new candidates the participant with the
@@ -152,14 +154,27 @@ class PeerMatch:
         #: The peer's DDS participant (GUID prefix), None without a peer.
         self.peer: bytes | None = None
         self._names: dict[bytes, str] = {}
-        self._heard: dict[bytes, float] = {}      # writer GID: monotonic time of its last message
+        #: Writer GID: monotonic time of its last message, else of its discovery.
+        self._heard: dict[bytes, float] = {}
         self._first_heard: dict[bytes, float] = {}
         self._warned: set[bytes] = set()
         self._settled: set[bytes] = set()
+        self._candidates: set[bytes] = set()    # participants that read `writer`'s topic
+        self._lost = False
 
     def __call__(self) -> bool:
-        """Return True when the peer is alive and matched both ways."""
+        """
+        Return True when the peer is alive and matched both ways.
+
+        After the peer was lost (even if it came back since), the next call answers False
+        once: the plant then runs its protocol for a controller that left and one that came
+        (drain, then lockstep from a fresh state), which also covers a message of the peer
+        dropped while it was taken as not alive.
+        """
         self._refresh()
+        if self._lost:
+            self._lost = False
+            return False
         return self.peer is not None and self._ready
 
     def accepts(self, gid: bytes) -> bool:
@@ -170,11 +185,13 @@ class PeerMatch:
         if participant == self.peer:
             return True
         self._refresh()
+        if participant != self.peer and participant in self._candidates:
+            self._refresh(force=True)       # a message proves its writer alive
         if self.peer is None and gid not in self._settled and self._settle > 0.0:
             self._settled.add(gid)
             deadline = now + self._settle
-            while not STOP.is_set() and time.monotonic() < deadline and not (
-                    self.peer == participant and self._ready):
+            while not STOP.is_set() and time.monotonic() < deadline and (
+                    self.peer is None or (self.peer == participant and not self._ready)):
                 time.sleep(0.001)
                 self._refresh(force=True)
         if participant == self.peer:
@@ -200,16 +217,20 @@ class PeerMatch:
         node = self._node
         readers = [info for info in node.get_subscriptions_info_by_topic(
             self._writer.topic_name) if info.topic_type == self._type]
+        # A writer without a liveliness lease never matches `reader` (it asks for one).
         writers = [info for info in node.get_publishers_info_by_topic(
-            self._reader.topic_name) if info.topic_type == self._peer_type]
+            self._reader.topic_name) if info.topic_type == self._peer_type
+            and _finite_lease(info)]
         self._ready = counts[0] >= len(readers) and counts[1] >= len(writers)
+        now = time.monotonic()
         for info in writers:
+            self._heard.setdefault(bytes(info.endpoint_gid), now)
             name = _node(info)
             if name is not None:
                 self._names[bytes(info.endpoint_gid)] = name
                 self._names[_participant(info)] = name
         dead = self._not_alive(writers)
-        reading = {_participant(info) for info in readers}
+        self._candidates = reading = {_participant(info) for info in readers}
         alive = sorted({_participant(info) for info in writers if _participant(info) in reading
                         and bytes(info.endpoint_gid) not in dead})
         if self.peer in alive:
@@ -218,6 +239,7 @@ class PeerMatch:
             reason = ('it left the graph' if self.peer not in map(_participant, writers)
                       else 'its liveliness lease ran out')
             node.get_logger().warning(f'{self._role} {self._name(self.peer)} lost: {reason}')
+            self._lost = True
         self.peer = alive[0] if alive else None
         if self.peer is not None:
             node.get_logger().info(f'{self._role}: {self._name(self.peer)} (participant '
@@ -233,8 +255,8 @@ class PeerMatch:
             status = self._liveliness.take_event()
         if status is None or status.not_alive_count <= 0:
             return set()
-        leased = sorted((bytes(info.endpoint_gid) for info in writers if _finite_lease(info)),
-                        key=lambda gid: self._heard.get(gid, -math.inf))
+        leased = sorted((bytes(info.endpoint_gid) for info in writers),
+                        key=self._heard.__getitem__)
         return set(leased[:status.not_alive_count])
 
     def destroy(self) -> None:
