@@ -22,6 +22,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from biped_control.cli.support import EXIT_OK, EXIT_USAGE
+from biped_control.config import NODE_SECTIONS
 from biped_control.ros.dds_profile import use_package_dds_profile
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.node_help import node_usage
@@ -44,30 +45,34 @@ def run_node(factory: Callable[[], Node], node_name: str,
     """
     Create the node and spin it until Ctrl-C or SIGTERM; the body of every node's `main`.
 
-    `node_name` is the node's kind (its section of the parameter file). ``--help`` prints the
-    usage (every parameter with its unit, range and default) and returns 0. The parameters
-    are resolved from the command line by :mod:`biped_control.ros.param_sources` (rcl gets
-    the rest of the ROS arguments); a bad parameter, parameter file or ROS argument ends the
-    process with status 2 and one line on stderr, without a traceback. On a stop request the
-    node's own threads are stopped first (its ``stop_work()``, if it has one), then its
-    publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
+    `node_name` is the node's kind. For the pipeline's nodes (a section of the parameter
+    file) ``--help`` prints the usage (every parameter with its unit, range and default) and
+    returns 0, and the parameters are resolved from the command line by
+    :mod:`biped_control.ros.param_sources` (rcl gets the rest of the ROS arguments); other
+    nodes (the recorder) leave their parameters to rcl. A bad parameter, parameter file or
+    ROS argument ends the process with status 2 and one line on stderr, without a traceback.
+    On a stop request the node's own threads are stopped first (its ``stop_work()``, if it
+    has one), then its publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
     :mod:`biped_control.ros.graceful_stop`), so nothing it published is lost to a reader that
     was still catching up.
     """
-    try:
-        command_line = parse_command_line(list(sys.argv if args is None else args))
-    except ParameterError as err:
-        return _fatal(f'parameter error: {err}')
-    if command_line.help:
-        print(node_usage(node_name))
-        return EXIT_OK
-    use_command_line(command_line, node_name)
+    argv = list(sys.argv if args is None else args)
+    rcl_args = argv
+    if node_name in NODE_SECTIONS:
+        try:
+            command_line = parse_command_line(argv)
+        except ParameterError as err:
+            return _fatal(f'parameter error: {err}')
+        if command_line.help:
+            print(node_usage(node_name))
+            return EXIT_OK
+        use_command_line(command_line, node_name)
+        rcl_args = list(command_line.rcl_args)
     use_package_dds_profile()
     STOP.install()
     node = None
     try:
-        rclpy.init(args=list(command_line.rcl_args),
-                   signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=rcl_args, signal_handler_options=SignalHandlerOptions.NO)
         node = factory()
         executor = create_executor()
         executor.add_node(node)
