@@ -13,7 +13,11 @@ sim time: its node clock does not follow `/clock`
 
 Per-step path: the executor dispatches a state, and the callback then keeps answering the
 next states itself for a short burst (:meth:`.lockstep.SubscriptionPump.burst`), so that the
-executor's per-callback cost is paid once a burst instead of once a step.
+executor's per-callback cost is paid once a burst instead of once a step. Only the plant's
+states are answered: they are taken with their writer's GID and a state from any other
+writer of `joint_states` (a fake plant) is dropped, its node named once in the log
+(:class:`~biped_control.ros.lockstep.PeerMatch`); a killed plant is noticed (and logged)
+one liveliness lease after its death, and the plant started next is answered at once.
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
 be changed at run time; the integrated error is kept across a change. Gains outside the
