@@ -28,7 +28,7 @@ from pathlib import Path
 from mcap.data_stream import ReadDataStream, RecordBuilder
 from mcap.opcode import Opcode
 from mcap.records import (
-    Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message, MessageIndex, Metadata,
+    Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, MessageIndex, Metadata,
     MetadataIndex, Schema, Statistics, SummaryOffset)
 
 MAGIC = b'\x89MCAP0\r\n'
@@ -89,7 +89,7 @@ class McapFileWriter:
         # Unbuffered: a failed write leaves nothing behind in a buffer to be retried later.
         self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
         self.index = FileIndex(library=library)
-        self._pending = RecordBuilder()
+        self._pending = bytearray()
         self._pending_schemas: list[Schema] = []
         self._pending_channels: list[Channel] = []
         self._message_index: dict[int, list[tuple[int, int]]] = {}
@@ -99,13 +99,13 @@ class McapFileWriter:
     @property
     def pending_bytes(self) -> int:
         """Bytes of records waiting in the pending chunk."""
-        return self._pending.count
+        return len(self._pending)
 
     def add_schema(self, name: str, encoding: str, data: bytes) -> int:
         """Add a schema (written with the next chunk); return its id."""
         schema = Schema(id=len(self.index.schemas) + len(self._pending_schemas) + 1,
                         name=name, encoding=encoding, data=data)
-        schema.write(self._pending)
+        self._pending += _record_bytes(schema)
         self._pending_schemas.append(schema)
         return schema.id
 
@@ -114,25 +114,29 @@ class McapFileWriter:
         channel = Channel(id=len(self.index.channels) + len(self._pending_channels) + 1,
                           topic=topic, message_encoding='cdr', metadata=dict(metadata),
                           schema_id=schema_id)
-        channel.write(self._pending)
+        self._pending += _record_bytes(channel)
         self._pending_channels.append(channel)
         return channel.id
 
     def add_message(self, channel_id: int, log_time: int, publish_time: int,
                     data: bytes) -> None:
         """Add one serialized message to the pending chunk."""
-        self._message_index.setdefault(channel_id, []).append((log_time, self._pending.count))
-        Message(channel_id=channel_id, sequence=0, log_time=log_time,
-                publish_time=publish_time, data=data).write(self._pending)
+        # A Message record, packed here: the per-message path of a recording.
+        pending = self._pending
+        self._message_index.setdefault(channel_id, []).append((log_time, len(pending)))
+        pending += _RECORD_HEAD.pack(Opcode.MESSAGE, _MESSAGE_HEAD.size + len(data))
+        pending += _MESSAGE_HEAD.pack(channel_id, 0, log_time, publish_time)
+        pending += data
         times = self._chunk_times
         self._chunk_times = ((log_time, log_time) if times is None else
                              (min(times[0], log_time), max(times[1], log_time)))
 
     def flush(self) -> None:
         """Write the pending records as one chunk group; OSError leaves the file as before."""
-        if self._pending.count == 0:
+        if not self._pending:
             return
-        records = self._pending.end()
+        records = bytes(self._pending)
+        self._pending = bytearray()
         start = self.index.data_end
         if self._chunk_times is None:  # schemas and channels only: loose records
             self._write_group(records)

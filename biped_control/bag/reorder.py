@@ -19,7 +19,7 @@ import itertools
 from typing import Any
 
 #: How long messages wait for older ones that a batch of another topic may still bring [s].
-REORDER_WINDOW = 0.1
+REORDER_WINDOW = 0.2
 
 
 class LogTimeOrder:

@@ -227,7 +227,7 @@ class BagRecorder(Node):
         flush_period = self._declare(
             'flush_period', bag_writer.FLUSH_PERIOD, ParameterDescriptor(
                 type=ParameterType.PARAMETER_DOUBLE, read_only=True,
-                description='write the open chunk at least this often: with the 0.1 s '
+                description='write the open chunk at least this often: with the 0.2 s '
                             'reorder window, the most a killed recorder loses [s]',
                 floating_point_range=[FloatingPointRange(from_value=0.01, to_value=60.0)]))
         known = {self.resolve_topic_name(name): (msgtype, ros_interface.TOPIC_QOS.get(name))

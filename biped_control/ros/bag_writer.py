@@ -11,7 +11,7 @@ Order. Messages pass :class:`biped_control.bag.reorder.LogTimeOrder`, so the fil
 times never go back although the recorder hands them over a topic's batch at a time.
 
 Little is lost. The open chunk is written once it holds `chunk_bytes` or is `flush_period`
-old; what a SIGKILL can take is the reorder window plus the flush period (0.3 s with the
+old; what a SIGKILL can take is the reorder window plus the flush period (0.4 s with the
 defaults). `biped_bag reindex` finishes such a file in place.
 
 Write errors. The first OSError (a full disk) stops the writing at once: the file is cut
