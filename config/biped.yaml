@@ -60,10 +60,10 @@ mujoco_plant:
     # Realtime: a command is applied for at most command_age after it arrived; then the
     # plant holds the position of that moment (gravity compensated, critically damped at
     # hold_frequency_hz) instead of applying a stale torque open loop or letting the legs
-    # fall: a starved controller finds the robot where it left it. (On links this light a
-    # torque held 50 ms too long reaches several rad/s, and at f_n = 10 Hz the loop
-    # tolerates about 10 ms of delay: 10 ms still let a loaded run oscillate; 5 ms did not.)
-    command_age: 0.005          # s (wall)
+    # fall: a starved controller finds the robot where it left it. On links this light a
+    # torque held a few tens of ms too long reaches several rad/s, and at f_n = 10 Hz the
+    # loop tolerates about 10 ms of delay: a command must not outlive a few 1 ms steps.
+    command_age: 0.003          # s (wall)
     hold_frequency_hz: 5.0      # Hz
     viewer: false
     # The sweep starts and ends exactly on the joint limits, so the hard stops sit this far
