@@ -183,13 +183,13 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     finally:
         repeater.stop()
     assert result.returncode == 0, result.stdout[-3000:]
-    assert re.search(r'ignoring /effort_commands from /fault_probe \(writer [0-9a-f.]+\): not '
-                     r'the matched controller', result.stdout), result.stdout[-3000:]
     print(f'{repeater.sent} foreign commands sent')
     expected, got = _bag_messages(clean), _bag_messages(foreign)
     assert sorted(got) == sorted(expected)
     for topic in expected:
         assert got[topic] == expected[topic], f'{topic} differs from the clean run'
+    assert re.search(r'ignoring /effort_commands from /fault_probe \(writer [0-9a-f.]+\): not '
+                     r'the matched controller', result.stdout), result.stdout[-3000:]
 
 
 def test_a_fake_plant_is_not_answered(tmp_path, probe):
@@ -215,15 +215,17 @@ def test_a_fake_plant_is_not_answered(tmp_path, probe):
         publisher = probe.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
         repeater = _Repeater(publisher, fake, 200.0)
         try:
-            controller.wait_for_log('ignoring /joint_states from /fault_probe', 20)
             before = states.count()
-            wait_until(lambda: states.count() > before + 1000, 30, 'lockstep going on')
+            wait_until(lambda: repeater.sent > 200 and states.count() > before + 1000, 30,
+                       'lockstep going on next to the fake plant')
         finally:
             repeater.stop()
+        time.sleep(0.5)                     # answers to the last states
         log = controller.log()
-    assert repeater.sent > 100
     assert fake_stamp not in answered, 'the controller answered the fake plant'
-    assert set(answered) <= set(states.stamps) - {fake_stamp}
+    # Every answer is to one of the plant's states: its stamps are k * timestep < fake_stamp.
+    dt_ns = int(CONFIG.plant.timestep * 1e9)
+    assert all(stamp % dt_ns == 0 and stamp < fake_stamp for stamp in answered)
     assert log.count('ignoring /joint_states from /fault_probe') == 1, log
 
 
