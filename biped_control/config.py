@@ -209,9 +209,9 @@ class PlantConfig:
     timestep: float = _spec('physics and control period', 's', positive=True, high=0.1)
     real_time_factor: float = _spec('sim seconds per wall second in realtime mode',
                                     positive=True, high=100.0)
-    command_timeout: float = _spec('time without a command before the safe behaviour',
-                                   's (wall)',
-                                   positive=True, high=60.0)
+    command_timeout: float = _spec('time without a command before the plant warns; in '
+                                   'lockstep it then holds, or runs lone if the controller '
+                                   'is gone', 's (wall)', positive=True, high=60.0)
     controller_wait: float = _spec('lockstep: wait this long at start-up for a controller '
                                    'before running the passive dynamics', 's (wall)',
                                    low=0.0, high=3600.0)

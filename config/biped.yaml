@@ -53,7 +53,7 @@ mujoco_plant:
     mode: lockstep              # lockstep | realtime
     timestep: 0.001             # s (1 kHz)
     real_time_factor: 1.0       # realtime mode only
-    command_timeout: 0.05       # s (wall) without a command before the safe behaviour
+    command_timeout: 0.05       # s (wall) without a command before a warning (lockstep: holding)
     # Lockstep: at start-up wait this long (wall) for a controller before running passive.
     controller_wait: 10.0       # s
     timeout_damping: 0.05       # N*m*s/rad joint damping of the lone plant's passive dynamics
