@@ -36,17 +36,22 @@ from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interfac
 #: the fastest lockstep loop, longer than a participant announcement period (fastdds.xml).
 LOOP_HISTORY = 5000
 
-#: Liveliness lease of the per-step writers and of the loop's own readers [s]. Fast DDS
-#: renews it by itself every 2/3 of it while the process lives (rmw_fastrtps's announcement
-#: period) and checks it at the reader's lease, so a killed plant or controller is reported
-#: not alive to its peer at most one lease after its death, where its endpoints would
-#: otherwise stay matched until its participant's lease (20 s) ends
-#: (:class:`~biped_control.ros.lockstep.PeerMatch`). A reader that asks for no lease (the
-#: default, as `topic_echo`, `bag_recorder` and the ros2 CLI do) matches these writers; a
-#: writer that offers none (``ros2 topic pub`` with its defaults) does not match the loop's
-#: readers: only a process with the loop's QoS can be the peer.
+#: Liveliness lease of the lockstep peers [s]. Each peer offers it on a writer of the quiet
+#: topic LIVELINESS and asks for it on a reader of that topic; nothing is ever published
+#: there. Fast DDS renews the lease by itself while the process lives (its writer liveliness
+#: protocol, per participant) and checks it at the reader's lease, so a killed plant or
+#: controller is reported not alive to its peer at most one lease after its death, where its
+#: endpoints would otherwise stay matched until its participant's lease (20 s) ends
+#: (:class:`~biped_control.ros.lockstep.PeerMatch`). On a quiet topic the lease costs nothing
+#: per step: a reader asking for a lease on the per-step topics would renew it on every
+#: sample, which costs the lockstep loop a large share of its rate (bench/RESULTS.md).
 LIVELINESS_LEASE = 0.75
 _LEASE = Duration(seconds=LIVELINESS_LEASE)
+LIVELINESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                            reliability=ReliabilityPolicy.RELIABLE,
+                            durability=DurabilityPolicy.VOLATILE,
+                            liveliness=LivelinessPolicy.AUTOMATIC,
+                            liveliness_lease_duration=_LEASE)
 #: Readers of the per-step topics (the loop's own nodes). KEEP_ALL: a reader's KEEP_LAST
 #: depth is shared by every writer of a topic, so a foreign writer flooding `effort_commands`
 #: would push the controller's one command out of the plant's queue while the plant waits
@@ -55,14 +60,11 @@ _LEASE = Duration(seconds=LIVELINESS_LEASE)
 #: KEEP_LAST history, so they never block on it).
 LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                       reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE,
-                      liveliness=LivelinessPolicy.AUTOMATIC, liveliness_lease_duration=_LEASE)
+                      durability=DurabilityPolicy.VOLATILE)
 #: Writers of the per-step topics.
 LOOP_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_HISTORY,
                           reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                          liveliness=LivelinessPolicy.AUTOMATIC,
-                          liveliness_lease_duration=_LEASE)
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -34,17 +34,18 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.waitable import NumberOfEntities, Waitable
+from std_msgs.msg import Empty
 
 from biped_control.ros.graceful_stop import STOP
+from biped_control.ros.interface import LIVELINESS_QOS
 from biped_control.ros.messages import type_name
+from biped_control.ros.topics import LIVELINESS
 from biped_control.ros.writer_take import WriterTake, gid_text
 
 #: Longest run of messages a callback handles itself before it returns to the executor [s].
 BURST = 0.02
 #: How long a single-threaded pump polls for the next message before it blocks [s].
 POLL = 0.002
-#: Leases at least this long are the "infinite" default of the graph's QoS [ns].
-_INFINITE_LEASE_NS = 10 ** 18
 #: The graph's node name of an endpoint whose node it has not learnt yet.
 _UNKNOWN_NODE = '_NODE_NAME_UNKNOWN_'
 #: Bytes of a GID that name its DDS participant (the GUID prefix).
@@ -71,11 +72,6 @@ def stamps_are_sim_time(node: Node, reason: str) -> bool:
 def _participant(info: Any) -> bytes:
     """Return the DDS participant of a graph endpoint: the 12-byte prefix of its GUID."""
     return bytes(info.endpoint_gid[:_PREFIX])
-
-
-def _finite_lease(info: Any) -> bool:
-    """Tell whether a graph writer offers a liveliness lease (not the infinite default)."""
-    return info.qos_profile.liveliness_lease_duration.nanoseconds < _INFINITE_LEASE_NS
 
 
 def _node(info: Any) -> str | None:
@@ -110,15 +106,15 @@ class PeerMatch:
       (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12 bytes name the
       writer's participant. A foreign writer gets one warning naming its node; its messages
       are dropped.
-    - Liveliness: the loop's writers offer a short liveliness lease and its readers ask for
-      it (:data:`~biped_control.ros.interface.LIVELINESS_LEASE`; Fast DDS tracks a writer's
-      liveliness at the reader's lease, and a writer offering none cannot match such a
-      reader, so it is no candidate). Fast DDS renews the lease by itself while the process
-      lives. A killed peer's endpoints stay in the graph until its participant's lease ends
-      (about 20 s), but its writer is reported not alive one lease after its last renewal:
-      from then on it is no longer the peer. rmw reports the number of writers alive and
-      not alive, not which ones; the writers heard from (or, never heard, discovered) least
-      recently are taken as the ones not alive.
+    - Liveliness: each peer holds a writer and a reader of the quiet topic
+      :data:`~biped_control.ros.topics.LIVELINESS`, both with a short lease
+      (:data:`~biped_control.ros.interface.LIVELINESS_QOS`); nothing is published there.
+      Fast DDS renews the lease by itself while the process lives. A killed peer's
+      endpoints stay in the graph until its participant's lease ends (about 20 s), but its
+      liveliness writer is reported not alive one lease after its last renewal: from then
+      on it is no longer the peer. rmw reports the number of writers alive and not alive,
+      not which ones; the participants heard from on `reader` (or, never heard, discovered)
+      least recently are taken as the ones not alive.
 
     The peer, once chosen, stays the peer while a writer of it is alive and in the graph, so
     a second node of the same kind is foreign; among new candidates the participant with the
@@ -145,9 +141,14 @@ class PeerMatch:
         self._role, self._settle = role, settle
         self._type = type_name(writer.msg_type)
         self._peer_type = type_name(reader.msg_type)
-        with reader.handle:
+        self._alive_writer = node.create_publisher(Empty, LIVELINESS, LIVELINESS_QOS)
+        self._alive_reader = node.create_subscription(
+            Empty, LIVELINESS, lambda _msg: None, LIVELINESS_QOS,
+            callback_group=NeverExecuted())
+        with self._alive_reader.handle:
             self._liveliness = _rclpy.EventHandle(
-                reader.handle, QoSSubscriptionEventType.RCL_SUBSCRIPTION_LIVELINESS_CHANGED)
+                self._alive_reader.handle,
+                QoSSubscriptionEventType.RCL_SUBSCRIPTION_LIVELINESS_CHANGED)
         self._counts: tuple[int, int] | None = None
         self._checked = -math.inf
         self._ready = False
@@ -217,10 +218,8 @@ class PeerMatch:
         node = self._node
         readers = [info for info in node.get_subscriptions_info_by_topic(
             self._writer.topic_name) if info.topic_type == self._type]
-        # A writer without a liveliness lease never matches `reader` (it asks for one).
         writers = [info for info in node.get_publishers_info_by_topic(
-            self._reader.topic_name) if info.topic_type == self._peer_type
-            and _finite_lease(info)]
+            self._reader.topic_name) if info.topic_type == self._peer_type]
         self._ready = counts[0] >= len(readers) and counts[1] >= len(writers)
         now = time.monotonic()
         for info in writers:
@@ -232,7 +231,7 @@ class PeerMatch:
         dead = self._not_alive(writers)
         self._candidates = reading = {_participant(info) for info in readers}
         alive = sorted({_participant(info) for info in writers if _participant(info) in reading
-                        and bytes(info.endpoint_gid) not in dead})
+                        and _participant(info) not in dead})
         if self.peer in alive:
             return
         if self.peer is not None:
@@ -250,14 +249,20 @@ class PeerMatch:
         return self._names.get(key, gid_text(key))
 
     def _not_alive(self, writers: list[Any]) -> set[bytes]:
-        """Return the GIDs of the writers taken as not alive (see the class docstring)."""
-        with self._reader.handle:
+        """Return the participants taken as not alive (see the class docstring)."""
+        with self._alive_reader.handle:
             status = self._liveliness.take_event()
         if status is None or status.not_alive_count <= 0:
             return set()
-        leased = sorted((bytes(info.endpoint_gid) for info in writers),
-                        key=self._heard.__getitem__)
-        return set(leased[:status.not_alive_count])
+        writing = {_participant(info) for info in writers}
+        leased = {_participant(info) for info in self._node.get_publishers_info_by_topic(
+            self._alive_writer.topic_name)} & writing
+        return set(sorted(leased, key=self._last_heard)[:status.not_alive_count])
+
+    def _last_heard(self, participant: bytes) -> float:
+        """Return when a writer of `participant` was last heard (or discovered) on `reader`."""
+        return max((when for gid, when in self._heard.items() if gid[:_PREFIX] == participant),
+                   default=-math.inf)
 
     def destroy(self) -> None:
         """Release the liveliness event (call before the node is destroyed)."""

@@ -22,6 +22,8 @@ EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'
 #: std_msgs/String, the URDF (latched), the topic of robot_state_publisher.
 ROBOT_DESCRIPTION = 'robot_description'
+#: The lockstep peers' liveliness: a writer and a reader each with a lease, nothing published.
+LIVELINESS = 'lockstep_liveliness'
 
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
 #: tau = M(q) v + h(q, qd) + G(q), and the total.
