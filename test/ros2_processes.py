@@ -12,41 +12,20 @@ import contextlib
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 from typing import Callable, Iterator
 
+from ros_harness import LoggedProcess
 
-class CommandProcess:
+
+class CommandProcess(LoggedProcess):
     """One command in its own process group, its output captured to a file."""
 
     def __init__(self, argv: list[str], log_path: Path, env: dict[str, str]) -> None:
         """Start `argv` with environment `env`, stdout and stderr into `log_path`."""
         self.argv = argv
-        self.log_path = log_path
-        self._log = open(log_path, 'wb')
-        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, env=env,
-                                     start_new_session=True)
-
-    def log(self) -> str:
-        """Everything the command printed so far."""
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors='replace')
-
-    def wait_for_log(self, text: str, timeout: float = 30.0) -> str:
-        """Wait until `text` appears in the output; fail with the output if it does not."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            out = self.log()
-            if text in out:
-                return out
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'{" ".join(self.argv)}: {text!r} not seen within {timeout} s '
-                             f'(exit code {self.proc.poll()}); output:\n{self.log()}')
+        super().__init__(argv, ' '.join(argv), log_path, env, stdin=subprocess.DEVNULL,
+                         start_new_session=True)
 
     def stop(self, grace: float = 10.0) -> int:
         """SIGINT the process group, wait up to `grace` s, then SIGKILL it; return the code."""

@@ -26,18 +26,17 @@ from rclpy.node import Node
 REPO = Path(__file__).resolve().parent.parent
 
 
-class NodeProcess:
-    """A node or tool started with `python -m module`, its output captured to a file."""
+class LoggedProcess:
+    """A process whose stdout and stderr go to a file that the test reads."""
 
-    def __init__(self, module: str, args: list[str], log_path: Path,
-                 env: dict[str, str] | None = None) -> None:
-        """Start `python -m module args...`, stdout and stderr into `log_path`."""
-        self.module = module
+    def __init__(self, argv: list[str], name: str, log_path: Path, env: dict[str, str],
+                 **popen: object) -> None:
+        """Start `argv` with environment `env`, output into `log_path`; `name` for errors."""
+        self.name = name
         self.log_path = log_path
         self._log = open(log_path, 'wb')
-        self.proc = subprocess.Popen(
-            [sys.executable, '-u', '-m', module, *args], stdout=self._log,
-            stderr=subprocess.STDOUT, env={**os.environ, **(env or {})}, cwd=REPO)
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     env=env, **popen)
 
     def log(self) -> str:
         """Everything the process printed so far."""
@@ -55,8 +54,19 @@ class NodeProcess:
             if self.proc.poll() is not None:
                 break
             time.sleep(0.05)
-        raise AssertionError(f'{self.module}: {text!r} not seen within {timeout} s '
+        raise AssertionError(f'{self.name}: {text!r} not seen within {timeout} s '
                              f'(exit code {self.proc.poll()}); output:\n{self.log()}')
+
+
+class NodeProcess(LoggedProcess):
+    """A node or tool started with `python -m module`, its output captured to a file."""
+
+    def __init__(self, module: str, args: list[str], log_path: Path,
+                 env: dict[str, str] | None = None) -> None:
+        """Start `python -m module args...`, stdout and stderr into `log_path`."""
+        self.module = module
+        super().__init__([sys.executable, '-u', '-m', module, *args], module, log_path,
+                         {**os.environ, **(env or {})}, cwd=REPO)
 
     def stop(self, sig: int = signal.SIGINT, grace: float = 8.0) -> int:
         """Signal the process, wait up to `grace` s, then kill it; return its exit code."""
