@@ -13,7 +13,7 @@ console_scripts = [
     # The long-starting ones through biped_control.entry: Ctrl-C while importing is exit 130.
     'trajectory_planner = biped_control.entry:trajectory_planner',
     'computed_torque_controller = biped_control.entry:computed_torque_controller',
-    'mujoco_plant = biped_control.entry:mujoco_plant',
+    'mujoco_plant = biped_sim.entry:mujoco_plant',
     'bag_recorder = biped_control.cli.bag_recorder:main',
     'topic_echo = biped_control.cli.topic_echo:main',
     'biped_launch = biped_control.entry:biped_launch',

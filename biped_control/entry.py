@@ -16,7 +16,7 @@ import importlib
 _EXIT_INTERRUPTED = 130
 
 
-def _run(module: str) -> int:
+def run_quietly(module: str) -> int:
     """Import `module` and return its ``main()``; Ctrl-C on the way is exit 130."""
     try:
         return importlib.import_module(module).main()
@@ -26,19 +26,14 @@ def _run(module: str) -> int:
 
 def trajectory_planner() -> int:
     """Run `trajectory_planner`."""
-    return _run('biped_control.ros.planner_node')
+    return run_quietly('biped_control.ros.planner_node')
 
 
 def computed_torque_controller() -> int:
     """Run `computed_torque_controller`."""
-    return _run('biped_control.ros.controller_node')
-
-
-def mujoco_plant() -> int:
-    """Run `mujoco_plant`."""
-    return _run('biped_sim.plant_node')
+    return run_quietly('biped_control.ros.controller_node')
 
 
 def biped_launch() -> int:
     """Run `biped_launch`."""
-    return _run('biped_control.cli.launch')
+    return run_quietly('biped_control.cli.launch')
