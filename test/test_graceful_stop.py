@@ -86,3 +86,43 @@ def test_parent_death_signals_request_the_stop_however_often_they_come():
                             timeout=60)
     assert result.stdout.split('\n')[:2] == ['requested', 'still running'], result.stderr
     assert result.returncode == 0
+
+
+# A signal handler runs on top of whatever the main thread does, the previous handler
+# included: the kernel delivers one SIGHUP per dying launcher thread. This child runs the
+# handler as the first signal would, and on every function the handler calls it runs the
+# handler again there, as a signal landing at that moment would.
+_NESTED_SIGNALS = '''
+import signal, sys
+from biped_control.ros.graceful_stop import STOP
+STOP.install()
+handler = signal.getsignal(signal.SIGHUP)
+depth = [0]
+
+def land_a_signal(frame, event, arg):
+    if event == 'call' and depth[0] < 100:
+        depth[0] += 1
+        handler(signal.SIGHUP, None)
+
+def first_signal():
+    sys.setprofile(land_a_signal)
+    try:
+        handler(signal.SIGHUP, None)
+    finally:
+        sys.setprofile(None)
+
+first_signal()
+print('stopped' if STOP.is_set() else 'not stopped', flush=True)
+'''
+
+
+def test_signals_landing_inside_the_stop_handler_never_deadlock_it():
+    # On a handler that takes a lock (threading.Event.set), a signal landing inside it
+    # waited for that lock for good.
+    try:
+        result = subprocess.run([sys.executable, '-c', _NESTED_SIGNALS], capture_output=True,
+                                text=True, timeout=30)
+    except subprocess.TimeoutExpired:
+        pytest.fail('the process hung: the stop handler deadlocked on a lock of its own')
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == 'stopped'

@@ -131,6 +131,18 @@ def _alive(pid: int) -> bool:
     return status.exists() and 'State:\tZ' not in status.read_text()
 
 
+def _describe(pid: int) -> str:
+    """Return a process's command line, signal masks and each thread's wait channel."""
+    proc = Path(f'/proc/{pid}')
+    lines = [proc.joinpath('cmdline').read_text().replace('\0', ' ')]
+    lines += [line for line in proc.joinpath('status').read_text().splitlines()
+              if line.startswith(('State', 'SigBlk', 'SigIgn', 'SigCgt', 'SigPnd', 'ShdPnd'))]
+    for task in sorted(proc.glob('task/*')):
+        lines.append(f"  {task.joinpath('comm').read_text().strip()}: "
+                     f"{task.joinpath('wchan').read_text().strip()}")
+    return '\n'.join(lines)
+
+
 def test_a_killed_launcher_still_leaves_a_closed_bag(tmp_path):
     bag = tmp_path / 'bag'
     children: list[int] = []
@@ -141,8 +153,12 @@ def test_a_killed_launcher_still_leaves_a_closed_bag(tmp_path):
             children = _children(launch.proc.pid)
             assert len(children) == 1 + len(NODES), children
             launch.proc.kill()
-            wait_until(lambda: not any(_alive(pid) for pid in children), 30.0,
-                       'every child to end after its launcher was killed')
+            try:
+                wait_until(lambda: not any(_alive(pid) for pid in children), 30.0,
+                           'every child to end after its launcher was killed')
+            except AssertionError as err:
+                raise AssertionError(f'{err}; still running:\n' + '\n'.join(
+                    _describe(pid) for pid in children if _alive(pid))) from None
         finally:
             for pid in children:
                 if _alive(pid):

@@ -22,14 +22,17 @@ these instead:
 
 Python runs signal handlers in the main thread between bytecodes, so the handler itself does
 nothing but set the flag, and a second signal takes effect once the main thread is back in
-Python: at the latest when the flush's wait (FLUSH_TIMEOUT) ends.
+Python: at the latest when the flush's wait (FLUSH_TIMEOUT) ends. The flag is a plain
+attribute, not a `threading.Event`: a handler runs on top of whatever the main thread was
+doing, including the previous handler, and `Event.set` takes a non-reentrant lock, so a
+second SIGHUP arriving inside the first handler's `set` (a launcher's threads dying one after
+another) deadlocked the process for good.
 """
 
 from __future__ import annotations
 
 import os
 import signal
-import threading
 from types import FrameType
 from typing import Any
 
@@ -43,12 +46,12 @@ class StopRequest:
 
     def __init__(self) -> None:
         """Create the request, not yet installed (the signals keep their handlers)."""
-        self._event = threading.Event()
+        self._set = False
         self._previous: dict[int, Any] = {}
 
     def install(self) -> None:
         """Take SIGINT, SIGTERM and SIGHUP in this process (call from the main thread)."""
-        self._event.clear()
+        self._set = False
         for signum in _SIGNALS:
             self._previous[signum] = signal.signal(signum, self._on_signal)
 
@@ -60,12 +63,13 @@ class StopRequest:
 
     def is_set(self) -> bool:
         """Return True once a stop was requested."""
-        return self._event.is_set()
+        return self._set
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
-        if self._event.is_set() and signum != PARENT_DEATH_SIGNAL:
+        # No lock here (see the module docstring): one assignment, or the exit.
+        if self._set and signum != PARENT_DEATH_SIGNAL:
             os._exit(128 + signum)
-        self._event.set()
+        self._set = True
 
 
 #: The stop request of this process (installed by `run_node`).
