@@ -113,10 +113,12 @@ def probe_node(name: str = 'test_probe') -> Iterator[Node]:
     try:
         yield node
     finally:
+        # The spinning thread ends before the node goes: a node destroyed under a waiting
+        # executor makes the thread raise.
         executor.shutdown()
+        thread.join(5.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
-        thread.join(5.0)
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:
