@@ -38,10 +38,12 @@ DAMPING = CONFIG.plant.timeout_damping      # N m s / rad
 PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
 PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',
                               'biped_control.ros.controller_node', 'biped_sim.plant_node')
-#: The probes' readers: deep enough that a hiccup of the test process drops nothing.
+#: The probes' readers: deep enough that a hiccup of the test process drops nothing, and
+#: transient-local as a recorder reads, so that a probe matching a (new) plant a moment late
+#: still gets its first states (the per-step writers keep a deep history for such readers).
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: What a user sees as "within a second" [s, wall].
 NOTICE = 1.0
 
