@@ -314,13 +314,20 @@ def _chunk_contents(chunk: Chunk, index: FileIndex) -> dict[int, list[tuple[int,
         if opcode == Opcode.MESSAGE:
             channel_id, _, log_time, _ = _MESSAGE_HEAD.unpack_from(content)
             entries.setdefault(channel_id, []).append((log_time, start))
-        elif opcode == Opcode.SCHEMA:
-            schema = Schema.read(_stream(content))
-            index.schemas[schema.id] = schema
-        elif opcode == Opcode.CHANNEL:
-            channel = Channel.read(_stream(content))
-            index.channels[channel.id] = channel
+        else:
+            _index_definition(opcode, content, index)
     return entries
+
+
+def _index_definition(opcode: int, content: memoryview, index: FileIndex) -> None:
+    """Add a schema or channel record to `index` (a channel starts with no messages)."""
+    if opcode == Opcode.SCHEMA:
+        schema = Schema.read(_stream(content))
+        index.schemas[schema.id] = schema
+    elif opcode == Opcode.CHANNEL:
+        channel = Channel.read(_stream(content))
+        index.channels[channel.id] = channel
+        index.counts.setdefault(channel.id, 0)
 
 
 def scan(path: Path) -> FileIndex:
@@ -349,13 +356,8 @@ def scan(path: Path) -> FileIndex:
             after = group
         elif opcode == Opcode.HEADER:
             index.library = Header.read(_stream(content)).library
-        elif opcode == Opcode.SCHEMA:
-            schema = Schema.read(_stream(content))
-            index.schemas[schema.id] = schema
-        elif opcode == Opcode.CHANNEL:
-            channel = Channel.read(_stream(content))
-            index.channels[channel.id] = channel
-            index.counts.setdefault(channel.id, 0)
+        else:
+            _index_definition(opcode, content, index)
         # Other records (metadata, attachments) are kept as they are.
         offset = index.data_end = after
         if index.tail:      # the last chunk, its message indexes rebuilt
