@@ -233,7 +233,14 @@ def test_a_fake_plant_is_not_answered(tmp_path, probe):
 
 # == A dead peer is noticed within a second ==================================================
 
-def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
+#: Kill a peer after this many lockstep states: right after it matched (before Fast DDS
+#: first renewed its liveliness, 2/3 of a lease after it started) and while it runs.
+KILL_AFTER = pytest.mark.parametrize('states_before_kill', [1, 1000],
+                                     ids=['just_matched', 'running'])
+
+
+@KILL_AFTER
+def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_before_kill):
     """
     Notice a SIGKILLed controller within a second: the plant goes to its passive dynamics.
 
@@ -246,7 +253,7 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
         start(PLANNER, *PARAMS)
         controller = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
-        wait_until(lambda: states.count() > 1000, 60, 'lockstep states')
+        wait_until(lambda: states.count() >= states_before_kill, 60, 'lockstep states')
         killed = time.monotonic()
         controller.proc.kill()
         wait_until(lambda: states.count() > 0 and states.wall[-1] > killed + 1.5, 10,
@@ -265,7 +272,9 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
         assert states.stamps[i] == states.stamps[i - 1] + int(CONFIG.plant.timestep * 1e9)
 
 
-def test_a_controller_notices_its_killed_plant_and_answers_the_next(tmp_path, probe):
+@KILL_AFTER
+def test_a_controller_notices_its_killed_plant_and_answers_the_next(tmp_path, probe,
+                                                                    states_before_kill):
     """
     Notice a SIGKILLed plant within a second, and answer the plant started next.
 
@@ -277,7 +286,7 @@ def test_a_controller_notices_its_killed_plant_and_answers_the_next(tmp_path, pr
         start(PLANNER, *PARAMS)
         controller = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
-        wait_until(lambda: states.count() > 1000, 60, 'lockstep states')
+        wait_until(lambda: states.count() >= states_before_kill, 60, 'lockstep states')
         killed = time.time()
         plant.proc.kill()
         controller.wait_for_log('plant /mujoco_plant lost', 10)

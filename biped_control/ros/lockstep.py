@@ -37,7 +37,7 @@ from rclpy.waitable import NumberOfEntities, Waitable
 from std_msgs.msg import Empty
 
 from biped_control.ros.graceful_stop import STOP
-from biped_control.ros.interface import LIVELINESS_QOS
+from biped_control.ros.interface import LIVELINESS_LEASE, LIVELINESS_QOS
 from biped_control.ros.messages import type_name
 from biped_control.ros.topics import LIVELINESS
 from biped_control.ros.writer_take import WriterTake, gid_text
@@ -112,9 +112,14 @@ class PeerMatch:
       Fast DDS renews the lease by itself while the process lives. A killed peer's
       endpoints stay in the graph until its participant's lease ends (about 20 s), but its
       liveliness writer is reported not alive one lease after its last renewal: from then
-      on it is no longer the peer. rmw reports the number of writers alive and not alive,
-      not which ones; the participants heard from on `reader` (or, never heard, discovered)
-      least recently are taken as the ones not alive.
+      on it is no longer the peer. A writer is counted alive only from its first renewal,
+      which Fast DDS sends one announcement period (2/3 of the lease) after it starts, so a
+      peer killed right after it matched is never reported not alive: a liveliness writer
+      in the graph that has not counted as alive or not alive one lease after it was first
+      seen is taken as not alive too (a reader does not count the writers of its own
+      participant). rmw reports the number of writers alive and not alive, not which
+      ones; the participants heard from on `reader` (or, never heard, discovered) least
+      recently are taken as the ones not alive.
 
     The peer, once chosen, stays the peer while a writer of it is alive and in the graph, so
     a second node of the same kind is foreign; among new candidates the participant with the
@@ -161,6 +166,8 @@ class PeerMatch:
         self._warned: set[bytes] = set()
         self._settled: set[bytes] = set()
         self._candidates: set[bytes] = set()    # participants that read `writer`'s topic
+        #: Liveliness writer GID: monotonic time it was first seen in the graph.
+        self._leasing: dict[bytes, float] = {}
         self._lost = False
 
     def __call__(self) -> bool:
@@ -252,12 +259,22 @@ class PeerMatch:
         """Return the participants taken as not alive (see the class docstring)."""
         with self._alive_reader.handle:
             status = self._liveliness.take_event()
-        if status is None or status.not_alive_count <= 0:
-            return set()
+        alive, not_alive = (0, 0) if status is None else (status.alive_count,
+                                                          status.not_alive_count)
+        node, topic = self._node, self._alive_writer.topic_name
+        if not_alive <= 0 and alive >= node.count_publishers(topic) - 1:
+            return set()                # every remote liveliness writer renews its lease
+        now = time.monotonic()
+        infos = node.get_publishers_info_by_topic(topic)
+        me = node.get_fully_qualified_name()
+        own = {_participant(info) for info in infos if _node(info) == me}
+        gids = {bytes(info.endpoint_gid) for info in infos if _participant(info) not in own}
+        self._leasing = {gid: self._leasing.get(gid, now) for gid in gids}
+        young = sum(now - seen <= LIVELINESS_LEASE for seen in self._leasing.values())
+        never_renewed = max(0, len(gids) - alive - not_alive - young)
         writing = {_participant(info) for info in writers}
-        leased = {_participant(info) for info in self._node.get_publishers_info_by_topic(
-            self._alive_writer.topic_name)} & writing
-        return set(sorted(leased, key=self._last_heard)[:status.not_alive_count])
+        leased = {_participant(info) for info in infos} & writing
+        return set(sorted(leased, key=self._last_heard)[:not_alive + never_renewed])
 
     def _last_heard(self, participant: bytes) -> float:
         """Return when a writer of `participant` was last heard (or discovered) on `reader`."""
