@@ -25,6 +25,9 @@ LEGS = ('right', 'left')
 #: Key of the shared section of a ROS parameter file.
 SHARED_SECTION = '/**'
 
+#: Values of the shared parameter `base`: the torso welded to the world, or a free body.
+BASES = ('fixed', 'floating')
+
 
 class ConfigError(ValueError):
     """A configuration value is missing, unknown or invalid; the message names the key."""
@@ -148,6 +151,24 @@ class RobotDescription:
     joint_acceleration_limit: float = _spec(
         "every joint's acceleration limit; no plan may exceed it", 'rad/s^2', positive=True,
         high=1e6)
+    base: str = _spec(
+        "'fixed': the torso is welded to the world (the paper); 'floating': the torso is a "
+        'free body and the robot stands on its feet on a ground plane', kind='str',
+        choices=BASES)
+    torso_size: tuple[float, ...] = _spec(
+        'torso box, full lengths along x (forward), y (left), z (up), centred on the torso '
+        'frame; drawn in both bases, its inertia in the floating base', 'm',
+        kind='float_list', length=3, positive=True, high=10.0)
+    torso_mass: float = _spec('mass of the free torso (floating base; uniform box)', 'kg',
+                              positive=True, high=1e4)
+    foot_size: tuple[float, ...] = _spec(
+        'flat foot box (floating base), full lengths along x (forward), y (left), z (up) at '
+        'the zero pose; the ankle end (DH frame 5) on the middle of its top face',
+        'm', kind='float_list', length=3, positive=True, high=1.0)
+    foot_mass: float = _spec('mass of each foot (floating base; uniform box)', 'kg',
+                             positive=True, high=1000.0)
+    ground_friction: float = _spec('Coulomb friction coefficient of the soles on the ground '
+                                   '(floating base)', positive=True, high=10.0)
 
     def __post_init__(self) -> None:
         """Check the relations between fields that single-field rules cannot."""
@@ -158,6 +179,11 @@ class RobotDescription:
             if lo >= hi:
                 raise ConfigError(f'joint_lower_limits_deg[{i}]: lower limit {lo} must be '
                                   f'below the upper limit {hi} (joint_upper_limits_deg[{i}])')
+        feet_apart = 2.0 * self.link_lengths[0]
+        if self.base == 'floating' and self.foot_size[1] >= feet_apart:
+            raise ConfigError(f'foot_size[1]: foot width {self.foot_size[1]} m must be below '
+                              f'the distance between the feet at the zero pose, '
+                              f'2 link_lengths[0] = {feet_apart} m (the feet would overlap)')
 
     @property
     def dh_table(self) -> np.ndarray:

@@ -47,6 +47,36 @@
     joint_effort_limit: 20.0        # N*m
     joint_velocity_limit: 10.0      # rad/s
     joint_acceleration_limit: 100.0  # rad/s^2
+    # fixed: the torso is welded to the world, as in the paper (its results, bit for bit).
+    # floating: the torso is a free body, each leg ends in a flat foot, and the robot stands
+    # on a ground plane with friction (the whole-body controller's model).
+    base: fixed                 # fixed | floating
+    # Torso box [m], x forward, y left, z up, centred on the torso frame (the paper's base,
+    # the middle of the torso): 12 cm wide spans both hips (+-l1) with 1 cm to spare, half
+    # that deep and high. Drawn in both bases; the free torso's inertia is this uniform box.
+    torso_size: [0.06, 0.12, 0.06]
+    # The paper gives no torso. Table 4's leg (11.5 kg) is a human leg's share of body mass
+    # (0.161 in Winter, Biomechanics and Motor Control of Human Movement, Table 4.1) for a
+    # 71 kg body, and its m1 (5 kg per side, the torso middle to the hip) already is the
+    # pelvis (0.142, 10.1 kg). The free torso is the trunk segment above it, Winter's abdomen
+    # (0.139 x 71.4 = 9.9 kg), not a whole upper body (HAT 0.678, 48 kg): standing on one
+    # foot at the zero pose, the stance hip roll carries the torso and the swing leg 1-2 l1
+    # to the side, 16.7 N*m with 10 kg but 35.6 N*m with 48 kg, beyond joint_effort_limit.
+    torso_mass: 10.0            # kg
+    # Flat foot box [m]: length (x), width (y), height (z) at the zero pose, the ankle end
+    # (DH frame 5) on the middle of its top face, so the sole is level when the leg is
+    # straight. The paper gives no foot. Length 5/8 of the leg (0.08 m, hip to ankle end at
+    # the zero pose), the proportion of small humanoid robots (a human foot, ~0.3 of the hip
+    # height, leaves this 1 cm-scale robot +-1.2 cm for its centre of pressure); 3 cm wide,
+    # leaving 7 cm between the feet (2 l1 - width, which must stay positive); a 1 cm sole.
+    foot_size: [0.05, 0.03, 0.01]
+    # Winter's foot share (0.0145 x 71.4 kg = 1.04 kg) less Table 4's m5 (0.5 kg, the link
+    # that ends at the ankle end): the rest of the foot, the sole box.
+    foot_mass: 0.54             # kg
+    # Contact: each sole box on the ground plane (MuJoCo: box-plane contact, up to four
+    # points at the sole's corners, point contacts with Coulomb friction, the same four
+    # corners a whole-body controller's contact model uses). Rubber soles on a hard floor.
+    ground_friction: 0.8
 
 mujoco_plant:
   ros__parameters:
