@@ -5,16 +5,20 @@ Usage::
 
     biped_report [BAG] -o OUT [--params-file biped.yaml] [--run-info run.json]
                  [--workspace [--samples N] [--seed S]] [--study] [--toe-force N]
+                 [--animation] [--video] [--fps F]
 
 Also runnable as ``python -m biped_sim.report_cli``. BAG is a bag directory written by
 `bag_recorder`; at least one of BAG, ``--workspace`` and ``--study`` is needed. Output files
 are listed in :mod:`biped_control.report.build`. Exit codes: 0 done; 1 the bag or another input
 is unusable or a file cannot be written (one line ``biped_report: error: ...``, no
 traceback, every file already in OUT intact); 2 bad arguments or a bad parameter file.
+``--video`` renders offscreen with MuJoCo (``MUJOCO_GL=egl`` unless set); where no OpenGL
+context can be made it says so in one line and writes everything else (exit 0).
 
 The tool lives in biped_sim, not with the report in biped_control, because ``--study`` runs
-the simulator (:func:`biped_sim.studies.run_discussion_study`): this module is where the two
-packages meet, so that biped_control never imports biped_sim.
+the simulator (:func:`biped_sim.studies.run_discussion_study`) and ``--video`` renders the
+MJCF (:mod:`biped_sim.render`): this module is where the two packages meet, so that
+biped_control never imports biped_sim.
 """
 
 from __future__ import annotations
@@ -23,13 +27,15 @@ import argparse
 import math
 import sys
 from pathlib import Path
-from typing import Any, Sequence
+from functools import partial
+from typing import Any, Callable, Sequence
 
 from biped_control.cli.support import OneLineParser, UsageError, run_tool, sample_count
 from biped_control.config import BipedConfig, ConfigError, default_config_path
 from biped_control.report.build import build_report, read_inputs
 from biped_control.report.errors import ReportError
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
+from biped_control.report.motion_frames import DEFAULT_FPS
 from biped_control.report.run_info import RUN_INFO_FILE
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE
 from biped_control.report.workspace_section import DEFAULT_WORKSPACE_SAMPLES
@@ -86,7 +92,24 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--toe-force', type=_finite, default=DEFAULT_TOE_FORCE, metavar='N',
                         help='upward force on each toe [N] of the static-torque table '
                              f'(default: {DEFAULT_TOE_FORCE:g})')
+    parser.add_argument('--animation', action='store_true',
+                        help='also write motion.html: the run in 3-D in a browser, one '
+                             'self-contained file (play, pause, scrub; works offline)')
+    parser.add_argument('--video', action='store_true',
+                        help='also render motion.mp4 (the run replayed at its pace, sim time '
+                             'and phase in the corner) and robot.png (a still) with MuJoCo '
+                             'offscreen (a few seconds per second of run)')
+    parser.add_argument('--fps', type=_positive, default=DEFAULT_FPS, metavar='F',
+                        help=f'frame rate of motion.mp4 and motion.html (default: '
+                             f'{DEFAULT_FPS:g})')
     return parser
+
+
+def _positive(text: str) -> float:
+    value = _finite(text)
+    if not value > 0.0:
+        raise argparse.ArgumentTypeError(f'expected a positive number, got {text!r}')
+    return value
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,6 +118,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError('nothing to do: give a BAG, --workspace or --study (see --help)')
     if args.output.exists() and not args.output.is_dir():
         raise UsageError(f'-o {args.output}: exists and is not a directory')
+    if args.bag is None and (args.animation or args.video):
+        raise UsageError('--animation and --video replay a recorded run: give a BAG')
+    # Before anything imports MuJoCo, which picks its OpenGL backend once, on import.
+    video = _video_writer() if args.video else None
     bag_errors: tuple[type[BaseException], ...] = ()
     if args.bag is not None:
         try:
@@ -110,17 +137,41 @@ def run(args: argparse.Namespace) -> int:
         summary = build_report(args.output, inputs, workspace=args.workspace, study=study,
                                gain_rule=gain_rule,
                                toe_force=args.toe_force, workspace_samples=args.samples,
-                               seed=args.seed)
+                               seed=args.seed, animation=args.animation, video=video,
+                               fps=args.fps)
     except ConfigError:
         raise
     except (*bag_errors, ReportError, OSError) as err:
         raise _InputError(str(err)) from err
     for name in sorted(summary['figures']):
         print(f'wrote {args.output / name}')
+    for name in _motion_files(summary.get('motion', {})):
+        print(f'wrote {args.output / name}')
     print(f'wrote {args.output / SUMMARY_FILE}')
     print(f'wrote {args.output / REPORT_FILE}')
     print(console_tables(summary))
     return 0
+
+
+def _video_writer() -> Callable[[Path, Any, BipedConfig], dict[str, Any]]:
+    """Return the writer of motion.mp4 and robot.png, or one that says why there is none."""
+    def log(message: str) -> None:
+        print(f'{PROG}: {message}', file=sys.stderr, flush=True)
+
+    try:
+        from biped_sim.render import write_motion_media
+    except (ImportError, RuntimeError) as err:   # MuJoCo refuses an unknown MUJOCO_GL
+        reason = f'cannot render ({err})'
+        log(f'no video or still: {reason}')
+        return lambda out, frames, config: {'unavailable': reason}
+    return partial(write_motion_media, progress=True, log=log)
+
+
+def _motion_files(motion: dict[str, Any]) -> list[str]:
+    """Return the files the motion section says were written."""
+    video, animation = motion.get('video', {}), motion.get('animation', {})
+    return [name for name in (video.get('video'), video.get('still'), animation.get('file'))
+            if name]
 
 
 def _study(config: BipedConfig) -> dict[str, Any]:

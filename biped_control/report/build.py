@@ -21,6 +21,10 @@ The paper's results from a recorded run, and the rest of them computed: figures 
   ``gain_rule.png`` (error against f / f_n). Both run the simulator, which this package does not
   import: the caller computes the section (:func:`biped_sim.studies.run_discussion_study`)
   with the configuration :func:`read_inputs` loaded, and the report renders and merges it;
+- with ``animation=True`` (a bag only): ``motion.html``, the run replayed in 3-D in a browser
+  (:mod:`.motion_html`); given a ``video`` writer: what it writes from the same frames, e.g.
+  ``motion.mp4`` and ``robot.png`` rendered by MuJoCo (:func:`biped_sim.render.write_motion_media`,
+  simulation-side, passed in by the caller like the study);
 - ``summary.json`` (every number, SI units) and ``report.md`` (the figures embedded with
   relative links, Markdown tables, one paragraph per paper claim derived from the numbers).
 
@@ -56,6 +60,7 @@ from biped_control.report.figures import (
 from biped_control.report.files import write_atomic, write_text_atomic
 from biped_control.report.frames_figure import FRAMES_FIGURE, FRAMES_SIZE_PX, save_frames_figure
 from biped_control.report.joint_ranges import joint_ranges
+from biped_control.report.motion_frames import DEFAULT_FPS, MotionFrames, sample_motion
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
 from biped_control.report.parameters import load_parameters, parameters_summary
 from biped_control.report.run_info import read_run_info
@@ -65,6 +70,9 @@ from biped_control.ros.topics import TERM_NAMES
 
 if TYPE_CHECKING:
     from biped_control.report.bag_analysis import RecordedRun
+
+#: Writes a replay's video files: ``video(out, frames, config)`` returns its section.
+VideoWriter = Callable[[Path, MotionFrames, BipedConfig], Mapping[str, Any]]
 
 #: Marks a summary.json written by this module (older or foreign files are not merged).
 SUMMARY_SCHEMA = 'biped_report/1'
@@ -137,6 +145,39 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
         'torque_time_base': time_base,
         'plan_knots': None if run.plan_rows is None else int(len(run.plan_rows)),
     }
+
+
+def motion_frames(run: RecordedRun, config: BipedConfig, fps: float = DEFAULT_FPS) -> MotionFrames:
+    """Return the replay frames of `run` at `fps`: its `joint_states` by stamp, in joint order."""
+    names = list(run.state.names)
+    missing = [name for name in config.robot.joint_names if name not in names]
+    if missing:
+        raise ReportError(f"{run.path}: joint_states lack the joints {', '.join(missing)}")
+    order = [names.index(name) for name in config.robot.joint_names]
+    return sample_motion(run.state.t, run.state.position[:, order], run.plan_rows,
+                         config.robot, fps)
+
+
+def _motion_section(out: Path, inputs: ReportInputs, animation: bool,
+                    video: VideoWriter | None,
+                    fps: float, log: Callable[[str], None]) -> dict[str, Any]:
+    """Write motion.html and what `video` writes; return the summary's motion section."""
+    from biped_control.report.motion_html import HTML_FILE, ViewerUnavailable, write_motion_html
+    frames = motion_frames(inputs.run, inputs.config, fps)
+    section: dict[str, Any] = {'fps': frames.fps, 'frames': len(frames),
+                               'sim_time_s': {'start': float(frames.t[0]),
+                                              'end': float(frames.t[-1])},
+                               'phases': sorted(set(frames.phase))}
+    if animation:
+        log(f'writing {HTML_FILE} ({len(frames)} frames at {frames.fps:g} fps)')
+        try:
+            section['animation'] = write_motion_html(out / HTML_FILE, inputs.config.robot, frames)
+        except ViewerUnavailable as err:
+            log(str(err))
+            section['animation'] = {'unavailable': str(err)}
+    if video is not None:
+        section['video'] = dict(video(out, frames, inputs.config))
+    return section
 
 
 # -- the inputs -----------------------------------------------------------------------------
@@ -225,12 +266,18 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
                  gain_rule: Mapping[str, Any] | None = None,
                  toe_force: float = DEFAULT_TOE_FORCE,
                  workspace_samples: int = DEFAULT_WORKSPACE_SAMPLES, seed: int = 0,
+                 animation: bool = False,
+                 video: VideoWriter | None = None,
+                 fps: float = DEFAULT_FPS,
                  log: Callable[[str], None] = _log_default) -> dict[str, Any]:
     """
     Write the report of `inputs` into `out` (created if missing) and return its summary.
 
     `study` and `gain_rule` are sections computed by the caller for ``inputs.config``
     (:func:`biped_sim.gain_rule.run_gain_rule`); they are drawn and merged as given.
+    With a run, `animation` writes motion.html and `video` (``video(out, frames, config)``,
+    returning its section, e.g. :func:`biped_sim.render.write_motion_media`) renders the same
+    frames at `fps`; their sections go to the summary's ``motion``.
     Sections not computed now (no bag, no `workspace`, no `study`) are kept from the
     folder's previous summary.json. Raises ReportError or OSError.
     """
@@ -257,6 +304,8 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
             write_atomic(out / name, partial(save_figure, fig))
             figures[name] = list(FIGURE_SIZES[name])
         summary['run'] = section
+        if animation or video is not None:
+            summary['motion'] = _motion_section(out, inputs, animation, video, fps, log)
     summary['static_torques'] = static_torques(config, toe_force)
     summary['static_torques']['params_file'] = params_file
     write_atomic(out / FRAMES_FIGURE, partial(save_frames_figure, config.robot))

@@ -284,6 +284,30 @@ def _workspace_md(workspace: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _motion_md(motion: Mapping[str, Any]) -> list[str]:
+    """Return the lines of the replay section: the still, the video and the browser page."""
+    times = motion['sim_time_s']
+    lines = ['## The run, replayed', '',
+             f"{motion['frames']} frames at {motion['fps']:g} fps over sim time "
+             f"{times['start']:.3f} … {times['end']:.3f} s (the recorded `joint_states` by "
+             f"stamp, at the run's pace; phases: {', '.join(motion['phases'])}).", '']
+    video = motion.get('video')
+    if video and 'unavailable' in video:
+        lines += [f"No video or still: {video['unavailable']}.", '']
+    elif video:
+        lines += [_image(video['still'], 'the robot half-way through the sweep'), '',
+                  f"[`{video['video']}`]({video['video']}): rendered offscreen by MuJoCo "
+                  'from the generated MJCF, sim time and phase in the corner.', '']
+    animation = motion.get('animation')
+    if animation and 'unavailable' in animation:
+        lines += [f"No animation: {animation['unavailable']}.", '']
+    elif animation:
+        lines += [f"[`{animation['file']}`]({animation['file']}): the run in 3-D in a browser, "
+                  'one self-contained file (play / pause, scrub, sim time; turn the view with '
+                  'the mouse).', '']
+    return lines
+
+
 def _count_misses(values: Sequence[float], threshold: float) -> int:
     """Count the `values` (final |error| per joint [rad]) above `threshold` [rad]."""
     return int(np.sum(np.asarray(values) > threshold))
@@ -439,6 +463,8 @@ def render_markdown(summary: Mapping[str, Any]) -> str:
         lines += ['## Recorded run (paper §VI, figs. 8–12)', '',
                   'Not in this report: run `biped_report BAG -o OUT` on a bag written by '
                   '`bag_recorder`.', '']
+    if 'motion' in summary:
+        lines += _motion_md(summary['motion'])
     if 'joint_ranges' in summary:
         lines += _robot_md(summary['joint_ranges'])
     lines += _static_md(summary['static_torques'])

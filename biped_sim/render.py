@@ -1,0 +1,209 @@
+"""
+The robot rendered offscreen by MuJoCo: the replay video of a recorded run and a still.
+
+:class:`MotionRenderer` draws the generated MJCF (:func:`biped_sim.mjcf.load_model`, the one
+robot description) at given joint positions with ``mujoco.Renderer`` from a fixed camera that
+frames the legs' whole workspace, so that every frame of every run is drawn at the same
+scale. :func:`write_motion_video` replays :class:`~biped_control.report.motion_frames.MotionFrames`
+(the recorded `joint_states` sampled at the video's frame rate by stamp) into an MP4 with the
+sim time and the plan's phase written in the top-left corner; :func:`write_still` draws one
+pose. :func:`write_motion_media` writes both for a report and says in one line when there is
+no OpenGL context to render with.
+
+Offscreen rendering needs an OpenGL backend: this module sets ``MUJOCO_GL=egl`` unless the
+user chose one, which only takes effect when it is imported before MuJoCo is (MuJoCo reads the
+variable once, on import; `biped_report` imports it first).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+os.environ.setdefault('MUJOCO_GL', 'egl')   # before mujoco is imported (see the docstring)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+from PIL import Image, ImageDraw, ImageFont  # noqa: E402
+from tqdm import tqdm  # noqa: E402
+
+from biped_control.config import BipedConfig, RobotDescription  # noqa: E402
+from biped_control.report.files import write_atomic  # noqa: E402
+from biped_control.report.motion_frames import (  # noqa: E402
+    CameraView, MotionFrames, workspace_view)
+from biped_sim.mjcf import build_mjcf, load_model  # noqa: E402
+
+VIDEO_FILE = 'motion.mp4'
+STILL_FILE = 'robot.png'
+#: (width, height) [px] of the video; multiples of 16, as H.264 in yuv420p wants.
+VIDEO_SIZE = (640, 480)
+STILL_SIZE = (960, 720)
+_TORSO_ALPHA = 0.3               # opacity of the torso box in the pictures
+_BACKDROP_TOP = (1.0, 1.0, 1.0)      # rgb 0..1 of the backdrop's gradient
+_BACKDROP_BOTTOM = (0.82, 0.85, 0.9)
+_TEXT_RGB = (20, 20, 20)
+_TEXT_SIZE = 0.045               # text height / image height
+_CRF_QUALITY = 8                 # imageio's 0..10 quality of the H.264 stream
+
+
+class RenderUnavailable(RuntimeError):
+    """No OpenGL context can be made for offscreen rendering; the message says why."""
+
+
+def scene_model(config: BipedConfig) -> mujoco.MjModel:
+    """
+    Compile the plant's MJCF (:func:`biped_sim.mjcf.build_mjcf`) with a light backdrop.
+
+    Only a skybox texture is added (MuJoCo clears to black without one, and a see-through
+    torso would show black); bodies, joints and geoms are those of
+    :func:`biped_sim.mjcf.load_model`, checked name for name.
+    """
+    settings = {'timestep': config.plant.timestep,
+                'hard_stop_margin_deg': config.plant.hard_stop_margin_deg}
+    spec = mujoco.MjSpec.from_string(build_mjcf(config.robot, **settings))
+    spec.add_texture(name='backdrop', type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=_BACKDROP_TOP,
+                     rgb2=_BACKDROP_BOTTOM, width=64, height=64)
+    model = spec.compile()
+    plant = load_model(config.robot, **settings)
+    for kind, count in (('joint', 'njnt'), ('body', 'nbody'), ('geom', 'ngeom')):
+        names = [[getattr(m, kind)(k).name for k in range(getattr(m, count))]
+                 for m in (model, plant)]
+        if names[0] != names[1]:
+            raise RuntimeError(f'the rendered model\'s {kind}s differ from the plant\'s')
+    return model
+
+
+class MotionRenderer:
+    """
+    Draws the robot at joint positions q (n,) [rad] into RGB images (height, width, 3) uint8.
+
+    One offscreen GL context per renderer; :meth:`close` (or ``with``) frees it. Raises
+    RenderUnavailable when no context can be made (no EGL, an unusable ``MUJOCO_GL``).
+    """
+
+    def __init__(self, config: BipedConfig, size: tuple[int, int] = VIDEO_SIZE,
+                 view: CameraView | None = None) -> None:
+        """Load the MJCF of `config` and open a renderer of `size` (width, height) [px]."""
+        view = view or workspace_view(config.robot)
+        self.model = scene_model(config)
+        width, height = size
+        self.model.vis.global_.offwidth = max(width, self.model.vis.global_.offwidth)
+        self.model.vis.global_.offheight = max(height, self.model.vis.global_.offheight)
+        self.model.vis.global_.fovy = view.fovy
+        # A soft headlight plus the model's top light: the legs read in 3-D from any side.
+        self.model.vis.headlight.ambient[:] = 0.35
+        self.model.vis.headlight.diffuse[:] = 0.55
+        # The torso box would hide the hips and the upper links inside it: drawn see-through.
+        self.model.geom_rgba[self.model.geom('torso_geom').id, 3] = _TORSO_ALPHA
+        self.data = mujoco.MjData(self.model)
+        try:
+            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
+        except Exception as err:   # MuJoCo raises several types for a missing GL backend
+            backend = os.environ.get('MUJOCO_GL', '')
+            raise RenderUnavailable(f'no OpenGL context for offscreen rendering '
+                                    f'(MUJOCO_GL={backend!r}: {err})') from err
+        self.size = (width, height)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.camera.lookat[:] = view.lookat
+        self.camera.distance = view.distance
+        self.camera.azimuth = view.azimuth
+        self.camera.elevation = view.elevation
+        self._font = ImageFont.load_default(size=max(10, round(_TEXT_SIZE * height)))
+
+    def render(self, q: np.ndarray) -> np.ndarray:
+        """Return the image of the robot at `q` (n,) [rad] on the backdrop."""
+        self.data.qpos[:] = q
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self._renderer.update_scene(self.data, camera=self.camera)
+        return self._renderer.render()
+
+    def caption(self, image: np.ndarray, text: str) -> np.ndarray:
+        """Return `image` with `text` written in its top-left corner."""
+        picture = Image.fromarray(image)
+        margin = round(0.02 * self.size[1])
+        ImageDraw.Draw(picture).text((margin, margin), text, fill=_TEXT_RGB, font=self._font)
+        return np.asarray(picture)
+
+    def frame(self, frames: MotionFrames, k: int) -> np.ndarray:
+        """Frame `k` of the replay: the state it shows, its sim time and phase written on it."""
+        return self.caption(self.render(frames.q[k]),
+                            f't = {frames.t[k]:6.3f} s   {frames.phase[k]}')
+
+    def close(self) -> None:
+        """Free the GL context."""
+        self._renderer.close()
+
+    def __enter__(self) -> MotionRenderer:
+        """Use as a context manager: the GL context is freed on exit."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Free the GL context."""
+        self.close()
+
+
+def write_motion_video(path: Path, frames: MotionFrames, renderer: MotionRenderer, *,
+                       progress: bool = False) -> Path:
+    """Encode every frame of `frames` into an H.264 MP4 at `path` (atomically)."""
+    import imageio_ffmpeg
+
+    def encode(tmp: Path) -> None:
+        # The temporary name has no .mp4 extension, so the container is named for ffmpeg.
+        writer = imageio_ffmpeg.write_frames(str(tmp), renderer.size, fps=frames.fps,
+                                             codec='libx264', quality=_CRF_QUALITY,
+                                             macro_block_size=16, output_params=['-f', 'mp4'])
+        writer.send(None)
+        bar = tqdm(total=len(frames), unit='frame', desc=f'rendering {path.name}',
+                   file=sys.stderr, disable=not (progress and sys.stderr.isatty()),
+                   mininterval=0.5)
+        try:
+            for k in range(len(frames)):
+                writer.send(np.ascontiguousarray(renderer.frame(frames, k)))
+                bar.update()
+        finally:
+            bar.close()
+            writer.close()
+
+    return write_atomic(path, encode)
+
+
+def still_pose(description: RobotDescription) -> np.ndarray:
+    """Joints (n,) [rad] of the still: both legs half-way through the sweep (mid-range)."""
+    middle = 0.5 * (description.lower_limits + description.upper_limits)
+    return np.tile(middle, len(description.joint_names) // len(middle))
+
+
+def write_still(path: Path, config: BipedConfig, q: np.ndarray | None = None) -> Path:
+    """Write a PNG of the robot at `q` (default :func:`still_pose`) at STILL_SIZE."""
+    with MotionRenderer(config, STILL_SIZE) as renderer:
+        image = renderer.render(still_pose(config.robot) if q is None else q)
+    return write_atomic(path, lambda tmp: Image.fromarray(image).save(tmp, format='PNG'))
+
+
+def write_motion_media(out: Path, frames: MotionFrames, config: BipedConfig, *,
+                       progress: bool = False,
+                       log: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """
+    Write VIDEO_FILE and STILL_FILE into `out`; return the report's section about them.
+
+    Without an OpenGL context nothing is written and the section says why in
+    ``unavailable`` (also logged in one line).
+    """
+    out = Path(out)
+    try:
+        write_still(out / STILL_FILE, config)
+        with MotionRenderer(config, VIDEO_SIZE) as renderer:
+            write_motion_video(out / VIDEO_FILE, frames, renderer, progress=progress)
+    except RenderUnavailable as err:
+        if log is not None:
+            log(f'no video or still: {err}')
+        return {'unavailable': str(err)}
+    return {'video': VIDEO_FILE, 'still': STILL_FILE, 'fps': frames.fps,
+            'frames': len(frames), 'video_size_px': list(VIDEO_SIZE),
+            'still_size_px': list(STILL_SIZE),
+            'sim_time_s': {'start': float(frames.t[0]), 'end': float(frames.t[-1])}}
