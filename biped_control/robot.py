@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from biped_control.config import LEGS, N_JOINTS, N_LEG_JOINTS, RobotDescription, load_config
+from biped_control.config import (
+    LEGS, N_JOINTS, N_LEG_JOINTS, ConfigError, RobotDescription, load_config)
 from biped_control.ik import IKResult, LegIK
 from biped_control.kinematics import LegKinematics, check_leg
 from biped_control.model import build_model
@@ -31,7 +32,15 @@ class Robot:
     """Kinematics and dynamics of the 10-DOF lower body with a fixed torso."""
 
     def __init__(self, description: RobotDescription) -> None:
-        """Build the Pinocchio model and the per-leg kinematics from `description`."""
+        """
+        Build the Pinocchio model and the per-leg kinematics from `description`.
+
+        Raises ConfigError for ``base: floating``: these joint-space dynamics hold only for
+        a torso welded to the world (the floating model is :func:`build_model`'s).
+        """
+        if description.base != 'fixed':
+            raise ConfigError(f"base: the joint-space Robot needs the fixed torso, got "
+                              f"{description.base!r}")
         self.description = description
         self.model = build_model(description)
         self.data = self.model.createData()

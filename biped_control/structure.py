@@ -7,6 +7,10 @@ Every generated model — Pinocchio (:mod:`biped_control.model`), URDF
 inertias by construction. The two XML models write their numbers with :func:`xml_number`, so
 their readers get the very bits of the structure, and draw the same torso box.
 
+Floating base (``base: floating``): the torso is a free body, a uniform box of
+``torso_size`` and ``torso_mass`` centred on the torso frame, and each leg ends in a flat
+foot (:class:`FootSpec`) welded to its last body, level at the zero pose.
+
 Body frames: the body of joint i is DH frame i-1 turned by the joint offset,
 ``J_i = F_{i-1} Rz(offset_i)``, so the joint turns about the body's z axis (about -z on the
 mirrored left leg). Link i is a uniform solid cylinder of mass m_i and radius
@@ -24,8 +28,8 @@ import numpy as np
 from biped_control.config import LEGS, N_LEG_JOINTS, RobotDescription
 from biped_control.kinematics import base_transform, dh_matrix, leg_sign
 
-#: Half sizes of the torso box drawn by the models (visual only), in units of l1.
-_TORSO_HALF_SIZE = np.array([0.6, 1.2, 0.6])
+#: Name of the floating base's free joint in every model (Pinocchio's name for a URDF root).
+ROOT_JOINT = 'root_joint'
 
 
 @dataclass(frozen=True)
@@ -102,8 +106,66 @@ def biped_structure(description: RobotDescription) -> tuple[LegStructure, LegStr
 
 
 def torso_half_size(description: RobotDescription) -> np.ndarray:
-    """Half sizes (3,) [m] of the torso box, scaled with the hip offset l1 (visual only)."""
-    return description.link_lengths[0] * _TORSO_HALF_SIZE
+    """Half sizes (3,) [m] of the torso box (``torso_size``), centred on the torso frame."""
+    return 0.5 * np.array(description.torso_size)
+
+
+def box_inertia(mass: float, size: np.ndarray) -> np.ndarray:
+    """Inertia (3, 3) [kg m^2] about the centre of a uniform box of full lengths `size` [m]."""
+    squares = np.square(np.asarray(size, dtype=float))
+    return mass / 12.0 * np.diag(squares.sum() - squares)
+
+
+@dataclass(frozen=True)
+class FootSpec:
+    """
+    The flat foot of one leg (floating base), welded to the leg's last body.
+
+    The foot frame sits on the ankle end (DH frame 5) with the torso's axes at the zero pose;
+    the box hangs below it, and the sole frame is the middle of the box's bottom face.
+    """
+
+    leg: str
+    body_name: str            # '{leg}_foot'
+    placement: np.ndarray     # (4, 4) foot frame in the frame of the leg's last body
+    mass: float               # kg
+    com: np.ndarray           # (3,) centre of the box in the foot frame [m]
+    inertia: np.ndarray       # (3, 3) about the com, foot axes [kg m^2]
+    half_size: np.ndarray     # (3,) half lengths of the box, foot axes [m]
+    sole_placement: np.ndarray  # (4, 4) sole frame (bottom face middle) in the foot frame
+
+
+def zero_pose_placement(leg: LegStructure) -> np.ndarray:
+    """Pose (4, 4) of the leg's last body in the torso frame at q = 0 (placements chained)."""
+    pose = np.eye(4)
+    for link in leg.links:
+        pose = pose @ link.placement
+    return pose
+
+
+def foot_structure(description: RobotDescription, leg: LegStructure) -> FootSpec:
+    """Return the foot of `leg` (a :func:`leg_structure`) from the foot numbers."""
+    last_body = zero_pose_placement(leg)
+    foot_in_torso = np.eye(4)
+    foot_in_torso[:3, 3] = (last_body @ leg.toe_placement)[:3, 3]
+    size = np.array(description.foot_size, dtype=float)
+    com = np.array([0.0, 0.0, -0.5 * size[2]])
+    sole = np.eye(4)
+    sole[2, 3] = -size[2]
+    return FootSpec(leg=leg.leg, body_name=f'{leg.leg}_foot',
+                    placement=np.linalg.inv(last_body) @ foot_in_torso,
+                    mass=description.foot_mass, com=com,
+                    inertia=box_inertia(description.foot_mass, size), half_size=0.5 * size,
+                    sole_placement=sole)
+
+
+def standing_height(description: RobotDescription) -> float:
+    """Height [m] of the torso frame above flat ground when both soles touch it at q = 0."""
+    soles = []
+    for leg in biped_structure(description):
+        foot = foot_structure(description, leg)
+        soles.append((zero_pose_placement(leg) @ foot.placement @ foot.sole_placement)[2, 3])
+    return -min(soles)
 
 
 def xml_number(value: float) -> str:

@@ -19,6 +19,14 @@ Joint order: urdfdom (and so ``pinocchio.buildModelFromXML`` and robot_state_pub
 orders a link's child joints by joint name, not by document order, so a model loaded from
 this URDF puts the ``left_`` leg first. ROS users address joints by name (JointState), so
 this is harmless there; index-based users must map by name. Pure: no rclpy, no Pinocchio.
+
+Floating base: URDF has no standard floating joint (its ``floating`` type is not supported by
+urdfdom's users), so, as is usual for legged robots, the root link ``torso`` simply has no
+joint to a world link, and the loader adds the free joint:
+``pinocchio.buildModelFromXML(text, pinocchio.JointModelFreeFlyer())`` gives the model of
+:func:`biped_control.model.build_model` (root joint ``root_joint``). The root link then
+carries the torso's inertial; KDL-based tools (robot_state_publisher) warn that they ignore
+a root link's inertia, which changes none of the frames they publish.
 """
 
 from __future__ import annotations
@@ -30,7 +38,8 @@ import numpy as np
 
 from biped_control.config import RobotDescription
 from biped_control.structure import (
-    LinkSpec, biped_structure, torso_half_size, xml_number, xml_vector)
+    FootSpec, LinkSpec, biped_structure, box_inertia, foot_structure, torso_half_size,
+    xml_number, xml_vector)
 
 _ROBOT_NAME = 'biped_lower_body'
 _ROOT_LINK = 'torso'
@@ -99,21 +108,51 @@ def _segment_cylinder_pose(segment: np.ndarray) -> np.ndarray:
     return pose
 
 
-def _add_link(robot: ET.Element, link: LinkSpec, radius: float) -> None:
-    """Add the link of `link`: inertial [kg, m, kg m^2] and a cylinder visual of `radius`."""
-    element = ET.SubElement(robot, 'link', name=link.body_name)
-    inertial = ET.SubElement(element, 'inertial')
-    ET.SubElement(inertial, 'origin', xyz=xml_vector(link.com), rpy='0 0 0')
-    ET.SubElement(inertial, 'mass', value=xml_number(link.mass))
-    i = link.inertia
+def _add_inertial(link: ET.Element, com: np.ndarray, mass: float,
+                  inertia: np.ndarray) -> None:
+    """Add ``<inertial>``: com [m], mass [kg], inertia about the com in link axes [kg m^2]."""
+    inertial = ET.SubElement(link, 'inertial')
+    ET.SubElement(inertial, 'origin', xyz=xml_vector(com), rpy='0 0 0')
+    ET.SubElement(inertial, 'mass', value=xml_number(mass))
+    i = inertia
     ET.SubElement(inertial, 'inertia', ixx=xml_number(i[0, 0]), ixy=xml_number(i[0, 1]),
                   ixz=xml_number(i[0, 2]), iyy=xml_number(i[1, 1]), iyz=xml_number(i[1, 2]),
                   izz=xml_number(i[2, 2]))
+
+
+def _add_link(robot: ET.Element, link: LinkSpec, radius: float) -> None:
+    """Add the link of `link`: inertial [kg, m, kg m^2] and a cylinder visual of `radius`."""
+    element = ET.SubElement(robot, 'link', name=link.body_name)
+    _add_inertial(element, link.com, link.mass, link.inertia)
     visual = ET.SubElement(element, 'visual')
     _origin(visual, _segment_cylinder_pose(link.segment))
     geometry = ET.SubElement(visual, 'geometry')
     ET.SubElement(geometry, 'cylinder', radius=xml_number(radius),
                   length=xml_number(np.linalg.norm(link.segment)))
+
+
+def _fixed_joint(robot: ET.Element, name: str, parent: str, child: str,
+                 placement: np.ndarray) -> None:
+    """Add a fixed joint placing link `child` at `placement` (4, 4) in link `parent`."""
+    joint = ET.SubElement(robot, 'joint', name=name, type='fixed')
+    ET.SubElement(joint, 'parent', link=parent)
+    ET.SubElement(joint, 'child', link=child)
+    _origin(joint, placement)
+
+
+def _add_foot(robot: ET.Element, foot: FootSpec, parent: str) -> None:
+    """Add the foot link (inertial, box visual and collision) and its sole frame link."""
+    element = ET.SubElement(robot, 'link', name=foot.body_name)
+    _add_inertial(element, foot.com, foot.mass, foot.inertia)
+    for kind in ('visual', 'collision'):
+        shape = ET.SubElement(element, kind)
+        ET.SubElement(shape, 'origin', xyz=xml_vector(foot.com), rpy='0 0 0')
+        ET.SubElement(ET.SubElement(shape, 'geometry'), 'box',
+                      size=xml_vector(2.0 * foot.half_size))
+    _fixed_joint(robot, f'{foot.body_name}_joint', parent, foot.body_name, foot.placement)
+    sole = f'{foot.leg}_sole'
+    ET.SubElement(robot, 'link', name=sole)
+    _fixed_joint(robot, f'{sole}_joint', foot.body_name, sole, foot.sole_placement)
 
 
 def build_urdf(description: RobotDescription) -> str:
@@ -122,12 +161,18 @@ def build_urdf(description: RobotDescription) -> str:
 
     Every revolute joint's ``<limit>`` is the description's: position limits [rad],
     ``effort`` = ``joint_effort_limit`` [N m] (the torque the plant clamps commands to) and
-    ``velocity`` = ``joint_velocity_limit`` [rad/s].
+    ``velocity`` = ``joint_velocity_limit`` [rad/s]. Floating base: the root link ``torso``
+    carries the torso's inertial and each leg a ``{leg}_foot`` link (inertial, box visual and
+    collision) and a frame-only ``{leg}_sole`` link, both on fixed joints.
     """
     torque_limit = description.joint_effort_limit
     velocity_limit = description.joint_velocity_limit
+    floating = description.base == 'floating'
     robot = ET.Element('robot', name=_ROBOT_NAME)
     torso = ET.SubElement(robot, 'link', name=_ROOT_LINK)
+    if floating:
+        _add_inertial(torso, np.zeros(3), description.torso_mass,
+                      box_inertia(description.torso_mass, np.array(description.torso_size)))
     visual = ET.SubElement(torso, 'visual')
     ET.SubElement(visual, 'origin', xyz='0 0 0', rpy='0 0 0')
     geometry = ET.SubElement(visual, 'geometry')
@@ -149,10 +194,9 @@ def build_urdf(description: RobotDescription) -> str:
             parent = link.body_name
         toe = f'{leg.leg}_toe'
         ET.SubElement(robot, 'link', name=toe)
-        joint = ET.SubElement(robot, 'joint', name=f'{toe}_joint', type='fixed')
-        ET.SubElement(joint, 'parent', link=parent)
-        ET.SubElement(joint, 'child', link=toe)
-        _origin(joint, leg.toe_placement)
+        _fixed_joint(robot, f'{toe}_joint', parent, toe, leg.toe_placement)
+        if floating:
+            _add_foot(robot, foot_structure(description, leg), parent)
     if tuple(joint_names) != tuple(description.joint_names):
         raise RuntimeError(f'URDF joints {joint_names} differ from the description '
                            f'{list(description.joint_names)}')
