@@ -3,6 +3,7 @@
 #   make demo    the pipeline on the paper's sweep, recorded, and its report (creates .venv)
 #   make test    the test suite (creates .venv first if needed)
 #   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
+#   make study   a parameter study on Ray: the paper's mismatch x disturbance grid (STUDY_SPEC=...)
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
 #   make clean   remove .venv and build artefacts (runs/ is kept)
 #
@@ -53,7 +54,7 @@ endif
 RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
-.PHONY: help venv demo test bench clean ros2-tools
+.PHONY: help venv demo test bench study clean ros2-tools
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -103,6 +104,16 @@ demo: venv
 	echo "Writing the report into $$run"; \
 	$(VENV)/bin/biped_report $$run/bag -o $$run --workspace --study; \
 	echo "Report: $$run/report.md"
+
+# A parameter study of the closed loop on a local Ray (every core): by default the paper's
+# mismatch x disturbance grid, PD and PID (286 trials). Results, study.md and figures land in
+# runs/study-<timestamp>/. STUDY_ARGS go to biped_study (e.g. STUDY_ARGS="--workers 1").
+STUDY_SPEC ?= config/studies/paper_grid.yaml
+STUDY_ARGS ?=
+study: venv
+	@set -e; run=runs/study-$$(date +%Y%m%d-%H%M%S); \
+	$(VENV)/bin/biped_study $(STUDY_SPEC) -o $$run $(STUDY_ARGS); \
+	echo "Study: $$run/study.md"
 
 # Install the real ROS 2 tools into .venv where their sources are present (once per venv).
 ros2-tools: venv

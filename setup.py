@@ -23,6 +23,7 @@ console_scripts = [
     'biped_workspace = biped_control.cli.workspace:main',
     'biped_urdf = biped_control.cli.urdf:main',
     'biped_report = biped_sim.report_cli:main',
+    'biped_study = biped_sim.study_cli:main',
 ]
 
 
