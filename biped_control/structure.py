@@ -134,6 +134,12 @@ class FootSpec:
     half_size: np.ndarray     # (3,) half lengths of the box, foot axes [m]
     sole_placement: np.ndarray  # (4, 4) sole frame (bottom face middle) in the foot frame
 
+    @property
+    def sole_corners(self) -> np.ndarray:
+        """The sole's four corners (4, 3) [m] in the sole frame, counter-clockwise from above."""
+        hx, hy = self.half_size[:2]
+        return np.array([[-hx, -hy, 0.0], [hx, -hy, 0.0], [hx, hy, 0.0], [-hx, hy, 0.0]])
+
 
 def zero_pose_placement(leg: LegStructure) -> np.ndarray:
     """Pose (4, 4) of the leg's last body in the torso frame at q = 0 (placements chained)."""

@@ -21,6 +21,7 @@ import pytest
 
 from biped_control import load_config
 from biped_control.config import LEGS, ConfigError, robot_from_parameters, read_parameter_file
+from biped_control.contact import support_margin, support_polygon, zero_moment_point
 from biped_control.free_joint import (
     mujoco_to_pinocchio, pinocchio_to_mujoco, quaternion_to_rotation, velocity_map)
 from biped_control.model import build_model
@@ -272,21 +273,19 @@ def test_mjcf_only_the_feet_and_the_ground_collide(mj_model, floating):
     assert 'freejoint' in build_mjcf(floating, timestep=0.001, hard_stop_margin_deg=5.0)
 
 
-def _contact_force_sum(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[np.ndarray, dict]:
-    """Sum (3,) [N] of the contact forces on the robot in world axes, and per foot geom."""
-    total, per_geom = np.zeros(3), {}
+def _ground_forces(model: mujoco.MjModel, data: mujoco.MjData) -> list[tuple]:
+    """(foot geom name, force (3,) [N] on the robot in world axes, point (3,)) per contact."""
+    ground = model.geom('ground').id
     local = np.zeros(6)
+    forces = []
     for i in range(data.ncon):
         contact = data.contact[i]
         mujoco.mj_contactForce(model, data, i, local)
         force = contact.frame.reshape(3, 3).T @ local[:3]   # rows of frame: contact axes
-        ground = model.geom('ground').id
+        sign = 1.0 if contact.geom1 == ground else -1.0     # the force geom1 exerts on geom2
         other = contact.geom2 if contact.geom1 == ground else contact.geom1
-        sign = 1.0 if contact.geom1 == ground else -1.0     # force acts on geom2 from geom1
-        total += sign * force
-        name = model.geom(other).name
-        per_geom[name] = per_geom.get(name, np.zeros(3)) + sign * force
-    return total, per_geom
+        forces.append((model.geom(other).name, sign * force, contact.pos.copy()))
+    return forces
 
 
 def test_stands_on_its_feet_and_the_ground_carries_its_weight(mj_model, floating):
@@ -294,8 +293,9 @@ def test_stands_on_its_feet_and_the_ground_carries_its_weight(mj_model, floating
     Joints held by a stiff PD at the zero pose, the robot stands for 3 s under gravity.
 
     It stays upright at its standing height (less the contacts' sink), comes to rest, each
-    sole touches at its four corners, and the contact forces sum to m g (vertical, each foot
-    half of it).
+    sole touches at its four corners, the contact forces sum to m g (vertical, each foot
+    half of it), and the ZMP they give lies under the centre of mass, inside the support
+    polygon by half a foot length.
     """
     model = copy.copy(mj_model)
     model.dof_damping[6:] = HOLD_DAMPING
@@ -313,8 +313,14 @@ def test_stands_on_its_feet_and_the_ground_carries_its_weight(mj_model, floating
     assert np.abs(data.qvel).max() < 1e-5
     assert data.ncon == 8
     weight = model.body_mass.sum() * floating.gravity
-    total, per_foot = _contact_force_sum(model, data)
+    contacts = _ground_forces(model, data)
+    total = sum(force for _, force, _ in contacts)
     np.testing.assert_allclose(total, [0.0, 0.0, weight], rtol=0.0, atol=1e-6 * weight)
-    assert sorted(per_foot) == ['left_foot_geom', 'right_foot_geom']
-    for force in per_foot.values():
-        assert force[2] == pytest.approx(0.5 * weight, rel=1e-6)
+    for foot in ('left_foot_geom', 'right_foot_geom'):
+        on_foot = [force for name, force, _ in contacts if name == foot]
+        assert len(on_foot) == 4
+        assert sum(on_foot)[2] == pytest.approx(0.5 * weight, rel=1e-6)
+    zmp = zero_moment_point([(force, np.zeros(3), point) for _, force, point in contacts])
+    np.testing.assert_allclose(zmp[:2], data.subtree_com[0][:2], rtol=0.0, atol=1e-6)
+    polygon = support_polygon(np.array([point for _, _, point in contacts]))
+    assert support_margin(zmp, polygon) == pytest.approx(0.5 * floating.foot_size[0], abs=1e-5)
