@@ -2,38 +2,38 @@
 The robot rendered offscreen by MuJoCo: the replay video of a recorded run and a still.
 
 :class:`MotionRenderer` draws the generated MJCF (:func:`biped_sim.mjcf.load_model`, the one
-robot description) at given joint positions with ``mujoco.Renderer`` from a fixed camera that
-frames the legs' whole workspace, so that every frame of every run is drawn at the same
-scale. :func:`write_motion_video` replays :class:`~biped_control.report.motion_frames.MotionFrames`
+robot description) at given joint positions offscreen with MuJoCo's own renderer
+(``mjr_render`` into an offscreen buffer, as ``mujoco.Renderer`` does) from a fixed camera that
+frames the legs' whole workspace, so that every frame of every run is drawn at one scale.
+:func:`write_motion_video` replays :class:`~biped_control.report.motion_frames.MotionFrames`
 (the recorded `joint_states` sampled at the video's frame rate by stamp) into an MP4 with the
 sim time and the plan's phase written in the top-left corner; :func:`write_still` draws one
 pose. :func:`write_motion_media` writes both for a report and says in one line when there is
 no OpenGL context to render with.
 
-Offscreen rendering needs an OpenGL backend: this module sets ``MUJOCO_GL=egl`` unless the
-user chose one, which only takes effect when it is imported before MuJoCo is (MuJoCo reads the
-variable once, on import; `biped_report` imports it first).
+The OpenGL backend is ``MUJOCO_GL`` (``egl``, ``osmesa`` or ``glfw``), ``egl`` where it is
+unset, and is chosen when a renderer is made. (``mujoco.Renderer`` takes the backend MuJoCo
+chose when it was first imported, GLFW where ``MUJOCO_GL`` was unset then: in a process that
+imported MuJoCo before this module, such as a test session, it could not render headless.)
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 from pathlib import Path
 from typing import Any, Callable
 
-os.environ.setdefault('MUJOCO_GL', 'egl')   # before mujoco is imported (see the docstring)
+import mujoco
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+from tqdm import tqdm
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-from PIL import Image, ImageDraw, ImageFont  # noqa: E402
-from tqdm import tqdm  # noqa: E402
-
-from biped_control.config import BipedConfig, RobotDescription  # noqa: E402
-from biped_control.report.files import write_atomic  # noqa: E402
-from biped_control.report.motion_frames import (  # noqa: E402
-    CameraView, MotionFrames, workspace_view)
-from biped_sim.mjcf import build_mjcf, load_model  # noqa: E402
+from biped_control.config import BipedConfig, RobotDescription
+from biped_control.report.files import write_atomic
+from biped_control.report.motion_frames import CameraView, MotionFrames, workspace_view
+from biped_sim.mjcf import build_mjcf, load_model
 
 VIDEO_FILE = 'motion.mp4'
 STILL_FILE = 'robot.png'
@@ -46,10 +46,33 @@ _BACKDROP_BOTTOM = (0.82, 0.85, 0.9)
 _TEXT_RGB = (20, 20, 20)
 _TEXT_SIZE = 0.045               # text height / image height
 _CRF_QUALITY = 8                 # imageio's 0..10 quality of the H.264 stream
+#: MUJOCO_GL value -> the MuJoCo module whose GLContext makes an offscreen context.
+_GL_BACKENDS = {'egl': 'mujoco.egl', 'osmesa': 'mujoco.osmesa', 'glfw': 'mujoco.glfw'}
+_DEFAULT_GL = 'egl'
 
 
 class RenderUnavailable(RuntimeError):
     """No OpenGL context can be made for offscreen rendering; the message says why."""
+
+
+def gl_backend() -> str:
+    """Return the OpenGL backend to render with: ``MUJOCO_GL``, else ``egl``."""
+    return os.environ.get('MUJOCO_GL', '').strip().lower() or _DEFAULT_GL
+
+
+def _gl_context(width: int, height: int) -> Any:
+    """Make and bind an offscreen GL context of the backend; RenderUnavailable if none."""
+    backend = gl_backend()
+    if backend not in _GL_BACKENDS:
+        raise RenderUnavailable(f'no OpenGL context for offscreen rendering (MUJOCO_GL='
+                                f"{backend!r}: not one of {', '.join(_GL_BACKENDS)})")
+    try:
+        context = importlib.import_module(_GL_BACKENDS[backend]).GLContext(width, height)
+        context.make_current()
+    except Exception as err:   # each backend fails in its own way (ImportError, GL errors)
+        raise RenderUnavailable(f'no OpenGL context for offscreen rendering '
+                                f'(MUJOCO_GL={backend!r}: {err})') from err
+    return context
 
 
 def scene_model(config: BipedConfig) -> mujoco.MjModel:
@@ -99,13 +122,14 @@ class MotionRenderer:
         # The torso box would hide the hips and the upper links inside it: drawn see-through.
         self.model.geom_rgba[self.model.geom('torso_geom').id, 3] = _TORSO_ALPHA
         self.data = mujoco.MjData(self.model)
-        try:
-            self._renderer = mujoco.Renderer(self.model, height=height, width=width)
-        except Exception as err:   # MuJoCo raises several types for a missing GL backend
-            backend = os.environ.get('MUJOCO_GL', '')
-            raise RenderUnavailable(f'no OpenGL context for offscreen rendering '
-                                    f'(MUJOCO_GL={backend!r}: {err})') from err
         self.size = (width, height)
+        self._gl = _gl_context(width, height)
+        self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
+        self._scene = mujoco.MjvScene(self.model, maxgeom=1000)
+        self._option = mujoco.MjvOption()
+        self._rect = mujoco.MjrRect(0, 0, width, height)
+        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
         self.camera = mujoco.MjvCamera()
         self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.camera.lookat[:] = view.lookat
@@ -119,8 +143,12 @@ class MotionRenderer:
         self.data.qpos[:] = q
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self._renderer.update_scene(self.data, camera=self.camera)
-        return self._renderer.render()
+        self._gl.make_current()
+        mujoco.mjv_updateScene(self.model, self.data, self._option, None, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        return np.flipud(self._pixels).copy()   # OpenGL's rows run bottom-up
 
     def caption(self, image: np.ndarray, text: str) -> np.ndarray:
         """Return `image` with `text` written in its top-left corner."""
@@ -135,8 +163,10 @@ class MotionRenderer:
                             f't = {frames.t[k]:6.3f} s   {frames.phase[k]}')
 
     def close(self) -> None:
-        """Free the GL context."""
-        self._renderer.close()
+        """Free the rendering context and the GL context."""
+        self._gl.make_current()
+        self._context.free()
+        self._gl.free()
 
     def __enter__(self) -> MotionRenderer:
         """Use as a context manager: the GL context is freed on exit."""

@@ -120,7 +120,6 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f'-o {args.output}: exists and is not a directory')
     if args.bag is None and (args.animation or args.video):
         raise UsageError('--animation and --video replay a recorded run: give a BAG')
-    # Before anything imports MuJoCo, which picks its OpenGL backend once, on import.
     video = _video_writer() if args.video else None
     bag_errors: tuple[type[BaseException], ...] = ()
     if args.bag is not None:
@@ -160,7 +159,7 @@ def _video_writer() -> Callable[[Path, Any, BipedConfig], dict[str, Any]]:
 
     try:
         from biped_sim.render import write_motion_media
-    except (ImportError, RuntimeError) as err:   # MuJoCo refuses an unknown MUJOCO_GL
+    except (ImportError, RuntimeError) as err:   # importing MuJoCo refuses a bad MUJOCO_GL
         reason = f'cannot render ({err})'
         log(f'no video or still: {reason}')
         return lambda out, frames, config: {'unavailable': reason}
