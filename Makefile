@@ -5,6 +5,7 @@
 #   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
 #   make study   a parameter study on Ray: the paper's mismatch x disturbance grid (STUDY_SPEC=...)
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
+#   make readme-motion   docs/figures/motion.gif and robot.png from the newest demo run
 #   make clean   remove .venv and build artefacts (runs/ is kept)
 #
 # Python 3.12 is found by tools/find_python312.sh (override: make venv PYTHON=/path/to/python3.12).
@@ -54,7 +55,7 @@ endif
 RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
-.PHONY: help venv demo test bench study clean ros2-tools
+.PHONY: help venv demo test bench study clean ros2-tools readme-motion
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -95,14 +96,17 @@ $(PKG_DIRS_FILE): ;
 
 # The ROS pipeline on the paper's sweep (three nodes, recorded), then the report made from
 # the bag (figs. 8-12, workspace, static torques, the disturbance study) and its tables.
-# DEMO_ARGS go to biped_launch (e.g. DEMO_ARGS="-p mode:=realtime").
+# DEMO_ARGS go to biped_launch (e.g. DEMO_ARGS="-p mode:=realtime"). DEMO_REPORT_ARGS go to
+# biped_report: by default the run is also replayed (motion.mp4 and robot.png rendered by MuJoCo
+# offscreen, motion.html for a browser); DEMO_REPORT_ARGS=--animation skips the video.
 DEMO_DURATION ?= 6.0
+DEMO_REPORT_ARGS ?= --video --animation
 demo: venv
 	@set -e; run=runs/$$(date +%Y%m%d-%H%M%S); \
 	echo "Running the pipeline for $(DEMO_DURATION) s of sim time, recording into $$run/bag"; \
 	$(VENV)/bin/biped_launch --duration $(DEMO_DURATION) --record $$run/bag --quiet $(DEMO_ARGS); \
 	echo "Writing the report into $$run"; \
-	$(VENV)/bin/biped_report $$run/bag -o $$run --workspace --study; \
+	$(VENV)/bin/biped_report $$run/bag -o $$run --workspace --study $(DEMO_REPORT_ARGS); \
 	echo "Report: $$run/report.md"
 
 # A parameter study of the closed loop on a local Ray (every core): by default the paper's
@@ -114,6 +118,17 @@ study: venv
 	@set -e; run=runs/study-$$(date +%Y%m%d-%H%M%S); \
 	$(VENV)/bin/biped_study $(STUDY_SPEC) -o $$run $(STUDY_ARGS); \
 	echo "Study: $$run/study.md"
+
+# The README's GIF of the sweep and still of the robot from a demo run: RUN=runs/<timestamp>,
+# by default the newest run with a motion.mp4.
+RUN ?=
+readme-motion: venv
+	@set -e; run="$(RUN)"; \
+	if [ -z "$$run" ]; then \
+		run=$$(ls -d runs/*/motion.mp4 2>/dev/null | sort | tail -n 1 | xargs -r dirname); \
+	fi; \
+	[ -n "$$run" ] || { echo "no run with a motion.mp4 in runs/: make demo first" >&2; exit 1; }; \
+	$(VENV_PY) tools/readme_motion.py "$$run"
 
 # Install the real ROS 2 tools into .venv where their sources are present (once per venv).
 ros2-tools: venv
