@@ -13,6 +13,9 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import subprocess
+import sys
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -35,6 +38,7 @@ REL = 1e-9              # relative to the largest entry of the quantity compared
 HOLD_STIFFNESS = 100.0  # N*m/rad, joint PD spring of the standing test (through ctrl)
 HOLD_DAMPING = 2.0      # N*m*s/rad, its damper (MuJoCo joint damping: implicit in Euler)
 STAND_TIME = 3.0        # s
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope='module')
@@ -110,6 +114,23 @@ def test_feet_wider_than_their_spacing_are_refused():
         robot_from_parameters(dict(values, base='floating'))
     narrower = dict(values, base='floating', foot_size=[0.05, 0.0999, 0.01])
     assert robot_from_parameters(narrower).foot_size[1] == 0.0999
+
+
+@pytest.mark.parametrize('rule, line', [
+    ('base:=flying', "base: must be one of fixed, floating, got 'flying'"),
+    ('foot_size:=[0.05,0.0,0.01]', 'foot_size[1]: must be > 0, got 0.0'),
+    ('foot_size:=[0.05,0.12,0.01]', 'foot_size[1]: foot width 0.12 m must be below'),
+], ids=['base', 'zero-width', 'too-wide'])
+def test_bad_floating_values_end_a_node_at_start_up(rule, line):
+    """A node started with a bad base or foot ends with exit 2 and one line naming it."""
+    proc = subprocess.run(
+        [sys.executable, '-m', 'biped_control.ros.planner_node', '--ros-args',
+         '-p', 'base:=floating', '-p', rule], cwd=REPO, capture_output=True, text=True,
+        timeout=60)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert len(lines) == 1 and lines[0].startswith('[FATAL] parameter error: '), lines
+    assert line in lines[0]
 
 
 def test_joint_space_robot_refuses_the_floating_base(floating):
