@@ -17,6 +17,7 @@ from PIL import Image
 VIDEO, STILL, GIF = 'motion.mp4', 'robot.png', 'motion.gif'
 WIDTH = 480          # px, GIF width
 STILL_WIDTH = 720    # px, still width in the README
+PALETTE_COLOURS = 192
 STEP = 3             # keep every STEP-th video frame: 30 fps -> 10 fps (GIF delays are in 10 ms)
 TARGET = Path(__file__).resolve().parent.parent / 'docs' / 'figures'
 
@@ -38,8 +39,9 @@ def gif_frames(video: Path, width: int = WIDTH, step: int = STEP) -> tuple[list,
 
 
 def write_gif(frames: list, fps: float, path: Path) -> None:
-    """Write `frames` as a looping GIF at `fps`, on one shared palette (no flicker)."""
-    palette = frames[len(frames) // 2].quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+    """Write `frames` as a looping GIF at `fps`, on one palette of them all (no flicker)."""
+    montage = Image.fromarray(np.vstack([np.asarray(frame) for frame in frames]))
+    palette = montage.quantize(colors=PALETTE_COLOURS, method=Image.Quantize.MEDIANCUT)
     quantized = [frame.quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
     quantized[0].save(path, save_all=True, append_images=quantized[1:], loop=0,
                       duration=round(1000.0 / fps), optimize=True, disposal=1)
