@@ -122,6 +122,8 @@ class MotionRenderer:
         # The torso box would hide the hips and the upper links inside it: drawn see-through.
         self.model.geom_rgba[self.model.geom('torso_geom').id, 3] = _TORSO_ALPHA
         self.data = mujoco.MjData(self.model)
+        # qpos addresses of the joints in joint order (a floating base puts its own first).
+        self._joints = [self.model.joint(name).qposadr[0] for name in config.robot.joint_names]
         self.size = (width, height)
         self._gl = _gl_context(width, height)
         self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)
@@ -140,7 +142,7 @@ class MotionRenderer:
 
     def render(self, q: np.ndarray) -> np.ndarray:
         """Return the image of the robot at `q` (n,) [rad] on the backdrop."""
-        self.data.qpos[:] = q
+        self.data.qpos[self._joints] = q
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self._gl.make_current()
