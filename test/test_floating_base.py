@@ -215,6 +215,61 @@ def test_bias_forces_equal_nonlinear_effects(pin_model, mj_model):
         _close(t.T @ _mujoco_at(mj_model, q, np.zeros_like(v)).qfrc_bias, gravity)
 
 
+def test_forward_dynamics_in_the_air_equals_aba(pin_model, mj_model):
+    """
+    Off the ground, MuJoCo's qacc under random torques is Pinocchio's ABA: qacc = T a + c.
+
+    No constraint is active: the robot is high above the ground, its joints inside their
+    stops, and contacts are off in this copy (at random poses the feet may touch each other).
+    """
+    mj_model = copy.copy(mj_model)
+    mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
+    data = pin_model.createData()
+    rng = np.random.default_rng(26)
+    for q, v in _random_states(pin_model, seed=27):
+        tau = rng.uniform(-5.0, 5.0, 10)
+        mj_data = mujoco.MjData(mj_model)
+        mj_data.qpos[:], mj_data.qvel[:] = pinocchio_to_mujoco(q, v)
+        mj_data.ctrl[:] = tau
+        mujoco.mj_forward(mj_model, mj_data)
+        assert mj_data.nefc == 0
+        a = pin.aba(pin_model, data, q, v, np.concatenate((np.zeros(6), tau)))
+        t = velocity_map(mj_data.qpos[3:7], mj_model.nv)
+        c = np.zeros(mj_model.nv)
+        c[:3] = t[:3, :3] @ np.cross(v[3:6], v[:3])
+        _close(mj_data.qacc, t @ a + c)
+
+
+def test_models_follow_a_changed_floating_description(config):
+    """Other torso, feet, links and gravity: the models still agree, masses and height follow."""
+    changed = dataclasses.replace(
+        config.robot, base='floating', torso_size=(0.1, 0.2, 0.15), torso_mass=3.7,
+        foot_size=(0.09, 0.05, 0.02), foot_mass=0.31, ground_friction=0.4,
+        link_lengths=(0.071, 0.033, 0.047, 0.129, 0.061), link_masses=(1.7, 2.9, 0.31, 4.3, 0.77),
+        gravity=3.71)
+    pin_model = build_model(changed)
+    mj_model = load_model(changed, timestep=0.002, hard_stop_margin_deg=2.0)
+    expected = 3.7 + 2.0 * (sum(changed.link_masses) + 0.31)
+    assert pin.computeTotalMass(pin_model) == pytest.approx(expected, rel=1e-15)
+    assert mj_model.body_mass.sum() == pytest.approx(expected, rel=1e-15)
+    np.testing.assert_array_equal(mj_model.opt.gravity, [0.0, 0.0, -3.71])
+    assert mj_model.geom('ground').friction[0] == 0.4
+    assert mj_model.qpos0[2] == standing_height(changed)
+    assert standing_height(changed) == pytest.approx(0.033 + 0.047 + 0.129 + 0.061 + 0.02,
+                                                     rel=1e-15)
+    data = pin_model.createData()
+    m_mj = np.zeros((mj_model.nv, mj_model.nv))
+    for q, v in _random_states(pin_model, seed=28, n=10):
+        mj_data = _mujoco_at(mj_model, q, v)
+        mujoco.mj_fullM(mj_model, mj_data, m_mj)
+        t = velocity_map(mj_data.qpos[3:7], mj_model.nv)
+        m_pin = pin.crba(pin_model, data, q)
+        _close(t.T @ m_mj @ t, np.triu(m_pin) + np.triu(m_pin, 1).T)
+        c = np.zeros(mj_model.nv)
+        c[:3] = t[:3, :3] @ np.cross(v[3:6], v[:3])
+        _close(t.T @ (mj_data.qfrc_bias + m_mj @ c), pin.nonLinearEffects(pin_model, data, q, v))
+
+
 def test_sole_sites_equal_pinocchio_frames(pin_model, mj_model):
     """The MuJoCo `{leg}_sole` sites and foot bodies sit on Pinocchio's frames (world)."""
     data = pin_model.createData()
