@@ -20,9 +20,10 @@ orders a link's child joints by joint name, not by document order, so a model lo
 this URDF puts the ``left_`` leg first. ROS users address joints by name (JointState), so
 this is harmless there; index-based users must map by name. Pure: no rclpy, no Pinocchio.
 
-Floating base: URDF has no standard floating joint (its ``floating`` type is not supported by
-urdfdom's users), so, as is usual for legged robots, the root link ``torso`` simply has no
-joint to a world link, and the loader adds the free joint:
+Floating base: URDF's ``floating`` joint type is not one its users agree on (Pinocchio reads
+it as a free flyer, KDL and so robot_state_publisher turn it into a fixed joint), so, as is
+usual for legged robots, the root link ``torso`` simply has no joint to a world link, and
+the loader adds the free joint:
 ``pinocchio.buildModelFromXML(text, pinocchio.JointModelFreeFlyer())`` gives the model of
 :func:`biped_control.model.build_model` (root joint ``root_joint``). The root link then
 carries the torso's inertial; KDL-based tools (robot_state_publisher) warn that they ignore
