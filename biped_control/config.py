@@ -244,8 +244,9 @@ class PlantConfig:
     timeout_damping: float = _spec('lone plant: joint damping of the passive dynamics',
                                    'N*m*s/rad', low=0.0, high=100.0)
     command_age: float = _spec(
-        'realtime mode: a command is applied for at most this long after it arrived (longer '
-        'is open loop on this light robot); then the plant holds its posture', 's (wall)',
+        'realtime mode: a command is applied for at most this long after it arrived, in wall '
+        'and in sim time (longer is open loop on this light robot); then the plant holds its '
+        'posture', 's (wall and sim)',
         positive=True, high=60.0)
     hold_frequency_hz: float = _spec(
         'realtime mode, commands older than command_age: the plant holds the position it '

@@ -25,7 +25,9 @@ Phases (:class:`Phase`):
   lockstep starts.
 - ``REALTIME``: the node's stepping thread calls :meth:`~PlantMachine.realtime_step` at each
   wall-clock deadline; it applies the latest valid command, or, once that is older than
-  ``command_age``, holds the posture of that moment (gravity compensated, critically
+  ``command_age`` in wall time or in sim time (a plant catching up after it was starved
+  itself takes many steps within one wall ms, and one torque held over all of them is
+  open loop), holds the posture of that moment (gravity compensated, critically
   damped at ``hold_frequency_hz``: :meth:`~biped_sim.plant.MujocoPlant.hold_torque`). A
   starved controller thus finds the robot where it left it, at rest: zero torque would let
   the legs fall and gather speed, which the controller would then meet with a slam.
@@ -136,6 +138,7 @@ class PlantMachine:
         self.last_step_wall = math.nan
         self.end_wall: float | None = None
         self._command_wall = -math.inf      # arrival of the latest valid command
+        self._command_k = 0                 # the step it arrived at
         self._lone_anchor = (0.0, 0)        # (wall, steps): origin of the lone pacing
         self._rtf_mark = (0.0, 0)           # (wall, steps) at the last real-time factor log
 
@@ -153,7 +156,7 @@ class PlantMachine:
         """Record command `tau` (10,) [N m] as the latest valid one (None: refused); return it."""
         if tau is not None:
             self._last_valid[:] = tau
-            self._command_wall = self._clock()
+            self._command_wall, self._command_k = self._clock(), self.k
         return self._last_valid
 
     def command(self, tau: np.ndarray | None) -> None:
@@ -252,7 +255,9 @@ class PlantMachine:
             return False
         now = self._clock()
         timeout = self.config.command_timeout
-        if now - self._command_wall <= self.config.command_age:
+        age = self.config.command_age
+        if (now - self._command_wall <= age
+                and self.k - self._command_k < max(1, int(age / self._dt + 1e-9))):
             if self._hold_q is not None:
                 self._hold_q = None
                 self._log.info(f'commands resumed at t = {self.time:.3f} s: hold released')

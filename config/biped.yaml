@@ -87,13 +87,15 @@ mujoco_plant:
     # Lockstep: at start-up wait this long (wall) for a controller before running passive.
     controller_wait: 10.0       # s
     timeout_damping: 0.05       # N*m*s/rad joint damping of the lone plant's passive dynamics
-    # Realtime: a command is applied for at most command_age after it arrived; then the
-    # plant holds the position of that moment (gravity compensated, critically damped at
+    # Realtime: a command is applied for at most command_age after it arrived, in wall time
+    # and in sim time (a plant catching up after it was starved itself takes many steps
+    # within one wall ms: one torque over all of them would be open loop); then the plant
+    # holds the position of that moment (gravity compensated, critically damped at
     # hold_frequency_hz) instead of applying a stale torque open loop or letting the legs
     # fall: a starved controller finds the robot where it left it. On links this light a
     # torque held a few tens of ms too long reaches several rad/s, and at f_n = 10 Hz the
     # loop tolerates about 10 ms of delay: a command must not outlive a few 1 ms steps.
-    command_age: 0.003          # s (wall)
+    command_age: 0.003          # s (wall and sim)
     hold_frequency_hz: 5.0      # Hz
     viewer: false
     # The sweep starts and ends exactly on the joint limits, so the hard stops sit this far

@@ -255,8 +255,8 @@ def test_a_starved_realtime_controller_finds_the_robot_where_it_left_it():
     rig = Rig(mode='realtime')
     rig.start(Q0)
     rig.machine.publish()
-    rig.machine.accept(np.zeros(N))
     for _ in range(30):                         # 30 ms of zero torque: the legs start to fall
+        rig.machine.accept(np.zeros(N))
         rig.machine.realtime_step()
     left = rig.machine.plant.q.copy()
     assert np.abs(rig.machine.plant.qd).max() > 0.1
@@ -324,3 +324,27 @@ def test_realtime_applies_a_command_for_command_age_only():
     rig.clock.now += 0.05
     rig.machine.realtime_step()
     assert 'no command for 0.061 s: holding the posture of t = 0.001 s' in rig.log.text()
+
+
+def test_realtime_catching_up_applies_a_command_for_command_age_of_sim_time_only():
+    """
+    A plant catching up (many steps in no wall time) applies a command for command_age steps.
+
+    After it was starved itself, the stepping thread takes the steps due in a burst; one
+    torque held over all of them would be open loop (seen: 70 steps of 0.46 N m drove a hip
+    20 deg past its limit at 15 rad/s). Past command_age of sim time the plant holds.
+    """
+    rig = Rig(mode='realtime', command_age=0.003)
+    rig.start(Q0)
+    rig.machine.publish()
+    tau = np.full(N, 0.1)
+    rig.machine.accept(tau)
+    for _ in range(10):                         # the wall clock stands still
+        rig.machine.realtime_step()
+    applied = [np.array_equal(state[3], tau) for state in rig.out.states[1:]]
+    assert applied == [True] * 3 + [False] * 7
+    _, q, qd, _ = rig.out.states[3]             # the posture the plant holds from then on
+    plant = MujocoPlant(CONFIG.robot, rig.config)
+    plant.reset(q, qd)
+    hold = plant.hold_torque(q, rig.config.hold_frequency_hz)
+    np.testing.assert_array_equal(rig.out.states[4][3], hold)
