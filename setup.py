@@ -41,6 +41,7 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         *share_files('config', ['*.yaml', '*.xml']),
+        *share_files('config/studies', ['*.yaml']),
         *share_files('launch', ['*.py']),
     ],
     install_requires=['setuptools'],

@@ -88,8 +88,10 @@ def _prepare(args: argparse.Namespace, spec: Any) -> dict[str, Any]:
         raise UsageError(f'-o {out}: already holds a study (--resume continues it)')
     out.mkdir(parents=True, exist_ok=True)
     (out / 'spec.yaml').write_text(args.spec.read_text())
-    return {'name': spec.name, 'spec_digest': spec.digest(), 'trials': len(spec.trials),
+    info = {'name': spec.name, 'spec_digest': spec.digest(), 'trials': len(spec.trials),
             'runs': []}
+    record.write_text(json.dumps(info, indent=2) + '\n')     # a killed study can resume
+    return info
 
 
 def run(args: argparse.Namespace) -> int:

@@ -60,6 +60,14 @@ def _value(column: str, text: str) -> Any:
     return float(text)
 
 
+def _drop_cut_line(path: Path) -> None:
+    """Cut a last line that a kill left without its newline, so that new rows start clean."""
+    with open(path, 'rb+') as stream:
+        data = stream.read()
+        if data and not data.endswith(b'\n'):
+            stream.truncate(data.rfind(b'\n') + 1)
+
+
 class ResultsWriter:
     """Appends rows to results.csv, writing the header first when the file is new."""
 
@@ -68,6 +76,8 @@ class ResultsWriter:
         self.path = path
         self.header = header
         new = not path.exists() or path.stat().st_size == 0
+        if not new:
+            _drop_cut_line(path)
         self._file = open(path, 'a', newline='', encoding='utf-8')
         self._csv = csv.writer(self._file)
         if new:

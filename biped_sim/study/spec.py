@@ -63,7 +63,8 @@ SPEC_KEYS = {
     'max_retries': 'retries of a trial that raised or timed out (default 1)',
     'timeout': 'wall seconds a trial may take (default 120)',
     'batch_size': 'trials per Ray task, 0: chosen from the trial count (default 0)',
-    'settle_window': 'the last seconds in which a stable run has settled (default 0.5)',
+    'settle_window': 'the last seconds, after the sweep, in which a stable run has settled '
+                     '(default 0.5)',
     'settle_tolerance': 'peak-to-peak error [rad] a settled joint stays within (default 1e-3)',
 }
 
@@ -305,7 +306,8 @@ def expand_trials(axes: tuple[Axis, ...], samples: int, seeds: tuple[int, ...],
             values = dict(zip((axis.name for axis in grid), point))
             values.update({axis.name: _draw(axis, rng) for axis in drawn})
             ordered = tuple((axis.name, values[axis.name]) for axis in axes)
-            trials.extend(Trial(len(trials) + k, ordered, seed) for k, seed in enumerate(seeds))
+            first = len(trials)
+            trials.extend(Trial(first + k, ordered, seed) for k, seed in enumerate(seeds))
     return tuple(trials)
 
 
@@ -364,9 +366,10 @@ def parse_spec(data: Any, *, name: str = 'study', base_dir: Path | None = None) 
     sweep_end = config.planner.sweep_start_time + config.planner.sweep_duration
     duration = _positive('duration', data.get('duration', sweep_end + DEFAULT_HOLD))
     settle_window = _positive('settle_window', data.get('settle_window', 0.5))
-    if settle_window >= duration:
-        raise SpecError(f'settle_window: must be shorter than the duration ({duration:g} s), '
-                        f'got {settle_window:g}')
+    # Stability is judged in the hold after the sweep: the error of a moving plan varies.
+    if duration < sweep_end + settle_window:
+        raise SpecError(f'duration: must hold the end of the sweep ({sweep_end:g} s) for the '
+                        f'settle_window ({settle_window:g} s), got {duration:g}')
     description = data.get('description', '')
     if not isinstance(description, str):
         raise SpecError(f'description: expected a sentence, got {description!r}')
