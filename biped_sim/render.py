@@ -228,9 +228,12 @@ def write_motion_media(out: Path, frames: MotionFrames, config: BipedConfig, *,
     """
     out = Path(out)
     try:
-        write_still(out / STILL_FILE, config)
         with MotionRenderer(config, VIDEO_SIZE) as renderer:
+            if log is not None:
+                log(f'rendering {VIDEO_FILE} ({len(frames)} frames) and {STILL_FILE} '
+                    f'offscreen (MUJOCO_GL={gl_backend()})')
             write_motion_video(out / VIDEO_FILE, frames, renderer, progress=progress)
+        write_still(out / STILL_FILE, config)
     except RenderUnavailable as err:
         if log is not None:
             log(f'no video or still: {err}')

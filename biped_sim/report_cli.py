@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
 def _video_writer() -> Callable[[Path, Any, BipedConfig], dict[str, Any]]:
     """Return the writer of motion.mp4 and robot.png, or one that says why there is none."""
     def log(message: str) -> None:
-        print(f'{PROG}: {message}', file=sys.stderr, flush=True)
+        print(message, file=sys.stderr, flush=True)
 
     try:
         from biped_sim.render import write_motion_media
