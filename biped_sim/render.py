@@ -32,7 +32,8 @@ from tqdm import tqdm
 
 from biped_control.config import BipedConfig, RobotDescription
 from biped_control.report.files import write_atomic
-from biped_control.report.motion_frames import CameraView, MotionFrames, workspace_view
+from biped_control.report.motion_frames import (
+    CameraView, MotionFrames, pose_view, workspace_view)
 from biped_sim.mjcf import build_mjcf, load_model
 
 VIDEO_FILE = 'motion.mp4'
@@ -211,9 +212,10 @@ def still_pose(description: RobotDescription) -> np.ndarray:
 
 
 def write_still(path: Path, config: BipedConfig, q: np.ndarray | None = None) -> Path:
-    """Write a PNG of the robot at `q` (default :func:`still_pose`) at STILL_SIZE."""
-    with MotionRenderer(config, STILL_SIZE) as renderer:
-        image = renderer.render(still_pose(config.robot) if q is None else q)
+    """Write a PNG of the robot at `q` (default :func:`still_pose`), framed, at STILL_SIZE."""
+    q = still_pose(config.robot) if q is None else np.asarray(q, dtype=float)
+    with MotionRenderer(config, STILL_SIZE, pose_view(config.robot, q)) as renderer:
+        image = renderer.render(q)
     return write_atomic(path, lambda tmp: Image.fromarray(image).save(tmp, format='PNG'))
 
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from biped_control.config import LEGS, RobotDescription
-from biped_control.kinematics import dh_matrix
-from biped_control.structure import biped_structure
+from biped_control.config import LEGS, N_LEG_JOINTS, RobotDescription
+from biped_control.kinematics import LegKinematics, dh_matrix
+from biped_control.structure import biped_structure, torso_half_size
 from biped_control.workspace import sample_workspace
 
 #: Frames per second of the replay (video and browser animation) unless a caller says.
@@ -34,6 +34,7 @@ _FOVY = 35.0                     # deg, vertical field of view of the camera
 _AZIMUTH = 130.0                 # deg: from the front right, both legs in view
 _ELEVATION = 12.0                # deg: slightly from below, the legs hang under the torso
 _FRAME_MARGIN = 0.85             # camera distance / the distance whose view holds the sphere
+#                                  around the workspace box (its corners are empty)
 _WORKSPACE_SAMPLES = 20_000      # joint samples per leg for the framed box
 
 
@@ -88,10 +89,24 @@ def workspace_view(description: RobotDescription, seed: int = 0) -> CameraView:
     for leg in LEGS:
         space = sample_workspace(description, leg, _WORKSPACE_SAMPLES, rng=seed)
         points += [space.points, space.hip[None, :]]
-    cloud = np.vstack(points)
+    return _framing(np.vstack(points))
+
+
+def pose_view(description: RobotDescription, q: np.ndarray) -> CameraView:
+    """Return the camera that frames the robot at one pose `q` (n,) [rad]: torso and links."""
+    half = torso_half_size(description)
+    corners = np.array(np.meshgrid(*zip(-half, half))).reshape(3, -1).T
+    frames = [LegKinematics(description, leg).link_frames(q[k:k + N_LEG_JOINTS], 'torso')
+              for k, leg in zip((0, N_LEG_JOINTS), LEGS)]
+    origins = np.vstack([f[:, :3, 3] for f in frames])     # DH frames 0..5: the link ends
+    return _framing(np.vstack([corners, origins]), margin=1.0)
+
+
+def _framing(cloud: np.ndarray, margin: float = _FRAME_MARGIN) -> CameraView:
+    """Return the camera looking at the middle of the points' box, filling the view."""
     low, high = cloud.min(axis=0), cloud.max(axis=0)
     radius = 0.5 * float(np.linalg.norm(high - low))
-    distance = _FRAME_MARGIN * radius / np.sin(np.radians(0.5 * _FOVY))
+    distance = margin * radius / np.sin(np.radians(0.5 * _FOVY))
     return CameraView(lookat=0.5 * (low + high), distance=float(distance))
 
 
