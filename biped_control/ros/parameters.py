@@ -99,7 +99,12 @@ def declare_robot(node: Node) -> RobotDescription:
     use_sim_time = resolved.values['use_sim_time']
     if node.get_parameter('use_sim_time').value != use_sim_time:
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
-    return _declare(node, RobotDescription, SHARED_SECTION, resolved, ())
+    description = _declare(node, RobotDescription, SHARED_SECTION, resolved, ())
+    if description.base != 'fixed':
+        raise ParameterError(
+            f'base: {description.base!r}: the nodes run the fixed base only so far (the '
+            'floating base is in the models: biped_control.model, biped_sim.mjcf)')
+    return description
 
 
 def declare_node_config(node: Node, section: str, *, dynamic: tuple[str, ...] = ()) -> Any:
