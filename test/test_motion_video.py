@@ -58,7 +58,7 @@ def config():
 
 @pytest.fixture(scope='module')
 def run(config):
-    """The first second of the paper's sweep, simulated (1 kHz states, as a bag has them)."""
+    """Simulate the first second of the paper's sweep (1 kHz states, as a bag has them)."""
     sweep = paper_sweep(config.robot, config.planner)
     result = run_closed_loop(sweep, RUN_S, config=config, terms=False)
     return result, sweep.to_knots().to_rows()
@@ -106,7 +106,7 @@ def test_video_has_a_frame_per_tick_of_the_run(run, decoded, media):
 
 
 def _state_at(result, t: float) -> int:
-    """The newest recorded state stamped at or before `t` (computed here, independently)."""
+    """Return the newest recorded state stamped at or before `t` (found here, independently)."""
     return int(np.flatnonzero(result.t <= t + 1e-9)[-1])
 
 
