@@ -54,7 +54,7 @@ class RaySession:
 
     cpus: int
     address: str
-    log_dir: Path
+    log_dir: str            # where Ray's logs are
     start_s: float          # wall time of ray.init [s]
 
 
@@ -101,8 +101,11 @@ def ray_session(out_dir: Path, address: str | None = None,
     else:
         ray.init(address=address, log_to_driver=False, logging_level='error')
     started = time.perf_counter() - start
-    session_dir = Path(ray._private.worker._global_node.get_session_dir_path())
-    log_dir = session_dir / 'logs' if inside or not local else out_dir / 'ray_logs'
+    if local:
+        session_dir = Path(ray._private.worker._global_node.get_session_dir_path())
+        log_dir = str(session_dir / 'logs' if inside else out_dir / 'ray_logs')
+    else:       # a client of a remote cluster has no node of its own here
+        log_dir = "the cluster's nodes (their Ray temp dir, e.g. /tmp/ray/session_latest/logs)"
     try:
         cpus = int(ray.cluster_resources().get('CPU', 1))
         yield RaySession(cpus=cpus, address=address or 'local', log_dir=log_dir,

@@ -1,0 +1,161 @@
+"""
+Benchmark 8: parameter studies on Ray (biped_study), trials per second against a plain loop.
+
+    python bench/bench_study.py [--quick] [--repeats N] [--trials N] [--ten-thousand]
+
+The candidate is the study engine (:func:`biped_sim.study.engine.run_trials`) on a local Ray
+with 2 CPUs, running N trials of the paper's grid (model mass error x disturbance x PD/PID,
+the sweep and a 2 s hold, ``terms=False``), batched as biped_study batches them. The limit is
+one core running the very same trials in a plain loop in this process
+(:func:`biped_sim.study.trials.run_trial`, one after another). The two alternate in every
+repeat, timed on the wall clock (parallel work is what is measured); the ratio is the median
+of the per-repeat ratios of trials per second. Goal: >= 1.8 on this machine's two cores.
+
+Also measured: Ray's start-up and shutdown (``ray.init`` of a local 2-CPU Ray, quietly, and
+``ray.shutdown``), the engine's overhead per trial (trials that do nothing, batched and one
+task each), the cost of one trial's set-up (plant and controller models) and of its loop, and
+the time a 10,000-trial study takes here: projected from the measured rate, or run in full
+with ``--ten-thousand`` (about ten minutes of both cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import common
+
+GOAL = 1.8                   # Ray on 2 CPUs over one core's plain loop, trials/s
+WORKERS = 2
+BIG_STUDY = 10_000           # trials of the study that must finish within 10 minutes
+BIG_STUDY_LIMIT = 600.0      # s
+EMPTY_TRIALS = 2000          # trials that do nothing, for the per-trial overhead
+SPEC = Path(common.REPO) / 'config' / 'studies' / 'paper_grid.yaml'
+
+
+def _add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--trials', type=int, default=None,
+                        help='trials per timed study (default 24 quick, 120 full)')
+    parser.add_argument('--ten-thousand', action='store_true',
+                        help='also run a 10,000-trial study in full and time it')
+
+
+def _no_work(_spec, _trial, _options) -> dict:
+    """Do nothing, as a trial: what is left of it is the engine's own cost."""
+    return {}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run benchmark 8 and print its figures and ratio."""
+    args = common.parse_args(__doc__.strip().splitlines()[0], _add_arguments, argv)
+    common.set_clock('wall')       # the candidate works on two cores: elapsed time is the figure
+    common.print_header('Benchmark 8: parameter studies on Ray (biped_study)', args)
+    os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
+    from biped_control.scenarios import paper_sweep
+    from biped_sim.closed_loop import run_closed_loop
+    from biped_sim.study.engine import batch_size, ray_session, run_trials
+    from biped_sim.study.spec import Trial, load_spec
+    from biped_sim.study.trials import EngineOptions, run_trial, trial_config
+
+    repeats = args.repeats or (1 if args.quick else 3)
+    count = args.trials or (24 if args.quick else 120)
+    spec = load_spec(SPEC)
+    # Every k-th trial of the grid, so that the sample covers it (PD, PID, every mismatch).
+    step = max(1, len(spec.trials) // count)
+    trials = list(spec.trials[::step][:count])
+    options = EngineOptions()
+    scratch = Path(tempfile.mkdtemp(prefix='bench_study'))
+    print(f'trials: {len(trials)} of {SPEC.name} ({spec.duration:g} s of sim time each, '
+          f'batches of {batch_size(spec, len(trials), WORKERS)}); {repeats} interleaved '
+          'repeats, medians')
+    try:
+        start = time.perf_counter()
+        with ray_session(scratch / 'ray_start', workers=WORKERS):
+            started = time.perf_counter() - start
+            stop = time.perf_counter()
+        stopped = time.perf_counter() - stop
+        with ray_session(scratch / 'study', workers=WORKERS) as session:
+            runs = [0]
+
+            def fresh() -> Path:
+                runs[0] += 1
+                out = scratch / f'run{runs[0]}'
+                out.mkdir()
+                return out
+
+            def candidate() -> float:
+                out = fresh()
+                return len(trials) / common.time_once(lambda: run_trials(
+                    spec, out, trials, session, options, workers=WORKERS, progress=False))
+
+            def plain_loop() -> float:
+                return len(trials) / common.time_once(
+                    lambda: [run_trial(spec, trial, options) for trial in trials])
+
+            figures = common.interleave({'Ray, 2 CPUs': candidate,
+                                         'plain loop, 1 core': plain_loop}, repeats)
+            empty_trials = [Trial(k, spec.trials[0].values, 0) for k in range(EMPTY_TRIALS)]
+            empty = dataclasses.replace(spec, trials=tuple(empty_trials))
+            overhead = {}
+            for label, size in (('batched (32 per task)', 32), ('one task per trial', 1)):
+                spec_b = dataclasses.replace(empty, batch_size=size)
+                out = fresh()
+                seconds = common.time_once(lambda: run_trials(
+                    spec_b, out, empty_trials, session, options, workers=WORKERS,
+                    metrics=_no_work, progress=False))
+                overhead[label] = seconds / EMPTY_TRIALS
+            big = None
+            if args.ten_thousand:
+                big_spec = load_spec(SPEC, {'axes': {
+                    'model_mass_scale': {'low': 0.7, 'high': 1.3, 'num': 50},
+                    'disturbance_amplitude': {'low': 0.0, 'high': 0.1, 'num': 100},
+                    'integral_gain': [0.0, 1.0e5]}})
+                assert len(big_spec.trials) == BIG_STUDY
+                out = fresh()
+                big = common.time_once(lambda: run_trials(
+                    big_spec, out, big_spec.trials, session, options, workers=WORKERS,
+                    progress=False))
+        config = trial_config(spec.config, trials[0])
+        sweep = paper_sweep(config.robot, config.planner)
+        setup = common.median(common.time_once(
+            lambda: run_closed_loop(sweep, config.plant.timestep, config=config, terms=False))
+            for _ in range(5))
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+    ray_rate = common.median(figures['Ray, 2 CPUs'])
+    loop_rate = common.median(figures['plain loop, 1 core'])
+    projected = started + BIG_STUDY / ray_rate
+    common.print_table(
+        ['figure', 'median', 'range over repeats'],
+        [['Ray, 2 CPUs [trials/s]', f'{ray_rate:.2f}',
+          common.spread(figures['Ray, 2 CPUs'], '.2f')],
+         ['limit: plain loop, one core [trials/s]', f'{loop_rate:.2f}',
+          common.spread(figures['plain loop, 1 core'], '.2f')],
+         ['one trial in the plain loop [ms]', f'{1e3 / loop_rate:.1f}', ''],
+         ['  of which set-up: plant + controller models (one-step run) [ms]',
+          f'{1e3 * setup:.1f}', ''],
+         ['Ray start-up, local 2 CPUs, quiet (ray.init) [s]', f'{started:.2f}', ''],
+         ['Ray shutdown [s]', f'{stopped:.2f}', ''],
+         *[[f'engine overhead per trial, {label} [ms]', f'{1e3 * value:.3f}', '']
+           for label, value in overhead.items()],
+         [f'{BIG_STUDY:,}-trial study, projected: start-up + trials / rate [s]',
+          f'{projected:.0f}', ''],
+         *([[f'{BIG_STUDY:,}-trial study, run in full [s]', f'{big:.0f}', '']]
+           if big is not None else [])])
+    common.ratio_line('Ray 2 CPUs / plain loop 1 core (trials/s)',
+                      common.median(common.paired_ratios(figures['Ray, 2 CPUs'],
+                                                         figures['plain loop, 1 core'])),
+                      goal=GOAL)
+    label = f'{BIG_STUDY:,}-trial study ' + ('(run)' if big is not None else '(projected)')
+    common.goal_line(label, big if big is not None else projected, BIG_STUDY_LIMIT, 's')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
