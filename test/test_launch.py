@@ -243,14 +243,17 @@ def test_ctrl_c_while_a_node_starts_is_quiet(ros2_env, tmp_path, executable, sta
 
 @pytest.mark.parametrize('children', [1, len(NODES)])
 def test_ctrl_c_while_the_launcher_starts_is_quiet(ros2_env, tmp_path, children):
-    """Ctrl-C while the launcher starts its children: they end quietly, it says 130."""
+    """
+    Ctrl-C while the launcher starts its children: they end quietly, it says 130.
+
+    The run had not begun (the plant's t = 0 comes after its imports), however many of the
+    children were started when the signal landed.
+    """
     code, output = _interrupt(ros2_env, tmp_path, 'biped_launch',
                               lambda pid: len(_children(pid)) >= children)
     assert 'Traceback' not in output and 'KeyboardInterrupt' not in output, output
-    assert code in (0, 130), output
     assert 'did not end cleanly' not in output and 'died' not in output, output
-    if children < len(NODES):
-        assert code == 130, output     # interrupted before the set was up
+    assert code == 130, output
 
 
 def _interrupt(env: dict[str, str], tmp_path: Path, executable: str, ready) -> tuple[int, str]:

@@ -18,8 +18,8 @@ importing just ends), SIGKILL after 5 s, and SIGHUP from the kernel if the launc
 stop request that the children honour however often it comes, so a killed launcher still
 leaves a closed bag). Every child's exit status is checked: one that died or failed is named
 in one line, the launcher exits non-zero, and a bag whose recorder failed is never reported
-as written. Exit status: 0 done, 1 a child failed, 2 bad configuration, 130 interrupted while
-starting.
+as written. Exit status: 0 done, 1 a child failed, 2 bad configuration, 130 interrupted before
+the run began (the plant's t = 0).
 """
 
 from __future__ import annotations
@@ -40,6 +40,8 @@ from biped_control.cli.support import (
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, OneLineParser, UsageError)
 from biped_control.ros.graceful_stop import PARENT_DEATH_SIGNAL
 
+#: Line the plant logs when its run begins at t = 0: an interruption before it is exit 130.
+START_MARKER = 'starting at '
 #: Line the plant logs when it reaches `end_time` (the launcher waits for it).
 END_MARKER = 'end_time reached'
 #: Line the recorder logs once its subscriptions are in place.
@@ -62,6 +64,8 @@ class Child:
         maxlen=_TAIL_LINES))
     seen: threading.Event = field(default_factory=threading.Event)
     marker: str = ''
+    began: threading.Event = field(default_factory=threading.Event)
+    start_marker: str = ''
     stopped: bool = False     # the launch asked it to stop
 
     def forward(self, quiet: bool) -> None:
@@ -75,6 +79,8 @@ class Child:
             self.tail.append(line)
             if self.marker and self.marker in line:
                 self.seen.set()
+            if self.start_marker and self.start_marker in line:
+                self.began.set()
             if not quiet or any(key in line for key in _QUIET_KEEP):
                 print(f'[{self.name}] {line}', flush=True)
 
@@ -88,12 +94,13 @@ class Launch:
         self.quiet = quiet
         self._stopping = False
 
-    def start(self, name: str, module: str, args: list[str], marker: str = '') -> Child:
-        """Start `python -m module args` in its own process group."""
+    def start(self, name: str, module: str, args: list[str], marker: str = '',
+              start_marker: str = '') -> Child:
+        """Start `python -m module args` in its own process group; watch for the markers."""
         proc = subprocess.Popen([sys.executable, '-u', '-m', module, *args],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 start_new_session=True, preexec_fn=_die_with_parent)
-        child = Child(name, proc, marker=marker)
+        child = Child(name, proc, marker=marker, start_marker=start_marker)
         threading.Thread(target=child.forward, args=(self.quiet,), daemon=True).start()
         self.children.append(child)
         return child
@@ -232,23 +239,22 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
 
     launch = Launch(quiet=args.quiet)
     status = EXIT_OK
-    started = False
+    plant = None
     try:
         if record is not None:
             recorder = launch.start(RECORDER.executable, RECORDER.module,
                                     recorder_arguments(values), RECORDING_MARKER)
             while not (recorder.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
                 pass
-        plant = None
         for spec in NODES:
             if interrupted.is_set() or launch.dead():
                 break
+            is_plant = spec.executable == 'mujoco_plant'
             child = launch.start(spec.executable, spec.module,
                                  ['--ros-args', *node_ros_arguments(spec.executable, values,
                                                                     args.param)],
-                                 END_MARKER if spec.executable == 'mujoco_plant' else '')
-            plant = child if spec.executable == 'mujoco_plant' else plant
-        started = plant is not None
+                                 END_MARKER if is_plant else '', START_MARKER if is_plant else '')
+            plant = child if is_plant else plant
         while not interrupted.is_set():
             dead = launch.dead()
             if dead is not None:
@@ -267,8 +273,8 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
         status = EXIT_FAILURE
         names = ', '.join(f'{c.name} (exit code {c.proc.returncode})' for c in failed)
         print(f'biped_launch: error: {names} did not end cleanly', file=sys.stderr, flush=True)
-    if status == EXIT_OK and interrupted.is_set() and not started:
-        status = EXIT_INTERRUPTED
+    if status == EXIT_OK and interrupted.is_set() and not (plant and plant.began.is_set()):
+        status = EXIT_INTERRUPTED               # before the run began
     if record is not None:
         if status != EXIT_OK:
             print(f'[biped_launch] the recording in {record} is incomplete', file=sys.stderr,
