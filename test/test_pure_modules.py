@@ -20,9 +20,11 @@ PURE = [
     'biped_control.report.errors', 'biped_control.report.figures', 'biped_control.report.files',
     'biped_control.report.markdown', 'biped_control.report.parameters',
     'biped_control.report.run_info', 'biped_control.report.static_torques',
-    'biped_control.report.workspace_section',
+    'biped_control.report.workspace_section', 'biped_control.report.motion_frames',
+    'biped_control.report.motion_html', 'biped_control.contact', 'biped_control.free_joint',
     'biped_control.ros.scheduling', 'biped_control.ros.graceful_stop',
     'biped_sim.mjcf', 'biped_sim.plant', 'biped_sim.closed_loop', 'biped_sim.studies',
+    'biped_sim.render',
 ]
 
 _SCRIPT = '''
