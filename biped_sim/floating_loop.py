@@ -1,0 +1,167 @@
+"""
+The floating biped's closed loop without ROS: MuJoCo plant + whole-body QP + a motion.
+
+Per step k (the plant's timestep): MuJoCo's state at t_k is converted to Pinocchio's
+(:mod:`biped_control.free_joint`), the motion gives the task reference at t_k, the
+whole-body controller solves its QP, and its torques are applied for one ``mj_step`` — the
+order a lockstep pipeline would run in. Recorded per step: base pose, CoM (planned and
+actual), the contact wrenches MuJoCo measured (``mj_contactForce`` summed per foot, world
+axes), the ZMP of those and its margin inside the support polygon of the contact points,
+the planned wrenches and ZMP, the controller's cost. An optional push is a force at the
+torso for a while. A fall ends the run early, reported in one line.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from biped_control.config import LEGS, BipedConfig, load_config
+from biped_control.contact import (
+    MIN_NORMAL_FORCE, support_margin, support_polygon, zero_moment_point)
+from biped_control.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
+from biped_control.motions import Motion
+from biped_control.wholebody import WholeBodyController, WholeBodySettings
+from biped_sim.mjcf import load_model
+
+
+@dataclass(frozen=True)
+class Push:
+    """A force [N] (world axes) on the torso's centre of mass from `start` for `duration` s."""
+
+    force: np.ndarray
+    start: float
+    duration: float = 0.1
+
+
+@dataclass(frozen=True)
+class FloatingResult:
+    """Time series of one run (N rows, one per control step) and its figures."""
+
+    motion: str
+    t: np.ndarray                 # (N,) s
+    base_position: np.ndarray     # (N, 3) m, torso frame origin in the world
+    base_quaternion: np.ndarray   # (N, 4) torso orientation (w, x, y, z)
+    tilt: np.ndarray              # (N,) rad, torso z axis from the vertical
+    torso_height_ref: np.ndarray  # (N,) m
+    com: np.ndarray               # (N, 3) m, measured (MuJoCo's subtree CoM)
+    com_velocity: np.ndarray      # (N, 3) m/s, measured
+    com_ref: np.ndarray           # (N, 3) m
+    tau: np.ndarray               # (N, 10) N m, applied
+    wrenches: np.ndarray          # (N, 2, 6) measured force, moment about the sole origin
+    planned_wrenches: np.ndarray  # (N, 2, 6) the QP's, same layout
+    zmp: np.ndarray               # (N, 3) m, of the measured contact forces (NaN: none)
+    planned_zmp: np.ndarray       # (N, 3) m, of the QP's forces
+    margin: np.ndarray            # (N,) m, measured ZMP inside the support polygon
+    step_cost: np.ndarray         # (N,) s (wall), controller step, QP included
+    solved: np.ndarray            # (N,) bool, the QP's status was solved
+    fall: str | None              # the controller's fall line, None when the run ended upright
+
+    @property
+    def com_error(self) -> np.ndarray:
+        """Tracking error |com_ref - com| (N,) [m]."""
+        return np.linalg.norm(self.com_ref - self.com, axis=1)
+
+    def summary(self) -> str:
+        """One line of the run's figures (CoM error, ZMP margin, forces, cost, fall)."""
+        error = self.com_error
+        normal = self.wrenches[:, :, 2]
+        outcome = self.fall or 'upright'
+        return (f'{self.motion}: {self.t[-1] + self.t[1] - self.t[0]:.2f} s, CoM error rms '
+                f'{np.sqrt(np.mean(error ** 2)) * 1e3:.3f} mm max {error.max() * 1e3:.3f} mm, '
+                f'min ZMP margin {np.nanmin(self.margin) * 1e3:.2f} mm, foot normal force '
+                f'[{normal.min():.1f}, {normal.max():.1f}] N, controller median '
+                f'{np.median(self.step_cost) * 1e6:.0f} us, {outcome}')
+
+
+def _contact_wrenches(model: mujoco.MjModel, data: mujoco.MjData, feet: list[int],
+                      sites: list[int]) -> tuple[np.ndarray, list]:
+    """Per foot (2, 6) force and moment about its sole site; and (force, 0, point) per contact."""
+    wrenches = np.zeros((len(feet), 6))
+    points = []
+    local = np.zeros(6)
+    for i in range(data.ncon):
+        contact = data.contact[i]
+        mujoco.mj_contactForce(model, data, i, local)
+        force = contact.frame.reshape(3, 3).T @ local[:3]    # rows of frame: contact axes
+        for k, geom in enumerate(feet):
+            if geom in (contact.geom1, contact.geom2):
+                on_foot = force if contact.geom2 == geom else -force  # geom1 pushes geom2
+                arm = contact.pos - data.site_xpos[sites[k]]
+                wrenches[k, :3] += on_foot
+                wrenches[k, 3:] += np.cross(arm, on_foot)
+                points.append((on_foot, np.zeros(3), contact.pos.copy()))
+    return wrenches, points
+
+
+def run_floating(motion: Motion, *, duration: float | None = None,
+                 config: BipedConfig | None = None, settings: WholeBodySettings | None = None,
+                 push: Push | None = None) -> FloatingResult:
+    """
+    Simulate the floating biped doing `motion` for `duration` s (default: the motion's).
+
+    The plant starts at rest in the motion's start state. `config` defaults to the
+    package's ``biped.yaml`` with ``base: floating``. The run stops at the first fall.
+    """
+    import dataclasses
+    config = config or load_config()
+    description = dataclasses.replace(config.robot, base='floating')
+    model = load_model(description, timestep=config.plant.timestep,
+                       hard_stop_margin_deg=config.plant.hard_stop_margin_deg)
+    model.actuator_ctrllimited[:] = 1
+    model.actuator_ctrlrange[:] = (-description.joint_effort_limit,
+                                   description.joint_effort_limit)
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = pinocchio_to_mujoco(motion.start.q, np.zeros(model.nv))
+    mujoco.mj_forward(model, data)
+    controller = WholeBodyController(description, settings)
+    feet = [model.geom(f'{leg}_foot_geom').id for leg in LEGS]
+    sites = [model.site(f'{leg}_sole').id for leg in LEGS]
+    torso = model.body('torso').id
+    dt = model.opt.timestep
+    steps = int(round((duration if duration is not None else motion.duration) / dt))
+    rows: dict[str, list] = {key: [] for key in (
+        't', 'base_position', 'base_quaternion', 'tilt', 'torso_height_ref', 'com',
+        'com_velocity', 'com_ref', 'tau', 'wrenches', 'planned_wrenches', 'zmp',
+        'planned_zmp', 'margin', 'step_cost', 'solved')}
+    fall = None
+    for k in range(steps):
+        t = k * dt
+        mujoco.mj_step1(model, data)          # positions, velocities, contacts at t_k
+        q, v = mujoco_to_pinocchio(data.qpos, data.qvel)
+        com = data.subtree_com[0].copy()
+        rotation = data.xmat[torso].reshape(3, 3).copy()
+        base = data.qpos[:7].copy()
+        reference = motion.reference(t)
+        began = time.perf_counter()
+        report = controller.step(t, q, v, reference)
+        cost = time.perf_counter() - began
+        data.ctrl[:] = report.tau
+        data.xfrc_applied[torso, :3] = (push.force if push is not None and
+                                        push.start <= t < push.start + push.duration else 0.0)
+        mujoco.mj_step2(model, data)          # contact forces of t_k under tau_k, then t_k+1
+        wrenches, points = _contact_wrenches(model, data, feet, sites)
+        zmp, margin = np.full(3, np.nan), np.nan
+        if points and sum(f[2] for f, _, _ in points) > MIN_NORMAL_FORCE:
+            zmp = zero_moment_point(points)
+            polygon = support_polygon(np.array([p for _, _, p in points]))
+            if len(polygon) >= 3:
+                margin = support_margin(zmp, polygon)
+        for key, value in (
+                ('t', t), ('base_position', base[:3]), ('base_quaternion', base[3:]),
+                ('tilt', float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))),
+                ('torso_height_ref', reference.torso_height), ('com', com),
+                ('com_velocity', controller.data.vcom[0].copy()),
+                ('com_ref', reference.com), ('tau', report.tau), ('wrenches', wrenches),
+                ('planned_wrenches', report.wrenches), ('zmp', zmp),
+                ('planned_zmp', report.zmp), ('margin', margin), ('step_cost', cost),
+                ('solved', report.status == 'PROXQP_SOLVED')):
+            rows[key].append(value)
+        if report.fall is not None:
+            fall = report.fall
+            break
+    arrays = {key: np.array(value) for key, value in rows.items()}
+    return FloatingResult(motion=motion.name, fall=fall, **arrays)
