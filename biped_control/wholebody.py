@@ -33,7 +33,7 @@ import pinocchio as pin
 import proxsuite
 
 from biped_control.config import LEGS, RobotDescription
-from biped_control.contact import MIN_NORMAL_FORCE, zero_moment_point
+from biped_control.contact import MIN_NORMAL_FORCE, centre_of_pressure
 from biped_control.model import build_model
 from biped_control.structure import biped_structure, foot_structure
 
@@ -295,7 +295,7 @@ class WholeBodyController:
         for i, frame in enumerate(self.soles):
             arm = corners_world[i] - data.oMf[frame].translation
             wrenches[i, :3] = forces[i].sum(axis=0)
-            wrenches[i, 3:] = np.cross(arm, forces[i]).sum(axis=0)
+            wrenches[i, 3:] = _cross(arm, forces[i]).sum(axis=0)
         zmp = _planned_zmp(forces, corners_world)
         self._failed = 0 if status in _SOLVED else self._failed + 1
         fall = self._check_fall(t, q, reference, status)
@@ -339,10 +339,17 @@ def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
     return basis @ (basis.T @ target)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (n, 3) arrays (np.cross costs ten times more at this size)."""
+    return np.stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), axis=1)
+
+
 def _planned_zmp(forces: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """ZMP (3,) on z = 0 of point forces (.., 3) at points (.., 3); NaN when nothing pushes."""
     f = forces.reshape(-1, 3)
-    if not f[:, 2].sum() > MIN_NORMAL_FORCE:
+    total = f.sum(axis=0)
+    if not total[2] > MIN_NORMAL_FORCE:
         return np.full(3, np.nan)
-    return zero_moment_point([(force, np.zeros(3), point)
-                              for force, point in zip(f, corners.reshape(-1, 3))])
+    moment = _cross(corners.reshape(-1, 3), f).sum(axis=0)    # about the world origin
+    return centre_of_pressure(total, moment, np.zeros(3))

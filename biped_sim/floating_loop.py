@@ -13,6 +13,7 @@ torso for a while. A fall ends the run early, reported in one line.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -106,7 +107,6 @@ def run_floating(motion: Motion, *, duration: float | None = None,
     The plant starts at rest in the motion's start state. `config` defaults to the
     package's ``biped.yaml`` with ``base: floating``. The run stops at the first fall.
     """
-    import dataclasses
     config = config or load_config()
     description = dataclasses.replace(config.robot, base='floating')
     model = load_model(description, timestep=config.plant.timestep,
