@@ -3,14 +3,18 @@ Benchmark 8: the floating biped's whole-body controller: cost, push recovery, on
 
     python bench/bench_wholebody.py [--quick] [--repeats N]
 
+0. Every motion in MuJoCo (1 kHz): CoM tracking error (RMS, max), the measured ZMP's minimum
+   margin inside the support polygon, the measured contact forces (from t = 10 ms, once the
+   contacts carry the weight), torques, tilt, outcome.
 1. Controller cost per step, QP included: :meth:`WholeBodyController.step` replayed on the
    states of a closed-loop sway (in their order, so warm starts are as in the loop), against
    the fixed-base computed-torque step (``ComputedTorqueController.torque_into``) on states
    along the paper's sweep, interleaved; the ratio is the median of the per-repeat ratios.
 2. Push recovery while standing: the largest force [N] at the torso for 0.1 s, forward (+x)
    and sideways (+y), that the robot survives (no fall reported within 1.5 s), by bisection;
-   with the CoM velocity change it causes (impulse / mass, and the largest measured change).
-   Goal: a push that changes the CoM velocity by >= 0.3 m/s.
+   with the CoM velocity change it causes: impulse / mass (a free body's), and the largest
+   change measured in the run (the feet's friction acts during the push too). Goal: a push
+   that changes the CoM velocity by >= 0.3 m/s (checked on the measured change).
 3. Why the robot does not stand on one foot: the largest margin of the CoM inside one sole
    while both soles lie flat on the ground, the torso tilted < 10 deg and every joint inside
    its limits (SLSQP from random starts). Negative: the CoM cannot be brought over a foot
@@ -32,7 +36,7 @@ from biped_control.config import LEGS
 from biped_control.control import ComputedTorqueController, stack_state
 from biped_control.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
 from biped_control.model import build_model
-from biped_control.motions import make_motion
+from biped_control.motions import MOTION_NAMES, make_motion
 from biped_control.robot import Robot
 from biped_control.scenarios import paper_sweep
 from biped_control.wholebody import WholeBodyController
@@ -44,6 +48,9 @@ PUSH_START = 0.5        # s, after the soles settled
 PUSH_WATCH = 1.5        # s of standing after the push starts
 GOAL_DV = 0.3           # m/s, CoM velocity change of the survivable push
 TILT_LIMIT_DEG = 10.0
+#: s; the robot starts touching the ground unloaded: MuJoCo's soft contacts take the weight
+#: within 3 ms, sliding meanwhile (tangential / normal force at the friction limit).
+LOADED = 0.01
 
 
 def _sway_states(description, config, steps: int) -> list:
@@ -63,6 +70,25 @@ def _sway_states(description, config, steps: int) -> list:
         data.ctrl[:] = controller.step(t, q, v, reference).tau
         mujoco.mj_step(model, data)
     return states
+
+
+def motions(description) -> None:
+    """Section 0: each motion's figures."""
+    rows = []
+    for name in MOTION_NAMES:
+        run = run_floating(make_motion(name, description))
+        error = run.com_error
+        loaded = np.searchsorted(run.t, LOADED)
+        normal = run.wrenches[loaded:, :, 2]
+        tangential = np.linalg.norm(run.wrenches[loaded:, :, :2], axis=2)
+        rows.append((name, f'{run.t[-1] + 0.001:.1f}', f'{np.sqrt(np.mean(error ** 2)) * 1e3:.3f}',
+                     f'{error.max() * 1e3:.3f}', f'{np.nanmin(run.margin[1:]) * 1e3:.2f}',
+                     f'{normal.min():.1f} .. {normal.max():.1f}',
+                     f'{(tangential / normal).max():.3f}', f'{np.abs(run.tau).max():.2f}',
+                     f'{np.degrees(run.tilt).max():.2f}', run.fall or 'upright'))
+    common.print_table(['motion', 'T [s]', 'CoM rms [mm]', 'CoM max [mm]',
+                        'min ZMP margin [mm]', 'foot normal force [N]', 'max f_t / f_n',
+                        'max abs tau [N m]', 'max tilt [deg]', 'outcome'], rows)
 
 
 def cost(description, config, args) -> None:
@@ -137,8 +163,8 @@ def push_recovery(description, args) -> None:
         rows.append((label, f'{low:.0f}', f'{low * PUSH_DURATION / mass:.3f}',
                      f'{change:.3f}', f'{np.nanmin(run.margin[1:]) * 1e3:.2f}',
                      f'{high:.0f}: {fall}'))
-        common.goal_line(f'{label} survivable push, CoM velocity change (impulse / mass)',
-                         low * PUSH_DURATION / mass, GOAL_DV, 'm/s', higher_is_better=True)
+        common.goal_line(f'{label} survivable push, measured CoM velocity change', change,
+                         GOAL_DV, 'm/s', higher_is_better=True)
     common.print_table(['push, 0.1 s at the torso', 'largest survived [N]',
                         'impulse / mass [m/s]', 'max measured CoM dv [m/s]',
                         'min ZMP margin [mm]', 'smallest fall [N]: report'], rows)
@@ -199,11 +225,13 @@ def one_foot_reach(description, args) -> None:
 
 
 def main() -> None:
-    """Run the three sections."""
+    """Run the four sections."""
     args = common.parse_args(__doc__.splitlines()[1])
     common.print_header('Whole-body controller of the floating base', args)
     config = load_config()
     description = dataclasses.replace(config.robot, base='floating')
+    print('\n## 0. Motions')
+    motions(description)
     print('\n## 1. Controller cost per step (QP included)')
     cost(description, config, args)
     print('\n## 2. Push recovery while standing')
