@@ -12,9 +12,10 @@ Benchmark 8: the floating biped's whole-body controller: cost, push recovery, on
    along the paper's sweep, interleaved; the ratio is the median of the per-repeat ratios.
 2. Push recovery while standing: the largest force [N] at the torso for 0.1 s, forward (+x)
    and sideways (+y), that the robot survives (no fall reported within 1.5 s), by bisection;
-   with the CoM velocity change it causes: impulse / mass (a free body's), and the largest
-   change measured in the run (the feet's friction acts during the push too). Goal: a push
-   that changes the CoM velocity by >= 0.3 m/s (checked on the measured change).
+   with the CoM velocity change it causes: impulse / mass (a free body's), the change
+   measured at the push's end (the feet's friction acts during the push too), and the
+   largest change after it began. Goal: a push that changes the CoM velocity by >= 0.3 m/s
+   (checked on the change measured at the push's end).
 3. Why the robot does not stand on one foot: the largest margin of the CoM inside one sole
    while both soles lie flat on the ground, the torso tilted < 10 deg and every joint inside
    its limits (SLSQP from random starts). Negative: the CoM cannot be brought over a foot
@@ -46,11 +47,13 @@ from biped_sim.mjcf import load_model
 PUSH_DURATION = 0.1     # s
 PUSH_START = 0.5        # s, after the soles settled
 PUSH_WATCH = 1.5        # s of standing after the push starts
+QUICK_PUSH_WATCH = 0.5  # s, the same in --quick mode
 GOAL_DV = 0.3           # m/s, CoM velocity change of the survivable push
 TILT_LIMIT_DEG = 10.0
 #: s; the robot starts touching the ground unloaded: MuJoCo's soft contacts take the weight
 #: within 3 ms, sliding meanwhile (tangential / normal force at the friction limit).
 LOADED = 0.01
+QUICK_MOTION = 1.0       # s of each motion in --quick mode
 
 
 def _sway_states(description, config, steps: int) -> list:
@@ -72,11 +75,12 @@ def _sway_states(description, config, steps: int) -> list:
     return states
 
 
-def motions(description) -> None:
-    """Section 0: each motion's figures."""
+def motions(description, args) -> None:
+    """Section 0: each motion's figures (quick: its first QUICK_MOTION seconds)."""
     rows = []
     for name in MOTION_NAMES:
-        run = run_floating(make_motion(name, description))
+        run = run_floating(make_motion(name, description),
+                           duration=QUICK_MOTION if args.quick else None)
         error = run.com_error
         loaded = np.searchsorted(run.t, LOADED)
         normal = run.wrenches[loaded:, :, 2]
@@ -131,9 +135,9 @@ def cost(description, config, args) -> None:
                       detail=f'{steps} states, {repeats} repeats')
 
 
-def _push_outcome(description, direction: np.ndarray, force: float):
+def _push_outcome(description, direction: np.ndarray, force: float, watch: float):
     motion = make_motion('stand', description)
-    return run_floating(motion, duration=PUSH_START + PUSH_WATCH,
+    return run_floating(motion, duration=PUSH_START + watch,
                         push=Push(force=force * direction, start=PUSH_START,
                                   duration=PUSH_DURATION))
 
@@ -141,33 +145,35 @@ def _push_outcome(description, direction: np.ndarray, force: float):
 def push_recovery(description, args) -> None:
     """Section 2: the largest survivable push forward and sideways, by bisection."""
     mass = pin.computeTotalMass(build_model(description))
-    resolution = 10.0 if args.quick else 1.0        # N
+    resolution = 40.0 if args.quick else 1.0        # N
+    watch = QUICK_PUSH_WATCH if args.quick else PUSH_WATCH
     rows = []
     for label, direction in (('forward (+x)', np.array([1.0, 0.0, 0.0])),
                              ('sideways (+y)', np.array([0.0, 1.0, 0.0]))):
         low, high = 0.0, 50.0
-        while _push_outcome(description, direction, high).fall is None:
+        fall = _push_outcome(description, direction, high, watch).fall
+        while fall is None:
             low, high = high, 2.0 * high
-        fall = _push_outcome(description, direction, high).fall
+            fall = _push_outcome(description, direction, high, watch).fall
         while high - low > resolution:
             middle = 0.5 * (low + high)
-            outcome = _push_outcome(description, direction, middle).fall
+            outcome = _push_outcome(description, direction, middle, watch).fall
             if outcome is None:
                 low = middle
             else:
                 high, fall = middle, outcome
-        run = _push_outcome(description, direction, low)
-        before = np.searchsorted(run.t, PUSH_START)
-        change = np.linalg.norm(run.com_velocity[before:, :2] - run.com_velocity[before, :2],
-                                axis=1).max()
+        run = _push_outcome(description, direction, low, watch)
+        before, after = np.searchsorted(run.t, (PUSH_START, PUSH_START + PUSH_DURATION))
+        change = np.linalg.norm(run.com_velocity[:, :2] - run.com_velocity[before, :2], axis=1)
         rows.append((label, f'{low:.0f}', f'{low * PUSH_DURATION / mass:.3f}',
-                     f'{change:.3f}', f'{np.nanmin(run.margin[1:]) * 1e3:.2f}',
-                     f'{high:.0f}: {fall}'))
-        common.goal_line(f'{label} survivable push, measured CoM velocity change', change,
-                         GOAL_DV, 'm/s', higher_is_better=True)
+                     f'{change[after]:.3f}', f'{change[before:].max():.3f}',
+                     f'{np.nanmin(run.margin[1:]) * 1e3:.2f}', f'{high:.0f}: {fall}'))
+        common.goal_line(f'{label} survivable push, CoM velocity change at its end',
+                         change[after], GOAL_DV, 'm/s', higher_is_better=True)
     common.print_table(['push, 0.1 s at the torso', 'largest survived [N]',
-                        'impulse / mass [m/s]', 'max measured CoM dv [m/s]',
-                        'min ZMP margin [mm]', 'smallest fall [N]: report'], rows)
+                        'impulse / mass [m/s]', 'CoM dv at its end [m/s]',
+                        'max CoM dv after it [m/s]', 'min ZMP margin [mm]',
+                        'smallest fall [N]: report'], rows)
 
 
 def one_foot_reach(description, args) -> None:
@@ -231,7 +237,7 @@ def main() -> None:
     config = load_config()
     description = dataclasses.replace(config.robot, base='floating')
     print('\n## 0. Motions')
-    motions(description)
+    motions(description, args)
     print('\n## 1. Controller cost per step (QP included)')
     cost(description, config, args)
     print('\n## 2. Push recovery while standing')

@@ -106,8 +106,8 @@ def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
                                    rtol=0.0, atol=1e-5)
 
 
-def test_standing_still_drifts_less_than_a_millimetre(runs):
-    """Standing 5 s: CoM and base move < 1 mm after the soles settled; it stays upright."""
+def test_standing_still_drifts_less_than_a_millimetre(runs, description):
+    """Standing 5 s: CoM and base move < 1 mm after the soles settled; the feet carry m g."""
     run = runs['stand']
     assert run.fall is None and run.t[-1] >= STAND_TIME - 0.002
     settled = np.searchsorted(run.t, SETTLE_TIME)
@@ -115,6 +115,11 @@ def test_standing_still_drifts_less_than_a_millimetre(runs):
         drift = np.linalg.norm(series[settled:] - series[settled], axis=1).max()
         assert drift < 1e-3, drift
     assert np.degrees(run.tilt).max() < 0.1
+    # At rest MuJoCo's contacts carry the weight, half on each foot.
+    weight = pin.computeTotalMass(WholeBodyController(description).model) * description.gravity
+    np.testing.assert_allclose(run.wrenches[-1, :, :3].sum(axis=0), [0.0, 0.0, weight],
+                               rtol=0.0, atol=1e-3 * weight)
+    np.testing.assert_allclose(run.wrenches[-1, :, 2], 0.5 * weight, rtol=1e-3)
 
 
 @pytest.mark.parametrize('name', MOTION_NAMES)
