@@ -11,6 +11,10 @@ one core running the very same trials in a plain loop in this process
 repeat, timed on the wall clock (parallel work is what is measured); the ratio is the median
 of the per-repeat ratios of trials per second. Goal: >= 1.8 on this machine's two cores.
 
+Wall time on a shared machine also counts the time other processes hold the cores, so the
+CPU time per trial in a worker (two running at once) and in the plain loop is measured too:
+two workers on two idle cores would run 2 x plain / worker times the plain loop's rate.
+
 Also measured: Ray's start-up and shutdown (``ray.init`` of a local 2-CPU Ray, quietly, and
 ``ray.shutdown``), the engine's overhead per trial (trials that do nothing, batched and one
 task each), the cost of one trial's set-up (plant and controller models) and of its loop, and
@@ -43,6 +47,15 @@ def _add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='trials per timed study (default 24 quick, 120 full)')
     parser.add_argument('--ten-thousand', action='store_true',
                         help='also run a 10,000-trial study in full and time it')
+
+
+def _cpu_per_trial(spec, trials) -> float:
+    """Run `trials` one after another; return this process's CPU time per trial [s]."""
+    from biped_sim.study.trials import EngineOptions, run_trial
+    start = time.process_time()
+    for trial in trials:
+        run_trial(spec, trial, EngineOptions())
+    return (time.process_time() - start) / len(trials)
 
 
 def _no_work(_spec, _trial, _options) -> dict:
@@ -109,6 +122,15 @@ def main(argv: list[str] | None = None) -> int:
                     spec_b, out, empty_trials, session, options, workers=WORKERS,
                     metrics=_no_work, progress=False))
                 overhead[label] = seconds / EMPTY_TRIALS
+            # CPU time per trial in a worker (two at once) and in this process: the engine's
+            # cost where wall time also counts other processes holding the cores.
+            import ray
+            measure = ray.remote(num_cpus=1)(_cpu_per_trial)
+            half = len(trials) // 2
+            cpu = common.interleave({
+                'worker': lambda: common.median(ray.get(
+                    [measure.remote(spec, trials[:half]), measure.remote(spec, trials[half:])])),
+                'plain': lambda: _cpu_per_trial(spec, trials[:half])}, repeats, warmup=0)
             big = None
             if args.ten_thousand:
                 big_spec = load_spec(SPEC, {'axes': {
@@ -131,6 +153,9 @@ def main(argv: list[str] | None = None) -> int:
     ray_rate = common.median(figures['Ray, 2 CPUs'])
     loop_rate = common.median(figures['plain loop, 1 core'])
     projected = started + BIG_STUDY / ray_rate
+    worker_cpu, plain_cpu = common.median(cpu['worker']), common.median(cpu['plain'])
+    # On two idle cores: two workers, each at its CPU time per trial.
+    idle_rate = WORKERS / worker_cpu
     common.print_table(
         ['figure', 'median', 'range over repeats'],
         [['Ray, 2 CPUs [trials/s]', f'{ray_rate:.2f}',
@@ -140,18 +165,27 @@ def main(argv: list[str] | None = None) -> int:
          ['one trial in the plain loop [ms]', f'{1e3 / loop_rate:.1f}', ''],
          ['  of which set-up: plant + controller models (one-step run) [ms]',
           f'{1e3 * setup:.1f}', ''],
+         ['CPU time per trial in a Ray worker, two at once [ms]', f'{1e3 * worker_cpu:.1f}',
+          common.spread([1e3 * x for x in cpu['worker']], '.1f')],
+         ['CPU time per trial in the plain loop [ms]', f'{1e3 * plain_cpu:.1f}',
+          common.spread([1e3 * x for x in cpu['plain']], '.1f')],
          ['Ray start-up, local 2 CPUs, quiet (ray.init) [s]', f'{started:.2f}', ''],
          ['Ray shutdown [s]', f'{stopped:.2f}', ''],
          *[[f'engine overhead per trial, {label} [ms]', f'{1e3 * value:.3f}', '']
            for label, value in overhead.items()],
          [f'{BIG_STUDY:,}-trial study, projected: start-up + trials / rate [s]',
           f'{projected:.0f}', ''],
+         [f'{BIG_STUDY:,}-trial study on two idle cores: start-up + trials x CPU per trial / 2 '
+          '[s]', f'{started + BIG_STUDY / idle_rate:.0f}', ''],
          *([[f'{BIG_STUDY:,}-trial study, run in full [s]', f'{big:.0f}', '']]
            if big is not None else [])])
     common.ratio_line('Ray 2 CPUs / plain loop 1 core (trials/s)',
                       common.median(common.paired_ratios(figures['Ray, 2 CPUs'],
                                                          figures['plain loop, 1 core'])),
-                      goal=GOAL)
+                      goal=GOAL, detail=f'wall clock, load average {os.getloadavg()[0]:.2f}')
+    common.ratio_line('Ray 2 CPUs / plain loop 1 core on idle cores (trials/s)',
+                      WORKERS * common.median(common.paired_ratios(cpu['plain'], cpu['worker'])),
+                      goal=GOAL, detail='2 x plain CPU time / worker CPU time per trial')
     label = f'{BIG_STUDY:,}-trial study ' + ('(run)' if big is not None else '(projected)')
     common.goal_line(label, big if big is not None else projected, BIG_STUDY_LIMIT, 's')
     return 0

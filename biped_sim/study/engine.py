@@ -87,10 +87,16 @@ def ray_session(out_dir: Path, address: str | None = None,
     """
     os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
     local = address is None
-    if local:
+    if local or address.split(':')[0] in ('127.0.0.1', 'localhost'):
         # Ray binds its servers to the node's address; this makes the node 127.0.0.1 (its
-        # setting for single-machine Ray), so nothing listens beyond this machine.
+        # setting for single-machine Ray), so nothing listens beyond this machine (and a
+        # driver joins a cluster on this machine's loopback address there).
         os.environ['RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER'] = '0'
+    if not local and 'RAY_AUTH_MODE' not in os.environ and (
+            'RAY_AUTH_TOKEN' in os.environ or (Path.home() / '.ray' / 'auth_token').exists()):
+        # A cluster started by `ray start` asks for its token (Ray's default); a client sends
+        # the one it has only when told to.
+        os.environ['RAY_AUTH_MODE'] = 'token'
     import ray
     start = time.perf_counter()
     temp, inside = (None, True)
