@@ -23,7 +23,8 @@ from biped_control import load_config
 from biped_control.config import LEGS
 from biped_control.contact import centre_of_pressure
 from biped_control.motions import MOTION_NAMES, MotionError, make_motion
-from biped_control.wholebody import WholeBodyController, torso_tilt
+from biped_control.wholebody import (
+    WholeBodyController, WholeBodySettings, pd_gains, torso_tilt)
 from biped_sim.floating_loop import Push, run_floating
 
 STAND_TIME = 5.0        # s
@@ -106,13 +107,48 @@ def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
                                    rtol=0.0, atol=1e-5)
 
 
+def test_a_lifted_foot_follows_its_swing_task_and_carries_nothing(description):
+    """
+    Left foot lifted: no force on it, the stance sole still, the lifted one follows its PD.
+
+    It accelerates towards a target 5 mm above or below it, with at least half of what its
+    PD asks. The CoM and torso tasks are weighted down: with the CoM beside the stance foot they
+    would rightly win over the swing foot (the stance foot's CoP bounds the whole body's
+    moment, so the swing foot gets part of its acceleration only).
+    """
+    controller = WholeBodyController(description, WholeBodySettings(com_weight=1e-6,
+                                                                    torso_weight=1e-6))
+    model, data = controller.model, controller.model.createData()
+    motion = make_motion('squat', description)
+    q, v = motion.start.q, np.zeros(16)
+    kp, _ = pd_gains(controller.settings.foot_hz, controller.settings.damping_ratio)
+    frames = [model.getFrameId(f'{leg}_sole') for leg in LEGS]
+    world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    for offset in (0.005, -0.005):
+        reference = motion.reference(0.0)
+        left = reference.feet[1]
+        target = dataclasses.replace(left, position=left.position + [0.0, 0.0, offset])
+        reference = dataclasses.replace(reference, contact=(True, False),
+                                        feet=(reference.feet[0], target))
+        report = controller.step(0.0, q, v, reference)
+        assert report.status == 'PROXQP_SOLVED'
+        np.testing.assert_array_equal(report.wrenches[1], 0.0)
+        assert report.wrenches[0, 2] > 0.0
+        pin.forwardKinematics(model, data, q, v, report.acceleration)
+        pin.updateFramePlacements(model, data)
+        lifted = pin.getFrameClassicalAcceleration(model, data, frames[1], world).linear
+        standing = pin.getFrameClassicalAcceleration(model, data, frames[0], world).vector
+        assert np.sign(lifted[2]) == np.sign(offset)
+        assert 0.5 * kp * abs(offset) < abs(lifted[2]) <= 1.01 * kp * abs(offset), lifted
+        np.testing.assert_allclose(standing, 0.0, atol=1e-6)
+
+
 def test_standing_still_drifts_less_than_a_millimetre(runs, description):
-    """Standing 5 s: CoM and base move < 1 mm after the soles settled; the feet carry m g."""
+    """Standing 5 s: CoM and base move < 1 mm (the soles' sink included); the feet carry m g."""
     run = runs['stand']
     assert run.fall is None and run.t[-1] >= STAND_TIME - 0.002
-    settled = np.searchsorted(run.t, SETTLE_TIME)
     for series in (run.com, run.base_position):
-        drift = np.linalg.norm(series[settled:] - series[settled], axis=1).max()
+        drift = np.linalg.norm(series - series[0], axis=1).max()
         assert drift < 1e-3, drift
     assert np.degrees(run.tilt).max() < 0.1
     # At rest MuJoCo's contacts carry the weight, half on each foot.
