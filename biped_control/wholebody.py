@@ -196,7 +196,8 @@ class WholeBodyController:
         Solve the step's QP at state (q (17,), v (16,)) for `reference`; never raises on a fall.
 
         `t` [s] only labels the fall line. After a fall the QP is still solved and its torques
-        returned: the caller decides whether to stop.
+        returned: the caller decides whether to stop. A QP that ProxQP did not solve (see
+        ``status``) returns the torques of its last iterate, clipped to the effort limit.
         """
         model, data, s = self.model, self.data, self.settings
         nv = model.nv

@@ -66,17 +66,6 @@ class FloatingResult:
         """Tracking error |com_ref - com| (N,) [m]."""
         return np.linalg.norm(self.com_ref - self.com, axis=1)
 
-    def summary(self) -> str:
-        """One line of the run's figures (CoM error, ZMP margin, forces, cost, fall)."""
-        error = self.com_error
-        normal = self.wrenches[:, :, 2]
-        outcome = self.fall or 'upright'
-        return (f'{self.motion}: {self.t[-1] + self.t[1] - self.t[0]:.2f} s, CoM error rms '
-                f'{np.sqrt(np.mean(error ** 2)) * 1e3:.3f} mm max {error.max() * 1e3:.3f} mm, '
-                f'min ZMP margin {np.nanmin(self.margin) * 1e3:.2f} mm, foot normal force '
-                f'[{normal.min():.1f}, {normal.max():.1f}] N, controller median '
-                f'{np.median(self.step_cost) * 1e6:.0f} us, {outcome}')
-
 
 def _contact_wrenches(model: mujoco.MjModel, data: mujoco.MjData, feet: list[int],
                       sites: list[int]) -> tuple[np.ndarray, list]:
