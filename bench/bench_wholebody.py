@@ -41,12 +41,12 @@ from biped_control.motions import MOTION_NAMES, make_motion
 from biped_control.robot import Robot
 from biped_control.scenarios import paper_sweep
 from biped_control.wholebody import WholeBodyController
-from biped_sim.floating_loop import Push, run_floating
+from biped_sim.floating_loop import run_floating
 from biped_sim.mjcf import load_model
+from biped_sim.push_recovery import (
+    DIRECTIONS, PUSH_DURATION, PUSH_START, PUSH_WATCH, largest_survivable_push,
+    velocity_change)
 
-PUSH_DURATION = 0.1     # s
-PUSH_START = 0.5        # s, after the soles settled
-PUSH_WATCH = 1.5        # s of standing after the push starts
 QUICK_PUSH_WATCH = 0.5  # s, the same in --quick mode
 GOAL_DV = 0.3           # m/s, CoM velocity change of the survivable push
 TILT_LIMIT_DEG = 10.0
@@ -135,39 +135,22 @@ def cost(description, config, args) -> None:
                       detail=f'{steps} states, {repeats} repeats')
 
 
-def _push_outcome(description, direction: np.ndarray, force: float, watch: float):
-    motion = make_motion('stand', description)
-    return run_floating(motion, duration=PUSH_START + watch,
-                        push=Push(force=force * direction, start=PUSH_START,
-                                  duration=PUSH_DURATION))
-
-
 def push_recovery(description, args) -> None:
     """Section 2: the largest survivable push forward and sideways, by bisection."""
     mass = pin.computeTotalMass(build_model(description))
     resolution = 40.0 if args.quick else 1.0        # N
     watch = QUICK_PUSH_WATCH if args.quick else PUSH_WATCH
     rows = []
-    for label, direction in (('forward (+x)', np.array([1.0, 0.0, 0.0])),
-                             ('sideways (+y)', np.array([0.0, 1.0, 0.0]))):
-        low, high = 0.0, 50.0
-        fall = _push_outcome(description, direction, high, watch).fall
-        while fall is None:
-            low, high = high, 2.0 * high
-            fall = _push_outcome(description, direction, high, watch).fall
-        while high - low > resolution:
-            middle = 0.5 * (low + high)
-            outcome = _push_outcome(description, direction, middle, watch).fall
-            if outcome is None:
-                low = middle
-            else:
-                high, fall = middle, outcome
-        run = _push_outcome(description, direction, low, watch)
+    for label, axis in (('forward (+x)', 'forward'), ('sideways (+y)', 'sideways')):
+        bound = largest_survivable_push(description, DIRECTIONS[axis], resolution=resolution,
+                                        watch=watch)
+        run, low = bound.survived_run, bound.survived
         before, after = np.searchsorted(run.t, (PUSH_START, PUSH_START + PUSH_DURATION))
-        change = np.linalg.norm(run.com_velocity[:, :2] - run.com_velocity[before, :2], axis=1)
+        change = velocity_change(run)
         rows.append((label, f'{low:.0f}', f'{low * PUSH_DURATION / mass:.3f}',
                      f'{change[after]:.3f}', f'{change[before:].max():.3f}',
-                     f'{np.nanmin(run.margin[1:]) * 1e3:.2f}', f'{high:.0f}: {fall}'))
+                     f'{np.nanmin(run.margin[1:]) * 1e3:.2f}',
+                     f'{bound.fatal:.0f}: {bound.fall}'))
         common.goal_line(f'{label} survivable push, CoM velocity change at its end',
                          change[after], GOAL_DV, 'm/s', higher_is_better=True)
     common.print_table(['push, 0.1 s at the torso', 'largest survived [N]',

@@ -14,11 +14,13 @@ torso for a while. A fall ends the run early, reported in one line.
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from tqdm import tqdm
 
 from biped_control.config import LEGS, BipedConfig, load_config
 from biped_control.contact import (
@@ -46,6 +48,7 @@ class FloatingResult:
     t: np.ndarray                 # (N,) s
     base_position: np.ndarray     # (N, 3) m, torso frame origin in the world
     base_quaternion: np.ndarray   # (N, 4) torso orientation (w, x, y, z)
+    qpos: np.ndarray              # (N, 7 + 10) MuJoCo's positions: base pose, joints [rad]
     tilt: np.ndarray              # (N,) rad, torso z axis from the vertical
     torso_height_ref: np.ndarray  # (N,) m
     com: np.ndarray               # (N, 3) m, measured (MuJoCo's subtree CoM)
@@ -89,12 +92,13 @@ def _contact_wrenches(model: mujoco.MjModel, data: mujoco.MjData, feet: list[int
 
 def run_floating(motion: Motion, *, duration: float | None = None,
                  config: BipedConfig | None = None, settings: WholeBodySettings | None = None,
-                 push: Push | None = None) -> FloatingResult:
+                 push: Push | None = None, progress: bool = False) -> FloatingResult:
     """
     Simulate the floating biped doing `motion` for `duration` s (default: the motion's).
 
     The plant starts at rest in the motion's start state. `config` defaults to the
     package's ``biped.yaml`` with ``base: floating``. The run stops at the first fall.
+    `progress` shows a progress bar on stderr where it is a terminal.
     """
     config = config or load_config()
     description = dataclasses.replace(config.robot, base='floating')
@@ -113,17 +117,20 @@ def run_floating(motion: Motion, *, duration: float | None = None,
     dt = model.opt.timestep
     steps = int(round((duration if duration is not None else motion.duration) / dt))
     rows: dict[str, list] = {key: [] for key in (
-        't', 'base_position', 'base_quaternion', 'tilt', 'torso_height_ref', 'com',
+        't', 'base_position', 'base_quaternion', 'qpos', 'tilt', 'torso_height_ref', 'com',
         'com_velocity', 'com_ref', 'tau', 'wrenches', 'planned_wrenches', 'zmp',
         'planned_zmp', 'margin', 'step_cost', 'solved')}
     fall = None
+    bar = tqdm(total=steps, unit='step', desc=motion.name, file=sys.stderr,
+               disable=not (progress and sys.stderr.isatty()), mininterval=0.5)
     for k in range(steps):
         t = k * dt
         mujoco.mj_step1(model, data)          # positions, velocities, contacts at t_k
         q, v = mujoco_to_pinocchio(data.qpos, data.qvel)
         com = data.subtree_com[0].copy()
         rotation = data.xmat[torso].reshape(3, 3).copy()
-        base = data.qpos[:7].copy()
+        qpos = data.qpos.copy()
+        base = qpos[:7]
         reference = motion.reference(t)
         began = time.perf_counter()
         report = controller.step(t, q, v, reference)
@@ -141,6 +148,7 @@ def run_floating(motion: Motion, *, duration: float | None = None,
                 margin = support_margin(zmp, polygon)
         for key, value in (
                 ('t', t), ('base_position', base[:3]), ('base_quaternion', base[3:]),
+                ('qpos', qpos),
                 ('tilt', float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))),
                 ('torso_height_ref', reference.torso_height), ('com', com),
                 ('com_velocity', controller.data.vcom[0].copy()),
@@ -149,8 +157,10 @@ def run_floating(motion: Motion, *, duration: float | None = None,
                 ('planned_zmp', report.zmp), ('margin', margin), ('step_cost', cost),
                 ('solved', report.status == 'PROXQP_SOLVED')):
             rows[key].append(value)
+        bar.update()
         if report.fall is not None:
             fall = report.fall
             break
+    bar.close()
     arrays = {key: np.array(value) for key, value in rows.items()}
     return FloatingResult(motion=motion.name, fall=fall, **arrays)
