@@ -9,7 +9,10 @@ frames the legs' whole workspace, so that every frame of every run is drawn at o
 (the recorded `joint_states` sampled at the video's frame rate by stamp) into an MP4 with the
 sim time and the plan's phase written in the top-left corner; :func:`write_still` draws one
 pose. :func:`write_motion_media` writes both for a report and says in one line when there is
-no OpenGL context to render with.
+no OpenGL context to render with. A floating-base model is drawn from MuJoCo's whole ``qpos``
+(base pose and joints, :meth:`MotionRenderer.render_qpos`) from :func:`floating_view`, a
+camera above the ground that follows the base horizontally; :func:`write_video` encodes any
+sequence of frames.
 
 The OpenGL backend is ``MUJOCO_GL`` (``egl``, ``osmesa`` or ``glfw``), ``egl`` where it is
 unset, and is chosen when a renderer is made. (``mujoco.Renderer`` takes the backend MuJoCo
@@ -23,7 +26,7 @@ import importlib
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import mujoco
 import numpy as np
@@ -50,6 +53,10 @@ _CRF_QUALITY = 8                 # imageio's 0..10 quality of the H.264 stream
 #: MUJOCO_GL value -> the MuJoCo module whose GLContext makes an offscreen context.
 _GL_BACKENDS = {'egl': 'mujoco.egl', 'osmesa': 'mujoco.osmesa', 'glfw': 'mujoco.glfw'}
 _DEFAULT_GL = 'egl'
+#: Camera distance of the floating robot's view / that of the view framing its start pose:
+#: room for the torso to lean and move before it leaves the picture.
+_FLOATING_ROOM = 1.5
+_FLOATING_ELEVATION = -20.0      # deg: from above, the ground under the soles in view
 
 
 class RenderUnavailable(RuntimeError):
@@ -139,11 +146,31 @@ class MotionRenderer:
         self.camera.distance = view.distance
         self.camera.azimuth = view.azimuth
         self.camera.elevation = view.elevation
+        self._lookat = np.array(view.lookat, dtype=float)
         self._font = ImageFont.load_default(size=max(10, round(_TEXT_SIZE * height)))
 
     def render(self, q: np.ndarray) -> np.ndarray:
         """Return the image of the robot at `q` (n,) [rad] on the backdrop."""
         self.data.qpos[self._joints] = q
+        return self._draw()
+
+    def render_qpos(self, qpos: np.ndarray, shift: np.ndarray | None = None) -> np.ndarray:
+        """
+        Return the image of the model at MuJoCo positions `qpos` (nq,) (a free joint's too).
+
+        The camera looks at its view's point moved by `shift` (3,) [m] for this image only
+        (a camera that follows the robot).
+        """
+        self.data.qpos[:] = qpos
+        if shift is not None:
+            self.camera.lookat[:] = self._lookat + shift
+        try:
+            return self._draw()
+        finally:
+            self.camera.lookat[:] = self._lookat
+
+    def _draw(self) -> np.ndarray:
+        """Render the model at ``data.qpos`` at rest and read the image back."""
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self._gl.make_current()
@@ -183,26 +210,54 @@ class MotionRenderer:
 def write_motion_video(path: Path, frames: MotionFrames, renderer: MotionRenderer, *,
                        progress: bool = False) -> Path:
     """Encode every frame of `frames` into an H.264 MP4 at `path` (atomically)."""
+    return write_video(path, len(frames), frames.fps, renderer.size,
+                       lambda k: renderer.frame(frames, k), progress=progress)
+
+
+def write_video(path: Path, count: int, fps: float, size: tuple[int, int],
+                draw: Callable[[int], np.ndarray], *, progress: bool = False) -> Path:
+    """Encode frames ``draw(0) .. draw(count - 1)`` of `size` into an H.264 MP4 (atomically)."""
     import imageio_ffmpeg
 
     def encode(tmp: Path) -> None:
         # The temporary name has no .mp4 extension, so the container is named for ffmpeg.
-        writer = imageio_ffmpeg.write_frames(str(tmp), renderer.size, fps=frames.fps,
+        writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps,
                                              codec='libx264', quality=_CRF_QUALITY,
                                              macro_block_size=16, output_params=['-f', 'mp4'])
         writer.send(None)
-        bar = tqdm(total=len(frames), unit='frame', desc=f'rendering {path.name}',
+        bar = tqdm(total=count, unit='frame', desc=f'rendering {path.name}',
                    file=sys.stderr, disable=not (progress and sys.stderr.isatty()),
                    mininterval=0.5)
         try:
-            for k in range(len(frames)):
-                writer.send(np.ascontiguousarray(renderer.frame(frames, k)))
+            for k in range(count):
+                writer.send(np.ascontiguousarray(draw(k)))
                 bar.update()
         finally:
             bar.close()
             writer.close()
 
     return write_atomic(path, encode)
+
+
+def floating_view(description: RobotDescription, qpos: np.ndarray) -> CameraView:
+    """
+    Return a camera (world axes) on the floating robot at MuJoCo positions `qpos` and the ground.
+
+    It frames the robot's pose as :func:`pose_view` does, from farther away (room for the
+    torso to move) and from above, so that the ground around the soles is in view.
+    """
+    qpos = np.asarray(qpos, dtype=float)
+    pose = pose_view(description, qpos[7:])      # torso frame: moved to the base's place
+    return CameraView(lookat=pose.lookat + qpos[:3], distance=_FLOATING_ROOM * pose.distance,
+                      azimuth=pose.azimuth, elevation=_FLOATING_ELEVATION, fovy=pose.fovy)
+
+
+def follow_shifts(base_positions: Sequence[np.ndarray]) -> np.ndarray:
+    """Camera shifts (F, 3) [m] that follow the base horizontally from its first position."""
+    base = np.asarray(base_positions, dtype=float)
+    shifts = base - base[0]
+    shifts[:, 2] = 0.0          # the ground stays where it is in the picture
+    return shifts
 
 
 def still_pose(description: RobotDescription) -> np.ndarray:
