@@ -24,6 +24,7 @@ console_scripts = [
     'biped_urdf = biped_control.cli.urdf:main',
     'biped_report = biped_sim.report_cli:main',
     'biped_study = biped_sim.study_cli:main',
+    'biped_floating = biped_sim.floating_cli:main',
 ]
 
 
