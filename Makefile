@@ -4,8 +4,10 @@
 #   make test    the test suite (creates .venv first if needed)
 #   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
 #   make study   a parameter study on Ray: the paper's mismatch x disturbance grid (STUDY_SPEC=...)
+#   make floating   the floating biped's sway and squat in process: figures, report, videos
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
 #   make readme-motion   docs/figures/motion.gif and robot.png from the newest demo run
+#   make readme-floating   docs/figures/floating_sway.gif and its ZMP figure (make floating)
 #   make clean   remove .venv and build artefacts (runs/ is kept)
 #
 # Python 3.12 is found by tools/find_python312.sh (override: make venv PYTHON=/path/to/python3.12).
@@ -55,7 +57,7 @@ endif
 RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
-.PHONY: help venv demo test bench study clean ros2-tools readme-motion
+.PHONY: help venv demo test bench study floating clean ros2-tools readme-motion readme-floating
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -119,6 +121,17 @@ study: venv
 	$(VENV)/bin/biped_study $(STUDY_SPEC) -o $$run $(STUDY_ARGS); \
 	echo "Study: $$run/study.md"
 
+# The floating biped (MuJoCo + whole-body QP controller, in process, no ROS): the sway and the
+# squat, each with summary.json, floating.md, figures and motion.mp4 in
+# runs/floating-<timestamp>/<motion>/. FLOATING_ARGS go to biped_floating (e.g. --find-push).
+FLOATING_ARGS ?=
+floating: venv
+	@set -e; run=runs/floating-$$(date +%Y%m%d-%H%M%S); \
+	for motion in sway squat; do \
+		$(VENV)/bin/biped_floating $$motion -o $$run/$$motion --video $(FLOATING_ARGS); \
+	done; \
+	echo "Reports: $$run/sway/floating.md $$run/squat/floating.md"
+
 # The README's GIF of the sweep and still of the robot from a demo run: RUN=runs/<timestamp>,
 # by default the newest run with a motion.mp4.
 RUN ?=
@@ -129,6 +142,19 @@ readme-motion: venv
 	fi; \
 	[ -n "$$run" ] || { echo "no run with a motion.mp4 in runs/: make demo first" >&2; exit 1; }; \
 	$(VENV_PY) tools/readme_motion.py "$$run"
+
+# The README's GIF and ZMP figure of the floating sway: FLOATING_RUN=runs/floating-<ts>/sway, by
+# default the newest one with a motion.mp4.
+FLOATING_RUN ?=
+readme-floating: venv
+	@set -e; run="$(FLOATING_RUN)"; \
+	if [ -z "$$run" ]; then \
+		run=$$(ls -d runs/floating-*/sway/motion.mp4 2>/dev/null | sort | tail -n 1 \
+			| xargs -r dirname); \
+	fi; \
+	[ -n "$$run" ] || { echo "no floating sway with a motion.mp4 in runs/: make floating first" >&2; \
+		exit 1; }; \
+	$(VENV_PY) tools/readme_floating.py "$$run"
 
 # Install the real ROS 2 tools into .venv where their sources are present (once per venv).
 ros2-tools: venv
