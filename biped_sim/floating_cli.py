@@ -31,10 +31,10 @@ import numpy as np
 from tqdm import tqdm
 
 from biped_control.cli.support import EXIT_OK, OneLineParser, UsageError, run_tool
-from biped_control.config import load_config
+from biped_control.config import BipedConfig, RobotDescription, load_config
 from biped_control.motions import MOTION_NAMES, MotionError, make_motion
 from biped_sim import floating_report as report
-from biped_sim.floating_loop import Push, run_floating
+from biped_sim.floating_loop import FloatingResult, Push, run_floating
 from biped_sim.push_recovery import (
     DIRECTIONS, PUSH_DURATION, PUSH_START, RESOLUTION, PushBound, largest_survivable_push)
 from biped_sim.render import RenderUnavailable, gl_backend
@@ -103,15 +103,17 @@ def _log(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _find_pushes(description: Any, config: Any, resolution: float, mass: float
-                 ) -> tuple[dict, dict]:
+def _find_pushes(description: RobotDescription, config: BipedConfig, resolution: float,
+                 mass: float) -> tuple[dict[str, PushBound], dict[str, Any]]:
     """Bisect each direction with a progress bar; return the bounds and their summaries."""
     bounds, rows = {}, {}
+    _log(f'bisecting the largest push survived while standing ({PUSH_DURATION:g} s at '
+         f'the torso from t = {PUSH_START:g} s), forward and sideways, to {resolution:g} N')
     bar = tqdm(unit='run', desc='push bisection', file=sys.stderr,
                disable=not sys.stderr.isatty())
     try:
         for label, direction in DIRECTIONS.items():
-            def on_run(force: float, run: Any, label: str = label) -> None:
+            def on_run(force: float, run: FloatingResult, label: str = label) -> None:
                 bar.set_postfix_str(f'{label} {force:.0f} N: '
                                     f"{'upright' if run.fall is None else 'fell'}")
                 bar.update()
@@ -124,8 +126,8 @@ def _find_pushes(description: Any, config: Any, resolution: float, mass: float
     return bounds, rows
 
 
-def _videos(out: Path, result: Any, config: Any, push: Push | None,
-            bounds: dict) -> dict[str, Any]:
+def _videos(out: Path, result: FloatingResult, config: BipedConfig, push: Push | None,
+            bounds: dict[str, PushBound]) -> dict[str, Any]:
     """Render the run's video (and each largest survived push's); say why if none."""
     files = []
     try:
@@ -171,7 +173,7 @@ def _run(args: argparse.Namespace) -> int:
     summary = report.summarise(result, mass, push)
     summary['figures'] = report.write_run_figures(out, result, motion, description, mass,
                                                   push)
-    bounds: dict = {}
+    bounds: dict[str, PushBound] = {}
     if args.find_push:
         bounds, summary['push_recovery'] = _find_pushes(description, config,
                                                         args.push_resolution, mass)
@@ -184,7 +186,7 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _outcome_line(summary: dict, path: Path) -> str:
+def _outcome_line(summary: dict[str, Any], path: Path) -> str:
     """Return the one line printed at the end: outcome and headline figures."""
     outcome = ('upright' if summary['upright'] else
                f"FELL at t = {summary['fall_time_s']:.3f} s ({summary['fall']})")
