@@ -12,9 +12,11 @@ import csv
 import json
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -298,3 +300,48 @@ def test_the_pipeline_engine_agrees_with_the_in_process_loop(tmp_path):
                 assert math.isclose(row[column], value, rel_tol=0, abs_tol=1e-9), column
             else:      # mrad: to 1e-9 rad
                 assert math.isclose(row[column], value, rel_tol=0, abs_tol=1e-6), column
+
+
+def _listening(port: int) -> bool:
+    """Tell whether something listens on the loopback at `port`."""
+    import socket
+    with socket.socket() as probe:
+        return probe.connect_ex(('127.0.0.1', port)) == 0
+
+
+def _free_port(low: int, high: int) -> int:
+    """Return a TCP port in low..high that nothing on the loopback listens on now."""
+    import random
+    port = next((p for p in random.sample(range(low, high), 200) if not _listening(p)), None)
+    assert port is not None, f'no free port in {low}..{high}'
+    return port
+
+
+def test_a_study_on_an_existing_cluster_by_address_gives_the_same_table(studies, tmp_path):
+    spec_path, outputs = studies
+    temp = Path(tempfile.mkdtemp(prefix='rc', dir='/tmp'))     # short: Unix socket paths
+    # The driver joins by the GCS address (as `--address auto` does on a cluster's node);
+    # `ray://` goes through the Ray Client proxy, which starts a server per client and took
+    # longer than the client's 30 s connection timeout here once under load.
+    gcs, client = _free_port(30000, 40000), _free_port(40000, 50000)
+    env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER='0', RAY_USAGE_STATS_ENABLED='0')
+    head = subprocess.Popen(
+        [str(Path(sys.executable).parent / 'ray'), 'start', '--head', '--block',
+         '--num-cpus', '2', '--node-ip-address', '127.0.0.1', '--port', str(gcs),
+         '--ray-client-server-port', str(client), '--include-dashboard', 'false',
+         '--temp-dir', str(temp), '--disable-usage-stats'],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        stdin=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (_listening(gcs) and _listening(client)) and time.monotonic() < deadline:
+            assert head.poll() is None, 'ray start ended'
+            time.sleep(0.5)
+        result = _study(spec_path, tmp_path / 'out', '--address', f'127.0.0.1:{gcs}')
+    finally:
+        _end(head, temp)
+        shutil.rmtree(temp, ignore_errors=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert f'on Ray 127.0.0.1:{gcs}, 2 CPUs' in result.stderr
+    assert _lines_without_wall_time(tmp_path / 'out' / 'results.csv') == \
+        _lines_without_wall_time(outputs[2] / 'results.csv')
