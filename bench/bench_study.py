@@ -1,5 +1,5 @@
 """
-Benchmark 8: parameter studies on Ray (biped_study), trials per second against a plain loop.
+Benchmark 9: parameter studies on Ray (biped_study), trials per second against a plain loop.
 
     python bench/bench_study.py [--quick] [--repeats N] [--trials N] [--ten-thousand]
 
@@ -64,10 +64,10 @@ def _no_work(_spec, _trial, _options) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run benchmark 8 and print its figures and ratio."""
+    """Run benchmark 9 and print its figures and ratio."""
     args = common.parse_args(__doc__.strip().splitlines()[0], _add_arguments, argv)
     common.set_clock('wall')       # the candidate works on two cores: elapsed time is the figure
-    common.print_header('Benchmark 8: parameter studies on Ray (biped_study)', args)
+    common.print_header('Benchmark 9: parameter studies on Ray (biped_study)', args)
     os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
     from biped_control.scenarios import paper_sweep
     from biped_sim.closed_loop import run_closed_loop
