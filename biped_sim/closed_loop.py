@@ -161,7 +161,7 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     q, qd = np.ascontiguousarray(records[:, :n]), np.ascontiguousarray(records[:, n:2 * n])
     # What the plant added at each state (MujocoPlant.step applies it): the same function
     # of the same q, after the loop, so that undisturbed runs do not pay for it per step.
-    dist = (np.array([disturbance_torque(sim.disturbance_amplitude, q_k) for q_k in q])
+    dist = (disturbance_torque(sim.disturbance_amplitude, q)
             if np.any(sim.disturbance_amplitude) else np.zeros((rows, n)))
     return ClosedLoopResult(joint_names=config.robot.joint_names, t=t, q=q, qd=qd, q_ref=q_ref,
                             qd_ref=qd_ref, qdd_ref=qdd_ref, terms=split, disturbance=dist)
