@@ -188,8 +188,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _outcome_line(summary: dict[str, Any], path: Path) -> str:
     """Return the one line printed at the end: outcome and headline figures."""
-    outcome = ('upright' if summary['upright'] else
-               f"FELL at t = {summary['fall_time_s']:.3f} s ({summary['fall']})")
+    outcome = 'upright' if summary['upright'] else f"FELL ({summary['fall']})"
     margin = summary['min_zmp_margin_mm']
     line = (f"{summary['motion']}: {outcome}; CoM error rms {summary['com_error_mm']['rms']:.3f}"
             f" mm, min ZMP margin {'n/a' if margin is None else f'{margin:.2f}'} mm, max tilt "

@@ -61,6 +61,11 @@ def _finite_or_none(value: float) -> float | None:
     return float(value) if np.isfinite(value) else None
 
 
+def _timestep(result: FloatingResult) -> float:
+    """Return the run's control step [s] (its rows are one step apart from t = 0)."""
+    return float(result.t[1] - result.t[0]) if len(result.t) > 1 else 0.0
+
+
 def summarise(result: FloatingResult, mass: float, push: Push | None = None
               ) -> dict[str, Any]:
     """
@@ -86,7 +91,8 @@ def summarise(result: FloatingResult, mass: float, push: Push | None = None
     return {
         'motion': result.motion,
         'steps': len(result.t),
-        'simulated_s': float(result.t[-1]),
+        'simulated_s': len(result.t) * _timestep(result),
+        'last_step_s': float(result.t[-1]),
         'upright': result.fall is None,
         'fall': result.fall,
         'fall_time_s': None if result.fall is None else float(result.t[-1]),
@@ -280,8 +286,7 @@ def write_markdown(path: Path, summary: Mapping[str, Any]) -> Path:
     """Write the report: the outcome, the table of figures, the pictures and videos."""
     forces = summary['contact_normal_force_N']
     push = summary['push']
-    outcome = ('upright' if summary['upright'] else
-               f"fell at t = {summary['fall_time_s']:.3f} s: {summary['fall']}")
+    outcome = 'upright' if summary['upright'] else f"fell ({summary['fall']})"
     lines = [f"# Floating biped: {summary['motion']}", '',
              f"{summary['simulated_s']:.3f} s simulated in {summary['steps']} control steps "
              '(MuJoCo plant, whole-body QP controller, in process). Outcome: '

@@ -76,6 +76,7 @@ def test_a_short_stand_writes_every_file_with_the_loops_numbers(tmp_path, capsys
     loaded = run.t >= report.LOADED
     normal = run.wrenches[loaded, :, 2]
     assert summary['steps'] == len(run.t) == round(SHORT / 0.001)
+    assert summary['simulated_s'] == pytest.approx(SHORT)
     np.testing.assert_array_equal(run.qpos[:, :3], run.base_position)
     assert summary['upright'] and summary['fall'] is None and run.fall is None
     np.testing.assert_allclose(summary['com_error_mm']['rms'],
@@ -112,8 +113,8 @@ def test_a_push_above_the_bound_is_a_fall_reported_in_one_line_exit_0(tmp_path, 
     assert _cause(summary['fall']) == _cause(run.fall)
     assert summary['fall_time_s'] == pytest.approx(run.t[-1], abs=2e-3)
     assert summary['push']['force_N'] == [HARD_PUSH, 0.0, 0.0]
-    assert len(printed) == 1 and 'FELL at t = ' in printed[0] and summary['fall'] in printed[0]
-    assert 'fell at t = ' in (out / report.REPORT_FILE).read_text()
+    assert len(printed) == 1 and f"stand: FELL ({summary['fall']});" in printed[0], printed
+    assert f"**fell ({summary['fall']})**" in (out / report.REPORT_FILE).read_text()
 
 
 @pytest.mark.parametrize('argv, says', [
@@ -197,7 +198,7 @@ def test_the_video_has_a_frame_per_step_of_the_fps_and_shows_the_push(tmp_path, 
     for out in (still, pushed):
         summary = _summary(out)
         frames = _read_video(out / report.VIDEO_FILE)
-        expected = len(frame_times(0.0, summary['simulated_s'], DEFAULT_FPS))
+        expected = len(frame_times(0.0, summary['last_step_s'], DEFAULT_FPS))
         assert summary['video']['frames'] == len(frames) == expected
         assert frames[0].shape == (480, 640, 3)
         videos[out.name] = frames
