@@ -25,7 +25,8 @@ PURE = [
     'biped_control.ros.scheduling', 'biped_control.ros.graceful_stop',
     'biped_sim.mjcf', 'biped_sim.plant', 'biped_sim.closed_loop', 'biped_sim.studies',
     'biped_sim.render', 'biped_control.wholebody', 'biped_control.motions',
-    'biped_sim.floating_loop', 'biped_sim.study.spec', 'biped_sim.study.trials',
+    'biped_sim.floating_loop', 'biped_sim.push_recovery', 'biped_sim.floating_report',
+    'biped_sim.study.spec', 'biped_sim.study.trials',
     'biped_sim.study.results', 'biped_sim.study.figures', 'biped_sim.study.summary',
 ]
 
