@@ -22,7 +22,6 @@ file cannot be written; 2 bad arguments or parameter file; 130 interrupted.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -30,7 +29,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from biped_control.cli.support import EXIT_OK, OneLineParser, UsageError, run_tool
+from biped_control.cli.support import EXIT_OK, OneLineParser, UsageError, finite_float, run_tool
 from biped_control.config import BipedConfig, RobotDescription, load_config
 from biped_control.motions import MOTION_NAMES, MotionError, make_motion
 from biped_sim import floating_report as report
@@ -44,25 +43,15 @@ DEFAULT_PUSH_AT = 1.0       # s, into the hold before the motion's first move en
 DEFAULT_PUSH_DURATION = 0.1  # s
 
 
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'expected a finite number, got {text!r}')
-    return value
-
-
 def _positive(text: str) -> float:
-    value = _finite(text)
+    value = finite_float(text)
     if not value > 0.0:
         raise argparse.ArgumentTypeError(f'expected a number > 0, got {text!r}')
     return value
 
 
 def _not_negative(text: str) -> float:
-    value = _finite(text)
+    value = finite_float(text)
     if value < 0.0:
         raise argparse.ArgumentTypeError(f'expected a number >= 0, got {text!r}')
     return value
@@ -79,9 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help='output folder (created if missing)')
     parser.add_argument('--duration', type=_positive, default=None, metavar='S',
                         help="simulated time [s] (default: the motion's)")
-    parser.add_argument('--push-forward', type=_finite, default=0.0, metavar='N',
+    parser.add_argument('--push-forward', type=finite_float, default=0.0, metavar='N',
                         help='force [N] along +x at the torso (negative: backwards)')
-    parser.add_argument('--push-sideways', type=_finite, default=0.0, metavar='N',
+    parser.add_argument('--push-sideways', type=finite_float, default=0.0, metavar='N',
                         help='force [N] along +y (to the left) at the torso')
     parser.add_argument('--push-at', type=_not_negative, default=DEFAULT_PUSH_AT, metavar='T',
                         help=f'start [s] of the push, which lasts {DEFAULT_PUSH_DURATION:g} s '

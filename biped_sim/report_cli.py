@@ -24,13 +24,13 @@ biped_control never imports biped_sim.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 from functools import partial
 from typing import Any, Callable, Sequence
 
-from biped_control.cli.support import OneLineParser, UsageError, run_tool, sample_count
+from biped_control.cli.support import (
+    OneLineParser, UsageError, finite_float, run_tool, sample_count)
 from biped_control.config import BipedConfig, ConfigError, default_config_path
 from biped_control.report.build import build_report, read_inputs
 from biped_control.report.errors import ReportError
@@ -45,16 +45,6 @@ PROG = 'biped_report'
 
 class _InputError(Exception):
     """An unusable bag or run info, or a file that cannot be written (exit code 1)."""
-
-
-def _finite(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f'expected a finite number, got {text!r}')
-    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -89,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help='also run the disturbance / mass-mismatch study with PD and PID, '
                              'find the gain limit and measure the paper\'s gain rule (error '
                              'against excitation / natural frequency; a few seconds)')
-    parser.add_argument('--toe-force', type=_finite, default=DEFAULT_TOE_FORCE, metavar='N',
+    parser.add_argument('--toe-force', type=finite_float, default=DEFAULT_TOE_FORCE, metavar='N',
                         help='upward force on each toe [N] of the static-torque table '
                              f'(default: {DEFAULT_TOE_FORCE:g})')
     parser.add_argument('--animation', action='store_true',
@@ -106,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _positive(text: str) -> float:
-    value = _finite(text)
+    value = finite_float(text)
     if not value > 0.0:
         raise argparse.ArgumentTypeError(f'expected a positive number, got {text!r}')
     return value

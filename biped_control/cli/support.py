@@ -30,6 +30,17 @@ class OneLineParser(argparse.ArgumentParser):
         raise UsageError(f'{message} (see --help)')
 
 
+def finite_float(text: str) -> float:
+    """Parse a finite float (an argparse ``type``); refuse text, NaN and infinities."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number, got {text!r}') from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f'expected a finite number, got {text!r}')
+    return value
+
+
 def sample_count(text: str) -> int:
     """Parse a sample count such as ``100000`` or ``1e6``: a whole number >= 1."""
     try:
