@@ -23,7 +23,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <!--
     Pip-only runtime dependencies (no rosdep keys used): pinocchio (PyPI name "pin"), mujoco,
-    rosbags, mcap, matplotlib and scipy. They are installed from requirements.txt with pip,
+    rosbags, mcap, matplotlib, scipy, proxsuite (the floating base's QP), ray and pyarrow
+    (parameter studies), imageio with imageio-ffmpeg and meshcat (videos and the browser
+    player). They are installed from requirements.txt with pip,
     at the exact versions pinned there: pip install -r requirements.txt
   -->
 
