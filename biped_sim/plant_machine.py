@@ -111,6 +111,8 @@ class PlantMachine:
         self._throttled = LogThrottle(logger, THROTTLE, clock)
         n = plant.model.nv
         self._dt = config.timestep
+        #: Steps a command is applied for at most (command_age of sim time, at least one).
+        self._age_steps = max(1, int(config.command_age / config.timestep + 1e-9))
         self._dt_ns = int(round(config.timestep * 1e9))
         self._end_k = round(config.end_time / config.timestep) if config.end_time > 0 else None
         self._damping = -config.timeout_damping
@@ -256,8 +258,7 @@ class PlantMachine:
         now = self._clock()
         timeout = self.config.command_timeout
         age = self.config.command_age
-        if (now - self._command_wall <= age
-                and self.k - self._command_k < max(1, int(age / self._dt + 1e-9))):
+        if now - self._command_wall <= age and self.k - self._command_k < self._age_steps:
             if self._hold_q is not None:
                 self._hold_q = None
                 self._log.info(f'commands resumed at t = {self.time:.3f} s: hold released')
