@@ -287,6 +287,9 @@ def test_a_controller_notices_its_killed_plant_and_answers_the_next(tmp_path, pr
         controller = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
         wait_until(lambda: states.count() >= states_before_kill, 60, 'lockstep states')
+        # The plant steps once it sees the controller; the controller may take the plant as
+        # its peer a moment later, and only a chosen peer can be lost.
+        controller.wait_for_log('computed_torque_controller]: plant: ', 10)
         killed = time.time()
         plant.proc.kill()
         controller.wait_for_log('plant /mujoco_plant lost', 10)
