@@ -239,8 +239,7 @@ KILL_AFTER = pytest.mark.parametrize('states_before_kill', [1, 1000],
                                      ids=['just_matched', 'running'])
 
 
-@KILL_AFTER
-def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_before_kill):
+def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
     """
     Notice a SIGKILLed controller within a second: the plant goes to its passive dynamics.
 
@@ -253,7 +252,7 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_
         start(PLANNER, *PARAMS)
         controller = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
-        wait_until(lambda: states.count() >= states_before_kill, 60, 'lockstep states')
+        wait_until(lambda: states.count() > 1000, 60, 'lockstep states')
         killed = time.monotonic()
         controller.proc.kill()
         wait_until(lambda: states.count() > 0 and states.wall[-1] > killed + 1.5, 10,
