@@ -268,6 +268,13 @@ class PlantConfig:
         'realtime mode: poll for commands instead of blocking for this long before each '
         "step's deadline (a blocked thread wakes late); 0: block until the deadline",
         's (wall)', low=0.0, high=0.1)
+    push_force: tuple[float, ...] = _spec(
+        "floating base: a push on the torso's centre of mass, world axes (x, y, z); zeros: "
+        'none', 'N', kind='float_list', length=3, low=-1e4, high=1e4)
+    push_start: float = _spec('floating base: sim time at which push_force starts', 's',
+                              low=0.0, high=1e9)
+    push_duration: float = _spec('floating base: how long push_force (and a push from the '
+                                 '`push` topic) acts', 's', positive=True, high=60.0)
 
 
 @dataclass(frozen=True)
@@ -317,6 +324,8 @@ class PlannerConfig:
                                     low=0.0, high=1e6)
     move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
                                  positive=True, high=3600.0)
+    motion: str = _spec('floating base: the motion planned for the whole-body controller '
+                        '(biped_control.motions.MOTION_NAMES)', kind='str')
 
 
 #: Section name of each node in the parameter file and the dataclass of its settings.

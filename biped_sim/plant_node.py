@@ -55,7 +55,8 @@ from biped_control.ros.interface import (
 from biped_control.ros.lockstep import (
     POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
-from biped_control.ros.parameters import declare_node_config, declare_robot
+from biped_control.ros.parameters import (
+    ParameterError, declare_node_config, declare_robot, startup_base)
 from biped_control.ros.runner import run_node
 from biped_control.ros.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
@@ -367,9 +368,16 @@ class MujocoPlantNode(Node):
         super().destroy_node()
 
 
+def _create() -> Node:
+    """Create the node of this process's `base` (the fixed base only, so far)."""
+    if startup_base(NODE_NAME) == 'floating':
+        raise ParameterError(f'base: floating: {NODE_NAME} runs the fixed base only so far')
+    return MujocoPlantNode()
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the plant until Ctrl-C, SIGTERM or a stop after end_time."""
-    return run_node(MujocoPlantNode, NODE_NAME, args)
+    return run_node(_create, NODE_NAME, args)
 
 
 if __name__ == '__main__':

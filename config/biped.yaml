@@ -121,6 +121,12 @@ mujoco_plant:
     # polling, so that a process sleeping between steps finds its caches warm: on a virtual
     # machine this is what lets 1 kHz answers arrive in time. Costs power; -1 = no request.
     cpu_latency_us: -1
+    # Floating base: a deterministic push on the torso's centre of mass (world axes [N]),
+    # from push_start for push_duration [s] of sim time; zeros = none. A push from the `push`
+    # topic (geometry_msgs/WrenchStamped) acts for push_duration too.
+    push_force: [0.0, 0.0, 0.0]
+    push_start: 0.0
+    push_duration: 0.1
 
 computed_torque_controller:
   ros__parameters:
@@ -156,3 +162,5 @@ trajectory_planner:
     sweep_duration: 5.0         # s
     sweep_start_time: 0.0       # s, sim time of the first knot
     move_duration: 2.0          # s, duration of a move to a goal from joint_goal
+    # Floating base: the motion the whole-body controller tracks (stand, sway, squat, ...).
+    motion: stand

@@ -55,7 +55,8 @@ from biped_control.ros.interface import (
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
 from biped_control.ros.lockstep import (
     POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
-from biped_control.ros.parameters import ParameterError, declare_node_config, declare_robot
+from biped_control.ros.parameters import (
+    ParameterError, declare_node_config, declare_robot, startup_base)
 from biped_control.ros.runner import run_node
 from biped_control.ros.scheduling import use_cpu_latency, use_realtime_priority
 from biped_control.ros.throttle import LogThrottle
@@ -348,9 +349,16 @@ class ComputedTorqueControllerNode(Node):
                 f'{1e6 * self._callback_max:.1f} us; {self._skipped} stale states skipped')
 
 
+def _create() -> Node:
+    """Create the node of this process's `base` (the fixed base only, so far)."""
+    if startup_base(NODE_NAME) == 'floating':
+        raise ParameterError(f'base: floating: {NODE_NAME} runs the fixed base only so far')
+    return ComputedTorqueControllerNode()
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the controller until Ctrl-C or SIGTERM."""
-    return run_node(ComputedTorqueControllerNode, NODE_NAME, args)
+    return run_node(_create, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -25,7 +25,8 @@ from biped_control.ros.param_sources import (
     CommandLine, ParameterError, Resolved, build_checked, check_ros_parameters, describe_range,
     resolve)
 
-__all__ = ['ParameterError', 'declare_node_config', 'declare_robot', 'use_command_line']
+__all__ = ['ParameterError', 'declare_node_config', 'declare_robot', 'startup_base',
+           'use_command_line']
 
 #: The command line and the kind (a key of NODE_SECTIONS) of this process's node: set by
 #: `run_node` before the node is created; a node created otherwise has only the installed file.
@@ -99,12 +100,34 @@ def declare_robot(node: Node) -> RobotDescription:
     use_sim_time = resolved.values['use_sim_time']
     if node.get_parameter('use_sim_time').value != use_sim_time:
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
-    description = _declare(node, RobotDescription, SHARED_SECTION, resolved, ())
-    if description.base != 'fixed':
-        raise ParameterError(
-            f'base: {description.base!r}: the nodes run the fixed base only so far (the '
-            'floating base is in the models: biped_control.model, biped_sim.mjcf)')
-    return description
+    return _declare(node, RobotDescription, SHARED_SECTION, resolved, ())
+
+
+def _startup_name(kind: str) -> str:
+    """Return the node's fully qualified name to be, from the ``__ns`` / ``__node`` remaps."""
+    namespace, name = '', kind
+    args = list(_startup['command_line'].rcl_args)
+    for flag, rule in zip(args, args[1:]):
+        left, sep, value = rule.partition(':=')
+        target, _, key = left.rpartition(':')
+        if flag not in ('-r', '--remap') or not sep or target not in ('', kind):
+            continue
+        if key == '__ns':
+            namespace = '/' + value.strip('/') if value.strip('/') else ''
+        elif key in ('__node', '__name'):
+            name = value
+    return f'{namespace}/{name}'
+
+
+def startup_base(kind: str) -> str:
+    """
+    Return the `base` (fixed or floating) the node of `kind` is started with, before it exists.
+
+    The node modules choose their node class by it: one executable, one node name, for both
+    bases. A bad value raises ParameterError as :func:`declare_robot` would.
+    """
+    resolved = resolve(_startup['command_line'], kind, _startup_name(kind))
+    return build_checked(RobotDescription, SHARED_SECTION, resolved).base
 
 
 def declare_node_config(node: Node, section: str, *, dynamic: tuple[str, ...] = ()) -> Any:

@@ -38,7 +38,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from biped_control.ros.lockstep import stamps_are_sim_time
 from biped_control.control import check_plan
-from biped_control.ros.parameters import ParameterError, declare_node_config, declare_robot
+from biped_control.ros.parameters import (
+    ParameterError, declare_node_config, declare_robot, startup_base)
 from biped_control.ros.plan_requests import (
     JointSpace, PlanRequestError, plan_goal, plan_trajectory)
 from biped_control.ros.runner import run_node
@@ -115,9 +116,16 @@ class TrajectoryPlannerNode(Node):
             f'{table.end_time:.3f} s')
 
 
+def _create() -> Node:
+    """Create the node of this process's `base` (the fixed base only, so far)."""
+    if startup_base(NODE_NAME) == 'floating':
+        raise ParameterError(f'base: floating: {NODE_NAME} runs the fixed base only so far')
+    return TrajectoryPlannerNode()
+
+
 def main(args: list[str] | None = None) -> int:
     """Run the planner until Ctrl-C or SIGTERM."""
-    return run_node(TrajectoryPlannerNode, NODE_NAME, args)
+    return run_node(_create, NODE_NAME, args)
 
 
 if __name__ == '__main__':

@@ -22,6 +22,22 @@ EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'
 #: std_msgs/String, the URDF (latched), the topic of robot_state_publisher.
 ROBOT_DESCRIPTION = 'robot_description'
+#: Floating base only (``base: floating``). The plant's sim ground truth of the torso
+#: (nav_msgs/Odometry: pose in `world`, twist in the torso frame `torso`, REP 105), what an
+#: IMU on the torso would measure (sensor_msgs/Imu), and the contact wrench under each foot
+#: (geometry_msgs/WrenchStamped), published with every `joint_states` and before it.
+BASE_STATE = 'base_state'
+IMU = 'imu'
+FOOT_WRENCHES = ('right_foot_wrench', 'left_foot_wrench')   # per leg, in LEGS order
+#: geometry_msgs/WrenchStamped, input: a push on the torso (interactive use).
+PUSH = 'push'
+#: The whole-body controller's ZMP (geometry_msgs/PointStamped) and support polygon
+#: (geometry_msgs/PolygonStamped), both in `world`, one per answered state.
+ZMP = 'zmp'
+SUPPORT_POLYGON = 'support_polygon'
+#: The planner's motion for the whole-body controller (std_msgs/Float64MultiArray, latched
+#: like `joint_reference`).
+MOTION_REFERENCE = 'motion_reference'
 #: The lockstep peers' liveliness: a writer and a reader each with a lease, nothing published.
 LIVELINESS = 'lockstep_liveliness'
 
@@ -37,4 +53,14 @@ PIPELINE_TOPICS: dict[str, str] = {
     DESIRED_JOINT_STATES: 'sensor_msgs/msg/JointState',
     EFFORT_COMMANDS: 'std_msgs/msg/Float64MultiArray',
     TORQUE_TERMS: 'std_msgs/msg/Float64MultiArray',
+}
+
+#: The floating base's topics besides PIPELINE_TOPICS, and their types.
+FLOATING_TOPICS: dict[str, str] = {
+    BASE_STATE: 'nav_msgs/msg/Odometry',
+    IMU: 'sensor_msgs/msg/Imu',
+    **{name: 'geometry_msgs/msg/WrenchStamped' for name in FOOT_WRENCHES},
+    ZMP: 'geometry_msgs/msg/PointStamped',
+    SUPPORT_POLYGON: 'geometry_msgs/msg/PolygonStamped',
+    MOTION_REFERENCE: 'std_msgs/msg/Float64MultiArray',
 }
