@@ -60,6 +60,29 @@ class StartState:
     torso_height: float         # m
 
 
+def place_on_ground(description: RobotDescription, joints: np.ndarray) -> np.ndarray:
+    """
+    Return Pinocchio's floating q (17,): the torso upright above `joints` (10,) [rad], at the
+    height that puts the lower sole on z = 0, at x = y = 0.
+
+    Raises MotionError unless both soles are level and at one height in that posture: a
+    start state must stand on both feet without a jolt.
+    """
+    model = build_model(description)
+    data = model.createData()
+    q = pin.neutral(model)
+    q[7:] = np.asarray(joints, dtype=float)
+    pin.framesForwardKinematics(model, data, q)
+    soles = [data.oMf[model.getFrameId(f'{leg}_sole')] for leg in LEGS]
+    heights = [sole.translation[2] for sole in soles]
+    if max(abs(sole.rotation[2, 2] - 1.0) for sole in soles) > 1e-12 or \
+            abs(heights[0] - heights[1]) > 1e-12:
+        raise MotionError(f'start posture {np.degrees(q[7:]).round(6).tolist()} deg: the soles '
+                          'are not level')
+    q[2] = -min(heights)
+    return q
+
+
 def start_state(description: RobotDescription, posture_deg: tuple[float, ...]) -> StartState:
     """
     Place the torso upright above `posture_deg` (5 per leg, both legs) so both soles touch z = 0.
@@ -68,15 +91,8 @@ def start_state(description: RobotDescription, posture_deg: tuple[float, ...]) -
     """
     model = build_model(description)
     data = model.createData()
-    q = pin.neutral(model)
-    q[7:] = np.radians(np.tile(np.asarray(posture_deg, dtype=float), 2))
-    pin.framesForwardKinematics(model, data, q)
-    soles = [data.oMf[model.getFrameId(f'{leg}_sole')] for leg in LEGS]
-    heights = [sole.translation[2] for sole in soles]
-    if max(abs(sole.rotation[2, 2] - 1.0) for sole in soles) > 1e-12 or \
-            abs(heights[0] - heights[1]) > 1e-12:
-        raise MotionError(f'start posture {posture_deg} deg: the soles are not level')
-    q[2] = -min(heights)
+    q = place_on_ground(description,
+                        np.radians(np.tile(np.asarray(posture_deg, dtype=float), 2)))
     pin.framesForwardKinematics(model, data, q)
     com = pin.centerOfMass(model, data, q).copy()
     soles = tuple(data.oMf[model.getFrameId(f'{leg}_sole')].copy() for leg in LEGS)

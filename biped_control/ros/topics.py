@@ -22,17 +22,24 @@ EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'
 #: std_msgs/String, the URDF (latched), the topic of robot_state_publisher.
 ROBOT_DESCRIPTION = 'robot_description'
-#: Floating base only (``base: floating``). The plant's sim ground truth of the torso
-#: (nav_msgs/Odometry: pose in `world`, twist in the torso frame `torso`, REP 105), what an
-#: IMU on the torso would measure (sensor_msgs/Imu), and the contact wrench under each foot
-#: (geometry_msgs/WrenchStamped), published with every `joint_states` and before it.
+#: Floating base only (``base: floating``), published by the plant with every `joint_states`,
+#: before it and with its stamp. `base_state`: the sim ground truth of the torso
+#: (nav_msgs/Odometry, frame `world`, child frame `torso`: the pose of the torso frame in the
+#: world, the twist in the torso frame as REP 105 has it, i.e. Pinocchio's free-flyer
+#: velocity v[0:6]). `imu`: what an IMU at the torso frame would measure (sensor_msgs/Imu,
+#: frame `torso`: orientation, angular velocity, specific force). `<leg>_foot_wrench`: the
+#: contact wrench the ground exerts on that foot over the step that led to this state
+#: (geometry_msgs/WrenchStamped, frame `world`: force in world axes, moment about the world
+#: origin, so that the ZMP of any set of feet is their summed wrench's, (-M_y, M_x) / F_z on
+#: the ground z = 0, with no kinematics).
 BASE_STATE = 'base_state'
 IMU = 'imu'
 FOOT_WRENCHES = ('right_foot_wrench', 'left_foot_wrench')   # per leg, in LEGS order
 #: geometry_msgs/WrenchStamped, input: a push on the torso (interactive use).
 PUSH = 'push'
-#: The whole-body controller's ZMP (geometry_msgs/PointStamped) and support polygon
-#: (geometry_msgs/PolygonStamped), both in `world`, one per answered state.
+#: The whole-body controller's ZMP (geometry_msgs/PointStamped: of the state's measured
+#: foot wrenches) and support polygon (geometry_msgs/PolygonStamped: the convex hull of the
+#: soles in contact), both in `world`, one each per answered state, with its stamp.
 ZMP = 'zmp'
 SUPPORT_POLYGON = 'support_polygon'
 #: The planner's motion for the whole-body controller (std_msgs/Float64MultiArray, latched
