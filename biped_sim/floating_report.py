@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -42,6 +42,8 @@ COM_FIGURE = 'com_tracking.png'
 FORCE_FIGURE = 'contact_forces.png'
 TORSO_FIGURE = 'torso.png'
 PUSH_FIGURE = 'push_recovery.png'
+#: Where a run of the in-process loop comes from, as the report says it.
+IN_PROCESS = 'MuJoCo plant, whole-body QP controller, in process'
 #: The run's figures, in report order.
 RUN_FIGURES = (ZMP_FIGURE, COM_FIGURE, FORCE_FIGURE, TORSO_FIGURE)
 #: s; the robot starts touching the ground unloaded: MuJoCo's soft contacts take the weight
@@ -75,13 +77,17 @@ def summarise(result: FloatingResult, mass: float, push: Push | None = None
     the support polygon [mm] (the first step, before any contact force, left out); the
     measured normal force per foot and of both [N] from LOADED on, against the weight m g;
     the largest torso tilt [deg]; the controller's wall time per step [us] (median, 99th
-    percentile); the fall line and its time, or upright.
+    percentile) and the fraction of steps whose QP was solved, None where the result does not
+    hold them (NaN: a run read from a bag, :mod:`biped_sim.floating_bag`); the fall line and
+    its time, or upright.
     """
     error = result.com_error
     loaded = np.searchsorted(result.t, LOADED)
     normal = result.wrenches[loaded:, :, 2]
     margin = result.margin[1:]
     cost = result.step_cost * 1e6
+    timed = bool(np.isfinite(cost).all())
+    solved = np.asarray(result.solved, dtype=float)
     forces = None
     if len(normal):
         total = normal.sum(axis=1)
@@ -106,9 +112,11 @@ def summarise(result: FloatingResult, mass: float, push: Push | None = None
                               if np.isfinite(margin).any() else None),
         'contact_normal_force_N': forces,
         'max_tilt_deg': float(np.degrees(result.tilt.max())),
-        'qp_solved_fraction': float(np.mean(result.solved)),
-        'step_cost_us': {'median': float(np.median(cost)),
-                         'p99': float(np.percentile(cost, 99))},
+        'planned_zmp_recorded': bool(np.isfinite(result.planned_zmp).any()),
+        'qp_solved_fraction': (float(np.mean(solved)) if np.isfinite(solved).all()
+                               else None),
+        'step_cost_us': ({'median': float(np.median(cost)),
+                          'p99': float(np.percentile(cost, 99))} if timed else None),
     }
 
 
@@ -162,18 +170,22 @@ def save_zmp_figure(path: Path, result: FloatingResult, outlines: list[np.ndarra
     Draw the measured ZMP (coloured by time) and the planned one over the soles.
 
     Left: the whole support polygon (the hull of both soles); right: the same zoomed on the
-    ZMP's path, which stays within millimetres of the middle in the motions here.
+    ZMP's path, which stays within millimetres of the middle in the motions here. The
+    planned ZMP is drawn where the result has one (a run read from a bag has none).
     """
     fig = _new_figure()
     whole, zoom = fig.subplots(1, 2)
     hull = support_polygon(np.vstack(outlines))
     measured = result.zmp[:, :2] * 1e3
+    planned = bool(np.isfinite(result.planned_zmp).any())
     points = None
     for axes in (whole, zoom):
         axes.fill(*np.vstack([hull, hull[:1]]).T * 1e3, color='0.92', label='support polygon')
         for corners in outlines:
             axes.plot(*np.vstack([corners, corners[:1]]).T * 1e3, color='0.4', lw=1)
-        axes.plot(*result.planned_zmp[:, :2].T * 1e3, color='k', lw=1.5, label='planned ZMP')
+        if planned:
+            axes.plot(*result.planned_zmp[:, :2].T * 1e3, color='k', lw=1.5,
+                      label='planned ZMP')
         points = axes.scatter(*measured.T, c=result.t, s=4, cmap='viridis',
                               label='measured ZMP')
         if push is not None:
@@ -282,15 +294,21 @@ def _number(value: float | None, fmt: str) -> str:
     return 'n/a' if value is None else format(value, fmt)
 
 
-def write_markdown(path: Path, summary: Mapping[str, Any]) -> Path:
-    """Write the report: the outcome, the table of figures, the pictures and videos."""
+def write_markdown(path: Path, summary: Mapping[str, Any], *, source: str = IN_PROCESS,
+                   notes: Sequence[str] = ()) -> Path:
+    """
+    Write the report: the outcome, the table of figures, the pictures and videos.
+
+    `source` says where the run comes from (in the first paragraph); `notes` are paragraphs
+    after the pictures. The controller's rows (QP solved, step cost) appear where the
+    summary has them.
+    """
     forces = summary['contact_normal_force_N']
     push = summary['push']
     outcome = 'upright' if summary['upright'] else f"fell ({summary['fall']})"
     lines = [f"# Floating biped: {summary['motion']}", '',
              f"{summary['simulated_s']:.3f} s simulated in {summary['steps']} control steps "
-             '(MuJoCo plant, whole-body QP controller, in process). Outcome: '
-             f'**{outcome}**.', '']
+             f'({source}). Outcome: **{outcome}**.', '']
     if push is not None:
         lines += [f"Push: {np.round(push['force_N'], 3).tolist()} N at the torso from "
                   f"t = {push['start_s']:g} s for {push['duration_s']:g} s.", '']
@@ -304,12 +322,17 @@ def write_markdown(path: Path, summary: Mapping[str, Any]) -> Path:
                   f"{forces['per_foot_min']:.1f} .. {forces['per_foot_max']:.1f} |",
                   f"| normal force of both feet [N] / m g | {forces['total_min']:.1f} .. "
                   f"{forces['total_max']:.1f} / {forces['weight']:.1f} |"]
-    lines += [f"| max torso tilt [deg] | {summary['max_tilt_deg']:.3f} |",
-              f"| QP solved | {summary['qp_solved_fraction'] * 100:.1f} % of the steps |",
-              f"| controller step median / p99 [us] | "
-              f"{summary['step_cost_us']['median']:.0f} / {summary['step_cost_us']['p99']:.0f} |",
-              '']
-    captions = {ZMP_FIGURE: 'ZMP path, measured (coloured by time) and planned, over the soles',
+    lines.append(f"| max torso tilt [deg] | {summary['max_tilt_deg']:.3f} |")
+    if summary['qp_solved_fraction'] is not None:
+        lines.append(f"| QP solved | {summary['qp_solved_fraction'] * 100:.1f} % of the "
+                     'steps |')
+    cost = summary['step_cost_us']
+    if cost is not None:
+        lines.append(f"| controller step median / p99 [us] | {cost['median']:.0f} / "
+                     f"{cost['p99']:.0f} |")
+    lines.append('')
+    planned = 'and planned, ' if summary['planned_zmp_recorded'] else ''
+    captions = {ZMP_FIGURE: f'ZMP path, measured (coloured by time) {planned}over the soles',
                 COM_FIGURE: 'CoM planned against measured, and the error',
                 FORCE_FIGURE: 'Contact normal forces per foot and their sum against m g',
                 TORSO_FIGURE: 'Torso height and tilt'}
@@ -330,6 +353,8 @@ def write_markdown(path: Path, summary: Mapping[str, Any]) -> Path:
                          f"{row['max_com_dv_after_push_mps']:.3f} | "
                          f"{row['smallest_fatal_N']:.0f}: {row['fall']} |")
         lines += ['', f'![CoM velocity change after the pushes]({PUSH_FIGURE})', '']
+    for note in notes:
+        lines += [note, '']
     video = summary.get('video')
     if video:
         if 'unavailable' in video:
