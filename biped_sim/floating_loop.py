@@ -1,14 +1,16 @@
 """
 The floating biped's closed loop without ROS: MuJoCo plant + whole-body QP + a motion.
 
-Per step k (the plant's timestep): MuJoCo's state at t_k is converted to Pinocchio's
-(:mod:`biped_control.free_joint`), the motion gives the task reference at t_k, the
-whole-body controller solves its QP, and its torques are applied for one ``mj_step`` — the
-order a lockstep pipeline would run in. Recorded per step: base pose, CoM (planned and
+Per step k (the plant's timestep): the state of the plant
+(:class:`biped_sim.floating_plant.FloatingPlant`, the one the `mujoco_plant` node steps) at
+t_k in Pinocchio's convention, the motion's task reference at t_k, the whole-body
+controller's QP, and its torques applied for one step — the order a lockstep pipeline runs
+in. Recorded per step: base pose, CoM (planned and
 actual), the contact wrenches MuJoCo measured (``mj_contactForce`` summed per foot, world
 axes), the ZMP of those and its margin inside the support polygon of the contact points,
 the planned wrenches and ZMP, the controller's cost. An optional push is a force at the
-torso for a while. A fall ends the run early, reported in one line.
+torso for a while (:class:`~biped_sim.floating_plant.Push`, scheduled on the plant next to
+the ``push_force`` of the plant settings). A fall ends the run early, reported in one line.
 """
 
 from __future__ import annotations
@@ -18,26 +20,15 @@ import sys
 import time
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 from tqdm import tqdm
 
-from biped_control.config import LEGS, BipedConfig, load_config
+from biped_control.config import BipedConfig, load_config
 from biped_control.contact import (
     MIN_NORMAL_FORCE, support_margin, support_polygon, zero_moment_point)
-from biped_control.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
 from biped_control.motions import Motion
 from biped_control.wholebody import WholeBodyController, WholeBodySettings
-from biped_sim.mjcf import load_model
-
-
-@dataclass(frozen=True)
-class Push:
-    """A force [N] (world axes) on the torso's centre of mass from `start` for `duration` s."""
-
-    force: np.ndarray
-    start: float
-    duration: float = 0.1
+from biped_sim.floating_plant import FloatingPlant, Push
 
 
 @dataclass(frozen=True)
@@ -70,26 +61,6 @@ class FloatingResult:
         return np.linalg.norm(self.com_ref - self.com, axis=1)
 
 
-def _contact_wrenches(model: mujoco.MjModel, data: mujoco.MjData, feet: list[int],
-                      sites: list[int]) -> tuple[np.ndarray, list]:
-    """Per foot (2, 6) force and moment about its sole site; and (force, 0, point) per contact."""
-    wrenches = np.zeros((len(feet), 6))
-    points = []
-    local = np.zeros(6)
-    for i in range(data.ncon):
-        contact = data.contact[i]
-        mujoco.mj_contactForce(model, data, i, local)
-        force = contact.frame.reshape(3, 3).T @ local[:3]    # rows of frame: contact axes
-        for k, geom in enumerate(feet):
-            if geom in (contact.geom1, contact.geom2):
-                on_foot = force if contact.geom2 == geom else -force  # geom1 pushes geom2
-                arm = contact.pos - data.site_xpos[sites[k]]
-                wrenches[k, :3] += on_foot
-                wrenches[k, 3:] += np.cross(arm, on_foot)
-                points.append((on_foot, np.zeros(3), contact.pos.copy()))
-    return wrenches, points
-
-
 def run_floating(motion: Motion, *, duration: float | None = None,
                  config: BipedConfig | None = None, settings: WholeBodySettings | None = None,
                  push: Push | None = None, progress: bool = False) -> FloatingResult:
@@ -97,22 +68,18 @@ def run_floating(motion: Motion, *, duration: float | None = None,
     Simulate the floating biped doing `motion` for `duration` s (default: the motion's).
 
     The plant starts at rest in the motion's start state. `config` defaults to the
-    package's ``biped.yaml`` with ``base: floating``. The run stops at the first fall.
+    package's ``biped.yaml`` with ``base: floating``; its plant settings apply (mass scale,
+    disturbance, the ``push_force`` schedule, besides `push`). The run stops at the first fall.
     `progress` shows a progress bar on stderr where it is a terminal.
     """
     config = config or load_config()
     description = dataclasses.replace(config.robot, base='floating')
-    model = load_model(description, timestep=config.plant.timestep,
-                       hard_stop_margin_deg=config.plant.hard_stop_margin_deg)
-    model.actuator_ctrllimited[:] = 1
-    model.actuator_ctrlrange[:] = (-description.joint_effort_limit,
-                                   description.joint_effort_limit)
-    data = mujoco.MjData(model)
-    data.qpos[:], data.qvel[:] = pinocchio_to_mujoco(motion.start.q, np.zeros(model.nv))
-    mujoco.mj_forward(model, data)
+    plant = FloatingPlant(description, config.plant)
+    plant.reset_floating(motion.start.q)
+    if push is not None:
+        plant.schedule(push)
+    model, data = plant.model, plant.data
     controller = WholeBodyController(description, settings)
-    feet = [model.geom(f'{leg}_foot_geom').id for leg in LEGS]
-    sites = [model.site(f'{leg}_sole').id for leg in LEGS]
     torso = model.body('torso').id
     dt = model.opt.timestep
     steps = int(round((duration if duration is not None else motion.duration) / dt))
@@ -125,8 +92,8 @@ def run_floating(motion: Motion, *, duration: float | None = None,
                disable=not (progress and sys.stderr.isatty()), mininterval=0.5)
     for k in range(steps):
         t = k * dt
-        mujoco.mj_step1(model, data)          # positions, velocities, contacts at t_k
-        q, v = mujoco_to_pinocchio(data.qpos, data.qvel)
+        # The plant holds the positions, velocities and contacts of t_k (mj_step1 done).
+        q, v = plant.pinocchio_state()
         com = data.subtree_com[0].copy()
         rotation = data.xmat[torso].reshape(3, 3).copy()
         qpos = data.qpos.copy()
@@ -135,11 +102,8 @@ def run_floating(motion: Motion, *, duration: float | None = None,
         began = time.perf_counter()
         report = controller.step(t, q, v, reference)
         cost = time.perf_counter() - began
-        data.ctrl[:] = report.tau
-        data.xfrc_applied[torso, :3] = (push.force if push is not None and
-                                        push.start <= t < push.start + push.duration else 0.0)
-        mujoco.mj_step2(model, data)          # contact forces of t_k under tau_k, then t_k+1
-        wrenches, points = _contact_wrenches(model, data, feet, sites)
+        plant.step(report.tau)                # contact forces of t_k under tau_k, then t_k+1
+        wrenches, points = plant.sole_wrenches.copy(), plant.contacts
         zmp, margin = np.full(3, np.nan), np.nan
         if points and sum(f[2] for f, _, _ in points) > MIN_NORMAL_FORCE:
             zmp = zero_moment_point(points)

@@ -2,11 +2,12 @@
 The plant's logic without DDS: when it steps, with which torque, and when a state goes out.
 
 The `mujoco_plant` node is this machine wired to topics, timers and services. The machine owns
-the physics (:class:`~biped_sim.plant.MujocoPlant`), the phase of the run and every decision
-of DESIGN.md section 2's timing; it tells the node what to do through :class:`PlantOutputs`
-(publish a state, arm or disarm the command watchdog, run or stop the lone-plant pacer) and
-reads wall time and "is a controller matched?" through the callables it is given, so that a
-test drives it directly, step by step, with a clock of its own.
+the physics (:class:`~biped_sim.plant.MujocoPlant`, or the floating base's
+:class:`~biped_sim.floating_plant.FloatingPlant` in lockstep), the phase of the run and every
+decision of DESIGN.md section 2's timing; it tells the node what to do through
+:class:`PlantOutputs` (publish a state, arm or disarm the command watchdog, run or stop the
+lone-plant pacer) and reads wall time and "is a controller matched?" through the callables it
+is given, so that a test drives it directly, step by step, with a clock of its own.
 
 Phases (:class:`Phase`):
 
@@ -47,13 +48,17 @@ from __future__ import annotations
 import enum
 import math
 import time
-from typing import Any, Callable, Protocol
+from typing import TYPE_CHECKING, Any, Callable, Protocol
 
+import mujoco
 import numpy as np
 
 from biped_control.config import PlantConfig
 from biped_control.ros.throttle import LogThrottle
 from biped_sim.plant import MujocoPlant
+
+if TYPE_CHECKING:       # the fixed base does not load the floating base's modules
+    from biped_sim.floating_plant import FloatingPlant
 
 #: A pacer catches up at most this much wall time, then slips (a stall) [s].
 MAX_LAG = 0.5
@@ -93,11 +98,22 @@ def rtf_line(timestep: float, wall: float, steps: int) -> str:
     return f'real-time factor {rtf:.2f} (sim {sim:.3f} s in wall {wall:.3f} s, {steps} steps)'
 
 
-class PlantMachine:
-    """The plant's phases and stepping rules over one :class:`MujocoPlant`."""
+def joint_names(model: mujoco.MjModel) -> tuple[str, ...]:
+    """Return the names of the hinge joints of `model` (both bases: the ten joints, in order)."""
+    return tuple(model.joint(k).name for k in range(model.njnt)
+                 if model.jnt_type[k] == mujoco.mjtJoint.mjJNT_HINGE)
 
-    def __init__(self, plant: MujocoPlant, config: PlantConfig, outputs: PlantOutputs,
-                 logger: Any, matched: Callable[[], bool],
+
+class PlantMachine:
+    """
+    The plant's phases and stepping rules over one plant.
+
+    A :class:`MujocoPlant`, or a :class:`FloatingPlant` in lockstep (it has no posture hold
+    for the realtime mode's missing commands: the node refuses that combination).
+    """
+
+    def __init__(self, plant: MujocoPlant | FloatingPlant, config: PlantConfig,
+                 outputs: PlantOutputs, logger: Any, matched: Callable[[], bool],
                  clock: Callable[[], float] = time.monotonic) -> None:
         """
         Drive `plant` with the settings `config`, acting through `outputs`.
@@ -109,7 +125,7 @@ class PlantMachine:
         self.plant, self.config = plant, config
         self._out, self._log, self._matched, self._clock = outputs, logger, matched, clock
         self._throttled = LogThrottle(logger, THROTTLE, clock)
-        n = plant.model.nv
+        n = len(plant.q)
         self._dt = config.timestep
         #: Steps a command is applied for at most (command_age of sim time, at least one).
         self._age_steps = max(1, int(config.command_age / config.timestep + 1e-9))
@@ -117,7 +133,7 @@ class PlantMachine:
         self._end_k = round(config.end_time / config.timestep) if config.end_time > 0 else None
         self._damping = -config.timeout_damping
         self._hold_hz = config.hold_frequency_hz
-        self._names = tuple(plant.model.joint(k).name for k in range(n))
+        self._names = joint_names(plant.model)
         self._rtf = config.real_time_factor
 
         self.phase = Phase.WAITING

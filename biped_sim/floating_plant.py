@@ -1,0 +1,273 @@
+"""
+The floating biped's MuJoCo plant: a free torso on two flat feet, stepped with joint torques.
+
+The counterpart of :class:`biped_sim.plant.MujocoPlant` for ``base: floating``, with the same
+interface for :class:`biped_sim.plant_machine.PlantMachine` (``q``, ``qd`` and ``command`` are
+the ten joints, :meth:`FloatingPlant.step` clamps to ``joint_effort_limit``,
+:meth:`FloatingPlant.reset` takes ten joint angles) and what a floating robot adds: the base
+pose and twist, an IMU on the torso, the contact wrench under each foot, and pushes on the
+torso. There is no controller in here; the in-process loop
+(:func:`biped_sim.floating_loop.run_floating`) and the `mujoco_plant` node both step this
+class, so the floating physics and its measurements exist once.
+
+A step is MuJoCo's ``mj_step`` split in two: the plant keeps the first half (``mj_step1``:
+kinematics, contacts, velocities of the current state) done for the state it holds, so that
+the read-outs are of that state, and a step writes the command and the push, runs
+``mj_step2`` (forces, accelerations, integration), measures the contact forces MuJoCo applied
+in it and runs ``mj_step1`` of the new state. The measurements that describe a step (foot
+wrenches, the IMU's specific force) belong to the state it led to; the state of a reset has
+had no step: its wrenches are zero and its specific force that of rest.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from biped_control.config import LEGS, PlantConfig, RobotDescription
+from biped_control.free_joint import FREE_NQ, FREE_NV, mujoco_to_pinocchio, pinocchio_to_mujoco
+from biped_control.motions import place_on_ground
+from biped_sim.mjcf import load_model
+from biped_sim.plant import disturbance_torque
+
+#: mj_getState's selection of [qpos; qvel; ctrl], in that order.
+_RECORD = (mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
+           | mujoco.mjtState.mjSTATE_CTRL)
+
+
+@dataclass(frozen=True)
+class Push:
+    """A force [N] (world axes) on the torso's centre of mass from `start` for `duration` s."""
+
+    force: np.ndarray
+    start: float
+    duration: float = 0.1
+
+    def active(self, t: float) -> bool:
+        """Tell whether the push acts during the step from sim time `t` [s]."""
+        return self.start <= t < self.start + self.duration
+
+
+#: One contact point of the last step: force on the foot (3,) [N, world], zero moment (3,),
+#: the contact point (3,) [m, world]: the (force, moment, point) of biped_control.contact.
+ContactPoint = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
+class FloatingPlant:
+    """MuJoCo model and data of the floating biped with joint-torque actuation."""
+
+    def __init__(self, description: RobotDescription, config: PlantConfig) -> None:
+        """
+        Generate the floating MJCF from `description` and the plant settings, and load it.
+
+        As :class:`~biped_sim.plant.MujocoPlant`: the link masses times
+        ``config.plant_mass_scale``, commands clamped to ``joint_effort_limit``, the
+        ``disturbance_amplitude`` torque on the joints. ``config.push_force`` (non-zero) is
+        scheduled from ``push_start`` for ``push_duration``. The plant starts at rest
+        standing on the zero pose.
+        """
+        if description.base != 'floating':
+            raise ValueError(f"FloatingPlant: needs base 'floating', got '{description.base}'")
+        if config.plant_mass_scale != 1.0:
+            description = description.with_mass_scale(config.plant_mass_scale)
+        self.description = description
+        self.model = load_model(description, timestep=config.timestep,
+                                hard_stop_margin_deg=config.hard_stop_margin_deg)
+        self.effort_limit = description.joint_effort_limit
+        self.model.actuator_ctrllimited[:] = 1
+        self.model.actuator_ctrlrange[:] = (-self.effort_limit, self.effort_limit)
+        self.data = mujoco.MjData(self.model)
+        n = self.model.nu
+        self._upper, self._lower = np.full(n, self.effort_limit), np.full(n, -self.effort_limit)
+        self._clamped = np.zeros(n, dtype=bool)
+        self._ctrl = self.data.ctrl
+        self.timestep = config.timestep
+        self.push_duration = config.push_duration
+        self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
+        self._disturbed = bool(np.any(self.disturbance_amplitude))
+        self._torso = self.model.body('torso').id
+        self._feet = [self.model.geom(f'{leg}_foot_geom').id for leg in LEGS]
+        self._sites = [self.model.site(f'{leg}_sole').id for leg in LEGS]
+        self._push = self.data.xfrc_applied[self._torso, :3]
+        self._schedule: list[Push] = []
+        if np.any(config.push_force):
+            self._schedule.append(Push(np.array(config.push_force, dtype=float),
+                                       config.push_start, config.push_duration))
+        self._requested: list[Push] = []
+        self._k = 0                                 # steps since the reset
+        self._local = np.zeros(6)
+        self._base_acceleration = np.zeros(3)       # m/s^2, world, of the last step
+        #: Per foot (LEGS order) the contact wrench of the last step (2, 6): force [N] and
+        #: moment [N m] about the world origin, world axes.
+        self.foot_wrenches = np.zeros((len(LEGS), 6))
+        #: The same wrenches with the moment about each foot's sole site at contact time.
+        self.sole_wrenches = np.zeros((len(LEGS), 6))
+        #: The contact points of the last step (force on the foot, zero moment, point).
+        self.contacts: list[ContactPoint] = []
+        self.reset(np.zeros(n))
+
+    # -- state --------------------------------------------------------------------------------
+    def start_state(self, joints: np.ndarray) -> np.ndarray:
+        """
+        Return Pinocchio's q (17,) standing on `joints` (10,) [rad]: soles on z = 0, x = y = 0.
+
+        :func:`biped_control.motions.place_on_ground`: raises MotionError unless both soles
+        are level and at one height in that posture.
+        """
+        return place_on_ground(self.description, joints)
+
+    def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Stand at rest (joint velocities `qd`, if given) on joint angles `q` (10,), t = 0."""
+        v = np.zeros(self.model.nv)
+        if qd is not None:
+            v[FREE_NV:] = qd
+        self.reset_floating(self.start_state(q), v)
+
+    def reset_floating(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
+        """Put the plant in Pinocchio's state `q` (17,), `v` (16,) (default: rest), t = 0."""
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:], self.data.qvel[:] = pinocchio_to_mujoco(
+            q, np.zeros(self.model.nv) if v is None else v)
+        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_step1(self.model, self.data)
+        self._k = 0
+        self._requested.clear()
+        self._base_acceleration[:] = 0.0
+        self.foot_wrenches[:] = 0.0
+        self.sole_wrenches[:] = 0.0
+        self.contacts = []
+
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    @property
+    def q(self) -> np.ndarray:
+        """Joint positions (10,) [rad] (a view: copy it to keep it)."""
+        return self.data.qpos[FREE_NQ:]
+
+    @property
+    def qd(self) -> np.ndarray:
+        """Joint velocities (10,) [rad/s] (a view: copy it to keep it)."""
+        return self.data.qvel[FREE_NV:]
+
+    @property
+    def command(self) -> np.ndarray:
+        """The joint torques (10,) [N m] applied by the last step (MuJoCo's ``ctrl``, a view)."""
+        return self._ctrl
+
+    def pinocchio_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return Pinocchio's (q (17,), v (16,)) of the current state (copies)."""
+        return mujoco_to_pinocchio(self.data.qpos, self.data.qvel)
+
+    def base_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Return the torso's pose (7,) and twist (6,), Pinocchio's free-flyer convention.
+
+        Pose: position [m] in the world, quaternion (x, y, z, w); twist: linear [m/s] and
+        angular [rad/s] velocity of the torso frame in torso axes.
+        """
+        q, v = self.pinocchio_state()
+        return q[:FREE_NQ], v[:FREE_NV]
+
+    def imu(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return what an IMU at the torso frame reads: orientation, gyro, specific force.
+
+        Orientation (4,): the torso's quaternion (x, y, z, w) in the world; angular velocity
+        (3,) [rad/s] in torso axes; specific force (3,) [m/s^2] in torso axes: the torso
+        origin's acceleration over the last step less gravity, so +g up at rest (an
+        accelerometer's reading; that of rest after a reset).
+        """
+        rotation = self.data.xmat[self._torso].reshape(3, 3)
+        orientation = np.roll(self.data.qpos[3:FREE_NQ], -1)
+        specific_force = rotation.T @ (self._base_acceleration - self.model.opt.gravity)
+        return orientation, self.data.qvel[3:FREE_NV].copy(), specific_force
+
+    def record_into(self, out: np.ndarray) -> np.ndarray:
+        """Write [qpos (17); qvel (16); command (10)] (43,) into `out` in one call; return it."""
+        mujoco.mj_getState(self.model, self.data, out, _RECORD)
+        return out
+
+    # -- pushes -------------------------------------------------------------------------------
+    def schedule(self, push: Push) -> None:
+        """Schedule `push` (kept over resets: its times are sim times from t = 0)."""
+        self._schedule.append(push)
+
+    def push_now(self, force: np.ndarray, duration: float | None = None) -> Push:
+        """
+        Push the torso's centre of mass with `force` (3,) [N, world] from the next step.
+
+        For `duration` s (default ``push_duration``); a reset ends it. Returns the push.
+        """
+        push = Push(np.array(force, dtype=float), self._k * self.timestep,
+                    self.push_duration if duration is None else duration)
+        self._requested.append(push)
+        return push
+
+    def push_force(self, t: float) -> np.ndarray:
+        """Return the sum of the pushes (3,) [N, world] acting in the step from sim time `t`."""
+        force = np.zeros(3)
+        for push in self._schedule + self._requested:
+            if push.active(t):
+                force = force + push.force
+        return force
+
+    # -- stepping -----------------------------------------------------------------------------
+    def disturbance(self) -> np.ndarray:
+        """Return the disturbance torque (10,) [N m] at the current state."""
+        if not self._disturbed:
+            return np.zeros(self.model.nu)
+        return disturbance_torque(self.disturbance_amplitude, self.q)
+
+    def step(self, tau: np.ndarray) -> np.ndarray:
+        """
+        Apply joint torques `tau` (10,) [N m], clamped, (plus the disturbance) for one step.
+
+        The torque applied is :attr:`command` afterwards. Returns the (10,) bool mask of the
+        clamped joints (scratch, overwritten by the next call).
+        """
+        np.maximum(tau, self._lower, out=self._ctrl)
+        np.minimum(self._ctrl, self._upper, out=self._ctrl)
+        np.not_equal(self._ctrl, tau, out=self._clamped)
+        self.step_command()
+        return self._clamped
+
+    def step_command(self) -> None:
+        """Apply :attr:`command`, the disturbance and the pushes due for one timestep."""
+        t = self._k * self.timestep
+        if self._disturbed:
+            self.data.qfrc_applied[FREE_NV:] = self.disturbance()
+        self._push[:] = self.push_force(t)
+        mujoco.mj_step2(self.model, self.data)      # contact forces at t_k, then t_k+1
+        self._base_acceleration[:] = self.data.qacc[:3]   # free joint: world, frame origin
+        self._measure_contacts()
+        mujoco.mj_step1(self.model, self.data)      # kinematics and contacts of t_k+1
+        self._k += 1
+        self._requested = [push for push in self._requested
+                           if push.start + push.duration > self._k * self.timestep]
+
+    def _measure_contacts(self) -> None:
+        """Sum the contact forces MuJoCo applied in the last step per foot (before mj_step1)."""
+        model, data = self.model, self.data
+        self.foot_wrenches[:] = 0.0
+        self.sole_wrenches[:] = 0.0
+        self.contacts = []
+        local = self._local
+        for i in range(data.ncon):
+            contact = data.contact[i]
+            mujoco.mj_contactForce(model, data, i, local)
+            force = contact.frame.reshape(3, 3).T @ local[:3]    # rows of frame: contact axes
+            for k, geom in enumerate(self._feet):
+                if geom in (contact.geom1, contact.geom2):
+                    on_foot = force if contact.geom2 == geom else -force  # geom1 pushes geom2
+                    point = contact.pos.copy()
+                    self.sole_wrenches[k, :3] += on_foot
+                    self.sole_wrenches[k, 3:] += np.cross(point - data.site_xpos[self._sites[k]],
+                                                          on_foot)
+                    self.foot_wrenches[k, 3:] += np.cross(point, on_foot)
+                    self.contacts.append((on_foot, np.zeros(3), point))
+        self.foot_wrenches[:, :3] = self.sole_wrenches[:, :3]
