@@ -28,8 +28,9 @@ from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interf
     effort_values, joint_state, joint_state_arrays, ns_from_time, plan_message, plan_table,
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
 from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interface in one place
-    CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_GOAL, JOINT_REFERENCE, JOINT_STATES,
-    JOINT_TRAJECTORY, PIPELINE_TOPICS, ROBOT_DESCRIPTION, TORQUE_TERMS)
+    BASE_STATE, CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_GOAL,
+    JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY, PIPELINE_TOPICS, PUSH, ROBOT_DESCRIPTION,
+    TORQUE_TERMS)
 
 # -- QoS ------------------------------------------------------------------------------------
 #: History of the per-step writers for late-matching (transient-local) readers: ~1.5 s of
@@ -80,10 +81,15 @@ GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
 
+#: A push on the floating torso (`push`): reliable and volatile, as `ros2 topic pub` sends.
+PUSH_QOS = GOAL_QOS
+#: The floating plant's per-step topics, published with every joint_states.
+FLOATING_PLANT_TOPICS = (BASE_STATE, IMU, *FOOT_WRENCHES)
+
 #: The per-step streams: written transient-local only so that recorders get every sample;
 #: live viewers (topic_echo) read them VOLATILE, from now on, not the history.
 STREAM_TOPICS = frozenset({CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, EFFORT_COMMANDS,
-                           TORQUE_TERMS})
+                           TORQUE_TERMS, *FLOATING_PLANT_TOPICS})
 
 #: QoS each topic is published with (recorders and echo tools subscribe compatibly).
 TOPIC_QOS: dict[str, QoSProfile] = {
@@ -91,4 +97,5 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     DESIRED_JOINT_STATES: LOOP_PUB_QOS, EFFORT_COMMANDS: LOOP_PUB_QOS,
     TORQUE_TERMS: LOOP_PUB_QOS,
     JOINT_GOAL: GOAL_QOS, JOINT_TRAJECTORY: GOAL_QOS,
+    **{topic: LOOP_PUB_QOS for topic in FLOATING_PLANT_TOPICS}, PUSH: PUSH_QOS,
 }
