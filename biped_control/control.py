@@ -148,7 +148,7 @@ class ComputedTorqueController:
         self.gains = gains          # the setter also notes whether the integral is on
         self.torque_limit = torque_limit
         self.integral_limit = float(integral_limit)
-        self.integral = np.zeros(n)
+        self.integral = np.zeros(n)     # updated in place at every step
         # Scratch of the per-step work: one call at a time. The servo works on stacked
         # [positions; velocities] vectors (2n,), which halves its numpy calls (each costs
         # far more than its ten multiplications) and keeps every element's rounding.
@@ -161,6 +161,10 @@ class ComputedTorqueController:
         self._servo = np.empty(n)
         self._scratch = np.empty(n)
         self._saturated = np.empty(n, dtype=bool)
+        # The integrator's scratch: the next integral, the signs of error and law, winding.
+        self._next_integral = np.empty(n)
+        self._error_sign, self._law_sign = np.empty(n), np.empty(n)
+        self._winding = np.empty(n, dtype=bool)
         self._last_step: tuple[np.ndarray, np.ndarray] | None = None   # (law, applied)
 
     @property
@@ -285,10 +289,21 @@ class ComputedTorqueController:
         return np.not_equal(total, law, out=self._saturated)
 
     def _integrate(self, law: np.ndarray, saturated: np.ndarray, dt: float) -> None:
-        """Integrate the error of this step (anti-windup: conditional integration)."""
-        error = self._error
-        # A saturated joint stops integrating outward.
-        winding = saturated & (np.sign(error) == np.sign(law))
-        self.integral = np.where(winding, self.integral,
-                                 np.clip(self.integral + error * dt,
-                                         -self.integral_limit, self.integral_limit))
+        """
+        Integrate the error of this step (anti-windup: conditional integration).
+
+        The integral becomes ``where(winding, integral, clip(integral + error dt, +-limit))``
+        with ``winding = saturated & (sign(error) == sign(law))``: a saturated joint stops
+        integrating outward. Computed in place (the same bits as that expression): the loops
+        run it at every step, where each temporary array costs more than its arithmetic.
+        """
+        error, integral, following = self._error, self.integral, self._next_integral
+        np.multiply(error, dt, following)
+        np.add(integral, following, following)
+        following.clip(-self.integral_limit, self.integral_limit, out=following)
+        if saturated.any():
+            winding = self._winding
+            np.equal(np.sign(error, self._error_sign), np.sign(law, self._law_sign), winding)
+            np.logical_and(saturated, winding, winding)
+            np.copyto(following, integral, where=winding)
+        integral[:] = following

@@ -7,13 +7,14 @@ not from the simulator).
 """
 
 import numpy as np
+import pinocchio as pin
 import pytest
 
 from biped_control import load_config, load_robot
 from biped_control.config import with_changes
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
-from biped_sim.plant import disturbance_torque
+from biped_sim.plant import MujocoPlant, disturbance_torque
 
 STUDY_KI = 1e5   # 1/s^3; stable for K_i < K_v K_p ~ 5e5 at f_n = 10 Hz, zeta = 1
 
@@ -114,3 +115,48 @@ def test_integral_term_brings_the_error_back(config, sweep, scale, amplitude):
                              plant=plant)
     for row in result.joint_errors():
         assert row.final < 1e-3, row
+
+
+def test_pid_run_is_the_documented_law_step_by_step(config, sweep):
+    """
+    The loop's PID with anti-windup is the formula of the control module, bit for bit.
+
+    A plain loop on its own plant, written from the documented expressions (new arrays at
+    every step, ``np.where`` and ``np.clip``): v = qdd_ref + K_v (qd_ref - qd) + K_p e +
+    K_i integral, tau = clip(rnea(q, qd, v)); the integral becomes clip(integral + e dt)
+    except on a joint saturated in the direction of its error. Saturation, the integral's
+    clamp and its stop while saturated all happen in this run.
+    """
+    controller = with_changes(config.controller, integral_gain=STUDY_KI, torque_limit=0.5,
+                              integral_limit=1e-4)
+    plant_config = with_changes(config.plant, disturbance_amplitude=(0.05,) * 10)
+    run = run_closed_loop(sweep, 1.0, config=config, controller=controller, plant=plant_config,
+                          terms=False)
+    plant = MujocoPlant(config.robot, plant_config)
+    plant.reset(sweep.sample(0.0)[0])
+    model = load_robot().model
+    data = model.createData()
+    wn = 2 * np.pi * controller.natural_frequency_hz
+    kp, kv, ki = wn ** 2, 2 * controller.damping_ratio * wn, controller.integral_gain
+    limit, clamp = controller.torque_limit, controller.integral_limit
+    q_ref, qd_ref, qdd_ref = sweep.sample(run.t)
+    integral = np.zeros(10)
+    stopped = clamped = 0
+    for k in range(len(run.t)):
+        q, qd = plant.q.copy(), plant.qd.copy()
+        np.testing.assert_array_equal(q, run.q[k])
+        np.testing.assert_array_equal(qd, run.qd[k])
+        e = q_ref[k] - q
+        servo = qdd_ref[k] + kv * (qd_ref[k] - qd) + kp * e + ki * integral
+        law = pin.rnea(model, data, q, qd, servo)
+        tau = np.clip(law, -limit, limit)
+        np.testing.assert_array_equal(tau, run.terms[k, 3])
+        winding = (tau != law) & (np.sign(e) == np.sign(law))
+        dt = 0.0 if k == 0 else plant_config.timestep      # no step before the first state
+        following = np.clip(integral + e * dt, -clamp, clamp)
+        stopped += np.count_nonzero(winding & (following != integral))
+        clamped += np.count_nonzero(np.abs(following) == clamp)
+        integral = np.where(winding, integral, following)
+        plant.step(tau)
+    assert np.any(np.abs(run.terms[:, 3]) == limit)
+    assert stopped > 0 and clamped > 0
