@@ -117,6 +117,12 @@ class StepReport:
     status: str              # ProxQP's status name
     iterations: int
     fall: str | None         # one line when this step found the robot fallen, else None
+    #: The split of the joint torques before the clip at the effort limit [N m], (10,) each:
+    #: tau = inertial + nonlinear + contact, inertial = M_j a, nonlinear = h_j (Coriolis,
+    #: centrifugal and gravity), contact = -J_f,j^T f of the planned contact forces.
+    inertial: np.ndarray
+    nonlinear: np.ndarray
+    contact: np.ndarray
 
 
 @dataclass
@@ -287,7 +293,8 @@ class WholeBodyController:
         result = solver.qp.results
         x = result.x.copy()
         status = result.info.status
-        tau = mass[6:] @ x[:nv] + h[6:] - j_f[:, 6:].T @ x[nv:]
+        inertial, contact = mass[6:] @ x[:nv], j_f[:, 6:].T @ x[nv:]
+        tau = inertial + h[6:] - contact
         tau = np.clip(tau, -self.effort_limit, self.effort_limit)
         forces = np.zeros((2, _CORNERS, 3))
         for k, leg in enumerate(solver.legs):
@@ -302,7 +309,8 @@ class WholeBodyController:
         fall = self._check_fall(t, q, reference, status)
         return StepReport(tau=tau, acceleration=x[:nv], wrenches=wrenches,
                           corner_forces=forces, corners=corners_world, zmp=zmp,
-                          status=status.name, iterations=int(result.info.iter), fall=fall)
+                          status=status.name, iterations=int(result.info.iter), fall=fall,
+                          inertial=inertial, nonlinear=h[6:], contact=-contact)
 
     def _check_fall(self, t: float, q: np.ndarray, reference: TaskReference,
                     status: object) -> str | None:

@@ -402,12 +402,9 @@ def test_stands_on_its_feet_and_the_ground_carries_its_weight(mj_model, floating
     assert support_margin(zmp, polygon) == pytest.approx(0.5 * floating.foot_size[0], abs=1e-5)
 
 
-@pytest.mark.parametrize('module, node', [
-    ('biped_control.ros.planner_node', 'trajectory_planner'),
-    ('biped_control.ros.controller_node', 'computed_torque_controller'),
-    ('biped_sim.plant_node', 'mujoco_plant')])
+@pytest.mark.parametrize('module, node', [('biped_sim.plant_node', 'mujoco_plant')])
 def test_the_nodes_refuse_the_floating_base_they_do_not_run_yet(module, node):
-    """Until the floating plant and controller exist, a node refuses it in one line (exit 2)."""
+    """Until the floating plant exists, its node refuses the floating base in one line (exit 2)."""
     proc = subprocess.run([sys.executable, '-m', module, '--ros-args', '-p', 'base:=floating'],
                           cwd=REPO, capture_output=True, text=True, timeout=60)
     lines = proc.stderr.strip().splitlines()

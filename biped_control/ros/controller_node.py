@@ -28,6 +28,9 @@ joints' speed or acceleration limit, is refused with one line and the current pl
 (:func:`biped_control.control.check_plan`). After a gap in the states, a restart or a reset
 the reference blends from the measured state back onto the plan
 (:mod:`biped_control.ros.controller_step`).
+
+Started with ``base: floating`` the process runs the whole-body controller instead
+(:mod:`biped_control.ros.wholebody_node`), under the same node name.
 """
 
 from __future__ import annotations
@@ -350,9 +353,10 @@ class ComputedTorqueControllerNode(Node):
 
 
 def _create() -> Node:
-    """Create the node of this process's `base` (the fixed base only, so far)."""
+    """Create the node of this process's `base`: computed torque, or whole-body on its feet."""
     if startup_base(NODE_NAME) == 'floating':
-        raise ParameterError(f'base: floating: {NODE_NAME} runs the fixed base only so far')
+        from biped_control.ros.wholebody_node import WholeBodyControllerNode
+        return WholeBodyControllerNode()
     return ComputedTorqueControllerNode()
 
 

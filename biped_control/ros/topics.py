@@ -51,6 +51,11 @@ LIVELINESS = 'lockstep_liveliness'
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
 #: tau = M(q) v + h(q, qd) + G(q), and the total.
 TERM_NAMES = ('inertial', 'coriolis_centrifugal', 'gravity', 'total')
+#: Row labels of `torque_terms` on the floating base (5 x 10): the whole-body controller's
+#: split tau = M_j a + h_j - J_f,j^T f into M_j a, h_j less gravity, gravity, the contact
+#: forces' -J_f,j^T f, and the total applied (clipped at the effort limit, which the first
+#: four rows, summed, are not).
+FLOATING_TERM_NAMES = ('inertial', 'coriolis_centrifugal', 'gravity', 'contact', 'total')
 
 #: Every pipeline topic and its type, as `ros2 topic list -t` would print them.
 PIPELINE_TOPICS: dict[str, str] = {

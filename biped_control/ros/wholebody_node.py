@@ -1,0 +1,287 @@
+"""
+`computed_torque_controller` on the floating base: whole-body inverse dynamics on ROS.
+
+A thin wrapper over :class:`biped_control.ros.wholebody_step.WholeBodyStep` (one ProxQP per
+state, :mod:`biped_control.wholebody`). Start-up follows the fixed-base node: it subscribes
+the motion (`motion_reference`, transient-local, :mod:`biped_control.ros.motion_plan`) and
+creates its per-step endpoints once a motion has come or `plan_timeout` (wall) has passed
+(then it holds the first state it gets where it stands).
+
+Lockstep. The plant publishes `base_state`, both foot wrenches and then `joint_states`, all
+with one stamp; DDS does not order topics, so for each `joint_states` the node takes the
+other three of its stamp, waiting up to :data:`SIDE_WAIT` (wall) for them. A stamp still
+lacking one is a throttled warning and gets no command (never a hang: the plant's own
+`command_timeout` behaviour takes over). For a complete state it publishes
+`effort_commands` first, then `torque_terms` (5 x 10, rows
+:data:`~biped_control.ros.topics.FLOATING_TERM_NAMES`), `zmp` and `support_polygon`, each
+with the state's stamp. A fall is one error line; the node keeps answering.
+
+As on the fixed base, only the plant's messages are taken (by their writers' GIDs,
+:class:`~biped_control.ros.lockstep.PeerMatch`), a dead plant is noticed one liveliness lease
+after its death, and the next plant is answered at once. There is no re-engagement blend:
+a plant that starts again (its stamps go back, or another plant became the peer) gets a
+fresh controller, as in a new run, so identical lockstep runs give identical commands.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+from geometry_msgs.msg import PointStamped, PolygonStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from biped_control.ros.graceful_stop import STOP
+from biped_control.ros.interface import (
+    EFFORT_COMMANDS, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError)
+from biped_control.ros.lockstep import (
+    POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
+from biped_control.ros.motion_plan import motion_from_message
+from biped_control.ros.parameters import declare_node_config, declare_robot
+from biped_control.ros.throttle import LogThrottle
+from biped_control.ros.topics import (
+    BASE_STATE, FOOT_WRENCHES, MOTION_REFERENCE, SUPPORT_POLYGON, ZMP)
+from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns
+
+NODE_NAME = SECTION = 'computed_torque_controller'
+
+#: Longest wait for the `base_state` and foot wrenches of a joint state's stamp [s, wall].
+SIDE_WAIT = 1.0
+_LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
+_SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
+_READER_WAIT = 5.0            # s (wall), wait for the plant's effort reader to match
+_SIDE_TYPES = {BASE_STATE: Odometry, **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
+
+
+class WholeBodyControllerNode(Node):
+    """Answer every floating state with the whole-body controller's torques for the motion."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        description = declare_robot(self)
+        self._config = declare_node_config(self, SECTION)
+        stamps_are_sim_time(self, 'the motion is sampled at the stamps of the joint states')
+        self._step = WholeBodyStep(description)
+        self._matcher = StampMatcher(SIDE_TOPICS)
+        self._throttled = LogThrottle(self.get_logger(), _LOG_PERIOD)
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._decode_state = functools.partial(deserialize_message, message_type=JointState)
+        self._ready = False
+        self._motion_name: str | None = None
+        self._previous_stamp: int | None = None
+        self._peer: bytes | None = None     # the plant answered so far
+        self._fell = False
+        self._await_reader = True
+        self._last_state_time: float | None = None
+        self._silent = False
+        self._next_silence_log = 0.0
+        self._pump: SubscriptionPump | None = None
+        self._side_pumps: dict[str, SubscriptionPump] = {}
+        self._answered = 0
+
+        self._motion_sub = self.create_subscription(
+            Float64MultiArray, MOTION_REFERENCE, self._on_motion, PLAN_QOS)
+        self.get_logger().info(
+            f'floating base: whole-body inverse dynamics (one QP per state, '
+            f'{self._step.controller.model.nv} accelerations and the sole corner forces)')
+        timeout = self._config.plan_timeout
+        self._plan_timer = None
+        if timeout > 0.0:
+            self.get_logger().info(
+                f'waiting up to {timeout:g} s for a motion on {self._motion_sub.topic_name}')
+            self._plan_timer = self.create_timer(timeout, self._on_plan_timeout,
+                                                 clock=self._wall)
+        else:
+            self._become_ready('plan_timeout is 0')
+
+    # -- start-up ---------------------------------------------------------------------------
+    def _on_plan_timeout(self) -> None:
+        if not self._ready:
+            self._become_ready(f'no motion within plan_timeout {self._config.plan_timeout:g} '
+                               's: will hold the first state where it stands')
+
+    def _become_ready(self, reason: str) -> None:
+        """Create the per-step publishers, then the state subscriptions (once)."""
+        if self._ready:
+            return
+        self._ready = True
+        if self._plan_timer is not None:
+            self.destroy_timer(self._plan_timer)
+            self._plan_timer = None
+        self._effort_pub = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS,
+                                                 LOOP_PUB_QOS)
+        self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
+        self._zmp_pub = self.create_publisher(PointStamped, ZMP, LOOP_PUB_QOS)
+        self._polygon_pub = self.create_publisher(PolygonStamped, SUPPORT_POLYGON, LOOP_PUB_QOS)
+        never = NeverExecuted()
+        side_subs = {topic: self.create_subscription(kind, topic, _ignore, LOOP_QOS, raw=True,
+                                                     callback_group=never)
+                     for topic, kind in _SIDE_TYPES.items()}
+        self._state_sub = self.create_subscription(JointState, JOINT_STATES, _ignore, LOOP_QOS,
+                                                   raw=True, callback_group=never)
+        self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub, 'plant',
+                                        settle=_READER_WAIT)
+        self._pump = SubscriptionPump(self, self._state_sub, poll=POLL,
+                                      peer=self._plant_matched)
+        self._side_pumps = {topic: SubscriptionPump(self, sub, poll=POLL,
+                                                    peer=self._plant_matched)
+                            for topic, sub in side_subs.items()}
+        PumpDispatch(self, self._pump, self._on_state)
+        period = min(self._config.state_timeout / 4.0, 0.25)
+        self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
+        self.get_logger().info(
+            f'ready ({reason}): subscribed to {self._state_sub.topic_name} with '
+            f"{', '.join(sub.topic_name for sub in side_subs.values())}, publishing "
+            f'{self._effort_pub.topic_name}, {self._terms_pub.topic_name}, '
+            f'{self._zmp_pub.topic_name} and {self._polygon_pub.topic_name}')
+
+    # -- motion -----------------------------------------------------------------------------
+    def _on_motion(self, msg: Float64MultiArray) -> None:
+        try:
+            motion = motion_from_message(msg)
+        except MessageError as err:
+            kept = 'keeping the current one' if self._motion_name is not None else 'none yet'
+            self.get_logger().error(f'refused motion on {MOTION_REFERENCE}: {err} ({kept})')
+            return
+        replaced = self._motion_name is not None
+        self._motion_name = motion.name
+        self._step.reference = motion.reference
+        self.get_logger().info(
+            f"{'new motion' if replaced else 'motion'} received: {motion.name}, "
+            f't = 0 .. {motion.duration:g} s')
+        if not self._ready:
+            self._become_ready('motion received')
+
+    # -- the control step -------------------------------------------------------------------
+    def _on_state(self, data: bytes) -> None:
+        self._answer(data)
+        self._pump.burst(self._answer)
+
+    def _answer(self, data: bytes) -> None:
+        """Publish the command, then the terms, ZMP and support polygon, for the freshest state."""
+        while (newer := self._pump.take(0.0)) is not None:
+            data = newer        # realtime mode: stale states queued behind a slow step
+        try:
+            joints = self._decode_state(data)
+        except Exception as err:    # rclpy raises a bare RuntimeError on malformed bytes
+            self._throttled.error(f'refused {JOINT_STATES}: not a JointState: {err}')
+            return
+        stamp = stamp_ns(joints)
+        self._note_state_arrival()
+        self._start_afresh_if_new_plant(stamp)
+        side = self._side_messages(stamp)
+        if side is None:
+            return
+        try:
+            answer = self._step.answer(joints, side)
+        except MessageError as err:
+            self._throttled.error(f'refused the state at t = {stamp / 1e9:.3f} s: {err} '
+                                  '(no command sent)')
+            return
+        if self._await_reader:
+            self._wait_for_command_reader()
+        self._effort_pub.publish(answer.effort)
+        self._terms_pub.publish(answer.terms)
+        self._zmp_pub.publish(answer.zmp)
+        self._polygon_pub.publish(answer.polygon)
+        self._answered += 1
+        if answer.report.fall is not None and not self._fell:
+            self._fell = True
+            self.get_logger().error(f'{answer.report.fall}; still answering every state')
+
+    def _side_messages(self, stamp: int) -> dict | None:
+        """Return the side messages of `stamp` by topic, or None (warned) when one is late."""
+        matcher = self._matcher
+        deadline = time.monotonic() + SIDE_WAIT
+        while missing := matcher.missing(stamp):
+            remaining = deadline - time.monotonic()
+            if remaining <= 0.0 or STOP.is_set():
+                break
+            for topic in missing:
+                data = self._side_pumps[topic].take(remaining if topic == missing[0] else 0.0)
+                while data is not None:
+                    try:
+                        message = deserialize_message(data, _SIDE_TYPES[topic])
+                    except Exception as err:   # malformed bytes: a bare RuntimeError
+                        self._throttled.error(f'refused {topic}: {err}')
+                    else:
+                        matcher.add(topic, stamp_ns(message), message)
+                    data = self._side_pumps[topic].take(0.0)
+        missing = matcher.missing(stamp)
+        found = matcher.take(stamp)
+        if missing:
+            self._throttled.warning(
+                f"no {', '.join(missing)} with the stamp of {JOINT_STATES} t = "
+                f'{stamp / 1e9:.3f} s within {SIDE_WAIT:g} s: no command for it', key='side')
+            return None
+        return found
+
+    def _start_afresh_if_new_plant(self, stamp: int) -> None:
+        """Give a plant that started again (stamps going back, a new peer) a fresh controller."""
+        peer = self._plant_matched.peer
+        went_back = self._previous_stamp is not None and stamp < self._previous_stamp
+        new_peer = self._peer is not None and peer != self._peer
+        self._previous_stamp, self._peer = stamp, peer
+        if went_back or new_peer:
+            self._step.restart()
+            self._matcher.reset()
+            self._fell = False
+            why = 'its stamps went back' if went_back else 'a new plant'
+            self.get_logger().info(f'{why}: starting afresh at t = {stamp / 1e9:.3f} s')
+
+    def _wait_for_command_reader(self) -> None:
+        """Before the first command to a (new) plant, wait until its effort reader matched."""
+        self._await_reader = False
+        deadline = time.monotonic() + _READER_WAIT
+        while not self._plant_matched():
+            if STOP.is_set():
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning(
+                    f'nobody subscribes {self._effort_pub.topic_name}: commands go nowhere')
+                return
+            time.sleep(0.001)
+
+    # -- liveliness of the plant --------------------------------------------------------------
+    def _note_state_arrival(self) -> None:
+        now = time.monotonic()
+        if self._silent:
+            self._silent = False
+            self._await_reader = True
+            self.get_logger().info(
+                f'{JOINT_STATES} resumed after {now - self._last_state_time:.2f} s')
+        self._last_state_time = now
+
+    def _check_states(self) -> None:
+        self._plant_matched()           # notices (and logs) a plant that died or left
+        if self._last_state_time is None:
+            return
+        now = time.monotonic()
+        silence = now - self._last_state_time
+        if silence <= self._config.state_timeout:
+            return
+        self._silent = True
+        if now >= self._next_silence_log:
+            self._next_silence_log = now + _SILENCE_LOG_PERIOD
+            self.get_logger().warning(
+                f'no {JOINT_STATES} for {silence:.2f} s (state_timeout '
+                f'{self._config.state_timeout:g} s): the plant applies its own safe behaviour')
+
+    def destroy_node(self) -> None:
+        """Release the pumps, destroy the node, then say how many states it answered."""
+        if self._pump is not None:
+            self._pump.destroy()
+            for pump in self._side_pumps.values():
+                pump.destroy()
+            self._plant_matched.destroy()
+        super().destroy_node()
+        self.get_logger().info(f'answered {self._answered} {JOINT_STATES}')
+
+
+def _ignore(_message: object) -> None:
+    """Drop a message: the callback of subscriptions that only a pump takes from (never run)."""
