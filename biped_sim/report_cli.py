@@ -15,6 +15,14 @@ traceback, every file already in OUT intact); 2 bad arguments or a bad parameter
 ``--video`` renders offscreen with MuJoCo (``MUJOCO_GL=egl`` unless set); where no OpenGL
 context can be made it says so in one line and writes everything else (exit 0).
 
+A bag of a floating-base run (``base: floating`` in the run's parameters: its run info's
+overrides or its parameter file) gets the floating report instead
+(:mod:`biped_sim.floating_bag_report`): the ZMP path over the support polygon, CoM tracking,
+contact forces, torso height and tilt, the fall or not, and with ``--video`` motion.mp4 of
+the robot on its feet; ``--study`` there is the largest push the standing robot survives,
+bisected in process (forward and sideways, with a video of each with ``--video``), and
+``--workspace`` and ``--animation``, which apply to the fixed base, are said to and skipped.
+
 The tool lives in biped_sim, not with the report in biped_control, because ``--study`` runs
 the simulator (:func:`biped_sim.studies.run_discussion_study`) and ``--video`` renders the
 MJCF (:mod:`biped_sim.render`): this module is where the two packages meet, so that
@@ -36,7 +44,8 @@ from biped_control.report.build import build_report, read_inputs
 from biped_control.report.errors import ReportError
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.motion_frames import DEFAULT_FPS
-from biped_control.report.run_info import RUN_INFO_FILE
+from biped_control.report.parameters import load_parameters
+from biped_control.report.run_info import RUN_INFO_FILE, read_run_info
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE
 from biped_control.report.workspace_section import DEFAULT_WORKSPACE_SAMPLES
 
@@ -78,7 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument('--study', action='store_true',
                         help='also run the disturbance / mass-mismatch study with PD and PID, '
                              'find the gain limit and measure the paper\'s gain rule (error '
-                             'against excitation / natural frequency; a few seconds)')
+                             'against excitation / natural frequency; a few seconds); of a '
+                             'floating-base bag: bisect the largest push survived while '
+                             'standing, forward and sideways (in process, about a minute)')
     parser.add_argument('--toe-force', type=finite_float, default=DEFAULT_TOE_FORCE, metavar='N',
                         help='upward force on each toe [N] of the static-torque table '
                              f'(default: {DEFAULT_TOE_FORCE:g})')
@@ -110,6 +121,10 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f'-o {args.output}: exists and is not a directory')
     if args.bag is None and (args.animation or args.video):
         raise UsageError('--animation and --video replay a recorded run: give a BAG')
+    if args.bag is not None:
+        config, facts = _run_parameters(args)
+        if config.robot.base == 'floating':
+            return _floating_report(args, config, facts)
     video = _video_writer() if args.video else None
     bag_errors: tuple[type[BaseException], ...] = ()
     if args.bag is not None:
@@ -139,6 +154,52 @@ def run(args: argparse.Namespace) -> int:
     print(f'wrote {args.output / SUMMARY_FILE}')
     print(f'wrote {args.output / REPORT_FILE}')
     print(console_tables(summary))
+    return 0
+
+
+def _run_parameters(args: argparse.Namespace) -> tuple[BipedConfig, dict[str, Any]]:
+    """Return the run's configuration (run info, parameter file, overrides) and those facts."""
+    if not args.bag.exists():
+        raise _InputError(f'{args.bag}: no such bag directory')
+    try:
+        info, info_path = read_run_info(args.bag, args.run_info)
+        params_path, config, applied, ignored = load_parameters(args.params_file, info,
+                                                                info_path)
+    except ReportError as err:
+        raise _InputError(str(err)) from err
+    return config, {'run_info': info,
+                    'run_info_file': None if info_path is None else str(info_path),
+                    'params_file': str(params_path), 'overrides_applied': applied,
+                    'overrides_ignored': ignored}
+
+
+def _floating_report(args: argparse.Namespace, config: BipedConfig,
+                     facts: dict[str, Any]) -> int:
+    """Write the floating report of a floating-base bag (see the module's docstring)."""
+    from biped_control.report.bag_analysis import BagError
+    from biped_sim.floating_bag import read_floating_run
+    from biped_sim.floating_bag_report import build_floating_report
+    from biped_sim.floating_cli import _outcome_line
+    from biped_sim.floating_report import PUSH_FIGURE
+
+    skipped = tuple(flag for flag, asked in (('--workspace', args.workspace),
+                                             ('--animation', args.animation),
+                                             ('--fps', args.fps != DEFAULT_FPS)) if asked)
+    for flag in skipped:
+        print(f'{flag}: applies to the fixed base; not made for a floating-base run',
+              file=sys.stderr, flush=True)
+    try:
+        recording = read_floating_run(args.bag, config, progress=True)
+        summary = build_floating_report(args.output, recording, config, run_facts=facts,
+                                        find_push=args.study, video=args.video,
+                                        skipped=skipped)
+    except (BagError, ReportError, OSError) as err:
+        raise _InputError(str(err)) from err
+    written = [*summary['figures'], *([PUSH_FIGURE] if args.study else []),
+               *summary.get('video', {}).get('files', []), SUMMARY_FILE, REPORT_FILE]
+    for name in written:
+        print(f'wrote {args.output / name}')
+    print(_outcome_line(summary, args.output / REPORT_FILE))
     return 0
 
 
