@@ -139,6 +139,30 @@ def test_the_planner_refuses_motions_it_cannot_plan_in_one_line(motion, line):
     assert len(lines) == 1 and lines[0].startswith(f'[FATAL] parameter error: {line}'), lines
 
 
+def test_the_floating_planner_refuses_joint_requests_in_one_throttled_line(tmp_path):
+    """joint_goal and joint_trajectory are not the whole-body controller's tasks."""
+    from trajectory_msgs.msg import JointTrajectory
+    from biped_control.ros.interface import GOAL_QOS, JOINT_GOAL, JOINT_TRAJECTORY
+    with processes(tmp_path) as start, probe_node('request_probe') as node:
+        planner = start('biped_control.ros.planner_node', *FLOATING_ARGS)
+        planner.wait_for_log('published the motion stand')
+        goals = node.create_publisher(JointState, JOINT_GOAL, GOAL_QOS)
+        trajectories = node.create_publisher(JointTrajectory, JOINT_TRAJECTORY, GOAL_QOS)
+        wait_until(lambda: goals.get_subscription_count() >= 1
+                   and trajectories.get_subscription_count() >= 1, 20.0, 'the planner')
+        for _ in range(3):
+            goals.publish(JointState(name=['right_knee'], position=[0.5]))
+        trajectories.publish(JointTrajectory(joint_names=['right_knee']))
+        planner.wait_for_log('refused joint_trajectory')
+        log = planner.wait_for_log('refused joint_goal')
+    goal = [line for line in log.splitlines() if 'refused joint_goal' in line]
+    trajectory = [line for line in log.splitlines() if 'refused joint_trajectory' in line]
+    assert len(goal) == 1 and len(trajectory) == 1, log      # three goals: one line
+    assert goal[0].startswith('[ERROR]') and goal[0].endswith(
+        'refused joint_goal: on the floating base the whole-body controller runs the motion '
+        'stand, not joint moves'), goal
+
+
 class FloatingProbePlant:
     """The test's plant: MuJoCo stepped as run_floating does, its state published each step."""
 
