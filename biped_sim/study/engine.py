@@ -21,6 +21,7 @@ a trial.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import shutil
 import sys
@@ -139,6 +140,17 @@ def batch_size(spec: StudySpec, pending: int, workers: int) -> int:
     return max(1, min(_MAX_BATCH, pending // (workers * _BATCHES_PER_WORKER)))
 
 
+def task_spec(spec: StudySpec) -> StudySpec:
+    """
+    Return the spec as a task gets it: without its list of trials (each task has its own).
+
+    Every task deserializes the spec it is given, and the list is most of it: sent whole, a
+    task of a 10,000-trial study would rebuild 10,000 trials to run its 32, a cost per task
+    that grows with the study.
+    """
+    return dataclasses.replace(spec, trials=())
+
+
 def pending_trials(spec: StudySpec, results: Path) -> list[Trial]:
     """Return the trials without a row in `results` (all when it does not exist)."""
     if not results.exists():
@@ -165,7 +177,7 @@ def run_trials(spec: StudySpec, out_dir: Path, trials: Sequence[Trial], session:
     workers = workers or session.cpus
     size = batch_size(spec, len(trials), workers)
     task = ray.remote(num_cpus=1, max_retries=_TASK_RETRIES)(run_batch)
-    spec_ref = ray.put(spec)
+    spec_ref = ray.put(task_spec(spec))
     queue = [list(trials[k:k + size]) for k in range(0, len(trials), size)]
     queue.reverse()                    # pop() from the end: trials go out in order
     in_flight: dict[Any, list[Trial]] = {}

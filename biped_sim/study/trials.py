@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import math
 import os
 import shutil
@@ -33,14 +34,18 @@ from typing import Any, Callable, Iterator
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike
 
-from biped_control.config import read_parameter_file
+from biped_control.config import PlannerConfig, RobotDescription, read_parameter_file
 from biped_control.scenarios import paper_sweep
+from biped_control.trajectory import Quintic
 from biped_sim.study.spec import AXIS_SECTIONS, StudySpec, Trial, initial_error, trial_config
 
 #: Section of the parameter file of each config section an axis sets.
 _FILE_SECTIONS = {'controller': 'computed_torque_controller', 'plant': 'mujoco_plant'}
 _LAUNCH_STOP = 15.0      # s for biped_launch to stop its nodes after a Ctrl-C
+#: Time grids whose samples a sweep keeps (a study has one per timestep it runs).
+_KEPT_GRIDS = 4
 
 
 class TrialTimeout(Exception):
@@ -87,6 +92,43 @@ def tracking_metrics(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray, applied: n
             for key, value in row.items()}
 
 
+class SampledSweep:
+    """
+    The paper's sweep, its samples on a time grid kept: evaluated once per worker and grid.
+
+    Every closed-loop trial of a study tracks the same sweep on the same grid (one per
+    timestep): the first trial of a worker samples it, the later ones read the same arrays
+    instead of evaluating the quintics at every step's time again. The kept arrays are
+    read-only, as every run of the worker shares them.
+    """
+
+    def __init__(self, plan: Quintic) -> None:
+        """Keep the samples of `plan` on each time grid it is sampled on."""
+        self.plan = plan
+        self._kept: dict[bytes, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def sample(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the plan's (q, qd, qdd) at time(s) t [s]: kept for a 1-D grid of times."""
+        if np.ndim(t) != 1:
+            return self.plan.sample(t)
+        key = np.asarray(t, dtype=float).tobytes()
+        samples = self._kept.get(key)
+        if samples is None:
+            samples = self.plan.sample(t)
+            for array in samples:
+                array.flags.writeable = False
+            if len(self._kept) == _KEPT_GRIDS:
+                del self._kept[next(iter(self._kept))]
+            self._kept[key] = samples
+        return samples
+
+
+@functools.lru_cache(maxsize=2)
+def sampled_sweep(robot: RobotDescription, planner: PlannerConfig) -> SampledSweep:
+    """Return this process's sampled paper sweep of `robot` and `planner` (one per pair)."""
+    return SampledSweep(paper_sweep(robot, planner))
+
+
 def initial_state(spec: StudySpec, trial: Trial, q0: np.ndarray) -> np.ndarray | None:
     """
     Return the trial's start configuration, or None to start on the plan.
@@ -107,7 +149,7 @@ def closed_loop_metrics(spec: StudySpec, trial: Trial, _options: EngineOptions) 
     from biped_sim.closed_loop import run_closed_loop
     from biped_sim.studies import quiet_mujoco
     config = trial_config(spec.config, trial)
-    sweep = paper_sweep(config.robot, config.planner)
+    sweep = sampled_sweep(config.robot, config.planner)
     start = initial_state(spec, trial, sweep.sample(0.0)[0])
     with quiet_mujoco(), np.errstate(all='ignore'):
         run = run_closed_loop(sweep, spec.duration, config=config, initial_q=start,
