@@ -26,7 +26,7 @@ SWEEP = 0.5        # s: a short sweep, then the spec's duration holds its end
 
 @pytest.fixture(scope='module')
 def spec(tmp_path_factory):
-    """A study of PD and PID at two timesteps, with and without a start offset."""
+    """Load a study of PD and PID at two timesteps, with and without a start offset."""
     directory = tmp_path_factory.mktemp('trials')
     text = (REPO / 'config' / 'biped.yaml').read_text()
     (directory / 'short.yaml').write_text(
@@ -40,7 +40,7 @@ def spec(tmp_path_factory):
 
 
 def _from_scratch(spec, trial):
-    """The trial's figures from a sweep of its own, run directly (no kept samples)."""
+    """Return the trial's figures from a sweep of its own, run directly (no kept samples)."""
     config = trial_config(spec.config, trial)
     sweep = paper_sweep(config.robot, config.planner)
     start = initial_state(spec, trial, sweep.sample(0.0)[0])
