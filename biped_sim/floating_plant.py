@@ -37,6 +37,17 @@ _RECORD = (mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
            | mujoco.mjtState.mjSTATE_CTRL)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """
+    Return ``a x b`` of two 3-vectors: np.cross's numbers, without its cost.
+
+    The same products and differences, each rounded alike (np.cross multiplies, then
+    subtracts); np.cross's generality costs more than the rest of a contact's measurement.
+    """
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 @dataclass(frozen=True)
 class Push:
     """A force [N] (world axes) on the torso's centre of mass from `start` for `duration` s."""
@@ -266,8 +277,8 @@ class FloatingPlant:
                     on_foot = force if contact.geom2 == geom else -force  # geom1 pushes geom2
                     point = contact.pos.copy()
                     self.sole_wrenches[k, :3] += on_foot
-                    self.sole_wrenches[k, 3:] += np.cross(point - data.site_xpos[self._sites[k]],
-                                                          on_foot)
-                    self.foot_wrenches[k, 3:] += np.cross(point, on_foot)
+                    self.sole_wrenches[k, 3:] += cross(point - data.site_xpos[self._sites[k]],
+                                                       on_foot)
+                    self.foot_wrenches[k, 3:] += cross(point, on_foot)
                     self.contacts.append((on_foot, np.zeros(3), point))
         self.foot_wrenches[:, :3] = self.sole_wrenches[:, :3]

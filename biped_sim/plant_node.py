@@ -23,6 +23,9 @@ the machine to DDS:
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
   log (every ``_RTF_LOG_PERIOD``, and a summary at shutdown) on the steady clock.
 
+With ``base: floating`` the node is :class:`biped_sim.floating_plant_node.FloatingPlantNode`:
+this node over the floating plant, with its base state, IMU, foot wrench and push topics.
+
 The plant is the source of sim time on `clock`: the global `/clock` in the root namespace,
 `/<ns>/clock` for a plant in a namespace (so that two plants never interleave one clock;
 ``-r clock:=/clock`` makes one of them the global clock). Its own node clock follows neither.
@@ -47,6 +50,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
+from biped_control.config import PlantConfig, RobotDescription
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
@@ -55,8 +59,7 @@ from biped_control.ros.interface import (
 from biped_control.ros.lockstep import (
     POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
-from biped_control.ros.parameters import (
-    ParameterError, declare_node_config, declare_robot, startup_base)
+from biped_control.ros.parameters import declare_node_config, declare_robot, startup_base
 from biped_control.ros.runner import run_node
 from biped_control.ros.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
@@ -88,6 +91,11 @@ class MujocoPlantNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = config = declare_node_config(self, NODE_NAME)
+        self._throttled = LogThrottle(self.get_logger(), THROTTLE)
+        # MuJoCo's warnings (e.g. an unstable simulation) go to the node's log, not to stderr
+        # and MUJOCO_LOG.TXT in the working directory.
+        mujoco.set_mju_user_warning(self._on_mujoco_warning)
+        plant = self._make_plant(description, config)
         stamps_are_sim_time(self, f'the plant publishes {self.resolve_topic_name(CLOCK)} itself')
         realtime = config.mode == 'realtime'
         if config.realtime_priority:
@@ -103,12 +111,7 @@ class MujocoPlantNode(Node):
             else:
                 self.get_logger().info('cpu_latency_us applies to realtime mode only: no '
                                        'request in lockstep')
-        self._throttled = LogThrottle(self.get_logger(), THROTTLE)
-        # MuJoCo's warnings (e.g. an unstable simulation) go to the node's log, not to stderr
-        # and MUJOCO_LOG.TXT in the working directory.
-        mujoco.set_mju_user_warning(self._on_mujoco_warning)
-        plant = MujocoPlant(description, config)
-        self._n = plant.model.nv
+        self._n = len(plant.q)
         self._spin = min(config.deadline_spin, config.timestep / config.real_time_factor)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
 
@@ -163,6 +166,14 @@ class MujocoPlantNode(Node):
             f'{config.real_time_factor:g}, plant_mass_scale {config.plant_mass_scale:g}, '
             f'disturbance {"on" if np.any(config.disturbance_amplitude) else "off"}; '
             f'waiting up to {config.controller_wait:g} s for a controller and a plan')
+
+    def _make_plant(self, description: RobotDescription, config: PlantConfig) -> MujocoPlant:
+        """Return the plant this node runs (before anything else is set up or logged)."""
+        return MujocoPlant(description, config)
+
+    def _start_pose(self, first_knot: np.ndarray) -> np.ndarray:
+        """Return the pose (10,) [rad] of a start or reset from a plan's first knot."""
+        return first_knot
 
     def _on_mujoco_warning(self, text: str) -> None:
         self._throttled.warning(f'MuJoCo: {text.strip()}', key='mujoco')
@@ -235,12 +246,12 @@ class MujocoPlantNode(Node):
 
     def _on_plan(self, msg: Float64MultiArray) -> None:
         try:
-            table = plan_table(msg, self._n)
+            pose = self._start_pose(plan_table(msg, self._n).to_rows()[0, 1:1 + self._n])
         except MessageError as err:
             self._throttled.error(f'refused {err}')
             return
         with self._lock:
-            self._machine.plan(table.to_rows()[0, 1:1 + self._n])
+            self._machine.plan(pose)
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response
                   ) -> Trigger.Response:
@@ -369,9 +380,11 @@ class MujocoPlantNode(Node):
 
 
 def _create() -> Node:
-    """Create the node of this process's `base` (the fixed base only, so far)."""
+    """Create the node of this process's `base`: the fixed or the floating plant."""
     if startup_base(NODE_NAME) == 'floating':
-        raise ParameterError(f'base: floating: {NODE_NAME} runs the fixed base only so far')
+        # Imported here: it builds on this module (and loads the floating base's stack).
+        from biped_sim.floating_plant_node import FloatingPlantNode
+        return FloatingPlantNode()
     return MujocoPlantNode()
 
 

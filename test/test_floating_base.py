@@ -400,14 +400,3 @@ def test_stands_on_its_feet_and_the_ground_carries_its_weight(mj_model, floating
     np.testing.assert_allclose(zmp[:2], data.subtree_com[0][:2], rtol=0.0, atol=1e-6)
     polygon = support_polygon(np.array([point for _, _, point in contacts]))
     assert support_margin(zmp, polygon) == pytest.approx(0.5 * floating.foot_size[0], abs=1e-5)
-
-
-@pytest.mark.parametrize('module, node', [('biped_sim.plant_node', 'mujoco_plant')])
-def test_the_nodes_refuse_the_floating_base_they_do_not_run_yet(module, node):
-    """Until the floating plant exists, its node refuses the floating base in one line (exit 2)."""
-    proc = subprocess.run([sys.executable, '-m', module, '--ros-args', '-p', 'base:=floating'],
-                          cwd=REPO, capture_output=True, text=True, timeout=60)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert lines == [f'[FATAL] parameter error: base: floating: {node} runs the fixed base '
-                     'only so far'], lines

@@ -7,20 +7,46 @@ its torques reproduces it), Newton's second law on Pinocchio's centre of mass (a
 the measured contact forces change the linear momentum by their impulse; in free fall the
 IMU reads zero, at rest +g up, the ZMP of the foot wrenches lies under the centre of mass)
 and Pinocchio's placement of the start posture.
+
+The `mujoco_plant` node with ``base:=floating`` runs as a real process over Fast DDS; the
+test process is its controller (the whole-body QP of the `stand` motion on the states it
+receives). Every message of every state must be what the in-process plant stepped with the
+same torques and pushes reads out, bit for bit; stamps, start height, weight, pushes and
+refusals are checked on the messages themselves.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
+import subprocess
+import sys
+import threading
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import REPO, probe_node, processes, wait_until
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
 from biped_control.config import LEGS
+from biped_control.free_joint import quaternion_to_rotation
 from biped_control.motions import MotionError, make_motion, place_on_ground
+from biped_control.ros.floating_messages import base_state_arrays, imu_arrays, wrench_arrays
+from biped_control.ros.interface import (
+    BASE_STATE, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS,
+    PLAN_QOS, PUSH, PUSH_QOS, effort_command, ns_from_time, plan_message)
+from biped_control.trajectory import quintic
 from biped_control.wholebody import WholeBodyController
 from biped_sim.floating_loop import run_floating
 from biped_sim.floating_plant import FloatingPlant, Push
@@ -28,6 +54,7 @@ from biped_sim.floating_plant import FloatingPlant, Push
 CONFIG = load_config()
 FLOATING = dataclasses.replace(CONFIG.robot, base='floating')
 DT = CONFIG.plant.timestep                  # s
+DT_NS = int(round(DT * 1e9))
 G = CONFIG.robot.gravity                    # m/s^2
 
 
@@ -229,3 +256,244 @@ def test_commands_are_clamped_to_the_effort_limit():
 def test_the_fixed_base_is_refused():
     with pytest.raises(ValueError, match="needs base 'floating', got 'fixed'"):
         FloatingPlant(CONFIG.robot, CONFIG.plant)
+
+
+# -- the node, over DDS --------------------------------------------------------------------
+PLANT = 'biped_sim.plant_node'
+#: command_timeout [s, wall]: a stall of this shared machine must not hold the lockstep loop.
+PATIENT = 1.0
+#: The probe's readers: deep enough that nothing is dropped while the test process is busy.
+PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+STAND = make_motion('stand', FLOATING)
+Q0 = STAND.start.q[7:]                      # rad, the plan's first knot
+
+
+def plant_args(**params: object) -> list[str]:
+    """Return the floating plant's command line (the package's file, `-p name:=value`)."""
+    args = ['--ros-args', '--params-file', 'config/biped.yaml', '-p', 'base:=floating']
+    for name, value in params.items():
+        args += ['-p', f'{name}:={value}']
+    return args
+
+
+@dataclass
+class Received:
+    """Every floating message of one stamp [ns], as arrays."""
+
+    joints: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None   # q, qd, effort
+    base: tuple[np.ndarray, np.ndarray] | None = None                 # pose (7,), twist (6,)
+    imu: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    wrenches: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+class WholeBodyProbe:
+    """
+    The test's controller: the whole-body QP of `stand` answering the plant's states.
+
+    It records every message per stamp, and answers a state (once its joint_states and
+    base_state are both in) with the QP's torques until `steps` states are answered;
+    `before_answer(k)` runs before the answer to state k (to send pushes). Without `steps`
+    it only listens (no effort_commands writer: the plant sees no controller).
+    """
+
+    def __init__(self, node, steps: int | None, before_answer=None,
+                 first_knot: np.ndarray = Q0) -> None:
+        self.received: dict[int, Received] = defaultdict(Received)
+        self.order: list[int] = []                # joint_states stamps, as they came
+        self.sent: list[np.ndarray] = []          # the torques answering state k
+        self.walls: list[float] = []              # s, time.monotonic() of each joint_states
+        self.steps, self._before = steps, before_answer
+        self._controller = WholeBodyController(FLOATING)
+        self._lock = threading.Lock()
+        self._pub = (node.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
+                     if steps is not None else None)
+        self._plan = node.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
+        self._plan.publish(plan_message(quintic(first_knot, first_knot, 1.0).to_knots()))
+        node.create_subscription(Odometry, BASE_STATE, self._on_base, PROBE_QOS)
+        node.create_subscription(Imu, IMU, self._on_imu, PROBE_QOS)
+        for topic in FOOT_WRENCHES:
+            node.create_subscription(WrenchStamped, topic,
+                                     lambda msg, topic=topic: self._on_wrench(topic, msg),
+                                     PROBE_QOS)
+        node.create_subscription(JointState, JOINT_STATES, self._on_joints, PROBE_QOS)
+
+    def _on_base(self, msg: Odometry) -> None:
+        stamp, pose, twist = base_state_arrays(msg)
+        with self._lock:
+            self.received[stamp].base = (pose, twist)
+            self._answer(stamp)
+
+    def _on_imu(self, msg: Imu) -> None:
+        stamp, *values = imu_arrays(msg)
+        with self._lock:
+            self.received[stamp].imu = tuple(values)
+
+    def _on_wrench(self, topic: str, msg: WrenchStamped) -> None:
+        stamp, wrench = wrench_arrays(msg)
+        with self._lock:
+            self.received[stamp].wrenches[topic] = wrench
+
+    def _on_joints(self, msg: JointState) -> None:
+        stamp = ns_from_time(msg.header.stamp)
+        with self._lock:
+            self.received[stamp].joints = (np.array(msg.position), np.array(msg.velocity),
+                                           np.array(msg.effort))
+            self.order.append(stamp)
+            self.walls.append(time.monotonic())
+            self._answer(stamp)
+
+    def _answer(self, stamp: int) -> None:
+        """Answer the state of `stamp` once both its messages are in (lock held)."""
+        got = self.received[stamp]
+        k = len(self.sent)
+        if (self._pub is None or got.joints is None or got.base is None or k >= self.steps
+                or stamp != k * DT_NS):
+            return
+        if self._before is not None:
+            self._before(k)
+        t = k * DT
+        q = np.concatenate([got.base[0], got.joints[0]])
+        v = np.concatenate([got.base[1], got.joints[1]])
+        tau = self._controller.step(t, q, v, STAND.reference(t)).tau
+        self.sent.append(tau)
+        self._pub.publish(effort_command(tau))
+
+    def snapshot(self) -> tuple[list[int], dict[int, Received], list[np.ndarray]]:
+        with self._lock:
+            return list(self.order), dict(self.received), list(self.sent)
+
+
+def assert_replayed(plant: FloatingPlant, received: dict[int, Received], torques) -> None:
+    """Step `plant` with `torques`; every state's messages must be its read-outs bit for bit."""
+    def check(k: int) -> None:
+        got = received[k * DT_NS]
+        pose, twist = plant.base_state()
+        for name, sent, truth in (
+                ('pose', got.base[0], pose), ('twist', got.base[1], twist),
+                ('q', got.joints[0], plant.q), ('qd', got.joints[1], plant.qd),
+                *zip(('orientation', 'gyro', 'specific force'), got.imu, plant.imu()),
+                *((topic, got.wrenches[topic], wrench)
+                  for topic, wrench in zip(FOOT_WRENCHES, plant.foot_wrenches))):
+            np.testing.assert_array_equal(sent, truth, err_msg=f'{name} of state {k}')
+
+    check(0)
+    for k, tau in enumerate(torques, start=1):
+        plant.step(tau)
+        np.testing.assert_array_equal(received[k * DT_NS].joints[2], plant.command)
+        check(k)
+
+
+@pytest.mark.timeout(90)
+def test_node_publishes_the_floating_topics_and_takes_scheduled_and_topic_pushes(tmp_path,
+                                                                                 pin_model):
+    """
+    Lockstep under the test's whole-body QP: every topic for every state, the plant's physics.
+
+    A scheduled push (parameters) and one from the `push` topic each move the torso; bad
+    pushes are refused in one throttled line and change nothing: the in-process plant with
+    the same torques and the two good pushes gives every message bit for bit.
+    """
+    n = 600
+    scheduled = Push(np.array([40.0, 0.0, 0.0]), 0.3, 0.05)
+    topic_push = np.array([0.0, 60.0, 0.0])
+
+    def push_message(frame: str, force) -> WrenchStamped:
+        msg = WrenchStamped()
+        msg.header.frame_id = frame
+        msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = force
+        return msg
+
+    def pushes(k: int) -> None:
+        if k == 200:
+            for bad in (push_message('torso', topic_push), push_message('', [math.nan, 0, 0]),
+                        push_message('world', [2e4, 0.0, 0.0])):
+                push_pub.publish(bad)
+        elif k == 400:
+            push_pub.publish(push_message('world', topic_push))
+
+    with processes(tmp_path) as start, probe_node('floating_plant_test') as node:
+        push_pub = node.create_publisher(WrenchStamped, PUSH, PUSH_QOS)
+        probe = WholeBodyProbe(node, n, pushes)
+        plant = start(PLANT, *plant_args(
+            command_timeout=PATIENT, push_force=scheduled.force.tolist(),
+            push_start=scheduled.start, push_duration=scheduled.duration))
+        wait_until(lambda: len(probe.snapshot()[2]) >= n, 60, f'{n} answered states')
+        wait_until(lambda: len(probe.snapshot()[0]) > n, 5, 'the state of the last answer')
+        order, received, sent = probe.snapshot()
+        log = plant.log()
+    print(f'lockstep: {n / (probe.walls[n] - probe.walls[0]):.0f} steps/s with the test '
+          'process answering')
+    assert 'controller matched' in log
+    assert order == [k * DT_NS for k in range(n + 1)]
+    for k in range(n + 1):                  # every topic, with the state's stamp
+        got = received[k * DT_NS]
+        assert got.base is not None and got.imu is not None, f'state {k}'
+        assert set(got.wrenches) == set(FOOT_WRENCHES), f'state {k}'
+    # The start: the plan's first knot standing on the ground, at rest.
+    np.testing.assert_array_equal(received[0].base[0], place_on_ground(FLOATING, Q0)[:7])
+    np.testing.assert_array_equal(received[0].joints[0], Q0)
+    # Settled before the push: the feet carry the weight, the IMU reads +g.
+    before = received[int(round(0.29 / DT)) * DT_NS]
+    weight = pin.computeTotalMass(pin_model) * G
+    total = sum(before.wrenches.values())
+    np.testing.assert_allclose(total[:3], [0.0, 0.0, weight], atol=1e-3 * weight)
+    np.testing.assert_allclose(before.imu[2], [0.0, 0.0, G], atol=0.01)
+    # Each push moves the torso along it (world velocity of the torso frame's origin).
+    velocity = np.array([quaternion_to_rotation(np.roll(received[k * DT_NS].base[0][3:], 1))
+                         @ received[k * DT_NS].base[1][:3] for k in range(n + 1)])
+    assert np.abs(velocity[:300, :2]).max() < 1e-3
+    assert velocity[300:400, 0].max() > 0.02
+    assert np.abs(velocity[300:400, 1]).max() < 1e-3
+    refused = [line for line in log.splitlines() if 'refused push' in line]
+    assert len(refused) == 1, refused
+    assert "push: expected frame 'world' (or empty), got 'torso'" in refused[0]
+    match = re.search(r'push \[0\.0, 60\.0, 0\.0\] N from t = ([0-9.]+) s for 0\.05 s', log)
+    assert match, log
+    k_push = int(round(float(match.group(1)) / DT))
+    assert 400 <= k_push < 420
+    assert velocity[k_push + 1:, 1].max() > 0.02
+    # Nothing else pushed: the in-process plant with both pushes gives every message.
+    twin = FloatingPlant(FLOATING, dataclasses.replace(
+        CONFIG.plant, push_force=tuple(scheduled.force), push_start=scheduled.start,
+        push_duration=scheduled.duration))
+    twin.reset(Q0)
+    twin.schedule(Push(topic_push, k_push * DT, scheduled.duration))
+    assert_replayed(twin, received, sent)
+
+
+@pytest.mark.timeout(60)
+def test_lone_floating_plant_falls_as_in_process_and_refuses_a_start_it_cannot_stand(tmp_path):
+    """No controller: passive steps (zero torque + damping) like the in-process plant."""
+    steps = 300
+    bad_knot = np.radians([10.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+    with processes(tmp_path) as start, probe_node('floating_plant_lone') as node:
+        listener = WholeBodyProbe(node, None, first_knot=bad_knot)
+        plant = start(PLANT, *plant_args(controller_wait=2.0))
+        wait_until(lambda: len(listener.snapshot()[0]) > steps, 20, f'{steps} lone states')
+        plant.wait_for_log('refused plan', 5)
+        order, received, _ = listener.snapshot()
+        log = plant.log()
+    assert "refused plan: its first knot cannot be the floating start: start posture" in log
+    assert 'starting at the zero pose (no plan)' in log
+    assert order[:steps + 1] == [k * DT_NS for k in range(steps + 1)]
+    twin = FloatingPlant(FLOATING, CONFIG.plant)
+    twin.reset(np.zeros(10))
+    damping = CONFIG.plant.timeout_damping
+    torques = []
+    for k in range(steps):
+        torques.append(-damping * received[k * DT_NS].joints[1])
+    assert_replayed(twin, received, torques)
+    assert twin.base_state()[0][2] < place_on_ground(FLOATING, np.zeros(10))[2]   # sinks
+
+
+def test_realtime_with_the_floating_base_is_refused_in_one_line():
+    proc = subprocess.run([sys.executable, '-m', PLANT, *plant_args(mode='realtime')],
+                          cwd=REPO, stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                          timeout=60)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("[FATAL] parameter error: mode: 'realtime' with base: floating:")
+    assert 'lockstep only' in lines[0] and 'bench/RESULTS.md section 8' in lines[0]
