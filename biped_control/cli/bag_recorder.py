@@ -3,7 +3,7 @@ Record topics to a rosbag2 bag (MCAP storage, metadata version 9), like `ros2 ba
 
     bag_recorder -o DIR [TOPIC ...] [--use-sim-time] [--no-robot] [--ros-args ...]
 
-Without topics it records the pipeline (`ros_interface.PIPELINE_TOPICS` and `joint_goal`).
+Without topics it records the pipeline (`PIPELINE_TOPICS`, `joint_goal`, `FLOATING_TOPICS`).
 Subscriptions are raw: the serialized CDR bytes go into the bag as they arrived, never decoded
 or re-encoded. Pipeline topics are subscribed at once with the contract's reliability and
 durability (RELIABLE; TRANSIENT_LOCAL for the plan, so a plan latched before the recorder
@@ -65,6 +65,7 @@ from biped_control.ros import bag_writer, interface as ros_interface, qos_match,
 from biped_control.config import ConfigError, RobotDescription, load_config
 from biped_control.ros.parameters import ParameterError
 from biped_control.ros.runner import run_node
+from biped_control.ros.topics import FLOATING_TOPICS
 
 NODE_NAME = 'bag_recorder'
 #: Reader history per topic [messages]: seconds of buffering at the pipeline's rates.
@@ -83,13 +84,13 @@ DRAIN_TIMEOUT = 3.0
 
 
 def default_topics() -> list[str]:
-    """Return the topics recorded when none are named: the pipeline's and `joint_goal`."""
-    return [*ros_interface.PIPELINE_TOPICS, ros_interface.JOINT_GOAL]
+    """Return the topics recorded when none are named: the pipeline's, `joint_goal`, floating."""
+    return [*ros_interface.PIPELINE_TOPICS, ros_interface.JOINT_GOAL, *FLOATING_TOPICS]
 
 
 def _known_topics() -> dict[str, str]:
     return {**ros_interface.PIPELINE_TOPICS,
-            ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState'}
+            ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState', **FLOATING_TOPICS}
 
 
 def message_class(msgtype: str) -> type:

@@ -29,8 +29,8 @@ from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interf
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
 from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interface in one place
     BASE_STATE, CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_GOAL,
-    JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY, PIPELINE_TOPICS, PUSH, ROBOT_DESCRIPTION,
-    TORQUE_TERMS)
+    JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY, MOTION_REFERENCE, PIPELINE_TOPICS, PUSH,
+    ROBOT_DESCRIPTION, SUPPORT_POLYGON, TORQUE_TERMS, ZMP)
 
 # -- QoS ------------------------------------------------------------------------------------
 #: History of the per-step writers for late-matching (transient-local) readers: ~1.5 s of
@@ -85,11 +85,13 @@ GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 PUSH_QOS = GOAL_QOS
 #: The floating plant's per-step topics, published with every joint_states.
 FLOATING_PLANT_TOPICS = (BASE_STATE, IMU, *FOOT_WRENCHES)
+#: The whole-body controller's per-step topics besides the fixed base's, one per state.
+FLOATING_CONTROLLER_TOPICS = (ZMP, SUPPORT_POLYGON)
 
 #: The per-step streams: written transient-local only so that recorders get every sample;
 #: live viewers (topic_echo) read them VOLATILE, from now on, not the history.
 STREAM_TOPICS = frozenset({CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, EFFORT_COMMANDS,
-                           TORQUE_TERMS, *FLOATING_PLANT_TOPICS})
+                           TORQUE_TERMS, *FLOATING_PLANT_TOPICS, *FLOATING_CONTROLLER_TOPICS})
 
 #: QoS each topic is published with (recorders and echo tools subscribe compatibly).
 TOPIC_QOS: dict[str, QoSProfile] = {
@@ -98,4 +100,6 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     TORQUE_TERMS: LOOP_PUB_QOS,
     JOINT_GOAL: GOAL_QOS, JOINT_TRAJECTORY: GOAL_QOS,
     **{topic: LOOP_PUB_QOS for topic in FLOATING_PLANT_TOPICS}, PUSH: PUSH_QOS,
+    **{topic: LOOP_PUB_QOS for topic in FLOATING_CONTROLLER_TOPICS},
+    MOTION_REFERENCE: PLAN_QOS,
 }
