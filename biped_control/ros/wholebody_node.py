@@ -83,6 +83,8 @@ class WholeBodyControllerNode(Node):
         self._pump: SubscriptionPump | None = None
         self._side_pumps: dict[str, SubscriptionPump] = {}
         self._answered = 0
+        self._answer_total = 0.0    # s, time from a state's arrival to its last message sent
+        self._answer_max = 0.0      # s
 
         self._motion_sub = self.create_subscription(
             Float64MultiArray, MOTION_REFERENCE, self._on_motion, PLAN_QOS)
@@ -164,6 +166,7 @@ class WholeBodyControllerNode(Node):
 
     def _answer(self, data: bytes) -> None:
         """Publish the command, then the terms, ZMP and support polygon, for the freshest state."""
+        began = time.perf_counter()
         while (newer := self._pump.take(0.0)) is not None:
             data = newer        # realtime mode: stale states queued behind a slow step
         try:
@@ -190,6 +193,9 @@ class WholeBodyControllerNode(Node):
         self._zmp_pub.publish(answer.zmp)
         self._polygon_pub.publish(answer.polygon)
         self._answered += 1
+        elapsed = time.perf_counter() - began
+        self._answer_total += elapsed
+        self._answer_max = max(self._answer_max, elapsed)
         if answer.report.fall is not None and not self._fell:
             self._fell = True
             self.get_logger().error(f'{answer.report.fall}; still answering every state')
@@ -273,14 +279,18 @@ class WholeBodyControllerNode(Node):
                 f'{self._config.state_timeout:g} s): the plant applies its own safe behaviour')
 
     def destroy_node(self) -> None:
-        """Release the pumps, destroy the node, then say how many states it answered."""
+        """Release the pumps, destroy the node, then report the cost of its answers."""
         if self._pump is not None:
             self._pump.destroy()
             for pump in self._side_pumps.values():
                 pump.destroy()
             self._plant_matched.destroy()
         super().destroy_node()
-        self.get_logger().info(f'answered {self._answered} {JOINT_STATES}')
+        if self._answered:
+            self.get_logger().info(
+                f'answered {self._answered} {JOINT_STATES}: mean '
+                f'{1e6 * self._answer_total / self._answered:.0f} us, max '
+                f'{1e6 * self._answer_max:.0f} us from the state to the last message sent')
 
 
 def _ignore(_message: object) -> None:
