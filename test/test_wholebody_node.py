@@ -173,20 +173,24 @@ class FloatingProbePlant:
         self.model.actuator_ctrllimited[:] = 1
         self.model.actuator_ctrlrange[:] = (-FLOATING.joint_effort_limit,
                                             FLOATING.joint_effort_limit)
-        self.data = mujoco.MjData(self.model)
-        self.data.qpos[:], self.data.qvel[:] = pinocchio_to_mujoco(
-            motion.start.q, np.zeros(self.model.nv))
-        mujoco.mj_forward(self.model, self.data)
         self.feet = [self.model.geom(f'{leg}_foot_geom').id for leg in LEGS]
-        self.wrenches = self._foot_wrenches()
-        self.tau = np.zeros(len(NAMES))
         self.dt = self.model.opt.timestep
+        self.reset(motion)
         self.node = node
         self.publishers = {topic: node.create_publisher(kind, topic, LOOP_PUB_QOS)
                            for topic, kind in _PLANT_TOPICS}
         self.answers = {topic: queue.Queue() for topic, _ in _ANSWER_TOPICS}
         self.subs = [node.create_subscription(kind, topic, self.answers[topic].put, LOOP_QOS)
                      for topic, kind in _ANSWER_TOPICS]
+
+    def reset(self, motion) -> None:
+        """Start (again) at rest in the motion's start state."""
+        self.data = mujoco.MjData(self.model)
+        self.data.qpos[:], self.data.qvel[:] = pinocchio_to_mujoco(
+            motion.start.q, np.zeros(self.model.nv))
+        mujoco.mj_forward(self.model, self.data)
+        self.wrenches = self._foot_wrenches()
+        self.tau = np.zeros(len(NAMES))
 
     def _foot_wrenches(self) -> np.ndarray:
         """The ground's wrench (2, 6) on each foot: force, moment about the world origin."""
@@ -235,6 +239,7 @@ class FloatingProbePlant:
 
 # -- the controller answering a plant -------------------------------------------------------
 STEPS = 800      # 0.8 s: the hold and the start of the sway's first move
+RESTART_STEPS = 50
 
 
 @pytest.fixture(scope='module')
@@ -242,10 +247,12 @@ def sway(tmp_path_factory):
     """
     The real planner (motion:=sway) and controller, the test's plant: STEPS lockstep steps.
 
-    Then a state without its base_state and wrenches, a complete one, a fallen one and one
-    after it. Yields (records, joint_reference, late, after_late, fallen, after_fall,
-    controller log): a record per step is (the plant's messages, the node's answers, the
-    answer computed here), the others are the node's answers (None: none came).
+    Then a state without its base_state and wrenches, a complete one, a fallen one, one
+    after it, and RESTART_STEPS of the plant started again. Yields (records,
+    joint_reference, late, after_late, fallen, after_fall, restarted, controller log): a
+    record per step (also of `restarted`) is (the plant's messages, the node's answers, the
+    answer computed here, by a fresh controller after the restart), the others are the
+    node's answers (None: none came).
     """
     motion = make_motion('sway', FLOATING)
     tmp = tmp_path_factory.mktemp('sway')
@@ -276,8 +283,17 @@ def sway(tmp_path_factory):
         fallen = _maybe(plant)
         plant.publish_state(STEPS + 3)
         after_fall = _maybe(plant)
+        plant.reset(motion)         # the plant starts again: stamps from 0
+        fresh = WholeBodyStep(FLOATING)
+        fresh.reference = motion.reference
+        restarted = []
+        for k in range(RESTART_STEPS):
+            sent = plant.publish_state(k)
+            got = plant.answer()
+            restarted.append((sent, got, fresh.answer(sent[JOINT_STATES], sent)))
+            plant.apply(np.array(got[EFFORT_COMMANDS].data))
         yield (records, posture.get(timeout=10.0), late, after_late, fallen, after_fall,
-               controller.log())
+               restarted, controller.log())
 
 
 def _maybe(plant):
@@ -363,16 +379,24 @@ def test_support_polygon_is_the_hull_of_both_full_soles(sway):
 
 
 def test_a_state_without_its_side_messages_is_warned_and_never_hangs(sway):
-    _, _, late, after_late, _, _, log = sway
+    _, _, late, after_late, _, _, _, log = sway
     assert late is None
     assert after_late is not None
     assert log.count('no base_state, right_foot_wrench, left_foot_wrench') == 1
 
 
 def test_a_fall_is_one_error_line_and_the_controller_keeps_answering(sway):
-    _, _, _, _, fallen, after_fall, log = sway
+    _, _, _, _, fallen, after_fall, _, log = sway
     assert fallen is not None and after_fall is not None
     falls = [line for line in log.splitlines() if 'fall at t = ' in line]
     assert len(falls) == 1 and '[ERROR]' in falls[0], falls
     assert f'fall at t = {(STEPS + 2) * 1e-3:.3f} s: torso tilt 22.9 deg > 10 deg' in falls[0]
     assert 'Traceback' not in log
+
+
+def test_a_plant_started_again_gets_a_fresh_controller(sway):
+    """Stamps going back: the node answers as a new controller would, bit for bit."""
+    restarted, log = sway[6], sway[7]
+    assert 'its stamps went back: starting afresh at t = 0.000 s' in log
+    for _, got, expected in restarted:
+        assert list(got[EFFORT_COMMANDS].data) == list(expected.effort.data)
