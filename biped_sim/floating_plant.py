@@ -32,10 +32,6 @@ from biped_control.motions import place_on_ground
 from biped_sim.mjcf import load_model
 from biped_sim.plant import disturbance_torque
 
-#: mj_getState's selection of [qpos; qvel; ctrl], in that order.
-_RECORD = (mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
-           | mujoco.mjtState.mjSTATE_CTRL)
-
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """
@@ -129,12 +125,9 @@ class FloatingPlant:
         """
         return place_on_ground(self.description, joints)
 
-    def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
-        """Stand at rest (joint velocities `qd`, if given) on joint angles `q` (10,), t = 0."""
-        v = np.zeros(self.model.nv)
-        if qd is not None:
-            v[FREE_NV:] = qd
-        self.reset_floating(self.start_state(q), v)
+    def reset(self, q: np.ndarray) -> None:
+        """Stand at rest on joint angles `q` (10,) [rad] (:meth:`start_state`), t = 0."""
+        self.reset_floating(self.start_state(q))
 
     def reset_floating(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Put the plant in Pinocchio's state `q` (17,), `v` (16,) (default: rest), t = 0."""
@@ -197,11 +190,6 @@ class FloatingPlant:
         orientation = np.roll(self.data.qpos[3:FREE_NQ], -1)
         specific_force = rotation.T @ (self._base_acceleration - self.model.opt.gravity)
         return orientation, self.data.qvel[3:FREE_NV].copy(), specific_force
-
-    def record_into(self, out: np.ndarray) -> np.ndarray:
-        """Write [qpos (17); qvel (16); command (10)] (43,) into `out` in one call; return it."""
-        mujoco.mj_getState(self.model, self.data, out, _RECORD)
-        return out
 
     # -- pushes -------------------------------------------------------------------------------
     def schedule(self, push: Push) -> None:

@@ -41,6 +41,7 @@ from std_msgs.msg import Float64MultiArray
 from biped_control import load_config
 from biped_control.config import LEGS
 from biped_control.free_joint import quaternion_to_rotation
+from biped_control.model import build_model
 from biped_control.motions import MotionError, make_motion, place_on_ground
 from biped_control.ros.floating_messages import base_state_arrays, imu_arrays, wrench_arrays
 from biped_control.ros.interface import (
@@ -50,12 +51,15 @@ from biped_control.trajectory import quintic
 from biped_control.wholebody import WholeBodyController
 from biped_sim.floating_loop import run_floating
 from biped_sim.floating_plant import FloatingPlant, Push
+from biped_sim.plant import disturbance_torque
 
 CONFIG = load_config()
 FLOATING = dataclasses.replace(CONFIG.robot, base='floating')
 DT = CONFIG.plant.timestep                  # s
 DT_NS = int(round(DT * 1e9))
 G = CONFIG.robot.gravity                    # m/s^2
+STAND = make_motion('stand', FLOATING)
+Q0 = STAND.start.q[7:]                      # rad, the stand's start: the node tests' first knot
 
 
 @pytest.fixture(scope='module')
@@ -253,6 +257,26 @@ def test_commands_are_clamped_to_the_effort_limit():
     assert clamped.tolist() == [False, True, True] + [False] * 7
 
 
+def test_mass_scale_and_disturbance_apply_as_on_the_fixed_plant():
+    """plant_mass_scale scales the legs' links; the disturbance torque acts on the joints."""
+    settings = dataclasses.replace(CONFIG.plant, plant_mass_scale=1.2,
+                                   disturbance_amplitude=tuple(np.linspace(-0.2, 0.2, 10)))
+    plant = FloatingPlant(FLOATING, settings)
+    heavier = build_model(FLOATING.with_mass_scale(1.2))
+    assert plant.model.body_subtreemass[0] == pytest.approx(pin.computeTotalMass(heavier),
+                                                            rel=1e-12)
+    plant.reset(STAND.start.q[7:])
+    model, data = plant.model, mujoco.MjData(plant.model)
+    data.qpos[:] = plant.data.qpos
+    for k in range(20):
+        data.qfrc_applied[6:] = disturbance_torque(np.array(settings.disturbance_amplitude),
+                                                   data.qpos[7:])
+        plant.step(np.zeros(10))
+        mujoco.mj_step(model, data)
+        np.testing.assert_array_equal(plant.data.qvel, data.qvel, err_msg=f'step {k}')
+    assert np.any(data.qfrc_applied[6:] != 0.0)
+
+
 def test_the_fixed_base_is_refused():
     with pytest.raises(ValueError, match="needs base 'floating', got 'fixed'"):
         FloatingPlant(CONFIG.robot, CONFIG.plant)
@@ -266,8 +290,6 @@ PATIENT = 1.0
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
-STAND = make_motion('stand', FLOATING)
-Q0 = STAND.start.q[7:]                      # rad, the plan's first knot
 
 
 def plant_args(**params: object) -> list[str]:
