@@ -474,7 +474,9 @@ def test_node_publishes_the_floating_topics_and_takes_scheduled_and_topic_pushes
     match = re.search(r'push \[0\.0, 60\.0, 0\.0\] N from t = ([0-9.]+) s for 0\.05 s', log)
     assert match, log
     k_push = int(round(float(match.group(1)) / DT))
-    assert 400 <= k_push < 420
+    # Sent before the answer to state 400; taken once the plant's command burst (at most
+    # lockstep.BURST of wall time) lets its executor run.
+    assert 400 <= k_push < 460
     assert velocity[k_push + 1:, 1].max() > 0.02
     # Nothing else pushed: the in-process plant with both pushes gives every message.
     twin = FloatingPlant(FLOATING, dataclasses.replace(
