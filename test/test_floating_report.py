@@ -44,6 +44,8 @@ from ros_harness import REPO, NodeProcess
 
 DURATION = 1.5            # s of sim time recorded: the hold and the sway's first move
 MOTION = 'sway'
+PUSH_FORCE = (20.0, 0.0, 0.0)   # N, forward at the torso: well below the largest survived
+PUSH_START = 1.0                # s, for the plant's push_duration (0.1 s)
 LAUNCH_TIMEOUT = 120.0    # s (wall)
 REPORT_TIMEOUT = 120.0    # s (wall)
 TYPES = {'sensor_msgs/msg/JointState': JointState, 'nav_msgs/msg/Odometry': Odometry,
@@ -65,7 +67,9 @@ def recorded_bag(tmp_path_factory) -> Path:
     bag = root / 'bag'
     launch = NodeProcess('biped_control.cli.launch',
                          ['--duration', str(DURATION), '--record', str(bag), '-p',
-                          'base:=floating', '-p', f'motion:={MOTION}'], root / 'launch.log')
+                          'base:=floating', '-p', f'motion:={MOTION}', '-p',
+                          f'push_force:={list(PUSH_FORCE)}', '-p', f'push_start:={PUSH_START}'],
+                         root / 'launch.log')
     try:
         launch.proc.wait(LAUNCH_TIMEOUT)
     except subprocess.TimeoutExpired:
@@ -136,7 +140,7 @@ def from_bag(recorded_bag) -> dict:
     data = mujoco.MjData(model)
     motion = make_motion(MOTION, description)
     t = np.array(stamps) * 1e-9
-    com, com_ref, tilt, normal, margins = [], [], [], [], []
+    com, com_ref, tilt, normal, margins, margin_t = [], [], [], [], [], []
     for stamp, time in zip(stamps, t):
         state, pose = states[stamp], bases[stamp].pose.pose
         order = [list(state.name).index(name) for name in description.joint_names]
@@ -155,10 +159,14 @@ def from_bag(recorded_bag) -> dict:
             point = np.array([zmp.point.x, zmp.point.y])
             if np.isfinite(point).all() and time > 0.0:
                 margins.append(_margin(point, corners))
+                margin_t.append(time)
     error = np.linalg.norm(np.array(com_ref) - np.array(com), axis=1)
     loaded = np.array(normal)[t >= report.LOADED]
+    pushed = np.array(margin_t) >= PUSH_START
     return {'t': t, 'rms': np.sqrt(np.mean(error ** 2)), 'max': error.max(),
             'min_margin': min(margins), 'margins': len(margins), 'tilt': max(tilt),
+            'min_margin_before_push': np.min(np.array(margins)[~pushed]),
+            'min_margin_from_push': np.min(np.array(margins)[pushed]),
             'per_foot': (loaded.min(), loaded.max()),
             'total': (loaded.sum(axis=1).min(), loaded.sum(axis=1).max())}
 
@@ -184,6 +192,15 @@ def test_min_zmp_margin_equals_the_bags(summary, from_bag):
     np.testing.assert_allclose(summary['min_zmp_margin_mm'], from_bag['min_margin'] * 1e3,
                                atol=1e-9)
     assert summary['min_zmp_margin_mm'] > 0.0
+
+
+def test_the_push_launched_is_reported_and_moved_the_zmp(report_run, summary, from_bag):
+    assert summary['push'] == {'force_N': list(PUSH_FORCE), 'start_s': PUSH_START,
+                               'duration_s': load_config().plant.push_duration}
+    assert f'Push: {list(PUSH_FORCE)} N at the torso from t = {PUSH_START:g} s' in (
+        report_run[0] / REPORT_FILE).read_text()
+    # The pipeline's plant applied it: the ZMP moved towards an edge under the push.
+    assert from_bag['min_margin_from_push'] < from_bag['min_margin_before_push'] - 1e-3
 
 
 def test_contact_forces_and_tilt_equal_the_bags(summary, from_bag):
