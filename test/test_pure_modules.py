@@ -28,6 +28,7 @@ PURE = [
     'biped_sim.floating_loop', 'biped_sim.push_recovery', 'biped_sim.floating_report',
     'biped_sim.study.spec', 'biped_sim.study.trials',
     'biped_sim.study.results', 'biped_sim.study.figures', 'biped_sim.study.summary',
+    'biped_sim.floating_plant', 'biped_control.ros.floating_messages',
 ]
 
 _SCRIPT = '''
