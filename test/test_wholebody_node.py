@@ -193,7 +193,7 @@ class FloatingProbePlant:
         self.tau = np.zeros(len(NAMES))
 
     def _foot_wrenches(self) -> np.ndarray:
-        """The ground's wrench (2, 6) on each foot: force, moment about the world origin."""
+        """Return the ground's wrench (2, 6) on each foot: force, moment about the origin."""
         out = np.zeros((2, 6))
         local = np.zeros(6)
         for i in range(self.data.ncon):
@@ -245,7 +245,7 @@ RESTART_STEPS = 50
 @pytest.fixture(scope='module')
 def sway(tmp_path_factory):
     """
-    The real planner (motion:=sway) and controller, the test's plant: STEPS lockstep steps.
+    Run the real planner (motion:=sway) and controller, the test's plant: STEPS steps.
 
     Then a state without its base_state and wrenches, a complete one, a fallen one, one
     after it, and RESTART_STEPS of the plant started again. Yields (records,
@@ -297,7 +297,7 @@ def sway(tmp_path_factory):
 
 
 def _maybe(plant):
-    """The node's answers to the state just published, None if none came within 2 s."""
+    """Return the node's answers to the state just published, None if none within 2 s."""
     try:
         return plant.answer(timeout=2.0)
     except queue.Empty:
