@@ -400,3 +400,27 @@ def test_a_plant_started_again_gets_a_fresh_controller(sway):
     assert 'its stamps went back: starting afresh at t = 0.000 s' in log
     for _, got, expected in restarted:
         assert list(got[EFFORT_COMMANDS].data) == list(expected.effort.data)
+
+
+def test_without_a_motion_the_controller_holds_the_first_state(tmp_path):
+    """plan_timeout 0 and no planner: the first state's CoM, soles and posture are held."""
+    motion = make_motion('squat', FLOATING)
+    with processes(tmp_path) as start, probe_node('hold_probe') as node:
+        controller = start('biped_control.ros.controller_node', *FLOATING_ARGS, '-p',
+                           'plan_timeout:=0.0')
+        plant = FloatingProbePlant(node, motion)
+        wait_until(plant.ready, 30.0, 'the controller to subscribe and publish')
+        local = WholeBodyStep(FLOATING)
+        answers = []
+        for k in range(100):
+            sent = plant.publish_state(k)
+            got = plant.answer()
+            answers.append((got, local.answer(sent[JOINT_STATES], sent)))
+            plant.apply(np.array(got[EFFORT_COMMANDS].data))
+        log = controller.log()
+    assert 'ready (plan_timeout is 0)' in log
+    for got, expected in answers:
+        assert list(got[EFFORT_COMMANDS].data) == list(expected.effort.data)
+    held = local.reference(0.0)
+    np.testing.assert_array_equal(held.posture, motion.start.q[7:])
+    assert held.contact == (True, True)
