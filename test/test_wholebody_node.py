@@ -166,7 +166,8 @@ def test_the_floating_planner_refuses_joint_requests_in_one_throttled_line(tmp_p
 class FloatingProbePlant:
     """The test's plant: MuJoCo stepped as run_floating does, its state published each step."""
 
-    def __init__(self, node, motion):
+    def __init__(self, node, motion, namespace=''):
+        """Start in the motion's start state; the topics under `namespace` ('' or '/ns')."""
         config = CONFIG
         self.model = load_model(FLOATING, timestep=config.plant.timestep,
                                 hard_stop_margin_deg=config.plant.hard_stop_margin_deg)
@@ -177,10 +178,12 @@ class FloatingProbePlant:
         self.dt = self.model.opt.timestep
         self.reset(motion)
         self.node = node
-        self.publishers = {topic: node.create_publisher(kind, topic, LOOP_PUB_QOS)
+        self.publishers = {topic: node.create_publisher(kind, f'{namespace}/{topic}',
+                                                        LOOP_PUB_QOS)
                            for topic, kind in _PLANT_TOPICS}
         self.answers = {topic: queue.Queue() for topic, _ in _ANSWER_TOPICS}
-        self.subs = [node.create_subscription(kind, topic, self.answers[topic].put, LOOP_QOS)
+        self.subs = [node.create_subscription(kind, f'{namespace}/{topic}',
+                                              self.answers[topic].put, LOOP_QOS)
                      for topic, kind in _ANSWER_TOPICS]
 
     def reset(self, motion) -> None:
@@ -406,9 +409,10 @@ def test_without_a_motion_the_controller_holds_the_first_state(tmp_path):
     """plan_timeout 0 and no planner: the first state's CoM, soles and posture are held."""
     motion = make_motion('squat', FLOATING)
     with processes(tmp_path) as start, probe_node('hold_probe') as node:
+        # In a namespace of its own: the module's sway fixture may still run its nodes.
         controller = start('biped_control.ros.controller_node', *FLOATING_ARGS, '-p',
-                           'plan_timeout:=0.0')
-        plant = FloatingProbePlant(node, motion)
+                           'plan_timeout:=0.0', '-r', '__ns:=/hold')
+        plant = FloatingProbePlant(node, motion, namespace='/hold')
         wait_until(plant.ready, 30.0, 'the controller to subscribe and publish')
         local = WholeBodyStep(FLOATING)
         answers = []
