@@ -29,6 +29,9 @@ the controller's own thresholds (:class:`biped_control.wholebody.WholeBodySettin
 torso height against the plan; a run of unsolved QPs is not visible in a bag) and the
 result ends at its row, as the in-process loop's does. In a pipeline the wrenches of a row
 are those of the step that led to its state (the loop's row has those of the step after).
+The push is the plant's push_force parameters, or a `push` request in the bag (the recorder
+records the topic only when named), started where the recorded states' momentum balance
+shows it acting (:func:`external_force`).
 """
 
 from __future__ import annotations
@@ -187,25 +190,49 @@ def _polygon(msg: Any | None) -> np.ndarray:
     return support_polygon(np.array([_xyz(p) for p in msg.polygon.points]))
 
 
-def _push(config: BipedConfig, requests: list[tuple[int, Any]],
+def external_force(result: FloatingResult, mass: float, gravity: float) -> np.ndarray:
+    """
+    Return the force (N - 1, 3) [N, world] on the robot besides the ground's and gravity.
+
+    Row k is over the step from t_k to t_k+1, by the momentum balance
+    ``m (v_com,k+1 - v_com,k) / dt = f_ground + f_ext - m g e_z`` with the foot wrenches of
+    row k + 1 (those of the step that led to its state): a push, measured from the bag.
+    """
+    dt = np.diff(result.t)[:, None]
+    ground = result.wrenches[1:, :, :3].sum(axis=1)
+    return (mass * np.diff(result.com_velocity, axis=0) / dt - ground
+            + np.array([0.0, 0.0, mass * gravity]))
+
+
+def _push(config: BipedConfig, result: FloatingResult, requests: list[tuple[int, Any]],
           states: list[tuple[int, Any]]) -> Push | None:
     """
     Return the run's push: the plant's push_force parameters, else the first `push` request.
 
-    The plant applies a request from the step it arrives in, for push_duration: its start
-    is the stamp of the first `joint_states` the bag logged at or after the request (the
-    bag's log times are one clock for both), the nearest the bag can tell.
+    The plant applies a request from a step after it took it, which the bag does not say: the
+    start is the first step, from the first `joint_states` logged at or after the request
+    (the bag's log times are one clock for both), whose :func:`external_force` along the
+    request is at least half of it. A request that never acted (the plant refuses some) is
+    no push.
     """
     plant = config.plant
     if any(plant.push_force):
         return Push(force=np.array(plant.push_force, dtype=float), start=plant.push_start,
                     duration=plant.push_duration)
     logged = np.array([log_time for log_time, _ in states])
+    stamps = np.array([_stamp_ns(msg) for _, msg in states]) * 1e-9
+    force = external_force(result, pin.computeTotalMass(build_model(
+        dataclasses.replace(config.robot, base='floating'))), config.robot.gravity)
     for log_time, msg in requests:
-        force = np.array(_xyz(msg.wrench.force))
+        request = np.array(_xyz(msg.wrench.force))
         k = int(np.searchsorted(logged, log_time))
-        if force.any() and k < len(states):
-            return Push(force=force, start=_stamp_ns(states[k][1]) * 1e-9,
+        if not request.any() or k == len(states):
+            continue
+        first = int(np.searchsorted(result.t, stamps[k] - 1e-9))
+        along = force[first:] @ request / (request @ request)
+        acted = np.flatnonzero(along >= 0.5)
+        if len(acted):
+            return Push(force=request, start=float(result.t[first + acted[0]]),
                         duration=plant.push_duration)
     return None
 
@@ -319,5 +346,6 @@ def read_floating_run(path: str | Path, config: BipedConfig, *, progress: bool =
         step_cost=np.full(n, np.nan), solved=np.full(n, np.nan))
     return FloatingRecording(path=path, result=result, motion=motion,
                              polygons=tuple(rows['polygon'][:n]),
-                             push=_push(config, messages[PUSH], messages[JOINT_STATES]),
+                             push=_push(config, result, messages[PUSH],
+                                        messages[JOINT_STATES]),
                              message_counts=counts)

@@ -8,13 +8,16 @@ same numbers computed here straight from the bag by other means than the report'
 `mcap` reader and ROS's own deserializer instead of rosbags, MuJoCo's centre of mass of the
 recorded state instead of Pinocchio's, the plan rebuilt from the motion's name instead of
 read from `motion_reference`, the ZMP's margin as its distance to the published polygon's
-edges with the side from a point-in-polygon test.
+edges with the side from a point-in-polygon test. The run is pushed (the plant's push_force),
+and the push the momentum balance of the recorded states finds is the one launched; a push
+sent on the `push` topic and recorded is reported from the step the plant says it applied it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import re
 import signal
 import subprocess
 import sys
@@ -28,6 +31,7 @@ from matplotlib.path import Path as PlanePath
 from mcap.reader import make_reader
 from nav_msgs.msg import Odometry
 from PIL import Image
+from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
@@ -37,15 +41,17 @@ from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.motion_frames import DEFAULT_FPS, frame_times
 from biped_control.report.run_info import write_run_info
 from biped_control.ros.bag_writer import BagWriter, rosbags_qos
-from biped_control.ros.interface import LOOP_QOS
+from biped_control.ros.interface import LOOP_QOS, PUSH_QOS
 from biped_sim import floating_report as report
+from biped_sim.floating_bag import external_force, read_floating_run
 from biped_sim.mjcf import load_model
-from ros_harness import REPO, NodeProcess
+from ros_harness import REPO, NodeProcess, probe_node, processes, wait_until
 
 DURATION = 1.5            # s of sim time recorded: the hold and the sway's first move
 MOTION = 'sway'
 PUSH_FORCE = (20.0, 0.0, 0.0)   # N, forward at the torso: well below the largest survived
 PUSH_START = 1.0                # s, for the plant's push_duration (0.1 s)
+TOPIC_PUSH_AFTER = 0.5          # s of sim time: a push on the topic once a state this late came
 LAUNCH_TIMEOUT = 120.0    # s (wall)
 REPORT_TIMEOUT = 120.0    # s (wall)
 TYPES = {'sensor_msgs/msg/JointState': JointState, 'nav_msgs/msg/Odometry': Odometry,
@@ -194,9 +200,20 @@ def test_min_zmp_margin_equals_the_bags(summary, from_bag):
     assert summary['min_zmp_margin_mm'] > 0.0
 
 
-def test_the_push_launched_is_reported_and_moved_the_zmp(report_run, summary, from_bag):
+def test_the_push_launched_is_reported_and_moved_the_zmp(
+        report_run, summary, from_bag, recorded_bag):
+    duration = load_config().plant.push_duration
     assert summary['push'] == {'force_N': list(PUSH_FORCE), 'start_s': PUSH_START,
-                               'duration_s': load_config().plant.push_duration}
+                               'duration_s': duration}
+    # The momentum balance of the recorded states finds the push the plant was given, alone.
+    config = dataclasses.replace(load_config(), robot=_description())
+    result = read_floating_run(recorded_bag, config).result
+    force = external_force(result, summary['mass_kg'], config.robot.gravity)
+    start = result.t[:-1] >= report.LOADED
+    during = (result.t[:-1] >= PUSH_START - 1e-9) & (result.t[:-1] < PUSH_START + duration)
+    np.testing.assert_allclose(force[during], np.tile(PUSH_FORCE, (during.sum(), 1)),
+                               atol=0.5)
+    np.testing.assert_allclose(force[start & ~during], 0.0, atol=0.5)
     assert f'Push: {list(PUSH_FORCE)} N at the torso from t = {PUSH_START:g} s' in (
         report_run[0] / REPORT_FILE).read_text()
     # The pipeline's plant applied it: the ZMP moved towards an edge under the push.
@@ -262,3 +279,49 @@ def test_a_floating_run_whose_bag_lacks_the_floating_topics_is_one_line_exit_1(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "topic 'base_state' is missing" in err[0], err
     assert not (out / SUMMARY_FILE).exists()
+
+
+#: What the topic-push run records: the floating report's topics and `push`, which the
+#: recorder does not record by default.
+PUSH_RUN_TOPICS = ('joint_states', 'base_state', 'right_foot_wrench', 'left_foot_wrench',
+                   'zmp', 'support_polygon', 'motion_reference', 'push')
+
+
+def test_a_recorded_push_on_the_topic_is_reported_from_the_step_the_plant_applied_it(tmp_path):
+    """A push the plant took from the `push` topic, recorded, is in the report from its start."""
+    from biped_sim.report_cli import main
+
+    bag = tmp_path / 'bag'
+    overrides = ['base:=floating', f'motion:={MOTION}']
+    stamps: list[float] = []
+    with processes(tmp_path) as start, probe_node('floating_report_push') as node:
+        node.create_subscription(JointState, 'joint_states',
+                                 lambda msg: stamps.append(_stamp_ns(msg) * 1e-9),
+                                 qos_profile_sensor_data)
+        push = node.create_publisher(WrenchStamped, 'push', PUSH_QOS)
+        # The recorder starts recording once it knows every topic's type: push's from here.
+        recorder = start('biped_control.cli.bag_recorder', '-o', str(bag), *PUSH_RUN_TOPICS)
+        recorder.wait_for_log('recording', LAUNCH_TIMEOUT)
+        launch = start('biped_control.cli.launch', '--duration', '1.0',
+                       *[arg for override in overrides for arg in ('-p', override)])
+        wait_until(lambda: push.get_subscription_count() >= 2, LAUNCH_TIMEOUT,
+                   'the plant and the recorder on the push topic')
+        wait_until(lambda: bool(stamps) and stamps[-1] >= TOPIC_PUSH_AFTER, LAUNCH_TIMEOUT,
+                   f'a state at {TOPIC_PUSH_AFTER} s')
+        msg = WrenchStamped()
+        msg.header.frame_id = 'world'
+        msg.wrench.force.x = PUSH_FORCE[0]
+        push.publish(msg)
+        launch.proc.wait(LAUNCH_TIMEOUT)
+        assert launch.stop() == 0, launch.log()[-6000:]
+        assert recorder.stop() == 0, recorder.log()[-6000:]
+    write_run_info(bag, mode='lockstep', duration=1.0,
+                   params_file=REPO / 'config' / 'biped.yaml', overrides=overrides)
+    applied = re.search(r'push \[([^]]*)\] N from t = ([0-9.]+) s', launch.log())
+    assert applied, launch.log()[-6000:]
+    out = tmp_path / 'out'
+    assert main([str(bag), '-o', str(out)]) == 0
+    summary = json.loads((out / SUMMARY_FILE).read_text())
+    assert summary['push']['force_N'] == list(PUSH_FORCE)
+    # Its start, found in the bag by the momentum balance, is the step the plant applied it.
+    assert summary['push']['start_s'] == pytest.approx(float(applied.group(2)), abs=1e-9)
