@@ -23,6 +23,7 @@ from typing import Any, Callable
 
 from biped_control.config import BipedConfig
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
+from biped_control.ros.topics import PUSH
 from biped_sim import floating_report as report
 from biped_sim.floating_bag import FloatingRecording
 from biped_sim.floating_cli import _find_pushes, _videos
@@ -42,6 +43,9 @@ NOT_IN_A_BAG = ('A bag holds what the nodes publish: the QP\'s planned ZMP and c
                 '`joint_states`; a fall is the controller\'s thresholds (torso tilt, torso '
                 'height against the plan) applied to the recorded states.')
 
+PUSH_NOT_RECORDED = ('The `push` topic is not in the bag (`bag_recorder` records it when '
+                     'named): a push sent on it is not in this report; the plant\'s '
+                     '`push_force` parameters are.')
 PUSH_IN_PROCESS = ('The push study is not of the recorded run: it bisects the push on the '
                    'in-process loop (MuJoCo and the whole-body QP, no ROS; the controller '
                    'node runs the same controller) with this run\'s parameters.')
@@ -99,7 +103,8 @@ def build_floating_report(out: Path, recording: FloatingRecording, config: Biped
         report.save_push_figure(out / report.PUSH_FIGURE, bounds)
     if video:
         summary['video'] = _videos(out, result, config, push, bounds)
-    notes = [NOT_IN_A_BAG, *([PUSH_IN_PROCESS] if find_push else []), FIXED_BASE_ONLY]
+    notes = [NOT_IN_A_BAG, *([] if PUSH in recording.message_counts else [PUSH_NOT_RECORDED]),
+             *([PUSH_IN_PROCESS] if find_push else []), FIXED_BASE_ONLY]
     if skipped:
         notes.append(f"Asked for and not made (fixed base only): {', '.join(skipped)}.")
     summary['notes'] = notes

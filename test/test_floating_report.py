@@ -243,6 +243,7 @@ def test_every_file_is_written_and_the_report_shows_the_numbers(report_run, summ
     assert f"{summary['min_zmp_margin_mm']:.2f}" in text and '**upright**' in text
     assert all(f']({name})' in text for name in report.RUN_FIGURES)
     assert 'apply to the fixed base' in text
+    assert 'The `push` topic is not in the bag' in text    # the launcher does not record it
     # The fixed-base sections asked for are said to be skipped, and not made.
     assert '--workspace: applies to the fixed base' in done.stderr
     assert '--animation: applies to the fixed base' in done.stderr
@@ -323,5 +324,6 @@ def test_a_recorded_push_on_the_topic_is_reported_from_the_step_the_plant_applie
     assert main([str(bag), '-o', str(out)]) == 0
     summary = json.loads((out / SUMMARY_FILE).read_text())
     assert summary['push']['force_N'] == list(PUSH_FORCE)
+    assert 'The `push` topic is not in the bag' not in (out / REPORT_FILE).read_text()
     # Its start, found in the bag by the momentum balance, is the step the plant applied it.
     assert summary['push']['start_s'] == pytest.approx(float(applied.group(2)), abs=1e-9)
