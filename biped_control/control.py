@@ -191,6 +191,23 @@ class ComputedTorqueController:
         self._upper = np.full(self._model.nv, self._torque_limit)
         self._lower = -self._upper
 
+    @property
+    def integral_limit(self) -> float:
+        """Anti-windup clamp [rad s] of every integrated error; it may be changed at run time."""
+        return self._integral_limit
+
+    @integral_limit.setter
+    def integral_limit(self, integral_limit: float) -> None:
+        self._integral_limit = float(integral_limit)
+        limit = self._integral_limit
+        # The clamp is np.clip(x, -limit, limit). Array bounds take numpy's faster loop, which
+        # gives the same bits for a nonzero limit but another sign of zero for a zero one:
+        # a zero limit keeps the Python floats.
+        self._integral_lower: float | np.ndarray = (
+            np.full(self._model.nv, -limit) if limit else -limit)
+        self._integral_upper: float | np.ndarray = (
+            np.full(self._model.nv, limit) if limit else limit)
+
     @classmethod
     def from_config(cls, robot: Robot, config: ControllerConfig) -> ComputedTorqueController:
         """
@@ -300,8 +317,8 @@ class ComputedTorqueController:
         error, integral, following = self._error, self.integral, self._next_integral
         np.multiply(error, dt, following)
         np.add(integral, following, following)
-        following.clip(-self.integral_limit, self.integral_limit, out=following)
-        if saturated.any():
+        following.clip(self._integral_lower, self._integral_upper, out=following)
+        if np.count_nonzero(saturated):
             winding = self._winding
             np.equal(np.sign(error, self._error_sign), np.sign(law, self._law_sign), winding)
             np.logical_and(saturated, winding, winding)

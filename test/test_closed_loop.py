@@ -12,6 +12,7 @@ import pytest
 
 from biped_control import load_config, load_robot
 from biped_control.config import with_changes
+from biped_control.control import ComputedTorqueController, Gains, stack_state
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
 from biped_sim.plant import MujocoPlant, disturbance_torque
@@ -160,3 +161,33 @@ def test_pid_run_is_the_documented_law_step_by_step(config, sweep):
         plant.step(tau)
     assert np.any(np.abs(run.terms[:, 3]) == limit)
     assert stopped > 0 and clamped > 0
+
+
+@pytest.mark.parametrize('clamp', [1e-3, 0.0])
+def test_the_loop_s_integrator_is_the_documented_formula_to_the_bit(clamp):
+    """
+    The integral the loop's controller keeps, step by step, has the formula's very bits.
+
+    At random states around a reference, some joints saturated: clip(integral + e dt, +-clamp)
+    where no joint winds up, the sign of a zero included (a zero clamp gives signed zeros).
+    """
+    rng = np.random.default_rng(7)
+    robot = load_robot()
+    data = robot.model.createData()
+    gains = Gains.from_natural_frequency(10.0, 1.0, STUDY_KI)
+    law = ComputedTorqueController(robot, gains, torque_limit=0.05, integral_limit=clamp)
+    integral, state, torque, zero = np.zeros(10), np.empty(20), np.empty(10), np.zeros(10)
+    winding_steps = 0
+    for _ in range(300):
+        q, qd = rng.uniform(-0.5, 0.5, 10), rng.normal(0.0, 0.5, 10)
+        reference = np.concatenate([q + rng.normal(0.0, 2e-3, 10), qd])
+        law.torque_into(stack_state(q, qd, state), reference, zero, 1e-3, torque)
+        e = reference[:10] - q
+        servo = zero + gains.kv * (reference[10:] - qd) + gains.kp * e + gains.ki * integral
+        law_torque = pin.rnea(robot.model, data, q, qd, servo)
+        np.testing.assert_array_equal(torque, np.clip(law_torque, -0.05, 0.05))
+        winding = (torque != law_torque) & (np.sign(e) == np.sign(law_torque))
+        winding_steps += bool(winding.any())
+        integral = np.where(winding, integral, np.clip(integral + e * 1e-3, -clamp, clamp))
+        assert law.integral.tobytes() == integral.tobytes()
+    assert winding_steps > 0
