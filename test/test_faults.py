@@ -31,6 +31,7 @@ from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_PUB_QOS,
     LOOP_QOS, effort_command, joint_state, ns_from_time)
 from biped_control.ros.lockstep import NeverExecuted
+from biped_control.ros.topics import LIVELINESS
 from biped_control.ros.writer_take import WriterTake
 
 CONFIG = load_config()
@@ -239,7 +240,17 @@ KILL_AFTER = pytest.mark.parametrize('states_before_kill', [1, 1000],
                                      ids=['just_matched', 'running'])
 
 
-def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
+def _peer_named(node: str) -> str:
+    """
+    Return a pattern of a peer as PeerMatch names it in the log: `node`, or its participant.
+
+    A peer killed right after it matched may die before this side learnt its node's name.
+    """
+    return rf'({re.escape(node)}|[0-9a-f]{{2}}(\.[0-9a-f]{{2}}){{11}})'
+
+
+@KILL_AFTER
+def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_before_kill):
     """
     Notice a SIGKILLed controller within a second: the plant goes to its passive dynamics.
 
@@ -252,8 +263,14 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
         start(PLANNER, *PARAMS)
         controller = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
-        wait_until(lambda: states.count() > 1000, 60, 'lockstep states')
-        killed = time.monotonic()
+        wait_until(lambda: states.count() >= states_before_kill, 60, 'lockstep states')
+        # The plant publishes its first state once it took the controller as its peer. The
+        # controller creates its liveliness writer right after the endpoints the plant takes
+        # it by; killed before that, it would be noticed only at its participant's lease.
+        plant.wait_for_log('mujoco_plant]: controller: ', 10)
+        wait_until(lambda: probe.count_publishers(LIVELINESS) >= 2, 10,
+                   "the controller's liveliness writer")
+        killed, killed_epoch = time.monotonic(), time.time()
         controller.proc.kill()
         wait_until(lambda: states.count() > 0 and states.wall[-1] > killed + 1.5, 10,
                    'states after the kill')
@@ -261,10 +278,12 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe):
     first = next(i for i in range(1, states.count()) if states.wall[i] > killed and
                  np.array_equal(states.effort[i], -DAMPING * states.qd[i - 1]))
     delay = states.wall[first] - killed
-    print(f'passive dynamics {delay:.3f} s after the kill (liveliness lease '
-          f'{LIVELINESS_LEASE} s)')
+    noticed = _log_time(log, 'lost: its liveliness lease ran out') - killed_epoch
+    print(f'killed controller: the plant says so after {noticed:.3f} s, its passive dynamics '
+          f'reach the probe after {delay:.3f} s (liveliness lease {LIVELINESS_LEASE} s)')
     assert delay < NOTICE, f'the plant noticed the dead controller after {delay:.3f} s'
-    assert 'controller /computed_torque_controller lost: its liveliness lease ran out' in log
+    assert re.search(f'controller {_peer_named("/computed_torque_controller")} lost: its '
+                     'liveliness lease ran out', log), log
     assert 'no controller matched: passive dynamics' in log
     for i in range(first, states.count()):      # from then on, passive steps only
         np.testing.assert_array_equal(states.effort[i], -DAMPING * states.qd[i - 1])
@@ -291,12 +310,14 @@ def test_a_controller_notices_its_killed_plant_and_answers_the_next(tmp_path, pr
         controller.wait_for_log('computed_torque_controller]: plant: ', 10)
         killed = time.time()
         plant.proc.kill()
-        controller.wait_for_log('plant /mujoco_plant lost', 10)
+        controller.wait_for_log('lost: its liveliness lease ran out', 10)
         restarted = states.count()
         start(PLANT, *PARAMS)
         wait_until(lambda: states.count() > restarted + 2000, 60, 'lockstep with the new plant')
         log = controller.log()
-    noticed = _log_time(log, 'plant /mujoco_plant lost: its liveliness lease ran out') - killed
+    assert re.search(f'plant {_peer_named("/mujoco_plant")} lost: its liveliness lease ran out',
+                     log), log
+    noticed = _log_time(log, 'lost: its liveliness lease ran out') - killed
     print(f'the controller noticed the dead plant {noticed:.3f} s after the kill')
     assert noticed < NOTICE, f'noticed after {noticed:.3f} s'
     new = states.stamps[restarted:]

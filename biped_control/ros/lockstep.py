@@ -115,10 +115,18 @@ class PeerMatch:
       on it is no longer the peer. A writer is counted alive only from its first renewal,
       which Fast DDS sends one announcement period (2/3 of the lease) after it starts, so a
       peer killed right after it matched is never reported not alive: a liveliness writer
-      in the graph that has not counted as alive or not alive one lease after it was first
-      seen is taken as not alive too (a reader does not count the writers of its own
-      participant). rmw reports the number of writers alive and not alive, not which
-      ones; the participants heard from on `reader` (or, never heard, discovered) least
+      that counts neither as alive nor as not alive is taken as not alive one lease after
+      its participant was first seen in the graph (by its writer of `reader`'s topic or its
+      liveliness writer, whichever came first; a reader does not count the writers of its
+      own participant). The liveliness writer's own first sight would come too late: a
+      peer creates it after its per-step endpoints, so the graph may show it only after
+      this side took the peer, and while lockstep runs nothing asks the graph, so for a
+      peer killed right after it was taken it was first seen only after the kill. No live
+      peer is taken as dead by this: its liveliness writer is first renewed one
+      announcement period (2/3 of the lease) after it starts, before its participant's
+      first sight is a lease old, as long as the peer creates it within a third of a lease
+      of its per-step writer. rmw reports the number of writers alive and not alive, not
+      which ones; the participants heard from on `reader` (or, never heard, seen) least
       recently are taken as the ones not alive.
 
     The peer, once chosen, stays the peer while a writer of it is alive and in the graph, so
@@ -160,14 +168,15 @@ class PeerMatch:
         #: The peer's DDS participant (GUID prefix), None without a peer.
         self.peer: bytes | None = None
         self._names: dict[bytes, str] = {}
-        #: Writer GID: monotonic time of its last message, else of its discovery.
+        #: Writer GID: monotonic time of its last message on `reader`.
         self._heard: dict[bytes, float] = {}
+        #: Participant: monotonic time it was first seen in the graph (a writer of `reader`'s
+        #: topic or a liveliness writer).
+        self._seen: dict[bytes, float] = {}
         self._first_heard: dict[bytes, float] = {}
         self._warned: set[bytes] = set()
         self._settled: set[bytes] = set()
         self._candidates: set[bytes] = set()    # participants that read `writer`'s topic
-        #: Liveliness writer GID: monotonic time it was first seen in the graph.
-        self._leasing: dict[bytes, float] = {}
         self._lost = False
 
     def __call__(self) -> bool:
@@ -230,7 +239,7 @@ class PeerMatch:
         self._ready = counts[0] >= len(readers) and counts[1] >= len(writers)
         now = time.monotonic()
         for info in writers:
-            self._heard.setdefault(bytes(info.endpoint_gid), now)
+            self._seen.setdefault(_participant(info), now)
             name = _node(info)
             if name is not None:
                 self._names[bytes(info.endpoint_gid)] = name
@@ -268,18 +277,18 @@ class PeerMatch:
         infos = node.get_publishers_info_by_topic(topic)
         me = node.get_fully_qualified_name()
         own = {_participant(info) for info in infos if _node(info) == me}
-        gids = {bytes(info.endpoint_gid) for info in infos if _participant(info) not in own}
-        self._leasing = {gid: self._leasing.get(gid, now) for gid in gids}
-        young = sum(now - seen <= LIVELINESS_LEASE for seen in self._leasing.values())
-        never_renewed = max(0, len(gids) - alive - not_alive - young)
-        writing = {_participant(info) for info in writers}
-        leased = {_participant(info) for info in infos} & writing
+        remote = [_participant(info) for info in infos if _participant(info) not in own]
+        for participant in remote:
+            self._seen.setdefault(participant, now)
+        young = sum(now - self._seen[participant] <= LIVELINESS_LEASE for participant in remote)
+        never_renewed = max(0, len(remote) - alive - not_alive - young)
+        leased = set(remote) & {_participant(info) for info in writers}
         return set(sorted(leased, key=self._last_heard)[:not_alive + never_renewed])
 
     def _last_heard(self, participant: bytes) -> float:
-        """Return when a writer of `participant` was last heard (or discovered) on `reader`."""
+        """Return when `participant` was last heard on `reader` (never heard: first seen)."""
         return max((when for gid, when in self._heard.items() if gid[:_PREFIX] == participant),
-                   default=-math.inf)
+                   default=self._seen.get(participant, -math.inf))
 
     def destroy(self) -> None:
         """Release the liveliness event (call before the node is destroyed)."""
