@@ -22,14 +22,13 @@ Pure computation (Pinocchio, numpy): no rclpy, no simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import pinocchio as pin
 
 from biped_control.config import LEGS, RobotDescription
 from biped_control.model import build_model
-from biped_control.trajectory import quintic
+from biped_control.trajectory import Quintic, quintic
 from biped_control.wholebody import FootReference, TaskReference
 
 #: Start postures [deg] of one leg (hip pitch, hip yaw, hip roll, knee, ankle), both legs alike.
@@ -62,8 +61,10 @@ class StartState:
 
 def place_on_ground(description: RobotDescription, joints: np.ndarray) -> np.ndarray:
     """
-    Return Pinocchio's floating q (17,): the torso upright above `joints` (10,) [rad], at the
-    height that puts the lower sole on z = 0, at x = y = 0.
+    Return Pinocchio's floating q (17,) standing on the ground in the posture `joints`.
+
+    The torso is upright above `joints` (10,) [rad], at x = y = 0 and at the height that
+    puts the lower sole on z = 0.
 
     Raises MotionError unless both soles are level and at one height in that posture: a
     start state must stand on both feet without a jolt.
@@ -101,12 +102,26 @@ def start_state(description: RobotDescription, posture_deg: tuple[float, ...]) -
 
 @dataclass(frozen=True)
 class Motion:
-    """A named motion: its start state, duration and task reference at every time."""
+    """
+    A named motion: its start state, duration and CoM moves, hence its task reference.
+
+    `moves` are rest-to-rest quintics of the CoM's offset from the start CoM (3 columns),
+    in start order; at time t the latest move begun is sampled (the first one before any):
+    it holds its start before its start time and its goal after its end.
+    """
 
     name: str
     start: StartState
     duration: float                                   # s
-    com_offset: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    moves: tuple[Quintic, ...]
+
+    def com_offset(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return the CoM offset from the start CoM, its velocity and acceleration at t [s]."""
+        active = self.moves[0]
+        for move in self.moves:
+            if t >= move.start_time:
+                active = move
+        return active.sample(t)
 
     def reference(self, t: float) -> TaskReference:
         """Task reference at time t [s] (the last one after the end)."""
@@ -119,22 +134,14 @@ class Motion:
             contact=(True, True), feet=feet, posture=self.start.q[7:].copy())
 
 
-def _moves(moves: list[tuple[np.ndarray, float]], t0: float = HOLD
-           ) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
+def _moves(moves: list[tuple[np.ndarray, float]], t0: float = HOLD) -> tuple[Quintic, ...]:
     """Chain CoM offsets (goal (3,) m, duration s) by quintics, holding HOLD between them."""
     segments = []
     start, t = np.zeros(3), t0
     for goal, duration in moves:
         segments.append(quintic(start, goal, duration, t))
         start, t = goal, t + duration + HOLD
-
-    def offset(time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        active = segments[0]
-        for segment in segments:
-            if time >= segment.start_time:
-                active = segment
-        return active.sample(time)
-    return offset
+    return tuple(segments)
 
 
 def _end(moves: list[tuple[np.ndarray, float]]) -> float:
@@ -158,4 +165,4 @@ def make_motion(name: str, description: RobotDescription) -> Motion:
         moves = [(down, SQUAT_MOVE), (np.zeros(3), SQUAT_MOVE)]
         posture = BENT_KNEES
     return Motion(name=name, start=start_state(description, posture), duration=_end(moves),
-                  com_offset=_moves(moves))
+                  moves=_moves(moves))

@@ -29,6 +29,7 @@ PURE = [
     'biped_sim.study.spec', 'biped_sim.study.trials',
     'biped_sim.study.results', 'biped_sim.study.figures', 'biped_sim.study.summary',
     'biped_sim.floating_plant', 'biped_control.ros.floating_messages',
+    'biped_control.ros.motion_plan', 'biped_control.ros.wholebody_step',
 ]
 
 _SCRIPT = '''

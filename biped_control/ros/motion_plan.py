@@ -35,16 +35,13 @@ Pure: message packages and numpy only, no rclpy context.
 
 from __future__ import annotations
 
-import inspect
-from typing import Callable
-
 import numpy as np
 import pinocchio as pin
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from biped_control.motions import Motion, StartState
 from biped_control.ros.messages import MessageError
-from biped_control.trajectory import Quintic, quintic
+from biped_control.trajectory import quintic
 
 #: Label prefix of the block that names the motion.
 NAME_PREFIX = 'motion:'
@@ -57,41 +54,13 @@ BLOCKS = (('duration', 1), ('start_q', _Q_SIZE), ('start_com', 3), ('start_soles
 MOVES_LABEL = 'com_moves'
 
 
-def motion_moves(motion: Motion) -> tuple[Quintic, ...]:
-    """
-    Return the CoM moves (quintics of the offset from the start CoM) of a motion.
-
-    :class:`~biped_control.motions.Motion` keeps them inside its ``com_offset`` function
-    (the chain :func:`biped_control.motions.make_motion` builds); they are read from that
-    function's closure. Raises MessageError for a motion whose offset is not such a chain.
-    """
-    found = inspect.getclosurevars(motion.com_offset).nonlocals.get('segments')
-    if not (isinstance(found, list) and found
-            and all(isinstance(move, Quintic) and move.n_joints == 3 for move in found)):
-        raise MessageError(f'motion {motion.name!r}: its CoM offset is not a chain of '
-                           'quintics, it has no motion_reference layout')
-    return tuple(found)
-
-
-def sample_moves(moves: tuple[Quintic, ...]
-                 ) -> Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Return the CoM offset function of `moves`: the latest move begun (the first before)."""
-    def offset(time: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        active = moves[0]
-        for move in moves:
-            if time >= move.start_time:
-                active = move
-        return active.sample(time)
-    return offset
-
-
 def motion_message(motion: Motion) -> Float64MultiArray:
     """Return the `motion_reference` message of `motion` (see the module's layout)."""
     start = motion.start
     soles = np.concatenate([np.concatenate((sole.translation, sole.rotation.ravel()))
                             for sole in start.soles])
     moves = np.array([np.concatenate(([move.t0, move.duration], move.start, move.goal))
-                      for move in motion_moves(motion)])
+                      for move in motion.moves])
     blocks = [np.array([motion.duration]), np.asarray(start.q, dtype=float),
               np.asarray(start.com, dtype=float), soles, np.array([start.torso_height]),
               moves.ravel()]
@@ -139,5 +108,4 @@ def motion_from_message(msg: Float64MultiArray) -> Motion:
         raise MessageError(f'motion_reference: a CoM move: {err}') from None
     start = StartState(q=q.copy(), com=com.copy(), soles=placements,
                        torso_height=float(torso_height))
-    return Motion(name=name, start=start, duration=float(duration),
-                  com_offset=sample_moves(chain))
+    return Motion(name=name, start=start, duration=float(duration), moves=chain)
