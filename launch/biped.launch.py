@@ -14,7 +14,8 @@ from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch_ros.actions import Node
 
 from biped_control.ros.node_set import (
-    LAUNCH_ARGUMENTS, NODES, PACKAGE, RECORDER, is_true, node_ros_arguments, recorder_arguments)
+    LAUNCH_ARGUMENTS, NODES, PACKAGE, RECORDER, check_node_set, is_true, node_ros_arguments,
+    recorder_arguments)
 
 
 def _robot_state_publisher(params_file: str) -> list:
@@ -39,8 +40,9 @@ def _node_set(context) -> list:
               for argument in LAUNCH_ARGUMENTS}
     actions = []
     if is_true(values['record']):
+        base = check_node_set(values)['mujoco_plant']['base']
         actions.append(Node(package=PACKAGE, executable=RECORDER.executable,
-                            arguments=recorder_arguments(values), output='screen'))
+                            arguments=recorder_arguments(values, base), output='screen'))
     for spec in NODES:
         actions.append(Node(package=PACKAGE, executable=spec.executable, output='screen',
                             ros_arguments=node_ros_arguments(spec.executable, values)))

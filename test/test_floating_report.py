@@ -243,7 +243,7 @@ def test_every_file_is_written_and_the_report_shows_the_numbers(report_run, summ
     assert f"{summary['min_zmp_margin_mm']:.2f}" in text and '**upright**' in text
     assert all(f']({name})' in text for name in report.RUN_FIGURES)
     assert 'apply to the fixed base' in text
-    assert 'The `push` topic is not in the bag' in text    # the launcher does not record it
+    assert 'The `push` topic is not in the bag' not in text    # the launcher records it
     # The fixed-base sections asked for are said to be skipped, and not made.
     assert '--workspace: applies to the fixed base' in done.stderr
     assert '--animation: applies to the fixed base' in done.stderr

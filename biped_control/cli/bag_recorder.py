@@ -3,7 +3,8 @@ Record topics to a rosbag2 bag (MCAP storage, metadata version 9), like `ros2 ba
 
     bag_recorder -o DIR [TOPIC ...] [--use-sim-time] [--no-robot] [--ros-args ...]
 
-Without topics it records the pipeline (`PIPELINE_TOPICS`, `joint_goal`, `FLOATING_TOPICS`).
+Without topics it records the pipeline (`PIPELINE_TOPICS` and `joint_goal`; a floating run
+names its topics, :func:`biped_control.ros.node_set.recorded_topics`).
 Subscriptions are raw: the serialized CDR bytes go into the bag as they arrived, never decoded
 or re-encoded. Pipeline topics are subscribed at once with the contract's reliability and
 durability (RELIABLE; TRANSIENT_LOCAL for the plan, so a plan latched before the recorder
@@ -64,8 +65,9 @@ from sensor_msgs.msg import JointState
 from biped_control.ros import bag_writer, interface as ros_interface, qos_match, stamps
 from biped_control.config import ConfigError, RobotDescription, load_config
 from biped_control.ros.parameters import ParameterError
+from biped_control.ros.node_set import recorded_topics
 from biped_control.ros.runner import run_node
-from biped_control.ros.topics import FLOATING_TOPICS
+from biped_control.ros.topics import FLOATING_TOPICS, PUSH
 
 NODE_NAME = 'bag_recorder'
 #: Reader history per topic [messages]: seconds of buffering at the pipeline's rates.
@@ -84,13 +86,14 @@ DRAIN_TIMEOUT = 3.0
 
 
 def default_topics() -> list[str]:
-    """Return the topics recorded when none are named: the pipeline's, `joint_goal`, floating."""
-    return [*ros_interface.PIPELINE_TOPICS, ros_interface.JOINT_GOAL, *FLOATING_TOPICS]
+    """Return the topics recorded when none are named: the fixed base's pipeline."""
+    return recorded_topics('fixed')
 
 
 def _known_topics() -> dict[str, str]:
     return {**ros_interface.PIPELINE_TOPICS,
-            ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState', **FLOATING_TOPICS}
+            ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState', **FLOATING_TOPICS,
+            PUSH: 'geometry_msgs/msg/WrenchStamped'}
 
 
 def message_class(msgtype: str) -> type:

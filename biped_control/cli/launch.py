@@ -243,7 +243,9 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
     try:
         if record is not None:
             recorder = launch.start(RECORDER.executable, RECORDER.module,
-                                    recorder_arguments(values), RECORDING_MARKER)
+                                    recorder_arguments(
+                                        values, effective['mujoco_plant']['base']),
+                                    RECORDING_MARKER)
             while not (recorder.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
                 pass
         for spec in NODES:

@@ -20,6 +20,7 @@ from typing import Any, Mapping, Sequence
 from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
 from biped_control.ros.param_sources import (
     ParameterError, build_checked, check_ros_parameters, parse_command_line, resolve)
+from biped_control.ros.topics import FLOATING_TOPICS, JOINT_GOAL, PIPELINE_TOPICS, PUSH
 
 PACKAGE = 'biped_control'
 
@@ -140,9 +141,26 @@ def check_node_set(arguments: Mapping[str, str],
     return effective
 
 
-def recorder_arguments(arguments: Mapping[str, str]) -> list[str]:
-    """Return the recorder's arguments: the bag directory and the parameter file, if any."""
+def recorded_topics(base: str) -> list[str]:
+    """
+    Return the topics a run of `base` records.
+
+    The pipeline's and the requests to the planner (`joint_goal`); on the floating base also
+    its streams and plan (FLOATING_TOPICS) and the pushes requested (`push`).
+    """
+    topics = [*PIPELINE_TOPICS, JOINT_GOAL]
+    return topics + [*FLOATING_TOPICS, PUSH] if base == 'floating' else topics
+
+
+def recorder_arguments(arguments: Mapping[str, str], base: str = 'fixed') -> list[str]:
+    """
+    Return the recorder's arguments: the bag directory, its topics, the parameter file.
+
+    The recorder's default topics are the fixed base's; a floating run names its own.
+    """
     args = ['-o', arguments['bag']]
+    if base != 'fixed':
+        args += recorded_topics(base)
     if arguments.get('params_file'):
         args += ['--ros-args', '--params-file', arguments['params_file']]
     return args
