@@ -26,7 +26,7 @@ from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.ros.topics import PUSH
 from biped_sim import floating_report as report
 from biped_sim.floating_bag import FloatingRecording
-from biped_sim.floating_cli import _find_pushes, _videos
+from biped_sim.floating_cli import find_pushes, write_videos
 from biped_sim.push_recovery import RESOLUTION, PushBound
 
 #: Marks the summary.json of a floating run (the fixed-base report does not merge it).
@@ -98,11 +98,11 @@ def build_floating_report(out: Path, recording: FloatingRecording, config: Biped
                                                   mass, push)
     bounds: dict[str, PushBound] = {}
     if find_push:
-        bounds, summary['push_recovery'] = _find_pushes(description, config, push_resolution,
-                                                        mass)
+        bounds, summary['push_recovery'] = find_pushes(description, config, push_resolution,
+                                                       mass)
         report.save_push_figure(out / report.PUSH_FIGURE, bounds)
     if video:
-        summary['video'] = _videos(out, result, config, push, bounds)
+        summary['video'] = write_videos(out, result, config, push, bounds)
     notes = [NOT_IN_A_BAG, *([] if PUSH in recording.message_counts else [PUSH_NOT_RECORDED]),
              *([PUSH_IN_PROCESS] if find_push else []), FIXED_BASE_ONLY]
     if skipped:

@@ -92,8 +92,8 @@ def _log(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _find_pushes(description: RobotDescription, config: BipedConfig, resolution: float,
-                 mass: float) -> tuple[dict[str, PushBound], dict[str, Any]]:
+def find_pushes(description: RobotDescription, config: BipedConfig, resolution: float,
+                mass: float) -> tuple[dict[str, PushBound], dict[str, Any]]:
     """Bisect each direction with a progress bar; return the bounds and their summaries."""
     bounds, rows = {}, {}
     _log(f'bisecting the largest push survived while standing ({PUSH_DURATION:g} s at '
@@ -115,8 +115,8 @@ def _find_pushes(description: RobotDescription, config: BipedConfig, resolution:
     return bounds, rows
 
 
-def _videos(out: Path, result: FloatingResult, config: BipedConfig, push: Push | None,
-            bounds: dict[str, PushBound]) -> dict[str, Any]:
+def write_videos(out: Path, result: FloatingResult, config: BipedConfig, push: Push | None,
+                 bounds: dict[str, PushBound]) -> dict[str, Any]:
     """Render the run's video (and each largest survived push's); say why if none."""
     files = []
     try:
@@ -164,18 +164,18 @@ def _run(args: argparse.Namespace) -> int:
                                                   push)
     bounds: dict[str, PushBound] = {}
     if args.find_push:
-        bounds, summary['push_recovery'] = _find_pushes(description, config,
-                                                        args.push_resolution, mass)
+        bounds, summary['push_recovery'] = find_pushes(description, config,
+                                                       args.push_resolution, mass)
         report.save_push_figure(out / report.PUSH_FIGURE, bounds)
     if args.video:
-        summary['video'] = _videos(out, result, config, push, bounds)
+        summary['video'] = write_videos(out, result, config, push, bounds)
     report.write_summary(out / report.SUMMARY_FILE, summary)
     report.write_markdown(out / report.REPORT_FILE, summary)
-    print(_outcome_line(summary, out / report.REPORT_FILE))
+    print(outcome_line(summary, out / report.REPORT_FILE))
     return EXIT_OK
 
 
-def _outcome_line(summary: dict[str, Any], path: Path) -> str:
+def outcome_line(summary: dict[str, Any], path: Path) -> str:
     """Return the one line printed at the end: outcome and headline figures."""
     outcome = 'upright' if summary['upright'] else f"FELL ({summary['fall']})"
     margin = summary['min_zmp_margin_mm']

@@ -179,7 +179,7 @@ def _floating_report(args: argparse.Namespace, config: BipedConfig,
     from biped_control.report.bag_analysis import BagError
     from biped_sim.floating_bag import read_floating_run
     from biped_sim.floating_bag_report import build_floating_report
-    from biped_sim.floating_cli import _outcome_line
+    from biped_sim.floating_cli import outcome_line
     from biped_sim.floating_report import PUSH_FIGURE
 
     skipped = tuple(flag for flag, asked in (('--workspace', args.workspace),
@@ -199,7 +199,7 @@ def _floating_report(args: argparse.Namespace, config: BipedConfig,
                *summary.get('video', {}).get('files', []), SUMMARY_FILE, REPORT_FILE]
     for name in written:
         print(f'wrote {args.output / name}')
-    print(_outcome_line(summary, args.output / REPORT_FILE))
+    print(outcome_line(summary, args.output / REPORT_FILE))
     return 0
 
 
