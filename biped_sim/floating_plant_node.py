@@ -41,6 +41,7 @@ from biped_control.ros.interface import (
     BASE_STATE, FOOT_WRENCHES, IMU, LOOP_PUB_QOS, PUSH, PUSH_QOS, MessageError)
 from biped_control.ros.parameters import ParameterError
 from biped_sim.floating_plant import FloatingPlant
+from biped_sim.plant_machine import Phase
 from biped_sim.plant_node import MujocoPlantNode
 
 #: The largest push force component [N]: the `push_force` parameter's range.
@@ -103,6 +104,10 @@ class FloatingPlantNode(MujocoPlantNode):
             self._throttled.error(f'refused {err}', key='push')
             return
         with self._lock:
+            if self._machine.phase is Phase.ENDED:
+                self._throttled.error('refused push: end_time reached, nothing steps any more',
+                                      key='push')
+                return
             push = self._plant.push_now(force)
         self.get_logger().info(f'push {force.tolist()} N from t = {push.start:.3f} s for '
                                f'{push.duration:g} s')

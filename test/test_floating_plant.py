@@ -521,3 +521,23 @@ def test_realtime_with_the_floating_base_is_refused_in_one_line():
     assert len(lines) == 1, lines
     assert lines[0].startswith("[FATAL] parameter error: mode: 'realtime' with base: floating:")
     assert 'lockstep only' in lines[0] and 'bench/RESULTS.md section 8' in lines[0]
+
+
+@pytest.mark.timeout(60)
+def test_a_push_after_end_time_is_refused_in_one_line(tmp_path):
+    """After end_time nothing steps: a push then is refused, not announced as acting."""
+    steps = 100
+    with processes(tmp_path) as start, probe_node('floating_plant_end') as node:
+        push_pub = node.create_publisher(WrenchStamped, PUSH, PUSH_QOS)
+        WholeBodyProbe(node, 2 * steps)      # answers every state up to the end
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT, end_time=steps * DT))
+        plant.wait_for_log('end_time reached', 30)
+        wait_until(lambda: push_pub.get_subscription_count() > 0, 5, 'the plant on push')
+        msg = WrenchStamped()
+        msg.header.frame_id = 'world'
+        msg.wrench.force.x = 40.0
+        push_pub.publish(msg)
+        plant.wait_for_log('refused push', 5)
+        log = plant.log()
+    assert 'refused push: end_time reached, nothing steps any more' in log
+    assert not re.search(r'push \[40\.0, 0\.0, 0\.0\] N from t', log), log
