@@ -141,7 +141,17 @@ class MujocoPlant:
         return self._hold
 
     def step_command(self) -> None:
-        """Apply :attr:`command` (plus the disturbance) for one timestep."""
+        """
+        Apply :attr:`command` (plus the disturbance) for one timestep.
+
+        The disturbance is :func:`disturbance_torque` computed in place, the same operations
+        in the same order (so the same bits), without its temporaries: a study runs this
+        thousands of times a second.
+        """
         if self._disturbed:
-            self._qfrc_applied[:] = self.disturbance()
+            applied = self._qfrc_applied
+            np.sin(self.data.qpos, out=applied)
+            applied *= 0.5
+            applied += 1.0
+            applied *= self.disturbance_amplitude
         mujoco.mj_step(self.model, self.data)

@@ -191,3 +191,17 @@ def test_the_loop_s_integrator_is_the_documented_formula_to_the_bit(clamp):
         integral = np.where(winding, integral, np.clip(integral + e * 1e-3, -clamp, clamp))
         assert law.integral.tobytes() == integral.tobytes()
     assert winding_steps > 0
+
+
+def test_the_plant_applies_the_documented_disturbance_to_the_bit(config):
+    """The plant's in-place disturbance is disturbance_torque's at every state it steps to."""
+    amplitude = np.linspace(-0.05, 0.08, 10)
+    plant = MujocoPlant(config.robot, with_changes(config.plant,
+                                                   disturbance_amplitude=tuple(amplitude)))
+    rng = np.random.default_rng(3)
+    plant.reset(rng.uniform(-0.5, 0.5, 10) * np.array([1, 1, 1, 1, -1] * 2),
+                rng.normal(0.0, 1.0, 10))
+    for _ in range(200):
+        q = plant.q.copy()
+        plant.step(rng.normal(0.0, 0.5, 10))
+        assert plant.data.qfrc_applied.tobytes() == disturbance_torque(amplitude, q).tobytes()
