@@ -1,7 +1,7 @@
 """
 Benchmark 8: the floating biped's whole-body controller: cost, push recovery, one-foot reach.
 
-    python bench/bench_wholebody.py [--quick] [--repeats N]
+    python bench/bench_wholebody.py [--quick] [--repeats N] [--only 0|1|2|3|4]
 
 0. Every motion in MuJoCo (1 kHz): CoM tracking error (RMS, max), the measured ZMP's minimum
    margin inside the support polygon, the measured contact forces (from t = 10 ms, once the
@@ -20,17 +20,43 @@ Benchmark 8: the floating biped's whole-body controller: cost, push recovery, on
    while both soles lie flat on the ground, the torso tilted < 10 deg and every joint inside
    its limits (SLSQP from random starts). Negative: the CoM cannot be brought over a foot
    before the other one lifts.
+4. Which rate the floating controller holds. (a) The floating pipeline in lockstep over DDS:
+   the three nodes in processes of their own (``base:=floating``, ``motion:=sway``, as
+   `biped_launch` starts them, :func:`bench_pipeline.run_pipeline`: this machine only, a
+   ``ROS_DOMAIN_ID`` of the run's own), alternating in every repeat with the fixed-base
+   pipeline on the paper's sweep: steps/s, real-time factor, each process's CPU per step
+   (the pumps' polling while they wait included) and the controller's own report of its
+   answers (wall, from a state's arrival to its last message sent); the ratio is the median
+   of the per-repeat ratios of the two rates. (b) The nodes' per-state work in process, on the
+   messages of a closed-loop sway as the nodes exchange them (CDR bytes): the controller's
+   decoding and pairing of the four messages of a stamp, its QP step
+   (:meth:`WholeBodyController.step`), the rest of its answer (torque terms, ZMP, support
+   polygon) and the serialization of what it publishes; the plant's floating messages and
+   its step (the command decoded, clamped, stepped). Per state, p50 / p99 / mean. (c) From
+   these, the rates a realtime 1 kHz plant could be served at: a controller answering every
+   n-th state has n steps to answer in; it holds that rate if its answer's p99 (in process,
+   plus the DDS part measured in (a): the node's mean less the in-process mean) fits in them.
 """
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import os
+import re
+from typing import Any, Callable
 
+import bench_pipeline
 import common
 import mujoco
 import numpy as np
 import pinocchio as pin
+from geometry_msgs.msg import WrenchStamped
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
 from scipy.optimize import minimize
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
 from biped_control.config import LEGS
@@ -39,9 +65,15 @@ from biped_control.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
 from biped_control.model import build_model
 from biped_control.motions import MOTION_NAMES, make_motion
 from biped_control.robot import Robot
+from biped_control.ros.floating_messages import base_state_message, imu_message, wrench_message
+from biped_control.ros.messages import JOINT_STATE_ARRAYS, effort_values, joint_state_template
+from biped_control.ros.serialized import SerializedMessage
+from biped_control.ros.topics import BASE_STATE, FOOT_WRENCHES
+from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns
 from biped_control.scenarios import paper_sweep
 from biped_control.wholebody import WholeBodyController
 from biped_sim.floating_loop import run_floating
+from biped_sim.floating_plant import FloatingPlant
 from biped_sim.mjcf import load_model
 from biped_sim.push_recovery import (
     DIRECTIONS, PUSH_DURATION, PUSH_START, PUSH_WATCH, largest_survivable_push,
@@ -54,6 +86,12 @@ TILT_LIMIT_DEG = 10.0
 #: within 3 ms, sliding meanwhile (tangential / normal force at the friction limit).
 LOADED = 0.01
 QUICK_MOTION = 1.0       # s of each motion in --quick mode
+LOCKSTEP_MOTION = 'sway'  # the floating pipeline's motion in section 4
+LOCKSTEP_SIM = 2.0        # s of sim time per lockstep run in section 4
+QUICK_LOCKSTEP_SIM = 0.5  # s, the same in --quick mode
+SERVED_DIVIDERS = (1, 2, 3, 4, 5)   # a controller answering every n-th state of the plant
+_SIDE_TYPES = {BASE_STATE: Odometry, **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
+_ANSWERED = re.compile(r'answered (\d+) joint_states: mean (\d+) us, max (\d+) us')
 
 
 def _sway_states(description, config, steps: int) -> list:
@@ -213,20 +251,205 @@ def one_foot_reach(description, args) -> None:
         print(f'  at joints [deg] {np.round(np.degrees(best_x[6:]), 1).tolist()}')
 
 
+class _Stopwatch:
+    """A callable timing each call of `function` with the benchmark's clock (last call: `last`)."""
+
+    def __init__(self, function: Callable[..., Any]) -> None:
+        self._function = function
+        self.last = 0.0     # s
+
+    def __call__(self, *args: Any) -> Any:
+        start = common.clock()
+        result = self._function(*args)
+        self.last = common.clock() - start
+        return result
+
+
+#: The per-state phases of section 4 (b), controller's then plant's.
+CONTROLLER_PHASES = ('decode + pairing', 'QP step', 'answer messages', 'serialize to publish')
+PLANT_PHASES = ('floating messages', 'plant step')
+
+
+def node_step_costs(description, config, steps: int) -> dict[str, np.ndarray]:
+    """
+    Section 4 (b): the nodes' per-state work on a closed-loop sway, timed per phase [s].
+
+    The plant's side as :class:`FloatingPlantNode` does it (its four floating messages,
+    serialized as ``publish`` does, and the joint state's bytes; then the command decoded and
+    the plant stepped), the controller's as :class:`WholeBodyControllerNode` (the four
+    messages decoded and paired by stamp, :meth:`WholeBodyStep.answer`, whose QP step is
+    timed apart, and its four messages serialized).
+    """
+    motion = make_motion(LOCKSTEP_MOTION, description)
+    plant = FloatingPlant(description, config.plant)
+    plant.reset(motion.start.q[7:])
+    step = WholeBodyStep(description)
+    step.reference = motion.reference
+    qp = _Stopwatch(step.controller.step)
+    step.controller.step = qp
+    matcher = StampMatcher(SIDE_TOPICS)
+    state = SerializedMessage(joint_state_template(description.joint_names), JOINT_STATE_ARRAYS,
+                              stamp='header.stamp')
+    arrays = [state.arrays[name] for name in JOINT_STATE_ARRAYS]
+    dt_ns = int(round(config.plant.timestep * 1e9))
+    n = len(description.joint_names)
+    read = common.clock
+    costs = {name: np.empty(steps) for name in CONTROLLER_PHASES + PLANT_PHASES}
+    for k in range(steps):
+        stamp = k * dt_ns
+        began = read()
+        side = [serialize_message(base_state_message(stamp, *plant.base_state())),
+                *(serialize_message(wrench_message(stamp, wrench))
+                  for wrench in plant.foot_wrenches)]
+        serialize_message(imu_message(stamp, *plant.imu()))
+        state.set_stamp_ns(stamp)
+        for out, values in zip(arrays, (plant.q, plant.qd, plant.command)):
+            out[:] = values
+        data = state.data
+        published = read()
+        joints = deserialize_message(data, JointState)
+        at = stamp_ns(joints)
+        for topic, message in zip(SIDE_TOPICS, side):
+            message = deserialize_message(message, _SIDE_TYPES[topic])
+            matcher.add(topic, stamp_ns(message), message)
+        if matcher.missing(at):
+            raise RuntimeError(f'state {k}: a side message lost its stamp')
+        paired = read()
+        answer = step.answer(joints, matcher.take(at))
+        answered = read()
+        command = serialize_message(answer.effort)
+        for message in (answer.terms, answer.zmp, answer.polygon):
+            serialize_message(message)
+        serialized = read()
+        plant.step(effort_values(deserialize_message(command, Float64MultiArray), n))
+        stepped = read()
+        for name, value in zip(CONTROLLER_PHASES + PLANT_PHASES, (
+                paired - published, qp.last, answered - paired - qp.last,
+                serialized - answered, published - began, stepped - serialized)):
+            costs[name][k] = value
+    return costs
+
+
+def _answer_report(run: bench_pipeline.PipelineRun) -> tuple[float, float] | None:
+    """(mean, max) [s] of the whole-body controller's answers from its log, if it reported."""
+    match = _ANSWERED.search(run.logs.get('computed_torque_controller', ''))
+    return (float(match.group(2)) * 1e-6, float(match.group(3)) * 1e-6) if match else None
+
+
+def served_rate(description, config, args) -> None:
+    """Section 4: the floating pipeline in lockstep over DDS, its nodes' costs, the rate held."""
+    duration = QUICK_LOCKSTEP_SIM if args.quick else LOCKSTEP_SIM
+    repeats = args.repeats or (1 if args.quick else 3)
+    steps = 300 if args.quick else 2000
+    bench_pipeline.isolate_dds()
+    runs: dict[str, list[bench_pipeline.PipelineRun]] = {'floating': [], 'fixed': []}
+
+    def floating() -> float:
+        run = bench_pipeline.run_pipeline(
+            duration, params=('base:=floating', f'motion:={LOCKSTEP_MOTION}'))
+        runs['floating'].append(run)
+        return run.rate
+
+    def fixed() -> float:
+        run = bench_pipeline.run_pipeline(duration)
+        runs['fixed'].append(run)
+        return run.rate
+
+    print(f'(a) lockstep over DDS, {duration:g} s of sim time per run, {repeats} interleaved '
+          f"repeats; ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, "
+          f"ROS_AUTOMATIC_DISCOVERY_RANGE="
+          f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    rates = common.interleave({'floating': floating, 'fixed': fixed}, repeats, warmup=0)
+    rows = []
+    for name, label in (('floating', f'floating base, whole-body QP ({LOCKSTEP_MOTION})'),
+                        ('fixed', 'fixed base, computed torque (paper sweep)')):
+        last = runs[name][-1]
+        cpu = {node: 1e6 * figures.loop_cpu / last.steps for node, figures in last.nodes.items()}
+        answers = [_answer_report(run) for run in runs[name]]
+        if name == 'floating' and all(answers):
+            answer = (f'{1e6 * common.median(a[0] for a in answers):.0f} / '
+                      f'{1e6 * max(a[1] for a in answers):.0f}')
+        else:
+            answer = f'{last.callback_mean:.0f} (callback mean)' if last.callback_mean else '-'
+        rows.append((label, f'{common.median(rates[name]):.0f}', common.spread(rates[name], '.0f'),
+                     f"{common.median(run.rtf for run in runs[name]):.2f}",
+                     f"{cpu['mujoco_plant']:.0f}", f"{cpu['computed_torque_controller']:.0f}",
+                     answer))
+    common.print_table(['pipeline', 'median [steps/s]', 'range', 'real-time factor',
+                        'plant CPU per step [us]', 'controller CPU per step [us]',
+                        'controller answer mean / max [us, wall]'], rows)
+    common.ratio_line('floating / fixed-base lockstep rate (steps/s)', common.median(
+        common.paired_ratios(rates['floating'], rates['fixed'])),
+        detail=f'{duration:g} s sim, {repeats} repeats')
+
+    print(f'\n(b) per state in process, {steps} states of a closed-loop {LOCKSTEP_MOTION} '
+          f'({common.clock_name} clock)')
+    costs = node_step_costs(description, config, steps)
+    controller = sum(costs[name] for name in CONTROLLER_PHASES)
+    plant = sum(costs[name] for name in PLANT_PHASES)
+    table = [(f'controller: {name}', costs[name]) for name in CONTROLLER_PHASES]
+    table += [('controller: answer in all', controller)]
+    table += [(f'plant: {name}', costs[name]) for name in PLANT_PHASES]
+    table += [('plant: step in all', plant)]
+    common.print_table(['phase', 'p50 [us]', 'p99 [us]', 'mean [us]', 'max [us]'], [
+        (label, *(f'{1e6 * value:.1f}' for value in (
+            np.percentile(values, 50), np.percentile(values, 99), values.mean(), values.max())))
+        for label, values in table])
+
+    period = config.plant.timestep
+    over_dds = [a[0] for a in map(_answer_report, runs['floating']) if a]
+    dds_part = max(0.0, common.median(over_dds) - controller.mean()) if over_dds else 0.0
+    p99 = float(np.percentile(controller, 99)) + dds_part
+    print(f'\n(c) the rate a {1 / period:.0f} Hz realtime plant is served at: answer p99 '
+          f'{1e6 * np.percentile(controller, 99):.0f} us in process + {1e6 * dds_part:.0f} us '
+          f'of DDS (the node\'s mean over DDS less the in-process mean) = {1e6 * p99:.0f} us')
+    held = None
+    rows = []
+    for divider in SERVED_DIVIDERS:
+        budget = divider * period
+        fits = p99 <= budget
+        if fits and held is None:
+            held = divider
+        rows.append((f'{1 / budget:.0f} Hz, one answer per {divider} steps',
+                     f'{1e6 * budget:.0f}',
+                     f'{100 * np.mean(controller + dds_part <= budget):.1f}',
+                     f'{100 * (controller.mean() + dds_part) / budget:.0f}',
+                     'yes' if fits else 'no'))
+    common.print_table(['controller rate', 'budget [us]', 'answers within it [%]',
+                        'controller core busy [%]', 'p99 fits'], rows)
+    print(f'plant: {1e6 * plant.mean():.0f} us per {1e3 * period:g} ms step in process '
+          f'({100 * plant.mean() / period:.0f} % of a core at {1 / period:.0f} Hz)')
+    if held is None:
+        print(f'highest controller rate held: none of {", ".join(map(str, SERVED_DIVIDERS))} '
+              'steps per answer')
+    else:
+        print(f'highest controller rate held: {1 / (held * period):.0f} Hz (one answer per '
+              f'{held} plant steps of {1e3 * period:g} ms)')
+    common.goal_line(f'controller answer p99 within one {1e3 * period:g} ms step', 1e6 * p99,
+                     1e6 * period, 'us')
+
+
 def main() -> None:
-    """Run the four sections."""
-    args = common.parse_args(__doc__.splitlines()[1])
+    """Run the five sections (or one of them)."""
+    def add(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument('--only', choices=('0', '1', '2', '3', '4'), default=None,
+                            help='run only this section')
+    args = common.parse_args(__doc__.splitlines()[1], add)
     common.print_header('Whole-body controller of the floating base', args)
     config = load_config()
     description = dataclasses.replace(config.robot, base='floating')
-    print('\n## 0. Motions')
-    motions(description, args)
-    print('\n## 1. Controller cost per step (QP included)')
-    cost(description, config, args)
-    print('\n## 2. Push recovery while standing')
-    push_recovery(description, args)
-    print('\n## 3. The CoM over one foot with both feet down')
-    one_foot_reach(description, args)
+    sections = (('Motions', lambda: motions(description, args)),
+                ('Controller cost per step (QP included)',
+                 lambda: cost(description, config, args)),
+                ('Push recovery while standing', lambda: push_recovery(description, args)),
+                ('The CoM over one foot with both feet down',
+                 lambda: one_foot_reach(description, args)),
+                ('Which rate the floating controller holds',
+                 lambda: served_rate(description, config, args)))
+    for number, (title, run) in enumerate(sections):
+        if args.only in (None, str(number)):
+            print(f'\n## {number}. {title}')
+            run()
 
 
 if __name__ == '__main__':

@@ -3,8 +3,9 @@ The benchmark scripts run: each ``--quick`` mode exits 0 and prints its header a
 
 Benchmarks are scripts, not timed tests: nothing here checks a timing or a goal, only that
 every script runs and prints what RESULTS.md quotes (machine, date, command, its table and
-its ratio lines). The three scripts run side by side, so the module takes about as long as
-the slowest of them.
+its ratio lines). The scripts run side by side, so the module takes about as long as the
+slowest of them (bench_wholebody.py, which also runs two pipelines over DDS: its quick mode
+takes about half a minute).
 """
 
 from pathlib import Path
@@ -25,6 +26,8 @@ SCRIPTS = {
     'bench_kinematics.py': ['toe_positions / Pinocchio FK per configuration',
                             'IK position (3-vector) median / one FK + Jacobian',
                             'Lagrange-Euler / Pinocchio, M qdd + h + G'],
+    'bench_wholebody.py': ['whole-body step / fixed-base step',
+                           'floating / fixed-base lockstep rate (steps/s)'],
 }
 #: Lines reporting a goal: the figure and whether the goal is met (not checked).
 GOALS = {
@@ -32,6 +35,8 @@ GOALS = {
     'bench_controller.py': [r'goal callback \+ bytes, four torque terms published: \S+ us '
                             r'\(goal <= 25 us\): '],
     'bench_kinematics.py': [],
+    'bench_wholebody.py': [r'goal controller answer p99 within one 1 ms step: \S+ us '
+                           r'\(goal <= 1000 us\): '],
 }
 _NUMBER = r'[-+]?\d+(\.\d+)?([eE][-+]?\d+)?'
 
