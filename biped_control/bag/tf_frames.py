@@ -12,7 +12,11 @@ by the frame names, so a template serialised once with rosbags' CDR encoder is f
 the stamps and the 7 numbers of each transform, for a whole batch of states at once.
 
 Link names are those of the URDF (:mod:`biped_control.urdf`): ``torso``, ``{joint}_link``,
-``{leg}_toe``. Pure: no rclpy.
+``{leg}_toe`` and, on the floating base, ``{leg}_foot`` and ``{leg}_sole`` (fixed, on
+`/tf_static`). The floating base's free joint is no joint of robot_state_publisher's (the URDF
+has none): its transform ``world`` -> ``torso`` is the torso's pose in `base_state`, sent on
+`/tf` as a message of its own with the base state's stamp, as an odometry source broadcasts
+it. Pure: no rclpy.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 from rosbags.typesys import Stores, get_typestore
+
+from biped_control.ros.floating_messages import TORSO_FRAME, WORLD_FRAME
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 ROOT_LINK = 'torso'
@@ -44,11 +50,17 @@ def _xyzw(rotation: np.ndarray) -> np.ndarray:
 
 
 def _body_links(model: pin.Model) -> dict[int, str]:
+    """Return the link of each joint: its first body frame (a foot is a second one)."""
     links = {0: ROOT_LINK}
     for frame in model.frames:
         if frame.type == pin.FrameType.BODY:
-            links[frame.parentJoint] = frame.name
+            links.setdefault(frame.parentJoint, frame.name)
     return links
+
+
+def _placement_values(placement: pin.SE3) -> np.ndarray:
+    """Return the 7 numbers of a transform: xyz [m], quaternion xyzw."""
+    return np.concatenate([placement.translation, _xyzw(placement.rotation)])
 
 
 class _Template:
@@ -105,10 +117,13 @@ class RobotFrames:
     def __init__(self, model: pin.Model) -> None:
         """Read each joint's links, placement and axis, and each fixed frame, off `model`."""
         links = _body_links(model)
-        self.joint_names = tuple(model.names[1:])
-        self._index = {name: i for i, name in enumerate(self.joint_names)}
+        #: Whether joint 1 is a free flyer (the floating base): its transform comes from
+        #: `base_state`, :meth:`base_tf_messages`.
+        self.floating = model.njoints > 1 and model.joints[1].shortname() == 'JointModelFreeFlyer'
+        first = 2 if self.floating else 1
+        self.joint_names = tuple(model.names[first:])
         pairs, translations, rotations, axes = [], [], [], []
-        for j in range(1, model.njoints):
+        for j in range(first, model.njoints):
             joint = model.joints[j].extract()
             if not hasattr(joint, 'axis'):
                 raise ValueError(f'joint {model.names[j]}: only revolute joints are supported')
@@ -124,15 +139,24 @@ class RobotFrames:
         self._axes = np.array(axes)
         static_pairs, static_values = [], []
         for frame in model.frames:
+            link = links[frame.parentJoint]
             if frame.type == pin.FrameType.OP_FRAME and frame.name.endswith('_toe'):
-                static_pairs.append((links[frame.parentJoint], frame.name))
-                static_values.append(np.concatenate([frame.placement.translation,
-                                                     _xyzw(frame.placement.rotation)]))
-        #: (parent link, child link) of each fixed joint (the toes).
+                static_pairs.append((link, frame.name))
+                static_values.append(_placement_values(frame.placement))
+            elif frame.type == pin.FrameType.BODY and frame.name != link:   # a foot
+                static_pairs.append((link, frame.name))
+                static_values.append(_placement_values(frame.placement))
+            elif frame.type == pin.FrameType.OP_FRAME and frame.name.endswith('_sole'):
+                # The URDF hangs the sole from its foot.
+                foot = model.frames[model.getFrameId(frame.name[:-len('_sole')] + '_foot')]
+                static_pairs.append((foot.name, frame.name))
+                static_values.append(_placement_values(foot.placement.actInv(frame.placement)))
+        #: (parent link, child link) of each fixed joint (the toes; the feet and soles).
         self.fixed = tuple(static_pairs)
         self._static_values = np.array(static_values)
         self._moving = _Template(self.moving)
         self._static = _Template(self.fixed)
+        self._base = _Template([(WORLD_FRAME, TORSO_FRAME)]) if self.floating else None
 
     def joint_values(self, positions: np.ndarray) -> np.ndarray:
         """Return the transforms (N, n_joints, 7) (xyz [m], quaternion xyzw) for q (N, n)."""
@@ -154,6 +178,18 @@ class RobotFrames:
     def tf_messages(self, stamps_ns: np.ndarray, positions: np.ndarray) -> list[bytes]:
         """Serialize one /tf TFMessage per state: stamps (N,) [ns], q (N, n) in model order."""
         return self._moving.fill(np.asarray(stamps_ns), self.joint_values(positions))
+
+    def base_tf_messages(self, stamps_ns: np.ndarray, q_base: np.ndarray) -> list[bytes]:
+        """
+        Serialize one /tf TFMessage ``world`` -> ``torso`` per base state (floating base).
+
+        Stamps (N,) [ns]; `q_base` (N, 7): the torso's position [m] and quaternion (x, y, z,
+        w) in the world, the pose of `base_state` (Pinocchio's free-flyer q[:7]).
+        """
+        if self._base is None:
+            raise ValueError('a fixed-base model has no world -> torso transform')
+        values = np.asarray(q_base, dtype=float).reshape(-1, 1, 7)
+        return self._base.fill(np.asarray(stamps_ns), values)
 
     def tf_static_message(self, stamp_ns: int) -> bytes:
         """Serialize the /tf_static TFMessage of the fixed joints, stamped `stamp_ns`."""

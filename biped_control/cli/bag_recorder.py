@@ -18,10 +18,12 @@ known).
 
 The robot in the bag: with `joint_states` recorded, the bag also gets `/robot_description`
 (the URDF, :mod:`biped_control.urdf`, of the robot in the recorder's ``--params-file``, the
-same file the launchers give every node; else the installed one), `/tf_static` and
-one `/tf` per joint state, the transforms robot_state_publisher would publish
-(:mod:`biped_control.bag.tf_frames`), so Foxglove shows the robot moving (``--no-robot``:
-not).
+same file the launchers give every node, else the installed one, with the recorder's own
+``-p NAME:=VALUE`` rules of the robot description laid over it: a floating run's launcher
+passes ``-p base:=floating``), `/tf_static` and one `/tf` per joint state, the transforms
+robot_state_publisher would publish (:mod:`biped_control.bag.tf_frames`), so Foxglove shows
+the robot moving (``--no-robot``: not). On the floating base each recorded `base_state` also
+gives a `/tf` of ``world`` -> ``torso`` with its stamp, so the legs move with the torso.
 
 Nothing is dropped silently: the executor takes every pending message of a topic in one
 callback and hands it to a writer thread (file I/O never blocks the executor), and the
@@ -41,7 +43,7 @@ import argparse
 import importlib
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -63,11 +65,12 @@ from rosbags.typesys import TypesysError
 from sensor_msgs.msg import JointState
 
 from biped_control.ros import bag_writer, interface as ros_interface, qos_match, stamps
-from biped_control.config import ConfigError, RobotDescription, load_config
+from biped_control.config import ConfigError, RobotDescription, load_config, with_changes
 from biped_control.ros.parameters import ParameterError
+from biped_control.ros.param_sources import matches, parse_command_line
 from biped_control.ros.node_set import recorded_topics
 from biped_control.ros.runner import run_node
-from biped_control.ros.topics import FLOATING_TOPICS, PUSH
+from biped_control.ros.topics import BASE_STATE, FLOATING_TOPICS, PUSH
 
 NODE_NAME = 'bag_recorder'
 #: Reader history per topic [messages]: seconds of buffering at the pipeline's rates.
@@ -162,6 +165,9 @@ class _RobotInBag:
         self.frames = RobotFrames(build_model(description))
         self.urdf = string_message(build_urdf(description))
         self.description_topic = node.resolve_topic_name(ROBOT_DESCRIPTION)
+        #: The floating base's `base_state` topic, whose poses give world -> torso (else None).
+        self.base_topic = (node.resolve_topic_name(BASE_STATE) if self.frames.floating
+                           else None)
         #: False when `robot_description` is recorded from the graph instead.
         self.own_description = own_description
         self._columns: dict[tuple[str, ...], Any] = {}
@@ -210,6 +216,29 @@ class _RobotInBag:
         messages = self.frames.tf_messages(np.array(stamps_ns), np.array(rows))
         out.extend((TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages))
         return out
+
+    def derive_base(self, batch: list[tuple[str, int, int, bytes]]
+                    ) -> list[tuple[str, int, int, bytes]]:
+        """Derive the /tf world -> torso of a batch of base states, logged with each state."""
+        import numpy as np
+        from nav_msgs.msg import Odometry
+
+        from biped_control.ros.floating_messages import base_state_arrays
+
+        times, stamps_ns, poses = [], [], []
+        for _, received, published, data in batch:
+            try:
+                stamp, q_base, _ = base_state_arrays(deserialize_message(data, Odometry))
+            except ros_interface.MessageError as err:
+                self._logger.warn(f'no /tf for base state: {err}', throttle_duration_sec=5.0)
+                continue
+            times.append((received, published))
+            stamps_ns.append(stamp)
+            poses.append(q_base)
+        if not poses:
+            return []
+        messages = self.frames.base_tf_messages(np.array(stamps_ns), np.array(poses))
+        return [(TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages)]
 
 
 class BagRecorder(Node):
@@ -416,8 +445,11 @@ class BagRecorder(Node):
                              for _, received, _, data in batch])
         if topic.record:
             self._bag.write_batch(batch)
-        if topic.gaps is not None and self._robot is not None:
-            self._bag.write_batch(self._robot.derive(batch))
+        if self._robot is not None:
+            if topic.gaps is not None:
+                self._bag.write_batch(self._robot.derive(batch))
+            elif topic.name == self._robot.base_topic:
+                self._bag.write_batch(self._robot.derive_base(batch))
 
     def _received(self, topic: _Recorded, data: bytes,
                   info: dict) -> tuple[str, int, int, bytes]:
@@ -474,7 +506,9 @@ class BagRecorder(Node):
             lines.append(line)
         if self._robot is not None:
             for name, msgtype, _ in self._robot.topics():
-                lines.append(f'  {name} ({msgtype}, from joint_states): '
+                source = ('joint_states and base_state'
+                          if name == TF_TOPIC and self._robot.base_topic else 'joint_states')
+                lines.append(f'  {name} ({msgtype}, from {source}): '
                              f'{counts.get(name, 0)} messages')
         for name in self._waiting:
             lines.append(f'  {name}: never appeared, not recorded')
@@ -536,6 +570,22 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     return parser.parse_args(remove_ros_args(argv)[1:])
 
 
+def recorded_robot(argv: list[str]) -> RobotDescription:
+    """
+    Return the robot the recorder puts in the bag, from its ROS arguments in `argv`.
+
+    The description of the last ``--params-file`` (else the installed file), with every
+    ``-p [NODE:]NAME:=VALUE`` rule that names a parameter of the robot description and aims
+    at all nodes or at this one applied in order. A bad file or value raises ConfigError.
+    """
+    robot = load_config(robot_parameter_file(argv)).robot
+    names = {f.name for f in fields(RobotDescription)}
+    changes = {rule.name: rule.value for rule in parse_command_line(argv).rules
+               if rule.name in names and (rule.node is None
+                                          or matches(rule.node, f'/{NODE_NAME}'))}
+    return with_changes(robot, **changes) if changes else robot
+
+
 def robot_parameter_file(argv: list[str]) -> str | None:
     """Return the last ``--params-file`` of the ROS arguments in `argv` (or None)."""
     path, in_ros_args = None, False
@@ -562,7 +612,7 @@ def main(args: list[str] | None = None) -> int:
     robot = None
     if not options.no_robot:
         try:
-            robot = load_config(robot_parameter_file(argv)).robot
+            robot = recorded_robot(argv)
         except (ConfigError, OSError) as err:
             print(f'[FATAL] parameter error: {err}', file=sys.stderr, flush=True)
             return 2

@@ -156,11 +156,16 @@ def recorder_arguments(arguments: Mapping[str, str], base: str = 'fixed') -> lis
     """
     Return the recorder's arguments: the bag directory, its topics, the parameter file.
 
-    The recorder's default topics are the fixed base's; a floating run names its own.
+    The recorder's default topics are the fixed base's; a floating run names its own and
+    tells the recorder its base (``-p base:=...``), so that the robot in the bag (URDF, /tf)
+    is the one that runs.
     """
     args = ['-o', arguments['bag']]
     if base != 'fixed':
         args += recorded_topics(base)
+    ros_args = []
     if arguments.get('params_file'):
-        args += ['--ros-args', '--params-file', arguments['params_file']]
-    return args
+        ros_args += ['--params-file', arguments['params_file']]
+    if base != 'fixed':
+        ros_args += ['-p', f'base:={base}']
+    return args + (['--ros-args', *ros_args] if ros_args else [])
