@@ -1,33 +1,45 @@
 """
-The ROS tools on the floating base: /tf of a floating bag.
+The ROS tools on the floating base: /tf of a floating bag, the nodes' --help, torque_terms.
 
 The bag is recorded once per module by the real pipeline (`biped_launch -p base:=floating -p
 motion:=sway --record`: planner, whole-body controller, MuJoCo plant and recorder as processes
 over Fast DDS, in the test run's own domain). Truths: the sole poses composed from the
 recorded /tf and /tf_static (read back with rosbags, an independent CDR reader) equal
 Pinocchio's frame placements of the recorded state (`base_state` + `joint_states`) in the model
-Pinocchio builds from the recorded URDF with its own parser.
+Pinocchio builds from the recorded URDF with its own parser; the recorded torque_terms' total
+row is the effort_commands sent and its gravity row Pinocchio's generalized gravity of the
+state answered; the topics each node's --help lists for a base are those the ROS graph shows
+the running node publishing and subscribing.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import re
 import signal
 import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from rclpy.node import NodeNameNonExistentError
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from biped_control.config import load_config
+from biped_control.ros.messages import MessageError, torque_terms_array
+from biped_control.ros.node_help import node_usage
+from biped_control.ros.node_set import NODES
+from biped_control.ros.topics import FLOATING_TERM_NAMES
 from biped_control.urdf import build_urdf
-from ros_harness import NodeProcess
+from ros_harness import NodeProcess, probe_node, processes
 
 DURATION = 0.3            # s of sim time recorded: the sway's hold
 LAUNCH_TIMEOUT = 120.0    # s (wall)
+GRAPH_TIMEOUT = 60.0      # s (wall) for the launched nodes' topics to show in the graph
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 LEGS = ('right', 'left')
 
@@ -133,6 +145,114 @@ def test_tf_of_a_floating_bag_places_the_soles_where_pinocchio_does(recorded):
                 expected = data.oMf[model.getFrameId(frame)].homogeneous
                 np.testing.assert_allclose(_in_world(edges, frame), expected, atol=1e-9,
                                            err_msg=f'{frame} at {stamp} ns')
+
+
+def test_torque_terms_of_a_floating_bag_read_as_five_rows(recorded):
+    model = pin.buildModelFromXML(build_urdf(_floating()), pin.JointModelFreeFlyer())
+    data = model.createData()
+    names = list(load_config().robot.joint_names)
+    columns = [model.joints[model.getJointId(name)].idx_v for name in names]
+    limit = load_config().robot.joint_effort_limit
+    bases = {_stamp(m.header): m for m in recorded['base_state']}
+    states = sorted(recorded['joint_states'], key=lambda m: _stamp(m.header))
+    terms, efforts = recorded['torque_terms'], recorded['effort_commands']
+    assert len(terms) == len(efforts) == len(states)
+    for joints, wire, effort in zip(states, terms, efforts):
+        msg = Float64MultiArray(data=wire.data.tolist(), layout=_rclpy_layout(wire.layout))
+        array = torque_terms_array(msg)
+        assert array.shape == (len(FLOATING_TERM_NAMES), len(names))
+        rows = dict(zip(FLOATING_TERM_NAMES, array))
+        np.testing.assert_array_equal(rows['total'], effort.data)
+        q = _state(model, bases[_stamp(joints.header)], joints)
+        gravity = pin.computeGeneralizedGravity(model, data, q)[columns]
+        np.testing.assert_allclose(rows['gravity'], gravity, atol=1e-9)
+        split = sum(rows[name] for name in FLOATING_TERM_NAMES[:4])
+        free = np.abs(rows['total']) < limit
+        np.testing.assert_allclose(split[free], rows['total'][free], atol=1e-9)
+
+
+def _rclpy_layout(layout):
+    """Return rosbags' MultiArrayLayout as std_msgs' (the reader's objects are not rclpy's)."""
+    return MultiArrayLayout(dim=[MultiArrayDimension(label=d.label, size=d.size,
+                                                     stride=d.stride) for d in layout.dim],
+                            data_offset=layout.data_offset)
+
+
+def _terms(rows: int, cols: int, values: int | None = None) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label='term', size=rows, stride=rows * cols),
+                      MultiArrayDimension(label='joint', size=cols, stride=cols)]
+    msg.data = [float(i) for i in range(rows * cols if values is None else values)]
+    return msg
+
+
+def test_torque_terms_array_takes_four_or_five_rows_and_refuses_other_shapes():
+    for rows in (4, 5):
+        np.testing.assert_array_equal(torque_terms_array(_terms(rows, 10)),
+                                      np.arange(rows * 10.0).reshape(rows, 10))
+    for bad in (_terms(3, 10), _terms(6, 10), _terms(5, 10, values=40)):
+        with pytest.raises(MessageError):
+            torque_terms_array(bad)
+    flat = Float64MultiArray(data=[0.0] * 50)
+    flat.layout.dim = [MultiArrayDimension(label='term', size=50, stride=50)]
+    with pytest.raises(MessageError):
+        torque_terms_array(flat)
+
+
+_TOPIC_LINE = re.compile(r'^    (publishes|subscribes)\s+(\S+)\s+(\S+)$')
+
+
+def help_topics(kind: str) -> dict[str, set[tuple[str, str, str]]]:
+    """Return base -> {(publishes | subscribes, topic, type)} the --help of `kind` lists."""
+    out: dict[str, set[tuple[str, str, str]]] = {}
+    base = None
+    for line in node_usage(kind).splitlines():
+        heading = re.match(r'^  (fixed|floating) base \(', line)
+        if heading:
+            base = heading.group(1)
+            out[base] = set()
+        elif (found := _TOPIC_LINE.match(line)) and base is not None:
+            out[base].add(found.groups())
+    return out
+
+
+def _graph(node, kind: str, known: set[str]) -> set[tuple[str, str, str]]:
+    """Return what the graph shows node `kind` publishing and subscribing, of `known`."""
+    out = set()
+    for verb, query in (('publishes', node.get_publisher_names_and_types_by_node),
+                        ('subscribes', node.get_subscriber_names_and_types_by_node)):
+        try:
+            found = query(kind, '/')
+        except NodeNameNonExistentError:   # not in the graph yet
+            return set()
+        # /clock is subscribed by rclpy's time source (use_sim_time), which --help says.
+        out |= {(verb, name.lstrip('/'), types[0]) for name, types in found
+                if name.lstrip('/') in known and (verb, name) != ('subscribes', '/clock')}
+    return out
+
+
+@pytest.mark.parametrize('base', ['fixed', 'floating'])
+def test_help_lists_the_topics_the_running_nodes_use(base, tmp_path):
+    listed = {spec.executable: help_topics(spec.executable) for spec in NODES}
+    assert all(set(topics) == {'fixed', 'floating'} for topics in listed.values()), listed
+    known = {topic for topics in listed.values() for entries in topics.values()
+             for _, topic, _ in entries}
+    args = ['--duration', '60', '-p', f'base:={base}']
+    args += ['-p', 'motion:=sway'] if base == 'floating' else []
+    with probe_node('help_probe') as node, processes(tmp_path) as start:
+        launch = start('biped_control.cli.launch', *args)
+        deadline = time.monotonic() + GRAPH_TIMEOUT
+        while True:
+            seen = {kind: _graph(node, kind, known) for kind in listed}
+            if all(seen[kind] == listed[kind][base] for kind in listed):
+                break
+            if time.monotonic() > deadline or launch.proc.poll() is not None:
+                said = {kind: sorted(topics[base]) for kind, topics in listed.items()}
+                shown = {kind: sorted(topics) for kind, topics in seen.items()}
+                pytest.fail(f'on the {base} base, --help lists {said}, the graph shows '
+                            f'{shown}; launch output:\n{launch.log()[-4000:]}')
+            time.sleep(0.2)
+        assert launch.stop(signal.SIGINT, grace=10.0) == 0, launch.log()[-4000:]
 
 
 def test_the_recorder_takes_the_robot_rules_aimed_at_it():

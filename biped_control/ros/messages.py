@@ -17,7 +17,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.ros.topics import FLOATING_TERM_NAMES, TERM_NAMES
 from biped_control.trajectory import KnotTable
 
 # -- layouts --------------------------------------------------------------------------------
@@ -140,15 +140,23 @@ def _matrix_message(values: np.ndarray, row_label: str, column_label: str
 
 
 def torque_terms_message(terms: np.ndarray) -> Float64MultiArray:
-    """torque_terms message: (4, n) rows inertial, coriolis_centrifugal, gravity, total."""
+    """torque_terms message: (4, n) rows TERM_NAMES, or (5, n) FLOATING_TERM_NAMES."""
     return _matrix_message(terms, TERM_LABEL, JOINT_LABEL)
 
 
 def torque_terms_array(msg: Float64MultiArray) -> np.ndarray:
-    """Return the (4, n) array of a torque_terms message."""
+    """
+    Return the (rows, n) array of a torque_terms message.
+
+    Rows TERM_NAMES (4, the fixed base's computed-torque split) or FLOATING_TERM_NAMES (5,
+    the whole-body controller's, with the contact term); other shapes, or data that does not
+    fill the dims, raise MessageError.
+    """
     dims = msg.layout.dim
-    if len(dims) != 2 or dims[0].size != len(TERM_NAMES):
-        raise MessageError(f'torque_terms: expected dims ({TERM_LABEL}: 4, {JOINT_LABEL}: n)')
+    rows = (len(TERM_NAMES), len(FLOATING_TERM_NAMES))
+    if len(dims) != 2 or dims[0].size not in rows or len(msg.data) != dims[0].size * dims[1].size:
+        raise MessageError(f'torque_terms: expected dims ({TERM_LABEL}: 4 or 5, '
+                           f'{JOINT_LABEL}: n) filled by the data')
     return np.asarray(msg.data, dtype=float).reshape(dims[0].size, dims[1].size)
 
 
