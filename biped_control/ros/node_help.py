@@ -15,7 +15,8 @@ from typing import Any
 from biped_control.config import (
     NODE_SECTIONS, SHARED_SECTION, RobotDescription, default_config_path, read_parameter_file)
 from biped_control.ros.param_sources import describe_range
-from biped_control.ros.topics import TERM_NAMES, TORQUE_TERMS
+from biped_control.ros import topics as t
+from biped_control.ros.topics import FLOATING_TERM_NAMES, TERM_NAMES, TORQUE_TERMS
 
 _WIDTH = 99
 _ROLES = {
@@ -26,6 +27,33 @@ _ROLES = {
     'mujoco_plant': 'MuJoCo physics: publishes /clock and joint_states, applies '
                     'effort_commands',
 }
+#: Every topic a node of the set publishes or subscribes, and its type.
+_TYPES = {**t.PIPELINE_TOPICS, **t.FLOATING_TOPICS, t.JOINT_GOAL: 'sensor_msgs/msg/JointState',
+          t.JOINT_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory',
+          t.PUSH: 'geometry_msgs/msg/WrenchStamped', t.ROBOT_DESCRIPTION: 'std_msgs/msg/String'}
+_PLANT_FIXED = ((t.CLOCK, t.JOINT_STATES, t.ROBOT_DESCRIPTION),
+                (t.EFFORT_COMMANDS, t.JOINT_REFERENCE))
+#: Per node and base (the shared parameter `base`): (published, subscribed) topics.
+TOPICS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
+    'trajectory_planner': {
+        'fixed': ((t.JOINT_REFERENCE,), (t.JOINT_GOAL, t.JOINT_TRAJECTORY, t.JOINT_STATES)),
+        # Goals and trajectories are refused on the floating base, in one line each.
+        'floating': ((t.JOINT_REFERENCE, t.MOTION_REFERENCE), (t.JOINT_GOAL, t.JOINT_TRAJECTORY)),
+    },
+    'computed_torque_controller': {
+        'fixed': ((t.EFFORT_COMMANDS, t.DESIRED_JOINT_STATES, t.TORQUE_TERMS),
+                  (t.JOINT_REFERENCE, t.JOINT_STATES)),
+        'floating': ((t.EFFORT_COMMANDS, t.TORQUE_TERMS, t.ZMP, t.SUPPORT_POLYGON),
+                     (t.MOTION_REFERENCE, t.JOINT_STATES, t.BASE_STATE, *t.FOOT_WRENCHES)),
+    },
+    'mujoco_plant': {
+        'fixed': _PLANT_FIXED,
+        'floating': ((*_PLANT_FIXED[0], t.BASE_STATE, t.IMU, *t.FOOT_WRENCHES),
+                     (*_PLANT_FIXED[1], t.PUSH)),
+    },
+}
+_BASE_WORDS = {'fixed': 'fixed base (base: fixed, the paper: the torso welded to the world)',
+               'floating': 'floating base (base: floating: the robot on its own feet)'}
 _PRECEDENCE = (
     'Sources, later wins: the installed biped.yaml (/** and this node\'s section), each '
     '--params-file in order (its wildcard sections, then the sections naming this node), '
@@ -63,6 +91,22 @@ def _section(title: str, cls: type, defaults: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _topics(kind: str, base: str) -> list[str]:
+    """Return the lines of the topics node `kind` publishes and subscribes on `base`."""
+    published, subscribed = TOPICS[kind][base]
+    width = max(len(name) for name in (*published, *subscribed))
+    lines = [f'  {_BASE_WORDS[base]}:']
+    for verb, names in (('publishes', published), ('subscribes', subscribed)):
+        lines += [f'    {verb:<10}  {name:<{width}}  {_TYPES[name]}' for name in names]
+    return lines
+
+
+def _terms_line(names: tuple[str, ...], base: str) -> str:
+    rows = ', '.join(f'{i} {name}' for i, name in enumerate(names))
+    return (f'Topic {TORQUE_TERMS} (std_msgs/Float64MultiArray, {len(names)} x joints, dims '
+            f'term x joint, {base} base): rows {rows} (total = applied).')
+
+
 def node_usage(kind: str) -> str:
     """Return the ``--help`` text of the node executable of `kind` (a key of NODE_SECTIONS)."""
     installed = default_config_path()
@@ -78,9 +122,13 @@ def node_usage(kind: str) -> str:
     lines += [f"  use_sim_time  bool, default {_value(shared.get('use_sim_time', False))}",
               '      ROS time from /clock; the plan is in the sim time of the joint_states '
               'stamps either way']
+    lines += [''] + textwrap.wrap(
+        'Topics (relative names; types as ros2 topic list -t prints them; with use_sim_time '
+        'true a node also subscribes /clock, for rclpy\'s time source):', _WIDTH)
+    for base in ('fixed', 'floating'):
+        lines += _topics(kind, base)
     if kind == 'computed_torque_controller':
-        rows = ', '.join(f'{i} {name}' for i, name in enumerate(TERM_NAMES))
-        lines += ['', f'Topic {TORQUE_TERMS} (std_msgs/Float64MultiArray, {len(TERM_NAMES)} x '
-                  f'joints, dims term x joint): rows {rows} (total = applied).']
+        lines += ['', _terms_line(TERM_NAMES, 'fixed'),
+                  _terms_line(FLOATING_TERM_NAMES, 'floating')]
     lines += ['', _EXIT]
     return '\n'.join(lines)
