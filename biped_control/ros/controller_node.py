@@ -17,7 +17,9 @@ executor's per-callback cost is paid once a burst instead of once a step. Only t
 states are answered: they are taken with their writer's GID and a state from any other
 writer of `joint_states` (a fake plant) is dropped, its node named once in the log
 (:class:`~biped_control.ros.lockstep.PeerMatch`); a killed plant is noticed (and logged)
-one liveliness lease after its death, and the plant started next is answered at once.
+one liveliness lease after its death, and the plant started next is answered at once. This
+wiring to the plant, shared with the floating node, is
+:class:`~biped_control.ros.controller_wiring.LockstepControllerNode`.
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
 be changed at run time; the integrated error is kept across a change. Gains outside the
@@ -41,7 +43,6 @@ import time
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -51,30 +52,24 @@ from biped_control.config import ControllerConfig, with_changes
 from biped_control.control import (
     ComputedTorqueController, Gains, check_gains, check_plan, check_torque_limit)
 from biped_control.ros.controller_step import ControllerStep
+from biped_control.ros.controller_wiring import LockstepControllerNode
 from biped_control.robot import Robot
-from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
-from biped_control.ros.lockstep import (
-    POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
+from biped_control.ros.lockstep import POLL, NeverExecuted, stamps_are_sim_time
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot, startup_base)
 from biped_control.ros.runner import run_node
 from biped_control.ros.scheduling import use_cpu_latency, use_realtime_priority
-from biped_control.ros.throttle import LogThrottle
 from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'computed_torque_controller'
 #: Parameters that may change at run time (validated, then applied to the law).
 DYNAMIC_PARAMETERS = ('natural_frequency_hz', 'damping_ratio', 'integral_gain', 'torque_limit')
 
-_LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
-_SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
-_READER_WAIT = 5.0            # s (wall), wait for the plant's effort reader to match
 
-
-class ComputedTorqueControllerNode(Node):
+class ComputedTorqueControllerNode(LockstepControllerNode):
     """Answer every joint state with the computed-torque command for the plan at its stamp."""
 
     def __init__(self) -> None:
@@ -97,8 +92,6 @@ class ComputedTorqueControllerNode(Node):
         self._n = len(self._names)
         self._law = ComputedTorqueController.from_config(Robot(description), self._config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._throttled = LogThrottle(self.get_logger(), _LOG_PERIOD)
 
         self._step = ControllerStep(self._law, self._names,
                                     functools.partial(deserialize_message,
@@ -106,14 +99,6 @@ class ComputedTorqueControllerNode(Node):
                                     reengage=(self._config.reengage_gap,
                                               self._config.reengage_duration))
         self._holding = False          # the plan is the held start posture
-        self._ready = False
-        self._last_state_time: float | None = None   # time.monotonic() of the last state
-        self._silent = False
-        self._next_silence_log = 0.0
-        self._await_reader = True      # check that the plant's effort reader has matched
-        self._state_sub = None
-        self._pump: SubscriptionPump | None = None
-        self._state_timer = None
         self._callback_count = 0
         self._skipped = 0                   # stale states passed over for a fresher one
         self._callback_total = 0.0     # s
@@ -122,30 +107,11 @@ class ComputedTorqueControllerNode(Node):
         self._log_gains('computed torque')
         self._plan_sub = self.create_subscription(
             Float64MultiArray, JOINT_REFERENCE, self._on_plan, PLAN_QOS)
-        timeout = self._config.plan_timeout
-        self._plan_timer = None
-        if timeout > 0.0:
-            self.get_logger().info(
-                f'waiting up to {timeout:g} s for a plan on {self._plan_sub.topic_name}')
-            self._plan_timer = self.create_timer(timeout, self._on_plan_timeout,
-                                                 clock=self._wall)
-        else:
-            self._become_ready('plan_timeout is 0')
+        self._wait_for_plan(self._plan_sub)
 
     # -- start-up ---------------------------------------------------------------------------
-    def _on_plan_timeout(self) -> None:
-        if not self._ready:
-            self._become_ready(f'no plan within plan_timeout {self._config.plan_timeout:g} s: '
-                               'will hold the posture of the first joint state')
-
-    def _become_ready(self, reason: str) -> None:
-        """Create the per-step publishers and the state subscription (once)."""
-        if self._ready:
-            return
-        self._ready = True
-        if self._plan_timer is not None:
-            self.destroy_timer(self._plan_timer)
-            self._plan_timer = None
+    def _create_endpoints(self, reason: str) -> None:
+        """Create the per-step publishers and the state subscription."""
         # Publishers first: when the plant sees the subscription, the commands can flow.
         self._effort_pub = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS,
                                                  LOOP_PUB_QOS)
@@ -157,13 +123,7 @@ class ComputedTorqueControllerNode(Node):
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, self._on_state,
                                                    LOOP_QOS, raw=True,
                                                    callback_group=NeverExecuted())
-        self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub, 'plant',
-                                        settle=_READER_WAIT)
-        self._pump = SubscriptionPump(self, self._state_sub, poll=self._poll,
-                                      peer=self._plant_matched)
-        PumpDispatch(self, self._pump, self._on_state)
-        period = min(self._config.state_timeout / 4.0, 0.25)
-        self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
+        self._answer_plant(self._effort_pub, self._state_sub, self._poll)
         self.get_logger().info(
             f'ready ({reason}): subscribed to {self._state_sub.topic_name}, publishing '
             f'{self._effort_pub.topic_name}, {self._desired_pub.topic_name} and '
@@ -203,10 +163,6 @@ class ComputedTorqueControllerNode(Node):
         return table
 
     # -- the control step -------------------------------------------------------------------
-    def _on_state(self, data: bytes) -> None:
-        self._answer(data)
-        self._pump.burst(self._answer)
-
     def _answer(self, data: bytes) -> None:
         """Publish the command (then the desired state and the terms) for the freshest state."""
         start = time.perf_counter()
@@ -249,57 +205,10 @@ class ComputedTorqueControllerNode(Node):
         if elapsed > self._callback_max:
             self._callback_max = elapsed
 
-    def _wait_for_command_reader(self) -> None:
-        """
-        Before the first command to a (new) plant, wait briefly until its reader matched.
-
-        A plant that starts after this node may see our endpoints before our writer has
-        matched its reader; a command published in that window would be lost, and a lockstep
-        plant would then hold for good, waiting for it. On a busy machine the matching can
-        take more than half a second, hence the generous wait (it ends as soon as it matches).
-        Another reader of the commands (`bag_recorder`) does not count: the process that sends
-        the states must be matched (see :class:`~biped_control.ros.lockstep.PeerMatch`).
-        """
-        self._await_reader = False
-        deadline = time.monotonic() + _READER_WAIT
-        while not self._plant_matched():
-            if STOP.is_set():
-                return
-            if time.monotonic() > deadline:
-                self.get_logger().warning(
-                    f'nobody subscribes {self._effort_pub.topic_name}: commands go nowhere')
-                return
-            time.sleep(0.001)
-
     def _warn_saturation(self, saturated: np.ndarray) -> None:
         names = ', '.join(name for name, hit in zip(self._names, saturated) if hit)
         self._throttled.warning(
             f'torque saturated at +-{self._law.torque_limit:g} N*m on: {names}', key='saturated')
-
-    # -- liveliness of the plant --------------------------------------------------------------
-    def _note_state_arrival(self) -> None:
-        now = time.monotonic()
-        if self._silent:
-            self._silent = False
-            self._await_reader = True
-            self.get_logger().info(
-                f'{JOINT_STATES} resumed after {now - self._last_state_time:.2f} s')
-        self._last_state_time = now
-
-    def _check_states(self) -> None:
-        self._plant_matched()           # notices (and logs) a plant that died or left
-        if self._last_state_time is None:
-            return
-        now = time.monotonic()
-        silence = now - self._last_state_time
-        if silence <= self._config.state_timeout:
-            return
-        self._silent = True
-        if now >= self._next_silence_log:
-            self._next_silence_log = now + _SILENCE_LOG_PERIOD
-            self.get_logger().warning(
-                f'no {JOINT_STATES} for {silence:.2f} s (state_timeout '
-                f'{self._config.state_timeout:g} s): the plant applies its own safe behaviour')
 
     # -- parameters -------------------------------------------------------------------------
     def _on_set_parameters(self, parameters: list) -> SetParametersResult:
@@ -339,9 +248,7 @@ class ComputedTorqueControllerNode(Node):
 
         The report comes after the node is gone, so it goes to the console only.
         """
-        if self._pump is not None:
-            self._pump.destroy()
-            self._plant_matched.destroy()
+        self._release_plant()
         if self._cpu_latency is not None:
             self._cpu_latency.close()
         super().destroy_node()

@@ -7,6 +7,9 @@ the motion (`motion_reference`, transient-local, :mod:`biped_control.ros.motion_
 creates its per-step endpoints once a motion has come or `plan_timeout` (wall) has passed
 (then it holds the first state it gets where it stands).
 
+The wiring to the plant is the fixed-base node's
+(:class:`~biped_control.ros.controller_wiring.LockstepControllerNode`).
+
 Lockstep. The plant publishes `base_state`, both foot wrenches and then `joint_states`, all
 with one stamp; DDS does not order topics, so for each `joint_states` the node takes the
 other three of its stamp, waiting up to :data:`SIDE_WAIT` (wall) for them. A stamp still
@@ -30,20 +33,17 @@ import time
 
 from geometry_msgs.msg import PointStamped, PolygonStamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from biped_control.ros.controller_wiring import LockstepControllerNode
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     EFFORT_COMMANDS, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError)
-from biped_control.ros.lockstep import (
-    POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
+from biped_control.ros.lockstep import POLL, NeverExecuted, stamps_are_sim_time
 from biped_control.ros.motion_plan import motion_from_message
 from biped_control.ros.parameters import declare_node_config, declare_robot
-from biped_control.ros.throttle import LogThrottle
 from biped_control.ros.topics import (
     BASE_STATE, FOOT_WRENCHES, MOTION_REFERENCE, SUPPORT_POLYGON, ZMP)
 from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns
@@ -52,14 +52,14 @@ NODE_NAME = SECTION = 'computed_torque_controller'
 
 #: Longest wait for the `base_state` and foot wrenches of a joint state's stamp [s, wall].
 SIDE_WAIT = 1.0
-_LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
-_SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
-_READER_WAIT = 5.0            # s (wall), wait for the plant's effort reader to match
 _SIDE_TYPES = {BASE_STATE: Odometry, **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
 
 
-class WholeBodyControllerNode(Node):
+class WholeBodyControllerNode(LockstepControllerNode):
     """Answer every floating state with the whole-body controller's torques for the motion."""
+
+    PLAN_WORD = 'motion'
+    WITHOUT_PLAN = 'will hold the first state where it stands'
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
@@ -68,20 +68,11 @@ class WholeBodyControllerNode(Node):
         stamps_are_sim_time(self, 'the motion is sampled at the stamps of the joint states')
         self._step = WholeBodyStep(description)
         self._matcher = StampMatcher(SIDE_TOPICS)
-        self._throttled = LogThrottle(self.get_logger(), _LOG_PERIOD)
-        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._decode_state = functools.partial(deserialize_message, message_type=JointState)
-        self._ready = False
         self._motion_name: str | None = None
         self._previous_stamp: int | None = None
         self._peer: bytes | None = None     # the plant answered so far
         self._fell = False
-        self._await_reader = True
-        self._last_state_time: float | None = None
-        self._silent = False
-        self._next_silence_log = 0.0
-        self._pump: SubscriptionPump | None = None
-        self._side_pumps: dict[str, SubscriptionPump] = {}
         self._answered = 0
         self._answer_total = 0.0    # s, time from a state's arrival to its last message sent
         self._answer_max = 0.0      # s
@@ -91,30 +82,11 @@ class WholeBodyControllerNode(Node):
         self.get_logger().info(
             f'floating base: whole-body inverse dynamics (one QP per state, '
             f'{self._step.controller.model.nv} accelerations and the sole corner forces)')
-        timeout = self._config.plan_timeout
-        self._plan_timer = None
-        if timeout > 0.0:
-            self.get_logger().info(
-                f'waiting up to {timeout:g} s for a motion on {self._motion_sub.topic_name}')
-            self._plan_timer = self.create_timer(timeout, self._on_plan_timeout,
-                                                 clock=self._wall)
-        else:
-            self._become_ready('plan_timeout is 0')
+        self._wait_for_plan(self._motion_sub)
 
     # -- start-up ---------------------------------------------------------------------------
-    def _on_plan_timeout(self) -> None:
-        if not self._ready:
-            self._become_ready(f'no motion within plan_timeout {self._config.plan_timeout:g} '
-                               's: will hold the first state where it stands')
-
-    def _become_ready(self, reason: str) -> None:
-        """Create the per-step publishers, then the state subscriptions (once)."""
-        if self._ready:
-            return
-        self._ready = True
-        if self._plan_timer is not None:
-            self.destroy_timer(self._plan_timer)
-            self._plan_timer = None
+    def _create_endpoints(self, reason: str) -> None:
+        """Create the per-step publishers, then the state subscriptions."""
         self._effort_pub = self.create_publisher(Float64MultiArray, EFFORT_COMMANDS,
                                                  LOOP_PUB_QOS)
         self._terms_pub = self.create_publisher(Float64MultiArray, TORQUE_TERMS, LOOP_PUB_QOS)
@@ -126,16 +98,7 @@ class WholeBodyControllerNode(Node):
                      for topic, kind in _SIDE_TYPES.items()}
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, _ignore, LOOP_QOS,
                                                    raw=True, callback_group=never)
-        self._plant_matched = PeerMatch(self, self._effort_pub, self._state_sub, 'plant',
-                                        settle=_READER_WAIT)
-        self._pump = SubscriptionPump(self, self._state_sub, poll=POLL,
-                                      peer=self._plant_matched)
-        self._side_pumps = {topic: SubscriptionPump(self, sub, poll=POLL,
-                                                    peer=self._plant_matched)
-                            for topic, sub in side_subs.items()}
-        PumpDispatch(self, self._pump, self._on_state)
-        period = min(self._config.state_timeout / 4.0, 0.25)
-        self._state_timer = self.create_timer(period, self._check_states, clock=self._wall)
+        self._answer_plant(self._effort_pub, self._state_sub, POLL, side_subs)
         self.get_logger().info(
             f'ready ({reason}): subscribed to {self._state_sub.topic_name} with '
             f"{', '.join(sub.topic_name for sub in side_subs.values())}, publishing "
@@ -160,10 +123,6 @@ class WholeBodyControllerNode(Node):
             self._become_ready('motion received')
 
     # -- the control step -------------------------------------------------------------------
-    def _on_state(self, data: bytes) -> None:
-        self._answer(data)
-        self._pump.burst(self._answer)
-
     def _answer(self, data: bytes) -> None:
         """Publish the command, then the terms, ZMP and support polygon, for the freshest state."""
         began = time.perf_counter()
@@ -240,51 +199,9 @@ class WholeBodyControllerNode(Node):
             why = 'its stamps went back' if went_back else 'a new plant'
             self.get_logger().info(f'{why}: starting afresh at t = {stamp / 1e9:.3f} s')
 
-    def _wait_for_command_reader(self) -> None:
-        """Before the first command to a (new) plant, wait until its effort reader matched."""
-        self._await_reader = False
-        deadline = time.monotonic() + _READER_WAIT
-        while not self._plant_matched():
-            if STOP.is_set():
-                return
-            if time.monotonic() > deadline:
-                self.get_logger().warning(
-                    f'nobody subscribes {self._effort_pub.topic_name}: commands go nowhere')
-                return
-            time.sleep(0.001)
-
-    # -- liveliness of the plant --------------------------------------------------------------
-    def _note_state_arrival(self) -> None:
-        now = time.monotonic()
-        if self._silent:
-            self._silent = False
-            self._await_reader = True
-            self.get_logger().info(
-                f'{JOINT_STATES} resumed after {now - self._last_state_time:.2f} s')
-        self._last_state_time = now
-
-    def _check_states(self) -> None:
-        self._plant_matched()           # notices (and logs) a plant that died or left
-        if self._last_state_time is None:
-            return
-        now = time.monotonic()
-        silence = now - self._last_state_time
-        if silence <= self._config.state_timeout:
-            return
-        self._silent = True
-        if now >= self._next_silence_log:
-            self._next_silence_log = now + _SILENCE_LOG_PERIOD
-            self.get_logger().warning(
-                f'no {JOINT_STATES} for {silence:.2f} s (state_timeout '
-                f'{self._config.state_timeout:g} s): the plant applies its own safe behaviour')
-
     def destroy_node(self) -> None:
         """Release the pumps, destroy the node, then report the cost of its answers."""
-        if self._pump is not None:
-            self._pump.destroy()
-            for pump in self._side_pumps.values():
-                pump.destroy()
-            self._plant_matched.destroy()
+        self._release_plant()
         super().destroy_node()
         if self._answered:
             self.get_logger().info(
