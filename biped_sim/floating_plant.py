@@ -29,8 +29,7 @@ import numpy as np
 from biped_control.config import LEGS, PlantConfig, RobotDescription
 from biped_control.free_joint import FREE_NQ, FREE_NV, mujoco_to_pinocchio, pinocchio_to_mujoco
 from biped_control.motions import place_on_ground
-from biped_sim.mjcf import load_model
-from biped_sim.plant import disturbance_torque
+from biped_sim.plant import disturbance_torque, effort_bounds, load_actuated_model
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -77,18 +76,11 @@ class FloatingPlant:
         """
         if description.base != 'floating':
             raise ValueError(f"FloatingPlant: needs base 'floating', got '{description.base}'")
-        if config.plant_mass_scale != 1.0:
-            description = description.with_mass_scale(config.plant_mass_scale)
-        self.description = description
-        self.model = load_model(description, timestep=config.timestep,
-                                hard_stop_margin_deg=config.hard_stop_margin_deg)
-        self.effort_limit = description.joint_effort_limit
-        self.model.actuator_ctrllimited[:] = 1
-        self.model.actuator_ctrlrange[:] = (-self.effort_limit, self.effort_limit)
+        self.description, self.model = load_actuated_model(description, config)
+        self.effort_limit = self.description.joint_effort_limit
         self.data = mujoco.MjData(self.model)
         n = self.model.nu
-        self._upper, self._lower = np.full(n, self.effort_limit), np.full(n, -self.effort_limit)
-        self._clamped = np.zeros(n, dtype=bool)
+        self._upper, self._lower, self._clamped = effort_bounds(self.effort_limit, n)
         self._ctrl = self.data.ctrl
         self.timestep = config.timestep
         self.push_duration = config.push_duration

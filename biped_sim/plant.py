@@ -35,6 +35,31 @@ def disturbance_torque(amplitude: np.ndarray, q: np.ndarray) -> np.ndarray:
     return amplitude * (1.0 + 0.5 * np.sin(q))
 
 
+def load_actuated_model(description: RobotDescription, config: PlantConfig
+                        ) -> tuple[RobotDescription, mujoco.MjModel]:
+    """
+    Return the plant's description and its MuJoCo model, actuators clamped to the effort limit.
+
+    The description's link masses are multiplied by ``config.plant_mass_scale`` (the
+    model-mismatch factor of the studies); the model has the plant's timestep and hard stops.
+    The actuators' range is the joints' ``joint_effort_limit``: MuJoCo clamps what it applies
+    also when a loop writes a plant's ``command`` directly (this model is a copy of our own).
+    """
+    if config.plant_mass_scale != 1.0:
+        description = description.with_mass_scale(config.plant_mass_scale)
+    model = load_model(description, timestep=config.timestep,
+                       hard_stop_margin_deg=config.hard_stop_margin_deg)
+    model.actuator_ctrllimited[:] = 1
+    model.actuator_ctrlrange[:] = (-description.joint_effort_limit,
+                                   description.joint_effort_limit)
+    return description, model
+
+
+def effort_bounds(limit: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the clamp's upper and lower bounds (n,) at +-`limit` [N m] and its mask (n,)."""
+    return np.full(n, limit), np.full(n, -limit), np.zeros(n, dtype=bool)
+
+
 class MujocoPlant:
     """MuJoCo model and data of the biped with joint-torque actuation."""
 
@@ -45,19 +70,11 @@ class MujocoPlant:
         The plant's link masses are the description's times ``config.plant_mass_scale`` (the
         model-mismatch factor of the studies).
         """
-        if config.plant_mass_scale != 1.0:
-            description = description.with_mass_scale(config.plant_mass_scale)
-        self.model = load_model(description, timestep=config.timestep,
-                                hard_stop_margin_deg=config.hard_stop_margin_deg)
-        # The actuators' range is the joints' effort limit: MuJoCo clamps what it applies
-        # also when a loop writes `command` directly (this model is a copy of our own).
+        description, self.model = load_actuated_model(description, config)
         self.effort_limit = description.joint_effort_limit
-        self.model.actuator_ctrllimited[:] = 1
-        self.model.actuator_ctrlrange[:] = (-self.effort_limit, self.effort_limit)
         self.data = mujoco.MjData(self.model)
         n = self.model.nv
-        self._upper, self._lower = np.full(n, self.effort_limit), np.full(n, -self.effort_limit)
-        self._clamped = np.zeros(n, dtype=bool)
+        self._upper, self._lower, self._clamped = effort_bounds(self.effort_limit, n)
         self._hold_acc, self._hold = np.zeros(n), np.zeros(n)
         # Views of the command inputs, taken once (each attribute access builds a new view).
         self._ctrl, self._qfrc_applied = self.data.ctrl, self.data.qfrc_applied
