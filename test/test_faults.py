@@ -30,8 +30,7 @@ from biped_control import load_config
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_PUB_QOS,
     LOOP_QOS, effort_command, joint_state, ns_from_time)
-from biped_control.ros.lockstep import NeverExecuted
-from biped_control.ros.topics import LIVELINESS
+from biped_control.ros.lockstep import NeverExecuted, liveliness_topic
 from biped_control.ros.writer_take import WriterTake
 
 CONFIG = load_config()
@@ -268,7 +267,8 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_
         # controller creates its liveliness writer right after the endpoints the plant takes
         # it by; killed before that, it would be noticed only at its participant's lease.
         plant.wait_for_log('mujoco_plant]: controller: ', 10)
-        wait_until(lambda: probe.count_publishers(LIVELINESS) >= 2, 10,
+        commands_liveliness = liveliness_topic(probe.resolve_topic_name(EFFORT_COMMANDS))
+        wait_until(lambda: probe.count_publishers(commands_liveliness) == 1, 10,
                    "the controller's liveliness writer")
         killed, killed_epoch = time.monotonic(), time.time()
         controller.proc.kill()
@@ -288,6 +288,31 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_
     for i in range(first, states.count()):      # from then on, passive steps only
         np.testing.assert_array_equal(states.effort[i], -DAMPING * states.qd[i - 1])
         assert states.stamps[i] == states.stamps[i - 1] + int(CONFIG.plant.timestep * 1e9)
+
+
+def test_a_killed_second_controller_leaves_the_loop_running(tmp_path, probe):
+    """
+    SIGKILL a second controller next to the pipeline: the first one keeps its plant.
+
+    The second controller is foreign to the plant; its death must count against nobody
+    else (rmw counts the liveliness writers alive and not alive, not which ones they are).
+    """
+    states = _States(probe)
+    with processes(tmp_path) as start:
+        start(PLANNER, *PARAMS)
+        controller = start(CONTROLLER, *PARAMS)
+        start(PLANT, *PARAMS)
+        wait_until(lambda: states.count() > 1000, 60, 'lockstep states')
+        second = start(CONTROLLER, *PARAMS, '-r', '__node:=second_controller')
+        second.wait_for_log('ready', 30)
+        time.sleep(2.0)                 # past its first liveliness renewal: it is alive
+        second.proc.kill()
+        killed = time.monotonic()
+        time.sleep(3.0 * LIVELINESS_LEASE)
+        log = controller.log()
+        after = [wall for wall in list(states.wall) if wall > killed + 2.0 * LIVELINESS_LEASE]
+    assert 'lost' not in log, log
+    assert len(after) > 100, f'lockstep stopped: {len(after)} states after the kill'
 
 
 @KILL_AFTER

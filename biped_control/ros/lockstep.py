@@ -69,6 +69,16 @@ def stamps_are_sim_time(node: Node, reason: str) -> bool:
     return True
 
 
+def liveliness_topic(topic: str) -> str:
+    """
+    Return the quiet topic on which the lockstep writers of `topic` hold their lease.
+
+    `topic` is a resolved name (a publisher's ``topic_name``), so the liveliness topics follow
+    the per-step topics' namespaces and remappings.
+    """
+    return f'{topic}/{LIVELINESS}'
+
+
 def _participant(info: Any) -> bytes:
     """Return the DDS participant of a graph endpoint: the 12-byte prefix of its GUID."""
     return bytes(info.endpoint_gid[:_PREFIX])
@@ -106,10 +116,14 @@ class PeerMatch:
       (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12 bytes name the
       writer's participant. A foreign writer gets one warning naming its node; its messages
       are dropped.
-    - Liveliness: each peer holds a writer and a reader of the quiet topic
-      :data:`~biped_control.ros.topics.LIVELINESS`, both with a short lease
-      (:data:`~biped_control.ros.interface.LIVELINESS_QOS`); nothing is published there.
-      Fast DDS renews the lease by itself while the process lives. A killed peer's
+    - Liveliness: each peer holds a writer with a short lease
+      (:data:`~biped_control.ros.interface.LIVELINESS_QOS`) on the quiet topic of its
+      per-step writer's topic (:func:`liveliness_topic`) and a reader asking for that lease
+      on the one of `reader`'s topic; nothing is published there. Fast DDS renews the lease
+      by itself while the process lives. One topic per side, because rmw counts the
+      writers alive and not alive on a topic, not which ones they are: on a topic shared
+      by both sides, a second controller killed next to the pipeline counted against the
+      first controller's plant, which was then taken as dead. A killed peer's
       endpoints stay in the graph until its participant's lease ends (about 20 s), but its
       liveliness writer is reported not alive one lease after its last renewal: from then
       on it is no longer the peer. A writer is counted alive only from its first renewal,
@@ -154,9 +168,10 @@ class PeerMatch:
         self._role, self._settle = role, settle
         self._type = type_name(writer.msg_type)
         self._peer_type = type_name(reader.msg_type)
-        self._alive_writer = node.create_publisher(Empty, LIVELINESS, LIVELINESS_QOS)
+        self._alive_writer = node.create_publisher(
+            Empty, liveliness_topic(writer.topic_name), LIVELINESS_QOS)
         self._alive_reader = node.create_subscription(
-            Empty, LIVELINESS, lambda _msg: None, LIVELINESS_QOS,
+            Empty, liveliness_topic(reader.topic_name), lambda _msg: None, LIVELINESS_QOS,
             callback_group=NeverExecuted())
         with self._alive_reader.handle:
             self._liveliness = _rclpy.EventHandle(
@@ -270,9 +285,9 @@ class PeerMatch:
             status = self._liveliness.take_event()
         alive, not_alive = (0, 0) if status is None else (status.alive_count,
                                                           status.not_alive_count)
-        node, topic = self._node, self._alive_writer.topic_name
-        if not_alive <= 0 and alive >= node.count_publishers(topic) - 1:
-            return set()                # every remote liveliness writer renews its lease
+        node, topic = self._node, self._alive_reader.topic_name
+        if not_alive <= 0 and alive >= node.count_publishers(topic):
+            return set()                # every liveliness writer renews its lease
         now = time.monotonic()
         infos = node.get_publishers_info_by_topic(topic)
         me = node.get_fully_qualified_name()
