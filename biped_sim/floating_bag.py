@@ -38,21 +38,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from tqdm import tqdm
 
 from biped_control.config import LEGS, BipedConfig, RobotDescription
 from biped_control.contact import support_margin, support_polygon
 from biped_control.free_joint import quaternion_to_rotation
 from biped_control.model import build_model
 from biped_control.motions import Motion
-from biped_control.report.bag_analysis import BagError
+from biped_control.report.bag_analysis import BagError, read_topics
 from biped_control.ros.floating_messages import base_state_arrays, wrench_arrays
 from biped_control.ros.messages import MessageError
 from biped_control.ros.motion_plan import motion_from_message
@@ -91,21 +89,6 @@ def _xyz(msg: Any) -> list[float]:
     return [msg.x, msg.y, msg.z]
 
 
-def _open(path: Path) -> Any:
-    from rosbags.highlevel import AnyReader, AnyReaderError
-    from rosbags.typesys import Stores, get_typestore
-
-    if not (path / 'metadata.yaml').is_file():
-        raise BagError(f'{path}: not a rosbag2 bag directory (no metadata.yaml); a recorder '
-                       f'that was killed leaves none: `biped_bag reindex {path}` rebuilds it')
-    try:
-        reader = AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY))
-        reader.open()
-    except (AnyReaderError, OSError, ValueError, KeyError) as err:
-        raise BagError(f'{path}: cannot open the bag ({err})') from err
-    return reader
-
-
 def read_messages(path: str | Path, progress: bool = False
                   ) -> tuple[dict[str, list[tuple[int, Any]]], dict[str, int]]:
     """
@@ -115,40 +98,12 @@ def read_messages(path: str | Path, progress: bool = False
     BagError (one clear line) otherwise, or when the file is truncated.
     """
     path = Path(path)
-    reader = _open(path)
-    try:
-        topic_of = {c.id: c.topic.lstrip('/') for c in reader.connections}
-        types = {topic_of[c.id]: c.msgtype for c in reader.connections}
-        for topic, msgtype in {**REQUIRED_TOPICS, **OPTIONAL_TOPICS}.items():
-            if topic not in types:
-                if topic in OPTIONAL_TOPICS:
-                    continue
-                raise BagError(f"{path}: topic '{topic}' is missing, so this is no floating-"
-                               f"base run (recorded: {', '.join(sorted(types)) or 'none'})")
-            if types[topic] != msgtype:
-                raise BagError(f"{path}: topic '{topic}' has type {types[topic]}, "
-                               f'expected {msgtype}')
-        wanted = [c for c in reader.connections
-                  if topic_of[c.id] in {**REQUIRED_TOPICS, **OPTIONAL_TOPICS}]
-        messages: dict[str, list[tuple[int, Any]]] = {
-            topic: [] for topic in {**REQUIRED_TOPICS, **OPTIONAL_TOPICS}}
-        total = sum(c.msgcount for c in wanted)
-        bar = tqdm(total=total, unit='msg', desc=f'reading {path.name}', file=sys.stderr,
-                   disable=not (progress and sys.stderr.isatty()), mininterval=0.5)
-        try:
-            for connection, timestamp, raw in reader.messages(connections=wanted):
-                messages[topic_of[connection.id]].append(
-                    (timestamp, reader.deserialize(raw, connection.msgtype)))
-                bar.update()
-        except Exception as err:  # rosbags raises several types for a truncated file
-            raise BagError(f'{path}: the bag is truncated or corrupt ({err}); {bar.n} of '
-                           f'{total} messages read; `biped_bag reindex {path}` keeps what is '
-                           'whole') from err
-        finally:
-            bar.close()
-        counts = {topic_of[c.id]: c.msgcount for c in reader.connections}
-    finally:
-        reader.close()
+    topics = {**REQUIRED_TOPICS, **OPTIONAL_TOPICS}
+    messages: dict[str, list[tuple[int, Any]]] = {topic: [] for topic in topics}
+    counts = read_topics(path, topics,
+                         lambda topic, timestamp, msg: messages[topic].append((timestamp, msg)),
+                         optional=OPTIONAL_TOPICS,
+                         missing_note=', so this is no floating-base run', progress=progress)
     for topic in REQUIRED_TOPICS:
         if not messages[topic]:
             raise BagError(f"{path}: topic '{topic}' has no messages")

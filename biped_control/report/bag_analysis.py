@@ -12,6 +12,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Callable, Iterable
 
 import numpy as np
 from tqdm import tqdm
@@ -80,12 +81,21 @@ def _series(names: tuple[str, ...], rows: list[tuple]) -> JointSeries:
     return JointSeries(names, t, *arrays)
 
 
-def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
-    """Read a bag written by `bag_recorder`; BagError with a clear message if unusable."""
+def read_topics(path: Path, topics: dict[str, str], handle: Callable[[str, int, Any], None],
+                also: Iterable[str] = (), optional: Iterable[str] = (), missing_note: str = '',
+                progress: bool = False) -> dict[str, int]:
+    """
+    Read a bag's messages of `topics` and `also` in log order; return every topic's count.
+
+    `topics` maps relative names ('/joint_states' and 'joint_states' alike) to their types:
+    each must be recorded with its type (those in `optional` may be missing), else BagError
+    naming it (`missing_note` follows "is missing" in the line). Each message read is passed
+    to ``handle(topic, bag log time [ns], message)``. BagError (one clear line) also when
+    the bag cannot be opened or is truncated; a progress bar on a terminal if `progress`.
+    """
     from rosbags.highlevel import AnyReader, AnyReaderError
     from rosbags.typesys import Stores, get_typestore
 
-    path = Path(path)
     if not (path / 'metadata.yaml').is_file():
         raise BagError(f'{path}: not a rosbag2 bag directory (no metadata.yaml); a recorder '
                        f'that was killed leaves none: `biped_bag reindex {path}` rebuilds it')
@@ -94,23 +104,19 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
         reader.open()
     except (AnyReaderError, OSError, ValueError, KeyError) as err:
         raise BagError(f'{path}: cannot open the bag ({err})') from err
-    # Topics by relative name ('/joint_states' and 'joint_states' alike).
     connection_topic = {c.id: c.topic.lstrip('/') for c in reader.connections}
     try:
-        topics = {connection_topic[c.id]: c.msgtype for c in reader.connections}
-        for topic, msgtype in REQUIRED_TOPICS.items():
-            if topic not in topics:
-                raise BagError(f"{path}: topic '{topic}' is missing (recorded: "
-                               f"{', '.join(sorted(topics)) or 'none'})")
-            if topics[topic] != msgtype:
-                raise BagError(f"{path}: topic '{topic}' has type {topics[topic]}, "
+        types = {connection_topic[c.id]: c.msgtype for c in reader.connections}
+        for topic, msgtype in topics.items():
+            if topic not in types:
+                if topic in optional:
+                    continue
+                raise BagError(f"{path}: topic '{topic}' is missing{missing_note} (recorded: "
+                               f"{', '.join(sorted(types)) or 'none'})")
+            if types[topic] != msgtype:
+                raise BagError(f"{path}: topic '{topic}' has type {types[topic]}, "
                                f'expected {msgtype}')
-        wanted = [c for c in reader.connections
-                  if connection_topic[c.id] in (*REQUIRED_TOPICS, JOINT_REFERENCE)]
-        rows: dict[str, list] = {topic: [] for topic in REQUIRED_TOPICS}
-        names: dict[str, tuple[str, ...]] = {}
-        terms_t: list[float] = []
-        plan_rows = None
+        wanted = [c for c in reader.connections if connection_topic[c.id] in (*topics, *also)]
         counts = {connection_topic[c.id]: c.msgcount for c in reader.connections}
         total = sum(c.msgcount for c in wanted)
         bar = tqdm(total=total, unit='msg', desc=f'reading {path.name}', file=sys.stderr,
@@ -119,20 +125,7 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
             for connection, timestamp, raw in reader.messages(connections=wanted):
                 msg = reader.deserialize(raw, connection.msgtype)
                 bar.update()
-                topic = connection_topic[connection.id]
-                if topic == TORQUE_TERMS:
-                    dims = msg.layout.dim
-                    rows[TORQUE_TERMS].append(msg.data.reshape(dims[0].size, dims[1].size))
-                    terms_t.append(timestamp * 1e-9)
-                elif topic == JOINT_REFERENCE:
-                    dims = msg.layout.dim
-                    plan_rows = msg.data.reshape(dims[0].size, dims[1].size)
-                else:
-                    stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-                    names.setdefault(topic, tuple(msg.name))
-                    rows[topic].append(
-                        (stamp, msg.position, msg.velocity,
-                         msg.effort if len(msg.effort) else np.zeros(len(msg.name))))
+                handle(connection_topic[connection.id], timestamp, msg)
         except Exception as err:  # rosbags raises several types for a truncated file
             raise BagError(f'{path}: the bag is truncated or corrupt ({err}); '
                            f'{bar.n} of {total} messages read; `biped_bag reindex {path}` '
@@ -141,6 +134,35 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
             bar.close()
     finally:
         reader.close()
+    return counts
+
+
+def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
+    """Read a bag written by `bag_recorder`; BagError with a clear message if unusable."""
+    path = Path(path)
+    rows: dict[str, list] = {topic: [] for topic in REQUIRED_TOPICS}
+    names: dict[str, tuple[str, ...]] = {}
+    terms_t: list[float] = []
+    plan_rows = None
+
+    def take(topic: str, timestamp: int, msg: Any) -> None:
+        nonlocal plan_rows
+        if topic == TORQUE_TERMS:
+            dims = msg.layout.dim
+            rows[TORQUE_TERMS].append(msg.data.reshape(dims[0].size, dims[1].size))
+            terms_t.append(timestamp * 1e-9)
+        elif topic == JOINT_REFERENCE:
+            dims = msg.layout.dim
+            plan_rows = msg.data.reshape(dims[0].size, dims[1].size)
+        else:
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            names.setdefault(topic, tuple(msg.name))
+            rows[topic].append(
+                (stamp, msg.position, msg.velocity,
+                 msg.effort if len(msg.effort) else np.zeros(len(msg.name))))
+
+    counts = read_topics(path, REQUIRED_TOPICS, take, also=(JOINT_REFERENCE,),
+                         progress=progress)
     for topic in (JOINT_STATES, DESIRED_JOINT_STATES, TORQUE_TERMS):
         if not rows[topic]:
             raise BagError(f"{path}: topic '{topic}' has no messages")
