@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -45,14 +44,14 @@ from biped_control.ros.interface import LOOP_QOS, PUSH_QOS
 from biped_sim import floating_report as report
 from biped_sim.floating_bag import external_force, read_floating_run
 from biped_sim.mjcf import load_model
-from ros_harness import REPO, NodeProcess, probe_node, processes, wait_until
+from floating_runs import LAUNCH_TIMEOUT, floating_description, record_floating_run
+from ros_harness import REPO, probe_node, processes, wait_until
 
 DURATION = 1.5            # s of sim time recorded: the hold and the sway's first move
 MOTION = 'sway'
 PUSH_FORCE = (20.0, 0.0, 0.0)   # N, forward at the torso: well below the largest survived
 PUSH_START = 1.0                # s, for the plant's push_duration (0.1 s)
 TOPIC_PUSH_AFTER = 0.5          # s of sim time: a push on the topic once a state this late came
-LAUNCH_TIMEOUT = 120.0    # s (wall)
 REPORT_TIMEOUT = 120.0    # s (wall)
 TYPES = {'sensor_msgs/msg/JointState': JointState, 'nav_msgs/msg/Odometry': Odometry,
          'geometry_msgs/msg/WrenchStamped': WrenchStamped,
@@ -62,31 +61,12 @@ TYPES = {'sensor_msgs/msg/JointState': JointState, 'nav_msgs/msg/Odometry': Odom
 pytestmark = pytest.mark.timeout(300)
 
 
-def _description():
-    return dataclasses.replace(load_config().robot, base='floating')
-
-
 @pytest.fixture(scope='module')
 def recorded_bag(tmp_path_factory) -> Path:
     """Record the real floating pipeline for DURATION s of sim time (fails if it breaks)."""
-    root = tmp_path_factory.mktemp('floating_recorded')
-    bag = root / 'bag'
-    launch = NodeProcess('biped_control.cli.launch',
-                         ['--duration', str(DURATION), '--record', str(bag), '-p',
-                          'base:=floating', '-p', f'motion:={MOTION}', '-p',
-                          f'push_force:={list(PUSH_FORCE)}', '-p', f'push_start:={PUSH_START}'],
-                         root / 'launch.log')
-    try:
-        launch.proc.wait(LAUNCH_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        launch.stop(signal.SIGINT, grace=15.0)   # the launcher stops its nodes cleanly
-        pytest.fail(f'the floating pipeline did not finish {DURATION} s within '
-                    f'{LAUNCH_TIMEOUT:g} s; its output:\n{launch.log()[-6000:]}')
-    code = launch.stop()
-    if code != 0 or not (bag / 'metadata.yaml').is_file():
-        pytest.fail(f'biped_launch --record of the floating base failed (exit code {code}); '
-                    f'its output:\n{launch.log()[-6000:]}')
-    return bag
+    return record_floating_run(tmp_path_factory.mktemp('floating_recorded'), DURATION,
+                               [f'motion:={MOTION}', f'push_force:={list(PUSH_FORCE)}',
+                                f'push_start:={PUSH_START}'])
 
 
 @pytest.fixture(scope='module')
@@ -140,7 +120,7 @@ def from_bag(recorded_bag) -> dict:
     feet = [messages['right_foot_wrench'], messages['left_foot_wrench']]
     stamps = sorted(set(states) & set(bases) & set(feet[0]) & set(feet[1]))
     config = load_config()
-    description = _description()
+    description = floating_description()
     model = load_model(description, timestep=config.plant.timestep,
                        hard_stop_margin_deg=config.plant.hard_stop_margin_deg)
     data = mujoco.MjData(model)
@@ -206,7 +186,7 @@ def test_the_push_launched_is_reported_and_moved_the_zmp(
     assert summary['push'] == {'force_N': list(PUSH_FORCE), 'start_s': PUSH_START,
                                'duration_s': duration}
     # The momentum balance of the recorded states finds the push the plant was given, alone.
-    config = dataclasses.replace(load_config(), robot=_description())
+    config = dataclasses.replace(load_config(), robot=floating_description())
     result = read_floating_run(recorded_bag, config).result
     force = external_force(result, summary['mass_kg'], config.robot.gravity)
     start = result.t[:-1] >= report.LOADED
@@ -270,7 +250,7 @@ def test_a_floating_run_whose_bag_lacks_the_floating_topics_is_one_line_exit_1(
     bag = tmp_path / 'bag'
     writer = BagWriter(bag)
     writer.add_topic('joint_states', 'sensor_msgs/msg/JointState', [rosbags_qos(LOOP_QOS)])
-    state = JointState(name=list(_description().joint_names), position=[0.0] * 10)
+    state = JointState(name=list(floating_description().joint_names), position=[0.0] * 10)
     writer.write_batch([('joint_states', 1, 1, bytes(serialize_message(state)))])
     writer.close()
     write_run_info(bag, mode='lockstep', duration=1.0, params_file=REPO / 'config' /

@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import re
 import signal
-import subprocess
 import time
 from pathlib import Path
 
@@ -35,10 +34,10 @@ from biped_control.ros.node_help import node_usage
 from biped_control.ros.node_set import NODES
 from biped_control.ros.topics import FLOATING_TERM_NAMES
 from biped_control.urdf import build_urdf
-from ros_harness import NodeProcess, probe_node, processes
+from floating_runs import floating_description, record_floating_run
+from ros_harness import probe_node, processes
 
 DURATION = 0.3            # s of sim time recorded: the sway's hold
-LAUNCH_TIMEOUT = 120.0    # s (wall)
 GRAPH_TIMEOUT = 60.0      # s (wall) for the launched nodes' topics to show in the graph
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 LEGS = ('right', 'left')
@@ -46,29 +45,11 @@ LEGS = ('right', 'left')
 pytestmark = pytest.mark.timeout(300)
 
 
-def _floating():
-    return dataclasses.replace(load_config().robot, base='floating')
-
-
 @pytest.fixture(scope='module')
 def floating_bag(tmp_path_factory) -> Path:
     """Record the real floating pipeline for DURATION s of sim time (fails if it breaks)."""
-    root = tmp_path_factory.mktemp('floating_tools')
-    bag = root / 'bag'
-    launch = NodeProcess('biped_control.cli.launch',
-                         ['--duration', str(DURATION), '--record', str(bag), '-p',
-                          'base:=floating', '-p', 'motion:=sway'], root / 'launch.log')
-    try:
-        launch.proc.wait(LAUNCH_TIMEOUT)
-    except subprocess.TimeoutExpired:
-        launch.stop(signal.SIGINT, grace=15.0)
-        pytest.fail(f'the floating pipeline did not finish within {LAUNCH_TIMEOUT:g} s; its '
-                    f'output:\n{launch.log()[-6000:]}')
-    code = launch.stop()
-    if code != 0 or not (bag / 'metadata.yaml').is_file():
-        pytest.fail(f'biped_launch --record of the floating base failed (exit code {code}); '
-                    f'its output:\n{launch.log()[-6000:]}')
-    return bag
+    return record_floating_run(tmp_path_factory.mktemp('floating_tools'), DURATION,
+                               ['motion:=sway'])
 
 
 @pytest.fixture(scope='module')
@@ -117,7 +98,7 @@ def _state(model: pin.Model, base, joints) -> np.ndarray:
 
 def test_tf_of_a_floating_bag_places_the_soles_where_pinocchio_does(recorded):
     (urdf,) = recorded['robot_description']
-    assert urdf.data == build_urdf(_floating())
+    assert urdf.data == build_urdf(floating_description())
     model = pin.buildModelFromXML(urdf.data, pin.JointModelFreeFlyer())
     data = model.createData()
     (static,) = recorded['tf_static']
@@ -148,7 +129,7 @@ def test_tf_of_a_floating_bag_places_the_soles_where_pinocchio_does(recorded):
 
 
 def test_torque_terms_of_a_floating_bag_read_as_five_rows(recorded):
-    model = pin.buildModelFromXML(build_urdf(_floating()), pin.JointModelFreeFlyer())
+    model = pin.buildModelFromXML(build_urdf(floating_description()), pin.JointModelFreeFlyer())
     data = model.createData()
     names = list(load_config().robot.joint_names)
     columns = [model.joints[model.getJointId(name)].idx_v for name in names]
