@@ -167,8 +167,9 @@ def _push(config: BipedConfig, result: FloatingResult, requests: list[tuple[int,
     The plant applies a request from a step after it took it, which the bag does not say: the
     start is the first step, from the first `joint_states` logged at or after the request
     (the bag's log times are one clock for both), whose :func:`external_force` along the
-    request is at least half of it. A request that never acted (the plant refuses some) is
-    no push.
+    request is at least half of it — or, where the force acts already there (a loaded
+    recorder may log the request after the plant took it), the first step of that run of
+    steps. A request that never acted (the plant refuses some) is no push.
     """
     plant = config.plant
     if any(plant.push_force):
@@ -184,10 +185,13 @@ def _push(config: BipedConfig, result: FloatingResult, requests: list[tuple[int,
         if not request.any() or k == len(states):
             continue
         first = int(np.searchsorted(result.t, stamps[k] - 1e-9))
-        along = force[first:] @ request / (request @ request)
-        acted = np.flatnonzero(along >= 0.5)
+        along = force @ request / (request @ request)
+        acted = np.flatnonzero(along[first:] >= 0.5)
         if len(acted):
-            return Push(force=request, start=float(result.t[first + acted[0]]),
+            start = first + acted[0]
+            while start > 0 and along[start - 1] >= 0.5:   # taken before it was logged
+                start -= 1
+            return Push(force=request, start=float(result.t[start]),
                         duration=plant.push_duration)
     return None
 
