@@ -37,8 +37,10 @@ from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interfac
 #: the fastest lockstep loop, longer than a participant announcement period (fastdds.xml).
 LOOP_HISTORY = 5000
 
-#: Liveliness lease of the lockstep peers [s]. Each peer offers it on a writer of the quiet
-#: topic LIVELINESS and asks for it on a reader of that topic; nothing is ever published
+#: Liveliness lease of the lockstep peers [s]. Each peer offers it on a writer of a quiet
+#: topic of its own (`<its per-step writer's topic>/lockstep_liveliness`, so that killing a
+#: foreign writer cannot be taken for the peer's death: rmw reports how many writers are
+#: alive, not which) and asks for it on a reader of its peer's; nothing is ever published
 #: there. Fast DDS renews the lease by itself while the process lives (its writer liveliness
 #: protocol, per participant) and checks it at the reader's lease, so a killed plant or
 #: controller is reported not alive to its peer at most one lease after its death, where its

@@ -45,7 +45,9 @@ SUPPORT_POLYGON = 'support_polygon'
 #: The planner's motion for the whole-body controller (std_msgs/Float64MultiArray, latched
 #: like `joint_reference`).
 MOTION_REFERENCE = 'motion_reference'
-#: The lockstep peers' liveliness: a writer and a reader each with a lease, nothing published.
+#: The last name of the lockstep peers' liveliness topics: each side holds a lease on
+#: `<its per-step writer's topic>/lockstep_liveliness` and reads its peer's; nothing is
+#: published there (:func:`biped_control.ros.lockstep.liveliness_topic`).
 LIVELINESS = 'lockstep_liveliness'
 
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
