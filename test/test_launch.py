@@ -256,12 +256,22 @@ def test_ctrl_c_while_the_launcher_starts_is_quiet(ros2_env, tmp_path, children)
     assert code == 130, output
 
 
+def _default_sigint() -> None:
+    """Give SIGINT its default disposition (in the child, before exec)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _interrupt(env: dict[str, str], tmp_path: Path, executable: str, ready) -> tuple[int, str]:
     """Start the installed `executable`, SIGINT its group once `ready(pid)`; (code, output)."""
     log = tmp_path / 'out.log'
     with open(log, 'wb') as out:
+        # SIGINT at its default, as in a terminal's foreground job: a background job of a
+        # non-interactive shell (``make test &`` in a script) starts with SIGINT ignored, and
+        # a process keeps what it inherits (the tests would see a node that rightly ignores
+        # the signal).
         proc = subprocess.Popen([str(_installed(env, executable))], env=env, stdout=out,
-                                stderr=subprocess.STDOUT, start_new_session=True)
+                                stderr=subprocess.STDOUT, start_new_session=True,
+                                preexec_fn=_default_sigint)
         try:
             wait_until(lambda: ready(proc.pid) or proc.poll() is not None, START_TIMEOUT,
                        f'{executable} to reach the stage')
