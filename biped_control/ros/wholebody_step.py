@@ -148,7 +148,6 @@ class WholeBodyStep:
         self._description = description
         self._settings = settings
         self.controller = WholeBodyController(description, settings)
-        self._data = self.controller.model.createData()
         self._names = tuple(description.joint_names)
         #: Full sole corners (4, 3) per leg in its sole frame.
         self._corners = [foot_structure(description, leg).sole_corners
@@ -175,8 +174,10 @@ class WholeBodyStep:
         t = stamp / 1e9
         task = self.reference(t)
         report = self.controller.step(t, q, v, task)
-        model, data = self.controller.model, self._data
-        gravity = pin.computeGeneralizedGravity(model, data, q)[6:]
+        # The controller's step left the state's terms and frame placements in its data
+        # (computeAllTerms, updateFramePlacements): no second pass over the model per state.
+        data = self.controller.data
+        gravity = data.g[6:].copy()
         # Rows FLOATING_TERM_NAMES.
         terms = np.stack((report.inertial, report.nonlinear - gravity, gravity, report.contact,
                           report.tau))
@@ -185,7 +186,6 @@ class WholeBodyStep:
         zmp.header.stamp, zmp.header.frame_id = header_stamp, WORLD_FRAME
         zmp.point.x, zmp.point.y, zmp.point.z = (float(x) for x in measured_zmp(
             [wrench_arrays(side[topic])[1] for topic in FOOT_WRENCHES]))
-        pin.framesForwardKinematics(model, data, q)
         corners = [data.oMf[frame].act(corner) for leg, frame in enumerate(self.controller.soles)
                    if task.contact[leg] for corner in self._corners[leg]]
         polygon = PolygonStamped()
