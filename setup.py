@@ -19,12 +19,12 @@ console_scripts = [
     'biped_launch = biped_control.entry:biped_launch',
     'biped_bag = biped_control.cli.bag:main',
     # Tools on the pure core.
-    'biped_closed_loop = biped_sim.closed_loop_cli:main',
+    'biped_closed_loop = biped_sim.cli.closed_loop:main',
     'biped_workspace = biped_control.cli.workspace:main',
     'biped_urdf = biped_control.cli.urdf:main',
-    'biped_report = biped_sim.report_cli:main',
-    'biped_study = biped_sim.study_cli:main',
-    'biped_floating = biped_sim.floating_cli:main',
+    'biped_report = biped_sim.cli.report:main',
+    'biped_study = biped_sim.cli.study:main',
+    'biped_floating = biped_sim.cli.floating:main',
 ]
 
 

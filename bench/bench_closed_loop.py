@@ -33,7 +33,7 @@ import pinocchio as pin
 
 from biped_control import load_config
 from biped_control.control import ComputedTorqueController
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.robot import Robot
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop

@@ -62,7 +62,7 @@ class Probe:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from biped_control.ros.dds_profile import use_package_dds_profile
+        from biped_control.process.dds_profile import use_package_dds_profile
         use_package_dds_profile()
         self._context = Context()
         rclpy.init(context=self._context)

@@ -61,21 +61,22 @@ from std_msgs.msg import Float64MultiArray
 from biped_control import load_config
 from biped_control.config import LEGS
 from biped_control.control import ComputedTorqueController, stack_state
-from biped_control.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
+from biped_control.floating.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
 from biped_control.model import build_model
-from biped_control.motions import MOTION_NAMES, make_motion
+from biped_control.floating.motions import MOTION_NAMES, make_motion
 from biped_control.robot import Robot
-from biped_control.ros.floating_messages import base_state_message, imu_message, wrench_message
+from biped_control.ros.floating.messages import base_state_message, imu_message, wrench_message
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, effort_values, joint_state_template
 from biped_control.ros.serialized import SerializedMessage
-from biped_control.ros.topics import BASE_STATE, FOOT_WRENCHES
-from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns
+from biped_control.contracts.topics import BASE_STATE, FOOT_WRENCHES
+from biped_control.ros.floating.controller_step import (
+    SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns)
 from biped_control.scenarios import paper_sweep
-from biped_control.wholebody import WholeBodyController
-from biped_sim.floating_loop import run_floating
-from biped_sim.floating_plant import FloatingPlant
+from biped_control.floating.wholebody import WholeBodyController
+from biped_sim.floating.loop import run_floating
+from biped_sim.floating.plant import FloatingPlant
 from biped_sim.mjcf import load_model
-from biped_sim.push_recovery import (
+from biped_sim.floating.push_recovery import (
     DIRECTIONS, PUSH_DURATION, PUSH_START, PUSH_WATCH, largest_survivable_push,
     velocity_change)
 

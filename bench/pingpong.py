@@ -77,7 +77,7 @@ class _Role:
 
     def __init__(self, name: str, dispatch: str) -> None:
         import rclpy
-        from biped_control.ros.dds_profile import use_package_dds_profile
+        from biped_control.process.dds_profile import use_package_dds_profile
         from biped_control.ros.runner import create_executor
         use_package_dds_profile()
         rclpy.init()

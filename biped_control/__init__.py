@@ -7,7 +7,13 @@ The layers, bottom up:
   (the kinematic tree every model is built from), :mod:`.kinematics`, :mod:`.ik`,
   :mod:`.model` (Pinocchio), :mod:`.urdf`, :mod:`.robot` (the facade),
   :mod:`.lagrange_euler`, :mod:`.trajectory`, :mod:`.cartesian`, :mod:`.control`,
-  :mod:`.workspace`, :mod:`.scenarios`;
+  :mod:`.workspace`, :mod:`.scenarios`, :mod:`.plan_requests`;
+- :mod:`.contracts`: topic names, frame names and exit codes that every layer shares;
+- :mod:`.floating`: the floating base's pure computation (contacts, the whole-body QP,
+  motions);
+- :mod:`.process` and :mod:`.params`: process plumbing and the parameters' sources (no
+  rclpy);
+- :mod:`.bag`: rosbag2 bags as files (no rclpy);
 - :mod:`.report`: the paper's figures and tables from a recorded bag (no rclpy);
 - :mod:`.ros`: the wire formats and the ROS 2 nodes;
 - :mod:`.cli`: the command-line tools.

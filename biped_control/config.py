@@ -325,7 +325,7 @@ class PlannerConfig:
     move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
                                  positive=True, high=3600.0)
     motion: str = _spec('floating base: the motion planned for the whole-body controller '
-                        '(biped_control.motions.MOTION_NAMES)', kind='str')
+                        '(biped_control.floating.motions.MOTION_NAMES)', kind='str')
 
 
 #: Section name of each node in the parameter file and the dataclass of its settings.

@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from biped_control.config import ControllerConfig, RobotDescription
 from biped_control.robot import Robot
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.trajectory import Trajectory, check_limits
 
 #: Fraction of the sampled loop's stability limit that the gains may use.

@@ -3,8 +3,11 @@ biped_sim: the MuJoCo plant of the biped, generated from the one robot descripti
 
 :mod:`.mjcf` (the MuJoCo model), :mod:`.plant` (the physics), :mod:`.plant_machine` (the
 plant's phases and stepping rules, DDS-free) and :mod:`.plant_node` (the node wiring it to
-topics); :mod:`.closed_loop` (plant and control law in one process) and :mod:`.studies`
-(the paper's discussion measured); the tools `biped_closed_loop` and `biped_report`.
+topics); :mod:`.closed_loop` (plant and control law in one process) and :mod:`.render`
+(offscreen video); :mod:`.floating` (the floating base: plant, node, loop, push recovery, bag
+and report); :mod:`.study` (parameter studies and the paper's discussion measured);
+:mod:`.cli` (the tools `biped_closed_loop`, `biped_floating`, `biped_report`,
+`biped_study`).
 `run_closed_loop`, `ClosedLoopResult` and `build_mjcf` are imported on first use, so that a
 tool's ``--help`` does not load MuJoCo and Pinocchio.
 """

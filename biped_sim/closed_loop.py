@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from biped_control.config import BipedConfig, ControllerConfig, PlantConfig, load_config
 from biped_control.control import ComputedTorqueController
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.robot import Robot
 from biped_sim.plant import MujocoPlant, disturbance_torque
 

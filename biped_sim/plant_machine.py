@@ -3,7 +3,7 @@ The plant's logic without DDS: when it steps, with which torque, and when a stat
 
 The `mujoco_plant` node is this machine wired to topics, timers and services. The machine owns
 the physics (:class:`~biped_sim.plant.MujocoPlant`, or the floating base's
-:class:`~biped_sim.floating_plant.FloatingPlant` in lockstep), the phase of the run and every
+:class:`~biped_sim.floating.plant.FloatingPlant` in lockstep), the phase of the run and every
 decision of DESIGN.md section 2's timing; it tells the node what to do through
 :class:`PlantOutputs` (publish a state, arm or disarm the command watchdog, run or stop the
 lone-plant pacer) and reads wall time and "is a controller matched?" through the callables it
@@ -54,11 +54,11 @@ import mujoco
 import numpy as np
 
 from biped_control.config import PlantConfig
-from biped_control.ros.throttle import LogThrottle
+from biped_control.process.throttle import LogThrottle
 from biped_sim.plant import MujocoPlant
 
 if TYPE_CHECKING:       # the fixed base does not load the floating base's modules
-    from biped_sim.floating_plant import FloatingPlant
+    from biped_sim.floating.plant import FloatingPlant
 
 #: A pacer catches up at most this much wall time, then slips (a stall) [s].
 MAX_LAG = 0.5

@@ -23,7 +23,7 @@ the machine to DDS:
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
   log (every ``_RTF_LOG_PERIOD``, and a summary at shutdown) on the steady clock.
 
-With ``base: floating`` the node is :class:`biped_sim.floating_plant_node.FloatingPlantNode`:
+With ``base: floating`` the node is :class:`biped_sim.floating.plant_node.FloatingPlantNode`:
 this node over the floating plant, with its base state, IMU, foot wrench and push topics.
 
 The plant is the source of sim time on `clock`: the global `/clock` in the root namespace,
@@ -51,7 +51,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control.config import PlantConfig, RobotDescription
-from biped_control.ros.graceful_stop import STOP
+from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_QOS, MessageError, effort_values,
@@ -59,12 +59,12 @@ from biped_control.ros.interface import (
 from biped_control.ros.lockstep import (
     POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
-from biped_control.ros.parameters import declare_node_config, declare_robot, startup_base
+from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.ros.runner import run_node
-from biped_control.ros.scheduling import (
+from biped_control.process.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
 from biped_control.ros.serialized import SerializedMessage
-from biped_control.ros.throttle import LogThrottle
+from biped_control.process.throttle import LogThrottle
 from biped_control.urdf import build_urdf
 from biped_sim.plant import MujocoPlant
 from biped_sim.plant_machine import MAX_LAG, THROTTLE, Phase, PlantMachine
@@ -379,18 +379,10 @@ class MujocoPlantNode(Node):
         super().destroy_node()
 
 
-def _create() -> Node:
-    """Create the node of this process's `base`: the fixed or the floating plant."""
-    if startup_base(NODE_NAME) == 'floating':
-        # Imported here: it builds on this module (and loads the floating base's stack).
-        from biped_sim.floating_plant_node import FloatingPlantNode
-        return FloatingPlantNode()
-    return MujocoPlantNode()
-
-
 def main(args: list[str] | None = None) -> int:
-    """Run the plant until Ctrl-C, SIGTERM or a stop after end_time."""
-    return run_node(_create, NODE_NAME, args)
+    """Run the plant of this process's `base` until Ctrl-C, SIGTERM or a stop after end_time."""
+    return run_node(MujocoPlantNode, NODE_NAME, args,
+                    floating='biped_sim.floating.plant_node:FloatingPlantNode')
 
 
 if __name__ == '__main__':

@@ -3,7 +3,7 @@ Launch the biped pipeline: planner, computed-torque controller and MuJoCo plant.
 
 The standard ROS 2 launch file for full ROS installs (`ros2 launch biped_control
 biped.launch.py`); `biped_launch` does the same where the `launch` package is missing. Both
-take the node set and its launch arguments from :mod:`biped_control.ros.node_set`, so they
+take the node set and its launch arguments from :mod:`biped_control.params.node_set`, so they
 start the same nodes with the same parameters (``ros2 launch -s`` lists the arguments):
 params_file, mode, end_time (empty: the parameter files decide), record, bag,
 robot_state_publisher.
@@ -13,7 +13,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, LogInfo, OpaqueFunction
 from launch_ros.actions import Node
 
-from biped_control.ros.node_set import (
+from biped_control.params.node_set import (
     LAUNCH_ARGUMENTS, NODES, PACKAGE, RECORDER, check_node_set, is_true, node_ros_arguments,
     recorder_arguments)
 

@@ -13,7 +13,7 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 101 + 1))
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 # The probes of the tests use the pipeline's Fast DDS settings (as its nodes do, see
-# biped_control.ros.dds_profile.use_package_dds_profile).
+# biped_control.process.dds_profile.use_package_dds_profile).
 os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', os.path.join(
     os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'fastdds.xml'))
 

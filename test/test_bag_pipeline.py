@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 from ros_harness import REPO, processes
 
-from biped_control.report.bag_analysis import BagError, read_run
+from biped_control.bag.analysis import BagError, read_run
 
 pytestmark = pytest.mark.timeout(240)
 

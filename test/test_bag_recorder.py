@@ -40,11 +40,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-from biped_control.report.bag_analysis import BagError, read_run
+from biped_control.bag.analysis import BagError, read_run
 from biped_control.ros import interface as ri
-from biped_control.ros.bag_writer import BagWriter, rosbags_qos
-from biped_control.ros.qos_match import adapted_policies
-from biped_control.ros.stamps import StampGaps, header_stamp_ns
+from biped_control.bag.writer import BagWriter, rosbags_qos
+from biped_control.bag.qos_match import adapted_policies
+from biped_control.bag.stamps import StampGaps, header_stamp_ns
 
 pytestmark = pytest.mark.timeout(60)
 

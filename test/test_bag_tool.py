@@ -35,7 +35,7 @@ from std_msgs.msg import String
 from biped_control.bag.mcap_file import scan
 from biped_control.bag.reindex import reindex
 from biped_control.ros import interface as ri
-from biped_control.ros.bag_writer import BagWriter, rosbags_qos
+from biped_control.bag.writer import BagWriter, rosbags_qos
 from biped_control.ros.serialized import cdr_bytes
 
 pytestmark = pytest.mark.timeout(120)

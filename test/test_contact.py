@@ -1,4 +1,4 @@
-"""Centre of pressure, ZMP and support polygon (:mod:`biped_control.contact`), analytic cases."""
+"""Centre of pressure, ZMP, support polygon (:mod:`biped_control.floating.contact`): analytic."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from biped_control import load_config
-from biped_control.contact import (
+from biped_control.floating.contact import (
     centre_of_pressure, support_margin, support_polygon, total_wrench, zero_moment_point)
 from biped_control.structure import biped_structure, foot_structure
 

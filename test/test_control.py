@@ -17,7 +17,7 @@ from biped_control.config import with_changes
 from biped_control.control import (
     GAIN_MARGIN, ComputedTorqueController, Gains, check_gains, check_plan, check_torque_limit,
     gain_limit_hz, stack_state)
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError
 

@@ -6,7 +6,7 @@ URDF loaded with a free flyer describe the same multibody system: mass matrices,
 masses and frames agree at random states; on the ground, MuJoCo's contacts carry the robot's
 weight. MuJoCo's free-joint velocity is (linear in world axes, angular in torso axes),
 Pinocchio's is the torso twist in torso axes: every comparison converts explicitly with
-:mod:`biped_control.free_joint` (``qvel = T v``, ``T = diag(R, I)``).
+:mod:`biped_control.floating.free_joint` (``qvel = T v``, ``T = diag(R, I)``).
 """
 
 from __future__ import annotations
@@ -24,8 +24,8 @@ import pytest
 
 from biped_control import load_config
 from biped_control.config import LEGS, ConfigError, robot_from_parameters, read_parameter_file
-from biped_control.contact import support_margin, support_polygon, zero_moment_point
-from biped_control.free_joint import (
+from biped_control.floating.contact import support_margin, support_polygon, zero_moment_point
+from biped_control.floating.free_joint import (
     mujoco_to_pinocchio, pinocchio_to_mujoco, quaternion_to_rotation, velocity_map)
 from biped_control.model import build_model
 from biped_control.robot import Robot

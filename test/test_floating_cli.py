@@ -16,12 +16,12 @@ import pytest
 from PIL import Image
 
 from biped_control.config import load_config
-from biped_control.motions import MOTION_NAMES, make_motion
+from biped_control.floating.motions import MOTION_NAMES, make_motion
 from biped_control.report.motion_frames import DEFAULT_FPS, frame_times
-from biped_sim import floating_report as report
-from biped_sim.floating_cli import main
-from biped_sim.floating_loop import Push, run_floating
-from biped_sim.push_recovery import pushed_stand
+from biped_sim.floating import report
+from biped_sim.cli.floating import main
+from biped_sim.floating.loop import Push, run_floating
+from biped_sim.floating.push_recovery import pushed_stand
 from biped_sim.render import MotionRenderer, RenderUnavailable
 
 SHORT = 0.3                 # s of simulated time of the short runs

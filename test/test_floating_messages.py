@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import WrenchStamped
 
-from biped_control.ros.floating_messages import (
+from biped_control.ros.floating.messages import (
     base_state_arrays, base_state_message, imu_arrays, imu_message, push_force,
     wrench_arrays, wrench_message)
 from biped_control.ros.messages import MessageError

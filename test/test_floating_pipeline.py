@@ -25,10 +25,10 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 from biped_control.config import load_config
-from biped_control.motions import make_motion
+from biped_control.floating.motions import make_motion
 from biped_control.ros.messages import ns_from_time
-from biped_control.ros.topics import FOOT_WRENCHES
-from biped_sim.floating_loop import run_floating
+from biped_control.contracts.topics import FOOT_WRENCHES
+from biped_sim.floating.loop import run_floating
 from ros_harness import REPO
 
 FLOATING = dataclasses.replace(load_config().robot, base='floating')

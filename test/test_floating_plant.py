@@ -1,5 +1,5 @@
 """
-The floating plant (:class:`biped_sim.floating_plant.FloatingPlant`) in process.
+The floating plant (:class:`biped_sim.floating.plant.FloatingPlant`) in process.
 
 Truths: MuJoCo's own ``mj_step`` on a copy of the model (the plant's split step must be the
 same physics bit for bit), the in-process loop's recorded run (the plant stepped alone with
@@ -40,17 +40,17 @@ from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
 from biped_control.config import LEGS
-from biped_control.free_joint import quaternion_to_rotation
+from biped_control.floating.free_joint import quaternion_to_rotation
 from biped_control.model import build_model
-from biped_control.motions import MotionError, make_motion, place_on_ground
-from biped_control.ros.floating_messages import base_state_arrays, imu_arrays, wrench_arrays
+from biped_control.floating.motions import MotionError, make_motion, place_on_ground
+from biped_control.ros.floating.messages import base_state_arrays, imu_arrays, wrench_arrays
 from biped_control.ros.interface import (
     BASE_STATE, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS,
     PLAN_QOS, PUSH, PUSH_QOS, effort_command, ns_from_time, plan_message)
 from biped_control.trajectory import quintic
-from biped_control.wholebody import WholeBodyController
-from biped_sim.floating_loop import run_floating
-from biped_sim.floating_plant import FloatingPlant, Push
+from biped_control.floating.wholebody import WholeBodyController
+from biped_sim.floating.loop import run_floating
+from biped_sim.floating.plant import FloatingPlant, Push
 from biped_sim.plant import disturbance_torque
 
 CONFIG = load_config()

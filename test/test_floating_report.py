@@ -35,14 +35,14 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from biped_control.config import load_config
-from biped_control.motions import make_motion
+from biped_control.floating.motions import make_motion
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.motion_frames import DEFAULT_FPS, frame_times
 from biped_control.report.run_info import write_run_info
-from biped_control.ros.bag_writer import BagWriter, rosbags_qos
+from biped_control.bag.writer import BagWriter, rosbags_qos
 from biped_control.ros.interface import LOOP_QOS, PUSH_QOS
-from biped_sim import floating_report as report
-from biped_sim.floating_bag import external_force, read_floating_run
+from biped_sim.floating import report
+from biped_sim.floating.bag import external_force, read_floating_run
 from biped_sim.mjcf import load_model
 from floating_runs import LAUNCH_TIMEOUT, floating_description, record_floating_run
 from ros_harness import REPO, probe_node, processes, wait_until
@@ -74,7 +74,7 @@ def report_run(recorded_bag, tmp_path_factory) -> tuple[Path, subprocess.Complet
     """Write the report of the recorded run with the CLI, as `make demo` asks for it."""
     work = tmp_path_factory.mktemp('floating_report')
     out = work / 'out'
-    done = subprocess.run([sys.executable, '-m', 'biped_sim.report_cli', str(recorded_bag),
+    done = subprocess.run([sys.executable, '-m', 'biped_sim.cli.report', str(recorded_bag),
                            '-o', str(out), '--workspace', '--video', '--animation'],
                           capture_output=True, text=True, timeout=REPORT_TIMEOUT, cwd=work)
     assert done.returncode == 0, f'biped_report failed:\n{done.stdout}\n{done.stderr}'
@@ -245,7 +245,7 @@ def test_the_video_shows_the_run_at_its_frame_rate(report_run, summary, from_bag
 def test_a_floating_run_whose_bag_lacks_the_floating_topics_is_one_line_exit_1(
         tmp_path, capsys):
     """A bag recorded without the floating topics cannot make the floating report."""
-    from biped_sim.report_cli import main
+    from biped_sim.cli.report import main
 
     bag = tmp_path / 'bag'
     writer = BagWriter(bag)
@@ -270,7 +270,7 @@ PUSH_RUN_TOPICS = ('joint_states', 'base_state', 'right_foot_wrench', 'left_foot
 
 def test_a_recorded_push_on_the_topic_is_reported_from_the_step_the_plant_applied_it(tmp_path):
     """A push the plant took from the `push` topic, recorded, is in the report from its start."""
-    from biped_sim.report_cli import main
+    from biped_sim.cli.report import main
 
     bag = tmp_path / 'bag'
     overrides = ['base:=floating', f'motion:={MOTION}']

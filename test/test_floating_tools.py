@@ -30,9 +30,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayou
 
 from biped_control.config import load_config
 from biped_control.ros.messages import MessageError, torque_terms_array
-from biped_control.ros.node_help import node_usage
-from biped_control.ros.node_set import NODES
-from biped_control.ros.topics import FLOATING_TERM_NAMES
+from biped_control.params.usage import node_usage
+from biped_control.params.node_set import NODES
+from biped_control.contracts.topics import FLOATING_TERM_NAMES
 from biped_control.urdf import build_urdf
 from floating_runs import floating_description, record_floating_run
 from ros_harness import probe_node, processes

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from biped_control.config import load_config
-from biped_sim.gain_rule import SinePlan, error_gain, run_gain_rule
+from biped_sim.study.gain_rule import SinePlan, error_gain, run_gain_rule
 
 RATIOS = (0.1, 0.5, 1.0, 3.0)
 

@@ -57,7 +57,7 @@ def test_first_signal_requests_the_stop_and_the_second_ends_the_process():
     """The stop request as a process sees it: flag first, exit 128 + signal on the second."""
     script = (
         'import os, signal, sys, time\n'
-        'from biped_control.ros.graceful_stop import STOP\n'
+        'from biped_control.process.graceful_stop import STOP\n'
         'STOP.install()\n'
         'os.kill(os.getpid(), signal.SIGTERM)\n'
         'time.sleep(0.2)\n'
@@ -75,7 +75,7 @@ def test_parent_death_signals_request_the_stop_however_often_they_come():
     """SIGHUP, once per thread of a dying launcher: a stop request, never "exit now"."""
     script = (
         'import os, signal, sys, time\n'
-        'from biped_control.ros.graceful_stop import PARENT_DEATH_SIGNAL, STOP\n'
+        'from biped_control.process.graceful_stop import PARENT_DEATH_SIGNAL, STOP\n'
         'STOP.install()\n'
         'for _ in range(5):\n'
         '    os.kill(os.getpid(), PARENT_DEATH_SIGNAL)\n'
@@ -94,7 +94,7 @@ def test_parent_death_signals_request_the_stop_however_often_they_come():
 # handler again there, as a signal landing at that moment would.
 _NESTED_SIGNALS = '''
 import signal, sys
-from biped_control.ros.graceful_stop import STOP
+from biped_control.process.graceful_stop import STOP
 STOP.install()
 handler = signal.getsignal(signal.SIGHUP)
 depth = [0]

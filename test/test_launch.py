@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
-from biped_control.ros.node_set import NODES, RECORDER
+from biped_control.params.node_set import NODES, RECORDER
 from ros2_processes import commands
 from ros_harness import REPO, probe_node, processes, wait_until
 from ros_params import node_parameters

@@ -212,7 +212,7 @@ def _report(bag: Path, out: Path, gl: str | None) -> subprocess.CompletedProcess
     env.pop('MUJOCO_GL', None)
     if gl is not None:
         env['MUJOCO_GL'] = gl
-    return subprocess.run([sys.executable, '-m', 'biped_sim.report_cli', str(bag), '-o',
+    return subprocess.run([sys.executable, '-m', 'biped_sim.cli.report', str(bag), '-o',
                            str(out), '--video', '--animation'], capture_output=True, text=True,
                           timeout=REPORT_TIMEOUT, env=env)
 

@@ -1,7 +1,7 @@
 """
 Every setting takes effect, from every source, in one order, or the node refuses to start.
 
-The pure resolution (:mod:`biped_control.ros.param_sources`) against hand-written files and
+The pure resolution (:mod:`biped_control.params.sources`) against hand-written files and
 command lines; then real nodes over Fast DDS, their effective parameters read back through
 their own parameter services, and the real `ros2 param describe` and `ros2 run`.
 """
@@ -16,9 +16,9 @@ import pytest
 import yaml
 
 from biped_control.config import NODE_SECTIONS, RobotDescription, default_config_path
-from biped_control.ros.param_sources import (
+from biped_control.params.sources import (
     ParameterError, Rule, build_checked, matches, parse_command_line, resolve)
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from ros_harness import REPO, probe_node, processes
 from ros_params import node_parameters
 

@@ -211,7 +211,7 @@ def test_stopping_the_controller_and_restarting_it_resumes_tracking(tmp_path):
 
 
 def test_launch_file_names_installed_executables():
-    from biped_control.ros.node_set import NODES, RECORDER
+    from biped_control.params.node_set import NODES, RECORDER
     source = (REPO / 'launch' / 'biped.launch.py').read_text()
     executables = {spec.executable for spec in (*NODES, RECORDER)}
     setup = (REPO / 'setup.py').read_text()
@@ -219,5 +219,5 @@ def test_launch_file_names_installed_executables():
     assert executables == {'trajectory_planner', 'computed_torque_controller', 'mujoco_plant',
                            'bag_recorder'}
     assert executables <= declared
-    assert 'biped_control.ros.node_set' in source
+    assert 'biped_control.params.node_set' in source
     compile(source, 'biped.launch.py', 'exec')

@@ -1,5 +1,5 @@
 """
-The planner's request rules (biped_control.ros.plan_requests), without DDS.
+The planner's request rules (biped_control.plan_requests), without DDS.
 
 Real trajectory_msgs/JointTrajectory messages go in; the knot tables that come out are
 compared with tables written down by hand, and sampled where the points say the joints must
@@ -16,7 +16,7 @@ from builtin_interfaces.msg import Duration, Time
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from biped_control.config import load_config
-from biped_control.ros.plan_requests import (
+from biped_control.plan_requests import (
     JointSpace, PlanRequestError, plan_goal, plan_trajectory)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable

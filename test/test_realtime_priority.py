@@ -18,7 +18,7 @@ import sys
 import pytest
 from ros_harness import processes
 
-from biped_control.ros.scheduling import CPU_LATENCY_DEVICE, current_cpu_latency
+from biped_control.process.scheduling import CPU_LATENCY_DEVICE, current_cpu_latency
 
 PRIORITY = 5
 DISCOVERY = 10.0       # s (wall), start-up of a node on a loaded machine
@@ -98,6 +98,6 @@ def test_lockstep_plant_makes_no_cpu_latency_request(tmp_path):
 
 
 def test_cpu_latency_request_refuses_a_negative_bound():
-    from biped_control.ros.scheduling import CpuLatencyRequest
+    from biped_control.process.scheduling import CpuLatencyRequest
     with pytest.raises(ValueError, match='>= 0'):
         CpuLatencyRequest(-1)

@@ -36,10 +36,10 @@ from biped_control.report.files import write_atomic
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.run_info import RUN_INFO_FILE, read_run_info, write_run_info
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE, table_poses
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.robot import Robot
-from biped_sim.report_cli import main as report_main
-from biped_sim.studies import MISS_THRESHOLD, SCENARIOS
+from biped_sim.cli.report import main as report_main
+from biped_sim.study.discussion import MISS_THRESHOLD, SCENARIOS
 from ros_harness import NodeProcess
 
 DURATION = 1.5            # s of sim time recorded
@@ -50,7 +50,7 @@ TOL = 1e-12
 
 
 def _report_cli(*args, cwd):
-    return subprocess.run([sys.executable, '-m', 'biped_sim.report_cli', *map(str, args)],
+    return subprocess.run([sys.executable, '-m', 'biped_sim.cli.report', *map(str, args)],
                           capture_output=True, text=True, timeout=REPORT_TIMEOUT, cwd=cwd)
 
 

@@ -85,7 +85,7 @@ def _end(proc: subprocess.Popen, out_dir: Path) -> None:
 
 def _start(spec: Path, out_dir: Path, *args: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, '-m', 'biped_sim.study_cli', str(spec), '-o', str(out_dir),
+        [sys.executable, '-m', 'biped_sim.cli.study', str(spec), '-o', str(out_dir),
          '--no-progress', '--domain-base', str(DOMAIN_BASE), '--domain-count',
          str(DOMAIN_COUNT), *args],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -1,6 +1,6 @@
 """The nodes' log throttle: per reason, so that one reason never hides another."""
 
-from biped_control.ros.throttle import MAX_KEYS, LogThrottle
+from biped_control.process.throttle import MAX_KEYS, LogThrottle
 
 
 class Log:

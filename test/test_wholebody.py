@@ -21,11 +21,11 @@ import pytest
 
 from biped_control import load_config
 from biped_control.config import LEGS
-from biped_control.contact import centre_of_pressure
-from biped_control.motions import MOTION_NAMES, MotionError, make_motion
-from biped_control.wholebody import (
+from biped_control.floating.contact import centre_of_pressure
+from biped_control.floating.motions import MOTION_NAMES, MotionError, make_motion
+from biped_control.floating.wholebody import (
     WholeBodyController, WholeBodySettings, pd_gains, torso_tilt)
-from biped_sim.floating_loop import Push, run_floating
+from biped_sim.floating.loop import Push, run_floating
 
 STAND_TIME = 5.0        # s
 SETTLE_TIME = 0.5       # s, the soles sink into MuJoCo's soft contact meanwhile
@@ -216,7 +216,7 @@ def test_bad_motion_names_are_refused_in_one_line(description, name):
 
 def test_controller_and_motions_load_neither_rclpy_nor_mujoco():
     """The QP and the motions are pure: a fresh interpreter imports them without either."""
-    script = ('import sys, biped_control.wholebody, biped_control.motions; '
+    script = ('import sys, biped_control.floating.wholebody, biped_control.floating.motions; '
               "print(' '.join(m for m in ('rclpy', 'mujoco') if m in sys.modules))")
     result = subprocess.run([sys.executable, '-c', script], capture_output=True, text=True,
                             timeout=120)

@@ -2,11 +2,11 @@
 The floating base on the node set: the motion plan's layout, the planner, the controller.
 
 The planner and the controller run as real processes over DDS; the test process plays the
-plant: MuJoCo stepped in the order of :func:`biped_sim.floating_loop.run_floating`, its
+plant: MuJoCo stepped in the order of :func:`biped_sim.floating.loop.run_floating`, its
 state published as the plant does (`base_state`, both foot wrenches, then `joint_states`,
 one stamp), each step applying the controller's answer. The answers are checked against
-:class:`biped_control.ros.wholebody_step.WholeBodyStep` run here on the same messages, and
-the run against `run_floating` itself.
+:class:`biped_control.ros.floating.controller_step.WholeBodyStep` run here on the same messages,
+and the run against `run_floating` itself.
 """
 
 from __future__ import annotations
@@ -25,19 +25,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import LEGS, load_config
-from biped_control.contact import support_polygon
-from biped_control.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
-from biped_control.motions import MOTION_NAMES, make_motion
-from biped_control.ros.floating_messages import base_state_message, wrench_message
+from biped_control.floating.contact import support_polygon
+from biped_control.floating.free_joint import mujoco_to_pinocchio, pinocchio_to_mujoco
+from biped_control.floating.motions import MOTION_NAMES, make_motion
+from biped_control.ros.floating.messages import base_state_message, wrench_message
 from biped_control.ros.interface import (
     EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS, PLAN_QOS,
     TORQUE_TERMS, MessageError, joint_state, ns_from_time, plan_table, seconds_to_ns)
-from biped_control.ros.motion_plan import motion_from_message, motion_message
-from biped_control.ros.topics import (
+from biped_control.ros.floating.motion_plan import motion_from_message, motion_message
+from biped_control.contracts.topics import (
     BASE_STATE, FLOATING_TERM_NAMES, FOOT_WRENCHES, SUPPORT_POLYGON, ZMP)
-from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBodyStep
+from biped_control.ros.floating.controller_step import SIDE_TOPICS, StampMatcher, WholeBodyStep
 from biped_control.structure import biped_structure, foot_structure
-from biped_sim.floating_loop import run_floating
+from biped_sim.floating.loop import run_floating
 from biped_sim.mjcf import load_model
 from ros_harness import REPO, probe_node, processes, wait_until
 

@@ -6,7 +6,7 @@ rosbags refuse it) and no `metadata.yaml`. :func:`reindex` scans the file's comp
 (:func:`biped_control.bag.mcap_file.scan`), cuts off only an incomplete tail, appends the
 summary in place (the chunks stay where they are, byte for byte) and writes `metadata.yaml`
 from the same index. A space reserve the recorder left (`.space_reserve`, see
-:mod:`biped_control.ros.bag_writer`) is deleted first, which also gives the summary room on a
+:mod:`biped_control.bag.writer`) is deleted first, which also gives the summary room on a
 full disk. A bag that was closed properly is reindexed to the same contents. Pure: no rclpy.
 """
 

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 from rosbags.typesys import Stores, get_typestore
 
-from biped_control.ros.floating_messages import TORSO_FRAME, WORLD_FRAME
+from biped_control.contracts.frames import TORSO_FRAME, WORLD_FRAME
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 ROOT_LINK = 'torso'

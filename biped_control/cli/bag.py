@@ -27,8 +27,8 @@ from typing import Any
 from biped_control.bag.info import format_info
 from biped_control.bag.mcap_file import McapError
 from biped_control.bag.metadata import MetadataError, read_metadata
-from biped_control.cli.support import (
-    EXIT_INTERRUPTED, EXIT_OK, OneLineParser, UsageError, run_tool)
+from biped_control.cli.support import OneLineParser, UsageError, run_tool
+from biped_control.contracts.exit_codes import EXIT_INTERRUPTED, EXIT_OK
 
 PROG = 'biped_bag'
 CLOCK_TOPIC = '/clock'
@@ -66,7 +66,7 @@ def _qos_profile(recorded: dict[str, Any]) -> Any:
 
 
 def _publishers(node: Any, topics: list[Any]) -> dict[str, Any]:
-    from biped_control.cli.bag_recorder import message_class
+    from biped_control.ros.recorder_node import message_class
 
     publishers = {}
     for topic in topics:
@@ -103,8 +103,8 @@ def _play(args: Any) -> int:
 
     from biped_control.bag.playback import Schedule, messages, recorded_topics
     from biped_control.bag.reindex import bag_file
-    from biped_control.ros.dds_profile import use_package_dds_profile
-    from biped_control.ros.graceful_stop import STOP
+    from biped_control.process.dds_profile import use_package_dds_profile
+    from biped_control.process.graceful_stop import STOP
     from biped_control.ros.runner import flush_publishers
 
     if not args.rate > 0.0:

@@ -2,7 +2,7 @@
 `biped_launch`: start the pipeline's nodes as separate processes, optionally record, stop.
 
 The Python launch script for machines without `ros2 launch` (the PyPI ROS 2 wheels have no
-`launch` package). It starts the node set of :mod:`biped_control.ros.node_set` — the same
+`launch` package). It starts the node set of :mod:`biped_control.params.node_set` — the same
 nodes with the same arguments as ``launch/biped.launch.py`` — as their own processes
 (``bag_recorder`` first with ``--record``), prefixes and forwards their output, and stops them
 all cleanly. It takes the launch file's arguments (``mode:=realtime end_time:=2.0``) and:
@@ -36,9 +36,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from biped_control.cli.support import (
-    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, OneLineParser, UsageError)
-from biped_control.ros.graceful_stop import PARENT_DEATH_SIGNAL
+from biped_control.cli.support import OneLineParser, UsageError
+from biped_control.contracts.exit_codes import (
+    EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE)
+from biped_control.process.graceful_stop import PARENT_DEATH_SIGNAL
 
 #: Line the plant logs when its run begins at t = 0: an interruption before it is exit 130.
 START_MARKER = 'starting at '
@@ -183,7 +184,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _launch_arguments(args: argparse.Namespace) -> dict[str, str]:
     """Return the launch arguments' values: NAME:=VALUE texts, then the options' values."""
-    from biped_control.ros.node_set import parse_launch_arguments
+    from biped_control.params.node_set import parse_launch_arguments
     texts = list(args.arguments)
     if args.params_file is not None:
         texts.append(f'params_file:={args.params_file}')
@@ -221,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
 def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
          interrupted: threading.Event) -> int:
     """Check everything, start the set, wait for its end, stop it; return the exit code."""
-    from biped_control.ros.node_set import (
+    from biped_control.params.node_set import (
         NODES, RECORDER, check_node_set, is_true, node_ros_arguments, recorder_arguments)
     try:
         args = parser.parse_args(argv)

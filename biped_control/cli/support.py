@@ -1,7 +1,7 @@
 """
 Command-line plumbing shared by the package's tools: errors in one line, one set of exit codes.
 
-Exit codes: 0 done, 1 failure at run time, 2 bad usage or configuration, 130 interrupted.
+The exit codes are those of :mod:`biped_control.contracts.exit_codes`.
 """
 
 from __future__ import annotations
@@ -12,11 +12,7 @@ import sys
 from typing import Any, Callable, NoReturn
 
 from biped_control.config import ConfigError
-
-EXIT_OK = 0
-EXIT_FAILURE = 1
-EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
+from biped_control.contracts.exit_codes import EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_USAGE
 
 
 class UsageError(Exception):

@@ -43,8 +43,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.utilities import remove_ros_args
 from rosidl_parser import definition
 
-from biped_control.ros.qos_match import adapted_policies
-from biped_control.ros.dds_profile import use_package_dds_profile
+from biped_control.bag.qos_match import adapted_policies
+from biped_control.process.dds_profile import use_package_dds_profile
 from biped_control.ros.interface import STREAM_TOPICS
 
 DEFAULT_TRUNCATE_LENGTH = 128

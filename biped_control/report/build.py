@@ -19,7 +19,7 @@ The paper's results from a recorded run, and the rest of them computed: figures 
 - given a ``study`` section: the discussion (sections VII-VIII) measured, as tables and
   ``disturbance_study.png``; given a ``gain_rule`` section: the paper's gain rule measured,
   ``gain_rule.png`` (error against f / f_n). Both run the simulator, which this package does not
-  import: the caller computes the section (:func:`biped_sim.studies.run_discussion_study`)
+  import: the caller computes the section (:func:`biped_sim.study.discussion.run_discussion_study`)
   with the configuration :func:`read_inputs` loaded, and the report renders and merges it;
 - with ``animation=True`` (a bag only): ``motion.html``, the run replayed in 3-D in a browser
   (:mod:`.motion_html`); given a ``video`` writer: what it writes from the same frames, e.g.
@@ -35,7 +35,7 @@ already written intact; :func:`read_inputs` reads the bag before anything is wri
 
 This module computes the run's numbers and puts the report together; the figures are drawn
 by :mod:`.figures` and report.md is rendered from the summary by :mod:`.markdown`. Nothing
-here imports rclpy; the bag is read by :func:`biped_control.report.bag_analysis.read_run`,
+here imports rclpy; the bag is read by :func:`biped_control.bag.analysis.read_run`,
 imported only when a bag is reported.
 """
 
@@ -66,10 +66,10 @@ from biped_control.report.parameters import load_parameters, parameters_summary
 from biped_control.report.run_info import read_run_info
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE, static_torques
 from biped_control.report.workspace_section import DEFAULT_WORKSPACE_SAMPLES, write_workspace
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 
 if TYPE_CHECKING:
-    from biped_control.report.bag_analysis import RecordedRun
+    from biped_control.bag.analysis import RecordedRun
 
 #: Writes a replay's video files: ``video(out, frames, config)`` returns its section.
 VideoWriter = Callable[[Path, MotionFrames, BipedConfig], Mapping[str, Any]]
@@ -118,7 +118,7 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
     """
     Tracking errors [rad], peak torques [N m], durations and real-time factor of a run.
 
-    `run` is a :class:`biped_control.report.bag_analysis.RecordedRun`; `config` gives the torque
+    `run` is a :class:`biped_control.bag.analysis.RecordedRun`; `config` gives the torque
     limit that counts as saturated.
     """
     names = list(run.state.names)
@@ -209,7 +209,7 @@ def read_inputs(*, bag: str | Path | None = None, params_file: str | Path | None
     if bag is not None:
         if not bag.exists():
             raise ReportError(f'{bag}: no such bag directory')
-        from biped_control.report.bag_analysis import read_run
+        from biped_control.bag.analysis import read_run
         run = read_run(bag, progress=progress)
     info, info_path = read_run_info(bag, None if run_info is None else Path(run_info))
     params_path, config, applied, ignored = load_parameters(params_file, info, info_path)
@@ -274,7 +274,7 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
     Write the report of `inputs` into `out` (created if missing) and return its summary.
 
     `study` and `gain_rule` are sections computed by the caller for ``inputs.config``
-    (:func:`biped_sim.gain_rule.run_gain_rule`); they are drawn and merged as given.
+    (:func:`biped_sim.study.gain_rule.run_gain_rule`); they are drawn and merged as given.
     With a run, `animation` writes motion.html and `video` (``video(out, frames, config)``,
     returning its section, e.g. :func:`biped_sim.render.write_motion_media`) renders the same
     frames at `fps`; their sections go to the summary's ``motion``.

@@ -17,13 +17,13 @@ from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 import numpy as np
 
 from biped_control.config import LEGS, N_LEG_JOINTS
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.workspace import Workspace, plot_workspace
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from biped_control.report.bag_analysis import RecordedRun
+    from biped_control.bag.analysis import RecordedRun
 
 #: Resolution of every figure [dots per inch].
 FIGURE_DPI = 100
@@ -301,7 +301,7 @@ def study_figure(study: Mapping[str, Any]) -> Figure:
     """
     Draw grouped bars per scenario of the final and max |error| per joint [mrad], log axis.
 
-    `study` is the summary's study section (:func:`biped_sim.studies.run_discussion_study`
+    `study` is the summary's study section (:func:`biped_sim.study.discussion.run_discussion_study`
     computes it). Errors below the axis floor (_LOG_FLOOR_MRAD, numerically zero) get no
     bar; their group is marked "all < floor" instead.
     """
@@ -360,7 +360,7 @@ def gain_rule_figure(section: Mapping[str, Any]) -> Figure:
     """
     Draw the error gain |E/A| against f / f_n per case, measured and linearised, log-log.
 
-    `section` is the summary's gain-rule section (:func:`biped_sim.gain_rule.run_gain_rule`);
+    `section` is the summary's gain-rule section (:func:`biped_sim.study.gain_rule.run_gain_rule`);
     the paper's rule f <= 0.5 f_n is shaded.
     """
     fig = _new_figure()

@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.report.figures import (
     FIG08, FIG09, FIG10, FIG11, FIG12, INERTIAL_FIGURE, TRACKING_ERROR_FIGURE)
 

@@ -32,7 +32,7 @@ the reference blends from the measured state back onto the plan
 (:mod:`biped_control.ros.controller_step`).
 
 Started with ``base: floating`` the process runs the whole-body controller instead
-(:mod:`biped_control.ros.wholebody_node`), under the same node name.
+(:mod:`biped_control.ros.floating.controller_node`), under the same node name.
 """
 
 from __future__ import annotations
@@ -43,7 +43,6 @@ import time
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -59,9 +58,9 @@ from biped_control.ros.interface import (
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
 from biped_control.ros.lockstep import POLL, NeverExecuted, stamps_are_sim_time
 from biped_control.ros.parameters import (
-    ParameterError, declare_node_config, declare_robot, startup_base)
+    ParameterError, declare_node_config, declare_robot)
 from biped_control.ros.runner import run_node
-from biped_control.ros.scheduling import use_cpu_latency, use_realtime_priority
+from biped_control.process.scheduling import use_cpu_latency, use_realtime_priority
 from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'computed_torque_controller'
@@ -259,17 +258,11 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
                 f'{1e6 * self._callback_max:.1f} us; {self._skipped} stale states skipped')
 
 
-def _create() -> Node:
-    """Create the node of this process's `base`: computed torque, or whole-body on its feet."""
-    if startup_base(NODE_NAME) == 'floating':
-        from biped_control.ros.wholebody_node import WholeBodyControllerNode
-        return WholeBodyControllerNode()
-    return ComputedTorqueControllerNode()
-
-
 def main(args: list[str] | None = None) -> int:
-    """Run the controller until Ctrl-C or SIGTERM."""
-    return run_node(_create, NODE_NAME, args)
+    """Run the controller of this process's `base` until Ctrl-C or SIGTERM."""
+    return run_node(ComputedTorqueControllerNode, NODE_NAME, args,
+                    floating='biped_control.ros.floating.controller_node:'
+                             'WholeBodyControllerNode')
 
 
 if __name__ == '__main__':

@@ -52,7 +52,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from biped_control.control import ComputedTorqueController, stack_state
-from biped_control.ros.topics import TERM_NAMES
+from biped_control.contracts.topics import TERM_NAMES
 from biped_control.ros.messages import (
     JOINT_STATE_ARRAYS, MessageError, effort_command, joint_state_arrays, joint_state_template,
     torque_terms_message)

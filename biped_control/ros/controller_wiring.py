@@ -2,8 +2,8 @@
 The wiring both `computed_torque_controller` nodes share: start-up, the plant's match, liveliness.
 
 The fixed-base node (:mod:`biped_control.ros.controller_node`) and the floating one
-(:mod:`biped_control.ros.wholebody_node`) differ in what they compute and publish, not in how
-they are tied to the plant. :class:`LockstepControllerNode` is that tie, written once:
+(:mod:`biped_control.ros.floating.controller_node`) differ in what they compute and publish, not in
+how they are tied to the plant. :class:`LockstepControllerNode` is that tie, written once:
 
 - start-up (DESIGN.md's lockstep protocol): the per-step endpoints are created only once the
   node is ready, that is when a plan has arrived or `plan_timeout` (wall) has passed without
@@ -27,10 +27,10 @@ from typing import Any
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from biped_control.ros.graceful_stop import STOP
+from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import JOINT_STATES
 from biped_control.ros.lockstep import PeerMatch, PumpDispatch, SubscriptionPump
-from biped_control.ros.throttle import LogThrottle
+from biped_control.process.throttle import LogThrottle
 
 _LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
 _SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning

@@ -27,7 +27,7 @@ from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interf
     JOINT_LABEL, KNOT_LABEL, ROW_LABEL, TERM_LABEL, MessageError, effort_command,
     effort_values, joint_state, joint_state_arrays, ns_from_time, plan_message, plan_table,
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
-from biped_control.ros.topics import (  # noqa: F401 - re-exported: the interface in one place
+from biped_control.contracts.topics import (  # noqa: F401 - re-exported, as above
     BASE_STATE, CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_GOAL,
     JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY, MOTION_REFERENCE, PIPELINE_TOPICS, PUSH,
     ROBOT_DESCRIPTION, SUPPORT_POLYGON, TORQUE_TERMS, ZMP)

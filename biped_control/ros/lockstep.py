@@ -36,10 +36,10 @@ from rclpy.parameter import Parameter
 from rclpy.waitable import NumberOfEntities, Waitable
 from std_msgs.msg import Empty
 
-from biped_control.ros.graceful_stop import STOP
+from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import LIVELINESS_LEASE, LIVELINESS_QOS
 from biped_control.ros.messages import type_name
-from biped_control.ros.topics import LIVELINESS
+from biped_control.contracts.topics import LIVELINESS
 from biped_control.ros.writer_take import WriterTake, gid_text
 
 #: Longest run of messages a callback handles itself before it returns to the executor [s].
@@ -321,7 +321,7 @@ class SubscriptionPump:
     its message and then keeps taking the next ones through this pump (a wait set of this one
     subscription, built once) for a bounded burst, after which it returns to the executor so
     that timers and services run (:meth:`burst`); a stop request
-    (:data:`~biped_control.ros.graceful_stop.STOP`) ends a burst at its next take. Messages
+    (:data:`~biped_control.process.graceful_stop.STOP`) ends a burst at its next take. Messages
     are still taken one at a time, in order, from the same subscription: nothing is skipped or
     reordered.
 

@@ -17,7 +17,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from biped_control.ros.topics import FLOATING_TERM_NAMES, TERM_NAMES
+from biped_control.contracts.topics import FLOATING_TERM_NAMES, TERM_NAMES
 from biped_control.trajectory import KnotTable
 
 # -- layouts --------------------------------------------------------------------------------

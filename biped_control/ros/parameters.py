@@ -1,7 +1,7 @@
 """
 ROS parameters from the config schema: resolved from every source, validated, declared.
 
-The values come from :mod:`biped_control.ros.param_sources` (the installed `biped.yaml`, the
+The values come from :mod:`biped_control.params.sources` (the installed `biped.yaml`, the
 parameter files, the ``-p`` rules, in one documented order), are validated by the schema of
 :mod:`biped_control.config`, and are then declared with ``ignore_override``, so rcl's own
 merging (which :func:`biped_control.ros.runner.run_node` no longer feeds) plays no part.
@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter
 from rclpy.node import Node
 
 from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
-from biped_control.ros.param_sources import (
+from biped_control.params.sources import (
     CommandLine, ParameterError, Resolved, build_checked, check_ros_parameters, describe_range,
     resolve)
 

@@ -6,7 +6,7 @@ range, from sim time `sweep_start_time`) on `joint_reference` (reliable, transie
 a late controller still gets it); after the last knot the controller holds the last one.
 
 Two topics replan from the current reference (the current plan's q, qd, qdd "now"), by the
-rules of :mod:`biped_control.ros.plan_requests`; a refused request leaves the current motion
+rules of :mod:`biped_control.plan_requests`; a refused request leaves the current motion
 going and says why in one line of the log:
 
 - `joint_goal` (sensor_msgs/JointState: names and positions): a quintic to the goal at rest
@@ -25,7 +25,7 @@ time base of the states the controller samples it at, whatever ``use_sim_time`` 
 however the nodes were started. Before the first state a request is refused.
 
 Started with ``base: floating`` it publishes the motion named by `motion` instead
-(:class:`FloatingPlannerNode`).
+(:class:`biped_control.ros.floating.planner_node.FloatingPlannerNode`).
 """
 
 from __future__ import annotations
@@ -39,16 +39,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.config import RobotDescription
 from biped_control.control import check_plan
-from biped_control.motions import Motion, MotionError, make_motion
 from biped_control.ros.lockstep import stamps_are_sim_time
-from biped_control.ros.motion_plan import motion_message
-from biped_control.ros.throttle import LogThrottle
-from biped_control.ros.topics import MOTION_REFERENCE
 from biped_control.ros.parameters import (
-    ParameterError, declare_node_config, declare_robot, startup_base)
-from biped_control.ros.plan_requests import (
+    ParameterError, declare_node_config, declare_robot)
+from biped_control.plan_requests import (
     JointSpace, PlanRequestError, plan_goal, plan_trajectory)
 from biped_control.ros.runner import run_node
 from biped_control.ros.sim_time import StateStampOnDemand
@@ -124,78 +119,10 @@ class TrajectoryPlannerNode(Node):
             f'{table.end_time:.3f} s')
 
 
-#: Motions of the issue that this leg cannot do, and why (docs/floating_base.md).
-NOT_POSSIBLE = {
-    name: 'not possible with this leg: it has no ankle roll, and with both soles flat the '
-          'CoM stays 8.7 mm or more outside a sole, so the weight cannot go over one foot'
-    for name in ('stand_on_one_foot', 'step_in_place')}
-_REQUEST_LOG_PERIOD = 5.0      # s (wall), throttle of the refused requests' line
-
-
-def floating_motion(name: str, description: RobotDescription) -> Motion:
-    """Return the motion `name` of the floating base; ParameterError (one line) if none."""
-    if name in NOT_POSSIBLE:
-        raise ParameterError(f'motion: {name!r} is {NOT_POSSIBLE[name]}')
-    try:
-        return make_motion(name, description)
-    except MotionError as err:
-        raise ParameterError(f'motion: {err}') from None
-
-
-class FloatingPlannerNode(Node):
-    """
-    Publish the floating base's motion for the whole-body controller, and its start posture.
-
-    `motion_reference` carries the motion (:mod:`biped_control.ros.motion_plan`), and
-    `joint_reference` a one-knot plan of its start joints at t = 0, which the plant takes as
-    its start posture (torso placed so that both soles stand on the ground). Both are
-    latched and published once: the motion is fixed at start-up by the `motion` parameter.
-    `joint_goal` and `joint_trajectory` requests are refused in one throttled line: joint
-    moves are not tasks of the whole-body controller.
-    """
-
-    def __init__(self) -> None:
-        super().__init__(NODE_NAME)
-        description = declare_robot(self)
-        config = declare_node_config(self, SECTION)
-        motion = floating_motion(config.motion, description)
-        stamps_are_sim_time(self, "the motion's times are the stamps of the plant's "
-                                  'joint_states')
-        self._motion = motion.name
-        self._throttled = LogThrottle(self.get_logger(), _REQUEST_LOG_PERIOD)
-        self._posture_pub = self.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
-        self._motion_pub = self.create_publisher(Float64MultiArray, MOTION_REFERENCE, PLAN_QOS)
-        self._goal_sub = self.create_subscription(
-            JointState, JOINT_GOAL, lambda _msg: self._refuse(JOINT_GOAL), GOAL_QOS)
-        self._trajectory_sub = self.create_subscription(
-            JointTrajectory, JOINT_TRAJECTORY, lambda _msg: self._refuse(JOINT_TRAJECTORY),
-            GOAL_QOS)
-        joints = motion.start.q[7:]
-        zeros = np.zeros((1, joints.size))
-        self._posture_pub.publish(plan_message(KnotTable([0.0], joints[None, :], zeros, zeros)))
-        self._motion_pub.publish(motion_message(motion))
-        start = ', '.join(f'{value:g}' for value in np.degrees(joints[:5]).round(6))
-        self.get_logger().info(
-            f'published the motion {motion.name} on {self._motion_pub.topic_name} (t = 0 .. '
-            f'{motion.duration:g} s) and its start posture ({start}) deg per leg on '
-            f'{self._posture_pub.topic_name}')
-
-    def _refuse(self, topic: str) -> None:
-        self._throttled.error(
-            f'refused {topic}: on the floating base the whole-body controller runs the motion '
-            f'{self._motion}, not joint moves', key=topic)
-
-
-def _create() -> Node:
-    """Create the node of this process's `base`: the joint plans, or a motion on its feet."""
-    if startup_base(NODE_NAME) == 'floating':
-        return FloatingPlannerNode()
-    return TrajectoryPlannerNode()
-
-
 def main(args: list[str] | None = None) -> int:
-    """Run the planner until Ctrl-C or SIGTERM."""
-    return run_node(_create, NODE_NAME, args)
+    """Run the planner of this process's `base` until Ctrl-C or SIGTERM."""
+    return run_node(TrajectoryPlannerNode, NODE_NAME, args,
+                    floating='biped_control.ros.floating.planner_node:FloatingPlannerNode')
 
 
 if __name__ == '__main__':

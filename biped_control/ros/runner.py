@@ -2,14 +2,15 @@
 The body of every node's `main`: one way to start, spin and stop a node process.
 
 :func:`run_node` sets up the process (the package's Fast DDS profile, rclpy without its signal
-handlers, the graceful stop of :mod:`biped_control.ros.graceful_stop`), resolves the node's
-parameters itself (:mod:`biped_control.ros.param_sources`), reports a bad parameter in one line
+handlers, the graceful stop of :mod:`biped_control.process.graceful_stop`), resolves the node's
+parameters itself (:mod:`biped_control.params.sources`), reports a bad parameter in one line
 (exit 2), and on Ctrl-C or SIGTERM stops the node's own threads, waits
 for its readers to acknowledge what it published, and destroys it.
 """
 
 from __future__ import annotations
 
+import importlib
 import sys
 import time
 from typing import Any, Callable
@@ -21,13 +22,13 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from biped_control.cli.support import EXIT_OK, EXIT_USAGE
+from biped_control.contracts.exit_codes import EXIT_OK, EXIT_USAGE
 from biped_control.config import NODE_SECTIONS
-from biped_control.ros.dds_profile import use_package_dds_profile
-from biped_control.ros.graceful_stop import STOP
-from biped_control.ros.node_help import node_usage
-from biped_control.ros.param_sources import ParameterError, parse_command_line
-from biped_control.ros.parameters import use_command_line
+from biped_control.process.dds_profile import use_package_dds_profile
+from biped_control.process.graceful_stop import STOP
+from biped_control.params.usage import node_usage
+from biped_control.params.sources import ParameterError, parse_command_line
+from biped_control.ros.parameters import startup_base, use_command_line
 
 #: Longest wait of the main loop before it looks at the stop request [s].
 STOP_POLL = 0.1
@@ -41,19 +42,23 @@ def create_executor(context: Any = None) -> Executor:
 
 
 def run_node(factory: Callable[[], Node], node_name: str,
-             args: list[str] | None = None) -> int:
+             args: list[str] | None = None, floating: str | None = None) -> int:
     """
     Create the node and spin it until Ctrl-C or SIGTERM; the body of every node's `main`.
 
-    `node_name` is the node's kind. For the pipeline's nodes (a section of the parameter
-    file) ``--help`` prints the usage (every parameter with its unit, range and default) and
-    returns 0, and the parameters are resolved from the command line by
-    :mod:`biped_control.ros.param_sources` (rcl gets the rest of the ROS arguments); other
+    `node_name` is the node's kind. A pipeline node with a floating-base variant names it in
+    `floating` (``'module:Class'``): the base the node is started with (its `base` parameter,
+    :func:`biped_control.ros.parameters.startup_base`) chooses between `factory` and that
+    class, here and nowhere else; the floating class is imported only when chosen, so the
+    fixed base never loads the floating base's stack. For the pipeline's nodes (a section of the
+    parameter file) ``--help`` prints the usage (every parameter with its unit, range and default)
+    and returns 0, and the parameters are resolved from the command line by
+    :mod:`biped_control.params.sources` (rcl gets the rest of the ROS arguments); other
     nodes (the recorder) leave their parameters to rcl. A bad parameter, parameter file or
     ROS argument ends the process with status 2 and one line on stderr, without a traceback.
     On a stop request the node's own threads are stopped first (its ``stop_work()``, if it
     has one), then its publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
-    :mod:`biped_control.ros.graceful_stop`), so nothing it published is lost to a reader that
+    :mod:`biped_control.process.graceful_stop`), so nothing it published is lost to a reader that
     was still catching up.
     """
     argv = list(sys.argv if args is None else args)
@@ -73,7 +78,7 @@ def run_node(factory: Callable[[], Node], node_name: str,
     node = None
     try:
         rclpy.init(args=rcl_args, signal_handler_options=SignalHandlerOptions.NO)
-        node = factory()
+        node = _create(factory, node_name, floating)
         executor = create_executor()
         executor.add_node(node)
         while not STOP.is_set() and rclpy.ok():
@@ -94,6 +99,14 @@ def run_node(factory: Callable[[], Node], node_name: str,
         rclpy.try_shutdown()
         STOP.uninstall()
     return EXIT_OK
+
+
+def _create(factory: Callable[[], Node], node_name: str, floating: str | None) -> Node:
+    """Create the node of the process's base: `factory`'s, or the `floating` class."""
+    if floating is None or startup_base(node_name) != 'floating':
+        return factory()
+    module, _, name = floating.partition(':')
+    return getattr(importlib.import_module(module), name)()
 
 
 def _fatal(message: str) -> int:

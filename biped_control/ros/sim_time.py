@@ -15,8 +15,8 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from biped_control.ros.lockstep import NeverExecuted
-from biped_control.ros.stamps import header_stamp_ns
-from biped_control.ros.topics import JOINT_STATES
+from biped_control.bag.stamps import header_stamp_ns
+from biped_control.contracts.topics import JOINT_STATES
 
 
 class StateStampOnDemand:

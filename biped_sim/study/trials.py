@@ -7,7 +7,7 @@ were applied. The in-process engine is :func:`biped_sim.closed_loop.run_closed_l
 ``terms=False`` (the motion without the four-term split, the same bit for bit). The pipeline
 engine runs the real node set — planner, controller and plant as three processes in lockstep,
 with a recorder — through ``biped_launch --record``, with a ``ROS_DOMAIN_ID`` of the trial's
-own, and reads the bag back (:func:`biped_control.report.bag_analysis.read_run`), so a study can
+own, and reads the bag back (:func:`biped_control.bag.analysis.read_run`), so a study can
 check that the pipeline agrees with the in-process loop.
 
 :func:`run_trial` adds what a study needs around one run: the wall time, a timeout and the
@@ -147,7 +147,7 @@ def initial_state(spec: StudySpec, trial: Trial, q0: np.ndarray) -> np.ndarray |
 def closed_loop_metrics(spec: StudySpec, trial: Trial, _options: EngineOptions) -> dict:
     """Run the trial on the in-process closed loop; return its figures."""
     from biped_sim.closed_loop import run_closed_loop
-    from biped_sim.studies import quiet_mujoco
+    from biped_sim.study.discussion import quiet_mujoco
     config = trial_config(spec.config, trial)
     sweep = sampled_sweep(config.robot, config.planner)
     start = initial_state(spec, trial, sweep.sample(0.0)[0])
@@ -212,7 +212,7 @@ def pipeline_metrics(spec: StudySpec, trial: Trial, options: EngineOptions) -> d
     come from the bag's joint_states (q, and the applied torque as effort) and
     desired_joint_states (q_ref), matched by stamp.
     """
-    from biped_control.report.bag_analysis import read_run
+    from biped_control.bag.analysis import read_run
     if initial_error(trial) != 0.0:
         raise ValueError('initial_error: the pipeline starts on the plan')
     config = trial_config(spec.config, trial)

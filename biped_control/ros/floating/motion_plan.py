@@ -3,8 +3,8 @@ The `motion_reference` layout: a floating-base motion as a plan, and the motion 
 
 The planner publishes the motion the whole-body controller tracks as one
 std_msgs/Float64MultiArray (reliable, transient-local, like `joint_reference`). A motion of
-:mod:`biped_control.motions` is its start state (both soles flat on the ground) and the CoM's
-offset from the start CoM, a chain of the paper's rest-to-rest quintics (eqs. 11-15) with
+:mod:`biped_control.floating.motions` is its start state (both soles flat on the ground) and the
+CoM's offset from the start CoM, a chain of the paper's rest-to-rest quintics (eqs. 11-15) with
 holds between them; so the message carries exactly those numbers, and the controller
 rebuilds the quintics with the same constructor (:func:`biped_control.trajectory.quintic`)
 and samples them by the same rule. Its reference at every time is then bit for bit the
@@ -39,7 +39,7 @@ import numpy as np
 import pinocchio as pin
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from biped_control.motions import Motion, StartState
+from biped_control.floating.motions import Motion, StartState
 from biped_control.ros.messages import MessageError
 from biped_control.trajectory import quintic
 

@@ -17,7 +17,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 from tqdm import tqdm
 
-from biped_control.ros.topics import (
+from biped_control.contracts.topics import (
     DESIRED_JOINT_STATES, JOINT_REFERENCE, JOINT_STATES, TORQUE_TERMS)
 
 #: Topics a report needs, with their types.
@@ -182,10 +182,10 @@ def format_tracking_table(run: RecordedRun) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Print the tracking table of a bag: ``python -m biped_control.report.bag_analysis BAG``."""
+    """Print the tracking table of a bag: ``python -m biped_control.bag.analysis BAG``."""
     import argparse
 
-    parser = argparse.ArgumentParser(prog='python -m biped_control.report.bag_analysis',
+    parser = argparse.ArgumentParser(prog='python -m biped_control.bag.analysis',
                                      description='Tracking table of a recorded run.')
     parser.add_argument('bag', type=Path, help='bag directory written by bag_recorder')
     args = parser.parse_args(argv)

@@ -1,7 +1,7 @@
 """
 The floating base's messages and their conversions to and from numpy arrays.
 
-The layouts of :mod:`biped_control.ros.topics` (`base_state`, `imu`, `<leg>_foot_wrench`,
+The layouts of :mod:`biped_control.contracts.topics` (`base_state`, `imu`, `<leg>_foot_wrench`,
 `push`), free of rclpy like :mod:`biped_control.ros.messages`: the plant builds them from its
 arrays, the whole-body controller, recorders and tests read them back with the functions
 here. Conventions, all SI:
@@ -28,13 +28,8 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
+from biped_control.contracts.frames import PUSH_FRAMES, TORSO_FRAME, WORLD_FRAME
 from biped_control.ros.messages import MessageError, ns_from_time, time_from_ns
-
-#: The frames of the floating topics.
-WORLD_FRAME = 'world'
-TORSO_FRAME = 'torso'
-#: Frame ids a push may be given in (empty: world, as a quick ``topic pub`` leaves it).
-PUSH_FRAMES = (WORLD_FRAME, '')
 
 
 def _vector(name: str, values: object, size: int) -> np.ndarray:

@@ -7,11 +7,11 @@ Usage::
                    [--push-at T] [--video] [--find-push [--push-resolution N]]
                    [--params-file biped.yaml]
 
-MOTION is one of :data:`biped_control.motions.MOTION_NAMES`. DIR receives ``summary.json``,
-``floating.md`` and the figures of :mod:`biped_sim.floating_report`; ``--video`` adds
-``motion.mp4`` (offscreen MuJoCo, ``MUJOCO_GL=egl`` unless set; without an OpenGL context
+MOTION is one of :data:`biped_control.floating.motions.MOTION_NAMES`. DIR receives
+``summary.json``, ``floating.md`` and the figures of :mod:`biped_sim.floating.report`; ``--video``
+adds ``motion.mp4`` (offscreen MuJoCo, ``MUJOCO_GL=egl`` unless set; without an OpenGL context
 one line says so and the rest is written). ``--find-push`` bisects the largest push the
-standing robot survives forward and sideways (:mod:`biped_sim.push_recovery`), with its
+standing robot survives forward and sideways (:mod:`biped_sim.floating.push_recovery`), with its
 table, ``push_recovery.png`` and, with ``--video``, a video of each largest survived push.
 
 A fall is a result, not an error: it is written in ``summary.json`` and in the one line
@@ -24,19 +24,18 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
-from biped_control.cli.support import EXIT_OK, OneLineParser, UsageError, finite_float, run_tool
-from biped_control.config import BipedConfig, RobotDescription, load_config
-from biped_control.motions import MOTION_NAMES, MotionError, make_motion
-from biped_sim import floating_report as report
-from biped_sim.floating_loop import FloatingResult, Push, run_floating
-from biped_sim.push_recovery import (
-    DIRECTIONS, PUSH_DURATION, PUSH_START, RESOLUTION, PushBound, largest_survivable_push)
-from biped_sim.render import RenderUnavailable, gl_backend
+from biped_control.cli.support import OneLineParser, UsageError, finite_float, run_tool
+from biped_control.contracts.exit_codes import EXIT_OK
+from biped_control.config import load_config
+from biped_control.floating.motions import MOTION_NAMES, MotionError, make_motion
+from biped_sim.floating import report
+from biped_sim.floating.loop import Push, run_floating
+from biped_sim.floating.push_recovery import (
+    RESOLUTION, PushBound)
+from biped_sim.floating.run_outputs import find_pushes, outcome_line, write_videos
 
 PROG = 'biped_floating'
 DEFAULT_PUSH_AT = 1.0       # s, into the hold before the motion's first move ends
@@ -88,59 +87,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _log(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
-
-
-def find_pushes(description: RobotDescription, config: BipedConfig, resolution: float,
-                mass: float) -> tuple[dict[str, PushBound], dict[str, Any]]:
-    """Bisect each direction with a progress bar; return the bounds and their summaries."""
-    bounds, rows = {}, {}
-    _log(f'bisecting the largest push survived while standing ({PUSH_DURATION:g} s at '
-         f'the torso from t = {PUSH_START:g} s), forward and sideways, to {resolution:g} N')
-    bar = tqdm(unit='run', desc='push bisection', file=sys.stderr,
-               disable=not sys.stderr.isatty())
-    try:
-        for label, direction in DIRECTIONS.items():
-            def on_run(force: float, run: FloatingResult, label: str = label) -> None:
-                bar.set_postfix_str(f'{label} {force:.0f} N: '
-                                    f"{'upright' if run.fall is None else 'fell'}")
-                bar.update()
-            bounds[label] = largest_survivable_push(description, direction,
-                                                    resolution=resolution, config=config,
-                                                    on_run=on_run)
-            rows[label] = report.summarise_push(bounds[label], mass)
-    finally:
-        bar.close()
-    return bounds, rows
-
-
-def write_videos(out: Path, result: FloatingResult, config: BipedConfig, push: Push | None,
-                 bounds: dict[str, PushBound]) -> dict[str, Any]:
-    """Render the run's video (and each largest survived push's); say why if none."""
-    files = []
-    try:
-        _log(f'rendering {report.VIDEO_FILE} offscreen (MUJOCO_GL={gl_backend()})')
-        frames = report.write_floating_video(out / report.VIDEO_FILE, result, config,
-                                             push=push, progress=True)
-        files.append(report.VIDEO_FILE)
-        for label, bound in bounds.items():
-            name = report.PUSH_VIDEO_FILE.format(label)
-            report.write_floating_video(out / name, bound.survived_run, config,
-                                        push=_bound_push(bound), progress=True)
-            files.append(name)
-    except RenderUnavailable as err:
-        _log(f'no video: {err}')
-        return {'unavailable': str(err)}
-    return {'files': files, 'frames': frames, 'fps': report.DEFAULT_FPS,
-            'size_px': list(report.VIDEO_SIZE)}
-
-
-def _bound_push(bound: PushBound) -> Push:
-    return Push(force=bound.survived * bound.direction, start=PUSH_START,
-                duration=PUSH_DURATION)
-
-
 def _run(args: argparse.Namespace) -> int:
     config = load_config(args.params_file)
     description = report.floating_config(config).robot
@@ -173,18 +119,6 @@ def _run(args: argparse.Namespace) -> int:
     report.write_markdown(out / report.REPORT_FILE, summary)
     print(outcome_line(summary, out / report.REPORT_FILE))
     return EXIT_OK
-
-
-def outcome_line(summary: dict[str, Any], path: Path) -> str:
-    """Return the one line printed at the end: outcome and headline figures."""
-    outcome = 'upright' if summary['upright'] else f"FELL ({summary['fall']})"
-    margin = summary['min_zmp_margin_mm']
-    line = (f"{summary['motion']}: {outcome}; CoM error rms {summary['com_error_mm']['rms']:.3f}"
-            f" mm, min ZMP margin {'n/a' if margin is None else f'{margin:.2f}'} mm, max tilt "
-            f"{summary['max_tilt_deg']:.2f} deg")
-    for label, row in summary.get('push_recovery', {}).items():
-        line += f"; largest {label} push {row['largest_survived_N']:.0f} N"
-    return f'{line} -> {path}'
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,7 +3,7 @@ The largest push the standing floating biped survives, by bisection on the in-pr
 
 A push is a force at the torso for PUSH_DURATION s from PUSH_START (the soles have settled by
 then) in one horizontal direction; the robot survives it when the controller reports no fall
-within the watch time after the push starts (:func:`biped_sim.floating_loop.run_floating`,
+within the watch time after the push starts (:func:`biped_sim.floating.loop.run_floating`,
 the ``stand`` motion). The force is bracketed by doubling from FIRST_PUSH, then bisected down
 to a resolution. Runs are deterministic, so the runs at both ends of the final bracket are
 the ones kept: the largest survived and the smallest fatal push.
@@ -17,8 +17,8 @@ from typing import Callable
 import numpy as np
 
 from biped_control.config import BipedConfig, RobotDescription
-from biped_control.motions import make_motion
-from biped_sim.floating_loop import FloatingResult, Push, run_floating
+from biped_control.floating.motions import make_motion
+from biped_sim.floating.loop import FloatingResult, Push, run_floating
 
 PUSH_DURATION = 0.1     # s
 PUSH_START = 0.5        # s, after the soles settled

@@ -5,11 +5,11 @@ A floating state is four messages of one stamp, which the plant publishes at eve
 `base_state` (nav_msgs/Odometry), the two `<leg>_foot_wrench` (geometry_msgs/WrenchStamped)
 and, last, `joint_states`. DDS does not order topics, so :class:`StampMatcher` keeps what
 came per stamp until a stamp has all four. :class:`WholeBodyStep` then turns them into
-Pinocchio's (q, v) (:mod:`biped_control.free_joint` conventions: the Odometry twist, in the
-torso frame, is v[0:6]), runs :meth:`biped_control.wholebody.WholeBodyController.step` for
-the motion's reference at the stamp and fills the messages the node publishes, in this
+Pinocchio's (q, v) (:mod:`biped_control.floating.free_joint` conventions: the Odometry twist, in
+the torso frame, is v[0:6]), runs :meth:`biped_control.floating.wholebody.WholeBodyController.step`
+for the motion's reference at the stamp and fills the messages the node publishes, in this
 order: `effort_commands` (the ten torques, as on the fixed base), `torque_terms` (5 x 10,
-rows :data:`~biped_control.ros.topics.FLOATING_TERM_NAMES`), `zmp` (of the state's measured
+rows :data:`~biped_control.contracts.topics.FLOATING_TERM_NAMES`), `zmp` (of the state's measured
 foot wrenches) and `support_polygon` (the full soles of the feet in contact, from the
 controller's model at the state), all stamped with the state's stamp in frame `world`.
 """
@@ -27,13 +27,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import RobotDescription
-from biped_control.contact import MIN_NORMAL_FORCE, centre_of_pressure, support_polygon
-from biped_control.ros.floating_messages import WORLD_FRAME, base_state_arrays, wrench_arrays
+from biped_control.floating.contact import MIN_NORMAL_FORCE, centre_of_pressure, support_polygon
+from biped_control.contracts.frames import WORLD_FRAME
+from biped_control.ros.floating.messages import base_state_arrays, wrench_arrays
 from biped_control.ros.messages import (
     effort_command, joint_state_arrays, ns_from_time, time_from_ns, torque_terms_message)
-from biped_control.ros.topics import BASE_STATE, FOOT_WRENCHES
+from biped_control.contracts.topics import BASE_STATE, FOOT_WRENCHES
 from biped_control.structure import biped_structure, foot_structure
-from biped_control.wholebody import (
+from biped_control.floating.wholebody import (
     FootReference, StepReport, TaskReference, WholeBodyController, WholeBodySettings)
 
 #: The messages that come with each joint state, by topic.
@@ -88,7 +89,7 @@ def floating_state(odometry: Odometry, q_joints: np.ndarray, v_joints: np.ndarra
     Return Pinocchio's (q (17,), v (16,)) of a `base_state` and the joints' (10,) each.
 
     The Odometry's pose is q[:7] and its twist v[:6]
-    (:func:`~biped_control.ros.floating_messages.base_state_arrays`, which raises
+    (:func:`~biped_control.ros.floating.messages.base_state_arrays`, which raises
     MessageError on a wrong frame or a value that is not finite).
     """
     _, q_base, v_base = base_state_arrays(odometry)

@@ -7,7 +7,7 @@ Usage::
                  [--workspace [--samples N] [--seed S]] [--study] [--toe-force N]
                  [--animation] [--video] [--fps F]
 
-Also runnable as ``python -m biped_sim.report_cli``. BAG is a bag directory written by
+Also runnable as ``python -m biped_sim.cli.report``. BAG is a bag directory written by
 `bag_recorder`; at least one of BAG, ``--workspace`` and ``--study`` is needed. Output files
 are listed in :mod:`biped_control.report.build`. Exit codes: 0 done; 1 the bag or another input
 is unusable or a file cannot be written (one line ``biped_report: error: ...``, no
@@ -17,14 +17,14 @@ context can be made it says so in one line and writes everything else (exit 0).
 
 A bag of a floating-base run (``base: floating`` in the run's parameters: its run info's
 overrides or its parameter file) gets the floating report instead
-(:mod:`biped_sim.floating_bag_report`): the ZMP path over the support polygon, CoM tracking,
+(:mod:`biped_sim.floating.bag_report`): the ZMP path over the support polygon, CoM tracking,
 contact forces, torso height and tilt, the fall or not, and with ``--video`` motion.mp4 of
 the robot on its feet; ``--study`` there is the largest push the standing robot survives,
 bisected in process (forward and sideways, with a video of each with ``--video``), and
 ``--workspace`` and ``--animation``, which apply to the fixed base, are said to and skipped.
 
 The tool lives in biped_sim, not with the report in biped_control, because ``--study`` runs
-the simulator (:func:`biped_sim.studies.run_discussion_study`) and ``--video`` renders the
+the simulator (:func:`biped_sim.study.discussion.run_discussion_study`) and ``--video`` renders the
 MJCF (:mod:`biped_sim.render`): this module is where the two packages meet, so that
 biped_control never imports biped_sim.
 """
@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
     bag_errors: tuple[type[BaseException], ...] = ()
     if args.bag is not None:
         try:
-            from biped_control.report.bag_analysis import BagError
+            from biped_control.bag.analysis import BagError
         except ImportError as err:   # reading a bag needs the rosbags reader
             raise _InputError(f'cannot read bags: {err}') from err
         bag_errors = (BagError,)
@@ -176,11 +176,11 @@ def _run_parameters(args: argparse.Namespace) -> tuple[BipedConfig, dict[str, An
 def _floating_report(args: argparse.Namespace, config: BipedConfig,
                      facts: dict[str, Any]) -> int:
     """Write the floating report of a floating-base bag (see the module's docstring)."""
-    from biped_control.report.bag_analysis import BagError
-    from biped_sim.floating_bag import read_floating_run
-    from biped_sim.floating_bag_report import build_floating_report
-    from biped_sim.floating_cli import outcome_line
-    from biped_sim.floating_report import PUSH_FIGURE
+    from biped_control.bag.analysis import BagError
+    from biped_sim.floating.bag import read_floating_run
+    from biped_sim.floating.bag_report import build_floating_report
+    from biped_sim.floating.run_outputs import outcome_line
+    from biped_sim.floating.report import PUSH_FIGURE
 
     skipped = tuple(flag for flag, asked in (('--workspace', args.workspace),
                                              ('--animation', args.animation),
@@ -227,7 +227,7 @@ def _motion_files(motion: dict[str, Any]) -> list[str]:
 def _study(config: BipedConfig) -> dict[str, Any]:
     """Run the study for `config` and return its section of the report."""
     # Imported here: MuJoCo and Pinocchio load only when a study runs, not for --help.
-    from biped_sim.studies import run_discussion_study
+    from biped_sim.study.discussion import run_discussion_study
     print('running the disturbance / mismatch / PID study and the gain search',
           file=sys.stderr, flush=True)
     return run_discussion_study(config)
@@ -235,7 +235,7 @@ def _study(config: BipedConfig) -> dict[str, Any]:
 
 def _gain_rule(config: BipedConfig) -> dict[str, Any]:
     """Measure the paper's gain rule for `config` and return its section of the report."""
-    from biped_sim.gain_rule import run_gain_rule
+    from biped_sim.study.gain_rule import run_gain_rule
     print('measuring the gain rule (sinusoids from 0.05 to 3 f_n)', file=sys.stderr,
           flush=True)
     return run_gain_rule(config)

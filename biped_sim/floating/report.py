@@ -1,7 +1,7 @@
 """
 The floating biped's run as a user looks at it: summary numbers, figures, markdown, video.
 
-:func:`summarise` turns a :class:`~biped_sim.floating_loop.FloatingResult` into the numbers of
+:func:`summarise` turns a :class:`~biped_sim.floating.loop.FloatingResult` into the numbers of
 ``summary.json`` (CoM tracking, ZMP margin, contact forces, tilt, fall, controller cost);
 the ``save_*`` functions draw the figures (matplotlib's Agg, no pyplot) and
 :func:`write_markdown` the report that shows them; :func:`write_floating_video` replays the
@@ -19,13 +19,13 @@ import numpy as np
 import pinocchio as pin
 
 from biped_control.config import LEGS, BipedConfig, RobotDescription
-from biped_control.contact import support_polygon
+from biped_control.floating.contact import support_polygon
 from biped_control.model import build_model
-from biped_control.motions import Motion
+from biped_control.floating.motions import Motion
 from biped_control.report.files import write_atomic
 from biped_control.report.motion_frames import DEFAULT_FPS, frame_times, states_shown
-from biped_sim.floating_loop import FloatingResult, Push
-from biped_sim.push_recovery import PUSH_DURATION, PUSH_START, PushBound, velocity_change
+from biped_sim.floating.loop import FloatingResult, Push
+from biped_sim.floating.push_recovery import PUSH_DURATION, PUSH_START, PushBound, velocity_change
 from biped_sim.render import (
     VIDEO_SIZE, MotionRenderer, floating_view, follow_shifts, write_video)
 
@@ -78,7 +78,7 @@ def summarise(result: FloatingResult, mass: float, push: Push | None = None
     measured normal force per foot and of both [N] from LOADED on, against the weight m g;
     the largest torso tilt [deg]; the controller's wall time per step [us] (median, 99th
     percentile) and the fraction of steps whose QP was solved, None where the result does not
-    hold them (NaN: a run read from a bag, :mod:`biped_sim.floating_bag`); the fall line and
+    hold them (NaN: a run read from a bag, :mod:`biped_sim.floating.bag`); the fall line and
     its time, or upright.
     """
     error = result.com_error

@@ -2,14 +2,14 @@
 A floating-base pipeline run read back from its bag, as the in-process loop's result.
 
 The pipeline's plant, whole-body controller and planner publish what the in-process loop
-(:func:`biped_sim.floating_loop.run_floating`) records in memory: :func:`read_floating_run`
-turns a bag of theirs into the same :class:`~biped_sim.floating_loop.FloatingResult`, so that
-one implementation of each figure and number (:mod:`biped_sim.floating_report`) serves both.
+(:func:`biped_sim.floating.loop.run_floating`) records in memory: :func:`read_floating_run`
+turns a bag of theirs into the same :class:`~biped_sim.floating.loop.FloatingResult`, so that
+one implementation of each figure and number (:mod:`biped_sim.floating.report`) serves both.
 One row per state of the plant (`joint_states` and `base_state` of one stamp, with both
 `<leg>_foot_wrench`), in stamp order:
 
 - base pose and twist from `base_state` (Pinocchio's free flyer number for number,
-  :mod:`biped_control.ros.floating_messages`), the joints from `joint_states` by name, so
+  :mod:`biped_control.ros.floating.messages`), the joints from `joint_states` by name, so
   MuJoCo's ``qpos`` of the state; tilt of the torso's z axis from the vertical;
 - the measured CoM and its velocity: Pinocchio's of that state (the floating model of
   :func:`biped_control.model.build_model`; the loop takes MuJoCo's of the same model);
@@ -19,13 +19,13 @@ One row per state of the plant (`joint_states` and `base_state` of one stamp, wi
 - ZMP and support polygon as the controller published them for the state (NaN where it
   published none); the margin is the ZMP's in that polygon;
 - CoM and torso height planned: the motion of the last `motion_reference` the planner
-  published (:func:`biped_control.ros.motion_plan.motion_from_message`, the controller's
+  published (:func:`biped_control.ros.floating.motion_plan.motion_from_message`, the controller's
   reading of it), sampled at the states' stamps;
 - applied joint torques: the `joint_states` efforts.
 
 What the bag cannot hold is marked, never guessed: the QP's planned wrenches and ZMP, its
 status and the controller's wall time per step are NaN (not recorded). A fall is found by
-the controller's own thresholds (:class:`biped_control.wholebody.WholeBodySettings`: tilt,
+the controller's own thresholds (:class:`biped_control.floating.wholebody.WholeBodySettings`: tilt,
 torso height against the plan; a run of unsolved QPs is not visible in a bag) and the
 result ends at its row, as the in-process loop's does. In a pipeline the wrenches of a row
 are those of the step that led to its state (the loop's row has those of the step after).
@@ -46,20 +46,20 @@ import numpy as np
 import pinocchio as pin
 
 from biped_control.config import LEGS, BipedConfig, RobotDescription
-from biped_control.contact import support_margin, support_polygon
-from biped_control.free_joint import quaternion_to_rotation
+from biped_control.floating.contact import support_margin, support_polygon
+from biped_control.floating.free_joint import quaternion_to_rotation
 from biped_control.model import build_model
-from biped_control.motions import Motion
-from biped_control.report.bag_analysis import BagError, read_topics
-from biped_control.ros.floating_messages import base_state_arrays, wrench_arrays
+from biped_control.floating.motions import Motion
+from biped_control.bag.analysis import BagError, read_topics
+from biped_control.ros.floating.messages import base_state_arrays, wrench_arrays
 from biped_control.ros.messages import MessageError
-from biped_control.ros.motion_plan import motion_from_message
-from biped_control.ros.topics import (
+from biped_control.ros.floating.motion_plan import motion_from_message
+from biped_control.contracts.topics import (
     BASE_STATE, FLOATING_TOPICS, FOOT_WRENCHES, JOINT_STATES, MOTION_REFERENCE, PUSH,
     SUPPORT_POLYGON, ZMP)
-from biped_control.wholebody import WholeBodySettings
-from biped_sim.floating_loop import FloatingResult
-from biped_sim.floating_plant import Push
+from biped_control.floating.wholebody import WholeBodySettings
+from biped_sim.floating.loop import FloatingResult
+from biped_sim.floating.plant import Push
 
 #: The topics a floating report needs (per-step ones and the plan), with their types.
 REQUIRED_TOPICS = {JOINT_STATES: 'sensor_msgs/msg/JointState',

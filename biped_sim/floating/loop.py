@@ -2,14 +2,14 @@
 The floating biped's closed loop without ROS: MuJoCo plant + whole-body QP + a motion.
 
 Per step k (the plant's timestep): the state of the plant
-(:class:`biped_sim.floating_plant.FloatingPlant`, the one the `mujoco_plant` node steps) at
+(:class:`biped_sim.floating.plant.FloatingPlant`, the one the `mujoco_plant` node steps) at
 t_k in Pinocchio's convention, the motion's task reference at t_k, the whole-body
 controller's QP, and its torques applied for one step — the order a lockstep pipeline runs
 in. Recorded per step: base pose, CoM (planned and
 actual), the contact wrenches MuJoCo measured (``mj_contactForce`` summed per foot, world
 axes), the ZMP of those and its margin inside the support polygon of the contact points,
 the planned wrenches and ZMP, the controller's cost. An optional push is a force at the
-torso for a while (:class:`~biped_sim.floating_plant.Push`, scheduled on the plant next to
+torso for a while (:class:`~biped_sim.floating.plant.Push`, scheduled on the plant next to
 the ``push_force`` of the plant settings). A fall ends the run early, reported in one line.
 """
 
@@ -24,11 +24,11 @@ import numpy as np
 from tqdm import tqdm
 
 from biped_control.config import BipedConfig, load_config
-from biped_control.contact import (
+from biped_control.floating.contact import (
     MIN_NORMAL_FORCE, support_margin, support_polygon, zero_moment_point)
-from biped_control.motions import Motion
-from biped_control.wholebody import WholeBodyController, WholeBodySettings
-from biped_sim.floating_plant import FloatingPlant, Push
+from biped_control.floating.motions import Motion
+from biped_control.floating.wholebody import WholeBodyController, WholeBodySettings
+from biped_sim.floating.plant import FloatingPlant, Push
 
 
 @dataclass(frozen=True)

@@ -1,11 +1,11 @@
 """
 `computed_torque_controller` on the floating base: whole-body inverse dynamics on ROS.
 
-A thin wrapper over :class:`biped_control.ros.wholebody_step.WholeBodyStep` (one ProxQP per
-state, :mod:`biped_control.wholebody`). Start-up follows the fixed-base node: it subscribes
-the motion (`motion_reference`, transient-local, :mod:`biped_control.ros.motion_plan`) and
-creates its per-step endpoints once a motion has come or `plan_timeout` (wall) has passed
-(then it holds the first state it gets where it stands).
+A thin wrapper over :class:`biped_control.ros.floating.controller_step.WholeBodyStep` (one ProxQP
+per state, :mod:`biped_control.floating.wholebody`). Start-up follows the fixed-base node: it
+subscribes the motion (`motion_reference`, transient-local,
+:mod:`biped_control.ros.floating.motion_plan`) and creates its per-step endpoints once a motion has
+come or `plan_timeout` (wall) has passed (then it holds the first state it gets where it stands).
 
 The wiring to the plant is the fixed-base node's
 (:class:`~biped_control.ros.controller_wiring.LockstepControllerNode`).
@@ -16,7 +16,7 @@ other three of its stamp, waiting up to :data:`SIDE_WAIT` (wall) for them. A sta
 lacking one is a throttled warning and gets no command (never a hang: the plant's own
 `command_timeout` behaviour takes over). For a complete state it publishes
 `effort_commands` first, then `torque_terms` (5 x 10, rows
-:data:`~biped_control.ros.topics.FLOATING_TERM_NAMES`), `zmp` and `support_polygon`, each
+:data:`~biped_control.contracts.topics.FLOATING_TERM_NAMES`), `zmp` and `support_polygon`, each
 with the state's stamp. A fall is one error line; the node keeps answering.
 
 As on the fixed base, only the plant's messages are taken (by their writers' GIDs,
@@ -38,15 +38,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control.ros.controller_wiring import LockstepControllerNode
-from biped_control.ros.graceful_stop import STOP
+from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import (
     EFFORT_COMMANDS, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError)
 from biped_control.ros.lockstep import POLL, NeverExecuted, stamps_are_sim_time
-from biped_control.ros.motion_plan import motion_from_message
+from biped_control.ros.floating.motion_plan import motion_from_message
 from biped_control.ros.parameters import declare_node_config, declare_robot
-from biped_control.ros.topics import (
+from biped_control.contracts.topics import (
     BASE_STATE, FOOT_WRENCHES, MOTION_REFERENCE, SUPPORT_POLYGON, ZMP)
-from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns
+from biped_control.ros.floating.controller_step import (
+    SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns)
 
 NODE_NAME = SECTION = 'computed_torque_controller'
 

@@ -3,7 +3,7 @@ The ``--help`` of the node executables: usage, every parameter from the schema, 
 
 Pure (no rclpy): the text is built from :mod:`biped_control.config` (description, unit, range
 of every field), the installed `biped.yaml` (the defaults) and the topic layouts of
-:mod:`biped_control.ros.topics`, so it cannot drift from what the node declares.
+:mod:`biped_control.contracts.topics`, so it cannot drift from what the node declares.
 """
 
 from __future__ import annotations
@@ -14,9 +14,9 @@ from typing import Any
 
 from biped_control.config import (
     NODE_SECTIONS, SHARED_SECTION, RobotDescription, default_config_path, read_parameter_file)
-from biped_control.ros.param_sources import describe_range
-from biped_control.ros import topics as t
-from biped_control.ros.topics import FLOATING_TERM_NAMES, TERM_NAMES, TORQUE_TERMS
+from biped_control.params.sources import describe_range
+from biped_control.contracts import topics as t
+from biped_control.contracts.topics import FLOATING_TERM_NAMES, TERM_NAMES, TORQUE_TERMS
 
 _WIDTH = 99
 _ROLES = {

@@ -3,8 +3,8 @@ The `mujoco_plant` node of ``base: floating``: the plant node over the floating 
 
 :class:`FloatingPlantNode` is :class:`biped_sim.plant_node.MujocoPlantNode` (the same
 lockstep machine, commands, services, `joint_states` and `/clock`) running a
-:class:`biped_sim.floating_plant.FloatingPlant`, and adds the floating topics of
-:mod:`biped_control.ros.topics`:
+:class:`biped_sim.floating.plant.FloatingPlant`, and adds the floating topics of
+:mod:`biped_control.contracts.topics`:
 
 - with every state, before its `joint_states` and with its stamp: `base_state`
   (nav_msgs/Odometry, the torso's pose and twist, sim ground truth), `imu`
@@ -17,8 +17,8 @@ lockstep machine, commands, services, `joint_states` and `/clock`) running a
   deterministic ``push_force`` schedule of the parameters is the plant's own.
 
 The start pose is the first knot of `joint_reference` stood on the ground
-(:func:`biped_control.motions.place_on_ground`); a plan whose first knot cannot stand on both
-soles is refused. Lockstep only: the whole-body controller's QP costs too large a share of a
+(:func:`biped_control.floating.motions.place_on_ground`); a plan whose first knot cannot stand on
+both soles is refused. Lockstep only: the whole-body controller's QP costs too large a share of a
 1 kHz step for realtime deadlines (bench/RESULTS.md section 8), so ``mode: realtime`` ends
 the node at start-up. A lone floating plant (no controller) applies zero torque and joint
 damping like the fixed one: the robot falls.
@@ -34,13 +34,13 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from biped_control.config import PlantConfig, RobotDescription
-from biped_control.motions import MotionError
-from biped_control.ros.floating_messages import (
+from biped_control.floating.motions import MotionError
+from biped_control.ros.floating.messages import (
     base_state_message, imu_message, push_force, wrench_message)
 from biped_control.ros.interface import (
     BASE_STATE, FOOT_WRENCHES, IMU, LOOP_PUB_QOS, PUSH, PUSH_QOS, MessageError)
 from biped_control.ros.parameters import ParameterError
-from biped_sim.floating_plant import FloatingPlant
+from biped_sim.floating.plant import FloatingPlant
 from biped_sim.plant_machine import Phase
 from biped_sim.plant_node import MujocoPlantNode
 

@@ -42,7 +42,7 @@ from rosbags.typesys import Stores, get_typestore
 from biped_control.bag import metadata as bag_metadata, reindex
 from biped_control.bag.mcap_file import McapFileWriter, finish_file
 from biped_control.bag.reorder import REORDER_WINDOW, LogTimeOrder
-from biped_control.ros.bag_types import register_type
+from biped_control.bag.message_types import register_type
 
 #: rosbag2 metadata version written (Jazzy's).
 BAG_VERSION = bag_metadata.BAG_VERSION

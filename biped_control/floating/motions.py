@@ -2,7 +2,7 @@
 Motions of the floating biped: task references for the whole-body controller over time.
 
 A motion is a start posture (joint angles, both soles flat on the ground) and a function of
-time giving the :class:`biped_control.wholebody.TaskReference`: CoM, torso orientation and
+time giving the :class:`biped_control.floating.wholebody.TaskReference`: CoM, torso orientation and
 height, contacts and swing-foot references, joint posture. Every CoM move is the paper's
 point-to-point quintic (eqs. 11-15, :func:`biped_control.trajectory.quintic`) applied to the
 body instead of the joints.
@@ -29,7 +29,7 @@ import pinocchio as pin
 from biped_control.config import LEGS, RobotDescription
 from biped_control.model import build_model
 from biped_control.trajectory import Quintic, quintic
-from biped_control.wholebody import FootReference, TaskReference
+from biped_control.floating.wholebody import FootReference, TaskReference
 
 #: Start postures [deg] of one leg (hip pitch, hip yaw, hip roll, knee, ankle), both legs alike.
 BENT_KNEES = (25.0, 0.0, 0.0, 40.0, -15.0)

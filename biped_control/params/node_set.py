@@ -6,7 +6,7 @@ cannot diverge: the same nodes, in the same order, each with the ROS arguments
 :func:`node_ros_arguments` gives for the same launch arguments (:data:`LAUNCH_ARGUMENTS`,
 ``name:=value`` on either command line). A launch argument that sets a parameter becomes a
 ``-p`` rule of the node it is for, after the parameter file, so it wins over every file
-(:mod:`biped_control.ros.param_sources`); left empty, the files decide. :func:`check_node_set`
+(:mod:`biped_control.params.sources`); left empty, the files decide. :func:`check_node_set`
 resolves and validates every node's parameters from those arguments without starting
 anything, as each node will.
 """
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
-from biped_control.ros.param_sources import (
+from biped_control.params.sources import (
     ParameterError, build_checked, check_ros_parameters, parse_command_line, resolve)
-from biped_control.ros.topics import FLOATING_TOPICS, JOINT_GOAL, PIPELINE_TOPICS, PUSH
+from biped_control.contracts.topics import FLOATING_TOPICS, JOINT_GOAL, PIPELINE_TOPICS, PUSH
 
 PACKAGE = 'biped_control'
 

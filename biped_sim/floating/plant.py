@@ -7,7 +7,7 @@ the ten joints, :meth:`FloatingPlant.step` clamps to ``joint_effort_limit``,
 :meth:`FloatingPlant.reset` takes ten joint angles) and what a floating robot adds: the base
 pose and twist, an IMU on the torso, the contact wrench under each foot, and pushes on the
 torso. There is no controller in here; the in-process loop
-(:func:`biped_sim.floating_loop.run_floating`) and the `mujoco_plant` node both step this
+(:func:`biped_sim.floating.loop.run_floating`) and the `mujoco_plant` node both step this
 class, so the floating physics and its measurements exist once.
 
 A step is MuJoCo's ``mj_step`` split in two: the plant keeps the first half (``mj_step1``:
@@ -27,8 +27,9 @@ import mujoco
 import numpy as np
 
 from biped_control.config import LEGS, PlantConfig, RobotDescription
-from biped_control.free_joint import FREE_NQ, FREE_NV, mujoco_to_pinocchio, pinocchio_to_mujoco
-from biped_control.motions import place_on_ground
+from biped_control.floating.free_joint import (
+    FREE_NQ, FREE_NV, mujoco_to_pinocchio, pinocchio_to_mujoco)
+from biped_control.floating.motions import place_on_ground
 from biped_sim.plant import disturbance_torque, effort_bounds, load_actuated_model
 
 
@@ -57,7 +58,7 @@ class Push:
 
 
 #: One contact point of the last step: force on the foot (3,) [N, world], zero moment (3,),
-#: the contact point (3,) [m, world]: the (force, moment, point) of biped_control.contact.
+#: the contact point (3,) [m, world]: the (force, moment, point) of biped_control.floating.contact.
 ContactPoint = tuple[np.ndarray, np.ndarray, np.ndarray]
 
 
@@ -112,8 +113,8 @@ class FloatingPlant:
         """
         Return Pinocchio's q (17,) standing on `joints` (10,) [rad]: soles on z = 0, x = y = 0.
 
-        :func:`biped_control.motions.place_on_ground`: raises MotionError unless both soles
-        are level and at one height in that posture.
+        :func:`biped_control.floating.motions.place_on_ground`: raises MotionError unless both
+        soles are level and at one height in that posture.
         """
         return place_on_ground(self.description, joints)
 

@@ -1,8 +1,8 @@
 """
 The report of a floating-base pipeline run from its bag: `biped_report` on ``base: floating``.
 
-The bag is read into the in-process loop's result (:mod:`biped_sim.floating_bag`), and the
-figures, numbers and markdown are :mod:`biped_sim.floating_report`'s, the ones
+The bag is read into the in-process loop's result (:mod:`biped_sim.floating.bag`), and the
+figures, numbers and markdown are :mod:`biped_sim.floating.report`'s, the ones
 `biped_floating` writes: the ZMP path over the support polygon with its smallest margin,
 the CoM planned against measured, the contact forces against m g, the torso's height and
 tilt, the fall or not, and ``motion.mp4`` of the robot on its feet. Written into OUT as
@@ -10,7 +10,7 @@ tilt, the fall or not, and ``motion.mp4`` of the robot on its feet. Written into
 sections (the paper's figs. 8-12 and the joint tracking, the workspace, the disturbance
 study, the browser player) describe the legs hanging from a fixed torso and are not made;
 the report says so. The push study is the largest push the standing robot survives, bisected
-on the in-process loop with the run's parameters (:mod:`biped_sim.push_recovery`).
+on the in-process loop with the run's parameters (:mod:`biped_sim.floating.push_recovery`).
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ from typing import Any, Callable
 
 from biped_control.config import BipedConfig
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
-from biped_control.ros.topics import PUSH
-from biped_sim import floating_report as report
-from biped_sim.floating_bag import FloatingRecording
-from biped_sim.floating_cli import find_pushes, write_videos
-from biped_sim.push_recovery import RESOLUTION, PushBound
+from biped_control.contracts.topics import PUSH
+from biped_sim.floating import report
+from biped_sim.floating.bag import FloatingRecording
+from biped_sim.floating.run_outputs import find_pushes, write_videos
+from biped_sim.floating.push_recovery import RESOLUTION, PushBound
 
 #: Marks the summary.json of a floating run (the fixed-base report does not merge it).
 SUMMARY_SCHEMA = 'biped_report/floating/1'

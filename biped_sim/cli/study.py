@@ -26,7 +26,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from biped_control.cli.support import EXIT_OK, OneLineParser, UsageError, run_tool
+from biped_control.cli.support import OneLineParser, UsageError, run_tool
+from biped_control.contracts.exit_codes import EXIT_OK
 
 PROG = 'biped_study'
 STUDY_JSON = 'study.json'

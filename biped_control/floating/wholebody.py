@@ -33,7 +33,7 @@ import pinocchio as pin
 import proxsuite
 
 from biped_control.config import LEGS, RobotDescription
-from biped_control.contact import MIN_NORMAL_FORCE, centre_of_pressure
+from biped_control.floating.contact import MIN_NORMAL_FORCE, centre_of_pressure
 from biped_control.model import build_model
 from biped_control.structure import biped_structure, foot_structure
 

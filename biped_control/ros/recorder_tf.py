@@ -1,0 +1,128 @@
+"""
+The robot the recorder adds to a bag: /robot_description, /tf_static and /tf from states.
+
+The transforms robot_state_publisher would publish, derived from each recorded `joint_states`
+(and, on the floating base, `base_state`) with :mod:`biped_control.bag.tf_frames`, logged
+with the state they come from.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability
+from rosbags.interfaces import QosTime
+from sensor_msgs.msg import JointState
+
+from biped_control.config import RobotDescription
+from biped_control.contracts.topics import BASE_STATE
+from biped_control.ros import interface as ros_interface
+
+#: QoS robot_state_publisher offers on what the recorder derives from joint_states.
+_ZERO = QosTime(sec=0, nsec=0)
+_INFINITE = QosTime(sec=2147483647, nsec=4294967295)
+
+
+def _derived_qos(depth: int, durability: QosDurability) -> list[Qos]:
+    return [Qos(history=QosHistory.KEEP_LAST, depth=depth, reliability=QosReliability.RELIABLE,
+                durability=durability, deadline=_INFINITE, lifespan=_INFINITE,
+                liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_INFINITE,
+                avoid_ros_namespace_conventions=False)]
+
+
+TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'
+ROBOT_DESCRIPTION = 'robot_description'
+_DERIVED = {TF_TOPIC: ('tf2_msgs/msg/TFMessage', _derived_qos(100, QosDurability.VOLATILE)),
+            TF_STATIC_TOPIC: ('tf2_msgs/msg/TFMessage',
+                              _derived_qos(1, QosDurability.TRANSIENT_LOCAL)),
+            ROBOT_DESCRIPTION: ('std_msgs/msg/String',
+                                _derived_qos(1, QosDurability.TRANSIENT_LOCAL))}
+
+
+class RobotInBag:
+    """Turns batches of recorded joint states into /tf (and once /tf_static, the URDF)."""
+
+    def __init__(self, node: Node, description: RobotDescription, own_description: bool) -> None:
+        from biped_control.bag.tf_frames import RobotFrames, string_message
+        from biped_control.model import build_model
+        from biped_control.urdf import build_urdf
+
+        self.frames = RobotFrames(build_model(description))
+        self.urdf = string_message(build_urdf(description))
+        self.description_topic = node.resolve_topic_name(ROBOT_DESCRIPTION)
+        #: The floating base's `base_state` topic, whose poses give world -> torso (else None).
+        self.base_topic = (node.resolve_topic_name(BASE_STATE) if self.frames.floating
+                           else None)
+        #: False when `robot_description` is recorded from the graph instead.
+        self.own_description = own_description
+        self._columns: dict[tuple[str, ...], Any] = {}
+        self._started = False
+        self._logger = node.get_logger()
+
+    def topics(self) -> list[tuple[str, str, list[Qos]]]:
+        """(name, type, offered QoS) of the derived topics."""
+        topics = [(TF_TOPIC, *_DERIVED[TF_TOPIC]), (TF_STATIC_TOPIC, *_DERIVED[TF_STATIC_TOPIC])]
+        if self.own_description:
+            topics.append((self.description_topic, *_DERIVED[ROBOT_DESCRIPTION]))
+        return topics
+
+    def derive(self, batch: list[tuple[str, int, int, bytes]]
+               ) -> list[tuple[str, int, int, bytes]]:
+        """Derive the /tf (etc.) messages of a batch of joint states, logged with each state."""
+        import numpy as np
+
+        times, stamps_ns, rows = [], [], []
+        for _, received, published, data in batch:
+            msg = deserialize_message(data, JointState)
+            names = tuple(msg.name)
+            columns = self._columns.get(names)
+            if columns is None:
+                try:
+                    columns = self._columns[names] = self.frames.order(names)
+                except KeyError as err:
+                    self._logger.warn(f'no /tf for joint states: {err.args[0]}',
+                                      throttle_duration_sec=5.0)
+                    continue
+            if len(msg.position) != len(names):
+                continue
+            times.append((received, published))
+            stamps_ns.append(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+            rows.append(np.asarray(msg.position)[columns])
+        if not rows:
+            return []
+        out = []
+        if not self._started:
+            self._started = True
+            received, published = times[0]
+            out.append((TF_STATIC_TOPIC, received, published,
+                        self.frames.tf_static_message(stamps_ns[0])))
+            if self.own_description:
+                out.append((self.description_topic, received, published, self.urdf))
+        messages = self.frames.tf_messages(np.array(stamps_ns), np.array(rows))
+        out.extend((TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages))
+        return out
+
+    def derive_base(self, batch: list[tuple[str, int, int, bytes]]
+                    ) -> list[tuple[str, int, int, bytes]]:
+        """Derive the /tf world -> torso of a batch of base states, logged with each state."""
+        import numpy as np
+        from nav_msgs.msg import Odometry
+
+        from biped_control.ros.floating.messages import base_state_arrays
+
+        times, stamps_ns, poses = [], [], []
+        for _, received, published, data in batch:
+            try:
+                stamp, q_base, _ = base_state_arrays(deserialize_message(data, Odometry))
+            except ros_interface.MessageError as err:
+                self._logger.warn(f'no /tf for base state: {err}', throttle_duration_sec=5.0)
+                continue
+            times.append((received, published))
+            stamps_ns.append(stamp)
+            poses.append(q_base)
+        if not poses:
+            return []
+        messages = self.frames.base_tf_messages(np.array(stamps_ns), np.array(poses))
+        return [(TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages)]
