@@ -15,7 +15,7 @@ Two ways to dispatch the messages:
 - ``executor`` (the reference of benchmark 2): what a bare rclpy program does, a callback
   per message spun by rclpy's SingleThreadedExecutor;
 - ``pump``: the messages are taken directly from a prebuilt wait set
-  (:class:`biped_control.ros.lockstep.SubscriptionPump`), as the pipeline's nodes do on their
+  (:class:`biped_control.ros.pump.SubscriptionPump`), as the pipeline's nodes do on their
   per-step path: the transport's own limit in rclpy.
 
 The processes set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and a ``ROS_DOMAIN_ID`` of their
@@ -89,7 +89,7 @@ class _Role:
         self.pump = None
 
     def subscribe(self, msg_type: type, topic: str, callback) -> object:
-        from biped_control.ros.lockstep import POLL, SubscriptionPump
+        from biped_control.ros.pump import POLL, SubscriptionPump
         from biped_control.ros.interface import LOOP_QOS
         subscription = self.node.create_subscription(msg_type, topic, callback, LOOP_QOS)
         if self.dispatch in ('pump', 'poll'):

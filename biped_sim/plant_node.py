@@ -11,10 +11,10 @@ the machine to DDS:
 - `joint_states` (stamp t_k, effort = the torque applied during the step that led to this
   state, disturbance excluded) then `/clock`, both kept serialized and written in place;
 - `effort_commands`, of the matched controller only (by the writer's GID,
-  :class:`~biped_control.ros.lockstep.PeerMatch`; a foreign writer's commands are dropped
+  :class:`~biped_control.ros.peer_match.PeerMatch`; a foreign writer's commands are dropped
   with one warning naming it, so they neither step nor move the plant): in lockstep the
   executor dispatches a command and the callback takes the next ones itself for a short
-  burst (:mod:`biped_control.ros.lockstep`); in realtime a stepping thread waits for them
+  burst (:mod:`biped_control.ros.pump`); in realtime a stepping thread waits for them
   until each deadline. A killed controller is noticed one liveliness lease after its death;
 - `robot_description` (std_msgs/String, reliable + transient-local, as
   robot_state_publisher publishes it): the URDF of the simulated robot, once;
@@ -56,8 +56,9 @@ from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_QOS, MessageError, effort_values,
     plan_table)
-from biped_control.ros.lockstep import (
-    POLL, NeverExecuted, PeerMatch, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
+from biped_control.ros.peer_match import PeerMatch
+from biped_control.ros.pump import (
+    POLL, NeverExecuted, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.ros.parameters import declare_node_config, declare_robot, startup_base
 from biped_control.ros.runner import run_node

@@ -30,7 +30,8 @@ from biped_control import load_config
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_PUB_QOS,
     LOOP_QOS, effort_command, joint_state, ns_from_time)
-from biped_control.ros.lockstep import NeverExecuted, liveliness_topic
+from biped_control.ros.peer_match import liveliness_topic
+from biped_control.ros.pump import NeverExecuted
 from biped_control.ros.writer_take import WriterTake
 
 CONFIG = load_config()

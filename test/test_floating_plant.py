@@ -475,7 +475,7 @@ def test_node_publishes_the_floating_topics_and_takes_scheduled_and_topic_pushes
     assert match, log
     k_push = int(round(float(match.group(1)) / DT))
     # Sent before the answer to state 400; taken once the plant's command burst (at most
-    # lockstep.BURST of wall time) lets its executor run.
+    # pump.BURST of wall time) lets its executor run.
     assert 400 <= k_push < 460
     assert velocity[k_push + 1:, 1].max() > 0.02
     # Nothing else pushed: the in-process plant with both pushes gives every message.

@@ -9,14 +9,14 @@ then holds the posture of the first state it gets: gravity compensation + PD). F
 state it samples the plan at the state's stamp (sim time), computes the law and publishes
 `effort_commands` first, then `desired_joint_states` and `torque_terms`. The stamps are its
 sim time: its node clock does not follow `/clock`
-(:func:`~biped_control.ros.lockstep.stamps_are_sim_time`).
+(:func:`~biped_control.ros.pump.stamps_are_sim_time`).
 
 Per-step path: the executor dispatches a state, and the callback then keeps answering the
-next states itself for a short burst (:meth:`.lockstep.SubscriptionPump.burst`), so that the
+next states itself for a short burst (:meth:`.pump.SubscriptionPump.burst`), so that the
 executor's per-callback cost is paid once a burst instead of once a step. Only the plant's
 states are answered: they are taken with their writer's GID and a state from any other
 writer of `joint_states` (a fake plant) is dropped, its node named once in the log
-(:class:`~biped_control.ros.lockstep.PeerMatch`); a killed plant is noticed (and logged)
+(:class:`~biped_control.ros.peer_match.PeerMatch`); a killed plant is noticed (and logged)
 one liveliness lease after its death, and the plant started next is answered at once. This
 wiring to the plant, shared with the floating node, is
 :class:`~biped_control.ros.controller_wiring.LockstepControllerNode`.
@@ -57,7 +57,7 @@ from biped_control.robot import Robot
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
-from biped_control.ros.lockstep import POLL, NeverExecuted, stamps_are_sim_time
+from biped_control.ros.pump import POLL, NeverExecuted, stamps_are_sim_time
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot, startup_base)
 from biped_control.ros.runner import run_node

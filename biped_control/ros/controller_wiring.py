@@ -8,12 +8,12 @@ they are tied to the plant. :class:`LockstepControllerNode` is that tie, written
 - start-up (DESIGN.md's lockstep protocol): the per-step endpoints are created only once the
   node is ready, that is when a plan has arrived or `plan_timeout` (wall) has passed without
   one (0: at once);
-- the plant's states are taken through a :class:`~biped_control.ros.lockstep.SubscriptionPump`
-  with the plant as its peer (:class:`~biped_control.ros.lockstep.PeerMatch`, by the writers'
+- the plant's states are taken through a :class:`~biped_control.ros.pump.SubscriptionPump`
+  with the plant as its peer (:class:`~biped_control.ros.peer_match.PeerMatch`, by the writers'
   GIDs), so a fake plant is dropped and a killed one noticed one liveliness lease after its
   death; the plant's other per-step topics (the floating base's) are pumped with the same peer;
 - the executor dispatches a state and the node then answers the next ones itself for a short
-  burst (:meth:`~biped_control.ros.lockstep.SubscriptionPump.burst`);
+  burst (:meth:`~biped_control.ros.pump.SubscriptionPump.burst`);
 - before the first command to a (new) plant it waits until the plant's command reader matched;
 - a wall-clock timer warns when the states stop for longer than `state_timeout` and logs when
   they resume.
@@ -29,7 +29,8 @@ from rclpy.node import Node
 
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import JOINT_STATES
-from biped_control.ros.lockstep import PeerMatch, PumpDispatch, SubscriptionPump
+from biped_control.ros.peer_match import PeerMatch
+from biped_control.ros.pump import PumpDispatch, SubscriptionPump
 from biped_control.ros.throttle import LogThrottle
 
 _LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
@@ -140,7 +141,7 @@ class LockstepControllerNode(Node):
         plant would then hold for good, waiting for it. On a busy machine the matching can
         take more than half a second, hence the generous wait (it ends as soon as it matches).
         Another reader of the commands (`bag_recorder`) does not count: the process that sends
-        the states must be matched (see :class:`~biped_control.ros.lockstep.PeerMatch`).
+        the states must be matched (see :class:`~biped_control.ros.peer_match.PeerMatch`).
         """
         self._await_reader = False
         deadline = time.monotonic() + _READER_WAIT

@@ -45,7 +45,7 @@ LOOP_HISTORY = 5000
 #: protocol, per participant) and checks it at the reader's lease, so a killed plant or
 #: controller is reported not alive to its peer at most one lease after its death, where its
 #: endpoints would otherwise stay matched until its participant's lease (20 s) ends
-#: (:class:`~biped_control.ros.lockstep.PeerMatch`). On a quiet topic the lease costs nothing
+#: (:class:`~biped_control.ros.peer_match.PeerMatch`). On a quiet topic the lease costs nothing
 #: per step: a reader asking for a lease on the per-step topics would renew it on every
 #: sample, which costs the lockstep loop a large share of its rate (bench/RESULTS.md).
 LIVELINESS_LEASE = 0.75

@@ -42,7 +42,7 @@ from trajectory_msgs.msg import JointTrajectory
 from biped_control.config import RobotDescription
 from biped_control.control import check_plan
 from biped_control.motions import Motion, MotionError, make_motion
-from biped_control.ros.lockstep import stamps_are_sim_time
+from biped_control.ros.pump import stamps_are_sim_time
 from biped_control.ros.motion_plan import motion_message
 from biped_control.ros.throttle import LogThrottle
 from biped_control.ros.topics import MOTION_REFERENCE

@@ -36,7 +36,7 @@ FLUSH_TIMEOUT = 3.0
 
 
 def create_executor(context: Any = None) -> Executor:
-    """Create the executor that spins a node (the choice: :class:`.lockstep.SubscriptionPump`)."""
+    """Create the executor that spins a node (the choice: :class:`.pump.SubscriptionPump`)."""
     return SingleThreadedExecutor(context=context)
 
 

@@ -14,7 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from biped_control.ros.lockstep import NeverExecuted
+from biped_control.ros.pump import NeverExecuted
 from biped_control.ros.stamps import header_stamp_ns
 from biped_control.ros.topics import JOINT_STATES
 

@@ -47,7 +47,7 @@ SUPPORT_POLYGON = 'support_polygon'
 MOTION_REFERENCE = 'motion_reference'
 #: The last name of the lockstep peers' liveliness topics: each side holds a lease on
 #: `<its per-step writer's topic>/lockstep_liveliness` and reads its peer's; nothing is
-#: published there (:func:`biped_control.ros.lockstep.liveliness_topic`).
+#: published there (:func:`biped_control.ros.peer_match.liveliness_topic`).
 LIVELINESS = 'lockstep_liveliness'
 
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,

@@ -20,7 +20,7 @@ lacking one is a throttled warning and gets no command (never a hang: the plant'
 with the state's stamp. A fall is one error line; the node keeps answering.
 
 As on the fixed base, only the plant's messages are taken (by their writers' GIDs,
-:class:`~biped_control.ros.lockstep.PeerMatch`), a dead plant is noticed one liveliness lease
+:class:`~biped_control.ros.peer_match.PeerMatch`), a dead plant is noticed one liveliness lease
 after its death, and the next plant is answered at once. There is no re-engagement blend:
 a plant that starts again (its stamps go back, or another plant became the peer) gets a
 fresh controller, as in a new run, so identical lockstep runs give identical commands.
@@ -41,7 +41,7 @@ from biped_control.ros.controller_wiring import LockstepControllerNode
 from biped_control.ros.graceful_stop import STOP
 from biped_control.ros.interface import (
     EFFORT_COMMANDS, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError)
-from biped_control.ros.lockstep import POLL, NeverExecuted, stamps_are_sim_time
+from biped_control.ros.pump import POLL, NeverExecuted, stamps_are_sim_time
 from biped_control.ros.motion_plan import motion_from_message
 from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.ros.topics import (

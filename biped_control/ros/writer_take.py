@@ -4,7 +4,7 @@ Take a subscription's next message as bytes together with the GID of the writer 
 rmw hands every taken message over with its `rmw_message_info_t`, whose `publisher_gid`
 names the DDS writer; rclpy 7.1 (Jazzy) keeps the timestamps and sequence numbers of it but
 drops the GID, and so does every callback it dispatches. To obey only the lockstep peer
-(:class:`biped_control.ros.lockstep.PeerMatch`), the plant and the controller take their
+(:class:`biped_control.ros.peer_match.PeerMatch`), the plant and the controller take their
 per-step messages through rcl itself, ``rcl_take_serialized_message`` on the subscription's
 own handle, loaded with ctypes from the same `librcl` that rclpy uses. The GID has the bytes
 the ROS graph reports as a writer's ``endpoint_gid``.
