@@ -40,7 +40,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from biped_control.control import check_plan
-from biped_control.ros.lockstep import stamps_are_sim_time
+from biped_control.ros.pump import stamps_are_sim_time
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot)
 from biped_control.plan_requests import (
