@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import bisect
 import math
-from typing import Protocol, runtime_checkable, Sequence
+from typing import NamedTuple, Protocol, runtime_checkable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -661,6 +661,89 @@ def _check_times(trajectory: Trajectory, dt: float) -> np.ndarray:
     return np.unique(np.concatenate(parts))
 
 
+def _position_limits(lower: ArrayLike, upper: ArrayLike,
+                     n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return the position limits as arrays (n,); refuse a wrong shape, NaN or lower > upper."""
+    low = np.array(lower, dtype=float)
+    high = np.array(upper, dtype=float)
+    for name, limit in (('lower', low), ('upper', high)):
+        if limit.shape != (n,):
+            raise ValueError(f'{name}: expected shape ({n},), got {limit.shape}')
+        if np.isnan(limit).any():
+            raise ValueError(f'{name}[{np.flatnonzero(np.isnan(limit))[0]}] is NaN')
+    crossed = np.flatnonzero(low > high)
+    if crossed.size:
+        i = crossed[0]
+        raise ValueError(f'lower[{i}] = {low[i]} is above upper[{i}] = {high[i]}')
+    return low, high
+
+
+def _joint_names(joint_names: Sequence[str] | None, n: int) -> list[str] | None:
+    """Return the n joint names as strings, or None when none were given."""
+    if joint_names is None:
+        return None
+    names = [str(name) for name in joint_names]
+    if len(names) != n:
+        raise ValueError(f'joint_names: expected {n} names, got {len(names)}')
+    return names
+
+
+class _LimitTest(NamedTuple):
+    """One limit test of a batch of samples: which of them violate which limit."""
+
+    quantity: str           # 'position', 'velocity' or 'acceleration'
+    values: np.ndarray      # (samples, n) the sampled quantity
+    mask: np.ndarray        # (samples, n) True where it violates the limit
+    limits: np.ndarray      # (n,) the limit per joint
+    words: str              # how the message says it is violated
+    unit: str               # 'rad', 'rad/s' or 'rad/s^2'
+
+
+def _limit_tests(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, low: np.ndarray,
+                 high: np.ndarray, v_max: np.ndarray | None,
+                 a_max: np.ndarray | None) -> list[_LimitTest]:
+    """Return the tests of a batch of samples, in the order that breaks ties between them."""
+    tol = LIMIT_TOLERANCE
+    tests = [_LimitTest('position', q, q > high + tol, high, 'above upper limit', 'rad'),
+             _LimitTest('position', q, q < low - tol, low, 'below lower limit', 'rad')]
+    if v_max is not None:
+        tests.append(_LimitTest('velocity', qd, np.abs(qd) > v_max + tol, v_max,
+                                'exceeds limit', 'rad/s'))
+    if a_max is not None:
+        tests.append(_LimitTest('acceleration', qdd, np.abs(qdd) > a_max + tol, a_max,
+                                'exceeds limit', 'rad/s^2'))
+    return tests
+
+
+def _first_violation(tests: Sequence[_LimitTest]) -> tuple[int, int, int] | None:
+    """Return (sample row, test index, joint) of the earliest violation, or None."""
+    first = None
+    for order, test in enumerate(tests):
+        rows = np.flatnonzero(test.mask.any(axis=1))
+        if rows.size:
+            row = int(rows[0])
+            candidate = (row, order, int(np.flatnonzero(test.mask[row])[0]))
+            first = candidate if first is None else min(first, candidate)
+    return first
+
+
+def _limit_error(test: _LimitTest, row: int, joint: int, time: float,
+                 joint_names: list[str] | None) -> TrajectoryLimitError:
+    """Return the error of `joint` violating `test` at sample `row`, at `time` [s]."""
+    value, limit = float(test.values[row, joint]), float(test.limits[joint])
+    if test.quantity == 'position':
+        excess, scope = abs(value - limit), ''
+    else:
+        excess, scope = abs(value) - limit, ' in magnitude'
+    name = joint_names[joint] if joint_names is not None else f'joint[{joint}]'
+    unit = test.unit
+    message = (f'{name} at t={time:.3f} s: {test.quantity} {value:.4f} {unit} {test.words} '
+               f'{limit:.4f} {unit}{scope} (by {excess:.3g} {unit})')
+    return TrajectoryLimitError(
+        message, joint=joint, joint_name=None if joint_names is None else name,
+        time=time, quantity=test.quantity, value=value, limit=limit)
+
+
 def check_limits(trajectory: Trajectory, lower: ArrayLike, upper: ArrayLike, *,
                  velocity_limit: float | ArrayLike | None = None,
                  acceleration_limit: float | ArrayLike | None = None,
@@ -699,58 +782,16 @@ def check_limits(trajectory: Trajectory, lower: ArrayLike, upper: ArrayLike, *,
 
     """
     n = int(trajectory.n_joints)
-    low = np.array(lower, dtype=float)
-    high = np.array(upper, dtype=float)
-    for name, limit in (('lower', low), ('upper', high)):
-        if limit.shape != (n,):
-            raise ValueError(f'{name}: expected shape ({n},), got {limit.shape}')
-        if np.isnan(limit).any():
-            raise ValueError(f'{name}[{np.flatnonzero(np.isnan(limit))[0]}] is NaN')
-    crossed = np.flatnonzero(low > high)
-    if crossed.size:
-        i = crossed[0]
-        raise ValueError(f'lower[{i}] = {low[i]} is above upper[{i}] = {high[i]}')
+    low, high = _position_limits(lower, upper, n)
     v_max = _magnitude_limit('velocity_limit', velocity_limit, n)
     a_max = _magnitude_limit('acceleration_limit', acceleration_limit, n)
-    if joint_names is not None:
-        joint_names = [str(name) for name in joint_names]
-        if len(joint_names) != n:
-            raise ValueError(f'joint_names: expected {n} names, got {len(joint_names)}')
-    step = _positive_duration('dt', dt)
-
-    times = _check_times(trajectory, step)
-    tol = LIMIT_TOLERANCE
+    names = _joint_names(joint_names, n)
+    times = _check_times(trajectory, _positive_duration('dt', dt))
     for begin in range(0, times.size, _CHECK_CHUNK):
         chunk = times[begin:begin + _CHECK_CHUNK]
         q, qd, qdd = trajectory.sample(chunk)
-        # Each test: (quantity, values, mask of violations, limit per joint, description).
-        tests = [('position', q, q > high + tol, high, 'above upper limit', 'rad'),
-                 ('position', q, q < low - tol, low, 'below lower limit', 'rad')]
-        if v_max is not None:
-            tests.append(('velocity', qd, np.abs(qd) > v_max + tol, v_max,
-                          'exceeds limit', 'rad/s'))
-        if a_max is not None:
-            tests.append(('acceleration', qdd, np.abs(qdd) > a_max + tol, a_max,
-                          'exceeds limit', 'rad/s^2'))
-        first = None  # (row, order, joint) of the earliest violation
-        for order, (_, _, mask, _, _, _) in enumerate(tests):
-            rows = np.flatnonzero(mask.any(axis=1))
-            if rows.size:
-                row = int(rows[0])
-                candidate = (row, order, int(np.flatnonzero(mask[row])[0]))
-                first = candidate if first is None else min(first, candidate)
-        if first is None:
-            continue
-        row, order, joint = first
-        quantity, values, _, limits, words, unit = tests[order]
-        value, limit, time = float(values[row, joint]), float(limits[joint]), float(chunk[row])
-        if quantity == 'position':
-            excess, scope = abs(value - limit), ''
-        else:
-            excess, scope = abs(value) - limit, ' in magnitude'
-        name = joint_names[joint] if joint_names is not None else f'joint[{joint}]'
-        message = (f'{name} at t={time:.3f} s: {quantity} {value:.4f} {unit} {words} '
-                   f'{limit:.4f} {unit}{scope} (by {excess:.3g} {unit})')
-        raise TrajectoryLimitError(
-            message, joint=joint, joint_name=None if joint_names is None else name,
-            time=time, quantity=quantity, value=value, limit=limit)
+        tests = _limit_tests(q, qd, qdd, low, high, v_max, a_max)
+        first = _first_violation(tests)
+        if first is not None:
+            row, order, joint = first
+            raise _limit_error(tests[order], row, joint, float(chunk[row]), names)
