@@ -91,12 +91,33 @@ class MujocoPlantNode(Node):
         super().__init__(NODE_NAME)
         description = declare_robot(self)
         self._config = config = declare_node_config(self, NODE_NAME)
+        plant = self._set_up_plant(description, config)
+        self._set_up_scheduling(config)
+        self._set_up_messages(description)
+        self._set_up_publishers(description, config)
+        self._set_up_inputs(realtime=config.mode == 'realtime')
+        self._set_up_timers(config)
+        self._set_up_machine(plant, config)
+        self._set_up_viewer(config)
+        self.get_logger().info(
+            f'{config.mode} mode, timestep {config.timestep:g} s, real_time_factor '
+            f'{config.real_time_factor:g}, plant_mass_scale {config.plant_mass_scale:g}, '
+            f'disturbance {"on" if np.any(config.disturbance_amplitude) else "off"}; '
+            f'waiting up to {config.controller_wait:g} s for a controller and a plan')
+
+    def _set_up_plant(self, description: RobotDescription, config: PlantConfig) -> MujocoPlant:
+        """Build the plant, with MuJoCo's warnings in the node's log; return it."""
         self._throttled = LogThrottle(self.get_logger(), THROTTLE)
         # MuJoCo's warnings (e.g. an unstable simulation) go to the node's log, not to stderr
         # and MUJOCO_LOG.TXT in the working directory.
         mujoco.set_mju_user_warning(self._on_mujoco_warning)
         plant = self._make_plant(description, config)
         stamps_are_sim_time(self, f'the plant publishes {self.resolve_topic_name(CLOCK)} itself')
+        self._n = len(plant.q)
+        return plant
+
+    def _set_up_scheduling(self, config: PlantConfig) -> None:
+        """Request real-time priority and CPU latency: realtime mode only (else say so)."""
         realtime = config.mode == 'realtime'
         if config.realtime_priority:
             if realtime:
@@ -111,12 +132,14 @@ class MujocoPlantNode(Node):
             else:
                 self.get_logger().info('cpu_latency_us applies to realtime mode only: no '
                                        'request in lockstep')
-        self._n = len(plant.q)
-        self._spin = min(config.deadline_spin, config.timestep / config.real_time_factor)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
 
-        # The per-step messages, kept serialized: a step writes numbers into them and
-        # publishes their bytes (no conversion of a message object per publish).
+    def _set_up_messages(self, description: RobotDescription) -> None:
+        """
+        Make the per-step messages, kept serialized.
+
+        A step writes numbers into them and publishes their bytes (no conversion of a message
+        object per publish).
+        """
         self._clock_msg = SerializedMessage(ClockMsg(), stamp='clock')
         self._state_msg = SerializedMessage(joint_state_template(description.joint_names),
                                             JOINT_STATE_ARRAYS, stamp='header.stamp')
@@ -124,15 +147,23 @@ class MujocoPlantNode(Node):
         self._velocity = self._state_msg.arrays['velocity']
         self._effort = self._state_msg.arrays['effort']
 
+    def _set_up_publishers(self, description: RobotDescription, config: PlantConfig) -> None:
+        """Create the publishers; publish the URDF of the simulated robot (once)."""
         self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION,
                                                       ROBOT_DESCRIPTION_QOS)
         self._description_pub.publish(String(data=build_urdf(
             description.with_mass_scale(config.plant_mass_scale))))
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
-        # Commands are taken as bytes with their writer's GID, only the controller's kept.
-        # Lockstep: the executor dispatches one (PumpDispatch), and the callback takes the
-        # next ones itself. Realtime: only the stepping thread takes them (_run_realtime).
+
+    def _set_up_inputs(self, *, realtime: bool) -> None:
+        """
+        Subscribe to the controller's commands and the plans; create the services.
+
+        Commands are taken as bytes with their writer's GID, only the controller's kept.
+        Lockstep: the executor dispatches one (PumpDispatch), and the callback takes the next
+        ones itself. Realtime: only the stepping thread takes them (_run_realtime).
+        """
         self._command_sub = self.create_subscription(
             Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS, raw=True,
             callback_group=NeverExecuted())
@@ -143,6 +174,10 @@ class MujocoPlantNode(Node):
         self.create_subscription(Float64MultiArray, JOINT_REFERENCE, self._on_plan, PLAN_QOS)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self.create_service(SetBool, '~/pause', self._on_pause)
+
+    def _set_up_timers(self, config: PlantConfig) -> None:
+        """Create the start-up, watchdog, lone-plant and real-time factor timers (steady)."""
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._startup_timer = self.create_timer(_STARTUP_POLL, self._on_startup_tick,
                                                 clock=steady)
         self._watchdog = self.create_timer(config.command_timeout, self._on_watchdog,
@@ -152,20 +187,21 @@ class MujocoPlantNode(Node):
             clock=steady, autostart=False)
         self.create_timer(_RTF_LOG_PERIOD, self._log_rtf, clock=steady)
 
+    def _set_up_machine(self, plant: MujocoPlant, config: PlantConfig) -> None:
+        """Create the plant machine and what the realtime stepping thread needs."""
         # The machine's calls come from the executor and, in realtime, the stepping thread.
         self._lock = threading.Lock()
         self._machine = PlantMachine(plant, config, self, self.get_logger(), self._controller)
+        self._spin = min(config.deadline_spin, config.timestep / config.real_time_factor)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+
+    def _set_up_viewer(self, config: PlantConfig) -> None:
+        """Open the MuJoCo viewer if asked (``viewer``) and a display is there."""
         self._viewer = None
         self._viewer_wall = -math.inf
         if config.viewer:
             self._open_viewer()
-        self.get_logger().info(
-            f'{config.mode} mode, timestep {config.timestep:g} s, real_time_factor '
-            f'{config.real_time_factor:g}, plant_mass_scale {config.plant_mass_scale:g}, '
-            f'disturbance {"on" if np.any(config.disturbance_amplitude) else "off"}; '
-            f'waiting up to {config.controller_wait:g} s for a controller and a plan')
 
     def _make_plant(self, description: RobotDescription, config: PlantConfig) -> MujocoPlant:
         """Return the plant this node runs (before anything else is set up or logged)."""
