@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import os
 import shutil
@@ -42,11 +43,19 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any, Sequence, TYPE_CHECKING
 
 import common
 
+if TYPE_CHECKING:   # the study's modules load only after the arguments are parsed
+    from biped_sim.study.engine import RaySession
+    from biped_sim.study.spec import StudySpec, Trial
+    from biped_sim.study.trials import EngineOptions
+
 GOAL = 1.8                   # Ray on 2 CPUs over one core's plain loop, trials/s
 WORKERS = 2
+_RAY = 'Ray, 2 CPUs'          # the candidate's label
+_LOOP = 'plain loop, 1 core'  # the limit's label
 BIG_STUDY = 10_000           # trials of the study that must finish within 10 minutes
 BIG_STUDY_LIMIT = 600.0      # s
 EMPTY_TRIALS = 2000          # trials that do nothing, for the per-trial overhead
@@ -121,168 +130,261 @@ def _no_work(_spec, _trial, _options) -> dict:
     return {}
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run benchmark 9 and print its figures and ratio."""
-    args = common.parse_args(__doc__.strip().splitlines()[0], _add_arguments, argv)
-    common.set_clock('wall')       # the candidate works on two cores: elapsed time is the figure
-    common.print_header('Benchmark 9: parameter studies on Ray (biped_study)', args)
-    os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
-    from biped_control.scenarios import paper_sweep
-    from biped_sim.closed_loop import run_closed_loop
-    from biped_sim.study.engine import batch_size, ray_session, run_trials
-    from biped_sim.study.spec import Trial, load_spec
-    from biped_sim.study.trials import EngineOptions, run_trial, trial_config
+@dataclasses.dataclass(frozen=True)
+class _Study:
+    """The trials the benchmark times, and how often."""
 
-    repeats = args.repeats or (1 if args.quick else 3)
-    count = args.trials or (24 if args.quick else 120)
+    spec: StudySpec              # paper_grid
+    big_spec: StudySpec          # the 10,000-trial study
+    trials: list[Trial]          # the timed trials of `spec`
+    options: EngineOptions
+    repeats: int
+
+
+@dataclasses.dataclass
+class _Runs:
+    """Runs of the study engine on one Ray session, each into a fresh output directory."""
+
+    study: _Study
+    session: RaySession
+    scratch: Path
+    count: int = 0
+
+    def time(self, spec: StudySpec, trials: Sequence[Trial], **extra: Any) -> float:
+        """Return the time [s] of one run of `trials` of `spec` on Ray (`extra`: run_trials)."""
+        from biped_sim.study.engine import run_trials
+        self.count += 1
+        out = self.scratch / f'run{self.count}'
+        out.mkdir()
+        return common.time_once(lambda: run_trials(
+            spec, out, trials, self.session, self.study.options, workers=WORKERS,
+            progress=False, **extra))
+
+
+@dataclasses.dataclass(frozen=True)
+class _Results:
+    """Every figure of the benchmark: times [s], rates [trials/s], per repeat where listed."""
+
+    started: float                    # Ray start-up
+    stopped: float                    # Ray shutdown
+    rates: dict[str, list[float]]     # {_RAY, _LOOP: trials/s}
+    one_task: float                   # engine overhead per trial, one task per trial
+    by_size: dict[int, list[float]]   # {study size: engine overhead per trial}
+    cpu: dict[str, list[float]]       # {'worker', 'plain': CPU time per trial}
+    samples: dict[str, list[float]]   # {how drawn: trials/s of the big study's sample}
+    big: float | None                 # the big study run in full
+    baseline: dict[str, list[float]]  # {'baseline', 'this tree': CPU time per trial}
+    setup: float                      # one trial's set-up
+
+    @property
+    def projected(self) -> float:
+        """The big study's time [s] projected from Ray's start-up and rate."""
+        return self.started + BIG_STUDY / common.median(self.rates[_RAY])
+
+
+def _parse_arguments(argv: list[str] | None) -> argparse.Namespace:
+    """Parse the command line; time on the wall clock (the candidate works on two cores)."""
+    args = common.parse_args(__doc__.strip().splitlines()[0], _add_arguments, argv)
+    common.set_clock('wall')
+    return args
+
+
+def _load_study(args: argparse.Namespace) -> _Study:
+    """Load the study and draw its timed trials; print what is timed."""
+    from biped_sim.study.engine import batch_size
+    from biped_sim.study.spec import load_spec
+    from biped_sim.study.trials import EngineOptions
     spec = load_spec(SPEC)
     big_spec = load_spec(SPEC, {'axes': BIG_AXES})
     assert len(big_spec.trials) == BIG_STUDY
     # At random: every k-th trial of an even k would be PD only (the grid alternates PD, PID).
-    trials = random_sample(spec.trials, count)
-    options = EngineOptions()
-    scratch = Path(tempfile.mkdtemp(prefix='bench_study'))
+    trials = random_sample(spec.trials, args.trials or (24 if args.quick else 120))
+    study = _Study(spec, big_spec, trials, EngineOptions(),
+                   args.repeats or (1 if args.quick else 3))
     print(f'trials: {len(trials)} of {SPEC.name} ({spec.duration:g} s of sim time each, '
-          f'batches of {batch_size(spec, len(trials), WORKERS)}); {repeats} interleaved '
+          f'batches of {batch_size(spec, len(trials), WORKERS)}); {study.repeats} interleaved '
           'repeats, medians')
+    return study
+
+
+def _ray_start_and_stop(scratch: Path) -> tuple[float, float]:
+    """Return the time [s] of starting a local 2-CPU Ray and of shutting it down."""
+    from biped_sim.study.engine import ray_session
+    start = time.perf_counter()
+    with ray_session(scratch / 'ray_start', workers=WORKERS):
+        started = time.perf_counter() - start
+        stop = time.perf_counter()
+    return started, time.perf_counter() - stop
+
+
+def _rates(runs: _Runs) -> dict[str, list[float]]:
+    """Return the trials per second on Ray and in a plain loop here, interleaved."""
+    from biped_sim.study.trials import run_trial
+    study = runs.study
+    spec, trials = study.spec, study.trials
+
+    def plain_loop() -> float:
+        return len(trials) / common.time_once(
+            lambda: [run_trial(spec, trial, study.options) for trial in trials])
+    return common.interleave({_RAY: lambda: len(trials) / runs.time(spec, trials),
+                              _LOOP: plain_loop}, study.repeats)
+
+
+def _one_task_overhead(runs: _Runs) -> float:
+    """Return the engine's cost per trial [s] of trials that do nothing, one task each."""
+    from biped_sim.study.spec import Trial
+    spec = runs.study.spec
+    empty_trials = [Trial(k, spec.trials[0].values, 0) for k in range(EMPTY_TRIALS)]
+    empty = dataclasses.replace(spec, trials=tuple(empty_trials), batch_size=1)
+    return runs.time(empty, empty_trials, metrics=_no_work) / EMPTY_TRIALS
+
+
+def _overhead_by_size(runs: _Runs, sizes: Sequence[int]) -> dict[int, list[float]]:
+    """Return the engine's cost per trial [s], 32 per task, against the study's size."""
+    big_spec = runs.study.big_spec
+    # A study of each size (its spec holds them all) of trials that do nothing.
+    sized = {size: dataclasses.replace(big_spec, trials=big_spec.trials[:size], batch_size=32)
+             for size in sizes}
+    return common.interleave(
+        {size: functools.partial(_overhead_per_trial, runs, spec)
+         for size, spec in sized.items()}, runs.study.repeats)
+
+
+def _overhead_per_trial(runs: _Runs, sized: StudySpec) -> float:
+    """Return the engine's cost per trial [s] of one run of all trials of `sized`, empty."""
+    return runs.time(sized, sized.trials, metrics=_no_work) / len(sized.trials)
+
+
+def _cpu_times(study: _Study) -> dict[str, list[float]]:
+    """
+    Return the CPU time per trial [s] in a Ray worker (two at once) and in this process.
+
+    That is the engine's cost where wall time also counts other processes holding the cores.
+    """
+    import ray
+    measure = ray.remote(num_cpus=1)(_cpu_per_trial)
+    spec, trials = study.spec, study.trials
+    half = len(trials) // 2
+    return common.interleave({
+        'worker': lambda: common.median(ray.get(
+            [measure.remote(spec, trials[:half]), measure.remote(spec, trials[half:])])),
+        'plain': lambda: _cpu_per_trial(spec, trials[:half])}, study.repeats, warmup=0)
+
+
+def _sample_rates(runs: _Runs, count: int) -> dict[str, list[float]]:
+    """Return the trials per second on Ray of `count` of the big study's trials, two draws."""
+    big_spec = runs.study.big_spec
+    # The same count of the big study's trials: at random, and every 10th (PD).
+    chosen = {'at random': random_sample(big_spec.trials, count),
+              'every 10th (all PD)': list(big_spec.trials[::10][:count])}
+    return common.interleave(
+        {label: functools.partial(_rate_of, runs, picked) for label, picked in chosen.items()},
+        runs.study.repeats, warmup=0)
+
+
+def _rate_of(runs: _Runs, picked: Sequence[Trial]) -> float:
+    """Return the trials per second of one run of `picked` of the big study on Ray."""
+    return len(picked) / runs.time(runs.study.big_spec, picked)
+
+
+def _baseline_cpu(study: _Study, source: Path) -> dict[str, list[float]]:
+    """Return the CPU time per trial [s] of the big study's trials in tree `source` and here."""
+    picked = random_sample(study.big_spec.trials, BASELINE_TRIALS, seed=1)
+    return common.interleave(
+        {'baseline': lambda: _plain_loop_in(source.resolve(), picked),
+         'this tree': lambda: _plain_loop_in(Path(common.REPO), picked)}, study.repeats,
+        warmup=0)
+
+
+def _setup_time(study: _Study) -> float:
+    """Return the time [s] of one trial's set-up: a one-step run (plant, controller models)."""
+    from biped_control.scenarios import paper_sweep
+    from biped_sim.closed_loop import run_closed_loop
+    from biped_sim.study.trials import trial_config
+    config = trial_config(study.spec.config, study.trials[0])
+    sweep = paper_sweep(config.robot, config.planner)
+    return common.median(common.time_once(
+        lambda: run_closed_loop(sweep, config.plant.timestep, config=config, terms=False))
+        for _ in range(5))
+
+
+def _measure(args: argparse.Namespace, study: _Study) -> _Results:
+    """Take every figure, in a scratch directory removed after."""
+    from biped_sim.study.engine import ray_session
+    scratch = Path(tempfile.mkdtemp(prefix='bench_study'))
     try:
-        start = time.perf_counter()
-        with ray_session(scratch / 'ray_start', workers=WORKERS):
-            started = time.perf_counter() - start
-            stop = time.perf_counter()
-        stopped = time.perf_counter() - stop
+        started, stopped = _ray_start_and_stop(scratch)
         with ray_session(scratch / 'study', workers=WORKERS) as session:
-            runs = [0]
-
-            def fresh() -> Path:
-                runs[0] += 1
-                out = scratch / f'run{runs[0]}'
-                out.mkdir()
-                return out
-
-            def candidate() -> float:
-                out = fresh()
-                return len(trials) / common.time_once(lambda: run_trials(
-                    spec, out, trials, session, options, workers=WORKERS, progress=False))
-
-            def plain_loop() -> float:
-                return len(trials) / common.time_once(
-                    lambda: [run_trial(spec, trial, options) for trial in trials])
-
-            figures = common.interleave({'Ray, 2 CPUs': candidate,
-                                         'plain loop, 1 core': plain_loop}, repeats)
-            empty_trials = [Trial(k, spec.trials[0].values, 0) for k in range(EMPTY_TRIALS)]
-            empty = dataclasses.replace(spec, trials=tuple(empty_trials), batch_size=1)
-            out = fresh()
-            one_task = common.time_once(lambda: run_trials(
-                empty, out, empty_trials, session, options, workers=WORKERS,
-                metrics=_no_work, progress=False)) / EMPTY_TRIALS
-
-            def overhead_at(size: int):
-                # A study of `size` trials (its spec holds them all) that do nothing.
-                sized = dataclasses.replace(big_spec, trials=big_spec.trials[:size],
-                                            batch_size=32)
-
-                def measure() -> float:
-                    out = fresh()
-                    return common.time_once(lambda: run_trials(
-                        sized, out, sized.trials, session, options, workers=WORKERS,
-                        metrics=_no_work, progress=False)) / size
-                return measure
-
-            by_size = common.interleave(
-                {size: overhead_at(size) for size in (QUICK_SIZES if args.quick else SIZES)},
-                repeats)
-            # CPU time per trial in a worker (two at once) and in this process: the engine's
-            # cost where wall time also counts other processes holding the cores.
-            import ray
-            measure = ray.remote(num_cpus=1)(_cpu_per_trial)
-            half = len(trials) // 2
-            cpu = common.interleave({
-                'worker': lambda: common.median(ray.get(
-                    [measure.remote(spec, trials[:half]), measure.remote(spec, trials[half:])])),
-                'plain': lambda: _cpu_per_trial(spec, trials[:half])}, repeats, warmup=0)
-            samples = {}
-            if args.sample:
-                # The same count of the big study's trials: at random, and every 10th (PD).
-                chosen = {'at random': random_sample(big_spec.trials, args.sample),
-                          'every 10th (all PD)': list(big_spec.trials[::10][:args.sample])}
-
-                def rate_of(picked):
-                    def measure() -> float:
-                        out = fresh()
-                        return len(picked) / common.time_once(lambda: run_trials(
-                            big_spec, out, picked, session, options, workers=WORKERS,
-                            progress=False))
-                    return measure
-
-                samples = common.interleave(
-                    {label: rate_of(picked) for label, picked in chosen.items()}, repeats,
-                    warmup=0)
-            big = None
-            if args.ten_thousand:
-                out = fresh()
-                big = common.time_once(lambda: run_trials(
-                    big_spec, out, big_spec.trials, session, options, workers=WORKERS,
-                    progress=False))
-        baseline = {}
-        if args.baseline is not None:
-            picked = random_sample(big_spec.trials, BASELINE_TRIALS, seed=1)
-            baseline = common.interleave(
-                {'baseline': lambda: _plain_loop_in(args.baseline.resolve(), picked),
-                 'this tree': lambda: _plain_loop_in(Path(common.REPO), picked)}, repeats,
-                warmup=0)
-        config = trial_config(spec.config, trials[0])
-        sweep = paper_sweep(config.robot, config.planner)
-        setup = common.median(common.time_once(
-            lambda: run_closed_loop(sweep, config.plant.timestep, config=config, terms=False))
-            for _ in range(5))
+            runs = _Runs(study, session, scratch)
+            rates = _rates(runs)
+            one_task = _one_task_overhead(runs)
+            by_size = _overhead_by_size(runs, QUICK_SIZES if args.quick else SIZES)
+            cpu = _cpu_times(study)
+            samples = _sample_rates(runs, args.sample) if args.sample else {}
+            big = (runs.time(study.big_spec, study.big_spec.trials) if args.ten_thousand
+                   else None)
+        baseline = {} if args.baseline is None else _baseline_cpu(study, args.baseline)
+        setup = _setup_time(study)
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+    return _Results(started, stopped, rates, one_task, by_size, cpu, samples, big, baseline,
+                    setup)
 
-    ray_rate = common.median(figures['Ray, 2 CPUs'])
-    loop_rate = common.median(figures['plain loop, 1 core'])
-    projected = started + BIG_STUDY / ray_rate
-    worker_cpu, plain_cpu = common.median(cpu['worker']), common.median(cpu['plain'])
+
+def _trial_rows(results: _Results) -> list[list[str]]:
+    """Return the table's rows of the trials' rates, costs and CPU times, and Ray's own."""
+    rates, cpu = results.rates, results.cpu
+    loop_rate = common.median(rates[_LOOP])
+    return [
+        ['Ray, 2 CPUs [trials/s]', f'{common.median(rates[_RAY]):.2f}',
+         common.spread(rates[_RAY], '.2f')],
+        ['limit: plain loop, one core [trials/s]', f'{loop_rate:.2f}',
+         common.spread(rates[_LOOP], '.2f')],
+        ['one trial in the plain loop [ms]', f'{1e3 / loop_rate:.1f}', ''],
+        ['  of which set-up: plant + controller models (one-step run) [ms]',
+         f'{1e3 * results.setup:.1f}', ''],
+        ['CPU time per trial in a Ray worker, two at once [ms]',
+         f'{1e3 * common.median(cpu["worker"]):.1f}',
+         common.spread([1e3 * x for x in cpu['worker']], '.1f')],
+        ['CPU time per trial in the plain loop [ms]', f'{1e3 * common.median(cpu["plain"]):.1f}',
+         common.spread([1e3 * x for x in cpu['plain']], '.1f')],
+        ['Ray start-up, local 2 CPUs, quiet (ray.init) [s]', f'{results.started:.2f}', ''],
+        ['Ray shutdown [s]', f'{results.stopped:.2f}', ''],
+        ['engine overhead per trial, one task per trial [ms]',
+         f'{1e3 * results.one_task:.3f}', ''],
+        *[[f'engine overhead per trial, 32 per task, a {size:,}-trial study [ms]',
+           f'{1e3 * common.median(values):.3f}', common.spread([1e3 * x for x in values], '.3f')]
+          for size, values in results.by_size.items()]]
+
+
+def _big_study_rows(results: _Results, args: argparse.Namespace) -> list[list[str]]:
+    """Return the table's rows of the 10,000-trial study and of the baseline tree."""
+    samples = results.samples
     # On two idle cores: two workers, each at its CPU time per trial.
-    idle_rate = WORKERS / worker_cpu
-    common.print_table(
-        ['figure', 'median', 'range over repeats'],
-        [['Ray, 2 CPUs [trials/s]', f'{ray_rate:.2f}',
-          common.spread(figures['Ray, 2 CPUs'], '.2f')],
-         ['limit: plain loop, one core [trials/s]', f'{loop_rate:.2f}',
-          common.spread(figures['plain loop, 1 core'], '.2f')],
-         ['one trial in the plain loop [ms]', f'{1e3 / loop_rate:.1f}', ''],
-         ['  of which set-up: plant + controller models (one-step run) [ms]',
-          f'{1e3 * setup:.1f}', ''],
-         ['CPU time per trial in a Ray worker, two at once [ms]', f'{1e3 * worker_cpu:.1f}',
-          common.spread([1e3 * x for x in cpu['worker']], '.1f')],
-         ['CPU time per trial in the plain loop [ms]', f'{1e3 * plain_cpu:.1f}',
-          common.spread([1e3 * x for x in cpu['plain']], '.1f')],
-         ['Ray start-up, local 2 CPUs, quiet (ray.init) [s]', f'{started:.2f}', ''],
-         ['Ray shutdown [s]', f'{stopped:.2f}', ''],
-         ['engine overhead per trial, one task per trial [ms]', f'{1e3 * one_task:.3f}', ''],
-         *[[f'engine overhead per trial, 32 per task, a {size:,}-trial study [ms]',
-            f'{1e3 * common.median(values):.3f}', common.spread([1e3 * x for x in values], '.3f')]
-           for size, values in by_size.items()],
-         *[[f'{BIG_STUDY:,}-trial study, {args.sample} of its trials {label} on Ray, 2 CPUs '
-            '[trials/s]', f'{common.median(values):.2f}', common.spread(values, '.2f')]
-           for label, values in samples.items()],
-         *[[f'{BIG_STUDY:,}-trial study projected from {args.sample} trials {label} [s]',
-            f'{started + BIG_STUDY / common.median(values):.0f}', '']
-           for label, values in samples.items()],
-         *[[f'plain loop, CPU time per trial of the big study, {label} [ms]',
-            f'{1e3 * common.median(values):.1f}', common.spread([1e3 * x for x in values], '.1f')]
-           for label, values in baseline.items()],
-         [f'{BIG_STUDY:,}-trial study, projected: start-up + trials / rate [s]',
-          f'{projected:.0f}', ''],
-         [f'{BIG_STUDY:,}-trial study on two idle cores: start-up + trials x CPU per trial / 2 '
-          '[s]', f'{started + BIG_STUDY / idle_rate:.0f}', ''],
-         *([[f'{BIG_STUDY:,}-trial study, run in full [s]', f'{big:.0f}', '']]
-           if big is not None else [])])
+    idle_rate = WORKERS / common.median(results.cpu['worker'])
+    return [
+        *[[f'{BIG_STUDY:,}-trial study, {args.sample} of its trials {label} on Ray, 2 CPUs '
+           '[trials/s]', f'{common.median(values):.2f}', common.spread(values, '.2f')]
+          for label, values in samples.items()],
+        *[[f'{BIG_STUDY:,}-trial study projected from {args.sample} trials {label} [s]',
+           f'{results.started + BIG_STUDY / common.median(values):.0f}', '']
+          for label, values in samples.items()],
+        *[[f'plain loop, CPU time per trial of the big study, {label} [ms]',
+           f'{1e3 * common.median(values):.1f}', common.spread([1e3 * x for x in values], '.1f')]
+          for label, values in results.baseline.items()],
+        [f'{BIG_STUDY:,}-trial study, projected: start-up + trials / rate [s]',
+         f'{results.projected:.0f}', ''],
+        [f'{BIG_STUDY:,}-trial study on two idle cores: start-up + trials x CPU per trial / 2 '
+         '[s]', f'{results.started + BIG_STUDY / idle_rate:.0f}', ''],
+        *([[f'{BIG_STUDY:,}-trial study, run in full [s]', f'{results.big:.0f}', '']]
+          if results.big is not None else [])]
+
+
+def _print_ratios(results: _Results, args: argparse.Namespace) -> None:
+    """Print the ratio lines: Ray over the plain loop, the baseline, the overhead's growth."""
+    rates, cpu, baseline, by_size = results.rates, results.cpu, results.baseline, results.by_size
     common.ratio_line('Ray 2 CPUs / plain loop 1 core (trials/s)',
-                      common.median(common.paired_ratios(figures['Ray, 2 CPUs'],
-                                                         figures['plain loop, 1 core'])),
+                      common.median(common.paired_ratios(rates[_RAY], rates[_LOOP])),
                       goal=GOAL, detail=f'wall clock, load average {os.getloadavg()[0]:.2f}')
     common.ratio_line('Ray 2 CPUs / plain loop 1 core on idle cores (trials/s)',
                       WORKERS * common.median(common.paired_ratios(cpu['plain'], cpu['worker'])),
@@ -296,16 +398,32 @@ def main(argv: list[str] | None = None) -> int:
     common.ratio_line(f'engine overhead per trial, {sizes[-1]:,} / {sizes[0]:,} trials',
                       common.median(common.paired_ratios(by_size[sizes[-1]], by_size[sizes[0]])),
                       detail='1.0: no cost that grows with the study')
-    if big is not None:
-        common.goal_line(f'{BIG_STUDY:,}-trial study (run)', big, BIG_STUDY_LIMIT, 's')
-    elif samples:
+
+
+def _print_goal(results: _Results, args: argparse.Namespace) -> None:
+    """Print the 10,000-trial study against its limit: run, projected from a sample, or not."""
+    if results.big is not None:
+        common.goal_line(f'{BIG_STUDY:,}-trial study (run)', results.big, BIG_STUDY_LIMIT, 's')
+    elif results.samples:
         common.goal_line(f'{BIG_STUDY:,}-trial study (projected from {args.sample} of its '
                          'trials at random)',
-                         started + BIG_STUDY / common.median(samples['at random']),
+                         results.started + BIG_STUDY / common.median(results.samples['at random']),
                          BIG_STUDY_LIMIT, 's')
     else:
-        common.goal_line(f'{BIG_STUDY:,}-trial study (projected)', projected, BIG_STUDY_LIMIT,
-                         's')
+        common.goal_line(f'{BIG_STUDY:,}-trial study (projected)', results.projected,
+                         BIG_STUDY_LIMIT, 's')
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run benchmark 9 and print its figures and ratio."""
+    args = _parse_arguments(argv)
+    common.print_header('Benchmark 9: parameter studies on Ray (biped_study)', args)
+    os.environ['RAY_USAGE_STATS_ENABLED'] = '0'
+    results = _measure(args, _load_study(args))
+    common.print_table(['figure', 'median', 'range over repeats'],
+                       _trial_rows(results) + _big_study_rows(results, args))
+    _print_ratios(results, args)
+    _print_goal(results, args)
     return 0
 
 
