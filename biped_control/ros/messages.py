@@ -65,7 +65,8 @@ def joint_state(names: list[str], stamp_ns: int, position: np.ndarray,
     return msg
 
 
-def _finite_vector(name: str, values: object, size: int) -> np.ndarray:
+def finite_vector(name: str, values: object, size: int) -> np.ndarray:
+    """Return `values` as a finite float vector of `size`, else raise MessageError naming it."""
     array = np.asarray(values, dtype=float)
     if array.shape != (size,):
         raise MessageError(f'{name}: expected {size} values, got {array.size}')
@@ -84,16 +85,16 @@ def joint_state_arrays(msg: JointState, names: tuple[str, ...]
     """
     n = len(names)
     if tuple(msg.name) == names:
-        q = _finite_vector('position', msg.position, n)
-        qd = _finite_vector('velocity', msg.velocity, n)
+        q = finite_vector('position', msg.position, n)
+        qd = finite_vector('velocity', msg.velocity, n)
     else:
         index = {name: i for i, name in enumerate(msg.name)}
         missing = [name for name in names if name not in index]
         if missing:
             raise MessageError(f"joint state lacks joint '{missing[0]}'")
         order = [index[name] for name in names]
-        position = _finite_vector('position', msg.position, len(msg.name))
-        velocity = _finite_vector('velocity', msg.velocity, len(msg.name))
+        position = finite_vector('position', msg.position, len(msg.name))
+        velocity = finite_vector('velocity', msg.velocity, len(msg.name))
         q, qd = position[order], velocity[order]
     return ns_from_time(msg.header.stamp), q, qd
 
@@ -125,7 +126,7 @@ def effort_command(tau: np.ndarray) -> Float64MultiArray:
 
 def effort_values(msg: Float64MultiArray, n_joints: int) -> np.ndarray:
     """Return the torques (n,) of an effort command; wrong length or NaN/Inf raise MessageError."""
-    return _finite_vector('effort command', msg.data, n_joints)
+    return finite_vector('effort command', msg.data, n_joints)
 
 
 def _matrix_message(values: np.ndarray, row_label: str, column_label: str

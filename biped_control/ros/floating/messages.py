@@ -29,17 +29,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from biped_control.contracts.frames import PUSH_FRAMES, TORSO_FRAME, WORLD_FRAME
-from biped_control.ros.messages import MessageError, ns_from_time, time_from_ns
-
-
-def _vector(name: str, values: object, size: int) -> np.ndarray:
-    """Return `values` as a finite float vector of `size`, else raise MessageError."""
-    array = np.asarray(values, dtype=float)
-    if array.shape != (size,):
-        raise MessageError(f'{name}: expected {size} values, got shape {array.shape}')
-    if not np.all(np.isfinite(array)):
-        raise MessageError(f'{name}: contains NaN or Inf')
-    return array
+from biped_control.ros.messages import MessageError, finite_vector, ns_from_time, time_from_ns
 
 
 def _xyz(msg: object) -> list[float]:
@@ -94,8 +84,8 @@ def base_state_arrays(msg: Odometry) -> tuple[int, np.ndarray, np.ndarray]:
     _frame('base_state', msg.header.frame_id, WORLD_FRAME)
     _frame('base_state child', msg.child_frame_id, TORSO_FRAME)
     pose, twist = msg.pose.pose, msg.twist.twist
-    q_base = _vector('base_state pose', _xyz(pose.position) + _xyzw(pose.orientation), 7)
-    v_base = _vector('base_state twist', _xyz(twist.linear) + _xyz(twist.angular), 6)
+    q_base = finite_vector('base_state pose', _xyz(pose.position) + _xyzw(pose.orientation), 7)
+    v_base = finite_vector('base_state twist', _xyz(twist.linear) + _xyz(twist.angular), 6)
     return ns_from_time(msg.header.stamp), q_base, v_base
 
 
@@ -127,9 +117,9 @@ def imu_arrays(msg: Imu) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """
     _frame('imu', msg.header.frame_id, TORSO_FRAME)
     return (ns_from_time(msg.header.stamp),
-            _vector('imu orientation', _xyzw(msg.orientation), 4),
-            _vector('imu angular_velocity', _xyz(msg.angular_velocity), 3),
-            _vector('imu linear_acceleration', _xyz(msg.linear_acceleration), 3))
+            finite_vector('imu orientation', _xyzw(msg.orientation), 4),
+            finite_vector('imu angular_velocity', _xyz(msg.angular_velocity), 3),
+            finite_vector('imu linear_acceleration', _xyz(msg.linear_acceleration), 3))
 
 
 # -- foot wrenches --------------------------------------------------------------------------
@@ -153,7 +143,7 @@ def wrench_arrays(msg: WrenchStamped) -> tuple[int, np.ndarray]:
     raise MessageError.
     """
     _frame('foot wrench', msg.header.frame_id, WORLD_FRAME)
-    wrench = _vector('foot wrench', _xyz(msg.wrench.force) + _xyz(msg.wrench.torque), 6)
+    wrench = finite_vector('foot wrench', _xyz(msg.wrench.force) + _xyz(msg.wrench.torque), 6)
     return ns_from_time(msg.header.stamp), wrench
 
 
@@ -169,8 +159,8 @@ def push_force(msg: WrenchStamped, limit: float) -> np.ndarray:
     if msg.header.frame_id not in PUSH_FRAMES:
         raise MessageError(f"push: expected frame '{WORLD_FRAME}' (or empty), got "
                            f"'{msg.header.frame_id}'")
-    force = _vector('push force', _xyz(msg.wrench.force), 3)
-    torque = _vector('push torque', _xyz(msg.wrench.torque), 3)
+    force = finite_vector('push force', _xyz(msg.wrench.force), 3)
+    torque = finite_vector('push torque', _xyz(msg.wrench.torque), 3)
     if np.any(np.abs(force) > limit):
         raise MessageError(f'push force: each component must be within +-{limit:g} N, got '
                            f'{force.tolist()}')
