@@ -32,7 +32,7 @@ def ros2_env(tmp_path_factory):
     Skips where the ROS 2 command-line tools are not installed. The ROS 2 daemon, which
     `ros2` starts on demand, is stopped when the session ends.
     """
-    from ros2_cli import colcon_build, require_ros2, sourced_environment
+    from helpers.ros2_cli import colcon_build, require_ros2, sourced_environment
     ros2 = require_ros2()
     env = sourced_environment(colcon_build(tmp_path_factory.mktemp('ros2_ws')))
     yield env

@@ -19,7 +19,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from ros_harness import REPO, processes
+from helpers import REPO
+from helpers.ros_harness import processes
 
 from biped_control.report.bag_analysis import BagError, read_run
 

@@ -20,7 +20,7 @@ import pinocchio as pin
 import pytest
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import probe_node, processes, wait_until
+from helpers.ros_harness import probe_node, processes, wait_until
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState

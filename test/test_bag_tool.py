@@ -27,7 +27,7 @@ from mcap.records import Message
 from mcap.stream_reader import StreamReader
 from rclpy.serialization import deserialize_message
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import processes
+from helpers.ros_harness import processes
 from rosbags.rosbag2 import Reader
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String

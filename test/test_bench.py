@@ -8,14 +8,14 @@ slowest of them (bench_wholebody.py, which also runs two pipelines over DDS: its
 takes about half a minute).
 """
 
-from pathlib import Path
 import re
 import subprocess
 import sys
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO
+
 BENCH = REPO / 'bench'
 TIMEOUT = 120  # s per script; a --quick run takes a few seconds
 

@@ -9,11 +9,11 @@ pipeline's nodes as processes of its own and ends them; it inherits the test run
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parent.parent
+from helpers import REPO
+
 BENCH = REPO / 'bench'
 
 

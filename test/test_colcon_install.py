@@ -17,8 +17,9 @@ import sys
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 import pytest
 
+from helpers import REPO
+
 PACKAGE = 'biped_control'
-REPO = Path(__file__).resolve().parents[1]
 BUILD_TIMEOUT = 300  # s
 
 # Not part of the package source: never copied into the workspace.

@@ -12,6 +12,7 @@ from biped_control.config import (
     ConfigError, PlantConfig, default_config_path, load_config, node_config_from_parameters,
     read_parameter_file, robot_from_parameters)
 from biped_control.scenarios import paper_sweep
+from helpers import REPO
 
 # Table 4 of the paper, typed in from the paper (the truth the file must hold).
 PAPER_LENGTHS = [0.05, 0.02, 0.01, 0.03, 0.02]
@@ -54,8 +55,7 @@ def test_default_file_holds_the_papers_numbers():
 
 
 def test_default_path_is_the_source_tree_file_outside_an_install():
-    assert default_config_path() == Path(__file__).resolve().parent.parent / 'config' / \
-        'biped.yaml'
+    assert default_config_path() == REPO / 'config' / 'biped.yaml'
 
 
 def test_description_is_immutable():

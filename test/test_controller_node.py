@@ -30,7 +30,8 @@ from biped_control.ros.interface import (
     TORQUE_TERMS, effort_values, joint_state, ns_from_time, plan_message, torque_terms_array)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, quintic
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 
 pytestmark = pytest.mark.timeout(20)
 

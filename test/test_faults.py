@@ -22,7 +22,8 @@ import pytest
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 

@@ -23,7 +23,8 @@ import time
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -202,7 +203,7 @@ def test_unstable_gains_are_refused_at_start_up_in_one_line():
 @pytest.mark.slow
 def test_ros2_param_set_of_an_unstable_gain_is_refused(ros2_env, tmp_path):
     """`ros2 param set ... natural_frequency_hz 1000.0`: refused naming the limit; 20 taken."""
-    from ros2_processes import commands
+    from helpers.ros2_processes import commands
 
     def ros2_param(*args: str) -> str:
         done = subprocess.run(['ros2', 'param', *args], env=ros2_env, capture_output=True,

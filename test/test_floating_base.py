@@ -15,7 +15,6 @@ import copy
 import dataclasses
 import subprocess
 import sys
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -32,13 +31,13 @@ from biped_control.robot import Robot
 from biped_control.structure import biped_structure, foot_structure, standing_height
 from biped_control.urdf import build_urdf
 from biped_sim.mjcf import build_mjcf, load_model
+from helpers import REPO
 
 N_SAMPLES = 25          # random states per check
 REL = 1e-9              # relative to the largest entry of the quantity compared
 HOLD_STIFFNESS = 100.0  # N*m/rad, joint PD spring of the standing test (through ctrl)
 HOLD_DAMPING = 2.0      # N*m*s/rad, its damper (MuJoCo joint damping: implicit in Euler)
 STAND_TIME = 3.0        # s
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope='module')

@@ -29,7 +29,7 @@ from biped_control.motions import make_motion
 from biped_control.ros.messages import ns_from_time
 from biped_control.ros.topics import FOOT_WRENCHES
 from biped_sim.floating_loop import run_floating
-from ros_harness import REPO
+from helpers import REPO
 
 FLOATING = dataclasses.replace(load_config().robot, base='floating')
 SWAY_TIME = 3.0     # s of sim time: the hold and the sway's first move and a half

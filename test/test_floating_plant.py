@@ -34,7 +34,8 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
 

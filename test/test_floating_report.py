@@ -44,8 +44,9 @@ from biped_control.ros.interface import LOOP_QOS, PUSH_QOS
 from biped_sim import floating_report as report
 from biped_sim.floating_bag import external_force, read_floating_run
 from biped_sim.mjcf import load_model
-from floating_runs import LAUNCH_TIMEOUT, floating_description, record_floating_run
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.floating_runs import LAUNCH_TIMEOUT, floating_description, record_floating_run
+from helpers.ros_harness import probe_node, processes, wait_until
 
 DURATION = 1.5            # s of sim time recorded: the hold and the sway's first move
 MOTION = 'sway'

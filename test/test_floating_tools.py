@@ -34,8 +34,8 @@ from biped_control.ros.node_help import node_usage
 from biped_control.ros.node_set import NODES
 from biped_control.ros.topics import FLOATING_TERM_NAMES
 from biped_control.urdf import build_urdf
-from floating_runs import floating_description, record_floating_run
-from ros_harness import probe_node, processes
+from helpers.floating_runs import floating_description, record_floating_run
+from helpers.ros_harness import probe_node, processes
 
 DURATION = 0.3            # s of sim time recorded: the sway's hold
 GRAPH_TIMEOUT = 60.0      # s (wall) for the launched nodes' topics to show in the graph

@@ -17,9 +17,10 @@ import pytest
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import UInt8MultiArray
 
-from ros_harness import probe_node, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, wait_until
 
-HELPER = Path(__file__).resolve().parent / 'helpers' / 'burst_publisher.py'
+HELPER = REPO / 'test' / 'helpers' / 'burst_publisher.py'
 COUNT = 1000
 SIZE = 100_000           # bytes per message: 100 MB in all
 QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)

@@ -21,9 +21,10 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from biped_control.ros.node_set import NODES, RECORDER
-from ros2_processes import commands
-from ros_harness import REPO, probe_node, processes, wait_until
-from ros_params import node_parameters
+from helpers import REPO
+from helpers.ros2_processes import commands
+from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.ros_params import node_parameters
 
 pytestmark = pytest.mark.slow
 LAUNCH = 'biped_control.cli.launch'

@@ -5,13 +5,13 @@ Both read their settings from setup.cfg (`[flake8]`, `[pydocstyle]`), the same s
 developer gets by running `flake8` or `pydocstyle` from the repository root.
 """
 
-from pathlib import Path
 import subprocess
 import sys
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO
+
 # What the linters check, relative to the repository root (missing ones are skipped).
 LINTED = ('biped_control', 'biped_sim', 'test', 'bench', 'launch', 'tools', 'setup.py')
 

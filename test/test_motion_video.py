@@ -31,7 +31,7 @@ from biped_sim import run_closed_loop
 from biped_sim.render import (
     STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE, MotionRenderer, still_pose,
     write_motion_media)
-from ros_harness import NodeProcess
+from helpers.ros_harness import NodeProcess
 
 FPS = 30.0
 RUN_S = 1.0                # s of sim time simulated in process (the sweep is moving)

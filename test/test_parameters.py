@@ -19,8 +19,9 @@ from biped_control.config import NODE_SECTIONS, RobotDescription, default_config
 from biped_control.ros.param_sources import (
     ParameterError, Rule, build_checked, matches, parse_command_line, resolve)
 from biped_control.ros.topics import TERM_NAMES
-from ros_harness import REPO, probe_node, processes
-from ros_params import node_parameters
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes
+from helpers.ros_params import node_parameters
 
 CONTROLLER = 'computed_torque_controller'
 MODULES = {'trajectory_planner': 'biped_control.ros.planner_node',
@@ -247,7 +248,7 @@ def test_help_lists_every_parameter_and_exits_0(kind):
 def test_ros2_param_describe_shows_the_range_and_ros2_run_uses_the_installed_file(
         ros2_env, tmp_path):
     """`ros2 run` with no file: use_sim_time is the installed file's (true); ranges shown."""
-    from ros2_processes import commands
+    from helpers.ros2_processes import commands
     with commands(tmp_path, ros2_env) as start:
         node = start('ros2', 'run', 'biped_control', CONTROLLER, '--ros-args', '-p',
                      'plan_timeout:=0.0')

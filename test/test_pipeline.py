@@ -25,7 +25,8 @@ from biped_control import load_config
 from biped_control.ros.interface import PIPELINE_TOPICS
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
-from ros_harness import REPO, processes
+from helpers import REPO
+from helpers.ros_harness import processes
 
 DURATION = 6.0   # s of sim time: the 5 s sweep and 1 s of hold
 STEPS = 6000

@@ -27,7 +27,8 @@ from biped_control.ros.interface import (
     LOOP_PUB_QOS, PLAN_QOS, joint_state, plan_table, seconds_to_ns, time_from_ns)
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError, check_limits
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 
 pytestmark = pytest.mark.timeout(20)
 

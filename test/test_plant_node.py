@@ -24,7 +24,8 @@ import mujoco
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import probe_node, processes, REPO, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String

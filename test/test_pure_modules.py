@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from helpers import REPO
+
 PURE = [
     'biped_control.config', 'biped_control.kinematics', 'biped_control.structure',
     'biped_control.model', 'biped_control.urdf', 'biped_control.ik', 'biped_control.robot',
@@ -78,7 +80,7 @@ def _imported_modules(path: Path) -> set[str]:
 
 def test_no_module_of_biped_control_imports_biped_sim_or_mujoco():
     # The arrow points one way: the simulation builds on the control package, never back.
-    package = Path(__file__).resolve().parents[1] / 'biped_control'
+    package = REPO / 'biped_control'
     offenders = {str(path.relative_to(package)): sorted(
         name for name in _imported_modules(path) if name.split('.')[0] in ('biped_sim', 'mujoco'))
         for path in package.rglob('*.py')}

@@ -8,12 +8,13 @@ smooth gradient (far more than 128 colours) must come out unchanged, up to resam
 from __future__ import annotations
 
 import importlib.util
-from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
-TOOL = Path(__file__).resolve().parent.parent / 'tools' / 'readme_figures.py'
+from helpers import REPO
+
+TOOL = REPO / 'tools' / 'readme_figures.py'
 #: matplotlib's C0..C4 (blue, orange, green, red, purple), the joints' line colours.
 COLOURS = ((0x1f, 0x77, 0xb4), (0xff, 0x7f, 0x0e), (0x2c, 0xa0, 0x2c), (0xd6, 0x27, 0x28),
            (0x94, 0x67, 0xbd))

@@ -14,7 +14,9 @@ import imageio_ffmpeg
 import numpy as np
 from PIL import Image
 
-TOOL = Path(__file__).resolve().parent.parent / 'tools' / 'readme_motion.py'
+from helpers import REPO
+
+TOOL = REPO / 'tools' / 'readme_motion.py'
 FPS = 30.0
 FRAMES = 31
 SIZE = (320, 240)

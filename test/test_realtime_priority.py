@@ -16,7 +16,7 @@ import subprocess
 import sys
 
 import pytest
-from ros_harness import processes
+from helpers.ros_harness import processes
 
 from biped_control.ros.scheduling import CPU_LATENCY_DEVICE, current_cpu_latency
 

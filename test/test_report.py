@@ -40,7 +40,7 @@ from biped_control.ros.topics import TERM_NAMES
 from biped_control.robot import Robot
 from biped_sim.report_cli import main as report_main
 from biped_sim.studies import MISS_THRESHOLD, SCENARIOS
-from ros_harness import NodeProcess
+from helpers.ros_harness import NodeProcess
 
 DURATION = 1.5            # s of sim time recorded
 LAUNCH_TIMEOUT = 120.0    # s (wall)

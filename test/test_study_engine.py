@@ -32,7 +32,8 @@ from biped_sim.study.results import columns, read_table
 from biped_sim.study.spec import load_spec
 from biped_sim.study.trials import closed_loop_metrics
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO
+
 #: The domains of this file's pipeline trials.
 DOMAIN_BASE, DOMAIN_COUNT = 70, 20
 SPEC = {

@@ -9,7 +9,6 @@ seed. A row's figures are checked against hand-made error series with known answ
 
 import itertools
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,6 +19,7 @@ from biped_sim.study.results import ResultsWriter, finish_table, read_table
 from biped_sim.study.spec import (
     AXIS_NAMES, SpecError, load_spec, parse_spec, trial_config)
 from biped_sim.study.trials import initial_state, pipeline_parameters, tracking_metrics
+from helpers import REPO
 
 GRID = {'model_mass_scale': [0.8, 1.0, 1.2], 'integral_gain': [0.0, 1.0e5]}
 
@@ -154,7 +154,7 @@ def test_a_spec_file_that_is_not_yaml_is_refused_in_one_line(tmp_path):
 
 
 def test_the_example_specs_are_valid_and_the_maps_have_a_thousand_trials():
-    studies = Path(__file__).resolve().parents[1] / 'config' / 'studies'
+    studies = REPO / 'config' / 'studies'
     specs = {path.stem: load_spec(path) for path in studies.glob('*.yaml')}
     assert {'paper_grid', 'gain_mass_map', 'stability_boundary', 'pipeline_check'} <= set(specs)
     assert 200 <= len(specs['paper_grid'].trials) <= 400

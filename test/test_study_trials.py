@@ -6,7 +6,6 @@ for bit. No Ray here: the engine's tests run the studies end to end.
 """
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +19,8 @@ from biped_sim.study.spec import load_spec, trial_config
 from biped_sim.study.trials import (
     SampledSweep, closed_loop_metrics, initial_state, pipeline_parameters, tracking_metrics)
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO
+
 SWEEP = 0.5        # s: a short sweep, then the spec's duration holds its end
 
 

@@ -21,8 +21,8 @@ from sensor_msgs.msg import JointState
 
 from biped_control.config import load_config
 from biped_control.ros.interface import JOINT_STATES, ns_from_time
-from ros2_processes import commands
-from ros_harness import probe_node, wait_until
+from helpers.ros2_processes import commands
+from helpers.ros_harness import probe_node, wait_until
 
 pytestmark = [pytest.mark.timeout(240), pytest.mark.slow]
 

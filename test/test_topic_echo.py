@@ -17,7 +17,7 @@ import signal
 import pytest
 import yaml
 from builtin_interfaces.msg import Time
-from ros_harness import probe_node, processes
+from helpers.ros_harness import probe_node, processes
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension

@@ -19,7 +19,7 @@ import yaml
 from rosbags.rosbag2 import Reader
 
 from biped_control.ros.interface import PIPELINE_TOPICS
-from ros_harness import probe_node, processes
+from helpers.ros_harness import probe_node, processes
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 

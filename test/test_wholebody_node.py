@@ -39,7 +39,8 @@ from biped_control.ros.wholebody_step import SIDE_TOPICS, StampMatcher, WholeBod
 from biped_control.structure import biped_structure, foot_structure
 from biped_sim.floating_loop import run_floating
 from biped_sim.mjcf import load_model
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers import REPO
+from helpers.ros_harness import probe_node, processes, wait_until
 
 CONFIG = load_config()
 FLOATING = dataclasses.replace(CONFIG.robot, base='floating')

@@ -12,7 +12,6 @@ import os
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import matplotlib.image
 import numpy as np
@@ -24,10 +23,10 @@ from biped_control.kinematics import LegKinematics
 from biped_control.workspace import (LEG_COLOURS, Workspace, plot_workspace, sample_workspace,
                                      toe_positions)
 from biped_control.cli.workspace import main
+from helpers import REPO
 
 N = 100_000
 SEED = 2019
-REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope='module')

@@ -2,7 +2,7 @@
 The real ROS 2 command-line tools over a colcon install space of this package, for tests.
 
 `make test` installs ros2cli, launch and launch_ros from their Jazzy sources into .venv where
-those sources sit beside the checkout (Makefile, ``ROS2_TOOLS``). :func:`ros2_workspace`
+those sources sit beside the checkout (Makefile, ``ROS2_TOOLS``). :func:`colcon_build`
 builds this package with colcon into a temporary workspace and returns the environment of
 its sourced ``install/setup.sh``, in which ``ros2 run biped_control ...``, ``ros2 topic``,
 ``ros2 param`` and ``ros2 launch biped_control biped.launch.py`` behave as in a full ROS
@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from helpers import REPO
+
 PACKAGE = 'biped_control'
 BUILD_TIMEOUT = 300  # s
 

@@ -15,11 +15,13 @@ import subprocess
 from pathlib import Path
 from typing import Callable, Iterator
 
-from ros_harness import LoggedProcess
+from helpers.ros_harness import LoggedProcess, stopped_at_exit
 
 
 class CommandProcess(LoggedProcess):
     """One command in its own process group, its output captured to a file."""
+
+    stop_grace = 10.0
 
     def __init__(self, argv: list[str], log_path: Path, env: dict[str, str]) -> None:
         """Start `argv` with environment `env`, stdout and stderr into `log_path`."""
@@ -27,36 +29,24 @@ class CommandProcess(LoggedProcess):
         super().__init__(argv, ' '.join(argv), log_path, env, stdin=subprocess.DEVNULL,
                          start_new_session=True)
 
-    def stop(self, grace: float = 10.0) -> int:
-        """SIGINT the process group, wait up to `grace` s, then SIGKILL it; return the code."""
-        if self.proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(self.proc.pid, signal.SIGINT)
-            try:
-                self.proc.wait(grace)
-            except subprocess.TimeoutExpired:
-                pass
+    def _signal(self, sig: int) -> None:
+        """Send `sig` to the process group."""
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.proc.pid, sig)
+
+    def _kill(self) -> None:
+        """SIGKILL the process group, whether or not its leader still runs."""
         # Children of `ros2 run` may outlive it: whatever is left of the group goes.
         with contextlib.suppress(ProcessLookupError):
             os.killpg(self.proc.pid, signal.SIGKILL)
-        self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
 
 
 @contextlib.contextmanager
 def commands(tmp_path: Path, env: dict[str, str]) -> Iterator[Callable[..., CommandProcess]]:
     """Yield `start(*argv)`; every started command is stopped when the context exits."""
-    started: list[CommandProcess] = []
-
-    def start(*argv: str) -> CommandProcess:
+    def create(index: int, *argv: str) -> CommandProcess:
         name = '_'.join(Path(arg).name for arg in argv[:3])
-        process = CommandProcess(list(argv), tmp_path / f'{len(started)}-{name}.log', env)
-        started.append(process)
-        return process
+        return CommandProcess(list(argv), tmp_path / f'{index}-{name}.log', env)
 
-    try:
+    with stopped_at_exit(create) as start:
         yield start
-    finally:
-        for process in reversed(started):
-            process.stop()

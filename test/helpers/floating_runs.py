@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from biped_control.config import RobotDescription, load_config
-from ros_harness import NodeProcess
+from helpers.ros_harness import NodeProcess
 
 LAUNCH_TIMEOUT = 120.0    # s (wall) for a recorded run to finish
 

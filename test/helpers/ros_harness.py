@@ -16,18 +16,21 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Callable, Iterator
+from typing import Any, Callable, Iterator, TypeVar
 
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-REPO = Path(__file__).resolve().parent.parent
+from helpers import REPO
 
 
 class LoggedProcess:
     """A process whose stdout and stderr go to a file that the test reads."""
+
+    #: Seconds :meth:`stop` waits after its signal before it kills what is left.
+    stop_grace = 8.0
 
     def __init__(self, argv: list[str], name: str, log_path: Path, env: dict[str, str],
                  **popen: object) -> None:
@@ -57,6 +60,30 @@ class LoggedProcess:
         raise AssertionError(f'{self.name}: {text!r} not seen within {timeout} s '
                              f'(exit code {self.proc.poll()}); output:\n{self.log()}')
 
+    def stop(self, sig: int = signal.SIGINT, grace: float | None = None) -> int:
+        """
+        Signal the process, wait up to `grace` s, then kill what is left; return its exit code.
+
+        `grace` defaults to :attr:`stop_grace`.
+        """
+        if self.proc.poll() is None:
+            self._signal(sig)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(self.stop_grace if grace is None else grace)
+        self._kill()
+        self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def _signal(self, sig: int) -> None:
+        """Send `sig` to the process."""
+        self.proc.send_signal(sig)
+
+    def _kill(self) -> None:
+        """SIGKILL the process if it still runs."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+
 
 class NodeProcess(LoggedProcess):
     """A node or tool started with `python -m module`, its output captured to a file."""
@@ -68,28 +95,22 @@ class NodeProcess(LoggedProcess):
         super().__init__([sys.executable, '-u', '-m', module, *args], module, log_path,
                          {**os.environ, **(env or {})}, cwd=REPO)
 
-    def stop(self, sig: int = signal.SIGINT, grace: float = 8.0) -> int:
-        """Signal the process, wait up to `grace` s, then kill it; return its exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(grace)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._log.close()
-        return self.proc.returncode
+
+Process = TypeVar('Process', bound=LoggedProcess)
 
 
 @contextlib.contextmanager
-def processes(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
-    """Yield `start(module, *args, env=None)`; every started process is stopped at exit."""
-    started: list[NodeProcess] = []
+def stopped_at_exit(create: Callable[..., Process]) -> Iterator[Callable[..., Process]]:
+    """
+    Yield `start(*args, **kwargs)`, which returns ``create(index, *args, **kwargs)``.
 
-    def start(module: str, *args: str, env: dict[str, str] | None = None) -> NodeProcess:
-        name = module.rsplit('.', 1)[-1]
-        log = tmp_path / f'{name}-{len(started)}.log'
-        process = NodeProcess(module, list(args), log, env)
+    `index` counts the processes started before (for log names of their own). Every started
+    process is stopped, the last one first, when the context exits, also when the test fails.
+    """
+    started: list[Process] = []
+
+    def start(*args: Any, **kwargs: Any) -> Process:
+        process = create(len(started), *args, **kwargs)
         started.append(process)
         return process
 
@@ -98,6 +119,18 @@ def processes(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
     finally:
         for process in reversed(started):
             process.stop()
+
+
+@contextlib.contextmanager
+def processes(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
+    """Yield `start(module, *args, env=None)`; every started process is stopped at exit."""
+    def create(index: int, module: str, *args: str,
+               env: dict[str, str] | None = None) -> NodeProcess:
+        name = module.rsplit('.', 1)[-1]
+        return NodeProcess(module, list(args), tmp_path / f'{name}-{index}.log', env)
+
+    with stopped_at_exit(create) as start:
+        yield start
 
 
 @contextlib.contextmanager

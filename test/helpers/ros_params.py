@@ -9,7 +9,7 @@ from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 
-from ros_harness import wait_until
+from helpers.ros_harness import wait_until
 
 _TIMEOUT = 20.0   # s (wall) for a service to appear and answer
 _RETRY = 2.0      # s (wall) before a request is sent again
