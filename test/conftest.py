@@ -1,7 +1,13 @@
-"""Shared pytest setup for the biped_control tests."""
+"""
+Shared pytest setup for the biped_control tests.
+
+The tests sit in one folder per kind, and each test gets its folder's marker (FOLDER_MARKERS),
+so that ``pytest -m unit`` runs exactly test/unit.
+"""
 
 import os
 import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -18,10 +24,34 @@ os.environ.setdefault('FASTRTPS_DEFAULT_PROFILES_FILE', os.path.join(
     os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config', 'fastdds.xml'))
 
 
+TEST_DIR = Path(__file__).resolve().parent
+#: The folders of test/, each its tests' marker, and what belongs there.
+FOLDER_MARKERS = {
+    'unit': 'pure computation: no DDS, no process of the pipeline (test/unit)',
+    'ros': 'real rclpy nodes and processes over DDS, launch, the ros2 CLI, faults (test/ros)',
+    'floating': 'the floating base, pure or over DDS (test/floating)',
+    'tools': 'the command-line tools, reports, figures, bench, lint, colcon install '
+             '(test/tools)',
+}
+
+
 def pytest_configure(config):
     """Register the markers used by this test suite."""
     config.addinivalue_line('markers', 'slow: takes more than a few seconds (builds, long runs)')
     config.addinivalue_line('markers', 'linter: a static check of the sources (flake8, pep257)')
+    for name, text in FOLDER_MARKERS.items():
+        config.addinivalue_line('markers', f'{name}: {text}')
+
+
+def pytest_collection_modifyitems(items):
+    """Mark every test with the marker of its folder of test/ (test/unit/...: `unit`)."""
+    for item in items:
+        path = Path(item.path).resolve()
+        if not path.is_relative_to(TEST_DIR):
+            continue
+        folder = path.relative_to(TEST_DIR).parts[0]
+        if folder in FOLDER_MARKERS:
+            item.add_marker(folder)
 
 
 @pytest.fixture(scope='session')
