@@ -2,6 +2,7 @@
 #
 #   make demo    the pipeline on the paper's sweep, recorded, and its report (creates .venv)
 #   make test    the test suite (creates .venv first if needed)
+#   make test-quick   the pure units, test/unit: no DDS, no pipeline processes (under a minute)
 #   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
 #   make study   a parameter study on Ray: the paper's mismatch x disturbance grid (STUDY_SPEC=...)
 #   make floating   the floating biped's sway and squat in process: figures, report, videos
@@ -57,7 +58,8 @@ endif
 RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
-.PHONY: help venv demo test bench study floating clean ros2-tools readme-motion readme-floating
+.PHONY: help venv demo test test-quick bench study floating clean ros2-tools readme-motion \
+	readme-floating
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -170,6 +172,10 @@ ros2-tools: venv
 test: venv ros2-tools
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
 	$(VENV_PY) -m pytest test/ -q --timeout=$(TEST_TIMEOUT) $(PYTEST_ARGS)
+
+# The pure units (test/unit, marker `unit`): no DDS, no process of the pipeline, no ros2 tools.
+test-quick: venv
+	$(VENV_PY) -m pytest test/unit -q -m unit --timeout=$(TEST_TIMEOUT) $(PYTEST_ARGS)
 
 bench: venv
 	@set -e; found=0; \
