@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import os
 import time
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable, Protocol
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
@@ -35,8 +35,6 @@ from rclpy.waitable import NumberOfEntities, Waitable
 from biped_control.process.graceful_stop import STOP
 from biped_control.ros.writer_take import WriterTake
 
-if TYPE_CHECKING:       # peer_match imports this module's NeverExecuted
-    from biped_control.ros.peer_match import PeerMatch
 
 #: Longest run of messages a callback handles itself before it returns to the executor [s].
 BURST = 0.02
@@ -59,6 +57,13 @@ def stamps_are_sim_time(node: Node, reason: str) -> bool:
     node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
     node.get_logger().info(f'use_sim_time: {reason}; the node clock stays on system time')
     return True
+
+
+class Peer(Protocol):
+    """What the pump asks of its peer: whether a writer (by GID) is the peer's (a PeerMatch)."""
+
+    def accepts(self, gid: bytes) -> bool:
+        """Return True if messages of the writer with this GID are the peer's."""
 
 
 class SubscriptionPump:
@@ -92,7 +97,7 @@ class SubscriptionPump:
     """
 
     def __init__(self, node: Node, subscription: Any, poll: float = 0.0,
-                 engage: float = 0.0005, peer: PeerMatch | None = None) -> None:
+                 engage: float = 0.0005, peer: Peer | None = None) -> None:
         """
         Prepare a wait set for `subscription` of `node`; poll up to `poll` [s] per take.
 
