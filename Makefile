@@ -21,6 +21,7 @@ VENV_PY := $(VENV)/bin/python
 # Stamps live inside the venv, so removing .venv resets them.
 REQ_STAMP := $(VENV)/.requirements.stamp
 PKG_STAMP := $(VENV)/.package.stamp
+IFACES_STAMP := $(VENV)/.interfaces.stamp
 # The editable install maps each top-level package found at install time, so it is redone when
 # the package metadata changes or when the set of package directories (those with an
 # __init__.py) changes. That set is kept in PKG_DIRS_FILE, rewritten only when it differs.
@@ -62,7 +63,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
 
-venv: $(PKG_STAMP)
+venv: $(PKG_STAMP) $(IFACES_STAMP)
 
 # (Re)create the venv when it is missing or not Python 3.12, then install the pins.
 $(REQ_STAMP): requirements.txt
@@ -95,6 +96,15 @@ $(PKG_STAMP): $(REQ_STAMP) $(PKG_INPUTS)
 
 # Removed with .venv when the venv is recreated; the package stamp is then remade anyway.
 $(PKG_DIRS_FILE): ;
+
+# tf2_msgs and control_msgs have no wheel: generated from interfaces/ into .venv (CMake and a
+# C/C++ compiler; about a minute the first time), redone when the pins or the definitions change.
+IFACES_INPUTS := tools/build_interfaces.sh $(wildcard interfaces/*/package.xml \
+	interfaces/*/CMakeLists.txt interfaces/*/msg/*.msg interfaces/*/action/*.action)
+$(IFACES_STAMP): $(REQ_STAMP) $(IFACES_INPUTS)
+	@rm -f $@
+	@sh tools/build_interfaces.sh $(VENV)
+	@touch $@
 
 # The ROS pipeline on the paper's sweep (three nodes, recorded), then the report made from
 # the bag (figs. 8-12, workspace, static torques, the disturbance study) and its tables.
