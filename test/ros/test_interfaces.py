@@ -26,8 +26,8 @@ from rclpy.action import ActionClient
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from ros2_processes import commands
-from ros_harness import probe_node, wait_until
+from helpers.ros2_processes import commands
+from helpers.ros_harness import probe_node, wait_until
 
 HELPERS = Path(__file__).resolve().parent / 'helpers'
 # The Jazzy packages' type hashes (RIHS01). TFMessage's is the one Jazzy systems announce for
