@@ -26,10 +26,11 @@ from rclpy.action import ActionClient
 from tf2_msgs.msg import TFMessage
 from trajectory_msgs.msg import JointTrajectoryPoint
 
+from helpers import REPO
 from helpers.ros2_processes import commands
 from helpers.ros_harness import probe_node, wait_until
 
-HELPERS = Path(__file__).resolve().parent / 'helpers'
+HELPERS = REPO / 'test' / 'helpers'
 # The Jazzy packages' type hashes (RIHS01). TFMessage's is the one Jazzy systems announce for
 # /tf; FollowJointTrajectory's is what rosidl generates from control_msgs' definitions, whose
 # fields are the same from 3.0 to 6.2 (5.x is the Jazzy line). The action's hash covers its
