@@ -16,6 +16,12 @@ Given the Pinocchio floating state (q, v) and a :class:`TaskReference`, the
 - cost: weighted tasks with PD feedback: CoM acceleration, torso orientation, swing-foot
   pose, joint posture, and a small force regularisation.
 
+The step is organised as TSID's formulation: it reads the state's terms once, each task object
+(:class:`_Task`: CoM, torso, each swinging foot, posture) adds its weighted cost to the step's
+:class:`_Formulation`, the contact and dynamics builders add the equality rows, the bounds
+builder the inequalities, then one solve and the torques' recovery. A new task is a new
+:class:`_Task` subclass, not more lines in the step.
+
 The torques are then ``tau = M_j a + h_j - J_f,j^T f``. A lifted foot has no force variables:
 each contact pattern has a QP of its own, warm-started only from its own previous solution,
 so the same sequence of inputs gives the same outputs bit for bit. Falls (torso tilt, torso
@@ -26,6 +32,7 @@ Pure computation: Pinocchio, ProxQP and numpy; no rclpy, no simulator.
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -125,14 +132,169 @@ class StepReport:
     contact: np.ndarray
 
 
+@dataclass(slots=True)
+class _FrameMotion:
+    """One frame at the step's state, world-aligned axes at the frame (LOCAL_WORLD_ALIGNED)."""
+
+    placement: pin.SE3
+    jacobian: np.ndarray   # (6, nv) [linear; angular]
+    drift: np.ndarray      # (6,) its classical acceleration at a = 0 (Jdot v)
+    velocity: np.ndarray   # (6,) [m/s; rad/s]
+
+
+@dataclass(slots=True)
+class _RobotState:
+    """What the step's tasks and rows read of the state (q, v): Pinocchio's terms, world axes."""
+
+    q: np.ndarray                 # (nq,)
+    v: np.ndarray                 # (nv,)
+    mass: np.ndarray              # (nv, nv) M, both triangles
+    h: np.ndarray                 # (nv,) nonlinear effects (Coriolis, centrifugal, gravity)
+    com_jacobian: np.ndarray      # (3, nv)
+    com: np.ndarray               # (3,) m
+    com_velocity: np.ndarray      # (3,) m/s
+    com_drift: np.ndarray         # (3,) m/s^2, the CoM's acceleration at a = 0
+    torso: _FrameMotion
+    soles: tuple[_FrameMotion, ...]   # per leg in LEGS order
+
+
+@dataclass(frozen=True)
+class _Task(ABC):
+    """A weighted acceleration task: the cost ``weight / 2 |J a - target|^2``, target by PD."""
+
+    weight: float
+    kp: float              # 1/s^2
+    kd: float              # 1/s
+
+    @abstractmethod
+    def equation(self, state: _RobotState,
+                 reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
+        """Return the task's (J (m, nv), target (m,)): its acceleration J a should be target."""
+
+
+@dataclass(frozen=True)
+class _ComTask(_Task):
+    """The CoM follows the reference's CoM trajectory."""
+
+    def equation(self, state: _RobotState,
+                 reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
+        """Return (J_com, desired CoM acceleration less its drift)."""
+        target = (reference.com_acceleration - state.com_drift
+                  + self.kp * (reference.com - state.com)
+                  + self.kd * (reference.com_velocity - state.com_velocity))
+        return state.com_jacobian, target
+
+
+@dataclass(frozen=True)
+class _TorsoTask(_Task):
+    """The torso's orientation follows the reference's (its angular acceleration only)."""
+
+    def equation(self, state: _RobotState,
+                 reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
+        """Return (the torso's angular Jacobian, desired angular acceleration less its drift)."""
+        torso = state.torso
+        rotation = torso.placement.rotation
+        error = rotation @ pin.log3(rotation.T @ reference.torso_rotation)
+        return (torso.jacobian[3:],
+                self.kp * error - self.kd * torso.velocity[3:] - torso.drift[3:])
+
+
+@dataclass(frozen=True)
+class _SwingFootTask(_Task):
+    """A lifted sole follows its reference pose; added only while that foot swings."""
+
+    leg: int               # index into LEGS
+
+    def equation(self, state: _RobotState,
+                 reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
+        """Return (the sole's Jacobian, desired spatial acceleration less its drift)."""
+        sole, foot = state.soles[self.leg], reference.feet[self.leg]
+        rotation = sole.placement.rotation
+        linear = (foot.acceleration + self.kp * (foot.position - sole.placement.translation)
+                  + self.kd * (foot.velocity - sole.velocity[:3]))
+        angular = (self.kp * rotation @ pin.log3(rotation.T @ foot.rotation)
+                   - self.kd * sole.velocity[3:])
+        return sole.jacobian, np.concatenate((linear, angular)) - sole.drift
+
+
+@dataclass(frozen=True)
+class _PostureTask(_Task):
+    """The joints follow the reference posture (weighted low: it only fills the null space)."""
+
+    selection: np.ndarray  # (nv - 6, nv) picks the joints' accelerations out of a
+
+    def equation(self, state: _RobotState,
+                 reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
+        """Return (the joint selection, desired joint accelerations)."""
+        return (self.selection,
+                self.kp * (reference.posture - state.q[7:]) - self.kd * state.v[6:])
+
+
+class _Formulation:
+    """
+    One step's QP in x = [a (nv), forces]: min 1/2 x^T H x + g^T x s.t. A x = b.
+
+    Its cost gathers the tasks' terms and the regularisation; its equality rows are the
+    floating-base dynamics (rows 0..5) and one block of six per contact sole. It also holds
+    J_f (n forces, nv), the corners' Jacobian, which maps the forces into the dynamics.
+    """
+
+    __slots__ = ('nv', 'hessian', 'gradient', 'a_eq', 'b_eq', 'force_jacobian')
+
+    def __init__(self, nv: int, n_forces: int, n_eq: int) -> None:
+        """Start from a zero cost and zero rows for `n_forces` force variables."""
+        self.nv = nv
+        nx = nv + n_forces
+        self.hessian = np.zeros((nx, nx))
+        self.gradient = np.zeros(nx)
+        self.a_eq = np.zeros((n_eq, nx))
+        self.b_eq = np.zeros(n_eq)
+        self.force_jacobian = np.zeros((n_forces, nv))
+
+    def add_cost(self, weight: float, jacobian: np.ndarray, target: np.ndarray) -> None:
+        """Add ``weight / 2 |J a - target|^2`` (less its constant) to the cost."""
+        nv = self.nv
+        self.hessian[:nv, :nv] += weight * jacobian.T @ jacobian
+        self.gradient[:nv] -= weight * jacobian.T @ target
+
+    def regularise(self, acceleration_weight: float, force_weight: float) -> None:
+        """Add ``(w_a |a|^2 + w_f |f|^2) / 2``: H positive definite, the forces' split unique."""
+        diagonal = self.hessian.reshape(-1)[::len(self.hessian) + 1]    # a view of H's
+        diagonal[:self.nv] += acceleration_weight
+        diagonal[self.nv:] += force_weight
+
+
+@dataclass(slots=True)
+class _Bounds:
+    """The inequality rows ``lower <= C x <= upper`` of one step's QP."""
+
+    matrix: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
 @dataclass
 class _ContactQP:
     """The QP of one contact pattern and its constant blocks."""
 
     legs: tuple[int, ...]         # indices into LEGS of the feet in contact
     qp: object                    # proxsuite.proxqp.dense.QP
-    friction: np.ndarray          # (5 * corners, n forces) constant pyramid rows
+    friction: np.ndarray          # (5 * corners, nx) constant pyramid rows over x = [a, f]
     initialised: bool = False
+
+    def solve(self, problem: _Formulation, bounds: _Bounds) -> object:
+        """Solve `problem` (warm-started from this pattern's last solution); ProxQP's results."""
+        args = (problem.hessian, problem.gradient, problem.a_eq, problem.b_eq,
+                bounds.matrix, bounds.lower, bounds.upper)
+        if self.initialised:
+            self.qp.update(*args)
+        else:
+            self.qp.init(*args)
+        self.qp.solve()
+        if not self.initialised:
+            self.qp.settings.initial_guess = _WARM_START
+            self.initialised = True
+        return self.qp.results
 
 
 def _skew(r: np.ndarray) -> np.ndarray:
@@ -150,7 +312,7 @@ class WholeBodyController:
 
     def __init__(self, description: RobotDescription,
                  settings: WholeBodySettings | None = None) -> None:
-        """Build the floating model of `description` and the QPs' constant parts."""
+        """Build the floating model of `description`, its tasks and the QPs' constant parts."""
         if description.base != 'floating':
             raise ValueError(f"whole-body controller: needs base 'floating', got "
                              f"'{description.base}'")
@@ -163,9 +325,26 @@ class WholeBodyController:
         self.torso = self.model.getFrameId('torso')
         self.sole_corners = [self.settings.cop_scale * foot_structure(description, leg)
                              .sole_corners for leg in biped_structure(description)]
+        self._make_tasks()
         self._qps: dict[tuple[bool, ...], _ContactQP] = {}
         self._failed = 0
         self.fall: str | None = None     # the first fall reported, kept
+
+    def _make_tasks(self) -> None:
+        """Build the weighted tasks of the settings; the step only feeds them the reference."""
+        s, nv = self.settings, self.model.nv
+
+        def gains(frequency_hz: float) -> tuple[float, float]:
+            return pd_gains(frequency_hz, s.damping_ratio)
+
+        selection = np.zeros((nv - 6, nv))
+        selection[:, 6:] = np.eye(nv - 6)
+        self._com_task = _ComTask(s.com_weight, *gains(s.com_hz))
+        self._torso_task = _TorsoTask(s.torso_weight, *gains(s.torso_hz))
+        self._foot_tasks = tuple(_SwingFootTask(s.foot_weight, *gains(s.foot_hz), leg=i)
+                                 for i in range(len(LEGS)))
+        self._posture_task = _PostureTask(s.posture_weight, *gains(s.posture_hz),
+                                          selection=selection)
 
     # -- the QP of one contact pattern --------------------------------------------------------
     def _contact_qp(self, contact: tuple[bool, ...]) -> _ContactQP:
@@ -188,9 +367,10 @@ class WholeBodyController:
         mu = self.friction
         pyramid = np.array([[1.0, 0.0, -mu], [-1.0, 0.0, -mu], [0.0, 1.0, -mu],
                             [0.0, -1.0, -mu], [0.0, 0.0, -1.0]])
-        friction = np.zeros((_PYRAMID_ROWS * _CORNERS * len(legs), n_forces))
+        friction = np.zeros((_PYRAMID_ROWS * _CORNERS * len(legs), nv + n_forces))
         for k in range(_CORNERS * len(legs)):
-            friction[_PYRAMID_ROWS * k:_PYRAMID_ROWS * (k + 1), 3 * k:3 * k + 3] = pyramid
+            friction[_PYRAMID_ROWS * k:_PYRAMID_ROWS * (k + 1),
+                     nv + 3 * k:nv + 3 * k + 3] = pyramid
         made = _ContactQP(legs=legs, qp=qp, friction=friction)
         self._qps[contact] = made
         return made
@@ -205,112 +385,144 @@ class WholeBodyController:
         returned: the caller decides whether to stop. A QP that ProxQP did not solve (see
         ``status``) returns the torques of its last iterate, clipped to the effort limit.
         """
-        model, data, s = self.model, self.data, self.settings
-        nv = model.nv
-        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        state = self._read_state(q, v)
+        solver = self._contact_qp(tuple(bool(c) for c in reference.contact))
+        n_forces = 3 * _CORNERS * len(solver.legs)
+        problem = _Formulation(self.model.nv, n_forces, 6 + 6 * len(solver.legs))
+        self._add_task_costs(problem, state, reference, solver.legs)
+        self._add_contact_rows(problem, state, solver.legs)
+        self._add_dynamics_rows(problem, state)
+        result = solver.solve(problem, self._bounds(problem, state, solver))
+        return self._report(t, state, reference, solver.legs, problem, result)
+
+    def _read_state(self, q: np.ndarray, v: np.ndarray) -> _RobotState:
+        """
+        Run Pinocchio's terms at (q, v) and read what the tasks and rows need.
+
+        The data keep computeAllTerms' terms and the frame placements (callers read them after
+        the step); the drifts are the kinematics at a = 0.
+        """
+        model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         mass = np.triu(data.M) + np.triu(data.M, 1).T
         h = data.nle.copy()
         j_com = data.Jcom.copy()
-        com, com_vel = data.com[0].copy(), data.vcom[0].copy()
-        # Kinematics with a = 0: the drifts Jdot v of the CoM and of the frames.
-        pin.centerOfMass(model, data, q, v, np.zeros(nv))
+        com, com_velocity = data.com[0].copy(), data.vcom[0].copy()
+        pin.centerOfMass(model, data, q, v, np.zeros(model.nv))
         com_drift = data.acom[0].copy()
         pin.updateFramePlacements(model, data)
-        solver = self._contact_qp(tuple(bool(c) for c in reference.contact))
-        n_c = len(solver.legs)
-        n_forces = 3 * _CORNERS * n_c
-        nx = nv + n_forces
-        hess = np.zeros((nx, nx))
-        grad = np.zeros(nx)
-        a_eq = np.zeros((6 + 6 * n_c, nx))
-        b_eq = np.zeros(6 + 6 * n_c)
-        j_f = np.zeros((n_forces, nv))
-        corners_world = np.zeros((2, _CORNERS, 3))
+        torso = self._frame_motion(self.torso)
+        soles = tuple(self._frame_motion(frame) for frame in self.soles)
+        return _RobotState(q=q, v=v, mass=mass, h=h, com_jacobian=j_com, com=com,
+                           com_velocity=com_velocity, com_drift=com_drift, torso=torso,
+                           soles=soles)
 
-        def add_task(weight: float, jac: np.ndarray, target: np.ndarray) -> None:
-            hess[:nv, :nv] += weight * jac.T @ jac
-            grad[:nv] -= weight * jac.T @ target
+    def _frame_motion(self, frame: int) -> _FrameMotion:
+        """Return `frame`'s placement, Jacobian, drift and velocity of the data's kinematics."""
+        model, data = self.model, self.data
+        world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        placement = data.oMf[frame]
+        jacobian = pin.getFrameJacobian(model, data, frame, world)
+        drift = pin.getFrameClassicalAcceleration(model, data, frame, world).vector
+        velocity = pin.getFrameVelocity(model, data, frame, world).vector
+        return _FrameMotion(placement=placement, jacobian=jacobian, drift=drift,
+                            velocity=velocity)
 
-        kp, kd = pd_gains(s.com_hz, s.damping_ratio)
-        add_task(s.com_weight, j_com, reference.com_acceleration - com_drift
-                 + kp * (reference.com - com) + kd * (reference.com_velocity - com_vel))
-        kp, kd = pd_gains(s.torso_hz, s.damping_ratio)
-        torso = data.oMf[self.torso]
-        j_torso = pin.getFrameJacobian(model, data, self.torso, world)[3:]
-        torso_drift = pin.getFrameClassicalAcceleration(model, data, self.torso, world).angular
-        omega = pin.getFrameVelocity(model, data, self.torso, world).angular
-        rotation_error = torso.rotation @ pin.log3(torso.rotation.T @ reference.torso_rotation)
-        add_task(s.torso_weight, j_torso, kp * rotation_error - kd * omega - torso_drift)
-        row = 6
-        for i, frame in enumerate(self.soles):
-            sole = data.oMf[frame]
-            j6 = pin.getFrameJacobian(model, data, frame, world)
-            drift = pin.getFrameClassicalAcceleration(model, data, frame, world).vector
-            velocity = pin.getFrameVelocity(model, data, frame, world).vector
-            corners_world[i] = sole.translation + self.sole_corners[i] @ sole.rotation.T
-            if i in solver.legs:
-                k = solver.legs.index(i)
-                a_eq[row:row + 6, :nv] = j6
-                b_eq[row:row + 6] = -drift - s.contact_damping * velocity
-                row += 6
-                for c, corner in enumerate(self.sole_corners[i]):
-                    r = sole.rotation @ corner
-                    j_f[3 * (_CORNERS * k + c):3 * (_CORNERS * k + c) + 3] = \
-                        j6[:3] - _skew(r) @ j6[3:]
-            else:
-                foot = reference.feet[i]
-                kp, kd = pd_gains(s.foot_hz, s.damping_ratio)
-                linear = (foot.acceleration + kp * (foot.position - sole.translation)
-                          + kd * (foot.velocity - velocity[:3]))
-                angular = (kp * sole.rotation @ pin.log3(sole.rotation.T @ foot.rotation)
-                           - kd * velocity[3:])
-                add_task(s.foot_weight, j6, np.concatenate((linear, angular)) - drift)
-        if n_c:
-            b_eq[6:] = _in_range(a_eq[6:, :nv], b_eq[6:])
-        kp, kd = pd_gains(s.posture_hz, s.damping_ratio)
-        posture = np.zeros((nv - 6, nv))
-        posture[:, 6:] = np.eye(nv - 6)
-        add_task(s.posture_weight, posture,
-                 kp * (reference.posture - q[7:]) - kd * v[6:])
-        hess[np.diag_indices(nv)] += s.acceleration_weight
-        hess[nv:, nv:] += s.force_weight * np.eye(n_forces)
-        a_eq[:6, :nv], a_eq[:6, nv:], b_eq[:6] = mass[:6], -j_f[:, :6].T, -h[:6]
-        c_tau = np.hstack((mass[6:], -j_f[:, 6:].T))
-        c_in = np.vstack((np.hstack((np.zeros((len(solver.friction), nv)), solver.friction)),
-                          c_tau))
+    def _add_task_costs(self, problem: _Formulation, state: _RobotState,
+                        reference: TaskReference, legs: tuple[int, ...]) -> None:
+        """
+        Add the tasks' costs: CoM, torso, each lifted foot, posture, then the regularisation.
+
+        The order is fixed: the sums into one Hessian make the bits of the result.
+        """
+        swing = tuple(task for task in self._foot_tasks if task.leg not in legs)
+        for task in (self._com_task, self._torso_task, *swing, self._posture_task):
+            problem.add_cost(task.weight, *task.equation(state, reference))
+        problem.regularise(self.settings.acceleration_weight, self.settings.force_weight)
+
+    def _add_contact_rows(self, problem: _Formulation, state: _RobotState,
+                          legs: tuple[int, ...]) -> None:
+        """
+        Add each contact sole's rows and its corners' Jacobian J_f.
+
+        Six rows per sole: its spatial acceleration ``J a = -Jdot v - damping * J v`` (zero
+        with the sole's velocity braked), kept to the part the soles' Jacobian can reach.
+        """
+        nv, row = self.model.nv, 6
+        for k, leg in enumerate(legs):
+            sole = state.soles[leg]
+            problem.a_eq[row:row + 6, :nv] = sole.jacobian
+            problem.b_eq[row:row + 6] = -sole.drift - self.settings.contact_damping * sole.velocity
+            row += 6
+            for c, corner in enumerate(self.sole_corners[leg]):
+                r = sole.placement.rotation @ corner
+                first = 3 * (_CORNERS * k + c)
+                problem.force_jacobian[first:first + 3] = \
+                    sole.jacobian[:3] - _skew(r) @ sole.jacobian[3:]
+        if legs:
+            problem.b_eq[6:] = _in_range(problem.a_eq[6:, :nv], problem.b_eq[6:])
+
+    def _add_dynamics_rows(self, problem: _Formulation, state: _RobotState) -> None:
+        """Add rows 0..5, the unactuated rows of ``M a + h = J_f^T f`` (J_f: the contact rows')."""
+        nv = self.model.nv
+        problem.a_eq[:6, :nv] = state.mass[:6]
+        problem.a_eq[:6, nv:] = -problem.force_jacobian[:, :6].T
+        problem.b_eq[:6] = -state.h[:6]
+
+    def _bounds(self, problem: _Formulation, state: _RobotState,
+                solver: _ContactQP) -> _Bounds:
+        """
+        Return the inequality rows: friction, normal force, then the joint torques' bounds.
+
+        Five rows per corner force (its friction pyramid and ``f_z >= 0``), then
+        ``|tau| <= joint_effort_limit`` with ``tau = M_j a + h_j - J_f,j^T f``.
+        """
         n_friction = len(solver.friction)
-        lower = np.concatenate((np.full(n_friction, -_INFINITY), -self.effort_limit - h[6:]))
-        upper = np.concatenate((np.zeros(n_friction), self.effort_limit - h[6:]))
-        if solver.initialised:
-            solver.qp.update(hess, grad, a_eq, b_eq, c_in, lower, upper)
-        else:
-            solver.qp.init(hess, grad, a_eq, b_eq, c_in, lower, upper)
-        solver.qp.solve()
-        if not solver.initialised:
-            solver.qp.settings.initial_guess = _WARM_START
-            solver.initialised = True
-        result = solver.qp.results
+        torque = np.hstack((state.mass[6:], -problem.force_jacobian[:, 6:].T))
+        h_joints = state.h[6:]
+        return _Bounds(
+            matrix=np.vstack((solver.friction, torque)),
+            lower=np.concatenate((np.full(n_friction, -_INFINITY),
+                                  -self.effort_limit - h_joints)),
+            upper=np.concatenate((np.zeros(n_friction), self.effort_limit - h_joints)))
+
+    def _report(self, t: float, state: _RobotState, reference: TaskReference,
+                legs: tuple[int, ...], problem: _Formulation, result: object) -> StepReport:
+        """Recover the torques, the planned contact and the fall check from the QP's result."""
+        nv = self.model.nv
         x = result.x.copy()
         status = result.info.status
-        inertial, contact = mass[6:] @ x[:nv], j_f[:, 6:].T @ x[nv:]
-        tau = inertial + h[6:] - contact
-        tau = np.clip(tau, -self.effort_limit, self.effort_limit)
-        forces = np.zeros((2, _CORNERS, 3))
-        for k, leg in enumerate(solver.legs):
-            forces[leg] = x[nv + 3 * _CORNERS * k:nv + 3 * _CORNERS * (k + 1)].reshape(_CORNERS, 3)
-        wrenches = np.zeros((2, 6))
-        for i, frame in enumerate(self.soles):
-            arm = corners_world[i] - data.oMf[frame].translation
-            wrenches[i, :3] = forces[i].sum(axis=0)
-            wrenches[i, 3:] = _cross(arm, forces[i]).sum(axis=0)
-        zmp = _planned_zmp(forces, corners_world)
+        inertial = state.mass[6:] @ x[:nv]
+        contact = problem.force_jacobian[:, 6:].T @ x[nv:]
+        tau = np.clip(inertial + state.h[6:] - contact, -self.effort_limit, self.effort_limit)
+        forces, wrenches, corners = self._planned_contact(state, legs, x[nv:])
         self._failed = 0 if status in _SOLVED else self._failed + 1
-        fall = self._check_fall(t, q, reference, status)
+        fall = self._check_fall(t, state.q, reference, status)
         return StepReport(tau=tau, acceleration=x[:nv], wrenches=wrenches,
-                          corner_forces=forces, corners=corners_world, zmp=zmp,
-                          status=status.name, iterations=int(result.info.iter), fall=fall,
-                          inertial=inertial, nonlinear=h[6:], contact=-contact)
+                          corner_forces=forces, corners=corners,
+                          zmp=_planned_zmp(forces, corners), status=status.name,
+                          iterations=int(result.info.iter), fall=fall, inertial=inertial,
+                          nonlinear=state.h[6:], contact=-contact)
+
+    def _planned_contact(self, state: _RobotState, legs: tuple[int, ...],
+                         f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        Return the planned contact of the QP's forces `f`: (forces, wrenches, corners).
+
+        Corner forces per leg (2, 4, 3) [N], their wrench about each sole frame's origin
+        (2, 6) [N, N m] and the corners in the world (2, 4, 3) [m]; zeros for a lifted foot.
+        """
+        corners = np.zeros((2, _CORNERS, 3))
+        forces = np.zeros((2, _CORNERS, 3))
+        wrenches = np.zeros((2, 6))
+        for k, leg in enumerate(legs):
+            forces[leg] = f[3 * _CORNERS * k:3 * _CORNERS * (k + 1)].reshape(_CORNERS, 3)
+        for i, sole in enumerate(state.soles):
+            origin, rotation = sole.placement.translation, sole.placement.rotation
+            corners[i] = origin + self.sole_corners[i] @ rotation.T
+            wrenches[i, :3] = forces[i].sum(axis=0)
+            wrenches[i, 3:] = _cross(corners[i] - origin, forces[i]).sum(axis=0)
+        return forces, wrenches, corners
 
     def _check_fall(self, t: float, q: np.ndarray, reference: TaskReference,
                     status: object) -> str | None:
