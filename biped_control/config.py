@@ -241,6 +241,11 @@ class PlantConfig:
     controller_wait: float = _spec('lockstep: wait this long at start-up for a controller '
                                    'before running the passive dynamics', 's (wall)',
                                    low=0.0, high=3600.0)
+    recorder: str = _spec(
+        'node name of a recorder to wait for: the plant starts stepping only once it reads '
+        'joint_states (the streams are volatile, so its bag then holds the run from t = 0); '
+        'a plain name matches that node in any namespace; empty: none (the launchers set it '
+        'when they record)', kind='str')
     timeout_damping: float = _spec('lone plant: joint damping of the passive dynamics',
                                    'N*m*s/rad', low=0.0, high=100.0)
     command_age: float = _spec(

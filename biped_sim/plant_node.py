@@ -57,6 +57,7 @@ from biped_control.ros.interface import (
     PLAN_QOS, ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_QOS, MessageError, effort_values,
     plan_table)
 from biped_control.ros.peer_match import PeerMatch
+from biped_control.ros.reader_wait import ReaderWait
 from biped_control.ros.pump import (
     POLL, NeverExecuted, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
@@ -179,6 +180,7 @@ class MujocoPlantNode(Node):
     def _set_up_timers(self, config: PlantConfig) -> None:
         """Create the start-up, watchdog, lone-plant and real-time factor timers (steady)."""
         steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._readers = ReaderWait(self, config.recorder, self._state_pub.topic_name)
         self._startup_timer = self.create_timer(_STARTUP_POLL, self._on_startup_tick,
                                                 clock=steady)
         self._watchdog = self.create_timer(config.command_timeout, self._on_watchdog,
@@ -245,6 +247,8 @@ class MujocoPlantNode(Node):
 
     # -- executor callbacks -------------------------------------------------------------------
     def _on_startup_tick(self) -> None:
+        if not self._readers():
+            return
         with self._lock:
             if not self._machine.startup_tick():
                 return

@@ -86,6 +86,10 @@ mujoco_plant:
     command_timeout: 0.05       # s (wall) without a command before a warning (lockstep: holding)
     # Lockstep: at start-up wait this long (wall) for a controller before running passive.
     controller_wait: 10.0       # s
+    # Start stepping only once this node (a recorder) reads joint_states, so that its bag
+    # holds the run from t = 0 (the streams are volatile); '' = wait for nobody. biped_launch
+    # and the launch file set it to bag_recorder when they record.
+    recorder: ''
     timeout_damping: 0.05       # N*m*s/rad joint damping of the lone plant's passive dynamics
     # Realtime: a command is applied for at most command_age after it arrived, in wall time
     # and in sim time (a plant catching up after it was starved itself takes many steps

@@ -53,8 +53,8 @@ NAMES = ['right_hip_pitch', 'right_hip_yaw', 'right_hip_roll', 'right_knee', 'ri
          'left_hip_pitch', 'left_hip_yaw', 'left_hip_roll', 'left_knee', 'left_ankle']
 STEP_NS = 1_000_000  # 1 ms, the plant's default timestep
 #: The probe's publishers keep every sample until it is acknowledged, so the tests measure the
-#: recorder, not Fast DDS; transient-local like the pipeline's own per-step writers
-#: (ros_interface.LOOP_PUB_QOS), which the recorder reads transient-local.
+#: recorder, not Fast DDS; transient-local, which the recorder's volatile readers of the
+#: streams hear as they hear the pipeline's volatile writers (its bag names the writers' QoS).
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -172,7 +172,7 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
         # nothing publishes /clock here (the recorder's own timers run on the wall clock).
         recorder = start(MODULE, '-o', str(bag), '--ros-args', '--params-file',
                          'config/biped.yaml')
-        recorder.wait_for_log('recording 7 topics to')
+        recorder.wait_for_log('recording 8 topics to')
         states = publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS)
         commands = publisher(node, Float64MultiArray, ri.EFFORT_COMMANDS, PROBE_QOS)
         wait_matched(recorder, plan_pub, states, commands)
@@ -196,6 +196,7 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
     all_types = {name if name.startswith('/') else f'/{name}': msgtype
                  for name, msgtype in ri.PIPELINE_TOPICS.items()}
     all_types['/joint_goal'] = 'sensor_msgs/msg/JointState'
+    all_types['/joint_trajectory'] = 'trajectory_msgs/msg/JointTrajectory'
     # With joint_states recorded, the robot comes along (test_bag_robot.py checks it).
     all_types.update({'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
                       '/robot_description': 'std_msgs/msg/String'})
@@ -209,7 +210,7 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
                 for raw in data['/joint_reference']] == [plan()]
         assert [deserialize_message(raw, JointState) for raw in data['/joint_goal']] == [
             state(7)]
-        for topic in ('/clock', '/desired_joint_states', '/torque_terms'):
+        for topic in ('/clock', '/desired_joint_states', '/torque_terms', '/joint_trajectory'):
             assert data[topic] == []
     times = log_times_in_file_order(bag)
     assert len(times) == 2 * n + 2 + n + 2   # the recorded ones, n /tf, /tf_static, URDF
@@ -308,7 +309,7 @@ def test_a_burst_on_three_topics_is_recorded_completely(tmp_path):
     n = 5000
     with probe_node('recorder_probe') as node, processes(tmp_path) as start:
         recorder = start(MODULE, '-o', str(bag))
-        recorder.wait_for_log('recording 7 topics to')
+        recorder.wait_for_log('recording 8 topics to')
         pubs = [publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS),
                 publisher(node, Float64MultiArray, ri.EFFORT_COMMANDS, PROBE_QOS),
                 publisher(node, Float64MultiArray, ri.TORQUE_TERMS, PROBE_QOS)]

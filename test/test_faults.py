@@ -40,11 +40,11 @@ PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
 PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',
                               'biped_control.ros.controller_node', 'biped_sim.plant_node')
 #: The probes' readers: deep enough that a hiccup of the test process drops nothing, and
-#: transient-local as a recorder reads, so that a probe matching a (new) plant a moment late
-#: still gets its first states (the per-step writers keep a deep history for such readers).
+#: volatile as the streams are (a plant starts stepping once every reader it knows of is
+#: matched, so a probe created before the plant gets its first states).
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                       durability=DurabilityPolicy.VOLATILE)
 #: What a user sees as "within a second" [s, wall].
 NOTICE = 1.0
 

@@ -51,11 +51,11 @@ TORQUE_STEP = 2.0
 SWEEP = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
 
 #: Deep enough that a stall of the test process drops no state (realtime: 1 kHz).
-# Transient-local, as a recorder reads: a probe matched a moment after the first states
-# still gets every one (the per-step writers keep a deep history for such readers).
+# Volatile, as the streams are: a plant starts stepping once every reader it knows of is
+# matched, so a probe created before the plant gets every state.
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                       durability=DurabilityPolicy.VOLATILE)
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -33,3 +33,31 @@ def adapted_policies(offered: Sequence[Any]) -> tuple[str, str, list[str]]:
         warnings.append('some, but not all, publishers offer TRANSIENT_LOCAL: using VOLATILE')
     return ('RELIABLE' if reliable == len(offered) else 'BEST_EFFORT',
             'TRANSIENT_LOCAL' if latched == len(offered) else 'VOLATILE', warnings)
+
+
+def recording_policies(durability: str, offered: Sequence[Any]) -> tuple[str, str, list[str]]:
+    """
+    Choose a recorder's reliability and durability for a topic whose contract it knows.
+
+    With publishers in the graph, theirs decide (:func:`adapted_policies`: volatile and
+    transient-local writers are heard alike, best-effort ones too). With none yet, the
+    recorder subscribes before them: RELIABLE and the contract's `durability`
+    (TRANSIENT_LOCAL for a latched topic, so that a message latched before the recorder
+    matched is recorded; VOLATILE for the streams, which is also what `ros2 topic pub`
+    offers). Returns (reliability name, durability name, warnings).
+    """
+    if offered:
+        return adapted_policies(offered)
+    return 'RELIABLE', durability, []
+
+
+def can_hear(reliability: str, durability: str, offered: Any) -> bool:
+    """
+    Tell whether a reader of `reliability` and `durability` (names) matches profile `offered`.
+
+    DDS's request-offered rule: a RELIABLE reader needs a RELIABLE writer, a TRANSIENT_LOCAL
+    reader a TRANSIENT_LOCAL one.
+    """
+    return ((reliability != 'RELIABLE' or offered.reliability.name == 'RELIABLE')
+            and (durability != 'TRANSIENT_LOCAL'
+                 or offered.durability.name == 'TRANSIENT_LOCAL'))

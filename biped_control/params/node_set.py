@@ -20,7 +20,8 @@ from typing import Any, Mapping, Sequence
 from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
 from biped_control.params.sources import (
     ParameterError, build_checked, check_ros_parameters, parse_command_line, resolve)
-from biped_control.contracts.topics import FLOATING_TOPICS, JOINT_GOAL, PIPELINE_TOPICS, PUSH
+from biped_control.contracts.topics import (
+    FLOATING_TOPICS, JOINT_GOAL, JOINT_TRAJECTORY, PIPELINE_TOPICS, PUSH)
 
 PACKAGE = 'biped_control'
 
@@ -61,7 +62,8 @@ LAUNCH_ARGUMENTS = (
                    "files' value)", 'mujoco_plant', 'mode'),
     LaunchArgument('end_time', '', 'sim time [s] at which the plant stops stepping, 0: '
                    "never (empty: the parameter files' value)", 'mujoco_plant', 'end_time'),
-    LaunchArgument('record', 'false', 'true: record every pipeline topic with bag_recorder'),
+    LaunchArgument('record', 'false', 'true: record every pipeline topic with bag_recorder '
+                   '(the plant starts stepping once the recorder reads its streams)'),
     LaunchArgument('bag', 'biped_bag', 'output directory of the recording'),
     LaunchArgument('robot_state_publisher', 'false', 'true: also start robot_state_publisher '
                    'with the URDF (where it is installed)'),
@@ -103,12 +105,15 @@ def node_ros_arguments(executable: str, arguments: Mapping[str, str],
     """
     Return the ROS arguments (after ``--ros-args``) of node `executable` of the set.
 
-    The parameter file first, then the parameters the launch arguments set for this node,
-    then `overrides` (``NAME:=VALUE`` rules for every node, ``biped_launch -p``).
+    The parameter file first, then the parameters the launch arguments set for this node
+    (when recording, the plant's ``recorder`` is the recorder's node name), then `overrides`
+    (``NAME:=VALUE`` rules for every node, ``biped_launch -p``).
     """
     args = []
     if arguments.get('params_file'):
         args += ['--params-file', arguments['params_file']]
+    if executable == 'mujoco_plant' and is_true(arguments.get('record', 'false')):
+        args += ['-p', f'recorder:={RECORDER.executable}']
     for argument in LAUNCH_ARGUMENTS:
         value = arguments.get(argument.name, argument.default)
         if argument.node == executable and value != '':
@@ -145,10 +150,11 @@ def recorded_topics(base: str) -> list[str]:
     """
     Return the topics a run of `base` records.
 
-    The pipeline's and the requests to the planner (`joint_goal`); on the floating base also
-    its streams and plan (FLOATING_TOPICS) and the pushes requested (`push`).
+    The pipeline's and the requests to the planner (`joint_goal`, `joint_trajectory`); on the
+    floating base also its streams and plan (FLOATING_TOPICS) and the pushes requested
+    (`push`).
     """
-    topics = [*PIPELINE_TOPICS, JOINT_GOAL]
+    topics = [*PIPELINE_TOPICS, JOINT_GOAL, JOINT_TRAJECTORY]
     return topics + [*FLOATING_TOPICS, PUSH] if base == 'floating' else topics
 
 

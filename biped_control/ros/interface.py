@@ -11,10 +11,13 @@ falls N behind, and a reader's N is shared by every writer of its topic, so the 
 readers are KEEP_ALL (a writer flooding the topic cannot push the peer's message out) and
 its writers keep a history that one message in flight per step cannot outrun; the plan is
 RELIABLE + TRANSIENT_LOCAL so a late controller still gets it.
-The per-step topics are written TRANSIENT_LOCAL with a deep history too: a recorder whose
-reader matches a moment after the loop started (discovery is asynchronous) still receives
-every sample from the first step. The loop's own readers are VOLATILE, so a restarted
-controller answers new states only, never the history.
+The per-step streams are VOLATILE, as ROS users expect of `joint_states`: a reader that joins
+gets the states from then on (``ros2 topic echo --once`` prints the current one), never a
+history. Their writers' deep history only holds samples a slow reliable reader has not
+acknowledged yet. A recorder's bag still starts at the first step because the plant starts
+stepping only once every reader of its streams is matched, the recorder it is told to wait
+for (``recorder``, set by the launchers when they record) among them
+(:class:`biped_control.ros.reader_wait.ReaderWait`).
 """
 
 from __future__ import annotations
@@ -33,8 +36,8 @@ from biped_control.contracts.topics import (  # noqa: F401 - re-exported, as abo
     ROBOT_DESCRIPTION, SUPPORT_POLYGON, TORQUE_TERMS, ZMP)
 
 # -- QoS ------------------------------------------------------------------------------------
-#: History of the per-step writers for late-matching (transient-local) readers: ~1.5 s of
-#: the fastest lockstep loop, longer than a participant announcement period (fastdds.xml).
+#: History of the per-step writers [samples]: what a reliable reader may fall behind before
+#: the oldest unacknowledged sample is dropped for it (~1.5 s of the fastest lockstep loop).
 LOOP_HISTORY = 5000
 
 #: Liveliness lease of the lockstep peers [s]. Each peer offers it on a writer of a quiet
@@ -64,10 +67,10 @@ LIVELINESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 LOOP_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-#: Writers of the per-step topics.
+#: Writers of the per-step topics: volatile, the ROS convention for streams.
 LOOP_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=LOOP_HISTORY,
                           reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                          durability=DurabilityPolicy.VOLATILE)
 PLAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -90,8 +93,7 @@ FLOATING_PLANT_TOPICS = (BASE_STATE, IMU, *FOOT_WRENCHES)
 #: The whole-body controller's per-step topics besides the fixed base's, one per state.
 FLOATING_CONTROLLER_TOPICS = (ZMP, SUPPORT_POLYGON)
 
-#: The per-step streams: written transient-local only so that recorders get every sample;
-#: live viewers (topic_echo) read them VOLATILE, from now on, not the history.
+#: The per-step streams (volatile: a reader gets the messages from the moment it matched).
 STREAM_TOPICS = frozenset({CLOCK, JOINT_STATES, DESIRED_JOINT_STATES, EFFORT_COMMANDS,
                            TORQUE_TERMS, *FLOATING_PLANT_TOPICS, *FLOATING_CONTROLLER_TOPICS})
 

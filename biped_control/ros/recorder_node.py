@@ -3,18 +3,26 @@ The recorder node: topics to a rosbag2 bag (MCAP storage), like `ros2 bag record
 
     bag_recorder -o DIR [TOPIC ...] [--use-sim-time] [--no-robot] [--ros-args ...]
 
-Without topics it records the pipeline (`PIPELINE_TOPICS` and `joint_goal`; a floating run
-names its topics, :func:`biped_control.params.node_set.recorded_topics`).
+Without topics it records the pipeline (`PIPELINE_TOPICS`, `joint_goal` and
+`joint_trajectory`; a floating run names its topics,
+:func:`biped_control.params.node_set.recorded_topics`).
 Subscriptions are raw: the serialized CDR bytes go into the bag as they arrived, never decoded
-or re-encoded. Pipeline topics are subscribed at once with the contract's reliability and
-durability (RELIABLE; TRANSIENT_LOCAL for the plan, so a plan latched before the recorder
-started is recorded) and a deep history; other topics are waited for in the graph and
-subscribed with the type and QoS their publishers offer. Each message is logged at its
+or re-encoded. Pipeline topics are subscribed at once, with a deep history and the QoS
+their publishers offer, as `ros2 bag record` adapts it (:func:`biped_control.bag.qos_match.
+recording_policies`: volatile and transient-local writers are heard alike), or, with no
+publisher yet, RELIABLE and the contract's durability (VOLATILE for the streams and the
+requests, which `ros2 topic pub` offers too; TRANSIENT_LOCAL for the plan, so a plan latched
+before the recorder started is recorded); a later publisher the subscription cannot hear
+(a volatile writer of a latched topic, a best-effort one) is named in a warning. Other
+topics are waited for in the graph and subscribed with the type and QoS their publishers
+offer. Since the streams are volatile, a recorder hears a run from its first step only if it
+matched before: the launchers name it to the plant (``recorder``), which starts stepping
+once it reads its streams (:mod:`biped_control.ros.reader_wait`). Each message is logged at its
 receive time (system clock, ns), as `ros2 bag record` does, or with ``--use-sim-time`` at the
 sim time of the newest `/clock` received before it (as `ros2 bag record --use-sim-time`);
 the file is in log-time order (:mod:`biped_control.bag.reorder`). `offered_qos_profiles` are
-those of the publishers seen at the first message (the contract's profile when none is
-known).
+those of the publishers seen at the first message, each writer's (the contract's profile
+when none is known).
 
 The robot in the bag: with `joint_states` recorded, the bag also gets `/robot_description`
 (the URDF, :mod:`biped_control.urdf`, of the robot in the recorder's ``--params-file``, the
@@ -59,7 +67,7 @@ from rosbags.typesys import TypesysError
 
 from biped_control.bag import qos_match, stamps, writer as bag_writer
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import FLOATING_TOPICS, PUSH
+from biped_control.contracts.topics import FLOATING_TOPICS, JOINT_TRAJECTORY, PUSH
 from biped_control.params.node_set import recorded_topics
 from biped_control.ros import interface as ros_interface
 from biped_control.ros.parameters import ParameterError
@@ -88,7 +96,8 @@ def default_topics() -> list[str]:
 
 def _known_topics() -> dict[str, str]:
     return {**ros_interface.PIPELINE_TOPICS,
-            ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState', **FLOATING_TOPICS,
+            ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState',
+            JOINT_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory', **FLOATING_TOPICS,
             PUSH: 'geometry_msgs/msg/WrenchStamped'}
 
 
@@ -124,6 +133,9 @@ class _Recorded:
     lost: int = 0
     record: bool = True      # False: /clock read for sim time only
     new_writers: list[int] = field(default_factory=list)   # not yet reported
+    qos: QoSProfile | None = None           # the subscription's
+    incompatible: bool = False              # DDS reported a writer it cannot hear
+    unheard: set[bytes] = field(default_factory=set)      # writers named in a warning
 
 
 class BagRecorder(Node):
@@ -166,18 +178,12 @@ class BagRecorder(Node):
         self.failure: str | None = None
         clock = self.resolve_topic_name(ros_interface.CLOCK)
         if sim_time and clock not in requested:
-            msgtype, contract = known[clock]
-            self._subscribe(clock, msgtype, subscription_qos('RELIABLE', 'TRANSIENT_LOCAL'),
-                            contract, record=False)
+            self._subscribe_known(clock, *known[clock], record=False)
         for name in requested:
             if name in self._topics or name in self._waiting:
                 continue
             if name in known:
-                msgtype, contract = known[name]
-                durability = (contract.durability.name if contract is not None
-                              else 'VOLATILE')
-                self._subscribe(name, msgtype, subscription_qos('RELIABLE', durability),
-                                contract)
+                self._subscribe_known(name, *known[name])
             else:
                 self._waiting.append(name)
                 self.get_logger().info(f'waiting for topic {name}')
@@ -195,6 +201,17 @@ class BagRecorder(Node):
         except ParameterException as err:
             raise ParameterError(f'{name}: {err}') from err
 
+    def _subscribe_known(self, name: str, msgtype: str, contract: QoSProfile | None,
+                         record: bool = True) -> None:
+        """Subscribe a topic of the contract at once, adapted to the publishers there are."""
+        durability = contract.durability.name if contract is not None else 'VOLATILE'
+        reliability, durability, warnings = qos_match.recording_policies(
+            durability, [p.qos_profile for p in self.get_publishers_info_by_topic(name)])
+        for warning in warnings:
+            self.get_logger().warn(f'{name}: {warning}')
+        self._subscribe(name, msgtype, subscription_qos(reliability, durability), contract,
+                        record)
+
     def _subscribe(self, name: str, msgtype: str, qos: QoSProfile,
                    contract: QoSProfile | None, record: bool = True) -> None:
         try:
@@ -203,12 +220,13 @@ class BagRecorder(Node):
         except (ImportError, AttributeError, ValueError, TypesysError) as err:
             self.get_logger().error(f'cannot record {name} ({msgtype}): {err}')
             return
-        topic = _Recorded(name, msgtype, contract, record=record)
+        topic = _Recorded(name, msgtype, contract, record=record, qos=qos)
         if name.rsplit('/', 1)[-1] == ros_interface.JOINT_STATES:
             topic.gaps = stamps.WriterGaps()
         events = SubscriptionEventCallbacks(
             matched=lambda status: self._on_matched(topic, status),
-            message_lost=lambda status: self._on_lost(topic, status))
+            message_lost=lambda status: self._on_lost(topic, status),
+            incompatible_qos=lambda _status: setattr(topic, 'incompatible', True))
         topic.subscription = self.create_subscription(
             cls, name, lambda data, info: self._on_message(topic, data, info), qos, raw=True,
             event_callbacks=events)
@@ -239,6 +257,8 @@ class BagRecorder(Node):
         for topic in self._topics.values():
             if topic.new_writers:
                 self._report_writers(topic)
+            if topic.incompatible:
+                self._report_unheard(topic)
         for topic in self._topics.values():
             if not topic.announced:  # remember who publishes, for a topic still silent
                 self._offered_profiles(topic)
@@ -273,6 +293,24 @@ class BagRecorder(Node):
             self.get_logger().warn(f'{topic.name}: writer {writer} appeared (publishers: '
                                    f'{names}); its stamps are counted apart')
         topic.new_writers.clear()
+
+    def _report_unheard(self, topic: _Recorded) -> None:
+        """Warn once per writer of `topic` whose QoS the subscription cannot hear."""
+        topic.incompatible = False
+        qos = topic.qos
+        for info in self.get_publishers_info_by_topic(topic.name):
+            gid = bytes(info.endpoint_gid)
+            offered = info.qos_profile
+            if gid in topic.unheard or qos_match.can_hear(
+                    qos.reliability.name, qos.durability.name, offered):
+                continue
+            topic.unheard.add(gid)
+            node = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+            self.get_logger().warn(
+                f'{topic.name}: {node} offers {offered.reliability.name} '
+                f'{offered.durability.name}, which this recording (subscribed '
+                f'{qos.reliability.name} {qos.durability.name}) cannot hear: its messages are '
+                'not recorded')
 
     def _fail(self) -> None:
         """Report the write error in one line and end the node (exit status 1)."""
