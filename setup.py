@@ -43,7 +43,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         *share_files('config', ['*.yaml', '*.xml']),
         *share_files('config/studies', ['*.yaml']),
-        *share_files('launch', ['*.py']),
+        *share_files('launch', ['*.py', '*.xml']),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

@@ -5,7 +5,8 @@ The Python launch script for machines without `ros2 launch` (the PyPI ROS 2 whee
 `launch` package). It starts the node set of :mod:`biped_control.params.node_set` — the same
 nodes with the same arguments as ``launch/biped.launch.py`` — as their own processes
 (``bag_recorder`` first with ``--record``), prefixes and forwards their output, and stops them
-all cleanly. It takes the launch file's arguments (``mode:=realtime end_time:=2.0``) and:
+all cleanly. It takes the launch file's arguments (``mode:=realtime end_time:=2.0``, any node
+parameter by its name) and:
 
 - ``--params-file F`` (the ``params_file`` argument), ``-p NAME:=VALUE`` for every node;
 - ``--duration S``: the plant stops stepping at sim time S (``end_time``) and says so; the
@@ -166,8 +167,9 @@ def _parser() -> argparse.ArgumentParser:
         epilog='Exit status: 0 done, 1 a child failed, 2 bad configuration, 130 interrupted '
                'while starting.')
     parser.add_argument('arguments', nargs='*', metavar='NAME:=VALUE',
-                        help='launch arguments of launch/biped.launch.py: params_file, mode, '
-                             'end_time, record, bag, robot_state_publisher')
+                        help='launch arguments of launch/biped.launch.py: params_file, every '
+                             'node parameter by its name (mode, end_time, base, '
+                             'natural_frequency_hz, ...), record, bag, robot_state_publisher')
     parser.add_argument('--params-file', type=Path, default=None,
                         help='ROS parameter file laid over the installed config/biped.yaml')
     parser.add_argument('-p', '--param', action='append', default=[], metavar='NAME:=VALUE',

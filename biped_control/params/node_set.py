@@ -4,8 +4,9 @@ The pipeline's node set: which nodes run, with which arguments — for both laun
 `biped_launch` and `launch/biped.launch.py` both build their processes from here, so they
 cannot diverge: the same nodes, in the same order, each with the ROS arguments
 :func:`node_ros_arguments` gives for the same launch arguments (:data:`LAUNCH_ARGUMENTS`,
-``name:=value`` on either command line). A launch argument that sets a parameter becomes a
-``-p`` rule of the node it is for, after the parameter file, so it wins over every file
+``name:=value`` on either command line). Every node parameter is a launch argument of its
+name (:func:`parameter_arguments`); given, it becomes a ``-p`` rule of each node that has
+it, after the parameter file, so it wins over every file
 (:mod:`biped_control.params.sources`); left empty, the files decide. :func:`check_node_set`
 resolves and validates every node's parameters from those arguments without starting
 anything, as each node will.
@@ -13,6 +14,7 @@ anything, as each node will.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
@@ -46,22 +48,49 @@ RECORDER = NodeSpec('bag_recorder', 'biped_control.cli.bag_recorder')
 
 @dataclass(frozen=True)
 class LaunchArgument:
-    """A launch argument; `node` and `parameter` name the parameter it sets, if any."""
+    """A launch argument; `parameter` names the parameter it sets in each of `nodes`."""
 
     name: str
     default: str
     description: str
-    node: str | None = None
+    nodes: tuple[str, ...] = ()
     parameter: str | None = None
+
+
+#: What a parameter's launch argument says when it is left empty.
+_FROM_FILES = "(empty: the parameter files' value)"
+
+
+def parameter_arguments() -> list[LaunchArgument]:
+    """
+    Return one launch argument per node parameter, named as the parameter, from the schema.
+
+    Every parameter of the shared section, of each node's section and ``use_sim_time``; a
+    name that several nodes have (``timestep``) sets it in each of them. The descriptions
+    are the schema's (the first node's), with the unit and the nodes it goes to.
+    """
+    executables = tuple(spec.executable for spec in NODES)
+    found: dict[str, tuple[tuple[str, ...], str]] = {'use_sim_time': (
+        executables, "true: the nodes' clocks follow /clock (the plan's times are the plant's "
+        'stamps either way)')}
+    sections = [(RobotDescription, executables)] + [
+        (NODE_SECTIONS[name], (name,)) for name in executables]
+    for cls, nodes in sections:
+        for spec in dataclasses.fields(cls):
+            unit = f" [{spec.metadata['unit']}]" if spec.metadata['unit'] else ''
+            known, text = found.get(spec.name, ((), f"{spec.metadata['description']}{unit}"))
+            found[spec.name] = (known + nodes, text)
+
+    def whose(nodes: tuple[str, ...]) -> str:
+        return 'every node' if nodes == executables else ', '.join(nodes)
+    return [LaunchArgument(name, '', f'{whose(nodes)}: {text} {_FROM_FILES}', nodes, name)
+            for name, (nodes, text) in found.items()]
 
 
 LAUNCH_ARGUMENTS = (
     LaunchArgument('params_file', '', 'ROS parameter file laid over the installed '
                    'config/biped.yaml, which every node reads first (empty: none)'),
-    LaunchArgument('mode', '', "plant mode: lockstep or realtime (empty: the parameter "
-                   "files' value)", 'mujoco_plant', 'mode'),
-    LaunchArgument('end_time', '', 'sim time [s] at which the plant stops stepping, 0: '
-                   "never (empty: the parameter files' value)", 'mujoco_plant', 'end_time'),
+    *parameter_arguments(),
     LaunchArgument('record', 'false', 'true: record every pipeline topic with bag_recorder '
                    '(the plant starts stepping once the recorder reads its streams)'),
     LaunchArgument('bag', 'biped_bag', 'output directory of the recording'),
@@ -116,7 +145,7 @@ def node_ros_arguments(executable: str, arguments: Mapping[str, str],
         args += ['-p', f'recorder:={RECORDER.executable}']
     for argument in LAUNCH_ARGUMENTS:
         value = arguments.get(argument.name, argument.default)
-        if argument.node == executable and value != '':
+        if executable in argument.nodes and value != '':
             args += ['-p', f'{argument.parameter}:={value}']
     for override in overrides:
         args += ['-p', override]
