@@ -16,8 +16,9 @@ from pathlib import Path
 from rclpy.utilities import remove_ros_args
 
 from biped_control.bag import writer as bag_writer
-from biped_control.config import ConfigError, RobotDescription, load_config, with_changes
-from biped_control.params.sources import matches, parse_command_line
+from biped_control.config import (
+    SHARED_SECTION, ConfigError, RobotDescription, build_section, read_parameter_file)
+from biped_control.params.sources import matches, parse_command_line, read_params_file
 from biped_control.ros.recorder_node import NODE_NAME, BagRecorder, default_topics
 from biped_control.ros.runner import run_node
 
@@ -45,29 +46,28 @@ def recorded_robot(argv: list[str]) -> RobotDescription:
     """
     Return the robot the recorder puts in the bag, from its ROS arguments in `argv`.
 
-    The description of the last ``--params-file`` (else the installed file), with every
-    ``-p [NODE:]NAME:=VALUE`` rule that names a parameter of the robot description and aims
-    at all nodes or at this one applied in order. A bad file or value raises ConfigError.
+    Resolved as every node resolves the robot description: the installed file's `/**`,
+    then each ``--params-file``'s sections that apply to this node (`/**` and the other
+    wildcards, a ``bag_recorder`` section) in command-line order, then every
+    ``-p [NODE:]NAME:=VALUE`` rule of the robot description aimed at all nodes or at this one,
+    in order. A file needs no node section: one with only `/**` is a valid parameter file.
+    Other parameters in those sections are the nodes' (or rcl's) business, not checked here.
+    A bad file or value raises ConfigError.
     """
-    robot = load_config(robot_parameter_file(argv)).robot
     names = {f.name for f in fields(RobotDescription)}
-    changes = {rule.name: rule.value for rule in parse_command_line(argv).rules
-               if rule.name in names and (rule.node is None
-                                          or matches(rule.node, f'/{NODE_NAME}'))}
-    return with_changes(robot, **changes) if changes else robot
-
-
-def robot_parameter_file(argv: list[str]) -> str | None:
-    """Return the last ``--params-file`` of the ROS arguments in `argv` (or None)."""
-    path, in_ros_args = None, False
-    for previous, arg in zip(argv, argv[1:]):
-        if previous == '--ros-args':
-            in_ros_args = True
-        elif previous == '--':
-            in_ros_args = False
-        if in_ros_args and previous == '--params-file':
-            path = arg
-    return path
+    fqn = f'/{NODE_NAME}'
+    command_line = parse_command_line(argv)
+    values = dict(read_parameter_file()[SHARED_SECTION])
+    for path in command_line.params_files:
+        sections = [(name, body) for name, body in read_params_file(path) if matches(name, fqn)]
+        sections.sort(key=lambda item: '*' not in item[0])   # stable: wildcards first
+        for _, body in sections:
+            values.update((name, value) for name, value in body.items() if name in names)
+    for rule in command_line.rules:
+        if rule.name in names and (rule.node is None or matches(rule.node, fqn)):
+            values[rule.name] = rule.value
+    return build_section(RobotDescription, {name: values[name] for name in names
+                                            if name in values}, SHARED_SECTION)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -95,7 +95,9 @@ def main(args: list[str] | None = None) -> int:
         return recorders[-1]
 
     try:
-        code = run_node(create, NODE_NAME, argv)
+        # A second SIGINT (ros2 launch without a terminal sends one on top of the process
+        # group's) must not cut the closing of the bag short.
+        code = run_node(create, NODE_NAME, argv, repeat_ends=False)
     except OSError as err:
         print(f'[ERROR] bag_recorder: {bag_writer.describe_error(err, output)}',
               file=sys.stderr, flush=True)

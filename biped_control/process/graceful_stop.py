@@ -13,7 +13,11 @@ these instead:
   sees it within a fraction of a second, stops its work, lets its publishers wait (bounded)
   for their acknowledgements, and only then is destroyed and the context shut down;
 - a second SIGINT or SIGTERM ends the process (exit status 128 + signal number), as a
-  second Ctrl-C does in `ros2 launch`;
+  second Ctrl-C does in `ros2 launch`, except in a process that must finish what it closes
+  (the recorder: ``install(repeat_ends=False)``): `ros2 launch` without a terminal sends
+  SIGINT to its children on top of the one the process group got, and a recorder that took
+  the second as "exit now" left a bag without `metadata.yaml`; there only SIGKILL ends it
+  before it has closed (it then loses its open chunk, see DESIGN.md "Stopping");
 - SIGHUP (:data:`PARENT_DEATH_SIGNAL`, which `biped_launch` asks the kernel to send its
   children when it dies) requests the stop too, but never ends the process at once, however
   often it comes: the kernel sends the parent-death signal once for every thread of the dying
@@ -47,11 +51,18 @@ class StopRequest:
     def __init__(self) -> None:
         """Create the request, not yet installed (the signals keep their handlers)."""
         self._set = False
+        self._repeat_ends = True
         self._previous: dict[int, Any] = {}
 
-    def install(self) -> None:
-        """Take SIGINT, SIGTERM and SIGHUP in this process (call from the main thread)."""
+    def install(self, repeat_ends: bool = True) -> None:
+        """
+        Take SIGINT, SIGTERM and SIGHUP in this process (call from the main thread).
+
+        `repeat_ends`: a second SIGINT or SIGTERM ends the process at once (False: every
+        one after the first is the same request again).
+        """
         self._set = False
+        self._repeat_ends = repeat_ends
         for signum in _SIGNALS:
             self._previous[signum] = signal.signal(signum, self._on_signal)
 
@@ -67,7 +78,7 @@ class StopRequest:
 
     def _on_signal(self, signum: int, _frame: FrameType | None) -> None:
         # No lock here (see the module docstring): one assignment, or the exit.
-        if self._set and signum != PARENT_DEATH_SIGNAL:
+        if self._set and self._repeat_ends and signum != PARENT_DEATH_SIGNAL:
             os._exit(128 + signum)
         self._set = True
 

@@ -42,7 +42,8 @@ def create_executor(context: Any = None) -> Executor:
 
 
 def run_node(factory: Callable[[], Node], node_name: str,
-             args: list[str] | None = None, floating: str | None = None) -> int:
+             args: list[str] | None = None, floating: str | None = None,
+             repeat_ends: bool = True) -> int:
     """
     Create the node and spin it until Ctrl-C or SIGTERM; the body of every node's `main`.
 
@@ -59,7 +60,8 @@ def run_node(factory: Callable[[], Node], node_name: str,
     On a stop request the node's own threads are stopped first (its ``stop_work()``, if it
     has one), then its publishers wait up to FLUSH_TIMEOUT for their readers' acknowledgements (see
     :mod:`biped_control.process.graceful_stop`), so nothing it published is lost to a reader that
-    was still catching up.
+    was still catching up. `repeat_ends` False (the recorder): a second SIGINT or SIGTERM
+    does not end the process at once, so that it finishes what it closes.
     """
     argv = list(sys.argv if args is None else args)
     rcl_args = argv
@@ -74,7 +76,7 @@ def run_node(factory: Callable[[], Node], node_name: str,
         use_command_line(command_line, node_name)
         rcl_args = list(command_line.rcl_args)
     use_package_dds_profile()
-    STOP.install()
+    STOP.install(repeat_ends)
     node = None
     try:
         rclpy.init(args=rcl_args, signal_handler_options=SignalHandlerOptions.NO)
