@@ -9,7 +9,10 @@
 
 /**:
   ros__parameters:
-    use_sim_time: true
+    # true: each node's own clock follows /clock (one more /clock delivery per step to each
+    # node: lockstep runs slower). A plan's times are the plant's joint_states stamps either
+    # way, and the nodes' work runs on those stamps.
+    use_sim_time: false
     # Joint order used by every message, array and parameter.
     joint_names:
       - right_hip_pitch

@@ -88,7 +88,7 @@ def test_section_names_match_as_in_rcl(name, fqn, expected):
 def test_without_any_source_the_installed_file_holds():
     values = _resolve([])
     installed = yaml.safe_load(INSTALLED.read_text())
-    assert values['use_sim_time'] is installed['/**']['ros__parameters']['use_sim_time'] is True
+    assert values['use_sim_time'] is installed['/**']['ros__parameters']['use_sim_time'] is False
     assert values['natural_frequency_hz'] == installed[CONTROLLER]['ros__parameters'][
         'natural_frequency_hz']
 
@@ -246,7 +246,7 @@ def test_help_lists_every_parameter_and_exits_0(kind):
 @pytest.mark.slow
 def test_ros2_param_describe_shows_the_range_and_ros2_run_uses_the_installed_file(
         ros2_env, tmp_path):
-    """`ros2 run` with no file: use_sim_time is the installed file's (true); ranges shown."""
+    """`ros2 run` with no file: use_sim_time is the installed file's (false); ranges shown."""
     from ros2_processes import commands
     with commands(tmp_path, ros2_env) as start:
         node = start('ros2', 'run', 'biped_control', CONTROLLER, '--ros-args', '-p',
@@ -260,5 +260,6 @@ def test_ros2_param_describe_shows_the_range_and_ros2_run_uses_the_installed_fil
     natural, priority = describe.stdout.split('Parameter name: realtime_priority')
     assert 'Min value: 0.0' in natural and 'Max value: 1000.0' in natural, describe.stdout
     assert 'Min value: 0' in priority and 'Max value: 98' in priority, describe.stdout
-    # The node switches its own clock to system time only when use_sim_time was true.
-    assert 'use_sim_time: the plan is sampled at the stamps' in log, log
+    # The installed file's use_sim_time (false): the node's clock stays on system time, with
+    # no line about following /clock.
+    assert 'use_sim_time:' not in log, log

@@ -14,9 +14,9 @@ therefore share these pieces:
 - :class:`PumpDispatch` is the executor's way in to a pump given a peer;
 - :class:`NeverExecuted`, the callback group of a subscription that only a pump (or an
   on-demand reader) takes from;
-- :func:`stamps_are_sim_time` switches a node's own clock off `/clock`, which would cost a
-  second delivery and executor wake-up per step: its sim time is the stamp of the messages it
-  handles (the plant, the controllers and the planners call it).
+- :func:`stamps_are_sim_time`: a node's sim time is the stamp of the messages it handles
+  (the plant, the controllers and the planners call it); with ``use_sim_time`` its own clock
+  follows `/clock` without the executor wake-up per message that rclpy's time source costs.
 
 The timing figures behind these choices are in bench/RESULTS.md.
 """
@@ -29,7 +29,6 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.waitable import NumberOfEntities, Waitable
 
 from biped_control.process.graceful_stop import STOP
@@ -46,18 +45,21 @@ POLL = 0.002
 
 def stamps_are_sim_time(node: Node, reason: str) -> bool:
     """
-    Keep `node`'s own clock on system time; return whether ``use_sim_time`` was set.
+    Run `node`'s work on the stamps; its own clock follows `/clock` if ``use_sim_time``.
 
-    rclpy's time source follows `/clock` with a callback per message: in lockstep that is a
-    second delivery and executor wake-up per step, in a node whose sim time is already the
-    stamp of the message it is handling (the plant writes the stamps, the controller answers
-    them). Timers and throttles of these nodes run on the steady clock. `reason` says, in the
-    log, where the node's sim time comes from instead.
+    The node's sim time is the stamp of the message it handles (the plant writes the stamps,
+    the controller answers them, the planner reads the newest), and its timers and throttles
+    run on the steady clock, so nothing of its work depends on ``use_sim_time``. It is
+    honoured for whoever asks the node's clock: that follows `/clock` without an executor
+    wake-up per message (:class:`~biped_control.ros.sim_time.ClockFollower`). `reason` says,
+    in the log, where the node's sim time comes from. Returns whether ``use_sim_time`` is
+    true.
     """
-    if not node.get_parameter('use_sim_time').value:
+    from biped_control.ros.sim_time import CLOCK_FOLLOW_PERIOD, ClockFollower
+    if not ClockFollower(node).following:
         return False
-    node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, False)])
-    node.get_logger().info(f'use_sim_time: {reason}; the node clock stays on system time')
+    node.get_logger().info(f'use_sim_time: {reason}; the node clock follows /clock (read every '
+                           f'{CLOCK_FOLLOW_PERIOD:g} s)')
     return True
 
 

@@ -1,17 +1,26 @@
 """
-Sim time on demand: the newest stamp of the plant's `joint_states`, read when a node asks.
+Sim time on demand: the newest stamp of the plant's `joint_states`, and the node clock.
 
 The plan's times are in the time base of the plant's stamps, whatever ``use_sim_time`` says
 and however the nodes were started: the controller samples the plan at each state's stamp,
-so "now" for the planner is the stamp of the newest state. `/clock` would be the same
-number in a lone root-namespace pipeline, but it is a global topic that several plants
-would share, and a node started without ``use_sim_time`` would fall back on the wall clock.
+so "now" for the planner is the stamp of the newest state (:class:`StateStampOnDemand`).
+`/clock` would be the same number in a lone root-namespace pipeline, but it is a global topic
+that several plants would share, and a node started without ``use_sim_time`` would fall back
+on the wall clock.
+
+``use_sim_time`` is honoured all the same: a node's own clock (``get_clock()``, what a user's
+code or a tool asks the node for) follows `/clock` when it is true, through rclpy's time
+source, read on a timer instead of once per message (:class:`ClockFollower`).
 """
 
 from __future__ import annotations
 
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time_source import TimeSource
 from sensor_msgs.msg import JointState
 
 from biped_control.ros.pump import NeverExecuted
@@ -52,3 +61,62 @@ class StateStampOnDemand:
                 if stamp is not None:
                     self._latest = stamp
         return self._latest
+
+
+#: How often a node that follows `/clock` hands the newest one to its clock [s, wall].
+CLOCK_FOLLOW_PERIOD = 0.02
+
+
+class ClockFollower:
+    """
+    The node's clock on `/clock` while ``use_sim_time`` is true, without a callback per step.
+
+    rclpy's time source subscribes `/clock` when ``use_sim_time`` is true and gives the node
+    an executor callback for every message: in lockstep one more wake-up per step, several
+    hundred us of CPU each, in nodes whose work runs on the states' stamps anyway. This takes
+    that subscription of the time source out of the executor (its callback group never runs)
+    and hands the time source the newest `/clock` it holds every CLOCK_FOLLOW_PERIOD on the
+    steady clock, so the node clock follows `/clock` at most one period behind, at one
+    wake-up per period. A change of ``use_sim_time`` at run time (``ros2 param set``) is
+    followed the same way.
+    """
+
+    def __init__(self, node: Node) -> None:
+        """Follow `/clock` in `node`'s clock whenever its ``use_sim_time`` is true."""
+        self._node = node
+        self._subscription: Any = None
+        self._timer = node.create_timer(CLOCK_FOLLOW_PERIOD, self._follow,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME),
+                                        autostart=False)
+        node.add_post_set_parameters_callback(lambda _parameters: self._adopt())
+        self._adopt()
+
+    @property
+    def following(self) -> bool:
+        """Whether the node clock follows `/clock` (``use_sim_time`` is true)."""
+        return self._subscription is not None
+
+    def _adopt(self) -> None:
+        """Take the time source's `/clock` subscription, if it has one, out of the executor."""
+        from biped_control.ros.pump import NeverExecuted
+        self._subscription = next(
+            (sub for sub in self._node.subscriptions
+             if isinstance(getattr(sub.callback, '__self__', None), TimeSource)), None)
+        if self._subscription is None:
+            self._timer.cancel()
+            return
+        self._subscription.callback_group = NeverExecuted()
+        self._timer.reset()
+
+    def _follow(self) -> None:
+        """Hand the newest `/clock` received to the time source (which sets the clock)."""
+        subscription = self._subscription
+        if subscription is None:
+            return
+        newest = None
+        with subscription.handle:
+            while (taken := subscription.handle.take_message(
+                    subscription.msg_type, subscription.raw)) is not None:
+                newest = taken[0]
+        if newest is not None:
+            subscription.callback(newest)
