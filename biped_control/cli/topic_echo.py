@@ -277,7 +277,7 @@ class TopicEcho(Node):
         if self.options.qos_durability != 'auto':
             durability = self.options.qos_durability.upper()
         elif self.topic.rsplit('/', 1)[-1] in {t.lstrip('/') for t in STREAM_TOPICS}:
-            # A per-step stream keeps a history for recorders; show live messages instead.
+            # A per-step stream is live: from now on, even from a writer keeping a history.
             durability = 'VOLATILE'
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=HISTORY_DEPTH,
                          reliability=ReliabilityPolicy[reliability],
