@@ -169,15 +169,15 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     A foreign node publishing zero commands at 2 kHz changes nothing the pipeline does.
 
     The plant steps on, and applies, its controller's commands only: a run recorded while
-    the foreign node publishes gives exactly the bytes of a clean run on every topic.
+    the foreign node publishes gives exactly the bytes of a clean run on every topic, once
+    the foreign commands are left out (the recorder hears every writer, as ros2 bag record
+    does; the controller never commands exact zeros).
     """
     duration = '2.0'
     clean = tmp_path / 'clean'
     result = _launch('--duration', duration, '--record', str(clean))
     assert result.returncode == 0, result.stdout[-3000:]
     zeros = effort_command(np.zeros(10))
-    # Volatile: the plant's reader matches it, the recorder's (transient-local) does not,
-    # so the bags must be equal byte for byte on every topic.
     publisher = probe.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
     repeater = _Repeater(publisher, zeros, 2000.0)
     try:
@@ -188,6 +188,8 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     assert result.returncode == 0, result.stdout[-3000:]
     print(f'{repeater.sent} foreign commands sent')
     expected, got = _bag_messages(clean), _bag_messages(foreign)
+    got['/effort_commands'] = [data for data in got['/effort_commands'] if any(
+        deserialize_message(data, Float64MultiArray).data)]
     assert sorted(got) == sorted(expected)
     for topic in expected:
         assert got[topic] == expected[topic], f'{topic} differs from the clean run'
