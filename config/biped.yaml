@@ -9,7 +9,10 @@
 
 /**:
   ros__parameters:
-    use_sim_time: true
+    # true: each node's own clock follows /clock (one more /clock delivery per step to each
+    # node: lockstep runs slower). A plan's times are the plant's joint_states stamps either
+    # way, and the nodes' work runs on those stamps.
+    use_sim_time: false
     # Joint order used by every message, array and parameter.
     joint_names:
       - right_hip_pitch
@@ -86,6 +89,10 @@ mujoco_plant:
     command_timeout: 0.05       # s (wall) without a command before a warning (lockstep: holding)
     # Lockstep: at start-up wait this long (wall) for a controller before running passive.
     controller_wait: 10.0       # s
+    # Start stepping only once this node (a recorder) reads joint_states, so that its bag
+    # holds the run from t = 0 (the streams are volatile); '' = wait for nobody. biped_launch
+    # and the launch file set it to bag_recorder when they record.
+    recorder: ''
     timeout_damping: 0.05       # N*m*s/rad joint damping of the lone plant's passive dynamics
     # Realtime: a command is applied for at most command_age after it arrived, in wall time
     # and in sim time (a plant catching up after it was starved itself takes many steps

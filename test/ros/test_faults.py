@@ -41,11 +41,11 @@ PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
 PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',
                               'biped_control.ros.controller_node', 'biped_sim.plant_node')
 #: The probes' readers: deep enough that a hiccup of the test process drops nothing, and
-#: transient-local as a recorder reads, so that a probe matching a (new) plant a moment late
-#: still gets its first states (the per-step writers keep a deep history for such readers).
+#: volatile as the streams are (a plant starts stepping once every reader it knows of is
+#: matched, so a probe created before the plant gets its first states).
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                       durability=DurabilityPolicy.VOLATILE)
 #: What a user sees as "within a second" [s, wall].
 NOTICE = 1.0
 
@@ -170,15 +170,15 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     A foreign node publishing zero commands at 2 kHz changes nothing the pipeline does.
 
     The plant steps on, and applies, its controller's commands only: a run recorded while
-    the foreign node publishes gives exactly the bytes of a clean run on every topic.
+    the foreign node publishes gives exactly the bytes of a clean run on every topic, once
+    the foreign commands are left out (the recorder hears every writer, as ros2 bag record
+    does; the controller never commands exact zeros).
     """
     duration = '2.0'
     clean = tmp_path / 'clean'
     result = _launch('--duration', duration, '--record', str(clean))
     assert result.returncode == 0, result.stdout[-3000:]
     zeros = effort_command(np.zeros(10))
-    # Volatile: the plant's reader matches it, the recorder's (transient-local) does not,
-    # so the bags must be equal byte for byte on every topic.
     publisher = probe.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
     repeater = _Repeater(publisher, zeros, 2000.0)
     try:
@@ -189,6 +189,8 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     assert result.returncode == 0, result.stdout[-3000:]
     print(f'{repeater.sent} foreign commands sent')
     expected, got = _bag_messages(clean), _bag_messages(foreign)
+    got['/effort_commands'] = [data for data in got['/effort_commands'] if any(
+        deserialize_message(data, Float64MultiArray).data)]
     assert sorted(got) == sorted(expected)
     for topic in expected:
         assert got[topic] == expected[topic], f'{topic} differs from the clean run'
