@@ -59,7 +59,8 @@ from biped_control.ros.interface import (
 from biped_control.ros.peer_match import PeerMatch
 from biped_control.ros.reader_wait import ReaderWait
 from biped_control.ros.pump import (
-    POLL, NeverExecuted, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
+    POLL, NeverExecuted, PumpDispatch, SubscriptionPump)
+from biped_control.ros.sim_time import stamps_are_sim_time
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
 from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.ros.runner import run_node

@@ -9,7 +9,7 @@ then holds the posture of the first state it gets: gravity compensation + PD). F
 state it samples the plan at the state's stamp (sim time), computes the law and publishes
 `effort_commands` first, then `desired_joint_states` and `torque_terms`. The stamps are its
 sim time: its node clock does not follow `/clock`
-(:func:`~biped_control.ros.pump.stamps_are_sim_time`).
+(:func:`~biped_control.ros.sim_time.stamps_are_sim_time`).
 
 Per-step path: the executor dispatches a state, and the callback then keeps answering the
 next states itself for a short burst (:meth:`.pump.SubscriptionPump.burst`), so that the
@@ -56,7 +56,8 @@ from biped_control.robot import Robot
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
-from biped_control.ros.pump import POLL, NeverExecuted, stamps_are_sim_time
+from biped_control.ros.pump import POLL, NeverExecuted
+from biped_control.ros.sim_time import stamps_are_sim_time
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot)
 from biped_control.ros.runner import run_node

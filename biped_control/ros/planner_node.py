@@ -40,13 +40,12 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from biped_control.control import check_plan
-from biped_control.ros.pump import stamps_are_sim_time
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot)
 from biped_control.plan_requests import (
     JointSpace, PlanRequestError, plan_goal, plan_trajectory)
 from biped_control.ros.runner import run_node
-from biped_control.ros.sim_time import StateStampOnDemand
+from biped_control.ros.sim_time import StateStampOnDemand, stamps_are_sim_time
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_TRAJECTORY, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep

@@ -13,10 +13,7 @@ therefore share these pieces:
   that timers and services run;
 - :class:`PumpDispatch` is the executor's way in to a pump given a peer;
 - :class:`NeverExecuted`, the callback group of a subscription that only a pump (or an
-  on-demand reader) takes from;
-- :func:`stamps_are_sim_time`: a node's sim time is the stamp of the messages it handles
-  (the plant, the controllers and the planners call it); with ``use_sim_time`` its own clock
-  follows `/clock` without the executor wake-up per message that rclpy's time source costs.
+  on-demand reader) takes from.
 
 The timing figures behind these choices are in bench/RESULTS.md.
 """
@@ -39,26 +36,6 @@ from biped_control.ros.writer_take import WriterTake
 BURST = 0.02
 #: How long a single-threaded pump polls for the next message before it blocks [s].
 POLL = 0.002
-
-
-def stamps_are_sim_time(node: Node, reason: str) -> bool:
-    """
-    Run `node`'s work on the stamps; its own clock follows `/clock` if ``use_sim_time``.
-
-    The node's sim time is the stamp of the message it handles (the plant writes the stamps,
-    the controller answers them, the planner reads the newest), and its timers and throttles
-    run on the steady clock, so nothing of its work depends on ``use_sim_time``. It is
-    honoured for whoever asks the node's clock: that follows `/clock` without an executor
-    wake-up per message (:class:`~biped_control.ros.sim_time.ClockFollower`). `reason` says,
-    in the log, where the node's sim time comes from. Returns whether ``use_sim_time`` is
-    true.
-    """
-    from biped_control.ros.sim_time import CLOCK_FOLLOW_PERIOD, ClockFollower
-    if not ClockFollower(node).following:
-        return False
-    node.get_logger().info(f'use_sim_time: {reason}; the node clock follows /clock (read every '
-                           f'{CLOCK_FOLLOW_PERIOD:g} s)')
-    return True
 
 
 class Peer(Protocol):

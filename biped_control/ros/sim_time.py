@@ -120,3 +120,22 @@ class ClockFollower:
                 newest = taken[0]
         if newest is not None:
             subscription.callback(newest)
+
+
+def stamps_are_sim_time(node: Node, reason: str) -> bool:
+    """
+    Run `node`'s work on the stamps; its own clock follows `/clock` if ``use_sim_time``.
+
+    The node's sim time is the stamp of the message it handles (the plant writes the stamps,
+    the controller answers them, the planner reads the newest), and its timers and throttles
+    run on the steady clock, so nothing of its work depends on ``use_sim_time``. It is
+    honoured for whoever asks the node's clock: that follows `/clock` without an executor
+    wake-up per message (:class:`ClockFollower`). `reason` says,
+    in the log, where the node's sim time comes from. Returns whether ``use_sim_time`` is
+    true.
+    """
+    if not ClockFollower(node).following:
+        return False
+    node.get_logger().info(f'use_sim_time: {reason}; the node clock follows /clock (read every '
+                           f'{CLOCK_FOLLOW_PERIOD:g} s)')
+    return True

@@ -1,7 +1,7 @@
 """
 ``use_sim_time`` is honoured: a node asked for it keeps it, and its clock follows `/clock`.
 
-Every pipeline node calls :func:`biped_control.ros.pump.stamps_are_sim_time`, which used to set
+Every pipeline node calls :func:`biped_control.ros.sim_time.stamps_are_sim_time`, which used to set
 ``use_sim_time`` to False whatever the user asked. Checked on a node of the test process (its
 ``get_clock()`` against a `/clock` the test publishes), and on the real nodes under the real
 `ros2 launch` (``ros2 param get`` says True, and the run ends as without it: the plan's time
@@ -24,8 +24,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from biped_control.params.node_set import NODES
-from biped_control.ros.pump import stamps_are_sim_time
-from biped_control.ros.sim_time import CLOCK_FOLLOW_PERIOD
+from biped_control.ros.sim_time import CLOCK_FOLLOW_PERIOD, stamps_are_sim_time
 from helpers.ros2_processes import commands
 from helpers.ros_harness import probe_node, wait_until
 

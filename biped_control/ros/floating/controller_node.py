@@ -41,7 +41,8 @@ from biped_control.ros.controller_wiring import LockstepControllerNode
 from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import (
     EFFORT_COMMANDS, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError)
-from biped_control.ros.pump import POLL, NeverExecuted, stamps_are_sim_time
+from biped_control.ros.pump import POLL, NeverExecuted
+from biped_control.ros.sim_time import stamps_are_sim_time
 from biped_control.ros.floating.motion_plan import motion_from_message
 from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.contracts.topics import (

@@ -22,7 +22,7 @@ from biped_control.process.throttle import LogThrottle
 from biped_control.ros.floating.motion_plan import motion_message
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_TRAJECTORY, PLAN_QOS, plan_message)
-from biped_control.ros.pump import stamps_are_sim_time
+from biped_control.ros.sim_time import stamps_are_sim_time
 from biped_control.ros.parameters import ParameterError, declare_node_config, declare_robot
 from biped_control.ros.planner_node import NODE_NAME, SECTION
 from biped_control.trajectory import KnotTable
