@@ -6,7 +6,8 @@ same tree the Pinocchio model is assembled from, so MuJoCo and the controller's 
 by construction: body placements (pos + quat), joint axes, explicit inertials (mass, centre
 of mass and the full inertia tensor; ``inertiafromgeom="false"``, so geoms are visual only)
 and the joint ranges, widened by ``hard_stop_margin_deg`` so that the hard stops sit outside
-the joint limits that the planner's sweep starts and ends on. Numbers are written with
+the joint limits that the planner's sweep starts and ends on. The stops are as stiff as the
+timestep allows (:func:`stop_solref`, :data:`STOP_SOLIMP`). Numbers are written with
 ``repr`` (the shortest string that round-trips a double), so MuJoCo reads the very bits of
 the description.
 
@@ -53,6 +54,23 @@ _GROUND_RGBA = (0.5, 0.5, 0.5, 1.0)
 _GROUND_HALF_SIZE = 20.0                           # drawn half size / l1 (collides anywhere)
 _CONDIM = 3                                        # point contacts with sliding friction
 _SPIN_ROLL_FRICTION = (0.005, 0.0001)              # MuJoCo's torsional, rolling defaults
+#: Hard stops' impedance (MuJoCo's solimp): 0.99 on contact, 0.9999 (MuJoCo's largest) from
+#: 1 mrad in. At rest a stop gives way by (1 - d) tau^2 of the unconstrained acceleration:
+#: 1e-4 x 4e-6 s^2 x 2.9e5 rad/s^2 (the effort limit on the ankle) = 1.2e-4 rad.
+STOP_SOLIMP = (0.99, 0.9999, 0.001, 0.5, 2.0)
+#: Hard stops' damping ratio (critical: a joint driven into its stop does not bounce).
+_STOP_DAMPING_RATIO = 1.0
+
+
+def stop_solref(timestep: float) -> tuple[float, float]:
+    """
+    Return the hard stops' solref (time constant [s], damping ratio) at `timestep` [s].
+
+    The time constant is two timesteps, the stiffest MuJoCo integrates stably (and its floor
+    for the (time constant, damping ratio) form): its default, 0.02 s, is 20 steps of this
+    plant, far too soft for 20 N m on links of 1e-4 kg m^2, which it lets through by radians.
+    """
+    return 2.0 * timestep, _STOP_DAMPING_RATIO
 
 
 def rotation_to_quaternion(rotation: np.ndarray) -> np.ndarray:
@@ -99,13 +117,13 @@ def _friction(sliding: float) -> str:
     return xml_vector((sliding, *_SPIN_ROLL_FRICTION))
 
 
-def _add_leg(parent: ET.Element, leg: LegStructure, radius: float,
-             margin: float) -> tuple[list[str], ET.Element]:
+def _add_leg(parent: ET.Element, leg: LegStructure, radius: float, margin: float,
+             solref: tuple[float, float]) -> tuple[list[str], ET.Element]:
     """
     Nest the leg's five bodies under `parent`; return the joint names and the last body.
 
     `radius` [m] is the link radius (visual geoms), `margin` [rad] how far the hard stops
-    sit outside the joint limits.
+    sit outside the joint limits, `solref` the stops' (:func:`stop_solref`).
     """
     rgba = xml_vector(_LEG_RGBA[leg.leg])
     joints = []
@@ -118,7 +136,8 @@ def _add_leg(parent: ET.Element, leg: LegStructure, radius: float,
         ET.SubElement(body, 'joint', name=link.joint_name, type='hinge',
                       axis=xml_vector(link.axis),
                       range=xml_vector((link.lower - margin, link.upper + margin)),
-                      limited='true', damping='0', armature='0')
+                      limited='true', damping='0', armature='0',
+                      solreflimit=xml_vector(solref), solimplimit=xml_vector(STOP_SOLIMP))
         half_axis = _JOINT_MARK_SCALE * radius * np.asarray(link.axis)
         _visual(body, name=f'{link.body_name}_joint_mark', type='cylinder',
                 size=xml_number(_JOINT_MARK_SCALE * radius),
@@ -178,7 +197,8 @@ def build_mjcf(description: RobotDescription, *, timestep: float,
             size=xml_vector(torso_half_size(description)), rgba=xml_vector(_TORSO_RGBA))
     joints: list[str] = []
     for leg in biped_structure(description):
-        leg_joints, last_body = _add_leg(torso, leg, description.link_radius, margin)
+        leg_joints, last_body = _add_leg(torso, leg, description.link_radius, margin,
+                                         stop_solref(timestep))
         joints += leg_joints
         if floating:
             _add_foot(last_body, foot_structure(description, leg), description.ground_friction,

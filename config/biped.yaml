@@ -100,6 +100,9 @@ mujoco_plant:
     viewer: false
     # The sweep starts and ends exactly on the joint limits, so the hard stops sit this far
     # outside them [deg]; otherwise a constraint force fights the controller at both ends.
+    # The stops are as stiff as MuJoCo integrates stably at the timestep (a time constant of
+    # two timesteps, critically damped, impedance 0.99-0.9999: biped_sim/mjcf.py); MuJoCo's
+    # default (0.02 s, 0.9-0.95) lets joint_effort_limit push the ankle 5 rad into its stop.
     hard_stop_margin_deg: 5.0
     # Optional "nonlinear disturbance" (paper section VII) for the studies:
     # tau_d = amplitude * (1 + 0.5 sin(q)) per joint [N*m]; zeros disable it.
