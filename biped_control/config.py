@@ -255,6 +255,10 @@ class PlantConfig:
     viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
     hard_stop_margin_deg: float = _spec('hard stops sit this far outside the joint limits',
                                         'deg', low=0.0, high=90.0)
+    no_load_speed: float = _spec(
+        "the joints' drives: at their effort limit their torque falls along the torque-speed "
+        'line of their motor to nothing at this speed, which a saturated command cannot '
+        'exceed', 'rad/s', positive=True, high=1e4)
     disturbance_amplitude: tuple[float, ...] = _spec(
         'nonlinear disturbance tau_d = amplitude * (1 + 0.5 sin q) per joint', 'N*m',
         kind='float_list', length=N_JOINTS, low=-1000.0, high=1000.0)

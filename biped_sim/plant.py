@@ -6,9 +6,11 @@ would. The same class runs inside the in-process closed loop and inside the plan
 
 Like a real drive, the plant limits what it applies: every command is clamped to the
 description's ``joint_effort_limit`` (the URDF's ``<limit effort>``), and :meth:`step` tells
-which joints were clamped. A huge command therefore cannot blow the simulation up. Like a
-drive's position-hold mode, :meth:`hold_torque` gives the torque that keeps a posture while
-commands are missing.
+which joints were clamped; at that limit a drive's torque falls with speed to nothing at
+``no_load_speed`` (:mod:`biped_sim.drive`). A huge command therefore cannot blow the
+simulation up: it drives a joint into its hard stop, which holds it. Like a drive's
+position-hold mode, :meth:`hold_torque` gives the torque that keeps a posture while commands
+are missing.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import mujoco
 import numpy as np
 
 from biped_control.config import PlantConfig, RobotDescription
+from biped_sim.drive import Drive
 from biped_sim.mjcf import load_model
 
 #: mj_getState's selection of [qpos; qvel; ctrl], in that order.
@@ -68,7 +71,8 @@ class MujocoPlant:
         Generate the MJCF from `description` and the plant settings, and load it.
 
         The plant's link masses are the description's times ``config.plant_mass_scale`` (the
-        model-mismatch factor of the studies).
+        model-mismatch factor of the studies); its drives have the torque-speed line of
+        ``config.no_load_speed``.
         """
         description, self.model = load_actuated_model(description, config)
         self.effort_limit = description.joint_effort_limit
@@ -81,9 +85,12 @@ class MujocoPlant:
         self.timestep = config.timestep
         self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
         self._disturbed = bool(np.any(self.disturbance_amplitude))
+        self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
+                            no_load_speed=config.no_load_speed, dofs=slice(0, n))
 
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         """Put the plant at rest (or at velocity `qd`) in configuration `q`, time zero."""
+        self._drive.release()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q
         if qd is not None:
@@ -159,7 +166,7 @@ class MujocoPlant:
 
     def step_command(self) -> None:
         """
-        Apply :attr:`command` (plus the disturbance) for one timestep.
+        Apply :attr:`command` (plus the disturbance) for one timestep, through the drives.
 
         The disturbance is :func:`disturbance_torque` computed in place, the same operations
         in the same order (so the same bits), without its temporaries: a study runs this
@@ -171,4 +178,5 @@ class MujocoPlant:
             applied *= 0.5
             applied += 1.0
             applied *= self.disturbance_amplitude
+        self._drive.apply()
         mujoco.mj_step(self.model, self.data)

@@ -44,6 +44,12 @@
     # Every joint's actuator limits: the URDF's <limit effort velocity>; the plant clamps
     # every command to the effort limit, the controller's torque_limit may not exceed it,
     # and no plan may exceed the speed or acceleration limit.
+    # 20 N*m is kept: it is headroom, 9x the most any motion here asks (2.2 N*m: the
+    # static torques against a 50 N toe force, biped_report's table; the sweep's hip pitch
+    # 1.10 N*m, Figs. 9 and 11; the floating squat's knee 2.12 N*m), and an ordinary drive
+    # for legs of human masses (11.5 kg each). On links this light it is believable only
+    # with the speed a motor can reach bounded, as a real one's is: mujoco_plant's
+    # no_load_speed.
     joint_effort_limit: 20.0        # N*m
     joint_velocity_limit: 10.0      # rad/s
     joint_acceleration_limit: 100.0  # rad/s^2
@@ -104,6 +110,15 @@ mujoco_plant:
     # two timesteps, critically damped, impedance 0.99-0.9999: biped_sim/mjcf.py); MuJoCo's
     # default (0.02 s, 0.9-0.95) lets joint_effort_limit push the ankle 5 rad into its stop.
     hard_stop_margin_deg: 5.0
+    # The drives' torque-speed line: at the effort limit a drive's torque falls with speed
+    # (its motor's back-EMF) to nothing at this speed. Without it a saturated command would
+    # spin the ankle (7e-5 kg m^2 about its axis) at 2.9e5 rad/s^2, 17 deg within one 1 ms
+    # step, over its stop; bounded, a joint moves at most no_load_speed * timestep per step
+    # (0.69 deg), and a driven joint stays within hard_stop_margin_deg + 1 deg. Above
+    # joint_velocity_limit so that plans keep their torque: at 10 rad/s a drive still has
+    # 3.3 N*m, 1.5x the most any motion asks. Below its limit a drive applies the command
+    # exactly (biped_sim/drive.py).
+    no_load_speed: 12.0         # rad/s
     # Optional "nonlinear disturbance" (paper section VII) for the studies:
     # tau_d = amplitude * (1 + 0.5 sin(q)) per joint [N*m]; zeros disable it.
     disturbance_amplitude: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]

@@ -8,7 +8,8 @@ the ten joints, :meth:`FloatingPlant.step` clamps to ``joint_effort_limit``,
 pose and twist, an IMU on the torso, the contact wrench under each foot, and pushes on the
 torso. There is no controller in here; the in-process loop
 (:func:`biped_sim.floating.loop.run_floating`) and the `mujoco_plant` node both step this
-class, so the floating physics and its measurements exist once.
+class, so the floating physics and its measurements exist once. Its drives are the fixed
+plant's (:mod:`biped_sim.drive`).
 
 A step is MuJoCo's ``mj_step`` split in two: the plant keeps the first half (``mj_step1``:
 kinematics, contacts, velocities of the current state) done for the state it holds, so that
@@ -30,6 +31,7 @@ from biped_control.config import LEGS, PlantConfig, RobotDescription
 from biped_control.floating.free_joint import (
     FREE_NQ, FREE_NV, mujoco_to_pinocchio, pinocchio_to_mujoco)
 from biped_control.floating.motions import place_on_ground
+from biped_sim.drive import Drive
 from biped_sim.plant import disturbance_torque, effort_bounds, load_actuated_model
 
 
@@ -106,6 +108,8 @@ class FloatingPlant:
         self.sole_wrenches = np.zeros((len(LEGS), 6))
         #: The contact points of the last step (force on the foot, zero moment, point).
         self.contacts: list[ContactPoint] = []
+        self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
+                            no_load_speed=config.no_load_speed, dofs=slice(FREE_NV, None))
         self.reset(np.zeros(n))
 
     # -- state --------------------------------------------------------------------------------
@@ -124,6 +128,7 @@ class FloatingPlant:
 
     def reset_floating(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
         """Put the plant in Pinocchio's state `q` (17,), `v` (16,) (default: rest), t = 0."""
+        self._drive.release()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:], self.data.qvel[:] = pinocchio_to_mujoco(
             q, np.zeros(self.model.nv) if v is None else v)
@@ -229,11 +234,18 @@ class FloatingPlant:
         return self._clamped
 
     def step_command(self) -> None:
-        """Apply :attr:`command`, the disturbance and the pushes due for one timestep."""
+        """
+        Apply :attr:`command`, the disturbance and the pushes due for one timestep.
+
+        Through the drives: when they change the joints' armature, the first half of the
+        step (M and the constraints of t_k) is done again.
+        """
         t = self._k * self.timestep
         if self._disturbed:
             self.data.qfrc_applied[FREE_NV:] = self.disturbance()
         self._push[:] = self.push_force(t)
+        if self._drive.apply():
+            mujoco.mj_step1(self.model, self.data)
         mujoco.mj_step2(self.model, self.data)      # contact forces at t_k, then t_k+1
         self._base_acceleration[:] = self.data.qacc[:3]   # free joint: world, frame origin
         self._measure_contacts()
