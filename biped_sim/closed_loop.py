@@ -104,6 +104,8 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     `initial_q` (10,) when given. With `terms` False only the applied torque is computed
     (one RNEA per step instead of three; the same torque and trajectory, bit for bit) and
     the other three term rows are NaN: for studies that need the motion, not the split.
+    A simulation that diverges raises :class:`biped_sim.divergence.PlantDiverged` (one line:
+    the joint, the sim time, MuJoCo's cause) at the step it happens.
     """
     config = config or load_config()
     controller_config = controller or config.controller
@@ -132,8 +134,6 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     split = np.empty((rows, len(TERM_NAMES), n))
     split_rows = split if terms else [None] * rows
     sim.reset(plan.sample(0.0)[0] if initial_q is None else initial_q)
-    bar = tqdm(total=rows, unit='step', file=sys.stderr,
-               disable=not (progress and sys.stderr.isatty()))
     # No per-step allocation but Pinocchio's results (torque_into then terms_into is
     # compute_into, bit for bit).
     record_into, step, command = sim.record_into, sim.step_command, sim.command
@@ -141,18 +141,19 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     steps_dt = [0.0] + [dt] * steps        # the integrator's dt: none before the first state
     # The last row is stepped too, though its result is not recorded: one step more than
     # needed costs less than a test in every step. Progress is counted per chunk of rows.
-    for chunk in range(0, rows, PROGRESS_CHUNK):
-        part = slice(chunk, chunk + PROGRESS_CHUNK)
-        for record, state, reference, acceleration, dt_k, split_row in zip(
-                records[part], states[part], references[part], qdd_ref[part],
-                steps_dt[part], split_rows[part]):
-            record_into(record)
-            torque_into(state, reference, acceleration, dt_k, command)
-            if terms:
-                terms_into(state, split_row)
-            step()
-        bar.update(len(steps_dt[part]))
-    bar.close()
+    with tqdm(total=rows, unit='step', file=sys.stderr,
+              disable=not (progress and sys.stderr.isatty())) as bar:
+        for chunk in range(0, rows, PROGRESS_CHUNK):
+            part = slice(chunk, chunk + PROGRESS_CHUNK)
+            for record, state, reference, acceleration, dt_k, split_row in zip(
+                    records[part], states[part], references[part], qdd_ref[part],
+                    steps_dt[part], split_rows[part]):
+                record_into(record)
+                torque_into(state, reference, acceleration, dt_k, command)
+                if terms:
+                    terms_into(state, split_row)
+                step()
+            bar.update(len(steps_dt[part]))
     if not terms:
         split[:, :3] = np.nan
         # Row k's command was recorded with the state of row k + 1; the last is still set.

@@ -10,7 +10,8 @@ which joints were clamped; at that limit a drive's torque falls with speed to no
 ``no_load_speed`` (:mod:`biped_sim.drive`). A huge command therefore cannot blow the
 simulation up: it drives a joint into its hard stop, which holds it. Like a drive's
 position-hold mode, :meth:`hold_torque` gives the torque that keeps a posture while commands
-are missing.
+are missing. Any MuJoCo warning during a step (an unstable simulation, a full constraint
+arena) raises :class:`~biped_sim.divergence.PlantDiverged` instead of MuJoCo's silent reset.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import mujoco
 import numpy as np
 
 from biped_control.config import PlantConfig, RobotDescription
+from biped_sim.divergence import WarningWatch
 from biped_sim.drive import Drive
 from biped_sim.mjcf import load_model
 
@@ -72,7 +74,7 @@ class MujocoPlant:
 
         The plant's link masses are the description's times ``config.plant_mass_scale`` (the
         model-mismatch factor of the studies); its drives have the torque-speed line of
-        ``config.no_load_speed``.
+        ``config.no_load_speed``; MuJoCo's warnings end the run.
         """
         description, self.model = load_actuated_model(description, config)
         self.effort_limit = description.joint_effort_limit
@@ -87,6 +89,8 @@ class MujocoPlant:
         self._disturbed = bool(np.any(self.disturbance_amplitude))
         self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
                             no_load_speed=config.no_load_speed, dofs=slice(0, n))
+        self._watch = WarningWatch(self.model, self.data)
+        self._warnings, self._no_warning = self._watch.warnings, self._watch.clear
 
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         """Put the plant at rest (or at velocity `qd`) in configuration `q`, time zero."""
@@ -170,7 +174,7 @@ class MujocoPlant:
 
         The disturbance is :func:`disturbance_torque` computed in place, the same operations
         in the same order (so the same bits), without its temporaries: a study runs this
-        thousands of times a second.
+        thousands of times a second. Raises PlantDiverged if MuJoCo warned in the step.
         """
         if self._disturbed:
             applied = self._qfrc_applied
@@ -180,3 +184,5 @@ class MujocoPlant:
             applied *= self.disturbance_amplitude
         self._drive.apply()
         mujoco.mj_step(self.model, self.data)
+        if self._warnings.tobytes() != self._no_warning:
+            raise self._watch.diverged()

@@ -26,6 +26,9 @@ the machine to DDS:
 With ``base: floating`` the node is :class:`biped_sim.floating.plant_node.FloatingPlantNode`:
 this node over the floating plant, with its base state, IMU, foot wrench and push topics.
 
+A diverged simulation (:class:`biped_sim.divergence.PlantDiverged`: any MuJoCo warning in a
+step) ends the node in one line naming the joint, the sim time and the cause, exit 1.
+
 The plant is the source of sim time on `clock`: the global `/clock` in the root namespace,
 `/<ns>/clock` for a plant in a namespace (so that two plants never interleave one clock;
 ``-r clock:=/clock`` makes one of them the global clock). Its own node clock follows neither.
@@ -51,6 +54,7 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
 from biped_control.config import PlantConfig, RobotDescription
+from biped_control.contracts.exit_codes import EXIT_FAILURE
 from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
@@ -67,6 +71,7 @@ from biped_control.process.scheduling import (
 from biped_control.ros.serialized import SerializedMessage
 from biped_control.process.throttle import LogThrottle
 from biped_control.urdf import build_urdf
+from biped_sim.divergence import PlantDiverged
 from biped_sim.plant import MujocoPlant
 from biped_sim.plant_machine import MAX_LAG, THROTTLE, Phase, PlantMachine
 
@@ -196,6 +201,9 @@ class MujocoPlantNode(Node):
         self._spin = min(config.deadline_spin, config.timestep / config.real_time_factor)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        # The stepping thread hands a divergence to the executor, which ends the node with it.
+        self._diverged: PlantDiverged | None = None
+        self._diverged_guard = self.create_guard_condition(self._raise_diverged)
 
     def _set_up_viewer(self, config: PlantConfig) -> None:
         """Open the MuJoCo viewer if asked (``viewer``) and a display is there."""
@@ -334,6 +342,10 @@ class MujocoPlantNode(Node):
                 with self._lock:
                     if not machine.realtime_step():
                         deadline = time.monotonic()     # paused
+            except PlantDiverged as err:
+                self._diverged = err
+                self._diverged_guard.trigger()
+                break
             except Exception:       # the context was shut down from outside under the thread
                 if self._stop.is_set() or not self.context.ok():
                     break
@@ -365,6 +377,11 @@ class MujocoPlantNode(Node):
                     self._machine.accept(tau)
             elif now >= spin_from:
                 os.sched_yield()        # let this core's DDS receive thread run
+
+    def _raise_diverged(self) -> None:
+        """Raise the stepping thread's PlantDiverged in the executor (it ends the node)."""
+        if self._diverged is not None:
+            raise self._diverged
 
     # -- viewer and shutdown ------------------------------------------------------------------
     def _open_viewer(self) -> None:
@@ -417,9 +434,17 @@ class MujocoPlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    """Run the plant of this process's `base` until Ctrl-C, SIGTERM or a stop after end_time."""
-    return run_node(MujocoPlantNode, NODE_NAME, args,
-                    floating='biped_sim.floating.plant_node:FloatingPlantNode')
+    """
+    Run the plant of this process's `base` until Ctrl-C, SIGTERM or a stop after end_time.
+
+    A diverged simulation ends it (after the usual shutdown) in one [FATAL] line, exit 1.
+    """
+    try:
+        return run_node(MujocoPlantNode, NODE_NAME, args,
+                        floating='biped_sim.floating.plant_node:FloatingPlantNode')
+    except PlantDiverged as err:
+        print(f'[FATAL] [{NODE_NAME}] {err}', file=sys.stderr, flush=True)
+        return EXIT_FAILURE
 
 
 if __name__ == '__main__':

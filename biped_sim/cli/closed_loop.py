@@ -6,6 +6,8 @@ Examples::
     biped_closed_loop                          # exact model, partitioned PD
     biped_closed_loop --mass-scale 1.2         # controller model masses x1.2
     biped_closed_loop --disturbance 0.01 --integral-gain 50000
+
+A diverged simulation ends it in one line (joint, sim time, MuJoCo's cause), exit 1.
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ import sys
 import time
 
 from biped_control.config import ConfigError, load_config, with_changes
+from biped_control.contracts.exit_codes import EXIT_FAILURE
 from biped_control.scenarios import paper_sweep
 from biped_sim.closed_loop import run_closed_loop
+from biped_sim.divergence import PlantDiverged
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -58,7 +62,11 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         parser.exit(2, f'biped_closed_loop: error: {err}\n')
     start = time.perf_counter()
-    result = run_closed_loop(sweep, duration, config=config, progress=True)
+    try:
+        result = run_closed_loop(sweep, duration, config=config, progress=True)
+    except PlantDiverged as err:
+        print(f'biped_closed_loop: error: {err}', file=sys.stderr)
+        return EXIT_FAILURE
     wall = time.perf_counter() - start
     steps = len(result.t) - 1
     print(f'Closed loop (MuJoCo + computed torque, in process): {duration:g} s simulated, '

@@ -15,8 +15,10 @@ standing robot survives forward and sideways (:mod:`biped_sim.floating.push_reco
 table, ``push_recovery.png`` and, with ``--video``, a video of each largest survived push.
 
 A fall is a result, not an error: it is written in ``summary.json`` and in the one line
-printed at the end, and the exit code is 0. Exit codes: 0 done (upright or fallen); 1 a
-file cannot be written; 2 bad arguments or parameter file; 130 interrupted.
+printed at the end, and the exit code is 0. A diverged simulation is an error: one line
+(joint, sim time, MuJoCo's cause), exit 1. Exit codes: 0 done (upright or fallen); 1 a file
+cannot be written or the simulation diverged; 2 bad arguments or parameter file; 130
+interrupted.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ from biped_control.cli.support import OneLineParser, UsageError, finite_float, r
 from biped_control.contracts.exit_codes import EXIT_OK
 from biped_control.config import load_config
 from biped_control.floating.motions import MOTION_NAMES, MotionError, make_motion
+from biped_sim.divergence import PlantDiverged
 from biped_sim.floating import report
 from biped_sim.floating.loop import Push, run_floating
 from biped_sim.floating.push_recovery import (
@@ -123,7 +126,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Run `biped_floating` and return its exit code."""
-    return run_tool(PROG, build_parser(), _run, argv)
+    return run_tool(PROG, build_parser(), _run, argv, failures=(OSError, PlantDiverged))
 
 
 if __name__ == '__main__':

@@ -70,7 +70,8 @@ def run_floating(motion: Motion, *, duration: float | None = None,
     The plant starts at rest in the motion's start state. `config` defaults to the
     package's ``biped.yaml`` with ``base: floating``; its plant settings apply (mass scale,
     disturbance, the ``push_force`` schedule, besides `push`). The run stops at the first fall.
-    `progress` shows a progress bar on stderr where it is a terminal.
+    `progress` shows a progress bar on stderr where it is a terminal. A simulation that
+    diverges raises :class:`biped_sim.divergence.PlantDiverged` (joint, sim time, cause).
     """
     config = config or load_config()
     description = dataclasses.replace(config.robot, base='floating')
@@ -88,43 +89,42 @@ def run_floating(motion: Motion, *, duration: float | None = None,
         'com_velocity', 'com_ref', 'tau', 'wrenches', 'planned_wrenches', 'zmp',
         'planned_zmp', 'margin', 'step_cost', 'solved')}
     fall = None
-    bar = tqdm(total=steps, unit='step', desc=motion.name, file=sys.stderr,
-               disable=not (progress and sys.stderr.isatty()), mininterval=0.5)
-    for k in range(steps):
-        t = k * dt
-        # The plant holds the positions, velocities and contacts of t_k (mj_step1 done).
-        q, v = plant.pinocchio_state()
-        com = data.subtree_com[0].copy()
-        rotation = data.xmat[torso].reshape(3, 3).copy()
-        qpos = data.qpos.copy()
-        base = qpos[:7]
-        reference = motion.reference(t)
-        began = time.perf_counter()
-        report = controller.step(t, q, v, reference)
-        cost = time.perf_counter() - began
-        plant.step(report.tau)                # contact forces of t_k under tau_k, then t_k+1
-        wrenches, points = plant.sole_wrenches.copy(), plant.contacts
-        zmp, margin = np.full(3, np.nan), np.nan
-        if points and sum(f[2] for f, _, _ in points) > MIN_NORMAL_FORCE:
-            zmp = zero_moment_point(points)
-            polygon = support_polygon(np.array([p for _, _, p in points]))
-            if len(polygon) >= 3:
-                margin = support_margin(zmp, polygon)
-        for key, value in (
-                ('t', t), ('base_position', base[:3]), ('base_quaternion', base[3:]),
-                ('qpos', qpos),
-                ('tilt', float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))),
-                ('torso_height_ref', reference.torso_height), ('com', com),
-                ('com_velocity', controller.data.vcom[0].copy()),
-                ('com_ref', reference.com), ('tau', report.tau), ('wrenches', wrenches),
-                ('planned_wrenches', report.wrenches), ('zmp', zmp),
-                ('planned_zmp', report.zmp), ('margin', margin), ('step_cost', cost),
-                ('solved', report.status == 'PROXQP_SOLVED')):
-            rows[key].append(value)
-        bar.update()
-        if report.fall is not None:
-            fall = report.fall
-            break
-    bar.close()
+    with tqdm(total=steps, unit='step', desc=motion.name, file=sys.stderr,
+              disable=not (progress and sys.stderr.isatty()), mininterval=0.5) as bar:
+        for k in range(steps):
+            t = k * dt
+            # The plant holds the positions, velocities and contacts of t_k (mj_step1 done).
+            q, v = plant.pinocchio_state()
+            com = data.subtree_com[0].copy()
+            rotation = data.xmat[torso].reshape(3, 3).copy()
+            qpos = data.qpos.copy()
+            base = qpos[:7]
+            reference = motion.reference(t)
+            began = time.perf_counter()
+            report = controller.step(t, q, v, reference)
+            cost = time.perf_counter() - began
+            plant.step(report.tau)                # contact forces of t_k under tau_k, then t_k+1
+            wrenches, points = plant.sole_wrenches.copy(), plant.contacts
+            zmp, margin = np.full(3, np.nan), np.nan
+            if points and sum(f[2] for f, _, _ in points) > MIN_NORMAL_FORCE:
+                zmp = zero_moment_point(points)
+                polygon = support_polygon(np.array([p for _, _, p in points]))
+                if len(polygon) >= 3:
+                    margin = support_margin(zmp, polygon)
+            for key, value in (
+                    ('t', t), ('base_position', base[:3]), ('base_quaternion', base[3:]),
+                    ('qpos', qpos),
+                    ('tilt', float(np.arccos(np.clip(rotation[2, 2], -1.0, 1.0)))),
+                    ('torso_height_ref', reference.torso_height), ('com', com),
+                    ('com_velocity', controller.data.vcom[0].copy()),
+                    ('com_ref', reference.com), ('tau', report.tau), ('wrenches', wrenches),
+                    ('planned_wrenches', report.wrenches), ('zmp', zmp),
+                    ('planned_zmp', report.zmp), ('margin', margin), ('step_cost', cost),
+                    ('solved', report.status == 'PROXQP_SOLVED')):
+                rows[key].append(value)
+            bar.update()
+            if report.fall is not None:
+                fall = report.fall
+                break
     arrays = {key: np.array(value) for key, value in rows.items()}
     return FloatingResult(motion=motion.name, fall=fall, **arrays)

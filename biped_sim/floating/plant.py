@@ -8,8 +8,9 @@ the ten joints, :meth:`FloatingPlant.step` clamps to ``joint_effort_limit``,
 pose and twist, an IMU on the torso, the contact wrench under each foot, and pushes on the
 torso. There is no controller in here; the in-process loop
 (:func:`biped_sim.floating.loop.run_floating`) and the `mujoco_plant` node both step this
-class, so the floating physics and its measurements exist once. Its drives are the fixed
-plant's (:mod:`biped_sim.drive`).
+class, so the floating physics and its measurements exist once. Its drives and its end on a
+MuJoCo warning are the fixed plant's (:mod:`biped_sim.drive`,
+:class:`~biped_sim.divergence.PlantDiverged`).
 
 A step is MuJoCo's ``mj_step`` split in two: the plant keeps the first half (``mj_step1``:
 kinematics, contacts, velocities of the current state) done for the state it holds, so that
@@ -31,6 +32,7 @@ from biped_control.config import LEGS, PlantConfig, RobotDescription
 from biped_control.floating.free_joint import (
     FREE_NQ, FREE_NV, mujoco_to_pinocchio, pinocchio_to_mujoco)
 from biped_control.floating.motions import place_on_ground
+from biped_sim.divergence import WarningWatch
 from biped_sim.drive import Drive
 from biped_sim.plant import disturbance_torque, effort_bounds, load_actuated_model
 
@@ -110,6 +112,8 @@ class FloatingPlant:
         self.contacts: list[ContactPoint] = []
         self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
                             no_load_speed=config.no_load_speed, dofs=slice(FREE_NV, None))
+        self._watch = WarningWatch(self.model, self.data)
+        self._warnings, self._no_warning = self._watch.warnings, self._watch.clear
         self.reset(np.zeros(n))
 
     # -- state --------------------------------------------------------------------------------
@@ -238,7 +242,8 @@ class FloatingPlant:
         Apply :attr:`command`, the disturbance and the pushes due for one timestep.
 
         Through the drives: when they change the joints' armature, the first half of the
-        step (M and the constraints of t_k) is done again.
+        step (M and the constraints of t_k) is done again. Raises PlantDiverged if MuJoCo
+        warned in the step.
         """
         t = self._k * self.timestep
         if self._disturbed:
@@ -250,6 +255,8 @@ class FloatingPlant:
         self._base_acceleration[:] = self.data.qacc[:3]   # free joint: world, frame origin
         self._measure_contacts()
         mujoco.mj_step1(self.model, self.data)      # kinematics and contacts of t_k+1
+        if self._warnings.tobytes() != self._no_warning:
+            raise self._watch.diverged()
         self._k += 1
         self._requested = [push for push in self._requested
                            if push.start + push.duration > self._k * self.timestep]

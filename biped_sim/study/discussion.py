@@ -28,6 +28,7 @@ from biped_control.control import gain_limit_hz
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable
 from biped_sim.closed_loop import ClosedLoopResult, run_closed_loop
+from biped_sim.divergence import PlantDiverged
 
 #: Integral gain of the PID runs [1/s^3]; stable for K_i < K_v K_p (5e5 at 10 Hz, zeta 1).
 STUDY_INTEGRAL_GAIN = 1e5
@@ -92,16 +93,19 @@ def is_stable(config: BipedConfig, natural_frequency_hz: float, duration: float 
     Tell whether the closed loop at `natural_frequency_hz` rejects a small initial error.
 
     The plant starts `offset` rad away from a held posture; a stable loop shrinks the error,
-    an unstable one grows it (or overflows). Torque saturation is lifted so that it does not
-    mask the instability.
+    an unstable one grows it (or the simulation diverges). Torque saturation is lifted so that
+    it does not mask the instability.
     """
     controller = with_changes(config.controller, natural_frequency_hz=natural_frequency_hz,
                               torque_limit=1e4)
     mid = 0.5 * (np.tile(config.robot.lower_limits, 2) + np.tile(config.robot.upper_limits, 2))
     hold = KnotTable([0.0], [mid], [np.zeros(10)], [np.zeros(10)])
-    with np.errstate(all='ignore'):
-        run = run_closed_loop(hold, duration, config=config, controller=controller,
-                              initial_q=mid + offset, terms=False)
+    try:
+        with np.errstate(all='ignore'):
+            run = run_closed_loop(hold, duration, config=config, controller=controller,
+                                  initial_q=mid + offset, terms=False)
+    except PlantDiverged:
+        return False
     final = np.abs(run.error[-1])
     return bool(np.all(np.isfinite(final)) and np.max(final) < offset)
 

@@ -39,8 +39,8 @@ def _pyplot() -> Any:
 
 
 def ran(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Return the rows of the trials whose status is ok."""
-    return [row for row in rows if row['status'] == 'ok']
+    """Return the rows of the trials that ran: status ok, or diverged (unstable, no figures)."""
+    return [row for row in rows if row['status'] in ('ok', 'diverged')]
 
 
 def varying_axes(rows: Sequence[dict[str, Any]], axes: Sequence[str]) -> list[str]:

@@ -5,7 +5,7 @@ Pure tables from the rows of results.csv (no Ray, no MuJoCo): the counts, the be
 trials by worst max error, per axis value the share of stable trials and of trials on target
 (every joint within 1 mrad over the whole run), the stability boundary per timestep and
 damping ratio against Jury's limit, the largest disturbance that PD and PID each hold, and
-the failed trials with their errors.
+the failed and the diverged trials with their errors (a diverged trial ran: it is unstable).
 """
 
 from __future__ import annotations
@@ -159,7 +159,8 @@ def write_summary(spec: StudySpec, rows: Sequence[dict[str, Any]], figures: Sequ
                   out_dir: Path, run_info: Sequence[str]) -> Path:
     """Write ``out_dir/study.md``; `run_info` lines say how and where it ran."""
     done = ran(rows)
-    failed = [r for r in rows if r['status'] != 'ok']
+    failed = [r for r in rows if r['status'] not in ('ok', 'diverged')]
+    diverged = [r for r in rows if r['status'] == 'diverged']
     stable = sum(bool(r['stable']) for r in done)
     text = [f'# Study: {spec.name}', '']
     if spec.description:
@@ -170,7 +171,8 @@ def write_summary(spec: StudySpec, rows: Sequence[dict[str, Any]], figures: Sequ
     text += [f'Engine `{spec.engine}`, {spec.duration:g} s of sim time per trial (the paper\'s '
              f'sweep, then holding its end), {len(spec.trials)} trials: axes {axes}; '
              f'{spec.samples} sample(s), seeds {", ".join(map(str, spec.seeds))}.', '',
-             f'- ran: {len(done)}, failed: {len(failed)}; stable: {stable} of {len(done)}; '
+             f'- ran: {len(done)} ({len(diverged)} diverged: the simulation went unstable), '
+             f'failed: {len(failed)}; stable: {stable} of {len(done)}; '
              f'every joint within 1 mrad throughout: {sum(map(on_target, done))} of '
              f'{len(done)}',
              '- stable: every value finite and every joint settled (its error varies by at '
@@ -194,12 +196,13 @@ def write_summary(spec: StudySpec, rows: Sequence[dict[str, Any]], figures: Sequ
                  '(–: not even the smallest).', '', *_table(
                      [*others, 'K_i [1/s^3]', 'held at the end [N m]',
                       'held throughout [N m]'], held), '']
-    if failed:
-        text += ['## Failed trials', '', *_table(
-            ['trial', 'attempts', 'error'],
-            [[r['trial'], r['attempts'], r['error']] for r in failed[:LISTED]]), '']
-        if len(failed) > LISTED:
-            text += [f'({len(failed) - LISTED} more in results.csv)', '']
+    for title, listed in (('Failed trials', failed), ('Diverged trials', diverged)):
+        if listed:
+            text += [f'## {title}', '', *_table(
+                ['trial', 'attempts', 'error'],
+                [[r['trial'], r['attempts'], r['error']] for r in listed[:LISTED]]), '']
+            if len(listed) > LISTED:
+                text += [f'({len(listed) - LISTED} more in results.csv)', '']
     if figures:
         text += ['## Figures', '', *(f'![{p.stem}]({p.name})' for p in figures), '']
     path = out_dir / 'study.md'

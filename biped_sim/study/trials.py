@@ -11,7 +11,10 @@ own, and reads the bag back (:func:`biped_control.bag.analysis.read_run`), so a 
 check that the pipeline agrees with the in-process loop.
 
 :func:`run_trial` adds what a study needs around one run: the wall time, a timeout and the
-retries, and a failure recorded in the row instead of raised.
+retries, and a failure recorded in the row instead of raised. A simulation that diverges
+(:class:`biped_sim.divergence.PlantDiverged`, in process or the pipeline's plant) is a result,
+not a failure: an unstable run, recorded once (not retried: it would diverge again) as a row
+of status ``diverged``, ``stable`` false, with the plant's one line as its error.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from numpy.typing import ArrayLike
 from biped_control.config import PlannerConfig, RobotDescription, read_parameter_file
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import Quintic
+from biped_sim.divergence import DIVERGED, PlantDiverged
 from biped_sim.study.spec import AXIS_SECTIONS, StudySpec, Trial, initial_error, trial_config
 
 #: Section of the parameter file of each config section an axis sets.
@@ -255,6 +259,9 @@ def _launch(command: list[str], env: dict[str, str]) -> None:
                 proc.communicate()
     if proc.returncode != 0:
         lines = [line for line in err.splitlines() if line.strip()]
+        diverged = next((line for line in lines if DIVERGED in line), None)
+        if diverged is not None:     # the plant's one line, in the launcher's report
+            raise PlantDiverged(diverged[diverged.index(DIVERGED):])
         raise RuntimeError(f'biped_launch exited {proc.returncode}: '
                            f"{lines[-1] if lines else 'no output'}")
 
@@ -300,7 +307,8 @@ def run_trial(spec: StudySpec, trial: Trial, options: EngineOptions,
 
     `metrics` defaults to the spec's engine. A trial that raises or outlives ``spec.timeout``
     is run again up to ``spec.max_retries`` times; after the last attempt its row has status
-    ``failed`` and the error. Ctrl-C is not caught.
+    ``failed`` and the error. A diverged simulation is not retried: its row has status
+    ``diverged``, ``stable`` false and the plant's line. Ctrl-C is not caught.
     """
     metrics = metrics or ENGINE_FUNCTIONS[spec.engine]
     error = ''
@@ -311,6 +319,9 @@ def run_trial(spec: StudySpec, trial: Trial, options: EngineOptions,
                 figures = metrics(spec, trial, options)
             return {**figures, 'status': 'ok', 'attempts': attempt, 'error': '',
                     'wall_s': time.perf_counter() - start}
+        except PlantDiverged as err:
+            return {'stable': False, 'status': 'diverged', 'attempts': attempt,
+                    'error': str(err), 'wall_s': time.perf_counter() - start}
         except Exception as err:    # noqa: B902 - any failure of a trial is recorded
             error = describe_error(err)
     return {'status': 'failed', 'attempts': spec.max_retries + 1, 'error': error,
