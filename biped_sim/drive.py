@@ -24,11 +24,15 @@ writes the implicit step in MuJoCo's own terms: the damping torque of the step's
 joint, the same velocity update, ``(M + B dt) qd_k+1 = M qd_k + dt (tau + B qd_k - B qd_k)``,
 now seen by the constraint solver as well.
 
-Below its limit the drive changes nothing: no armature, no bias, the command as MuJoCo's
-``ctrl`` exactly, so every unsaturated run is bit for bit what it was. A cheap test per step
-(two norms) tells when no joint can be at its limit; only then are the joints looked at one
-by one. The command the plant reports (``ctrl``) stays the clamped command: the voltage's
-loss is the actuator's bias (``biasprm[0]``, its force ``ctrl + bias``).
+Both stay in the model until the next step decides again, so that MuJoCo's own mj_step on
+the plant's model is the plant's step; what computes M(q) between steps for the robot (a
+posture hold) leaves the drive's :attr:`Drive.armature` out: it is the step's numerics, not
+the robot's inertia. Below its limit the drive changes nothing: no armature, no bias, the
+command as MuJoCo's ``ctrl`` exactly, so every unsaturated run is bit for bit what it was. A
+cheap test per step (two norms) tells when no joint can be at its limit; only then are the
+joints looked at one by one. The command the plant reports (``ctrl``) stays the clamped
+command: the voltage's loss is the actuator's bias (``biasprm[0]``, its force
+``ctrl + bias``).
 """
 
 from __future__ import annotations
@@ -71,12 +75,14 @@ class Drive:
         """
         Set the drive's part of the next step for the command in ``ctrl``; True if it changed.
 
-        The command must already be within +-L. Returns whether the model's armature changed
-        (a split step must then compute the positions' stage, M and its factor, again).
+        The command must already be within +-L. The bias and armature of a drive at its limit
+        stay in the model until the next call decides again (anything computing M(q) between
+        steps subtracts :attr:`armature`). Returns whether the armature changed: a split step
+        must then do its first half (M and its factor) again.
         """
         norm = self._norm
         if norm(self._ctrl) + self.back_emf * norm(self._qd) < self.limit:
-            return self.release() if self.engaged else False
+            return self.release()
         ctrl, qd, b, limit = self._ctrl, self._qd, self.back_emf, self.limit
         voltage, line, at_limit, scratch = self._voltage, self._line, self._at_limit, self._bool
         np.multiply(qd, b, out=voltage)
@@ -85,7 +91,7 @@ class Drive:
         np.greater_equal(np.abs(ctrl, out=line), limit, out=scratch)
         at_limit |= scratch
         if not at_limit.any():
-            return self.release() if self.engaged else False
+            return self.release()
         np.clip(voltage, -limit, limit, out=line)
         np.multiply(qd, b, out=voltage)
         line -= voltage
@@ -103,8 +109,13 @@ class Drive:
         self.engaged = True
         return changed
 
+    @property
+    def armature(self) -> np.ndarray:
+        """The joints' armature of the drive's last step (10,) [kg m^2] (a view; 0: plain)."""
+        return self._armature
+
     def release(self) -> bool:
-        """Leave the limit: no armature, no bias (the plain model); True if it was engaged."""
+        """Give the model back its plain joints and actuators; True if they had changed."""
         if not self.engaged:
             return False
         self._armature[:] = 0.0

@@ -156,8 +156,9 @@ class MujocoPlant:
 
         ``M(q) (wn^2 (q_hold - q) - 2 wn qd) + bias(q, qd)`` with wn = 2 pi `frequency_hz`:
         gravity and Coriolis terms compensated, the error critically damped, from MuJoCo's
-        own model at the current state. Its speed decays without overshoot, so holding
-        cannot wind up energy, whatever the posture.
+        own model at the current state (without the armature of a drive's last step at its
+        limit: that is the step's numerics, not the robot). Its speed decays without
+        overshoot, so holding cannot wind up energy, whatever the posture.
         """
         mujoco.mj_forward(self.model, self.data)
         wn = 2.0 * np.pi * frequency_hz
@@ -165,6 +166,8 @@ class MujocoPlant:
         self._hold_acc *= wn * wn
         self._hold_acc -= 2.0 * wn * self.data.qvel
         mujoco.mj_mulM(self.model, self.data, self._hold, self._hold_acc)
+        if self._drive.engaged:
+            self._hold -= self._drive.armature * self._hold_acc
         self._hold += self.data.qfrc_bias
         return self._hold
 

@@ -10,6 +10,7 @@ the commands below the limit. Each test fails on the plant before the tuned stop
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import mujoco
@@ -134,21 +135,34 @@ def test_the_drive_gives_the_torque_speed_line_beyond_its_limit(fixed):
 
 
 def test_below_its_limit_the_drive_is_mujocos_plain_motor_bit_for_bit(fixed):
-    """Commands of the controllers' size: the plant's steps are mj_step's on a plain copy."""
+    """Commands of a controller's size: the plant's steps are mj_step's on a plain copy."""
     q0 = np.radians(np.tile([10.0, 20.0, 5.0, 30.0, -5.0], 2))
     fixed.reset(q0)
-    model = fixed.model
-    assert not np.any(model.dof_armature) and not np.any(model.actuator_biastype)
+    model = copy.copy(fixed.model)
     data = mujoco.MjData(model)
     data.qpos[:] = q0
     rng = np.random.default_rng(3)
     for k in range(500):
-        tau = rng.normal(0.0, 1.0, N_JOINTS)
+        # The posture hold plus a little noise: moving, far below the drives' limit.
+        tau = fixed.hold_torque(q0, 5.0) + rng.normal(0.0, 0.01, N_JOINTS)
         fixed.step(tau)
         data.ctrl[:] = tau
         mujoco.mj_step(model, data)
         np.testing.assert_array_equal(fixed.data.qpos, data.qpos, err_msg=f'step {k}')
         np.testing.assert_array_equal(fixed.data.qvel, data.qvel, err_msg=f'step {k}')
+    assert np.max(np.abs(fixed.qd)) > 0.01
+
+
+def test_a_hold_right_after_a_step_at_the_limit_is_the_plain_robot_s(fixed):
+    """The drive's step armature is numerics: M(q) of the posture hold leaves it out."""
+    fixed.reset(np.zeros(N_JOINTS))
+    drive(fixed, np.full(N_JOINTS, LIMIT), 0.01)
+    assert np.any(fixed.model.dof_armature)              # the last step was at the limit
+    plain = MujocoPlant(CONFIG.robot, CONFIG.plant)
+    plain.reset(fixed.q.copy(), fixed.qd.copy())
+    target = np.zeros(N_JOINTS)
+    np.testing.assert_allclose(fixed.hold_torque(target, 5.0), plain.hold_torque(target, 5.0),
+                               rtol=1e-12, atol=1e-12)
 
 
 def test_a_reset_after_the_limit_is_a_fresh_plant(fixed):
