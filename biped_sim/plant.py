@@ -6,9 +6,12 @@ would. The same class runs inside the in-process closed loop and inside the plan
 
 Like a real drive, the plant limits what it applies: every command is clamped to the
 description's ``joint_effort_limit`` (the URDF's ``<limit effort>``), and :meth:`step` tells
-which joints were clamped. A huge command therefore cannot blow the simulation up. Like a
-drive's position-hold mode, :meth:`hold_torque` gives the torque that keeps a posture while
-commands are missing.
+which joints were clamped; at that limit a drive's torque falls with speed to nothing at
+``no_load_speed`` (:mod:`biped_sim.drive`). A huge command therefore cannot blow the
+simulation up: it drives a joint into its hard stop, which holds it. Like a drive's
+position-hold mode, :meth:`hold_torque` gives the torque that keeps a posture while commands
+are missing. Any MuJoCo warning during a step (an unstable simulation, a full constraint
+arena) raises :class:`~biped_sim.divergence.PlantDiverged` instead of MuJoCo's silent reset.
 """
 
 from __future__ import annotations
@@ -17,6 +20,8 @@ import mujoco
 import numpy as np
 
 from biped_control.config import PlantConfig, RobotDescription
+from biped_sim.divergence import WarningWatch
+from biped_sim.drive import Drive
 from biped_sim.mjcf import load_model
 
 #: mj_getState's selection of [qpos; qvel; ctrl], in that order.
@@ -68,7 +73,8 @@ class MujocoPlant:
         Generate the MJCF from `description` and the plant settings, and load it.
 
         The plant's link masses are the description's times ``config.plant_mass_scale`` (the
-        model-mismatch factor of the studies).
+        model-mismatch factor of the studies); its drives have the torque-speed line of
+        ``config.no_load_speed``; MuJoCo's warnings end the run.
         """
         description, self.model = load_actuated_model(description, config)
         self.effort_limit = description.joint_effort_limit
@@ -81,9 +87,14 @@ class MujocoPlant:
         self.timestep = config.timestep
         self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
         self._disturbed = bool(np.any(self.disturbance_amplitude))
+        self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
+                            no_load_speed=config.no_load_speed, dofs=slice(0, n))
+        self._watch = WarningWatch(self.model, self.data)
+        self._warnings, self._no_warning = self._watch.warnings, self._watch.clear
 
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
         """Put the plant at rest (or at velocity `qd`) in configuration `q`, time zero."""
+        self._drive.release()
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q
         if qd is not None:
@@ -145,8 +156,9 @@ class MujocoPlant:
 
         ``M(q) (wn^2 (q_hold - q) - 2 wn qd) + bias(q, qd)`` with wn = 2 pi `frequency_hz`:
         gravity and Coriolis terms compensated, the error critically damped, from MuJoCo's
-        own model at the current state. Its speed decays without overshoot, so holding
-        cannot wind up energy, whatever the posture.
+        own model at the current state (without the armature of a drive's last step at its
+        limit: that is the step's numerics, not the robot). Its speed decays without
+        overshoot, so holding cannot wind up energy, whatever the posture.
         """
         mujoco.mj_forward(self.model, self.data)
         wn = 2.0 * np.pi * frequency_hz
@@ -154,16 +166,18 @@ class MujocoPlant:
         self._hold_acc *= wn * wn
         self._hold_acc -= 2.0 * wn * self.data.qvel
         mujoco.mj_mulM(self.model, self.data, self._hold, self._hold_acc)
+        if self._drive.engaged:
+            self._hold -= self._drive.armature * self._hold_acc
         self._hold += self.data.qfrc_bias
         return self._hold
 
     def step_command(self) -> None:
         """
-        Apply :attr:`command` (plus the disturbance) for one timestep.
+        Apply :attr:`command` (plus the disturbance) for one timestep, through the drives.
 
         The disturbance is :func:`disturbance_torque` computed in place, the same operations
         in the same order (so the same bits), without its temporaries: a study runs this
-        thousands of times a second.
+        thousands of times a second. Raises PlantDiverged if MuJoCo warned in the step.
         """
         if self._disturbed:
             applied = self._qfrc_applied
@@ -171,4 +185,7 @@ class MujocoPlant:
             applied *= 0.5
             applied += 1.0
             applied *= self.disturbance_amplitude
+        self._drive.apply()
         mujoco.mj_step(self.model, self.data)
+        if self._warnings.tobytes() != self._no_warning:
+            raise self._watch.diverged()
