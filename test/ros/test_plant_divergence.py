@@ -15,7 +15,7 @@ import threading
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from ros_harness import REPO, probe_node, processes, wait_until
+from helpers.ros_harness import REPO, probe_node, processes, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 

@@ -12,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import subprocess
 import sys
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -31,8 +30,8 @@ from biped_sim.plant import MujocoPlant
 from biped_sim.study.discussion import quiet_mujoco
 from biped_sim.study.spec import load_spec
 from biped_sim.study.trials import EngineOptions, run_trial
+from helpers import REPO
 
-REPO = Path(__file__).resolve().parents[1]
 CONFIG = load_config()
 FLOATING = dataclasses.replace(CONFIG.robot, base='floating')
 ANKLE = CONFIG.robot.joint_names.index('right_ankle')
