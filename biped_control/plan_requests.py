@@ -1,9 +1,10 @@
 """
-The planner's requests turned into knot tables: `joint_goal` and `joint_trajectory`.
+The planner's requests turned into knot tables: `joint_goal`, `joint_trajectory` and holds.
 
-Pure (numpy and message fields, no rclpy), so that every rule is tested without DDS. Both
-requests start from the current reference: the current plan sampled (q, qd, qdd) at "now",
-the newest stamp of the plant's states, so the new plan joins the old one without a jump.
+Pure (numpy and message fields, no rclpy), so that every rule is tested without DDS. The
+goals and trajectories start from the current reference: the current plan sampled (q, qd,
+qdd) at "now", the newest stamp of the plant's states, so the new plan joins the old one
+without a jump.
 
 - A `joint_goal` (sensor_msgs/JointState: names and positions) is the quintic to the goal at
   rest after `move_duration`: the two knots [now: current], [now + duration: (goal, 0, 0)].
@@ -13,11 +14,14 @@ the newest stamp of the plant's states, so the new plan joins the old one withou
   at that point, as :func:`biped_control.trajectory.via_points` does), reached at
   ``header.stamp + time_from_start``; a zero stamp means "start now". With a stamp in the
   future the current plan goes on until then (its knots are kept).
+- A hold (a FollowJointTrajectory goal canceled or aborted, as JointTrajectoryController
+  holds) is one knot at rest where the robot is: its measured positions, within the limits.
 
 Joints a request does not name hold their reference at the request's start, at rest. A
 request is refused, with one line saying why, when it is malformed, names an unknown joint
-or twice the same one, holds a value that is not finite, puts a point in the past or out of
-order, or asks for a position (or a motion between the points) outside the joint limits.
+or twice the same one (:class:`JointNameError`), holds a value that is not finite, puts a
+point in the past (:class:`PastStartError`) or out of order, or asks for a position (or a
+motion between the points) outside the joint limits.
 """
 
 from __future__ import annotations
@@ -38,6 +42,14 @@ class PlanRequestError(ValueError):
     """A goal or trajectory cannot be planned; the message says why in one line."""
 
 
+class JointNameError(PlanRequestError):
+    """The request names no joint, an unknown joint or the same joint twice."""
+
+
+class PastStartError(PlanRequestError):
+    """The trajectory's first point is due before now: its header stamp is too old."""
+
+
 @dataclass(frozen=True)
 class JointSpace:
     """The joints a request may name, in plan order, with their limits [rad]."""
@@ -49,15 +61,15 @@ class JointSpace:
     def indices(self, names: Sequence[str]) -> list[int]:
         """Return the plan index of every name; refuse none, unknown or repeated names."""
         if not names:
-            raise PlanRequestError('it names no joint')
+            raise JointNameError('it names no joint')
         known = {name: i for i, name in enumerate(self.names)}
         seen: set[str] = set()
         for name in names:
             if name in seen:
-                raise PlanRequestError(f"joint '{name}' is named twice")
+                raise JointNameError(f"joint '{name}' is named twice")
             seen.add(name)
             if name not in known:
-                raise PlanRequestError(
+                raise JointNameError(
                     f"unknown joint '{name}' (known: {', '.join(self.names)})")
         return [known[name] for name in names]
 
@@ -171,8 +183,8 @@ def plan_trajectory(space: JointSpace, plan: KnotTable, now: float,
         previous = offset
         when = start + offset
         if k == 0 and when <= now:
-            raise PlanRequestError(f'point 0 is due at t = {when:.3f} s, not after now '
-                                   f'(t = {now:.3f} s)')
+            raise PastStartError(f'point 0 is due at t = {when:.3f} s, not after now '
+                                 f'(t = {now:.3f} s)')
         position = _point_vector(k, 'positions', point.positions, len(names), False)
         for i, value in zip(indices, position):
             space.check_position(i, value, f'point {k} position')
@@ -191,3 +203,18 @@ def plan_trajectory(space: JointSpace, plan: KnotTable, now: float,
     described = (f"{', '.join(names)}: {len(points)} point{'s' if len(points) > 1 else ''} "
                  f'from t = {begin:.3f} s to {times[-1]:.3f} s')
     return table, described
+
+
+def plan_hold(space: JointSpace, now: float, positions: Sequence[float]) -> tuple[KnotTable, str]:
+    """
+    Plan a hold where the robot is: the one-knot table [now: (positions, 0, 0)].
+
+    `positions` (n,) [rad] are the measured joint positions in plan order, moved into the
+    joint limits where they lie outside (a joint pressed on its hard stop); a table of one
+    knot holds it at all times. Returns the table and a description for the log.
+    """
+    q = np.clip(np.asarray(positions, dtype=float), space.lower, space.upper)
+    for i, value in enumerate(q):
+        space.check_position(i, float(value), 'hold position')
+    rest = np.zeros((1, q.size))
+    return KnotTable([now], q[None, :], rest, rest), f'holding at t = {now:.3f} s'
