@@ -324,6 +324,18 @@ class PlannerConfig:
                                     low=0.0, high=1e6)
     move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
                                  positive=True, high=3600.0)
+    action_feedback_rate: float = _spec(
+        'rate of the follow_joint_trajectory feedback and tolerance checks, on the wall '
+        "clock (JointTrajectoryController's action_monitor_rate)", 'Hz', positive=True,
+        high=1000.0)
+    goal_time_tolerance: float = _spec(
+        'a goal that sets no goal_time_tolerance may take this long after its end to reach '
+        "its goal tolerances (0: no limit, as JointTrajectoryController's goal_time)", 's',
+        low=0.0, high=3600.0)
+    stopped_velocity_tolerance: float = _spec(
+        "default goal tolerance of every joint's velocity (0: not checked; "
+        "JointTrajectoryController's stopped_velocity_tolerance)", 'rad/s', low=0.0,
+        high=100.0)
     motion: str = _spec('floating base: the motion planned for the whole-body controller '
                         '(biped_control.floating.motions.MOTION_NAMES)', kind='str')
 

@@ -162,5 +162,12 @@ trajectory_planner:
     sweep_duration: 5.0         # s
     sweep_start_time: 0.0       # s, sim time of the first knot
     move_duration: 2.0          # s, duration of a move to a goal from joint_goal
+    # The follow_joint_trajectory action, with JointTrajectoryController's defaults: its
+    # feedback and tolerance checks (action_monitor_rate), the time a goal may take after
+    # its end to reach its goal tolerances (goal_time; 0: no limit) and every joint's goal
+    # velocity tolerance (stopped_velocity_tolerance).
+    action_feedback_rate: 20.0  # Hz (wall clock)
+    goal_time_tolerance: 0.0    # s
+    stopped_velocity_tolerance: 0.01  # rad/s
     # Floating base: the motion the whole-body controller tracks (stand, sway, squat, ...).
     motion: stand

@@ -17,6 +17,9 @@ JOINT_GOAL = 'joint_goal'
 #: trajectory_msgs/JointTrajectory, the topic interface of ros2_control's
 #: JointTrajectoryController.
 JOINT_TRAJECTORY = 'joint_trajectory'
+#: control_msgs/action/FollowJointTrajectory, the planner's action under its node's name
+#: (`/<ns>/trajectory_planner/follow_joint_trajectory`), as JointTrajectoryController's.
+FOLLOW_JOINT_TRAJECTORY = '~/follow_joint_trajectory'
 DESIRED_JOINT_STATES = 'desired_joint_states'
 EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'

@@ -19,6 +19,11 @@ going and says why in one line of the log:
   optional velocities and accelerations at ``header.stamp + time_from_start`` (stamp zero:
   now).
 
+The action `~/follow_joint_trajectory` (control_msgs/action/FollowJointTrajectory, as
+JointTrajectoryController serves it) plans its goals by the rules of `joint_trajectory` and
+reports their outcome (:mod:`biped_control.ros.trajectory_action`); an accepted topic request
+preempts the goal being executed.
+
 "Now" is the stamp of the newest `joint_states` of the plant in this node's namespace, read
 only when a request arrives (:mod:`biped_control.ros.sim_time`): the plan's times are in the
 time base of the states the controller samples it at, whatever ``use_sim_time`` says and
@@ -47,6 +52,7 @@ from biped_control.plan_requests import (
     JointSpace, PlanRequestError, plan_goal, plan_trajectory)
 from biped_control.ros.runner import run_node
 from biped_control.ros.sim_time import StateStampOnDemand
+from biped_control.ros.trajectory_action import TrajectoryActionServer
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_TRAJECTORY, PLAN_QOS, plan_message)
 from biped_control.scenarios import paper_sweep
@@ -81,14 +87,16 @@ class TrajectoryPlannerNode(Node):
             JointTrajectory, JOINT_TRAJECTORY, self._on_trajectory, GOAL_QOS)
         self._plan: KnotTable = sweep
         self._publisher.publish(plan_message(sweep))
+        self._action = TrajectoryActionServer(self, self._space, self._config,
+                                              lambda: self._plan, self._plan_now, self._adopt)
         start = ', '.join(f'{v:g}' for v in description.joint_lower_limits_deg)
         goal = ', '.join(f'{v:g}' for v in description.joint_upper_limits_deg)
         self.get_logger().info(
             f'published the sweep on {self._publisher.topic_name}: ({start}) deg to '
             f'({goal}) deg, t = {sweep.start_time:g} .. {sweep.end_time:g} s; listening for '
             f'goals on {self._goal_sub.topic_name} (move_duration '
-            f'{self._config.move_duration:g} s) and {self._trajectory_sub.topic_name}; '
-            f'now is the newest stamp of {self._stamps.topic_name}')
+            f'{self._config.move_duration:g} s), {self._trajectory_sub.topic_name} and the '
+            f'action {self._action.name}; now is the newest stamp of {self._stamps.topic_name}')
 
     def _on_goal(self, msg: JointState) -> None:
         self._replan(JOINT_GOAL, lambda now: plan_goal(
@@ -101,22 +109,33 @@ class TrajectoryPlannerNode(Node):
     def _replan(self, topic: str,
                 planner: Callable[[float], tuple[KnotTable, str]]) -> None:
         """Publish the plan `planner(now)` returns, or log why the request was refused."""
-        now_ns = self._stamps.now_ns()
         try:
-            if now_ns is None:
-                raise PlanRequestError(
-                    f'no state on {self._stamps.topic_name} yet, and the plan\'s times are '
-                    'its stamps (is mujoco_plant running in this namespace?)')
-            table, described = planner(now_ns / 1e9)
-            check_plan(table, self._description)
+            table, described = self._plan_now(planner)
         except (PlanRequestError, TrajectoryLimitError) as err:
             self.get_logger().error(f'refused {topic}: {err}; keeping the current motion')
             return
-        self._plan = table
-        self._publisher.publish(plan_message(table))
+        self._action.preempt(topic)
+        self._adopt(table)
         self.get_logger().info(
             f'accepted {topic}: {described}; moving from t = {table.start_time:.3f} s to '
             f'{table.end_time:.3f} s')
+
+    def _plan_now(self, planner: Callable[[float], tuple[KnotTable, str]]
+                  ) -> tuple[KnotTable, str]:
+        """Return `planner(now)` checked against the limits; raise if none or refused."""
+        now_ns = self._stamps.now_ns()
+        if now_ns is None:
+            raise PlanRequestError(
+                f'no state on {self._stamps.topic_name} yet, and the plan\'s times are '
+                'its stamps (is mujoco_plant running in this namespace?)')
+        table, described = planner(now_ns / 1e9)
+        check_plan(table, self._description)
+        return table, described
+
+    def _adopt(self, table: KnotTable) -> None:
+        """Make `table` the plan and publish it."""
+        self._plan = table
+        self._publisher.publish(plan_message(table))
 
 
 def main(args: list[str] | None = None) -> int:

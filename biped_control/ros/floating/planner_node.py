@@ -4,7 +4,10 @@ The `trajectory_planner` node on the floating base: the motion, not joint plans.
 Started with ``base: floating``, the planner publishes the motion named by its `motion`
 parameter for the whole-body controller (`motion_reference`) and the motion's start posture
 (`joint_reference`); joint moves are refused, since they are not tasks of the whole-body
-controller. The runner (:func:`biped_control.ros.runner.run_node`) chooses this class.
+controller: `joint_goal` and `joint_trajectory` in the log, and every goal of the action
+`~/follow_joint_trajectory` aborted with INVALID_GOAL and the reason, so that a
+FollowJointTrajectory client learns why. The runner
+(:func:`biped_control.ros.runner.run_node`) chooses this class.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import MOTION_REFERENCE
+from biped_control.contracts.topics import FOLLOW_JOINT_TRAJECTORY, MOTION_REFERENCE
 from biped_control.floating.motions import Motion, MotionError, make_motion
 from biped_control.process.throttle import LogThrottle
 from biped_control.ros.floating.motion_plan import motion_message
@@ -25,6 +28,7 @@ from biped_control.ros.interface import (
 from biped_control.ros.pump import stamps_are_sim_time
 from biped_control.ros.parameters import ParameterError, declare_node_config, declare_robot
 from biped_control.ros.planner_node import NODE_NAME, SECTION
+from biped_control.ros.trajectory_action import RefusingTrajectoryAction
 from biped_control.trajectory import KnotTable
 
 
@@ -54,8 +58,8 @@ class FloatingPlannerNode(Node):
     `joint_reference` a one-knot plan of its start joints at t = 0, which the plant takes as
     its start posture (torso placed so that both soles stand on the ground). Both are
     latched and published once: the motion is fixed at start-up by the `motion` parameter.
-    `joint_goal` and `joint_trajectory` requests are refused in one throttled line: joint
-    moves are not tasks of the whole-body controller.
+    `joint_goal` and `joint_trajectory` requests and FollowJointTrajectory goals are refused
+    in one throttled line: joint moves are not tasks of the whole-body controller.
     """
 
     def __init__(self) -> None:
@@ -74,6 +78,8 @@ class FloatingPlannerNode(Node):
         self._trajectory_sub = self.create_subscription(
             JointTrajectory, JOINT_TRAJECTORY, lambda _msg: self._refuse(JOINT_TRAJECTORY),
             GOAL_QOS)
+        self._action = RefusingTrajectoryAction(
+            self, lambda: self._refuse(FOLLOW_JOINT_TRAJECTORY))
         joints = motion.start.q[7:]
         zeros = np.zeros((1, joints.size))
         self._posture_pub.publish(plan_message(KnotTable([0.0], joints[None, :], zeros, zeros)))
@@ -84,7 +90,9 @@ class FloatingPlannerNode(Node):
             f'{motion.duration:g} s) and its start posture ({start}) deg per leg on '
             f'{self._posture_pub.topic_name}')
 
-    def _refuse(self, topic: str) -> None:
-        self._throttled.error(
-            f'refused {topic}: on the floating base the whole-body controller runs the motion '
-            f'{self._motion}, not joint moves', key=topic)
+    def _refuse(self, topic: str) -> str:
+        """Log, throttled, that a request on `topic` is refused; return the reason."""
+        reason = (f'on the floating base the whole-body controller runs the motion '
+                  f'{self._motion}, not joint moves')
+        self._throttled.error(f'refused {topic}: {reason}', key=topic)
+        return reason
