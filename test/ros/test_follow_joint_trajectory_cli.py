@@ -2,12 +2,14 @@
 The planner's FollowJointTrajectory action with the real `ros2 action`, as a ROS user uses it.
 
 The three nodes start with the real `ros2 run` from a colcon install space; `ros2 action
-list -t` must show the action with its type, and `ros2 action send_goal --feedback` (the
-README's example) must print feedback and end with the goal succeeded, the knee at the goal.
+list -t` must show the action with its type, `ros2 action send_goal --feedback` (the README's
+example) must print feedback and end with the goal succeeded, the knee at the goal, and Ctrl-C
+in `send_goal` must cancel the goal: the planner holds.
 """
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import time
 
@@ -30,6 +32,9 @@ WAIT = 180.0            # s (wall): generous, the machine is shared
 #: The README's example: the right knee to 1.0 rad in 1 s, within 0.01 rad.
 GOAL = ('{trajectory: {joint_names: [right_knee], points: [{positions: [1.0], '
         'time_from_start: {sec: 1}}]}, goal_tolerance: [{name: right_knee, position: 0.01}]}')
+#: A slow move back, to be canceled on the way.
+SLOW = ('{trajectory: {joint_names: [right_knee], points: [{positions: [2.0], '
+        'time_from_start: {sec: 30}}]}}')
 
 
 def _ros2(env, *args: str) -> subprocess.CompletedProcess:
@@ -62,9 +67,16 @@ def test_ros2_action_lists_the_action_and_sends_a_goal_with_feedback(ros2_env, t
         sent_at = newest[0][0]
         sent = _ros2(ros2_env, 'action', 'send_goal', '--feedback', ACTION, TYPE, GOAL)
         ended_at, knee = newest[0]
+
+        slow = start('ros2', 'action', 'send_goal', '--feedback', ACTION, TYPE, SLOW)
+        slow.wait_for_log('Feedback:', timeout=WAIT)
+        slow.stop(signal.SIGINT)
+        planner.wait_for_log('Goal canceled: holding the current position.', timeout=WAIT)
+        canceled = slow.log()
     out = sent.stdout
     assert sent.returncode == 0, out + sent.stderr
     assert 'Goal accepted with ID' in out and 'Feedback:' in out, out[-3000:]
     assert 'error_code: 0' in out and 'Goal successfully reached!' in out, out[-3000:]
     assert out.rstrip().endswith('Goal finished with status: SUCCEEDED'), out[-3000:]
     assert ended_at >= sent_at + 1.0 and abs(knee - 1.0) < 0.01, (sent_at, ended_at, knee)
+    assert 'Canceling goal...' in canceled, canceled[-3000:]
