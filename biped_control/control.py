@@ -12,7 +12,9 @@ With an exact model the error obeys ``e'' + K_v e' + K_p e (+ K_i integral e) = 
 disturbance is more, integral control can be added") has anti-windup: each integrated error
 is clamped to +-integral_limit and is not integrated further while its joint is saturated in
 the direction that would wind it up. The PID error dynamics ``s^3 + K_v s^2 + K_p s + K_i``
-are stable for ``0 < K_i < K_v K_p``.
+are stable for ``0 < K_i < K_v K_p`` (Routh-Hurwitz; 4.96e5 1/s^3 at f_n = 10 Hz, zeta = 1):
+the controller node refuses an integral gain above :data:`GAIN_MARGIN` of that limit
+(:func:`check_integral_gain`), as it refuses a natural frequency near its own limit.
 
 Gain limit of the sampled loop: with an exact model the law leaves ``e'' = -K_p e - K_v e'``;
 with the torque held over each step and MuJoCo's semi-implicit Euler, one step maps (e, e')
@@ -63,6 +65,37 @@ def check_gains(natural_frequency_hz: float, damping_ratio: float, timestep: flo
             f'natural_frequency_hz: {natural_frequency_hz:g} Hz is not below {allowed:.2f} Hz, '
             f'{GAIN_MARGIN:g} of the sampled loop\'s stability limit {limit:.2f} Hz at '
             f'timestep {timestep:g} s and damping_ratio {damping_ratio:g} (Jury\'s test)')
+
+
+def integral_gain_limit(natural_frequency_hz: float, damping_ratio: float) -> float:
+    """
+    Return K_v K_p [1/s^3]: the PID error dynamics are stable iff 0 <= K_i < K_v K_p.
+
+    With K_p = wn^2 and K_v = 2 zeta wn (wn = 2 pi f_n) that is 2 zeta wn^3. Routh-Hurwitz
+    on ``s^3 + K_v s^2 + K_p s + K_i``: at K_i = K_v K_p a pair of poles sits on the
+    imaginary axis (a sustained oscillation at wn), beyond it they grow.
+    """
+    wn = 2.0 * math.pi * natural_frequency_hz
+    return 2.0 * damping_ratio * wn ** 3
+
+
+def check_integral_gain(integral_gain: float, natural_frequency_hz: float,
+                        damping_ratio: float) -> None:
+    """
+    Raise ValueError, naming the limit, if `integral_gain` [1/s^3] leaves the stable region.
+
+    The limit is :data:`GAIN_MARGIN` times :func:`integral_gain_limit` at the gains' natural
+    frequency [Hz] and damping ratio: the exact-model continuous-time bound, which the
+    sampled loop, a model mismatch and a realtime loop's delay only lower.
+    """
+    limit = integral_gain_limit(natural_frequency_hz, damping_ratio)
+    allowed = GAIN_MARGIN * limit
+    if not integral_gain < allowed:
+        raise ValueError(
+            f'integral_gain: {integral_gain:g} 1/s^3 is not below {allowed:.4g} 1/s^3, '
+            f'{GAIN_MARGIN:g} of the stability limit K_v K_p = {limit:.4g} 1/s^3 of the PID '
+            f'error dynamics at natural_frequency_hz {natural_frequency_hz:g} Hz and '
+            f'damping_ratio {damping_ratio:g} (Routh-Hurwitz: K_i < K_v K_p)')
 
 
 def check_plan(plan: Trajectory, description: RobotDescription) -> None:

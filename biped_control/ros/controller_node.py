@@ -23,9 +23,11 @@ wiring to the plant, shared with the floating node, is
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
 be changed at run time; the integrated error is kept across a change. Gains outside the
-stable region of the sampled loop (with a margin, :func:`biped_control.control.check_gains`)
-and a `torque_limit` above the joints' effort limit are refused, at start-up (exit 2) and at
-run time, with one line naming the limit. A plan that leaves the joint limits, or exceeds the
+stable region of the sampled loop (with a margin, :func:`biped_control.control.check_gains`),
+an `integral_gain` that makes the PID error dynamics unstable (with the same margin,
+:func:`biped_control.control.check_integral_gain`) and a `torque_limit` above the joints'
+effort limit are refused, at start-up (exit 2) and at run time, with one line naming the
+limit. A plan that leaves the joint limits, or exceeds the
 joints' speed or acceleration limit, is refused with one line and the current plan kept
 (:func:`biped_control.control.check_plan`). After a gap in the states, a restart or a reset
 the reference blends from the measured state back onto the plan
@@ -49,7 +51,8 @@ from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import ControllerConfig, with_changes
 from biped_control.control import (
-    ComputedTorqueController, Gains, check_gains, check_plan, check_torque_limit)
+    ComputedTorqueController, Gains, check_gains, check_integral_gain, check_plan,
+    check_torque_limit)
 from biped_control.ros.controller_step import ControllerStep
 from biped_control.ros.controller_wiring import LockstepControllerNode
 from biped_control.robot import Robot
@@ -230,6 +233,8 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
     def _check_limits(self, config: ControllerConfig) -> None:
         """Raise ValueError, naming the limit, for unstable gains or too high a torque_limit."""
         check_gains(config.natural_frequency_hz, config.damping_ratio, config.timestep)
+        check_integral_gain(config.integral_gain, config.natural_frequency_hz,
+                            config.damping_ratio)
         check_torque_limit(config.torque_limit, self._description)
 
     def _log_gains(self, what: str) -> None:
