@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
+
+from biped_control.yaml_file import YamlFileError, read_yaml
 
 N_LEG_JOINTS = 5
 N_JOINTS = 2 * N_LEG_JOINTS
@@ -362,11 +363,9 @@ def read_parameter_file(path: str | Path | None = None) -> dict[str, dict[str, A
     """Read a ROS parameter file into {section: {name: value}} (sections without the wrapper)."""
     path = Path(path) if path is not None else default_config_path()
     try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{path}: not valid YAML ({err})') from err
+        raw = read_yaml(path, 'parameter file')
+    except YamlFileError as err:
+        raise ConfigError(str(err)) from None
     if not isinstance(raw, dict):
         raise ConfigError(f'{path}: expected a mapping of sections, got {type(raw).__name__}')
     sections: dict[str, dict[str, Any]] = {}

@@ -16,6 +16,7 @@ from typing import Any
 import yaml
 
 from biped_control.bag.mcap_file import FileIndex
+from biped_control.yaml_file import YamlFileError, read_yaml
 
 #: rosbag2 metadata version and the ROS distribution written (Jazzy's rosbag2 0.26).
 BAG_VERSION = 9
@@ -89,16 +90,68 @@ def write_metadata(directory: Path, information: dict[str, Any]) -> None:
 
 
 def read_metadata(directory: Path) -> dict[str, Any]:
-    """Return the `rosbag2_bagfile_information` of a bag directory, or MetadataError."""
+    """
+    Return the `rosbag2_bagfile_information` of a bag directory, or MetadataError.
+
+    The error is one line naming the file and what is wrong with it (missing, not text, not
+    YAML, a field missing or of the wrong type) and what to do: `biped_bag reindex`, which
+    rebuilds `metadata.yaml` from the MCAP file.
+    """
     path = Path(directory) / METADATA_FILE
     if not Path(directory).is_dir():
         raise MetadataError(f'{directory}: not a bag directory')
     if not path.is_file():
         raise MetadataError(f'{directory}: no {METADATA_FILE} (a recorder that was killed '
                             f'leaves none); run `biped_bag reindex {directory}`')
+    remedy = f'run `biped_bag reindex {directory}`'
     try:
-        information = yaml.safe_load(path.read_text())['rosbag2_bagfile_information']
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as err:
-        raise MetadataError(f'{path}: unreadable ({err}); run `biped_bag reindex '
-                            f'{directory}`') from err
+        document = read_yaml(path, f'bag {METADATA_FILE}')
+    except YamlFileError as err:
+        raise MetadataError(f'{err}; {remedy}') from None
+    try:
+        information = _field(document, ('rosbag2_bagfile_information',), dict)
+        _check_information(information)
+    except ValueError as err:
+        raise MetadataError(f'{path}: {err}; {remedy}') from None
     return information
+
+
+def _field(mapping: Any, keys: tuple[str, ...], kind: type) -> Any:
+    """Return ``mapping[keys[0]][keys[1]]...``, checked to be a `kind`; ValueError if not."""
+    value = mapping
+    for depth, key in enumerate(keys):
+        if not isinstance(value, dict) or key not in value:
+            where = '.'.join(keys[:depth]) or 'the file'
+            raise ValueError(f"no '{key}' in {where}")
+        value = value[key]
+    if not isinstance(value, kind) or isinstance(value, bool):
+        raise ValueError(f"{'.'.join(keys)}: expected {_KIND_WORDS[kind]}, got "
+                         f'{type(value).__name__}')
+    return value
+
+
+_KIND_WORDS = {dict: 'a mapping', list: 'a list', int: 'an integer', str: 'a string'}
+
+
+def _check_information(information: dict[str, Any]) -> None:
+    """Check the fields that `biped_bag info` and `play` read; ValueError naming the first."""
+    _field(information, ('starting_time', 'nanoseconds_since_epoch'), int)
+    _field(information, ('duration', 'nanoseconds'), int)
+    _field(information, ('message_count',), int)
+    for key in ('relative_file_paths', 'topics_with_message_count'):
+        if information.get(key) is not None:
+            _field(information, (key,), list)
+    if not all(isinstance(name, str) for name in information.get('relative_file_paths') or []):
+        raise ValueError('relative_file_paths: expected a list of file names')
+    for i, entry in enumerate(information.get('topics_with_message_count') or []):
+        where = f'topics_with_message_count[{i}]'
+        try:
+            _field(entry, ('message_count',), int)
+            for key in ('name', 'type'):
+                _field(entry, ('topic_metadata', key), str)
+            profiles = entry['topic_metadata'].get('offered_qos_profiles') or []
+            if not isinstance(profiles, list) or not all(isinstance(p, dict) for p in profiles):
+                raise ValueError('topic_metadata.offered_qos_profiles: expected a list of '
+                                 'mappings')
+        except ValueError as err:
+            raise ValueError(f'{where}: {err}') from None

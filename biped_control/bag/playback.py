@@ -9,11 +9,20 @@ MCAP file; :class:`Schedule` maps log times to wall-clock deadlines at a rate, a
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
+from mcap.exceptions import McapError as McapReadError
 from mcap.reader import make_reader
+
+from biped_control.bag.mcap_file import McapError
+
+#: What the mcap reader raises on a damaged file: its own errors, and those of the record
+#: fields it decodes from garbage (lengths past the end, impossible sizes).
+_READ_ERRORS = (McapReadError, struct.error, EOFError, ValueError, ArithmeticError,
+                LookupError)
 
 
 @dataclass(frozen=True)
@@ -38,12 +47,23 @@ def recorded_topics(information: dict[str, Any]) -> list[RecordedTopic]:
 
 
 def messages(path: Path, topics: Sequence[str]) -> Iterator[tuple[str, int, bytes]]:
-    """Yield (topic, log time [ns], serialized data) of `topics` in log-time order."""
+    """
+    Yield (topic, log time [ns], serialized data) of `topics` in log-time order.
+
+    A file the mcap reader cannot read (a record cut or overwritten) raises the package's
+    :class:`~biped_control.bag.mcap_file.McapError` naming the file, the reader's reason and
+    `biped_bag reindex`.
+    """
     with Path(path).open('rb') as stream:
-        reader = make_reader(stream)
-        for _, channel, message in reader.iter_messages(topics=list(topics),
-                                                        log_time_order=True):
-            yield channel.topic, message.log_time, message.data
+        try:
+            reader = make_reader(stream)
+            for _, channel, message in reader.iter_messages(topics=list(topics),
+                                                            log_time_order=True):
+                yield channel.topic, message.log_time, message.data
+        except _READ_ERRORS as err:
+            raise McapError(f'{path}: not a readable MCAP file ({type(err).__name__}: '
+                            f'{" ".join(str(err).split())}); run `biped_bag reindex '
+                            f'{Path(path).parent}`') from None
 
 
 class Schedule:

@@ -14,6 +14,12 @@ publisher offered when it was recorded; ``--clock`` also publishes the bag's tim
 warning. `reindex` makes the bag of a killed recorder readable again
 (:mod:`biped_control.bag.reindex`). Exit codes: 0 done, 1 failure, 2 bad usage, 130
 interrupted.
+
+A bag that cannot be used is one line and exit 1, never a traceback: a `metadata.yaml` that
+is missing, not text, not YAML or lacks a field (:func:`~biped_control.bag.metadata.
+read_metadata`), an MCAP file that is not finished (`play` refuses it; `info` prints what
+metadata.yaml says and warns) or that the mcap reader cannot read. Each names
+`biped_bag reindex`, which rebuilds the file's summary and metadata.yaml from its chunks.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from biped_control.bag.info import format_info
-from biped_control.bag.mcap_file import McapError
+from biped_control.bag.mcap_file import McapError, is_finished
 from biped_control.bag.metadata import MetadataError, read_metadata
 from biped_control.cli.support import OneLineParser, UsageError, run_tool
 from biped_control.contracts.exit_codes import EXIT_INTERRUPTED, EXIT_OK
@@ -36,8 +42,21 @@ CLOCK_TOPIC = '/clock'
 _POLL = 0.05
 
 
+def _unfinished(path: Path) -> str:
+    """Return the one line that says the bag's MCAP file `path` is not finished."""
+    return (f'{path}: not a finished MCAP file (no footer: cut short, or its recorder was '
+            f'killed); `biped_bag reindex {path.parent}` keeps its complete chunks and '
+            'rewrites metadata.yaml')
+
+
 def _info(args: Any) -> int:
-    print(format_info(args.bag, read_metadata(args.bag)))
+    information = read_metadata(args.bag)
+    print(format_info(args.bag, information))
+    for name in information.get('relative_file_paths') or []:
+        path = Path(args.bag) / name
+        if path.suffix == '.mcap' and path.is_file() and not is_finished(path):
+            print(f'{PROG}: warning: {_unfinished(path)}; the figures above are what '
+                  'metadata.yaml says', file=sys.stderr)
     return EXIT_OK
 
 
@@ -111,6 +130,8 @@ def _play(args: Any) -> int:
         raise UsageError(f'--rate: must be > 0, got {args.rate}')
     information = read_metadata(args.bag)
     path = bag_file(args.bag)
+    if not is_finished(path):
+        raise McapError(_unfinished(path))
     topics = [t for t in recorded_topics(information)
               if (not args.topics or t.name in args.topics)
               and not (args.clock and t.name == CLOCK_TOPIC)]

@@ -13,11 +13,13 @@ import time
 from dataclasses import fields
 from pathlib import Path
 
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.utilities import remove_ros_args
 
 from biped_control.bag import writer as bag_writer
 from biped_control.config import ConfigError, RobotDescription, load_config, with_changes
-from biped_control.params.sources import matches, parse_command_line
+from biped_control.params.sources import (
+    ParameterError, matches, parse_command_line, read_params_file)
 from biped_control.ros.recorder_node import NODE_NAME, BagRecorder, default_topics
 from biped_control.ros.runner import run_node
 
@@ -71,9 +73,24 @@ def robot_parameter_file(argv: list[str]) -> str | None:
 
 
 def main(args: list[str] | None = None) -> int:
-    """Record until Ctrl-C or SIGTERM; exit 1 if the output exists or a write fails."""
+    """
+    Record until Ctrl-C or SIGTERM; exit 1 if the output exists or a write fails.
+
+    A bad parameter file (unreadable, binary, not YAML) or ROS argument is one line and exit
+    2, checked before rcl parses the arguments (its own error is a traceback).
+    """
     argv = sys.argv if args is None else args
-    options = parse_arguments(argv)
+    try:
+        for path in parse_command_line(argv).params_files:    # before rcl parses them
+            read_params_file(path)
+        options = parse_arguments(argv)
+    except ParameterError as err:
+        print(f'[FATAL] parameter error: {err}', file=sys.stderr, flush=True)
+        return 2
+    except _rclpy.RCLError as err:
+        print(f'[FATAL] bad ROS arguments: {str(err).split(", at /")[0]}', file=sys.stderr,
+              flush=True)
+        return 2
     output = options.output or Path(time.strftime('rosbag2_%Y_%m_%d-%H_%M_%S'))
     if output.exists():
         print(f"[ERROR] bag_recorder: output directory '{output}' exists already; "

@@ -37,6 +37,7 @@ import yaml
 from biped_control.config import (
     NODE_SECTIONS, SHARED_SECTION, ConfigError, RobotDescription, build_section,
     default_config_path)
+from biped_control.yaml_file import YamlFileError, read_yaml
 
 #: Parameters every node has besides the schema's.
 ROS_PARAMETERS = ('use_sim_time',)
@@ -125,17 +126,13 @@ def read_params_file(path: Path) -> list[tuple[str, dict[str, Any]]]:
     Read a ROS parameter file into its sections: [(node name, {parameter: value})].
 
     Nested namespaces (``r1: {ctc: {ros__parameters: ...}}``) become ``r1/ctc``. A missing,
-    unreadable or malformed file is a ParameterError naming the file and the problem.
+    unreadable, binary or malformed file is a ParameterError naming the file and the problem
+    (:func:`biped_control.yaml_file.read_yaml`).
     """
     try:
-        raw = yaml.load(Path(path).read_text(), Loader=_LOADER)
-    except OSError as err:
-        raise ParameterError(f'{path}: cannot read parameter file ({err.strerror})') from None
-    except yaml.YAMLError as err:
-        mark = getattr(err, 'problem_mark', None)
-        where = f' at line {mark.line + 1}' if mark is not None else ''
-        problem = getattr(err, 'problem', None) or 'syntax error'
-        raise ParameterError(f'{path}: not valid YAML{where} ({problem})') from None
+        raw = read_yaml(path, 'parameter file', _LOADER)
+    except YamlFileError as err:
+        raise ParameterError(str(err)) from None
     if not isinstance(raw, dict):
         raise ParameterError(f'{path}: expected a mapping of node names, got '
                              f'{type(raw).__name__}')
