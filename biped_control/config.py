@@ -325,6 +325,10 @@ class PlannerConfig:
                                     low=0.0, high=1e6)
     move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
                                  positive=True, high=3600.0)
+    max_trajectory_points: int = _spec(
+        'most points a joint_trajectory may have (each is a knot of the plan, ~1.9 kB in the '
+        'planner and the controller); a longer one is refused', kind='int', low=1,
+        high=1_000_000)
     motion: str = _spec('floating base: the motion planned for the whole-body controller '
                         '(biped_control.floating.motions.MOTION_NAMES)', kind='str')
 

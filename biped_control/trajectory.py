@@ -259,11 +259,13 @@ class KnotTable:
             blocks[:, :5, n:2 * n] = power * b[:, 1:] * inv_h[:, None, None]
             blocks[:, :4, 2 * n:] = (power[:, :4] * (power[:, :4] + 1.0) * b[:, 2:]
                                      * (inv_h ** 2)[:, None, None])
-        self._t_list = [float(x) for x in self._t]
-        self._inv_h = [float(x) for x in inv_h]
+        # Python lists for the scalar sampler (a list index is cheaper than an array's); the
+        # blocks' views share the read-only array's memory and its read-only flag.
+        self._t_list = self._t.tolist()
+        self._inv_h = inv_h.tolist()
         self._inv_h_array = _readonly(inv_h)
         self._blocks = _readonly(blocks)
-        self._block_list = [_readonly(block) for block in blocks]
+        self._block_list = list(blocks)
         zeros = np.zeros(2 * n)
         self._hold_first = _readonly(np.concatenate([self._q[0], zeros]))
         self._hold_last = _readonly(np.concatenate([self._q[-1], zeros]))

@@ -162,5 +162,9 @@ trajectory_planner:
     sweep_duration: 5.0         # s
     sweep_start_time: 0.0       # s, sim time of the first knot
     move_duration: 2.0          # s, duration of a move to a goal from joint_goal
+    # A joint_trajectory with more points is refused in one line. Each point is a knot of the
+    # plan: ~1.9 kB in the planner and in the controller (its sampler's coefficients), 248 B
+    # on joint_reference; 10,000 points are accepted in about 0.1 s (bench/RESULTS.md).
+    max_trajectory_points: 10000
     # Floating base: the motion the whole-body controller tracks (stand, sway, squat, ...).
     motion: stand

@@ -10,6 +10,7 @@ the topic names and QoS profiles.
 
 from __future__ import annotations
 
+import array
 from typing import Any
 
 import numpy as np
@@ -135,7 +136,9 @@ def _matrix_message(values: np.ndarray, row_label: str, column_label: str
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=row_label, size=rows, stride=rows * cols),
                       MultiArrayDimension(label=column_label, size=cols, stride=cols)]
-    msg.data = values.ravel().tolist()
+    # As an array('d') of the values' bytes: rclpy takes it as it is, while a list is checked
+    # element by element (seconds for a plan of 10^5 knots).
+    msg.data = array.array('d', np.ascontiguousarray(values, dtype=float).tobytes())
     return msg
 
 

@@ -17,7 +17,8 @@ going and says why in one line of the log:
 - `joint_trajectory` (trajectory_msgs/JointTrajectory, as ros2_control's
   JointTrajectoryController takes it): any subset of the joints, points with positions and
   optional velocities and accelerations at ``header.stamp + time_from_start`` (stamp zero:
-  now).
+  now); at most `max_trajectory_points` points (counted in the message's bytes, so that a
+  longer one is refused before it is decoded).
 
 "Now" is the stamp of the newest `joint_states` of the plant in this node's namespace, read
 only when a request arrives (:mod:`biped_control.ros.sim_time`): the plan's times are in the
@@ -35,6 +36,7 @@ from typing import Callable
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -44,7 +46,8 @@ from biped_control.ros.pump import stamps_are_sim_time
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot)
 from biped_control.plan_requests import (
-    JointSpace, PlanRequestError, plan_goal, plan_trajectory)
+    JointSpace, PlanRequestError, check_point_count, plan_goal, plan_trajectory,
+    serialized_point_count)
 from biped_control.ros.runner import run_node
 from biped_control.ros.sim_time import StateStampOnDemand
 from biped_control.ros.interface import (
@@ -72,13 +75,16 @@ class TrajectoryPlannerNode(Node):
         self._stamps = StateStampOnDemand(self)
         self._space = JointSpace(tuple(description.joint_names),
                                  np.tile(description.lower_limits, 2),
-                                 np.tile(description.upper_limits, 2))
+                                 np.tile(description.upper_limits, 2),
+                                 description.joint_velocity_limit,
+                                 description.joint_acceleration_limit)
 
         self._publisher = self.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
         self._goal_sub = self.create_subscription(JointState, JOINT_GOAL, self._on_goal,
                                                   GOAL_QOS)
+        # Raw: the number of points is read from the bytes before the message is decoded.
         self._trajectory_sub = self.create_subscription(
-            JointTrajectory, JOINT_TRAJECTORY, self._on_trajectory, GOAL_QOS)
+            JointTrajectory, JOINT_TRAJECTORY, self._on_trajectory, GOAL_QOS, raw=True)
         self._plan: KnotTable = sweep
         self._publisher.publish(plan_message(sweep))
         start = ', '.join(f'{v:g}' for v in description.joint_lower_limits_deg)
@@ -87,16 +93,27 @@ class TrajectoryPlannerNode(Node):
             f'published the sweep on {self._publisher.topic_name}: ({start}) deg to '
             f'({goal}) deg, t = {sweep.start_time:g} .. {sweep.end_time:g} s; listening for '
             f'goals on {self._goal_sub.topic_name} (move_duration '
-            f'{self._config.move_duration:g} s) and {self._trajectory_sub.topic_name}; '
-            f'now is the newest stamp of {self._stamps.topic_name}')
+            f'{self._config.move_duration:g} s) and {self._trajectory_sub.topic_name} (at most '
+            f'{self._config.max_trajectory_points} points); now is the newest stamp of '
+            f'{self._stamps.topic_name}')
 
+    # -- requests ---------------------------------------------------------------------------
     def _on_goal(self, msg: JointState) -> None:
         self._replan(JOINT_GOAL, lambda now: plan_goal(
             self._space, self._plan, now, msg.name, msg.position, self._config.move_duration))
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        self._replan(JOINT_TRAJECTORY,
-                     lambda now: plan_trajectory(self._space, self._plan, now, msg))
+    def _on_trajectory(self, data: bytes) -> None:
+        limit = self._config.max_trajectory_points
+        count = serialized_point_count(data)
+        try:
+            if count is not None and count > limit:     # refused before it is decoded
+                check_point_count(count, limit)
+        except PlanRequestError as err:
+            self._refuse(JOINT_TRAJECTORY, err)
+            return
+        msg = deserialize_message(data, JointTrajectory)
+        self._replan(JOINT_TRAJECTORY, lambda now: plan_trajectory(
+            self._space, self._plan, now, msg, limit))
 
     def _replan(self, topic: str,
                 planner: Callable[[float], tuple[KnotTable, str]]) -> None:
@@ -108,15 +125,21 @@ class TrajectoryPlannerNode(Node):
                     f'no state on {self._stamps.topic_name} yet, and the plan\'s times are '
                     'its stamps (is mujoco_plant running in this namespace?)')
             table, described = planner(now_ns / 1e9)
-            check_plan(table, self._description)
-        except (PlanRequestError, TrajectoryLimitError) as err:
-            self.get_logger().error(f'refused {topic}: {err}; keeping the current motion')
+        except PlanRequestError as err:
+            self._refuse(topic, err)
             return
-        self._plan = table
-        self._publisher.publish(plan_message(table))
+        self._publish(table)
         self.get_logger().info(
             f'accepted {topic}: {described}; moving from t = {table.start_time:.3f} s to '
             f'{table.end_time:.3f} s')
+
+    def _refuse(self, topic: str, err: PlanRequestError) -> None:
+        self.get_logger().error(f'refused {topic}: {err}; keeping the current motion')
+
+    def _publish(self, table: KnotTable) -> None:
+        """Make `table` the plan, on `joint_reference`."""
+        self._plan = table
+        self._publisher.publish(plan_message(table))
 
 
 def main(args: list[str] | None = None) -> int:
