@@ -325,6 +325,10 @@ class PlannerConfig:
                                     low=0.0, high=1e6)
     move_duration: float = _spec('duration of a move to a goal from joint_goal', 's',
                                  positive=True, high=3600.0)
+    start_wait: float = _spec(
+        'at start-up, look this long for the states of a plant already running: one past '
+        't = 0 means a run under way (a restarted planner), whose plan stays; none, a run not '
+        'begun, which gets the sweep', 's (wall)', low=0.0, high=60.0)
     max_trajectory_points: int = _spec(
         'most points a joint_trajectory may have (each is a knot of the plan, ~1.9 kB in the '
         'planner and the controller); a longer one is refused', kind='int', low=1,

@@ -162,6 +162,13 @@ trajectory_planner:
     sweep_duration: 5.0         # s
     sweep_start_time: 0.0       # s, sim time of the first knot
     move_duration: 2.0          # s, duration of a move to a goal from joint_goal
+    # At start-up the planner looks this long (wall) for the states of a plant that already
+    # runs. A state past t = 0 means a run under way (the planner was restarted): the plan in
+    # force stays, nothing is published, and the next request starts from the robot's state.
+    # No state: a run that has not begun, which gets the sweep. Long enough for discovery on
+    # a loaded machine (a running plant's first state reached a new planner after 1 s at load
+    # 13 on 2 cores); 0 publishes the sweep at once, whatever runs.
+    start_wait: 2.0             # s (wall)
     # A joint_trajectory with more points is refused in one line. Each point is a knot of the
     # plan: ~1.9 kB in the planner and in the controller (its sampler's coefficients), 248 B
     # on joint_reference; 10,000 points are accepted in about 0.1 s (bench/RESULTS.md).

@@ -25,6 +25,24 @@ only when a request arrives (:mod:`biped_control.ros.sim_time`): the plan's time
 time base of the states the controller samples it at, whatever ``use_sim_time`` says and
 however the nodes were started. Before the first state a request is refused.
 
+A planner that starts while a run is under way (restarted after a crash or a ``kill -9``)
+does not undo the plan in force. It first looks for the plant's states, for `start_wait` of
+wall time (longer while a plant found only just now has said nothing yet), and then:
+
+- no state, or a state at t = 0: the run has not begun (the plant waits for a plan): it
+  publishes the sweep, as at any fresh start;
+- a state past t = 0: the run is under way with the plan that the controller and the plant
+  already hold. It publishes nothing, and says so in one line. Until it publishes a plan of
+  its own, a request starts from where the robot is, as JointTrajectoryController starts
+  from the current state: the plant's newest state, its position clipped into the joint
+  limits and its velocity to ``joint_velocity_limit``, at rest in acceleration. Every new
+  plan passes the speed and acceleration limits, so the robot never jumps.
+
+It cannot read back the plan in force: a transient-local plan lives in its writer, and the
+killed planner's writer died with it. A plant that published no state for the whole wait
+(paused, ended, or held in lockstep by a silent controller) is taken for one that has not
+begun.
+
 Started with ``base: floating`` it publishes the motion named by `motion` instead
 (:class:`biped_control.ros.floating.planner_node.FloatingPlannerNode`).
 """
@@ -32,9 +50,11 @@ Started with ``base: floating`` it publishes the motion named by `motion` instea
 from __future__ import annotations
 
 import sys
+import time
 from typing import Callable
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
@@ -48,6 +68,7 @@ from biped_control.ros.parameters import (
 from biped_control.plan_requests import (
     JointSpace, PlanRequestError, check_point_count, plan_goal, plan_trajectory,
     serialized_point_count)
+from biped_control.ros.messages import MessageError, joint_state_arrays
 from biped_control.ros.runner import run_node
 from biped_control.ros.sim_time import StateStampOnDemand
 from biped_control.ros.interface import (
@@ -56,10 +77,38 @@ from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'trajectory_planner'
+#: A writer of the states found this recently [s, wall] may not have delivered its first
+#: state yet (both sides must match): the start waits this long after finding one, past
+#: `start_wait` if need be. A plant that runs publishes a state every step.
+START_SILENCE = 0.5
+_START_POLL = 0.02     # s (wall) between looks at the states while starting
+
+
+def start_decision(stamp_ns: int | None, waited: float, writer_found: float | None,
+                   start_wait: float) -> str | None:
+    """
+    Return how a starting planner starts: ``'sweep'``, ``'join'`` or None (not known yet).
+
+    `stamp_ns` is the newest plant state's stamp (None: none yet), `waited` the wall time
+    since the node started and `writer_found` the wall time since it found a writer of the
+    states (None: none) [s]. A state past t = 0 means a run under way (``'join'``); a state
+    at t = 0, or none within `start_wait` (and :data:`START_SILENCE` after a writer was
+    found), a run that has not begun (``'sweep'``).
+    """
+    if stamp_ns is not None:
+        return 'join' if stamp_ns > 0 else 'sweep'
+    if waited < start_wait or (writer_found is not None and writer_found < START_SILENCE):
+        return None
+    return 'sweep'
 
 
 class TrajectoryPlannerNode(Node):
-    """Publish the sweep at start-up, then a new plan for every valid goal or trajectory."""
+    """
+    Publish the sweep at a fresh start, then a new plan for every valid goal or trajectory.
+
+    Started while a run is under way it publishes nothing until a request comes (see the
+    module docstring).
+    """
 
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
@@ -71,6 +120,7 @@ class TrajectoryPlannerNode(Node):
         except TrajectoryLimitError as err:
             raise ParameterError(f'sweep_duration: {self._config.sweep_duration:g} s is too '
                                  f'short for the joint limits: {err}') from None
+        self._sweep = sweep
         stamps_are_sim_time(self, "a plan's times are the stamps of the plant's joint_states")
         self._stamps = StateStampOnDemand(self)
         self._space = JointSpace(tuple(description.joint_names),
@@ -85,14 +135,47 @@ class TrajectoryPlannerNode(Node):
         # Raw: the number of points is read from the bytes before the message is decoded.
         self._trajectory_sub = self.create_subscription(
             JointTrajectory, JOINT_TRAJECTORY, self._on_trajectory, GOAL_QOS, raw=True)
-        self._plan: KnotTable = sweep
-        self._publisher.publish(plan_message(sweep))
-        start = ', '.join(f'{v:g}' for v in description.joint_lower_limits_deg)
-        goal = ', '.join(f'{v:g}' for v in description.joint_upper_limits_deg)
+        #: The plan this node published, None while it has published none (then a request
+        #: starts from the plant's state).
+        self._plan: KnotTable | None = None
+        self._started = time.monotonic()
+        self._writer_found: float | None = None
+        self._start_timer = self.create_timer(
+            _START_POLL, self._look_at_the_run, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    # -- start-up ---------------------------------------------------------------------------
+    def _look_at_the_run(self) -> None:
+        """Timer while starting: start as :func:`start_decision` says, once it knows."""
+        now = time.monotonic()
+        if self._writer_found is None and self._stamps.writer_count:
+            self._writer_found = now
+        self._start_if_known(self._stamps.now_ns(), now)
+
+    def _start_if_known(self, stamp_ns: int | None, now: float) -> None:
+        """Publish the sweep or join the run under way, if the states tell which by now."""
+        if self._start_timer is None:
+            return
+        found = None if self._writer_found is None else now - self._writer_found
+        decision = start_decision(stamp_ns, now - self._started, found,
+                                  self._config.start_wait)
+        if decision is None:
+            return
+        self.destroy_timer(self._start_timer)
+        self._start_timer = None
+        if decision == 'sweep':
+            self._publish(self._sweep)
+            start = ', '.join(f'{v:g}' for v in self._description.joint_lower_limits_deg)
+            goal = ', '.join(f'{v:g}' for v in self._description.joint_upper_limits_deg)
+            began = (f'published the sweep on {self._publisher.topic_name}: ({start}) deg to '
+                     f'({goal}) deg, t = {self._sweep.start_time:g} .. '
+                     f'{self._sweep.end_time:g} s')
+        else:
+            began = (f'a run is under way (the plant is at t = {stamp_ns / 1e9:.3f} s): not '
+                     f'publishing the sweep (t = {self._sweep.start_time:g} .. '
+                     f'{self._sweep.end_time:g} s), the plan in force stays; a request '
+                     "starts from the plant's current state")
         self.get_logger().info(
-            f'published the sweep on {self._publisher.topic_name}: ({start}) deg to '
-            f'({goal}) deg, t = {sweep.start_time:g} .. {sweep.end_time:g} s; listening for '
-            f'goals on {self._goal_sub.topic_name} (move_duration '
+            f'{began}; listening for goals on {self._goal_sub.topic_name} (move_duration '
             f'{self._config.move_duration:g} s) and {self._trajectory_sub.topic_name} (at most '
             f'{self._config.max_trajectory_points} points); now is the newest stamp of '
             f'{self._stamps.topic_name}')
@@ -100,7 +183,8 @@ class TrajectoryPlannerNode(Node):
     # -- requests ---------------------------------------------------------------------------
     def _on_goal(self, msg: JointState) -> None:
         self._replan(JOINT_GOAL, lambda now: plan_goal(
-            self._space, self._plan, now, msg.name, msg.position, self._config.move_duration))
+            self._space, self._current(now), now, msg.name, msg.position,
+            self._config.move_duration))
 
     def _on_trajectory(self, data: bytes) -> None:
         limit = self._config.max_trajectory_points
@@ -113,7 +197,28 @@ class TrajectoryPlannerNode(Node):
             return
         msg = deserialize_message(data, JointTrajectory)
         self._replan(JOINT_TRAJECTORY, lambda now: plan_trajectory(
-            self._space, self._plan, now, msg, limit))
+            self._space, self._current(now), now, msg, limit))
+
+    def _current(self, now: float) -> KnotTable:
+        """
+        Return the plan a request starts from at `now` [s]: this node's, else the robot's.
+
+        Without a plan of its own (it joined a run under way) the start is the plant's
+        newest state as a one-knot plan at `now`: position clipped into the joint limits,
+        velocity to the speed limit, zero acceleration.
+        """
+        if self._plan is not None:
+            return self._plan
+        state = self._stamps.newest_state()
+        try:
+            _, q, qd = joint_state_arrays(state, self._space.names)
+        except MessageError as err:
+            raise PlanRequestError(f'the newest state on {self._stamps.topic_name} is not the '
+                                   f"robot's ({err}), and a request starts from it") from None
+        q = np.clip(q, self._space.lower, self._space.upper)
+        limit = self._space.velocity_limit
+        qd = np.clip(qd, -limit, limit)
+        return KnotTable([now], q[None, :], qd[None, :], np.zeros((1, q.size)))
 
     def _replan(self, topic: str,
                 planner: Callable[[float], tuple[KnotTable, str]]) -> None:
@@ -124,6 +229,7 @@ class TrajectoryPlannerNode(Node):
                 raise PlanRequestError(
                     f'no state on {self._stamps.topic_name} yet, and the plan\'s times are '
                     'its stamps (is mujoco_plant running in this namespace?)')
+            self._start_if_known(now_ns, time.monotonic())
             table, described = planner(now_ns / 1e9)
         except PlanRequestError as err:
             self._refuse(topic, err)
@@ -137,7 +243,7 @@ class TrajectoryPlannerNode(Node):
         self.get_logger().error(f'refused {topic}: {err}; keeping the current motion')
 
     def _publish(self, table: KnotTable) -> None:
-        """Make `table` the plan, on `joint_reference`."""
+        """Make `table` the plan: this node's own, on `joint_reference`."""
         self._plan = table
         self._publisher.publish(plan_message(table))
 
