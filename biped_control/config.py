@@ -16,7 +16,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
-import yaml
+
+from biped_control.yaml_file import YamlFileError, read_yaml
 
 N_LEG_JOINTS = 5
 N_JOINTS = 2 * N_LEG_JOINTS
@@ -345,6 +346,14 @@ class PlannerConfig:
         "default goal tolerance of every joint's velocity (0: not checked; "
         "JointTrajectoryController's stopped_velocity_tolerance)", 'rad/s', low=0.0,
         high=100.0)
+    start_wait: float = _spec(
+        'at start-up, look this long for the states of a plant already running: one past '
+        't = 0 means a run under way (a restarted planner), whose plan stays; none, a run not '
+        'begun, which gets the sweep', 's (wall)', low=0.0, high=60.0)
+    max_trajectory_points: int = _spec(
+        'most points a joint_trajectory may have (each is a knot of the plan, ~1.9 kB in the '
+        'planner and the controller); a longer one is refused', kind='int', low=1,
+        high=1_000_000)
     motion: str = _spec('floating base: the motion planned for the whole-body controller '
                         '(biped_control.floating.motions.MOTION_NAMES)', kind='str')
 
@@ -383,11 +392,9 @@ def read_parameter_file(path: str | Path | None = None) -> dict[str, dict[str, A
     """Read a ROS parameter file into {section: {name: value}} (sections without the wrapper)."""
     path = Path(path) if path is not None else default_config_path()
     try:
-        raw = yaml.safe_load(path.read_text())
-    except OSError as err:
-        raise ConfigError(f'{path}: cannot read parameter file ({err.strerror})') from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f'{path}: not valid YAML ({err})') from err
+        raw = read_yaml(path, 'parameter file')
+    except YamlFileError as err:
+        raise ConfigError(str(err)) from None
     if not isinstance(raw, dict):
         raise ConfigError(f'{path}: expected a mapping of sections, got {type(raw).__name__}')
     sections: dict[str, dict[str, Any]] = {}

@@ -161,18 +161,20 @@ class TrajectoryActionServer:
     """FollowJointTrajectory for the fixed-base planner (the module's semantics)."""
 
     def __init__(self, node: Node, space: JointSpace, config: PlannerConfig,
-                 plan: Callable[[], KnotTable], plan_now: PlanNow,
+                 plan: Callable[[float], KnotTable], plan_now: PlanNow,
                  adopt: Callable[[KnotTable], None]) -> None:
         """
         Serve `~/follow_joint_trajectory` on `node` for the joints of `space`.
 
-        `plan()` is the current plan; `plan_now(planner)` plans at the node's "now" (the
-        newest state's stamp) and checks the result, raising PlanRequestError or
-        TrajectoryLimitError; `adopt(table)` makes a table the plan and publishes it.
+        `plan(now)` is the plan a request starts from at `now` (the node's, or the robot's
+        state where it has none); `plan_now(planner)` plans at the node's "now" (the newest
+        state's stamp), raising PlanRequestError if there is none or the plan is refused;
+        `adopt(table)` makes a table the plan and publishes it.
         """
         self._node = node
         self._space = space
         self._plan, self._plan_now, self._adopt = plan, plan_now, adopt
+        self._max_points = config.max_trajectory_points
         self._defaults = default_tolerances(len(space.names), config.stopped_velocity_tolerance,
                                             config.goal_time_tolerance)
         self._states = StateBatches(node, space.names)
@@ -214,7 +216,8 @@ class TrajectoryActionServer:
         request = handle.request
         tolerances = goal_tolerances(self._space.names, self._defaults, request)
         table, described = self._plan_now(
-            lambda now: plan_trajectory(self._space, self._plan(), now, request.trajectory))
+            lambda now: plan_trajectory(self._space, self._plan(now), now, request.trajectory,
+                                        self._max_points))
         self._finish(ServerGoalHandle.abort, Result.INVALID_GOAL,
                      'Current goal preempted by new incoming action.')
         self._adopt(table)
@@ -262,7 +265,7 @@ class TrajectoryActionServer:
         q = self._states.newest_q
         try:
             table, described = self._plan_now(lambda now: plan_hold(
-                self._space, now, self._plan().sample(now)[0] if q is None else q))
+                self._space, now, self._plan(now).sample(now)[0] if q is None else q))
         except (PlanRequestError, TrajectoryLimitError) as err:
             self._node.get_logger().error(f'cannot hold: {err}; keeping the current motion')
             return

@@ -312,9 +312,10 @@ def test_a_namespaced_planner_times_its_plan_by_its_own_plant(tmp_path):
         robot2.subscribe_plans()
         planner = start(MODULE, *args(), '-r', '__ns:=/robot2')
         robot2.wait_plans(1)
+        # Two readers of the states: the planner's "now" and its action's feedback.
         wait_until(lambda: robot1.state_pub.get_subscription_count() == 0
-                   and robot2.state_pub.get_subscription_count() == 1, 10.0,
-                   "the planner's state reader on /robot2/joint_states only")
+                   and robot2.state_pub.get_subscription_count() == 2, 10.0,
+                   "the planner's state readers on /robot2/joint_states only")
         robot1.set_clock(100.0)
         robot1.state_pub.publish(joint_state(list(NAMES), seconds_to_ns(50.0), np.zeros(N),
                                              np.zeros(N)))
