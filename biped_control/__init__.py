@@ -5,9 +5,9 @@ The layers, bottom up:
 
 - the pure core, here (no rclpy): :mod:`.config` (the one description), :mod:`.structure`
   (the kinematic tree every model is built from), :mod:`.kinematics`, :mod:`.ik`,
-  :mod:`.model` (Pinocchio), :mod:`.urdf`, :mod:`.robot` (the facade),
-  :mod:`.lagrange_euler`, :mod:`.trajectory`, :mod:`.cartesian`, :mod:`.control`,
-  :mod:`.workspace`, :mod:`.scenarios`, :mod:`.plan_requests`;
+  :mod:`.model` (Pinocchio), :mod:`.urdf`, :mod:`.robot_frames` (/tf from joint positions),
+  :mod:`.robot` (the facade), :mod:`.lagrange_euler`, :mod:`.trajectory`, :mod:`.cartesian`,
+  :mod:`.control`, :mod:`.workspace`, :mod:`.scenarios`, :mod:`.plan_requests`;
 - :mod:`.contracts`: topic names, frame names and exit codes that every layer shares;
 - :mod:`.floating`: the floating base's pure computation (contacts, the whole-body QP,
   motions);

@@ -7,8 +7,7 @@ The recorder node (:mod:`biped_control.ros.recorder_node`), `biped_bag`
 definitions a bag carries), :mod:`.mcap_file` writes, finishes and reindexes the MCAP file in
 place, :mod:`.metadata` writes and reads `metadata.yaml`, :mod:`.reorder` puts messages in
 log-time order, :mod:`.info`, :mod:`.reindex` and :mod:`.playback` (a bag's summary, repair
-and replay schedule), :mod:`.tf_frames` turns joint states into the `/tf` that
-robot_state_publisher would send, :mod:`.stamps` reads header stamps from the recorded bytes
+and replay schedule), :mod:`.stamps` reads header stamps from the recorded bytes
 and counts their gaps, :mod:`.qos_match` is the QoS rule of `ros2 bag record` (shared with
 `topic_echo`), and :mod:`.analysis` reads a recorded run back for the reports. Kept apart
 from :mod:`biped_control.ros` (the live graph) because none of it needs a graph.

@@ -21,7 +21,7 @@ The robot in the bag: with `joint_states` recorded, the bag also gets `/robot_de
 same file the launchers give every node, else the installed one, with the recorder's own
 ``-p NAME:=VALUE`` rules of the robot description laid over it: a floating run's launcher
 passes ``-p base:=floating``), `/tf_static` and one `/tf` per joint state, the transforms
-robot_state_publisher would publish (:mod:`biped_control.bag.tf_frames`), so Foxglove shows
+robot_state_publisher would publish (:mod:`biped_control.robot_frames`), so Foxglove shows
 the robot moving (``--no-robot``: not). On the floating base each recorded `base_state` also
 gives a `/tf` of ``world`` -> ``torso`` with its stamp, so the legs move with the torso.
 

@@ -2,7 +2,7 @@
 The robot the recorder adds to a bag: /robot_description, /tf_static and /tf from states.
 
 The transforms robot_state_publisher would publish, derived from each recorded `joint_states`
-(and, on the floating base, `base_state`) with :mod:`biped_control.bag.tf_frames`, logged
+(and, on the floating base, `base_state`) with :mod:`biped_control.robot_frames`, logged
 with the state they come from.
 """
 
@@ -45,7 +45,7 @@ class RobotInBag:
     """Turns batches of recorded joint states into /tf (and once /tf_static, the URDF)."""
 
     def __init__(self, node: Node, description: RobotDescription, own_description: bool) -> None:
-        from biped_control.bag.tf_frames import RobotFrames, string_message
+        from biped_control.robot_frames import RobotFrames, string_message
         from biped_control.model import build_model
         from biped_control.urdf import build_urdf
 

@@ -26,7 +26,7 @@ from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 
 from biped_control import load_robot
-from biped_control.bag.tf_frames import RobotFrames
+from biped_control.robot_frames import RobotFrames
 from biped_control.config import load_config
 from biped_control.ros import interface as ri
 from biped_control.urdf import build_urdf

@@ -1,26 +1,30 @@
 """
-The `/tf` and `/tf_static` that robot_state_publisher would publish, from joint positions.
+The `/tf` and `/tf_static` of robot_state_publisher, from joint positions: live and in bags.
 
 robot_state_publisher sends, for every joint state it receives, one TFMessage with the
 transform of each moving joint (parent link -> child link, stamped like the joint state),
-and once, on `/tf_static`, those of the fixed joints. tf2_msgs has no Python wheel here, so
-a recorder cannot run robot_state_publisher; :class:`RobotFrames` computes the same
-transforms from the robot's own Pinocchio model (a joint's transform is its placement
-times the rotation about its axis by q, which is what Pinocchio's forward kinematics
-composes) and writes the TFMessage bytes directly: the CDR layout of one message is fixed
-by the frame names, so a template serialised once with rosbags' CDR encoder is filled with
-the stamps and the 7 numbers of each transform, for a whole batch of states at once.
+and once, on `/tf_static`, those of the fixed joints. :class:`RobotFrames` computes the same
+transforms from the robot's own Pinocchio model (a joint's transform is its placement times
+the rotation about its axis by q, which is what Pinocchio's forward kinematics composes) and
+writes the TFMessage bytes directly: the CDR layout of one message is fixed by the frame
+names, so a template serialised once with rosbags' CDR encoder is filled with the stamps and
+the 7 numbers of each transform. The plant publishes these bytes live, one state at a time
+written in place (:meth:`RobotFrames.tf_message`, a few microseconds, no message object);
+the recorder derives them into a bag for a whole batch of states at once
+(:meth:`RobotFrames.tf_messages`).
 
 Link names are those of the URDF (:mod:`biped_control.urdf`): ``torso``, ``{joint}_link``,
 ``{leg}_toe`` and, on the floating base, ``{leg}_foot`` and ``{leg}_sole`` (fixed, on
-`/tf_static`). The floating base's free joint is no joint of robot_state_publisher's (the URDF
-has none): its transform ``world`` -> ``torso`` is the torso's pose in `base_state`, sent on
-`/tf` as a message of its own with the base state's stamp, as an odometry source broadcasts
-it. Pure: no rclpy.
+`/tf_static`), each after ``frame_prefix`` as robot_state_publisher's parameter of that name
+puts it (prefixed as is: ``r1/`` gives ``r1/torso``). The floating base's free joint is no
+joint of robot_state_publisher's (the URDF has none): its transform ``world`` -> ``torso`` is
+the torso's pose in `base_state`, sent on `/tf` as a message of its own with the base state's
+stamp, as an odometry source broadcasts it. Pure: no rclpy.
 """
 
 from __future__ import annotations
 
+import sys
 from typing import Sequence
 
 import numpy as np
@@ -33,6 +37,7 @@ TF_TYPE = 'tf2_msgs/msg/TFMessage'
 ROOT_LINK = 'torso'
 _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 _STAMP_SENTINEL = 0x1BAD0000   # sec of transform i is this + i in the template
+_ROTATION = slice(3, 7)        # the quaternion's columns among a transform's 7 numbers
 
 
 def _quaternion_product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -64,7 +69,12 @@ def _placement_values(placement: pin.SE3) -> np.ndarray:
 
 
 class _Template:
-    """A TFMessage with fixed frame names, serialised once; stamps and numbers in place."""
+    """
+    A TFMessage with fixed frame names, serialised once; stamps and numbers in place.
+
+    :meth:`fill` makes the messages of a batch of states; :meth:`write` rewrites one message
+    kept for the purpose, for the state of the moment.
+    """
 
     def __init__(self, pairs: Sequence[tuple[str, str]]) -> None:
         types = _TYPESTORE.types
@@ -87,6 +97,7 @@ class _Template:
         self.stamp_offsets = [self._find(data, np.array([_STAMP_SENTINEL + i, 0], '<i4'))
                               for i in range(len(pairs))]
         self.value_offsets = [self._find(data, sentinels[i]) for i in range(len(pairs))]
+        self._set_up_in_place(data)
 
     @staticmethod
     def _find(data: bytes, values: np.ndarray) -> int:
@@ -95,6 +106,30 @@ class _Template:
         if offset < 0 or data.rfind(pattern) != offset:
             raise ValueError('TFMessage template: a sentinel is not found exactly once')
         return offset
+
+    def _set_up_in_place(self, data: bytes) -> None:
+        """
+        Keep one copy of the message with int32 and float64 views on its stamps and numbers.
+
+        CDR aligns each field to its size from the payload, which follows a 4-byte
+        encapsulation header: 4 bytes of slack in front of the message put every float64
+        on an 8-byte boundary of the storage, so the views index whole words.
+        """
+        if sys.byteorder != 'little':
+            raise NotImplementedError('RobotFrames writes in place on little-endian hosts only')
+        storage = np.zeros(-(-(len(data) + 4) // 8) * 8, dtype=np.uint8)
+        storage[4:4 + len(data)] = self.bytes
+        self._message = storage[4:4 + len(data)]
+        self._words = storage.view(np.int32)
+        self._doubles = storage.view(np.float64)
+        offsets = np.array(self.value_offsets) + 4
+        stamps = np.array(self.stamp_offsets) + 4
+        if np.any(offsets % 8) or np.any(stamps % 4):
+            raise ValueError('TFMessage template: a number is not aligned as CDR aligns it')
+        #: Index (n_transforms, 7) of each transform's numbers in the float64 view.
+        self.value_index = offsets[:, None] // 8 + np.arange(7)
+        self._sec_index = stamps // 4
+        self._nanosec_index = self._sec_index + 1
 
     def fill(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
         """Return the messages for stamps (N,) [ns] and values (N, n_transforms, 7)."""
@@ -110,12 +145,30 @@ class _Template:
             rows[:, v:v + 56] = value_bytes[:, i]
         return [row.tobytes() for row in rows]
 
+    def write(self, stamp_ns: int, index: np.ndarray, values: np.ndarray) -> bytes:
+        """
+        Return the message of one state: every stamp `stamp_ns`, `values` at `index`.
+
+        `index` is a part of :attr:`value_index` (the numbers that change); the others keep
+        what the last write, or :meth:`write` with all of them, left there.
+        """
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        self._words[self._sec_index] = sec
+        self._words[self._nanosec_index] = nanosec
+        self._doubles[index] = values
+        return self._message.tobytes()
+
 
 class RobotFrames:
     """The transforms robot_state_publisher would send for a Pinocchio model's joints."""
 
-    def __init__(self, model: pin.Model) -> None:
-        """Read each joint's links, placement and axis, and each fixed frame, off `model`."""
+    def __init__(self, model: pin.Model, frame_prefix: str = '') -> None:
+        """
+        Read each joint's links, placement and axis, and each fixed frame, off `model`.
+
+        `frame_prefix` goes in front of every frame id, as robot_state_publisher's
+        ``frame_prefix`` parameter puts it (``world`` included on the floating base).
+        """
         links = _body_links(model)
         #: Whether joint 1 is a free flyer (the floating base): its transform comes from
         #: `base_state`, :meth:`base_tf_messages`.
@@ -132,11 +185,15 @@ class RobotFrames:
             translations.append(placement.translation.copy())
             rotations.append(_xyzw(placement.rotation))
             axes.append(np.asarray(joint.axis, dtype=float))
-        #: (parent link, child link) of each moving joint, in joint order.
-        self.moving = tuple(pairs)
+        #: (parent link, child link) of each moving joint, in joint order, with the prefix.
+        self.moving = _prefixed(pairs, frame_prefix)
         self._translations = np.array(translations)
-        self._rotations = np.array(rotations)
-        self._axes = np.array(axes)
+        # A joint's rotation is its placement's quaternion a times the turn by q about its
+        # axis u, a (sin(q/2) u, cos(q/2)) = sin(q/2) a (u, 0) + cos(q/2) a: two constant
+        # quaternions per joint.
+        self._turn_sin = _quaternion_product(np.array(rotations),
+                                             np.pad(np.array(axes), ((0, 0), (0, 1))))
+        self._turn_cos = np.array(rotations)
         static_pairs, static_values = [], []
         for frame in model.frames:
             link = links[frame.parentJoint]
@@ -152,18 +209,22 @@ class RobotFrames:
                 static_pairs.append((foot.name, frame.name))
                 static_values.append(_placement_values(foot.placement.actInv(frame.placement)))
         #: (parent link, child link) of each fixed joint (the toes; the feet and soles).
-        self.fixed = tuple(static_pairs)
+        self.fixed = _prefixed(static_pairs, frame_prefix)
         self._static_values = np.array(static_values)
         self._moving = _Template(self.moving)
         self._static = _Template(self.fixed)
-        self._base = _Template([(WORLD_FRAME, TORSO_FRAME)]) if self.floating else None
+        self._base = (_Template(_prefixed([(WORLD_FRAME, TORSO_FRAME)], frame_prefix))
+                      if self.floating else None)
+        # The live messages: the translations never change, the rotations do.
+        values = self.joint_values(np.zeros(len(self.joint_names)))[0]
+        self._moving.write(0, self._moving.value_index, values)
+        self._rotation_index = self._moving.value_index[:, _ROTATION]
 
     def joint_values(self, positions: np.ndarray) -> np.ndarray:
         """Return the transforms (N, n_joints, 7) (xyz [m], quaternion xyzw) for q (N, n)."""
         q = np.atleast_2d(np.asarray(positions, dtype=float))
         half = 0.5 * q[..., None]
-        turn = np.concatenate([np.sin(half) * self._axes, np.cos(half)], axis=-1)
-        rotation = _quaternion_product(np.broadcast_to(self._rotations, turn.shape), turn)
+        rotation = np.sin(half) * self._turn_sin + np.cos(half) * self._turn_cos
         translation = np.broadcast_to(self._translations, (*q.shape, 3))
         return np.concatenate([translation, rotation], axis=-1)
 
@@ -179,6 +240,17 @@ class RobotFrames:
         """Serialize one /tf TFMessage per state: stamps (N,) [ns], q (N, n) in model order."""
         return self._moving.fill(np.asarray(stamps_ns), self.joint_values(positions))
 
+    def tf_message(self, stamp_ns: int, positions: np.ndarray) -> bytes:
+        """
+        Serialize the /tf TFMessage of one state, q (n,) in model order: the live path.
+
+        The same message as :meth:`tf_messages` gives for that state, written in place into
+        one kept message (only the rotations and the stamps change).
+        """
+        half = 0.5 * np.asarray(positions, dtype=float)[:, None]
+        rotation = np.sin(half) * self._turn_sin + np.cos(half) * self._turn_cos
+        return self._moving.write(stamp_ns, self._rotation_index, rotation)
+
     def base_tf_messages(self, stamps_ns: np.ndarray, q_base: np.ndarray) -> list[bytes]:
         """
         Serialize one /tf TFMessage ``world`` -> ``torso`` per base state (floating base).
@@ -186,14 +258,27 @@ class RobotFrames:
         Stamps (N,) [ns]; `q_base` (N, 7): the torso's position [m] and quaternion (x, y, z,
         w) in the world, the pose of `base_state` (Pinocchio's free-flyer q[:7]).
         """
+        values = np.asarray(q_base, dtype=float).reshape(-1, 1, 7)
+        return self._base_template().fill(np.asarray(stamps_ns), values)
+
+    def base_tf_message(self, stamp_ns: int, q_base: np.ndarray) -> bytes:
+        """Serialize the /tf TFMessage ``world`` -> ``torso`` of one base state, in place."""
+        template = self._base_template()
+        return template.write(stamp_ns, template.value_index, np.asarray(q_base)[None])
+
+    def _base_template(self) -> _Template:
         if self._base is None:
             raise ValueError('a fixed-base model has no world -> torso transform')
-        values = np.asarray(q_base, dtype=float).reshape(-1, 1, 7)
-        return self._base.fill(np.asarray(stamps_ns), values)
+        return self._base
 
     def tf_static_message(self, stamp_ns: int) -> bytes:
         """Serialize the /tf_static TFMessage of the fixed joints, stamped `stamp_ns`."""
         return self._static.fill(np.array([stamp_ns]), self._static_values[None])[0]
+
+
+def _prefixed(pairs: Sequence[tuple[str, str]], prefix: str) -> tuple[tuple[str, str], ...]:
+    """Return (parent, child) pairs with `prefix` in front of both names."""
+    return tuple((prefix + parent, prefix + child) for parent, child in pairs)
 
 
 def string_message(text: str) -> bytes:
