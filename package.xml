@@ -20,6 +20,12 @@
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <!--
+    Interface packages without a wheel: a ROS distribution provides them; without one, make venv
+    (tools/build_interfaces.sh) generates them from their definitions in interfaces/.
+  -->
+  <depend>tf2_msgs</depend>
+  <depend>control_msgs</depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -253,6 +253,12 @@ class PlantConfig:
         'had then, gravity compensated, critically damped at this natural frequency',
         'Hz', positive=True, high=100.0)
     viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
+    publish_tf: bool = _spec(
+        "publish /tf (every state) and /tf_static (once, transient-local): the links' frames "
+        "by the model's forward kinematics, robot_state_publisher's names", kind='bool')
+    frame_prefix: str = _spec(
+        "put in front of every frame id of /tf and /tf_static, as robot_state_publisher's "
+        'frame_prefix (r1/ gives r1/torso): one tree per robot in one graph', kind='str')
     hard_stop_margin_deg: float = _spec('hard stops sit this far outside the joint limits',
                                         'deg', low=0.0, high=90.0)
     disturbance_amplitude: tuple[float, ...] = _spec(

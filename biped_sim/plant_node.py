@@ -18,6 +18,9 @@ the machine to DDS:
   until each deadline. A killed controller is noticed one liveliness lease after its death;
 - `robot_description` (std_msgs/String, reliable + transient-local, as
   robot_state_publisher publishes it): the URDF of the simulated robot, once;
+- `/tf` after each state and `/tf_static` once, the links' frames as robot_state_publisher
+  would publish them (:mod:`biped_control.ros.tf_broadcaster`; ``publish_tf``,
+  ``frame_prefix``);
 - `joint_reference`: the first knot of the latest plan (the pose of a start or reset);
 - services ``~/reset`` (std_srvs/Trigger) and ``~/pause`` (std_srvs/SetBool);
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
@@ -65,6 +68,7 @@ from biped_control.ros.runner import run_node
 from biped_control.process.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
 from biped_control.ros.serialized import SerializedMessage
+from biped_control.ros.tf_broadcaster import TfBroadcaster
 from biped_control.process.throttle import LogThrottle
 from biped_control.urdf import build_urdf
 from biped_sim.plant import MujocoPlant
@@ -156,6 +160,7 @@ class MujocoPlantNode(Node):
             description.with_mass_scale(config.plant_mass_scale))))
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
+        self._tf = TfBroadcaster(self, description, config)
 
     def _set_up_inputs(self, *, realtime: bool) -> None:
         """
@@ -218,7 +223,7 @@ class MujocoPlantNode(Node):
     # -- PlantOutputs -------------------------------------------------------------------------
     def publish_state(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray,
                       effort: np.ndarray) -> None:
-        """Publish `joint_states` then `/clock` (the state first: the controller waits for it)."""
+        """Publish `joint_states`, `/clock`, then `/tf` (the state first: the controller waits)."""
         self._clock_msg.set_stamp_ns(stamp_ns)
         self._state_msg.set_stamp_ns(stamp_ns)
         self._position[:] = q
@@ -226,6 +231,7 @@ class MujocoPlantNode(Node):
         self._effort[:] = effort
         self._state_pub.publish(self._state_msg.data)
         self._clock_pub.publish(self._clock_msg.data)
+        self._tf.publish(stamp_ns, q)
         if self._viewer is not None:
             self._sync_viewer()
 

@@ -98,6 +98,11 @@ mujoco_plant:
     command_age: 0.003          # s (wall and sim)
     hold_frequency_hz: 5.0      # Hz
     viewer: false
+    # Live frames for RViz and Foxglove: /tf with every state and /tf_static once
+    # (transient-local), robot_state_publisher's frame names, each after frame_prefix
+    # (e.g. r1/ for several robots; /tf is global, not namespaced).
+    publish_tf: true
+    frame_prefix: ''
     # The sweep starts and ends exactly on the joint limits, so the hard stops sit this far
     # outside them [deg]; otherwise a constraint force fights the controller at both ends.
     hard_stop_margin_deg: 5.0

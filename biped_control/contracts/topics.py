@@ -22,6 +22,11 @@ EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'
 #: std_msgs/String, the URDF (latched), the topic of robot_state_publisher.
 ROBOT_DESCRIPTION = 'robot_description'
+#: tf2_msgs/TFMessage, the links' frames: every state's on `/tf`, the fixed ones once on
+#: `/tf_static` (latched). Absolute, as tf2 and robot_state_publisher have them: the frames of
+#: every robot of a graph share one tree, kept apart by a frame prefix, not by a namespace.
+TF = '/tf'
+TF_STATIC = '/tf_static'
 #: Floating base only (``base: floating``), published by the plant with every `joint_states`,
 #: before it and with its stamp. `base_state`: the sim ground truth of the torso
 #: (nav_msgs/Odometry, frame `world`, child frame `torso`: the pose of the torso frame in the

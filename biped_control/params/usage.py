@@ -30,8 +30,9 @@ _ROLES = {
 #: Every topic a node of the set publishes or subscribes, and its type.
 _TYPES = {**t.PIPELINE_TOPICS, **t.FLOATING_TOPICS, t.JOINT_GOAL: 'sensor_msgs/msg/JointState',
           t.JOINT_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory',
-          t.PUSH: 'geometry_msgs/msg/WrenchStamped', t.ROBOT_DESCRIPTION: 'std_msgs/msg/String'}
-_PLANT_FIXED = ((t.CLOCK, t.JOINT_STATES, t.ROBOT_DESCRIPTION),
+          t.PUSH: 'geometry_msgs/msg/WrenchStamped', t.ROBOT_DESCRIPTION: 'std_msgs/msg/String',
+          t.TF: 'tf2_msgs/msg/TFMessage', t.TF_STATIC: 'tf2_msgs/msg/TFMessage'}
+_PLANT_FIXED = ((t.CLOCK, t.JOINT_STATES, t.ROBOT_DESCRIPTION, t.TF, t.TF_STATIC),
                 (t.EFFORT_COMMANDS, t.JOINT_REFERENCE))
 #: Per node and base (the shared parameter `base`): (published, subscribed) topics.
 TOPICS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
@@ -123,8 +124,9 @@ def node_usage(kind: str) -> str:
               '      ROS time from /clock; the plan is in the sim time of the joint_states '
               'stamps either way']
     lines += [''] + textwrap.wrap(
-        'Topics (relative names; types as ros2 topic list -t prints them; with use_sim_time '
-        'true a node also subscribes /clock, for rclpy\'s time source):', _WIDTH)
+        'Topics (relative names, but tf2\'s absolute /tf and /tf_static; types as ros2 topic '
+        'list -t prints them; with use_sim_time true a node also subscribes /clock, for '
+        'rclpy\'s time source):', _WIDTH)
     for base in ('fixed', 'floating'):
         lines += _topics(kind, base)
     if kind == 'computed_torque_controller':

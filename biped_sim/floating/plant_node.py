@@ -11,6 +11,8 @@ lockstep machine, commands, services, `joint_states` and `/clock`) running a
   (sensor_msgs/Imu of the torso) and `right_foot_wrench` / `left_foot_wrench`
   (geometry_msgs/WrenchStamped, the contact wrench of the step that led to the state), written
   like `joint_states` so that a recorder gets every sample;
+- on `/tf`, after each state, ``world`` -> ``torso`` (the pose of `base_state`) beside the
+  joints' frames (:mod:`biped_control.ros.tf_broadcaster`);
 - `push` (geometry_msgs/WrenchStamped, a force in world axes at the torso's centre of mass):
   applied from the next step for ``push_duration``; a push in another frame, with
   non-finite or out-of-range values or a torque is refused in one throttled line. The
@@ -96,6 +98,7 @@ class FloatingPlantNode(MujocoPlantNode):
         for publisher, wrench in zip(self._wrench_pubs, plant.foot_wrenches):
             publisher.publish(wrench_message(stamp_ns, wrench))
         super().publish_state(stamp_ns, q, qd, effort)
+        self._tf.publish_base(stamp_ns, plant.base_state()[0])
 
     def _on_push(self, msg: WrenchStamped) -> None:
         try:

@@ -207,8 +207,10 @@ def _graph(node, kind: str, known: set[str]) -> set[tuple[str, str, str]]:
         except NodeNameNonExistentError:   # not in the graph yet
             return set()
         # /clock is subscribed by rclpy's time source (use_sim_time), which --help says.
-        out |= {(verb, name.lstrip('/'), types[0]) for name, types in found
-                if name.lstrip('/') in known and (verb, name) != ('subscribes', '/clock')}
+        # Relative names in the root namespace lose their slash; /tf and /tf_static keep it.
+        found = [(name if name in known else name.lstrip('/'), types) for name, types in found]
+        out |= {(verb, name, types[0]) for name, types in found
+                if name in known and (verb, name) != ('subscribes', 'clock')}
     return out
 
 
