@@ -23,7 +23,10 @@ same file the launchers give every node, else the installed one, with the record
 passes ``-p base:=floating``), `/tf_static` and one `/tf` per joint state, the transforms
 robot_state_publisher would publish (:mod:`biped_control.robot_frames`), so Foxglove shows
 the robot moving (``--no-robot``: not). On the floating base each recorded `base_state` also
-gives a `/tf` of ``world`` -> ``torso`` with its stamp, so the legs move with the torso.
+gives a `/tf` of ``world`` -> ``torso`` with its stamp, so the legs move with the torso. These
+are derived even though the plant publishes the same frames live (why:
+:mod:`biped_control.ros.recorder_tf`); one of them named on the command line (``/tf``) is
+recorded from the graph instead, not both.
 
 Nothing is dropped silently: the executor takes every pending message of a topic in one
 callback and hands it to a writer thread (file I/O never blocks the executor), and the
@@ -59,11 +62,11 @@ from rosbags.typesys import TypesysError
 
 from biped_control.bag import qos_match, stamps, writer as bag_writer
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import FLOATING_TOPICS, PUSH
+from biped_control.contracts.topics import FLOATING_TOPICS, PUSH, TF
 from biped_control.params.node_set import recorded_topics
 from biped_control.ros import interface as ros_interface
 from biped_control.ros.parameters import ParameterError
-from biped_control.ros.recorder_tf import ROBOT_DESCRIPTION, TF_TOPIC, RobotInBag
+from biped_control.ros.recorder_tf import RobotInBag
 
 NODE_NAME = 'bag_recorder'
 #: Reader history per topic [messages]: seconds of buffering at the pipeline's rates.
@@ -152,8 +155,7 @@ class BagRecorder(Node):
                  for name, msgtype in _known_topics().items()}
         states_topic = self.resolve_topic_name(ros_interface.JOINT_STATES)
         requested = list(dict.fromkeys(self.resolve_topic_name(t) for t in topics))
-        description_topic = self.resolve_topic_name(ROBOT_DESCRIPTION)
-        self._robot = (RobotInBag(self, robot, description_topic not in requested)
+        self._robot = (RobotInBag(self, robot, requested)
                        if robot is not None and states_topic in requested else None)
         self._output = output
         self._bag = bag_writer.BagWriter(output, chunk_bytes=chunk_bytes,
@@ -392,7 +394,7 @@ class BagRecorder(Node):
         if self._robot is not None:
             for name, msgtype, _ in self._robot.topics():
                 source = ('joint_states and base_state'
-                          if name == TF_TOPIC and self._robot.base_topic else 'joint_states')
+                          if name == TF and self._robot.base_topic else 'joint_states')
                 lines.append(f'  {name} ({msgtype}, from {source}): '
                              f'{counts.get(name, 0)} messages')
         for name in self._waiting:

@@ -3,12 +3,18 @@ The robot the recorder adds to a bag: /robot_description, /tf_static and /tf fro
 
 The transforms robot_state_publisher would publish, derived from each recorded `joint_states`
 (and, on the floating base, `base_state`) with :mod:`biped_control.robot_frames`, logged
-with the state they come from.
+with the state they come from: the plant publishes the same frames live, but a bag derives
+them, so that its /tf has every recorded state's frames (the states are recorded from the
+first one on; a live /tf, volatile like robot_state_publisher's, only from when the recorder
+heard it), a bag holds only its own robot (/tf is global: two robots side by side share it),
+and a bag of states from anywhere else (a replay, ``ros2 topic pub``) gets its frames too. A
+topic named on the recorder's command line is recorded from the graph instead and not derived,
+so a bag never has two writers of one frame.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Collection
 
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -17,7 +23,7 @@ from rosbags.interfaces import QosTime
 from sensor_msgs.msg import JointState
 
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import BASE_STATE
+from biped_control.contracts.topics import BASE_STATE, TF, TF_STATIC
 from biped_control.ros import interface as ros_interface
 
 #: QoS robot_state_publisher offers on what the recorder derives from joint_states.
@@ -32,11 +38,9 @@ def _derived_qos(depth: int, durability: QosDurability) -> list[Qos]:
                 avoid_ros_namespace_conventions=False)]
 
 
-TF_TOPIC, TF_STATIC_TOPIC = '/tf', '/tf_static'
 ROBOT_DESCRIPTION = 'robot_description'
-_DERIVED = {TF_TOPIC: ('tf2_msgs/msg/TFMessage', _derived_qos(100, QosDurability.VOLATILE)),
-            TF_STATIC_TOPIC: ('tf2_msgs/msg/TFMessage',
-                              _derived_qos(1, QosDurability.TRANSIENT_LOCAL)),
+_DERIVED = {TF: ('tf2_msgs/msg/TFMessage', _derived_qos(100, QosDurability.VOLATILE)),
+            TF_STATIC: ('tf2_msgs/msg/TFMessage', _derived_qos(1, QosDurability.TRANSIENT_LOCAL)),
             ROBOT_DESCRIPTION: ('std_msgs/msg/String',
                                 _derived_qos(1, QosDurability.TRANSIENT_LOCAL))}
 
@@ -44,7 +48,13 @@ _DERIVED = {TF_TOPIC: ('tf2_msgs/msg/TFMessage', _derived_qos(100, QosDurability
 class RobotInBag:
     """Turns batches of recorded joint states into /tf (and once /tf_static, the URDF)."""
 
-    def __init__(self, node: Node, description: RobotDescription, own_description: bool) -> None:
+    def __init__(self, node: Node, description: RobotDescription,
+                 recorded: Collection[str]) -> None:
+        """
+        Derive, of /tf, /tf_static and `robot_description`, those not in `recorded`.
+
+        `recorded`: the resolved names of the topics recorded from the graph.
+        """
         from biped_control.robot_frames import RobotFrames, string_message
         from biped_control.model import build_model
         from biped_control.urdf import build_urdf
@@ -55,18 +65,17 @@ class RobotInBag:
         #: The floating base's `base_state` topic, whose poses give world -> torso (else None).
         self.base_topic = (node.resolve_topic_name(BASE_STATE) if self.frames.floating
                            else None)
-        #: False when `robot_description` is recorded from the graph instead.
-        self.own_description = own_description
+        #: The derived topics (resolved names) and their types and offered QoS.
+        self._derived = {name: _DERIVED[key] for key, name in (
+            (TF, TF), (TF_STATIC, TF_STATIC), (ROBOT_DESCRIPTION, self.description_topic))
+            if name not in recorded}
         self._columns: dict[tuple[str, ...], Any] = {}
         self._started = False
         self._logger = node.get_logger()
 
     def topics(self) -> list[tuple[str, str, list[Qos]]]:
         """(name, type, offered QoS) of the derived topics."""
-        topics = [(TF_TOPIC, *_DERIVED[TF_TOPIC]), (TF_STATIC_TOPIC, *_DERIVED[TF_STATIC_TOPIC])]
-        if self.own_description:
-            topics.append((self.description_topic, *_DERIVED[ROBOT_DESCRIPTION]))
-        return topics
+        return [(name, *typed) for name, typed in self._derived.items()]
 
     def derive(self, batch: list[tuple[str, int, int, bytes]]
                ) -> list[tuple[str, int, int, bytes]]:
@@ -96,12 +105,14 @@ class RobotInBag:
         if not self._started:
             self._started = True
             received, published = times[0]
-            out.append((TF_STATIC_TOPIC, received, published,
-                        self.frames.tf_static_message(stamps_ns[0])))
-            if self.own_description:
+            if TF_STATIC in self._derived:
+                out.append((TF_STATIC, received, published,
+                            self.frames.tf_static_message(stamps_ns[0])))
+            if self.description_topic in self._derived:
                 out.append((self.description_topic, received, published, self.urdf))
-        messages = self.frames.tf_messages(np.array(stamps_ns), np.array(rows))
-        out.extend((TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages))
+        if TF in self._derived:
+            messages = self.frames.tf_messages(np.array(stamps_ns), np.array(rows))
+            out.extend((TF, r, p, data) for (r, p), data in zip(times, messages))
         return out
 
     def derive_base(self, batch: list[tuple[str, int, int, bytes]]
@@ -112,6 +123,8 @@ class RobotInBag:
 
         from biped_control.ros.floating.messages import base_state_arrays
 
+        if TF not in self._derived:
+            return []
         times, stamps_ns, poses = [], [], []
         for _, received, published, data in batch:
             try:
@@ -125,4 +138,4 @@ class RobotInBag:
         if not poses:
             return []
         messages = self.frames.base_tf_messages(np.array(stamps_ns), np.array(poses))
-        return [(TF_TOPIC, r, p, data) for (r, p), data in zip(times, messages)]
+        return [(TF, r, p, data) for (r, p), data in zip(times, messages)]
