@@ -39,16 +39,19 @@ def _node_set(context) -> list:
     values = {argument.name: context.launch_configurations[argument.name]
               for argument in LAUNCH_ARGUMENTS}
     actions = []
+    # robot_state_publisher, where it is installed, publishes the frames instead of the plant.
+    publisher = (_robot_state_publisher(values['params_file'])
+                 if is_true(values['robot_state_publisher']) else [])
+    frames = (['mujoco_plant:publish_tf:=false']
+              if any(isinstance(action, Node) for action in publisher) else [])
     if is_true(values['record']):
         base = check_node_set(values)['mujoco_plant']['base']
         actions.append(Node(package=PACKAGE, executable=RECORDER.executable,
                             arguments=recorder_arguments(values, base), output='screen'))
     for spec in NODES:
         actions.append(Node(package=PACKAGE, executable=spec.executable, output='screen',
-                            ros_arguments=node_ros_arguments(spec.executable, values)))
-    if is_true(values['robot_state_publisher']):
-        actions += _robot_state_publisher(values['params_file'])
-    return actions
+                            ros_arguments=node_ros_arguments(spec.executable, values, frames)))
+    return actions + publisher
 
 
 def generate_launch_description():
