@@ -13,7 +13,9 @@ Benchmarks 2 and 7: the lockstep pipeline across processes, and its growth with 
    printed: the ping-pong with the pipeline's own dispatch (direct takes with polling, the
    transport's limit), the wall time of the 5 s sweep, the CPU time each process spends per
    step, and what the recorder wrote (messages, stamp gaps, losses). Goals: >= 3000 steps/s
-   and >= 0.8 of the ping-pong; recorded, >= 1500 steps/s and nothing dropped.
+   and >= 0.8 of the ping-pong; recorded, >= 1500 steps/s and nothing dropped. The pipeline
+   also runs with ``publish_tf: false`` (no live /tf): the ratio of the rates is what the
+   plant's /tf costs the loop.
 7. Lockstep runs of 1, 5 and 25 s of sim time (the sweep, then its final hold): the loop's
    wall time and each node's peak RSS against the sim duration, with a least-squares line:
    its slope (wall s per sim s; MB per sim s) and the largest relative deviation of a run
@@ -279,12 +281,18 @@ def benchmark_2(args: argparse.Namespace) -> None:
     repeats = args.repeats or (1 if args.quick else 3)
     print(f'\n## 2. Lockstep pipeline, {duration:g} s of sim time (paper sweep), three '
           f'processes; ping-pong of {round_trips} round trips; {repeats} interleaved repeats')
-    runs: dict[str, list] = {'pipeline': [], 'recorded': [], 'pingpong': [], 'pump': []}
+    runs: dict[str, list] = {'pipeline': [], 'no_tf': [], 'recorded': [], 'pingpong': [],
+                             'pump': []}
     bags = tempfile.TemporaryDirectory(prefix='bench_bags_')
 
     def pipeline() -> float:
         run = run_pipeline(duration)
         runs['pipeline'].append(run)
+        return run.rate
+
+    def no_tf() -> float:
+        run = run_pipeline(duration, params=('publish_tf:=false',))
+        runs['no_tf'].append(run)
         return run.rate
 
     def recorded() -> float:
@@ -303,19 +311,20 @@ def benchmark_2(args: argparse.Namespace) -> None:
         return result.rate
 
     with bags:
-        rates = common.interleave({'pingpong': ping, 'pipeline': pipeline,
+        rates = common.interleave({'pingpong': ping, 'pipeline': pipeline, 'no_tf': no_tf,
                                    'recorded': recorded, 'pump': pump}, repeats, warmup=0)
     rows = []
     for name, label in (('pingpong', 'ping-pong, executor (the limit)'),
                         ('pump', 'ping-pong, direct takes + polling'),
-                        ('pipeline', 'pipeline'), ('recorded', 'pipeline + bag_recorder')):
+                        ('pipeline', 'pipeline'), ('no_tf', 'pipeline, publish_tf: false'),
+                        ('recorded', 'pipeline + bag_recorder')):
         rows.append([label, f'{common.median(rates[name]):.0f}', common.spread(rates[name])])
     common.print_table(['case', 'median [steps/s]', 'range'], rows)
     for result in runs['pingpong'][-1:] + runs['pump'][-1:]:
         print(f'ping-pong ({result.dispatch}): rtt median {1e6 * result.rtt_median:.0f} us, '
               f'p99 {1e6 * result.rtt_p99:.0f} us, ping process CPU '
               f'{1e6 * result.ping_cpu:.0f} us per round trip')
-    for name in ('pipeline', 'recorded'):
+    for name in ('pipeline', 'no_tf', 'recorded'):
         run = runs[name][-1]
         print(f'{name} (last repeat): {run.steps} steps in {run.loop_wall:.3f} s '
               f'(real-time factor {run.rtf:.2f}), {run.total_wall:.1f} s with start-up and '
@@ -329,6 +338,8 @@ def benchmark_2(args: argparse.Namespace) -> None:
         common.paired_ratios(rates['pipeline'], rates['pingpong'])), goal=GOAL_RATIO)
     common.ratio_line('pipeline / ping-pong (direct takes + polling)', common.median(
         common.paired_ratios(rates['pipeline'], rates['pump'])))
+    common.ratio_line('pipeline / pipeline without live /tf', common.median(
+        common.paired_ratios(rates['pipeline'], rates['no_tf'])))
     common.goal_line('recorded lockstep rate', common.median(rates['recorded']),
                      GOAL_RECORDED_RATE, 'steps/s', higher_is_better=True)
     common.ratio_line('recorded / ping-pong (executor)', common.median(
