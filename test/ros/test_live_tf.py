@@ -65,9 +65,14 @@ def urdf_links(base: str) -> set[str]:
 
 
 def plant_args(base: str, *rules: str) -> list[str]:
-    """Return a lone plant's command line: no wait for a controller, until stopped."""
+    """
+    Return a lone plant's command line: no wait for a controller, until stopped.
+
+    At a quarter of real time, so that the probe's one thread keeps up with every message
+    even when the machine is loaded.
+    """
     args = ['--ros-args', '--params-file', 'config/biped.yaml', '-p', f'base:={base}',
-            '-p', 'controller_wait:=0.0']
+            '-p', 'controller_wait:=0.0', '-p', 'real_time_factor:=0.25']
     for rule in rules:
         args += ['-p', rule]
     return args
@@ -103,10 +108,10 @@ class Listener:
         with self._lock:
             self.bases[ns][stamp] = pose
 
-    def tf_count(self) -> int:
-        """Return how many /tf messages came."""
+    def tf_count(self, prefix: str = '') -> int:
+        """Return how many /tf messages came with frames of `prefix`."""
         with self._lock:
-            return len(self.tf)
+            return sum(msg.transforms[0].child_frame_id.startswith(prefix) for msg in self.tf)
 
     def snapshot(self) -> tuple[list[TFMessage], dict, dict]:
         """Return copies of what came: /tf messages, states and base poses."""
@@ -207,10 +212,11 @@ def check_frames(base: str, tf: list[TFMessage], static: TFMessage, states: dict
     return len(by_stamp) - 1
 
 
-def collect(node, listener: Listener, states: int = STATES) -> None:
-    """Wait until `states` /tf messages per robot came."""
-    per_state = len(listener.states)
-    wait_until(lambda: listener.tf_count() >= states * per_state, WAIT, f'{states} /tf messages')
+def collect(listener: Listener, messages: int = STATES, prefixes: tuple[str, ...] = ('',)
+            ) -> None:
+    """Wait until `messages` /tf messages of each robot (by frame prefix) came."""
+    wait_until(lambda: all(listener.tf_count(prefix) >= messages for prefix in prefixes), WAIT,
+               f'{messages} /tf messages of each of {prefixes}')
 
 
 @pytest.mark.parametrize('base', ['fixed', 'floating'])
@@ -218,7 +224,7 @@ def test_live_tf_is_the_forward_kinematics_of_each_state(base, tmp_path):
     with probe_node('tf_listener') as node, processes(tmp_path) as start:
         listener = Listener(node)
         start(PLANT, *plant_args(base))
-        collect(node, listener, STATES * (2 if base == 'floating' else 1))
+        collect(listener, STATES * (2 if base == 'floating' else 1))
         static = late_static(node)
         tf, states, bases = listener.snapshot()
     assert len(static) == 1
@@ -230,7 +236,7 @@ def test_frame_prefix_goes_before_every_frame_id(base, tmp_path):
     with probe_node('tf_listener') as node, processes(tmp_path) as start:
         listener = Listener(node)
         start(PLANT, *plant_args(base, 'frame_prefix:=r1/'))
-        collect(node, listener)
+        collect(listener)
         static = late_static(node)
         tf, states, bases = listener.snapshot()
     names = {name for msg in tf + static for t in msg.transforms
@@ -247,7 +253,7 @@ def test_two_namespaced_robots_with_prefixes_do_not_collide(tmp_path):
         for ns, damping in robots.items():
             start(PLANT, *plant_args('fixed', f'frame_prefix:={ns[1:]}/', damping),
                   '-r', f'__ns:={ns}')
-        collect(node, listener)
+        collect(listener, prefixes=tuple(f'{ns[1:]}/' for ns in robots))
         static = late_static(node, count=2)
         tf, states, bases = listener.snapshot()
     parents: dict[str, set[str]] = defaultdict(set)
@@ -260,6 +266,6 @@ def test_two_namespaced_robots_with_prefixes_do_not_collide(tmp_path):
         own = [msg for msg in tf if msg.transforms[0].child_frame_id.startswith(prefix)]
         own_static = [msg for msg in static if msg.transforms[0].child_frame_id.startswith(prefix)]
         assert len(own_static) == 1
-        assert check_frames('fixed', own, own_static[0], states[ns], bases[ns], prefix) >= 10
+        assert check_frames('fixed', own, own_static[0], states[ns], bases[ns], prefix) >= 100
     common = max(set(states['/r1']) & set(states['/r2']))
     assert not np.allclose(states['/r1'][common], states['/r2'][common]), 'the same motion twice'
