@@ -122,10 +122,14 @@ def _node_set(context) -> list:
     if is_true(values['record']):
         recorder = Node(package=PACKAGE, executable=RECORDER.executable, output='screen',
                         arguments=recorder_arguments(values, effective['mujoco_plant']['base']))
-    nodes = [Node(package=PACKAGE, executable=spec.executable, output='screen',
-                  ros_arguments=node_ros_arguments(spec.executable, values)) for spec in NODES]
+    # robot_state_publisher, where it is installed, publishes the frames instead of the plant.
     extra = (_robot_state_publisher(values['params_file'])
              if is_true(values['robot_state_publisher']) else [])
+    frames = (['mujoco_plant:publish_tf:=false']
+              if any(isinstance(action, Node) for action in extra) else [])
+    nodes = [Node(package=PACKAGE, executable=spec.executable, output='screen',
+                  ros_arguments=node_ros_arguments(spec.executable, values, frames))
+             for spec in NODES]
     nodes += [action for action in extra if isinstance(action, Node)]
     end = LaunchEnd(nodes, recorder)
     plant = nodes[[spec.executable for spec in NODES].index('mujoco_plant')]
