@@ -59,6 +59,10 @@ class LaunchArgument:
 
 #: What a parameter's launch argument says when it is left empty.
 _FROM_FILES = "(empty: the parameter files' value)"
+#: Launch defaults that differ from the files': a launch starts the whole set, so its planner
+#: has no plant already running to look for (`start_wait` matters to a planner restarted by
+#: hand beside a running plant) and publishes the sweep at once.
+LAUNCH_DEFAULTS = {'start_wait': '0.0'}
 
 
 def parameter_arguments() -> list[LaunchArgument]:
@@ -83,7 +87,10 @@ def parameter_arguments() -> list[LaunchArgument]:
 
     def whose(nodes: tuple[str, ...]) -> str:
         return 'every node' if nodes == executables else ', '.join(nodes)
-    return [LaunchArgument(name, '', f'{whose(nodes)}: {text} {_FROM_FILES}', nodes, name)
+    return [LaunchArgument(name, LAUNCH_DEFAULTS.get(name, ''),
+                           f'{whose(nodes)}: {text} '
+                           + ('(a launch starts its own plant)' if name in LAUNCH_DEFAULTS
+                              else _FROM_FILES), nodes, name)
             for name, (nodes, text) in found.items()]
 
 
