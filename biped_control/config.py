@@ -27,6 +27,8 @@ SHARED_SECTION = '/**'
 
 #: Values of the shared parameter `base`: the torso welded to the world, or a free body.
 BASES = ('fixed', 'floating')
+#: Values of the plant's `controller_loss`: freeze the simulation, or run it passive.
+CONTROLLER_LOSS = ('hold', 'passive')
 
 
 class ConfigError(ValueError):
@@ -243,6 +245,15 @@ class PlantConfig:
                                    low=0.0, high=3600.0)
     timeout_damping: float = _spec('lone plant: joint damping of the passive dynamics',
                                    'N*m*s/rad', low=0.0, high=100.0)
+    controller_name: str = _spec(
+        'the node whose effort_commands the plant obeys (relative: in the plant\'s '
+        'namespace); the first such node to match is the controller, every other writer '
+        'of effort_commands is ignored and named once', kind='str')
+    controller_loss: str = _spec(
+        'what the plant does once its controller is lost (silent past its liveliness '
+        'lease, killed, gone): hold: lockstep freezes sim time until a controller answers '
+        '(realtime keeps its posture hold); passive: zero torque + timeout_damping, in '
+        'lockstep at real time x real_time_factor', kind='str', choices=CONTROLLER_LOSS)
     command_age: float = _spec(
         'realtime mode: a command is applied for at most this long after it arrived, in wall '
         'and in sim time (longer is open loop on this light robot); then the plant holds its '

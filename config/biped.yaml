@@ -87,6 +87,17 @@ mujoco_plant:
     # Lockstep: at start-up wait this long (wall) for a controller before running passive.
     controller_wait: 10.0       # s
     timeout_damping: 0.05       # N*m*s/rad joint damping of the lone plant's passive dynamics
+    # The node whose effort_commands this plant obeys, by name (relative: in the plant's
+    # namespace). The first node of this name to match is the controller; every other
+    # writer of effort_commands is ignored and named once in the log. A name is not a
+    # credential: this keeps a stray node or a second controller off the loop, not an
+    # attacker (that needs DDS security).
+    controller_name: computed_torque_controller
+    # Once the controller is lost (silent past its liveliness lease, killed, gone):
+    # hold = lockstep freezes sim time until a controller answers (a debugger's pause, a
+    # restart), realtime keeps holding the posture; passive = zero torque + timeout_damping
+    # (lockstep: paced at real time x real_time_factor).
+    controller_loss: hold       # hold | passive
     # Realtime: a command is applied for at most command_age after it arrived, in wall time
     # and in sim time (a plant catching up after it was starved itself takes many steps
     # within one wall ms: one torque over all of them would be open loop); then the plant
