@@ -9,7 +9,9 @@ and read in place (:class:`~biped_control.ros.serialized.SerializedLayout`); any
 deserialized and reordered or refused with a reason by
 :func:`~biped_control.ros.messages.joint_state_arrays`. Then, in the order the node publishes:
 :meth:`ControllerStep.command` samples the plan at the state's stamp and writes the applied
-torque (one RNEA) into the `effort_commands` bytes, and :meth:`ControllerStep.complete`
+torque (one RNEA) into the `effort_commands` bytes, labelled with the stamp of the state it
+answers (:func:`~biped_control.ros.messages.answer_label`: the plant applies it to that
+state only), and :meth:`ControllerStep.complete`
 splits it into the four torque terms of `torque_terms` and fills `desired_joint_states`, so
 that the command leaves before the work that only the other two topics need. The controller
 benchmark (bench/bench_controller.py) times exactly this.
@@ -54,8 +56,8 @@ from sensor_msgs.msg import JointState
 from biped_control.control import ComputedTorqueController, stack_state
 from biped_control.contracts.topics import TERM_NAMES
 from biped_control.ros.messages import (
-    JOINT_STATE_ARRAYS, MessageError, effort_command, joint_state_arrays, joint_state_template,
-    torque_terms_message)
+    JOINT_STATE_ARRAYS, MessageError, answer_label, effort_command, joint_state_arrays,
+    joint_state_template, torque_terms_message)
 from biped_control.ros.serialized import SerializedLayout, SerializedMessage
 from biped_control.trajectory import KnotTable
 
@@ -121,7 +123,8 @@ class ControllerStep:
                                         stamp='header.stamp')
         self._stamp_ns = 0                  # of the state of the last command
         #: `effort_commands`, `torque_terms` and `desired_joint_states`, ready to publish.
-        self.effort = SerializedMessage(effort_command(np.zeros(n)), ('data',))
+        self.effort = SerializedMessage(effort_command(np.zeros(n), 0), ('data',))
+        self._answer = self.effort.text_view(answer_label(0))
         self.terms = SerializedMessage(torque_terms_message(np.zeros((len(TERM_NAMES), n))),
                                        ('data',))
         self.desired = SerializedMessage(desired, ('position', 'velocity'),
@@ -201,9 +204,12 @@ class ControllerStep:
         Write the command for the state (q, qd) at `stamp_ns` into :attr:`effort`.
 
         Samples the plan (or a blend onto it) at the stamp; `dt` [s] integrates the error
-        (see :meth:`elapsed`). Publish :attr:`effort` now, then call :meth:`complete` for
-        the other two messages. Returns a line to log when this state starts a blend.
+        (see :meth:`elapsed`). The command names the state it answers by its stamp
+        (:func:`~biped_control.ros.messages.answer_label`). Publish :attr:`effort` now, then
+        call :meth:`complete` for the other two messages. Returns a line to log when this
+        state starts a blend.
         """
+        self._answer[:] = np.frombuffer(answer_label(stamp_ns).encode(), np.uint8)
         t = stamp_ns / 1e9
         held = self._behind and not self._applied_ours()
         line = self._start_blend(t, q, qd) if self._reengage or held else None

@@ -25,6 +25,8 @@ KNOT_LABEL = 'knot'
 ROW_LABEL = 't_q_qd_qdd'
 TERM_LABEL = 'term'
 JOINT_LABEL = 'joint'
+#: The label of a command's dimension that names the state it answers, and after its stamp.
+ANSWER_PREFIX, ANSWER_SUFFIX = 'answers t = ', ' s'
 
 
 def type_name(message: Any) -> str:
@@ -115,12 +117,52 @@ def joint_state_template(names: tuple[str, ...] | list[str]) -> JointState:
     return state
 
 
-def effort_command(tau: np.ndarray) -> Float64MultiArray:
-    """effort_commands message: the joint torques [N m], one dimension 'joint'."""
+def answer_label(stamp_ns: int) -> str:
+    """
+    Return the label naming the state a command answers, by its stamp [ns].
+
+    Fixed width (10 + 9 digits of sec and nanosec), so that the controller writes it in
+    place into the serialized command of every step; the same in every run of a scenario,
+    so that lockstep bags stay identical.
+    """
+    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+    return f'{ANSWER_PREFIX}{sec:010d}.{nanosec:09d}{ANSWER_SUFFIX}'
+
+
+def effort_command(tau: np.ndarray, answers: int | None = None) -> Float64MultiArray:
+    """
+    effort_commands message: the joint torques [N m], dimension 'joint' (n).
+
+    `answers`, the stamp [ns] of the state this command answers: the layout is then n x 1,
+    its inner dimension labelled :func:`answer_label`, so that the plant applies it to that
+    state only (:func:`command_answer`).
+    """
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=JOINT_LABEL, size=tau.size, stride=tau.size)]
+    if answers is not None:
+        msg.layout.dim.append(MultiArrayDimension(label=answer_label(answers), size=1,
+                                                  stride=1))
     msg.data = tau.tolist()
     return msg
+
+
+def command_answer(msg: Float64MultiArray) -> int | None:
+    """
+    Return the stamp [ns] of the state a command answers, None if it does not say.
+
+    A command of a controller of one's own (`ros2 topic pub`, a plain Float64MultiArray) has
+    no answer label; a label that starts like one but does not parse raises MessageError.
+    """
+    dims = msg.layout.dim
+    if len(dims) != 2 or not dims[1].label.startswith(ANSWER_PREFIX):
+        return None
+    label = dims[1].label
+    stamp = label[len(ANSWER_PREFIX):].removesuffix(ANSWER_SUFFIX)
+    sec, _, nanosec = stamp.partition('.')
+    if not (label.endswith(ANSWER_SUFFIX) and sec.isdigit() and nanosec.isdigit()
+            and len(nanosec) == 9):
+        raise MessageError(f'effort command: unreadable answer label {label!r}')
+    return int(sec) * 1_000_000_000 + int(nanosec)
 
 
 def effort_values(msg: Float64MultiArray, n_joints: int) -> np.ndarray:

@@ -156,6 +156,18 @@ class SerializedMessage:
             raise TypeError('this SerializedMessage was built without a stamp field')
         _STAMP.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
 
+    def text_view(self, text: str) -> np.ndarray:
+        """
+        Return a writable uint8 view on the bytes of `text`, a string field's template value.
+
+        For a fixed-width text that changes from step to step (a label naming the state a
+        command answers): write as many bytes as it has. `text` must occur exactly once in
+        the serialized template.
+        """
+        encoded = text.encode()
+        offset = _locate(self._buffer.tobytes(), encoded, repr(text))
+        return self._buffer[offset:offset + len(encoded)]
+
     @property
     def data(self) -> bytes:
         """The serialized message as it stands, for ``Publisher.publish``."""

@@ -164,8 +164,10 @@ class WholeBodyStep:
         """
         Answer the state of `joints` and its `side` messages (by topic, SIDE_TOPICS).
 
-        Without a reference the first state answered is held (:func:`hold_reference`).
-        Raises MessageError for a state that cannot be read.
+        Without a reference the first state answered is held (:func:`hold_reference`); the
+        command names the state it answers by its stamp
+        (:func:`~biped_control.ros.messages.answer_label`). Raises MessageError for a state
+        that cannot be read.
         """
         stamp, q_joints, v_joints = joint_state_arrays(joints, self._names)
         q, v = floating_state(side[BASE_STATE], q_joints, v_joints)
@@ -194,6 +196,6 @@ class WholeBodyStep:
         if corners:
             polygon.polygon.points = [Point32(x=float(x), y=float(y), z=0.0)
                                       for x, y in support_polygon(np.array(corners))]
-        return FloatingAnswer(effort=effort_command(report.tau),
+        return FloatingAnswer(effort=effort_command(report.tau, stamp),
                               terms=torque_terms_message(terms), zmp=zmp, polygon=polygon,
                               report=report)
