@@ -30,7 +30,7 @@ from biped_control import load_config
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_PUB_QOS,
     LOOP_QOS, effort_command, joint_state, ns_from_time)
-from biped_control.ros.peer_match import liveliness_topic
+from biped_control.ros.peer_match import liveliness_writers
 from biped_control.ros.pump import NeverExecuted
 from biped_control.ros.writer_take import WriterTake
 
@@ -255,21 +255,22 @@ def test_a_killed_controller_is_noticed_within_a_second(tmp_path, probe, states_
     Notice a SIGKILLed controller within a second: the plant goes to its passive dynamics.
 
     In lockstep the plant holds while the controller is silent; once it knows the controller
-    is dead it runs its passive dynamics (zero torque + damping), within a second of the kill
-    instead of after the ~20 s of the participant's lease.
+    is dead it runs, asked to (`controller_loss: passive`), its passive dynamics (zero torque
+    + damping), within a second of the kill instead of after the ~20 s of the participant's
+    lease.
     """
     states = _States(probe)
     with processes(tmp_path) as start:
         start(PLANNER, *PARAMS)
         controller = start(CONTROLLER, *PARAMS)
-        plant = start(PLANT, *PARAMS)
+        plant = start(PLANT, *PARAMS, '-p', 'controller_loss:=passive')
         wait_until(lambda: states.count() >= states_before_kill, 60, 'lockstep states')
         # The plant publishes its first state once it took the controller as its peer. The
         # controller creates its liveliness writer right after the endpoints the plant takes
         # it by; killed before that, it would be noticed only at its participant's lease.
         plant.wait_for_log('mujoco_plant]: controller: ', 10)
-        commands_liveliness = liveliness_topic(probe.resolve_topic_name(EFFORT_COMMANDS))
-        wait_until(lambda: probe.count_publishers(commands_liveliness) == 1, 10,
+        commands = probe.resolve_topic_name(EFFORT_COMMANDS)
+        wait_until(lambda: liveliness_writers(probe, commands) == 1, 10,
                    "the controller's liveliness writer")
         killed, killed_epoch = time.monotonic(), time.time()
         controller.proc.kill()

@@ -49,6 +49,18 @@ MOTION_REFERENCE = 'motion_reference'
 #: `<its per-step writer's topic>/lockstep_liveliness` and reads its peer's; nothing is
 #: published there (:func:`biped_control.ros.peer_match.liveliness_topic`).
 LIVELINESS = 'lockstep_liveliness'
+#: The last name of the lockstep peers' claim topics (std_msgs/String, latched): each side
+#: says on `<its per-step writer's topic>/lockstep_peer` which peer it chose (the plant: the
+#: controller it obeys; the controller: the plant it answers), as "<participant> <node>", or
+#: "" for none, and reads its peer's (:class:`biped_control.ros.peer_match.PeerMatch`).
+CLAIM = 'lockstep_peer'
+#: The plant's outages (diagnostic_msgs/DiagnosticArray, latched, the topic
+#: diagnostic_updater publishes on, relative like the rest): one status named after the
+#: plant node, its level and message the loop's condition (lockstep, holding, passive,
+#: waiting), its values the counts of the run summary's outage line; published when they
+#: change (at most once a second) and when the run ends.
+DIAGNOSTICS = 'diagnostics'
+DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
 #: tau = M(q) v + h(q, qd) + G(q), and the total.

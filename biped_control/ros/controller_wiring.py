@@ -12,6 +12,9 @@ how they are tied to the plant. :class:`LockstepControllerNode` is that tie, wri
   with the plant as its peer (:class:`~biped_control.ros.peer_match.PeerMatch`, by the writers'
   GIDs), so a fake plant is dropped and a killed one noticed one liveliness lease after its
   death; the plant's other per-step topics (the floating base's) are pumped with the same peer;
+- a plant that obeys another controller (a second `computed_torque_controller`, or the node
+  its `controller_name` names) is not answered: this node stands by, says so once per
+  condition, and takes over when the plant is free;
 - the executor dispatches a state and the node then answers the next ones itself for a short
   burst (:meth:`~biped_control.ros.pump.SubscriptionPump.burst`);
 - before the first command to a (new) plant it waits until the plant's command reader matched;
@@ -32,6 +35,7 @@ from biped_control.ros.interface import JOINT_STATES
 from biped_control.ros.peer_match import PeerMatch
 from biped_control.ros.pump import PumpDispatch, SubscriptionPump
 from biped_control.process.throttle import LogThrottle
+from biped_control.ros.writer_take import gid_text
 
 _LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
 _SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
@@ -70,6 +74,7 @@ class LockstepControllerNode(Node):
         self._pump: SubscriptionPump | None = None
         self._side_pumps: dict[str, SubscriptionPump] = {}
         self._state_timer = None
+        self._standby: tuple = ()      # the plants that obey another controller, last said
 
     # -- start-up ---------------------------------------------------------------------------
     def _wait_for_plan(self, plan_sub: Any) -> None:
@@ -149,8 +154,11 @@ class LockstepControllerNode(Node):
             if STOP.is_set():
                 return
             if time.monotonic() > deadline:
+                plant = self._plant_matched.peer_name
                 self.get_logger().warning(
-                    f'nobody subscribes {self._effort_topic}: commands go nowhere')
+                    f'nobody subscribes {self._effort_topic}: commands go nowhere'
+                    if plant is None else f'plant {plant} does not take this node for its '
+                    'controller (see its controller_name): it ignores these commands')
                 return
             time.sleep(0.001)
 
@@ -166,6 +174,7 @@ class LockstepControllerNode(Node):
 
     def _check_states(self) -> None:
         self._plant_matched()           # notices (and logs) a plant that died or left
+        self._report_standby()
         if self._last_state_time is None:
             return
         now = time.monotonic()
@@ -178,6 +187,32 @@ class LockstepControllerNode(Node):
             self.get_logger().warning(
                 f'no {JOINT_STATES} for {silence:.2f} s (state_timeout '
                 f'{self._config.state_timeout:g} s): the plant applies its own safe behaviour')
+
+    def _report_standby(self) -> None:
+        """
+        Say once per condition that the plant obeys another controller: this one stands by.
+
+        The plant names the controller it obeys on its claim topic
+        (:class:`~biped_control.ros.peer_match.PeerMatch`); while that is another process
+        (a second controller of the same name, one its `controller_name` names instead),
+        this node answers none of its states, and takes over when the plant is free.
+        """
+        peers = self._plant_matched
+        taken = tuple(sorted((plant, claim) for plant, claim in peers.taken.items()))
+        if taken == self._standby:
+            return
+        was_standing_by, self._standby = bool(self._standby), taken
+        me = self.get_fully_qualified_name()
+        for plant, (controller, name) in taken:
+            if peers.peer is not None:
+                break
+            who = (f'another {me} (participant {gid_text(controller)})' if name == me
+                   else f'{name or gid_text(controller)}, its controller_name')
+            self.get_logger().warning(
+                f'standby: plant {peers.name_of(plant)} obeys {who}, not this process: '
+                f'answering none of its states until it is free')
+        if was_standing_by and not taken and peers.peer is not None:
+            self.get_logger().info(f'standby over: answering plant {peers.peer_name}')
 
     def _release_plant(self) -> None:
         """Release the pumps and the peer match (call before the node is destroyed)."""

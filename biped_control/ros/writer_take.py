@@ -63,6 +63,30 @@ def _libraries() -> tuple[Any, Any]:
     return rcl, rcutils
 
 
+def publisher_gid(publisher: Any) -> bytes:
+    """
+    Return the GID of an rclpy publisher: what its readers take with its messages.
+
+    rclpy 7.1 does not expose it; rmw's ``rmw_get_gid_for_publisher`` on the publisher's rmw
+    handle does (the library of the RMW implementation rcl runs on, loaded by soname). A
+    node tells its own writers from those of another process of the same name this way.
+    """
+    import rclpy
+    rcl, _ = _libraries()
+    rmw = ctypes.CDLL(f'lib{rclpy.get_rmw_implementation_identifier()}.so')
+    rcl.rcl_publisher_get_rmw_handle.argtypes = [ctypes.c_void_p]
+    rcl.rcl_publisher_get_rmw_handle.restype = ctypes.c_void_p
+    rmw.rmw_get_gid_for_publisher.argtypes = [ctypes.c_void_p, ctypes.POINTER(_Gid)]
+    rmw.rmw_get_gid_for_publisher.restype = ctypes.c_int32
+    gid = _Gid()
+    with publisher.handle:
+        ret = rmw.rmw_get_gid_for_publisher(
+            rcl.rcl_publisher_get_rmw_handle(publisher.handle.pointer), ctypes.byref(gid))
+    if ret != _RET_OK:
+        raise RuntimeError(f'rmw_get_gid_for_publisher failed with code {ret}')
+    return bytes(gid.data)
+
+
 def gid_text(gid: bytes) -> str:
     """Return a GID as ROS tools print it (dotted hex bytes)."""
     return '.'.join(f'{byte:02x}' for byte in gid)
