@@ -13,14 +13,22 @@ Phases (:class:`Phase`):
 
 - ``WAITING``: start-up. :meth:`PlantMachine.startup_tick` starts the run once a controller
   is matched both ways and a plan has arrived, or after ``controller_wait``: at rest in the
-  plan's first knot (the zero pose without a plan), t = 0.
+  plan's first knot (the zero pose without a plan), t = 0. While the controller this plant
+  is configured for answers another plant, it waits past ``controller_wait`` (one line,
+  then one a minute): a second plant of one controller never runs.
 - ``LOCKSTEP``: per step k the state of t_k is published and the plant steps once when the
   answer arrives (:meth:`~PlantMachine.command`). It never steps without the answer, so
-  exactly one command is in flight and a late answer cannot be applied to a newer state. No
-  answer within ``command_timeout`` while the controller is matched: hold (sim time stops)
-  and warn (:meth:`~PlantMachine.watchdog`); the controller gone: ``LONE``.
+  exactly one command is in flight; a command that names the state it answers (its stamp,
+  :func:`~biped_control.ros.messages.command_answer`) is applied to that state only, any
+  other is dropped and counted (stale). No answer within ``command_timeout``: hold (sim
+  time stops) and warn (:meth:`~PlantMachine.watchdog`), one line, then one a minute. The
+  controller lost (``controller_loss: hold``, the default): hold on, sim time frozen, a
+  debugger's breakpoint or a restart away from going on; a controller matched again gets
+  the held state again (its answer, by stamp, is the only one applied). With
+  ``controller_loss: passive``: ``LONE``.
 - ``LONE``: no controller matched: passive dynamics (zero torque + joint damping
-  ``timeout_damping``) paced at real time x ``real_time_factor`` (:meth:`~PlantMachine.pace`).
+  ``timeout_damping``) paced at real time x ``real_time_factor`` (:meth:`~PlantMachine.pace`):
+  a plant that never had a controller, or that lost it with ``controller_loss: passive``.
 - ``DRAINING``: a controller was matched next to a lone plant. Commands carry no stamp, so its
   answers to lone states are dropped until none has come for one ``command_timeout``; then
   lockstep starts.
@@ -31,7 +39,8 @@ Phases (:class:`Phase`):
   open loop), holds the posture of that moment (gravity compensated, critically
   damped at ``hold_frequency_hz``: :meth:`~biped_sim.plant.MujocoPlant.hold_torque`). A
   starved controller thus finds the robot where it left it, at rest: zero torque would let
-  the legs fall and gather speed, which the controller would then meet with a slam.
+  the legs fall and gather speed, which the controller would then meet with a slam. Only
+  with ``controller_loss: passive`` and no controller matched does it run passive.
 - ``ENDED``: ``end_time`` reached; nothing steps any more.
 
 Orthogonal to the phase, :meth:`~PlantMachine.pause` holds stepping and publishing, and
@@ -39,8 +48,9 @@ Orthogonal to the phase, :meth:`~PlantMachine.pause` holds stepping and publishi
 the answer in flight, so that it cannot answer the new state). A refused command (the node
 passes None) is answered by applying the last valid one. Every step goes through one place,
 :meth:`PlantMachine._advance`, which clamps the torque to the joints' effort limit, reports
-the torque applied and warns (throttled) while it clamps. The machine is not thread-safe: the
-node serialises its calls.
+the torque applied and warns (throttled) while it clamps. Every outage is counted in
+:class:`Outages` (:attr:`PlantMachine.outages`): the run summary's outage line and the
+plant's status. The machine is not thread-safe: the node serialises its calls.
 """
 
 from __future__ import annotations
@@ -62,8 +72,11 @@ if TYPE_CHECKING:       # the fixed base does not load the floating base's modul
 
 #: A pacer catches up at most this much wall time, then slips (a stall) [s].
 MAX_LAG = 0.5
-#: Throttle of the repeated warnings (holding, slipping, silent controller) [s, wall].
+#: Throttle of the repeated warnings (slipping, silent realtime controller) [s, wall].
 THROTTLE = 1.0
+#: A lockstep plant waiting (for an answer, for a controller) says so once, then once this
+#: often [s, wall].
+WAIT_LOG_PERIOD = 60.0
 
 
 class Phase(enum.Enum):
@@ -75,6 +88,82 @@ class Phase(enum.Enum):
     LONE = 'lone'
     REALTIME = 'realtime'
     ENDED = 'ended'
+
+
+class Outages:
+    """
+    The run's outages, counted: the run summary's outage line and the plant's status.
+
+    Every way the loop ran without its controller's answer to the current state: lockstep
+    holds (no answer for ``command_timeout``: sim time frozen) and their wall time, controller
+    losses, passive steps (zero torque + damping: a lone plant, ``controller_loss:
+    passive``), realtime steps without a fresh command (the posture hold), commands dropped
+    because they answer another state of this plant (stale) or another plant's state, and
+    the messages of foreign writers of `effort_commands`, by writer. :attr:`condition` is
+    what the loop does now (a level, ``'ok'`` or ``'warn'``, and a text); :attr:`version`
+    changes with every change, so that a node publishes only news.
+    """
+
+    def __init__(self) -> None:
+        self.holds = 0
+        self.held = 0.0             # s (wall), the holds' total
+        self.longest = 0.0          # s (wall), the longest hold
+        self.losses = 0
+        self.passive_steps = 0
+        self.late_steps = 0
+        self.stale = 0
+        #: Writer (GID text) -> [node name or None, messages ignored].
+        self.foreign: dict[str, int] = {}       # writer (GID text) -> messages ignored
+        self.foreign_nodes: dict[str, str] = {}     # writer -> its node, once known
+        self.condition = ('ok', 'waiting for a controller and a plan')
+        self.version = 0
+
+    def hold(self, seconds: float) -> None:
+        """Count a hold of `seconds` [s, wall] that ended."""
+        self.holds += 1
+        self.held += seconds
+        self.longest = max(self.longest, seconds)
+        self.version += 1
+
+    def count(self, name: str) -> None:
+        """Add one to the counter `name` (losses, passive_steps, late_steps, stale, ...)."""
+        setattr(self, name, getattr(self, name) + 1)
+        self.version += 1
+
+    def foreign_message(self, writer: str, node: str | None) -> None:
+        """Count one ignored message of foreign writer `writer` (its node, None: unknown)."""
+        self.foreign[writer] = self.foreign.get(writer, 0) + 1
+        if node is not None:
+            self.foreign_nodes[writer] = node
+        self.version += 1
+
+    def set_condition(self, level: str, text: str) -> None:
+        """Say what the loop does now (`level` 'ok' or 'warn')."""
+        if (level, text) != self.condition:
+            self.condition = (level, text)
+            self.version += 1
+
+    def values(self, ongoing: float = 0.0) -> dict[str, str]:
+        """Return the counts by name; `ongoing` [s]: a hold still going on, counted in."""
+        holds, held = self.holds + (ongoing > 0.0), self.held + ongoing
+        writers = ', '.join(f'{self.foreign_nodes.get(writer, writer)} ({count} messages)'
+                            for writer, count in self.foreign.items())
+        return {'holds': str(holds), 'held_wall_s': f'{held:.3f}',
+                'longest_hold_wall_s': f'{max(self.longest, ongoing):.3f}',
+                'controller_losses': str(self.losses),
+                'passive_steps': str(self.passive_steps),
+                'late_steps': str(self.late_steps), 'stale_commands': str(self.stale),
+                'foreign_writers': str(len(self.foreign)),
+                'foreign_writer_names': writers or 'none'}
+
+    def line(self, ongoing: float = 0.0) -> str:
+        """Return the run summary's outage line; `ongoing` as in :meth:`values`."""
+        v = self.values(ongoing)
+        return (f"holds {v['holds']} ({v['held_wall_s']} s wall, sim time frozen; longest "
+                f"{v['longest_hold_wall_s']} s), controller losses {v['controller_losses']}, "
+                f"passive steps {v['passive_steps']}, late steps {v['late_steps']}, stale "
+                f"commands {v['stale_commands']}, foreign writers {v['foreign_writers']}"
+                + ('' if not self.foreign else f" ({v['foreign_writer_names']})"))
 
 
 class PlantOutputs(Protocol):
@@ -114,17 +203,24 @@ class PlantMachine:
 
     def __init__(self, plant: MujocoPlant | FloatingPlant, config: PlantConfig,
                  outputs: PlantOutputs, logger: Any, matched: Callable[[], bool],
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 busy: Callable[[], str | None] = lambda: None) -> None:
         """
         Drive `plant` with the settings `config`, acting through `outputs`.
 
         `logger` has a logger's ``info`` and ``warning`` (repeated warnings are throttled
         here, per reason); `matched()` tells whether a controller is matched both
-        ways; `clock()` is wall time [s] (monotonic).
+        ways; `clock()` is wall time [s] (monotonic); `busy()` names the controller this
+        plant is configured for when it answers another plant (None: it does not).
         """
         self.plant, self.config = plant, config
         self._out, self._log, self._matched, self._clock = outputs, logger, matched, clock
+        self._busy = busy
         self._throttled = LogThrottle(logger, THROTTLE, clock)
+        self._waiting = LogThrottle(logger, WAIT_LOG_PERIOD, clock)
+        #: The run's outages, counted (the node adds those it sees: foreign writers, ...).
+        self.outages = Outages()
+        self._passive_loss = config.controller_loss == 'passive'
         n = len(plant.q)
         self._dt = config.timestep
         #: Steps a command is applied for at most (command_age of sim time, at least one).
@@ -156,6 +252,8 @@ class PlantMachine:
         self.last_step_wall = math.nan
         self.end_wall: float | None = None
         self._command_wall = -math.inf      # arrival of the latest valid command
+        self._waiting_since = math.nan      # wall time the state in flight was published
+        self._lost_wall: float | None = None    # lockstep hold: when the controller was lost
         self._command_k = 0                 # the step it arrived at
         self._lone_anchor = (0.0, 0)        # (wall, steps): origin of the lone pacing
         self._rtf_mark = (0.0, 0)           # (wall, steps) at the last real-time factor log
@@ -177,15 +275,28 @@ class PlantMachine:
             self._command_wall, self._command_k = self._clock(), self.k
         return self._last_valid
 
-    def command(self, tau: np.ndarray | None) -> None:
-        """Handle a lockstep answer `tau` (None: refused, so the last valid one applies)."""
+    def command(self, tau: np.ndarray | None, answers: int | None = None) -> None:
+        """
+        Handle a lockstep answer `tau` (None: refused, so the last valid one applies).
+
+        `answers`: the stamp [ns] of the state the command says it answers (None: it does
+        not say, and is taken as the answer to the state in flight). A command answering
+        any other state than the one in flight is dropped, counted and warned (throttled).
+        """
+        if answers is not None and self.phase is Phase.LOCKSTEP and not (
+                self.in_flight and answers == self.k * self._dt_ns):
+            self._drop_stale(answers)
+            return
         tau = self.accept(tau)
         if self.phase is Phase.DRAINING:
+            self.outages.count('stale')
             self._out.arm_watchdog(True)    # an answer to a lone state: quiet period again
             return
         if self.phase is not Phase.LOCKSTEP:
             return                          # answers no state of ours (realtime reads _last_valid)
         self.in_flight = False
+        if not self.paused:
+            self._end_wait()
         if self._reset_requested:
             self._reset_state()
             self.publish()
@@ -199,6 +310,12 @@ class PlantMachine:
         """Start the run when a controller and a plan are there or waiting is over; True if so."""
         matched = self._matched()
         waited = self._clock() - self._created
+        busy = None if matched else self._busy()
+        if busy is not None:
+            self._waiting.warning(f'waiting: {busy}; this plant starts once it is free',
+                                  key='busy')
+            self.outages.set_condition('warn', f'waiting: {busy}')
+            return False
         if not (matched and self._plan_q is not None) and waited < self.config.controller_wait:
             return False
         if self._plan_q is not None:
@@ -211,6 +328,7 @@ class PlantMachine:
             self.phase = Phase.REALTIME
         else:
             self.phase = Phase.LOCKSTEP if matched else Phase.LONE
+        self.outages.set_condition('ok', self.phase.value)
         self._log.info(f'starting at {origin}, t = 0; controller '
                        f'{"matched" if matched else "not matched"} after {waited:.2f} s')
         if self.phase is not Phase.REALTIME:    # the stepping thread publishes its first state
@@ -226,23 +344,45 @@ class PlantMachine:
             self._out.arm_watchdog(False)
             return
         if not self._matched():
-            self._out.arm_watchdog(False)
-            self.phase = Phase.LONE
-            self._enter_lone()
+            self._controller_gone()
             return
         if self.phase is Phase.DRAINING:
             # Answers to the states published before the controller was matched are gone.
             self.phase = Phase.LOCKSTEP
             self._log.info('controller matched: lockstep')
+            self.outages.set_condition('ok', 'lockstep')
             self._safe_step()               # a fresh state for the controller to answer
+        elif self._lost_wall is not None:
+            self._lockstep_again('its state again')
+            self.outages.set_condition('warn', f'holding at t = {self.time:.3f} s: no answer')
+            self.publish()                  # the controller that came may not have it
         elif self._reset_requested:
             self._reset_state()
             self.publish()
         else:
             silent = self._clock() - max(self._command_wall, self.start_wall)
-            self._throttled.warning(f'no command for {silent:.3f} s: holding at t = '
-                                    f'{self.time:.3f} s until the controller answers or leaves',
-                                    key='holding')
+            self._waiting.warning(f'no command for {silent:.3f} s: holding at t = '
+                                  f'{self.time:.3f} s, sim time frozen, until the controller '
+                                  'answers', key=self._hold_key())
+            self.outages.set_condition('warn', f'holding at t = {self.time:.3f} s: no answer')
+
+    def _controller_gone(self) -> None:
+        """Hold (sim time frozen) or run lone, as set: the watchdog found no controller."""
+        if self.phase is Phase.LOCKSTEP and self._lost_wall is None:
+            self.outages.count('losses')
+        if self.phase is Phase.DRAINING or self._passive_loss:
+            self._out.arm_watchdog(False)
+            self._lost_wall = None
+            self.phase = Phase.LONE
+            self._enter_lone()
+            return
+        if self._lost_wall is None:
+            self._lost_wall = self._clock()
+        self._waiting.warning(f'no controller: holding at t = {self.time:.3f} s, sim time '
+                              f'frozen, for {self._clock() - self._lost_wall:.0f} s until a '
+                              'controller answers (controller_loss: hold)',
+                              key=self._hold_key())
+        self.outages.set_condition('warn', f'holding at t = {self.time:.3f} s: no controller')
 
     def pace(self) -> None:
         """Lone plant: take the passive steps due by now at real time x real_time_factor."""
@@ -277,15 +417,24 @@ class PlantMachine:
         if now - self._command_wall <= age and self.k - self._command_k < self._age_steps:
             if self._hold_q is not None:
                 self._hold_q = None
-                self._log.info(f'commands resumed at t = {self.time:.3f} s: hold released')
+                self._throttled.info(f'commands resumed at t = {self.time:.3f} s: hold '
+                                     f'released ({self.outages.late_steps} late steps so far)',
+                                     key='released')
             self._advance(self._last_valid)
+            return True
+        # Tell a matched controller from none only once it has been silent for a timeout (not
+        # on the first steps, before its first answer could arrive).
+        silent = now - max(self._command_wall, self.start_wall)
+        gone = silent > timeout and not self._matched()
+        if gone and self._passive_loss:
+            self._hold_q = None
+            self._safe_step()               # no controller, controller_loss: passive
             return True
         if self._hold_q is None:
             self._hold_q, self._hold_t = self.plant.q.copy(), self.time
-        # Warn of a matched controller only once it has been silent for a timeout (not on the
-        # first steps, before its first answer could arrive).
-        silent = now - max(self._command_wall, self.start_wall)
-        if silent > timeout and self._matched():
+        if self._command_wall > -math.inf:
+            self.outages.count('late_steps')
+        if silent > timeout and not gone:
             self._throttled.warning(f'no command for {silent:.3f} s: holding the posture of '
                                     f't = {self._hold_t:.3f} s', key='silent')
         self._advance(self.plant.hold_torque(self._hold_q, self._hold_hz))
@@ -359,6 +508,17 @@ class PlantMachine:
         last = self.last_step_wall if self.steps else self.start_wall
         return rtf_line(self._dt, last - self.start_wall, self.steps)
 
+    def ongoing_hold(self) -> float:
+        """Return how long [s, wall] lockstep has been holding for the answer in flight, or 0."""
+        if self.phase is not Phase.LOCKSTEP or not self.in_flight or self.paused:
+            return 0.0
+        waited = self._clock() - self._waiting_since
+        return waited if waited > self.config.command_timeout else 0.0
+
+    def outage_summary(self) -> str:
+        """Return the outage line of the run summary (a hold going on counted in)."""
+        return self.outages.line(self.ongoing_hold())
+
     # -- stepping -----------------------------------------------------------------------------
     def publish(self) -> None:
         """Publish the current state (held back while paused, published on resume)."""
@@ -368,14 +528,46 @@ class PlantMachine:
         self._unpublished = False
         self._out.publish_state(self.k * self._dt_ns, self.plant.q, self.plant.qd, self._effort)
         if self.phase in (Phase.LOCKSTEP, Phase.DRAINING):
+            if not self.in_flight:
+                self._waiting_since = self._clock()
             self.in_flight = True
             self._out.arm_watchdog(True)
+
+    def _hold_key(self) -> str:
+        """Return the throttle key of the hold going on: one line, then one a minute, each."""
+        return f'hold {self.outages.holds}'
+
+    def _lockstep_again(self, how: str) -> None:
+        """Say that a controller is there again after a loss (`how` it got its state)."""
+        self._log.info(f'controller matched: lockstep again after '
+                       f'{self._clock() - self._lost_wall:.2f} s, from t = {self.time:.3f} s '
+                       f'({how}; answers to any other state dropped)')
+        self._lost_wall = None
+
+    def _end_wait(self) -> None:
+        """Count the wait for the answer that came as a hold if it lasted a timeout."""
+        if self._lost_wall is not None:
+            self._lockstep_again('its answer to it')
+        waited = self._clock() - self._waiting_since
+        if waited > self.config.command_timeout:
+            self.outages.hold(waited)
+            self.outages.set_condition('ok', 'lockstep')
+
+    def _drop_stale(self, answers: int) -> None:
+        """Drop a command that answers another state than the one in flight; say so."""
+        self.outages.count('stale')
+        in_flight = f't = {self.time:.3f} s' if self.in_flight else 'none'
+        self._throttled.warning(
+            f'dropped a command answering the state of t = {answers / 1e9:.3f} s: the state '
+            f'in flight is {in_flight} ({self.outages.stale} stale commands so far)',
+            key='stale')
 
     def _advance(self, tau: np.ndarray) -> None:
         """Step once with torque `tau` (10,) [N m], then publish: the one place that steps."""
         if self._end_k is not None and self.k >= self._end_k:
             self._finish()
             return
+        self.in_flight = False              # a new state: the one in flight is answered
         clamped = self.plant.step(tau)
         self.k += 1
         self.steps += 1
@@ -396,6 +588,7 @@ class PlantMachine:
 
     def _safe_step(self) -> None:
         """One step of the safe behaviour: zero torque + joint damping."""
+        self.outages.passive_steps += 1     # not a version: the status says "passive"
         np.multiply(self.plant.qd, self._damping, out=self._safe)
         self._advance(self._safe)
 
@@ -403,6 +596,7 @@ class PlantMachine:
         """Back to the initial pose at rest, t = 0 (nothing published)."""
         self.plant.reset(self._initial_q)
         self.k = 0
+        self.in_flight = False              # a new state: the one in flight is given up
         self._hold_q = None
         self._effort[:] = 0.0
         self._pending = None
@@ -411,6 +605,7 @@ class PlantMachine:
     def _enter_lone(self) -> None:
         self._log.info('no controller matched: passive dynamics (zero torque + damping) at '
                        f'real time x {self._rtf:g}')
+        self.outages.set_condition('warn', 'passive dynamics: no controller')
         self._lone_anchor = (self._clock(), self.steps)
         if not self.paused:
             self._out.pace_lone(True)
@@ -422,5 +617,6 @@ class PlantMachine:
         self.end_wall = self._clock()
         self._out.arm_watchdog(False)
         self._out.pace_lone(False)
+        self.outages.set_condition('ok', f'end_time reached at t = {self.time:.3f} s')
         self._log.info(f'end_time reached at t = {self.time:.3f} s: '
                        f'{rtf_line(self._dt, self.end_wall - self.start_wall, self.steps)}')

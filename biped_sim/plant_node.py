@@ -10,12 +10,20 @@ the machine to DDS:
 
 - `joint_states` (stamp t_k, effort = the torque applied during the step that led to this
   state, disturbance excluded) then `/clock`, both kept serialized and written in place;
-- `effort_commands`, of the matched controller only (by the writer's GID,
-  :class:`~biped_control.ros.peer_match.PeerMatch`; a foreign writer's commands are dropped
-  with one warning naming it, so they neither step nor move the plant): in lockstep the
-  executor dispatches a command and the callback takes the next ones itself for a short
-  burst (:mod:`biped_control.ros.pump`); in realtime a stepping thread waits for them
-  until each deadline. A killed controller is noticed one liveliness lease after its death;
+- `effort_commands`, of the matched controller only: the first node named
+  ``controller_name`` (resolved in the plant's namespace) that matched, by the writer's
+  GID (:class:`~biped_control.ros.peer_match.PeerMatch`; a foreign writer's commands are
+  dropped with one warning naming it and counted, so they neither step nor move the
+  plant), and in lockstep only for the state in flight when they name the state they answer
+  (:func:`~biped_control.ros.messages.command_answer`): in lockstep the executor dispatches
+  a command and the callback takes the next ones itself for a short burst
+  (:mod:`biped_control.ros.pump`); in realtime a stepping thread waits for them until each
+  deadline. A killed or stopped controller is noticed one liveliness lease after its last
+  sign of life, then ``controller_loss`` applies;
+- `diagnostics` (diagnostic_msgs/DiagnosticArray, latched): the loop's condition and the
+  run's outage counts (:class:`~biped_sim.plant_machine.Outages`), when they change (at
+  most once a second, ``_STATUS_PERIOD``) and at the end; the same counts close the log
+  (``run outages:``);
 - `robot_description` (std_msgs/String, reliable + transient-local, as
   robot_state_publisher publishes it): the URDF of the simulated robot, once;
 - `joint_reference`: the first knot of the latest plan (the pose of a start or reset);
@@ -50,21 +58,27 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
 from biped_control.config import PlantConfig, RobotDescription
+from biped_control.contracts.topics import DIAGNOSTICS
 from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import (
     CLOCK, CLOCK_QOS, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS, LOOP_QOS,
     PLAN_QOS, ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_QOS, MessageError, effort_values,
     plan_table)
+from biped_control.ros.parameters import ParameterError
 from biped_control.ros.peer_match import PeerMatch
 from biped_control.ros.pump import (
     POLL, NeverExecuted, PumpDispatch, SubscriptionPump, stamps_are_sim_time)
-from biped_control.ros.messages import JOINT_STATE_ARRAYS, joint_state_template
+from biped_control.ros.messages import (
+    JOINT_STATE_ARRAYS, command_answer, joint_state_template, time_from_ns)
 from biped_control.ros.parameters import declare_node_config, declare_robot
 from biped_control.ros.runner import run_node
 from biped_control.process.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
 from biped_control.ros.serialized import SerializedMessage
+from biped_control.ros.writer_take import gid_text
 from biped_control.process.throttle import LogThrottle
 from biped_control.urdf import build_urdf
 from biped_sim.plant import MujocoPlant
@@ -77,6 +91,8 @@ _RTF_LOG_PERIOD = 5.0         # s (wall), period of the real-time factor log
 _LONE_MIN_PERIOD = 0.001      # s (wall), shortest period of the lone-plant pacing timer
 _VIEWER_PERIOD = 1.0 / 60.0   # s (wall), shortest interval between viewer syncs
 _JOIN_TIMEOUT = 2.0           # s (wall), wait for the realtime thread at shutdown
+_STATUS_PERIOD = 1.0          # s (wall), shortest interval between two status messages
+_STATUS_LEVELS = {'ok': DiagnosticStatus.OK, 'warn': DiagnosticStatus.WARN}
 
 
 def display_available(environ: dict[str, str] | None = None) -> bool:
@@ -156,6 +172,8 @@ class MujocoPlantNode(Node):
             description.with_mass_scale(config.plant_mass_scale))))
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
+        self._status_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, PLAN_QOS)
+        self._status_version = -1
 
     def _set_up_inputs(self, *, realtime: bool) -> None:
         """
@@ -168,7 +186,9 @@ class MujocoPlantNode(Node):
         self._command_sub = self.create_subscription(
             Float64MultiArray, EFFORT_COMMANDS, self._on_command, LOOP_QOS, raw=True,
             callback_group=NeverExecuted())
-        self._controller = PeerMatch(self, self._state_pub, self._command_sub, 'controller')
+        self._controller = PeerMatch(self, self._state_pub, self._command_sub, 'controller',
+                                     name=self._controller_name(),
+                                     on_foreign=self._on_foreign)
         self._pump = SubscriptionPump(self, self._command_sub, poll=POLL, peer=self._controller)
         if not realtime:
             PumpDispatch(self, self._pump, self._on_command)
@@ -187,12 +207,14 @@ class MujocoPlantNode(Node):
             max(config.timestep / config.real_time_factor, _LONE_MIN_PERIOD), self._on_pace,
             clock=steady, autostart=False)
         self.create_timer(_RTF_LOG_PERIOD, self._log_rtf, clock=steady)
+        self.create_timer(_STATUS_PERIOD, self._publish_status, clock=steady)
 
     def _set_up_machine(self, plant: MujocoPlant, config: PlantConfig) -> None:
         """Create the plant machine and what the realtime stepping thread needs."""
         # The machine's calls come from the executor and, in realtime, the stepping thread.
         self._lock = threading.Lock()
-        self._machine = PlantMachine(plant, config, self, self.get_logger(), self._controller)
+        self._machine = PlantMachine(plant, config, self, self.get_logger(), self._controller,
+                                     busy=self._controller_busy)
         self._spin = min(config.deadline_spin, config.timestep / config.real_time_factor)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -211,6 +233,29 @@ class MujocoPlantNode(Node):
     def _start_pose(self, first_knot: np.ndarray) -> np.ndarray:
         """Return the pose (10,) [rad] of a start or reset from a plan's first knot."""
         return first_knot
+
+    def _controller_name(self) -> str:
+        """Return the full node name of `controller_name` (resolved in our namespace)."""
+        name = self._config.controller_name.strip()
+        if not name or name == '/':
+            raise ParameterError("controller_name: '' names no node: the plant would obey "
+                                 'nobody')
+        if name.startswith('/'):
+            return name
+        return f"{self.get_namespace().rstrip('/')}/{name}"
+
+    def _controller_busy(self) -> str | None:
+        """Name our controller when it answers another plant (None: it does not)."""
+        peers = self._controller
+        for controller, (plant, plant_name) in peers.taken.items():
+            return (f'{peers.name_of(controller)} answers another plant '
+                    f'({plant_name or gid_text(plant)})')
+        return None
+
+    def _on_foreign(self, gid: bytes, node: str | None) -> None:
+        """Count a message of a foreign writer of the commands (dropped by the peer match)."""
+        with self._lock:
+            self._machine.outages.foreign_message(gid_text(gid), node)
 
     def _on_mujoco_warning(self, text: str) -> None:
         self._throttled.warning(f'MuJoCo: {text.strip()}', key='mujoco')
@@ -254,13 +299,19 @@ class MujocoPlantNode(Node):
                                             name='mujoco_plant_realtime')
             self._thread.start()
 
-    def _validated(self, data: bytes) -> np.ndarray | None:
-        """Return the torques of a command (CDR bytes), or None (logged) when it is refused."""
+    def _validated(self, data: bytes) -> tuple[np.ndarray | None, int | None]:
+        """
+        Return (torques, stamp of the state answered) of a command (CDR bytes).
+
+        The torques are None (logged) when the command is refused, the stamp None when the
+        command does not say which state it answers.
+        """
         try:
-            return effort_values(deserialize_message(data, Float64MultiArray), self._n)
+            msg = deserialize_message(data, Float64MultiArray)
+            return effort_values(msg, self._n), command_answer(msg)
         except MessageError as err:
             self._throttled.error(f'refused {err}: applying the last valid command')
-            return None
+            return None, None
 
     def _on_command(self, data: bytes) -> None:
         self._handle_command(data)
@@ -269,9 +320,9 @@ class MujocoPlantNode(Node):
             machine.phase is Phase.LOCKSTEP and machine.in_flight and not machine.paused))
 
     def _handle_command(self, data: bytes) -> None:
-        tau = self._validated(data)
+        tau, answers = self._validated(data)
         with self._lock:
-            self._machine.command(tau)
+            self._machine.command(tau, answers)
 
     def _on_watchdog(self) -> None:
         with self._lock:
@@ -305,6 +356,25 @@ class MujocoPlantNode(Node):
         response.success = True
         self.get_logger().info(response.message)
         return response
+
+    def _publish_status(self, final: bool = False) -> None:
+        """Publish the loop's condition and outage counts (`diagnostics`) when they changed."""
+        with self._lock:
+            machine = self._machine
+            outages = machine.outages
+            if outages.version == self._status_version and not final:
+                return
+            self._status_version = outages.version
+            level, text = outages.condition
+            values = outages.values(machine.ongoing_hold())
+            stamp = machine.k * int(round(self._config.timestep * 1e9))
+        status = DiagnosticStatus(
+            level=_STATUS_LEVELS[level], name=self.get_fully_qualified_name(), message=text,
+            hardware_id='mujoco', values=[KeyValue(key=key, value=value)
+                                          for key, value in values.items()])
+        message = DiagnosticArray(status=[status])
+        message.header.stamp = time_from_ns(stamp)
+        self._status_pub.publish(message)
 
     def _log_rtf(self) -> None:
         with self._lock:
@@ -360,7 +430,7 @@ class MujocoPlantNode(Node):
             if self._stop.is_set() or STOP.is_set() or not self.context.ok():
                 return False
             if msg is not None:
-                tau = self._validated(msg)
+                tau, _ = self._validated(msg)
                 with self._lock:
                     self._machine.accept(tau)
             elif now >= spin_from:
@@ -401,11 +471,14 @@ class MujocoPlantNode(Node):
         """Stop the stepping thread, log the run's summary, close the viewer."""
         self.stop_work()
         summary = self._machine.summary()
+        # After Ctrl-C the context is gone: log to the console only, not to /rosout.
+        logger = (self.get_logger() if self.context.ok()
+                  else rclpy.logging.get_logger(f'{self.get_name()}.shutdown'))
         if summary is not None:
-            # After Ctrl-C the context is gone: log to the console only, not to /rosout.
-            logger = (self.get_logger() if self.context.ok()
-                      else rclpy.logging.get_logger(f'{self.get_name()}.shutdown'))
             logger.info(f'run summary: {summary}')
+        logger.info(f'run outages: {self._machine.outage_summary()}')
+        if self.context.ok():
+            self._publish_status(final=True)
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None

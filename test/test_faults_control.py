@@ -109,7 +109,8 @@ def test_huge_commands_are_clamped_to_the_effort_limit_and_reported(tmp_path):
                 command_pub.publish(effort_command(huge if count <= 3 else np.zeros(10)))
 
         node.create_subscription(JointState, JOINT_STATES, answer, PROBE_QOS)
-        plant = start(PLANT, *ros_args(command_timeout=1.0))
+        plant = start(PLANT, *ros_args(command_timeout=1.0,
+                                       controller_name='/fault_huge_commands'))
         wait_until(lambda: len(states) > 50, 30, '50 answered states')
         log = plant.log()
     with lock:

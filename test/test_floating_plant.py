@@ -439,7 +439,8 @@ def test_node_publishes_the_floating_topics_and_takes_scheduled_and_topic_pushes
         push_pub = node.create_publisher(WrenchStamped, PUSH, PUSH_QOS)
         probe = WholeBodyProbe(node, n, pushes)
         plant = start(PLANT, *plant_args(
-            command_timeout=PATIENT, push_force=scheduled.force.tolist(),
+            command_timeout=PATIENT, controller_name='/floating_plant_test',
+            push_force=scheduled.force.tolist(),
             push_start=scheduled.start, push_duration=scheduled.duration))
         wait_until(lambda: len(probe.snapshot()[2]) >= n, 60, f'{n} answered states')
         wait_until(lambda: len(probe.snapshot()[0]) > n, 5, 'the state of the last answer')
@@ -530,7 +531,8 @@ def test_a_push_after_end_time_is_refused_in_one_line(tmp_path):
     with processes(tmp_path) as start, probe_node('floating_plant_end') as node:
         push_pub = node.create_publisher(WrenchStamped, PUSH, PUSH_QOS)
         WholeBodyProbe(node, 2 * steps)      # answers every state up to the end
-        plant = start(PLANT, *plant_args(command_timeout=PATIENT, end_time=steps * DT))
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT, end_time=steps * DT,
+                                         controller_name='/floating_plant_end'))
         plant.wait_for_log('end_time reached', 30)
         wait_until(lambda: push_pub.get_subscription_count() > 0, 5, 'the plant on push')
         msg = WrenchStamped()

@@ -190,7 +190,8 @@ def test_stopping_the_controller_and_restarting_it_resumes_tracking(tmp_path):
     with processes(tmp_path) as start:
         start('biped_control.ros.planner_node', *params)
         controller = start('biped_control.ros.controller_node', *params)
-        plant = start('biped_sim.plant_node', *params, '-p', 'command_timeout:=0.05')
+        plant = start('biped_sim.plant_node', *params, '-p', 'command_timeout:=0.05',
+                      '-p', 'controller_loss:=passive')
         plant.wait_for_log('real-time factor', timeout=30)
         assert controller.stop() == 0
         plant.wait_for_log('no controller matched: passive dynamics (zero torque + damping)',

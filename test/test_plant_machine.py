@@ -162,7 +162,7 @@ def test_lone_pacer_slips_instead_of_racing_after_a_stall():
 
 
 def test_controller_joins_a_lone_plant_after_a_quiet_period_and_leaves_it():
-    rig = Rig()
+    rig = Rig(controller_loss='passive')
     rig.matched = False
     rig.start()
     rig.matched = True

@@ -251,7 +251,8 @@ def test_lockstep_one_state_per_command_matches_in_process(tmp_path):
     n = 1500
     with processes(tmp_path) as start, probe_node('plant_test_lockstep') as node:
         ctrl = Controller(node, lambda k, s: hold_command(k, s.q, s.qd) if k < n else None)
-        plant = start(PLANT, *plant_args(command_timeout=PATIENT))
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT,
+                                         controller_name='/plant_test_lockstep'))
         wait_until(lambda: ctrl.count() > n, 15, f'{n + 1} lockstep states')
         states = ctrl.snapshot()
         rate = n / (states[n].wall - states[0].wall)
@@ -291,7 +292,8 @@ def test_lockstep_waits_for_the_controllers_own_reader(tmp_path):
           probe_node('plant_test_late_reader') as node):
         Controller(recorder)                        # reads the states, publishes the plan
         node.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
-        plant = start(PLANT, *plant_args(command_timeout=PATIENT, controller_wait=30.0))
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT, controller_wait=30.0,
+                                         controller_name='/plant_test_late_reader'))
         plant.wait_for_log('waiting up to', DISCOVERY)
         time.sleep(3.0)                             # discovery is done well within this
         assert 'starting at' not in plant.log()
@@ -305,7 +307,9 @@ def test_lone_plant_joins_lockstep_and_leaves_it(tmp_path):
     """A controller that appears gets lockstep (after a drain); when it leaves: lone again."""
     with processes(tmp_path) as start, probe_node('plant_test_join') as node:
         listener = Controller(node)                 # records every state, never answers
-        plant = start(PLANT, *plant_args(controller_wait=0.5, command_timeout=PATIENT))
+        plant = start(PLANT, *plant_args(controller_wait=0.5, command_timeout=PATIENT,
+                                         controller_name='/plant_test_join',
+                                         controller_loss='passive'))
         wait_until(lambda: listener.count() > 100, 15, 'lone states')
         ctrl = Controller(node, lambda k, s: hold_command(k, s.q, s.qd), plan_start=None)
         plant.wait_for_log('controller matched: lockstep', 15)
@@ -350,7 +354,8 @@ def test_refused_commands_keep_the_last_valid_one(tmp_path):
 
     with processes(tmp_path) as start, probe_node('plant_test_refused') as node:
         ctrl = Controller(node, policy)
-        plant = start(PLANT, *plant_args(command_timeout=PATIENT))
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT,
+                                         controller_name='/plant_test_refused'))
         wait_until(lambda: ctrl.count() > 200, 15, '201 states')
         log = plant.wait_for_log('contains NaN or Inf', 5)
         states = ctrl.snapshot()[:201]
@@ -382,7 +387,8 @@ def test_silent_controller_holds_the_plant_then_lockstep_resumes(tmp_path):
 
     with processes(tmp_path) as start, probe_node('plant_test_timeout') as node:
         ctrl = Controller(node, policy)
-        plant = start(PLANT, *plant_args(plant_mass_scale=1.5, command_timeout=timeout))
+        plant = start(PLANT, *plant_args(plant_mass_scale=1.5, command_timeout=timeout,
+                                         controller_name='/plant_test_timeout'))
         wait_until(lambda: ctrl.count() >= 21, 15, 'the first 21 states')
         time.sleep(silence)                             # the probe stays silent
         held = ctrl.count()
@@ -407,7 +413,8 @@ def test_pause_and_reset_services(tmp_path):
     """~/pause true stops the states, false resumes; ~/reset returns to t = 0 at rest."""
     with processes(tmp_path) as start, probe_node('plant_test_services') as node:
         ctrl = Controller(node, lambda k, s: hold_command(k, s.q, s.qd))
-        plant = start(PLANT, *plant_args(command_timeout=PATIENT))
+        plant = start(PLANT, *plant_args(command_timeout=PATIENT,
+                                         controller_name='/plant_test_services'))
         wait_until(lambda: ctrl.count() > 200, 15, '200 states')
         response = call(node, SetBool, '/mujoco_plant/pause', SetBool.Request(data=True))
         assert response.success, response.message
@@ -461,7 +468,8 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
                     publisher.publish(effort_command(command))
 
             node.create_timer(0.01, send)
-        plant = start(PLANT, *plant_args(mode='realtime', real_time_factor=rtf, **params))
+        plant = start(PLANT, *plant_args(mode='realtime', real_time_factor=rtf,
+                                         controller_name='/plant_test_realtime', **params))
         wait_until(lambda: ctrl.count() > 0, 15, 'the first realtime state')
         if command_for > 0.0:
             wait_until(lambda: bool(applied), 15, 'the plant to apply the first command')

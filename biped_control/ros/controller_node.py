@@ -7,7 +7,8 @@ at start-up and creates its `joint_states` subscription and its publishers only 
 ready, that is when a plan has arrived or `plan_timeout` (wall) has passed without one (it
 then holds the posture of the first state it gets: gravity compensation + PD). For every
 state it samples the plan at the state's stamp (sim time), computes the law and publishes
-`effort_commands` first, then `desired_joint_states` and `torque_terms`. The stamps are its
+`effort_commands` first (naming the state it answers by its stamp), then
+`desired_joint_states` and `torque_terms`. The stamps are its
 sim time: its node clock does not follow `/clock`
 (:func:`~biped_control.ros.pump.stamps_are_sim_time`).
 
@@ -29,7 +30,7 @@ run time, with one line naming the limit. A plan that leaves the joint limits, o
 joints' speed or acceleration limit, is refused with one line and the current plan kept
 (:func:`biped_control.control.check_plan`). After a gap in the states, a restart or a reset
 the reference blends from the measured state back onto the plan
-(:mod:`biped_control.ros.controller_step`).
+(:mod:`biped_control.ros.controller_step`); the line that says so is throttled (one a second).
 
 Started with ``base: floating`` the process runs the whole-body controller instead
 (:mod:`biped_control.ros.floating.controller_node`), under the same node name.
@@ -187,7 +188,7 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
                 f'{stamp_ns / 1e9:.3f} s (plant reset): integrator reset')
         reengaged = step.command(stamp_ns, q, qd, dt)
         if reengaged is not None:
-            self.get_logger().info(reengaged)
+            self._throttled.info(reengaged, key='re-engaging')
         if self._await_reader:
             self._wait_for_command_reader()
         # The command first: the plant waits for it; the split and the reference after.
