@@ -1,0 +1,388 @@
+"""
+Who commands the plant, and a hung controller told from a dead one: faults from outside.
+
+Every test runs the real nodes as separate processes over Fast DDS and injects the fault the
+way a user meets it: a plain rclpy node that reads `joint_states` and writes zeros on
+`effort_commands` started first, a second controller of the same name, a second plant of
+one controller, a debugger's SIGSTOP of the controller, a kill -9. The truths are the stamps
+the plant wrote, the state each command says it answers (its answer label) and the effort
+the plant reports applied, the plans' tracking error, the ROS graph and the wall clock.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import threading
+import time
+from collections import defaultdict
+
+import numpy as np
+import pytest
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_harness import REPO, probe_node, processes, wait_until
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from biped_control import load_config
+from biped_control.ros.interface import (
+    DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_QOS,
+    effort_command, ns_from_time)
+from biped_control.ros.messages import command_answer
+
+CONFIG = load_config()
+DT_NS = int(round(CONFIG.plant.timestep * 1e9))
+DAMPING = CONFIG.plant.timeout_damping      # N m s / rad
+PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
+PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',
+                              'biped_control.ros.controller_node', 'biped_sim.plant_node')
+#: The probe's readers: deep and transient-local, as a recorder reads (every sample).
+PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The pipeline's usual tracking error on the paper's sweep [rad] (test_pipeline.py).
+TRACKING = 1e-3
+#: How long a controller is stopped (a debugger's breakpoint) [s, wall].
+STOP = 3.0
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def _plant(*params: str) -> list[str]:
+    """Return the plant's command line with `-p name:=value` for each of `params`."""
+    return [*PARAMS, *(arg for param in params for arg in ('-p', param))]
+
+
+class _Loop:
+    """Everything a probe hears of the loop: states, commands (with what they answer)."""
+
+    def __init__(self, node) -> None:
+        self._lock = threading.Lock()
+        self.states: list[tuple[int, np.ndarray, np.ndarray, np.ndarray, float]] = []
+        #: (stamp answered or None, torques, wall) of every effort_commands message.
+        self.commands: list[tuple[int | None, np.ndarray, float]] = []
+        self.desired: list[tuple[int, np.ndarray]] = []
+        node.create_subscription(JointState, JOINT_STATES, self._on_state, PROBE_QOS)
+        node.create_subscription(Float64MultiArray, EFFORT_COMMANDS, self._on_command,
+                                 PROBE_QOS)
+        node.create_subscription(JointState, DESIRED_JOINT_STATES, self._on_desired, PROBE_QOS)
+
+    def _on_state(self, msg: JointState) -> None:
+        with self._lock:
+            self.states.append((ns_from_time(msg.header.stamp), np.array(msg.position),
+                                np.array(msg.velocity), np.array(msg.effort), time.monotonic()))
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        answer = command_answer(msg)
+        with self._lock:
+            self.commands.append((answer, np.array(msg.data), time.monotonic()))
+
+    def _on_desired(self, msg: JointState) -> None:
+        with self._lock:
+            self.desired.append((ns_from_time(msg.header.stamp), np.array(msg.position)))
+
+    def count(self) -> int:
+        with self._lock:
+            return len(self.states)
+
+    def last_stamp(self) -> int:
+        with self._lock:
+            return self.states[-1][0] if self.states else -1
+
+    def snapshot(self) -> tuple[list, list, list]:
+        with self._lock:
+            return list(self.states), list(self.commands), list(self.desired)
+
+
+def _answers(commands: list) -> dict[int, list[np.ndarray]]:
+    """Stamp -> the torques of every command that says it answers the state of that stamp."""
+    by_stamp: dict[int, list[np.ndarray]] = defaultdict(list)
+    for stamp, tau, _ in commands:
+        by_stamp[stamp].append(tau)
+    return by_stamp
+
+
+def _distinct(states: list) -> list:
+    """Return the states in order, one published again (after an outage) once."""
+    seen: set[int] = set()
+    return [state for state in states if not (state[0] in seen or seen.add(state[0]))]
+
+
+def assert_no_stale_command_applied(states: list, commands: list) -> None:
+    """
+    Check that every state's effort answers the state before it, or is the passive torque.
+
+    The plant reports the torque applied during the step that led to a state; the commands
+    say which state they answer: so a command applied to any other state than the one it
+    answers shows here as an effort that is no answer to the state before.
+    """
+    answers = _answers(commands)
+    states = _distinct(states)
+    for before, state in zip(states, states[1:]):
+        effort = state[3]
+        passive = np.array_equal(effort, -DAMPING * before[2])
+        assert passive or any(np.array_equal(effort, tau) for tau in answers[before[0]]), (
+            f'the state of t = {state[0] / 1e9:.3f} s shows an effort that answers no state '
+            f'of t = {before[0] / 1e9:.3f} s: a stale command was applied')
+
+
+def assert_consecutive(states: list) -> None:
+    """Check that the stamps advance a timestep at a time (a state published again aside)."""
+    stamps = np.array([state[0] for state in _distinct(states)])
+    assert np.all(np.diff(stamps) == DT_NS), 'the stamps skip, repeat or go back'
+
+
+def assert_tracks(states: list, desired: list) -> float:
+    """Check that the positions track the controller's reference; return the error [rad]."""
+    positions = {stamp: q for stamp, q, *_ in states}
+    error = max(np.abs(q_ref - positions[stamp]).max() for stamp, q_ref in desired
+                if stamp in positions)
+    assert error < TRACKING, f'tracking error {error:.3g} rad'
+    return error
+
+
+def _outages(log: str) -> dict[str, float]:
+    """Return the counts of the plant's `run outages:` line."""
+    match = re.search(r'run outages: holds (\d+) \(([0-9.]+) s wall, sim time frozen; longest '
+                      r'([0-9.]+) s\), controller losses (\d+), passive steps (\d+), late steps '
+                      r'(\d+), stale commands (\d+), foreign writers (\d+)', log)
+    assert match, f'no outage line in the log:\n{log[-3000:]}'
+    names = ('holds', 'held', 'longest', 'losses', 'passive', 'late', 'stale', 'foreign')
+    return {name: float(value) for name, value in zip(names, match.groups())}
+
+
+def _frozen_during(states: list, start: float, end: float) -> set[int]:
+    """Return the stamps the probe received between wall times `start` and `end`."""
+    return {stamp for stamp, *_, wall in states if start < wall < end}
+
+
+# == 1. authority ============================================================================
+
+def test_an_impostor_started_first_never_drives_the_plant(tmp_path):
+    """
+    A plain node reading joint_states and writing zeros, started first, is named and ignored.
+
+    The plant waits for the controller it is configured for (`controller_name`), which then
+    drives the whole run and tracks the plan as usual; the impostor is named once in the
+    plant's log and counted in its run summary.
+    """
+    end_time = 1.0
+    with (processes(tmp_path) as start, probe_node('impostor') as impostor,
+          probe_node('authority_probe') as probe):
+        loop = _Loop(probe)
+        zeros = effort_command(np.zeros(10))
+        publisher = impostor.create_publisher(Float64MultiArray, EFFORT_COMMANDS, LOOP_QOS)
+        impostor.create_subscription(JointState, JOINT_STATES,
+                                     lambda _msg: publisher.publish(zeros), LOOP_QOS)
+        impostor.create_timer(0.005, lambda: publisher.publish(zeros))
+        plant = start(PLANT, *_plant(f'end_time:={end_time}'))
+        plant.wait_for_log("ignoring /effort_commands from /impostor", 30)
+        time.sleep(1.0)
+        assert 'starting at' not in plant.log(), 'the plant started with the impostor'
+        start(PLANNER, *PARAMS)
+        controller = start(CONTROLLER, *PARAMS)
+        plant.wait_for_log('end_time reached', 60)
+        time.sleep(0.3)
+        assert plant.stop() == 0
+        states, _, desired = loop.snapshot()
+        log, controller_log = plant.log(), controller.log()
+    assert log.count('ignoring /effort_commands from /impostor') == 1, log
+    assert 'controller: /computed_torque_controller (participant' in log
+    assert len(states) == round(end_time / CONFIG.plant.timestep) + 1
+    assert_consecutive(states)
+    error = assert_tracks(states, desired)
+    assert min(np.abs(state[3]).max() for state in states[1:]) > 0.0, 'a zero command applied'
+    outages = _outages(log)
+    assert outages['foreign'] == 1 and '(/impostor (' in log, log[-2000:]
+    assert 'standby' not in controller_log and 're-engaging' not in controller_log
+    print(f'impostor ignored: tracking error {error:.2e} rad; plant log:\n'
+          + '\n'.join(line for line in log.splitlines() if 'impostor' in line))
+
+
+def test_a_second_controller_of_the_same_name_stands_by_and_takes_over(tmp_path):
+    """
+    A second `computed_torque_controller` says it stands by, answers nothing, and takes over.
+
+    Every state is answered once (one command per stamp, every command naming its state);
+    when the first controller is killed, the plant holds, the second one drives and the run
+    tracks as before.
+    """
+    with processes(tmp_path) as start, probe_node('authority_probe') as probe:
+        loop = _Loop(probe)
+        start(PLANNER, *PARAMS)
+        first = start(CONTROLLER, *PARAMS)
+        plant = start(PLANT, *_plant('end_time:=2.5'))
+        wait_until(lambda: loop.count() > 300, 60, 'lockstep with the first controller')
+        second = start(CONTROLLER, *PARAMS)
+        second.wait_for_log('standby: plant /mujoco_plant obeys another '
+                            '/computed_torque_controller', 30)
+        before = loop.count()
+        wait_until(lambda: loop.count() > before + 300, 30, 'lockstep next to the standby')
+        first.proc.kill()
+        second.wait_for_log('standby over: answering plant /mujoco_plant', 10)
+        plant.wait_for_log('end_time reached', 60)
+        time.sleep(0.3)
+        states, commands, desired = loop.snapshot()
+        log, second_log = plant.log(), second.log()
+    assert second_log.count('standby: ') == 1, second_log
+    answered = [stamp for stamp, _, _ in commands]
+    assert None not in answered, 'a command that does not name its state'
+    repeated = {stamp for stamp in answered if answered.count(stamp) > 1}
+    assert not repeated, f'{len(repeated)} states answered twice'
+    stamps = [stamp for stamp, _ in desired]
+    assert len(stamps) == len(set(stamps)), 'desired_joint_states twice for one state'
+    assert_consecutive(states)
+    assert_no_stale_command_applied(states, commands)
+    assert_tracks(states, desired)
+    assert 'controller /computed_torque_controller lost' in log
+    assert 'controller matched: lockstep again' in log
+
+
+def test_a_second_plant_of_one_controller_waits_in_one_line(tmp_path):
+    """
+    A second `mujoco_plant` next to a running loop waits: no state, no step, one line.
+
+    Its controller answers the first plant; past its `controller_wait` it neither starts
+    lone nor steps on the answers to the other plant's states. When the first plant is
+    killed, the controller is free and the second plant starts.
+    """
+    with processes(tmp_path) as start, probe_node('authority_probe') as probe:
+        loop = _Loop(probe)
+        start(PLANNER, *PARAMS)
+        start(CONTROLLER, *PARAMS)
+        first = start(PLANT, *PARAMS)
+        wait_until(lambda: loop.count() > 300, 60, 'lockstep with the first plant')
+        second = start(PLANT, *_plant('controller_wait:=1.0'))
+        second.wait_for_log('waiting: /computed_torque_controller answers another plant', 30)
+        time.sleep(2.0)                                 # past its controller_wait
+        waited = second.log()
+        states, commands, _ = loop.snapshot()
+        first.proc.kill()
+        second.wait_for_log('starting at', 20)
+        restarted = loop.count()
+        wait_until(lambda: loop.count() > restarted + 300, 30, 'lockstep with the second plant')
+    assert 'starting at' not in waited and 'matched' not in waited, waited
+    assert waited.count('waiting: ') == 1, waited
+    assert_consecutive(states)                          # the first plant's states only
+    assert_no_stale_command_applied(states, commands)
+
+
+def _sigstop_run(tmp_path, end_time: float, *params: str, env: dict[str, str] | None = None
+                 ) -> tuple[list, list, list, str, float, float]:
+    """
+    Run the sweep, SIGSTOP the controller for STOP s at t ~ 0.5 s, SIGCONT, to `end_time`.
+
+    Return the probe's states, commands and desired states, the plant's log (with its run
+    summary) and the wall times of the stop and the continue. `env`: of the three nodes.
+    """
+    with processes(tmp_path) as start, probe_node('authority_probe') as probe:
+        loop = _Loop(probe)
+        start(PLANNER, *PARAMS, env=env)
+        controller = start(CONTROLLER, *PARAMS, env=env)
+        plant = start(PLANT, *_plant(f'end_time:={end_time}', *params), env=env)
+        wait_until(lambda: loop.last_stamp() >= 500 * DT_NS, 60, 'sim time 0.5 s')
+        os.kill(controller.proc.pid, signal.SIGSTOP)
+        stopped = time.monotonic()
+        time.sleep(STOP)
+        os.kill(controller.proc.pid, signal.SIGCONT)
+        resumed = time.monotonic()
+        plant.wait_for_log('end_time reached', 60)
+        time.sleep(0.3)
+        assert plant.stop() == 0
+        states, commands, desired = loop.snapshot()
+        log = plant.log()
+    return states, commands, desired, log, stopped, resumed
+
+
+# == 2. hung vs dead =========================================================================
+
+def test_a_stopped_controller_freezes_lockstep_and_no_stale_answer_is_applied(tmp_path):
+    """
+    SIGSTOP the controller for 3 s in lockstep: sim time freezes, then the run goes on.
+
+    The plant publishes no new state while the controller is stopped (it says so once),
+    applies after SIGCONT only the answer to the state it holds, completes the run and
+    tracks as if nothing happened; its run summary counts the hold and the loss.
+    """
+    states, commands, desired, log, stopped, resumed = _sigstop_run(tmp_path, 1.5)
+    during = _frozen_during(states, stopped + 2 * LIVELINESS_LEASE, resumed)
+    before = max(stamp for stamp, *_, wall in states if wall < stopped + 2 * LIVELINESS_LEASE)
+    assert during <= {before}, f'sim time went on while the controller was stopped: {during}'
+    assert len(_distinct(states)) == 1501, 'the run did not complete'
+    assert_consecutive(states)
+    assert_no_stale_command_applied(states, commands)
+    error = assert_tracks(states, desired)
+    assert 'lost: its liveliness lease ran out' in log
+    assert log.count('holding at t = ') == 1, log[-3000:]     # one line, sim time frozen
+    assert 'passive dynamics' not in log
+    assert 'controller matched: lockstep again' in log
+    outages = _outages(log)
+    assert outages['holds'] == 1 and outages['losses'] == 1, outages
+    assert STOP - 1.0 < outages['held'] < STOP + 2.0, outages
+    assert outages['passive'] == 0
+    print(f'SIGSTOP {STOP:g} s: frozen at t = {before / 1e9:.3f} s, tracking error '
+          f'{error:.2e} rad; {log[log.index("run outages"):].splitlines()[0]}')
+
+
+def test_controller_loss_passive_runs_the_passive_dynamics_and_never_a_stale_answer(tmp_path):
+    """
+    With `controller_loss: passive` the stopped controller's plant runs passive dynamics.
+
+    Sim time goes on (zero torque + damping) once the controller's lease ran out; after
+    SIGCONT lockstep resumes, and no answer to a state of the passive stretch is applied.
+
+    Over UDP: Fast DDS's shared-memory transport loses the stopped process for good (it never
+    receives again, about one run in four here) when a writer fills its port queue while it
+    is stopped, as the passive plant does with its states; a held plant sends nothing then.
+    """
+    # Passive at real time: the stop takes STOP s of sim time, then 1 s of lockstep.
+    states, commands, _, log, stopped, resumed = _sigstop_run(
+        tmp_path, 0.5 + STOP + 1.0, 'controller_loss:=passive',
+        env={'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
+    during = sorted(_frozen_during(states, stopped + 2 * LIVELINESS_LEASE, resumed))
+    assert len(during) > 500, f'{len(during)} passive states while stopped'
+    assert 'no controller matched: passive dynamics' in log
+    assert 'controller matched: lockstep' in log.split('passive dynamics')[-1]
+    passive = [(before, state) for before, state in zip(states, states[1:])
+               if before[0] in during and state[0] in during]
+    for before, state in passive:
+        np.testing.assert_array_equal(state[3], -DAMPING * before[2])
+    assert_consecutive(states)
+    assert_no_stale_command_applied(states, commands)
+    outages = _outages(log)
+    assert outages['passive'] >= len(during) and outages['losses'] == 1, outages
+
+
+def test_a_killed_controller_is_noticed_and_lockstep_waits_for_the_next(tmp_path):
+    """
+    Notice a kill -9 of the controller in lockstep (controller_loss: hold), frozen sim time.
+
+    The plant says within a second that the controller is lost and publishes nothing new;
+    a controller started next gets the held state and lockstep goes on from there.
+    """
+    with processes(tmp_path) as start, probe_node('authority_probe') as probe:
+        loop = _Loop(probe)
+        start(PLANNER, *PARAMS)
+        controller = start(CONTROLLER, *PARAMS)
+        plant = start(PLANT, *PARAMS)
+        wait_until(lambda: loop.count() > 500, 60, 'lockstep states')
+        killed, killed_epoch = time.monotonic(), time.time()
+        controller.proc.kill()
+        plant.wait_for_log('lost: its liveliness lease ran out', 10)
+        time.sleep(2.0)
+        held = loop.snapshot()[0]
+        start(CONTROLLER, *PARAMS)
+        plant.wait_for_log('controller matched: lockstep again', 30)
+        restarted = loop.count()
+        wait_until(lambda: loop.count() > restarted + 500, 30, 'lockstep with the next one')
+        states, commands, _ = loop.snapshot()
+        log = plant.log()
+    line = next(line for line in log.splitlines() if 'lost: its liveliness lease' in line)
+    noticed = float(re.match(r'\[\w+\] \[(\d+\.\d+)\]', line).group(1)) - killed_epoch
+    assert noticed < 1.0, f'noticed {noticed:.3f} s after the kill'
+    after = _frozen_during(held, killed + 2 * LIVELINESS_LEASE, time.monotonic())
+    assert len(after) <= 1, 'sim time went on without a controller'
+    assert_consecutive(states)
+    assert_no_stale_command_applied(states, commands)
+    print(f'killed controller noticed after {noticed:.3f} s')
