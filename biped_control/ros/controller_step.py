@@ -56,8 +56,8 @@ from sensor_msgs.msg import JointState
 from biped_control.control import ComputedTorqueController, stack_state
 from biped_control.contracts.topics import TERM_NAMES
 from biped_control.ros.messages import (
-    JOINT_STATE_ARRAYS, MessageError, answer_label, effort_command, joint_state_arrays,
-    joint_state_template, torque_terms_message)
+    ANSWER_PREFIX, ANSWER_SUFFIX, JOINT_STATE_ARRAYS, MessageError, answer_label, answer_stamp,
+    effort_command, joint_state_arrays, joint_state_template, torque_terms_message)
 from biped_control.ros.serialized import SerializedLayout, SerializedMessage
 from biped_control.trajectory import KnotTable
 
@@ -124,7 +124,9 @@ class ControllerStep:
         self._stamp_ns = 0                  # of the state of the last command
         #: `effort_commands`, `torque_terms` and `desired_joint_states`, ready to publish.
         self.effort = SerializedMessage(effort_command(np.zeros(n), 0), ('data',))
-        self._answer = self.effort.text_view(answer_label(0))
+        #: The stamp digits of the label naming the state the command answers.
+        self._answer = self.effort.text_view(answer_label(0))[
+            len(ANSWER_PREFIX):-len(ANSWER_SUFFIX)]
         self.terms = SerializedMessage(torque_terms_message(np.zeros((len(TERM_NAMES), n))),
                                        ('data',))
         self.desired = SerializedMessage(desired, ('position', 'velocity'),
@@ -209,7 +211,7 @@ class ControllerStep:
         call :meth:`complete` for the other two messages. Returns a line to log when this
         state starts a blend.
         """
-        self._answer[:] = np.frombuffer(answer_label(stamp_ns).encode(), np.uint8)
+        self._answer[:] = answer_stamp(stamp_ns)
         t = stamp_ns / 1e9
         held = self._behind and not self._applied_ours()
         line = self._start_blend(t, q, qd) if self._reengage or held else None

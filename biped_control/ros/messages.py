@@ -117,16 +117,20 @@ def joint_state_template(names: tuple[str, ...] | list[str]) -> JointState:
     return state
 
 
+def answer_stamp(stamp_ns: int) -> bytes:
+    """Return the stamp [ns] as an answer label writes it: 10 + 9 digits of sec, nanosec."""
+    return b'%010d.%09d' % divmod(stamp_ns, 1_000_000_000)
+
+
 def answer_label(stamp_ns: int) -> str:
     """
     Return the label naming the state a command answers, by its stamp [ns].
 
-    Fixed width (10 + 9 digits of sec and nanosec), so that the controller writes it in
-    place into the serialized command of every step; the same in every run of a scenario,
-    so that lockstep bags stay identical.
+    Fixed width (:func:`answer_stamp`), so that the controller writes the stamp in place
+    into the serialized command of every step; the same in every run of a scenario, so that
+    lockstep bags stay identical.
     """
-    sec, nanosec = divmod(stamp_ns, 1_000_000_000)
-    return f'{ANSWER_PREFIX}{sec:010d}.{nanosec:09d}{ANSWER_SUFFIX}'
+    return f'{ANSWER_PREFIX}{answer_stamp(stamp_ns).decode()}{ANSWER_SUFFIX}'
 
 
 def effort_command(tau: np.ndarray, answers: int | None = None) -> Float64MultiArray:

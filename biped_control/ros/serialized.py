@@ -156,17 +156,17 @@ class SerializedMessage:
             raise TypeError('this SerializedMessage was built without a stamp field')
         _STAMP.pack_into(self._buffer, self._stamp_offset, sec, nanosec)
 
-    def text_view(self, text: str) -> np.ndarray:
+    def text_view(self, text: str) -> memoryview:
         """
-        Return a writable uint8 view on the bytes of `text`, a string field's template value.
+        Return a writable view on the bytes of `text`, a string field's template value.
 
         For a fixed-width text that changes from step to step (a label naming the state a
-        command answers): write as many bytes as it has. `text` must occur exactly once in
-        the serialized template.
+        command answers): assign as many bytes as it has (a memoryview takes bytes faster
+        than a numpy view). `text` must occur exactly once in the serialized template.
         """
         encoded = text.encode()
         offset = _locate(self._buffer.tobytes(), encoded, repr(text))
-        return self._buffer[offset:offset + len(encoded)]
+        return memoryview(self._buffer[offset:offset + len(encoded)])
 
     @property
     def data(self) -> bytes:
