@@ -20,12 +20,14 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_harness import REPO, probe_node, processes, wait_until
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
+from biped_control.contracts.topics import DIAGNOSTICS
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_QOS,
     effort_command, ns_from_time)
@@ -63,7 +65,10 @@ class _Loop:
         #: (stamp answered or None, torques, wall) of every effort_commands message.
         self.commands: list[tuple[int | None, np.ndarray, float]] = []
         self.desired: list[tuple[int, np.ndarray]] = []
+        #: The plant's status (level, message, values) of every diagnostics message.
+        self.status: list[tuple[int, str, dict[str, str]]] = []
         node.create_subscription(JointState, JOINT_STATES, self._on_state, PROBE_QOS)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_status, PROBE_QOS)
         node.create_subscription(Float64MultiArray, EFFORT_COMMANDS, self._on_command,
                                  PROBE_QOS)
         node.create_subscription(JointState, DESIRED_JOINT_STATES, self._on_desired, PROBE_QOS)
@@ -82,9 +87,19 @@ class _Loop:
         with self._lock:
             self.desired.append((ns_from_time(msg.header.stamp), np.array(msg.position)))
 
+    def _on_status(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            self.status += [(ord(status.level), status.message,
+                             {value.key: value.value for value in status.values})
+                            for status in msg.status]
+
     def count(self) -> int:
         with self._lock:
             return len(self.states)
+
+    def last_status(self) -> tuple[int, str, dict[str, str]] | None:
+        with self._lock:
+            return self.status[-1] if self.status else None
 
     def last_stamp(self) -> int:
         with self._lock:
@@ -269,12 +284,13 @@ def test_a_second_plant_of_one_controller_waits_in_one_line(tmp_path):
 
 
 def _sigstop_run(tmp_path, end_time: float, *params: str, env: dict[str, str] | None = None
-                 ) -> tuple[list, list, list, str, float, float]:
+                 ) -> tuple[list, list, list, str, float, float, tuple]:
     """
     Run the sweep, SIGSTOP the controller for STOP s at t ~ 0.5 s, SIGCONT, to `end_time`.
 
     Return the probe's states, commands and desired states, the plant's log (with its run
-    summary) and the wall times of the stop and the continue. `env`: of the three nodes.
+    summary), the wall times of the stop and the continue, and the plant's last status
+    (`diagnostics`). `env`: of the three nodes.
     """
     with processes(tmp_path) as start, probe_node('authority_probe') as probe:
         loop = _Loop(probe)
@@ -288,11 +304,13 @@ def _sigstop_run(tmp_path, end_time: float, *params: str, env: dict[str, str] | 
         os.kill(controller.proc.pid, signal.SIGCONT)
         resumed = time.monotonic()
         plant.wait_for_log('end_time reached', 60)
-        time.sleep(0.3)
+        wait_until(lambda: (loop.last_status() or (0, ''))[1].startswith('end_time reached'),
+                   5, "the plant's status at the end")
         assert plant.stop() == 0
         states, commands, desired = loop.snapshot()
         log = plant.log()
-    return states, commands, desired, log, stopped, resumed
+        status = loop.last_status()
+    return states, commands, desired, log, stopped, resumed, status
 
 
 # == 2. hung vs dead =========================================================================
@@ -305,7 +323,9 @@ def test_a_stopped_controller_freezes_lockstep_and_no_stale_answer_is_applied(tm
     applies after SIGCONT only the answer to the state it holds, completes the run and
     tracks as if nothing happened; its run summary counts the hold and the loss.
     """
-    states, commands, desired, log, stopped, resumed = _sigstop_run(tmp_path, 1.5)
+    # A command_timeout longer than the lease: a slow answer of this loaded machine is no hold.
+    states, commands, desired, log, stopped, resumed, status = _sigstop_run(
+        tmp_path, 1.5, 'command_timeout:=1.0')
     during = _frozen_during(states, stopped + 2 * LIVELINESS_LEASE, resumed)
     before = max(stamp for stamp, *_, wall in states if wall < stopped + 2 * LIVELINESS_LEASE)
     assert during <= {before}, f'sim time went on while the controller was stopped: {during}'
@@ -321,6 +341,9 @@ def test_a_stopped_controller_freezes_lockstep_and_no_stale_answer_is_applied(tm
     assert outages['holds'] == 1 and outages['losses'] == 1, outages
     assert STOP - 1.0 < outages['held'] < STOP + 2.0, outages
     assert outages['passive'] == 0
+    level, _, values = status                   # what a bag of `diagnostics` holds
+    assert level == 0 and values['holds'] == '1' and values['controller_losses'] == '1'
+    assert float(values['held_wall_s']) == outages['held']
     print(f'SIGSTOP {STOP:g} s: frozen at t = {before / 1e9:.3f} s, tracking error '
           f'{error:.2e} rad; {log[log.index("run outages"):].splitlines()[0]}')
 
@@ -337,7 +360,7 @@ def test_controller_loss_passive_runs_the_passive_dynamics_and_never_a_stale_ans
     is stopped, as the passive plant does with its states; a held plant sends nothing then.
     """
     # Passive at real time: the stop takes STOP s of sim time, then 1 s of lockstep.
-    states, commands, _, log, stopped, resumed = _sigstop_run(
+    states, commands, _, log, stopped, resumed, _ = _sigstop_run(
         tmp_path, 0.5 + STOP + 1.0, 'controller_loss:=passive',
         env={'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
     during = sorted(_frozen_during(states, stopped + 2 * LIVELINESS_LEASE, resumed))
