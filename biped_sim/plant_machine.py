@@ -564,6 +564,8 @@ class PlantMachine:
 
     def _advance(self, tau: np.ndarray) -> None:
         """Step once with torque `tau` (10,) [N m], then publish: the one place that steps."""
+        if self.phase is Phase.ENDED:
+            return                          # a pacer catching up past end_time: no more
         if self._end_k is not None and self.k >= self._end_k:
             self._finish()
             return
@@ -588,9 +590,11 @@ class PlantMachine:
 
     def _safe_step(self) -> None:
         """One step of the safe behaviour: zero torque + joint damping."""
-        self.outages.passive_steps += 1     # not a version: the status says "passive"
         np.multiply(self.plant.qd, self._damping, out=self._safe)
+        steps = self.steps
         self._advance(self._safe)
+        # Not a new version: the status already says "passive".
+        self.outages.passive_steps += self.steps - steps
 
     def _reset_state(self) -> None:
         """Back to the initial pose at rest, t = 0 (nothing published)."""

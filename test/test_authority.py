@@ -191,7 +191,8 @@ def test_an_impostor_started_first_never_drives_the_plant(tmp_path):
         impostor.create_subscription(JointState, JOINT_STATES,
                                      lambda _msg: publisher.publish(zeros), LOOP_QOS)
         impostor.create_timer(0.005, lambda: publisher.publish(zeros))
-        plant = start(PLANT, *_plant(f'end_time:={end_time}'))
+        # It waits for its controller however long this loaded machine takes to start it.
+        plant = start(PLANT, *_plant(f'end_time:={end_time}', 'controller_wait:=120.0'))
         plant.wait_for_log("ignoring /effort_commands from /impostor", 30)
         time.sleep(1.0)
         assert 'starting at' not in plant.log(), 'the plant started with the impostor'

@@ -171,3 +171,14 @@ def test_the_outage_line_names_the_foreign_writers_and_every_count():
         'passive steps 0, late steps 0, stale commands 1, foreign writers 2 (/impostor (2 '
         'messages), 01.10 (1 messages))')
     assert outages.values()['foreign_writers'] == '2'
+
+
+def test_a_lone_plant_catching_up_past_end_time_ends_once():
+    rig = Rig(end_time=0.005)
+    rig.matched = False
+    rig.start()
+    rig.clock.now += 0.2                    # 200 steps due, 5 to go
+    rig.machine.pace()
+    assert rig.machine.phase is Phase.ENDED and rig.machine.k == 5
+    assert rig.log.text().count('end_time reached') == 1
+    assert rig.machine.outages.passive_steps == 5
