@@ -98,8 +98,8 @@ class Outages:
     holds (no answer for ``command_timeout``: sim time frozen) and their wall time, controller
     losses, passive steps (zero torque + damping: a lone plant, ``controller_loss:
     passive``), realtime steps without a fresh command (the posture hold), commands dropped
-    because they answer another state of this plant (stale) or another plant's state, and
-    the messages of foreign writers of `effort_commands`, by writer. :attr:`condition` is
+    because they answer another state than the one in flight (stale), and the messages of
+    foreign writers of `effort_commands`, by writer. :attr:`condition` is
     what the loop does now (a level, ``'ok'`` or ``'warn'``, and a text); :attr:`version`
     changes with every change, so that a node publishes only news.
     """
@@ -112,7 +112,6 @@ class Outages:
         self.passive_steps = 0
         self.late_steps = 0
         self.stale = 0
-        #: Writer (GID text) -> [node name or None, messages ignored].
         self.foreign: dict[str, int] = {}       # writer (GID text) -> messages ignored
         self.foreign_nodes: dict[str, str] = {}     # writer -> its node, once known
         self.condition = ('ok', 'waiting for a controller and a plan')

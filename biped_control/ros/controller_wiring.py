@@ -175,8 +175,8 @@ class LockstepControllerNode(Node):
     def _check_states(self) -> None:
         self._plant_matched()           # notices (and logs) a plant that died or left
         self._report_standby()
-        if self._last_state_time is None:
-            return
+        if self._last_state_time is None or (self._standby and self._plant_matched.peer is None):
+            return                      # standing by: no states are meant for this node
         now = time.monotonic()
         silence = now - self._last_state_time
         if silence <= self._config.state_timeout:

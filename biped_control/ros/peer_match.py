@@ -265,8 +265,9 @@ class PeerMatch:
 
         After the peer was lost (even if it came back since), the next call answers False
         once: the plant then runs its protocol for a controller that left and one that came
-        (drain, then lockstep from a fresh state), which also covers a message of the peer
-        dropped while it was taken as not alive.
+        (it holds and publishes its state again, or runs lone, drains and starts lockstep
+        from a fresh state), which also covers a message of the peer dropped while it was
+        taken as not alive.
         """
         self._refresh()
         if self._lost:
