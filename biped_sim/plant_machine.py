@@ -29,9 +29,9 @@ Phases (:class:`Phase`):
 - ``LONE``: no controller matched: passive dynamics (zero torque + joint damping
   ``timeout_damping``) paced at real time x ``real_time_factor`` (:meth:`~PlantMachine.pace`):
   a plant that never had a controller, or that lost it with ``controller_loss: passive``.
-- ``DRAINING``: a controller was matched next to a lone plant. Commands carry no stamp, so its
-  answers to lone states are dropped until none has come for one ``command_timeout``; then
-  lockstep starts.
+- ``DRAINING``: a controller was matched next to a lone plant. A command of one's own names
+  no state, so the controller's answers to lone states are dropped until none has come for
+  one ``command_timeout`` (counted as stale); then lockstep starts.
 - ``REALTIME``: the node's stepping thread calls :meth:`~PlantMachine.realtime_step` at each
   wall-clock deadline; it applies the latest valid command, or, once that is older than
   ``command_age`` in wall time or in sim time (a plant catching up after it was starved
