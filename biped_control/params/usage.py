@@ -30,8 +30,9 @@ _ROLES = {
 #: Every topic a node of the set publishes or subscribes, and its type.
 _TYPES = {**t.PIPELINE_TOPICS, **t.FLOATING_TOPICS, t.JOINT_GOAL: 'sensor_msgs/msg/JointState',
           t.JOINT_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory',
-          t.PUSH: 'geometry_msgs/msg/WrenchStamped', t.ROBOT_DESCRIPTION: 'std_msgs/msg/String'}
-_PLANT_FIXED = ((t.CLOCK, t.JOINT_STATES, t.ROBOT_DESCRIPTION),
+          t.PUSH: 'geometry_msgs/msg/WrenchStamped', t.ROBOT_DESCRIPTION: 'std_msgs/msg/String',
+          t.DIAGNOSTICS: t.DIAGNOSTICS_TYPE}
+_PLANT_FIXED = ((t.CLOCK, t.JOINT_STATES, t.ROBOT_DESCRIPTION, t.DIAGNOSTICS),
                 (t.EFFORT_COMMANDS, t.JOINT_REFERENCE))
 #: Per node and base (the shared parameter `base`): (published, subscribed) topics.
 TOPICS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
