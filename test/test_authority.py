@@ -279,20 +279,23 @@ def test_a_second_plant_of_one_controller_waits_in_one_line(tmp_path):
         second.wait_for_log('starting at', 20)
         restarted = loop.count()
         wait_until(lambda: loop.count() > restarted + 300, 30, 'lockstep with the second plant')
-    assert 'starting at' not in waited and 'matched' not in waited, waited
-    assert waited.count('waiting: ') == 1, waited
+    assert 'starting at' not in waited and 'controller matched' not in waited, waited
+    assert waited.count('waiting: ') == 1 and 'ignoring' not in waited, waited
     assert_consecutive(states)                          # the first plant's states only
     assert_no_stale_command_applied(states, commands)
 
 
-def _sigstop_run(tmp_path, end_time: float, *params: str, env: dict[str, str] | None = None
-                 ) -> tuple[list, list, list, str, float, float, tuple]:
+def _sigstop_run(tmp_path, end_time: float, loss: str, *params: str,
+                 env: dict[str, str] | None = None
+                 ) -> tuple[list, list, list, str, float, float, float, tuple]:
     """
-    Run the sweep, SIGSTOP the controller for STOP s at t ~ 0.5 s, SIGCONT, to `end_time`.
+    Run the sweep, SIGSTOP the controller at t ~ 0.5 s, SIGCONT, run to `end_time`.
 
-    Return the probe's states, commands and desired states, the plant's log (with its run
-    summary), the wall times of the stop and the continue, and the plant's last status
-    (`diagnostics`). `env`: of the three nodes.
+    The controller stays stopped for STOP s and at least 1 s after the plant logged `loss`
+    (a loaded machine notices later). Return the probe's states, commands and desired
+    states, the plant's log (with its run summary), the wall times of the stop, of the
+    plant's `loss` line and of the continue, and the plant's last status (`diagnostics`).
+    `env`: of the three nodes.
     """
     with processes(tmp_path) as start, probe_node('authority_probe') as probe:
         loop = _Loop(probe)
@@ -302,7 +305,9 @@ def _sigstop_run(tmp_path, end_time: float, *params: str, env: dict[str, str] | 
         wait_until(lambda: loop.last_stamp() >= 500 * DT_NS, 60, 'sim time 0.5 s')
         os.kill(controller.proc.pid, signal.SIGSTOP)
         stopped = time.monotonic()
-        time.sleep(STOP)
+        plant.wait_for_log(loss, 30)
+        lost = time.monotonic()
+        time.sleep(max(STOP - (lost - stopped), 1.0))
         os.kill(controller.proc.pid, signal.SIGCONT)
         resumed = time.monotonic()
         plant.wait_for_log('end_time reached', 60)
@@ -312,7 +317,7 @@ def _sigstop_run(tmp_path, end_time: float, *params: str, env: dict[str, str] | 
         states, commands, desired = loop.snapshot()
         log = plant.log()
         status = loop.last_status()
-    return states, commands, desired, log, stopped, resumed, status
+    return states, commands, desired, log, stopped, lost, resumed, status
 
 
 # == 2. hung vs dead =========================================================================
@@ -326,10 +331,10 @@ def test_a_stopped_controller_freezes_lockstep_and_no_stale_answer_is_applied(tm
     tracks as if nothing happened; its run summary counts the hold and the loss.
     """
     # A command_timeout longer than the lease: a slow answer of this loaded machine is no hold.
-    states, commands, desired, log, stopped, resumed, status = _sigstop_run(
-        tmp_path, 1.5, 'command_timeout:=1.0')
-    during = _frozen_during(states, stopped + 2 * LIVELINESS_LEASE, resumed)
-    before = max(stamp for stamp, *_, wall in states if wall < stopped + 2 * LIVELINESS_LEASE)
+    states, commands, desired, log, stopped, lost, resumed, status = _sigstop_run(
+        tmp_path, 1.5, 'lost: its liveliness lease ran out', 'command_timeout:=1.0')
+    during = _frozen_during(states, lost, resumed)
+    before = max(stamp for stamp, *_, wall in states if wall < lost)
     assert during <= {before}, f'sim time went on while the controller was stopped: {during}'
     assert len(_distinct(states)) == 1501, 'the run did not complete'
     assert_consecutive(states)
@@ -341,7 +346,7 @@ def test_a_stopped_controller_freezes_lockstep_and_no_stale_answer_is_applied(tm
     assert 'controller matched: lockstep again' in log
     outages = _outages(log)
     assert outages['holds'] == 1 and outages['losses'] == 1, outages
-    assert STOP - 1.0 < outages['held'] < STOP + 2.0, outages
+    assert resumed - stopped - 1.0 < outages['held'] < resumed - stopped + 2.0, outages
     assert outages['passive'] == 0
     level, _, values = status                   # what a bag of `diagnostics` holds
     assert level == 0 and values['holds'] == '1' and values['controller_losses'] == '1'
@@ -361,12 +366,12 @@ def test_controller_loss_passive_runs_the_passive_dynamics_and_never_a_stale_ans
     receives again, about one run in four here) when a writer fills its port queue while it
     is stopped, as the passive plant does with its states; a held plant sends nothing then.
     """
-    # Passive at real time: the stop takes STOP s of sim time, then 1 s of lockstep.
-    states, commands, _, log, stopped, resumed, _ = _sigstop_run(
-        tmp_path, 0.5 + STOP + 1.0, 'controller_loss:=passive',
-        env={'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
-    during = sorted(_frozen_during(states, stopped + 2 * LIVELINESS_LEASE, resumed))
-    assert len(during) > 500, f'{len(during)} passive states while stopped'
+    # Passive at real time: the stop takes about STOP s of sim time, then 1 s of lockstep.
+    states, commands, _, log, _, lost, resumed, _ = _sigstop_run(
+        tmp_path, 0.5 + STOP + 1.0, 'no controller matched: passive dynamics',
+        'controller_loss:=passive', env={'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'})
+    during = sorted(_frozen_during(states, lost, resumed))
+    assert len(during) > 100, f'{len(during)} passive states in the last second of the stop'
     assert 'no controller matched: passive dynamics' in log
     assert 'controller matched: lockstep' in log.split('passive dynamics')[-1]
     passive = [(before, state) for before, state in zip(states, states[1:])

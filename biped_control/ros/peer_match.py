@@ -307,7 +307,7 @@ class PeerMatch:
         if self._on_foreign is not None:
             self._on_foreign(gid, self._names.get(gid))
         first = self._first_heard.setdefault(gid, now)
-        if participant not in self.taken and gid not in self._warned and (
+        if self._unsaid(participant) and gid not in self._warned and (
                 gid in self._names or now - first > self._NAME_WAIT):
             self._warned.add(gid)
             name = self._names.get(gid, 'a node the graph does not know yet')
@@ -317,6 +317,15 @@ class PeerMatch:
                 f'ignoring {self._reader.topic_name} from {name} (writer {gid_text(gid)}): '
                 f'not the matched {self._role} ({peer}{wanted})')
         return False
+
+    def _unsaid(self, participant: bytes) -> bool:
+        """
+        Tell whether a writer of `participant` is foreign and to be named as such.
+
+        Not when it is taken (a standby, a controller busy with another plant: that is
+        reported as such) nor while its claim is still on its way (it may be either).
+        """
+        return participant not in self.taken and self._claim_of(participant) != 'unknown'
 
     def _may_become_peer(self, participant: bytes) -> bool:
         """Tell whether `participant` reads our topic, has the name wanted and is not taken."""
