@@ -134,11 +134,12 @@ def processes(tmp_path: Path) -> Iterator[Callable[..., NodeProcess]]:
 
 
 @contextlib.contextmanager
-def probe_node(name: str = 'test_probe') -> Iterator[Node]:
+def probe_node(name: str = 'test_probe', parameter_overrides: list | None = None
+               ) -> Iterator[Node]:
     """Run an rclpy node of the test process on its own context, spun in a background thread."""
     context = Context()
     rclpy.init(context=context)
-    node = rclpy.create_node(name, context=context)
+    node = rclpy.create_node(name, context=context, parameter_overrides=parameter_overrides)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     thread = threading.Thread(target=executor.spin, daemon=True)

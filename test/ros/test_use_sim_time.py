@@ -11,14 +11,9 @@ base is the plant's stamps either way).
 from __future__ import annotations
 
 import contextlib
-import threading
 import time
-from typing import Iterator
 
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
@@ -35,24 +30,10 @@ START_TIMEOUT = 90.0            # s (wall)
 RUN = 15.0                      # s of sim time (realtime: wall) for three ros2 param get
 
 
-@contextlib.contextmanager
-def spun_node(use_sim_time: bool) -> Iterator[Node]:
+def spun_node(use_sim_time: bool) -> contextlib.AbstractContextManager[Node]:
     """Give a node of the test process on its own context, spun in a thread."""
-    context = Context()
-    rclpy.init(context=context)
-    node = Node('sim_time_subject', context=context, parameter_overrides=[
+    return probe_node('sim_time_subject', parameter_overrides=[
         Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
-    thread.start()
-    try:
-        yield node
-    finally:
-        executor.shutdown()
-        thread.join(5.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def test_a_node_asked_for_sim_time_keeps_it_and_its_clock_follows_clock():
