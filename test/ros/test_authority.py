@@ -39,10 +39,10 @@ DAMPING = CONFIG.plant.timeout_damping      # N m s / rad
 PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
 PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',
                               'biped_control.ros.controller_node', 'biped_sim.plant_node')
-#: The probe's readers: deep and transient-local, as a recorder reads (every sample).
+#: The probe's readers: deep and volatile, as the streams are (the plant starts once they match).
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                       durability=DurabilityPolicy.VOLATILE)
 #: The pipeline's usual tracking error on the paper's sweep [rad] (test_pipeline.py).
 TRACKING = 1e-3
 #: How long a controller is stopped (a debugger's breakpoint) [s, wall].
