@@ -43,7 +43,7 @@ BOUND = np.radians(CONFIG.plant.hard_stop_margin_deg + 1.0)
 SWEEP = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                       durability=DurabilityPolicy.VOLATILE)
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -116,7 +116,8 @@ def test_a_matched_controller_s_step_that_diverges_ends_the_plant(tmp_path):
             commands.publish(effort_command(np.zeros(N_JOINTS)))
 
         _peer(probe, answer)
-        node = start(PLANT, *ros_args(controller_wait=20.0, **ABSURD))
+        node = start(PLANT, *ros_args(controller_wait=20.0, controller_name='divergence_peer',
+                                      **ABSURD))
         assert node.proc.wait(40) == 1, node.log()
     assert 'controller matched after' in node.log(), node.log()
     assert states == [0], states                   # the state of t = 0, then the end
@@ -145,7 +146,8 @@ def test_a_peer_answering_1e6_past_step_50_is_held_by_the_stops(tmp_path):
                 commands.publish(effort_command(huge))
 
         _peer(probe, answer)
-        node = start(PLANT, *ros_args(controller_wait=20.0, command_timeout=1.0))
+        node = start(PLANT, *ros_args(controller_wait=20.0, command_timeout=1.0,
+                                      controller_name='saturating_peer'))
         wait_until(lambda: len(rows) > steps, 90, f'{steps} answered states')
         log = node.log()
         assert node.proc.poll() is None, log       # still running
