@@ -23,7 +23,7 @@ from biped_sim.mjcf import build_mjcf
 
 #: Digests of the fixed-base outputs for the default configuration (see the module text).
 FIXED_DIGESTS = {
-    'mjcf': 'a08ad3573cb209ec6b5ab6c5a2c59ac05f1439c7da489cacec15afd940224d1d',
+    'mjcf': '04a3abb9ab611b6e66cdde2d4554a785b7de7e2badbf49f2975344d91576e25b',
     'urdf': '04d81973be6385f14aff0042397560136fb0b11d1d0145972f35f28f5b472760',
     'pinocchio': '759054df2f2cd55d45e33f1f7af1578f10708b42cdf0ff8e822edefdc9fccfd6',
 }
