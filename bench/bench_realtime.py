@@ -69,7 +69,7 @@ class Probe:
         self._node = rclpy.create_node('bench_realtime_probe', context=self._context)
         qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=_PROBE_DEPTH,
                          reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+                         durability=DurabilityPolicy.VOLATILE)
         types = {'joint_states': JointState, 'effort_commands': Float64MultiArray,
                  'desired_joint_states': JointState}
         self.types = types

@@ -373,10 +373,13 @@ def test_a_joint_trajectory_message_preempts_the_goal_executing(robot):
 
 def test_the_floating_planner_refuses_every_goal_with_the_reason(tmp_path):
     with processes(tmp_path) as start, probe_node('floating_client') as node:
-        planner = start('biped_control.ros.planner_node', '--ros-args', '-p', 'base:=floating')
+        # In a namespace of its own: no fixed-base planner of another test can answer.
+        planner = start('biped_control.ros.planner_node', '--ros-args', '-p', 'base:=floating',
+                        '-r', '__ns:=/floating_action')
         planner.wait_for_log('published the motion stand', timeout=60.0)
-        client = ActionClient(node, FollowJointTrajectory, ACTION)
-        wait_until(client.server_is_ready, WAIT, f'the action server {ACTION}')
+        action = f'/floating_action{ACTION}'
+        client = ActionClient(node, FollowJointTrajectory, action)
+        wait_until(client.server_is_ready, WAIT, f'the action server {action}')
         future = client.send_goal_async(knee(1.0, 1.0))
         wait_until(future.done, WAIT, 'the goal response')
         response = future.result().get_result_async()
