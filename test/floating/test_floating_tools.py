@@ -235,6 +235,8 @@ def test_help_lists_the_topics_the_running_nodes_use(base, tmp_path):
                 pytest.fail(f'on the {base} base, --help lists {said}, the graph shows '
                             f'{shown}; launch output:\n{launch.log()[-4000:]}')
             time.sleep(0.2)
+        # The topics can all be in the graph while a node is still starting: stop a running set.
+        launch.wait_for_log('controller matched', GRAPH_TIMEOUT)
         assert launch.stop(signal.SIGINT, grace=10.0) == 0, launch.log()[-4000:]
 
 
