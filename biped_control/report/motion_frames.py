@@ -12,7 +12,8 @@ sweep, lower to upper joint limits), ``move`` (any other motion between two knot
 :func:`body_poses` places the ten link bodies in the torso frame from the same
 :func:`biped_control.structure.biped_structure` as the MJCF and the Pinocchio model, so the
 browser shows the links where MuJoCo has them; :func:`workspace_view` is the fixed camera both
-use. Pure numpy: no rclpy, no MuJoCo.
+use, from above the hips, and :func:`floor_height` the floor both draw under the legs. Pure
+numpy: no rclpy, no MuJoCo.
 """
 
 from __future__ import annotations
@@ -32,7 +33,9 @@ DEFAULT_FPS = 30.0
 SWEEP, MOVE, HOLD = 'sweep', 'move', 'hold'
 _FOVY = 35.0                     # deg, vertical field of view of the camera
 _AZIMUTH = 130.0                 # deg: from the front right, both legs in view
-_ELEVATION = 12.0                # deg: slightly from below, the legs hang under the torso
+#: deg, MuJoCo's sign (negative: looking down): from above the hips, the floor in view under
+#: the legs; from below, the legs read as an arm hanging from a ceiling.
+_ELEVATION = -22.0
 _FRAME_MARGIN = 0.85             # camera distance / the distance whose view holds the sphere
 #                                  around the workspace box (its corners are empty)
 _WORKSPACE_SAMPLES = 20_000      # joint samples per leg for the framed box
@@ -90,6 +93,19 @@ def workspace_view(description: RobotDescription, seed: int = 0) -> CameraView:
         space = sample_workspace(description, leg, _WORKSPACE_SAMPLES, rng=seed)
         points += [space.points, space.hip[None, :]]
     return _framing(np.vstack(points))
+
+
+def floor_height(description: RobotDescription, toe_radius: float) -> float:
+    """
+    Return the height z [m, torso frame] of the floor drawn under the fixed robot.
+
+    It touches the toe spheres (`toe_radius` [m]) of the legs hanging straight down (q = 0),
+    the lowest point a toe can reach (hip to toe is at most the sum of the lengths below the
+    hip), so no pose of any run goes through it and every run is drawn on one floor.
+    """
+    toes = [LegKinematics(description, leg).toe_position(np.zeros(N_LEG_JOINTS), 'torso')
+            for leg in LEGS]
+    return float(min(toe[2] for toe in toes)) - toe_radius
 
 
 def pose_view(description: RobotDescription, q: np.ndarray) -> CameraView:
@@ -175,6 +191,35 @@ def sample_motion(stamps: np.ndarray, positions: np.ndarray, plan_rows: np.ndarr
     index = states_shown(stamps, times)
     return MotionFrames(fps=float(fps), t=times, state_index=index, q=positions[index],
                         phase=plan_phases(plan_rows, description, times))
+
+
+@dataclass(frozen=True)
+class MotionPlots:
+    """
+    What the browser player plots beside the replay, one row per frame of its MotionFrames.
+
+    Each row is the newest sample stamped at or before the frame's time, as the frame's state
+    is: the desired joint positions (F, n) [rad] and the controller's torque terms (F, T, n)
+    [N m], T = len(term_names).
+    """
+
+    q_desired: np.ndarray
+    terms: np.ndarray
+    term_names: tuple[str, ...]
+
+
+def sample_plots(frames: MotionFrames, desired_t: np.ndarray, desired_q: np.ndarray,
+                 terms_t: np.ndarray, terms: np.ndarray,
+                 term_names: tuple[str, ...]) -> MotionPlots:
+    """
+    Sample the desired positions and the torque terms at the frames' times.
+
+    `desired_t` (N,) [s] are the stamps of `desired_q` (N, n) [rad]; `terms_t` (M,) [s] the
+    sim times of `terms` (M, T, n) [N m], whose rows are named by `term_names`.
+    """
+    desired = np.asarray(desired_q, dtype=float)[states_shown(desired_t, frames.t)]
+    sampled = np.asarray(terms, dtype=float)[states_shown(terms_t, frames.t)]
+    return MotionPlots(q_desired=desired, terms=sampled, term_names=tuple(term_names))
 
 
 def body_names(description: RobotDescription) -> tuple[str, ...]:
