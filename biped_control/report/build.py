@@ -60,7 +60,8 @@ from biped_control.report.figures import (
 from biped_control.report.files import write_atomic, write_text_atomic
 from biped_control.report.frames_figure import FRAMES_FIGURE, FRAMES_SIZE_PX, save_frames_figure
 from biped_control.report.joint_ranges import joint_ranges
-from biped_control.report.motion_frames import DEFAULT_FPS, MotionFrames, sample_motion
+from biped_control.report.motion_frames import (
+    DEFAULT_FPS, MotionFrames, MotionPlots, sample_motion, sample_plots)
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
 from biped_control.report.parameters import load_parameters, parameters_summary
 from biped_control.report.run_info import read_run_info
@@ -158,6 +159,17 @@ def motion_frames(run: RecordedRun, config: BipedConfig, fps: float = DEFAULT_FP
                          config.robot, fps)
 
 
+def motion_plots(run: RecordedRun, frames: MotionFrames,
+                 config: BipedConfig) -> MotionPlots:
+    """Return what motion.html plots at the frames: desired positions, torque terms."""
+    names = list(run.desired.names)
+    order = [names.index(name) for name in config.robot.joint_names]
+    t_terms, terms, _ = terms_time_base(run)
+    term_order = [list(run.state.names).index(name) for name in config.robot.joint_names]
+    return sample_plots(frames, run.desired.t, run.desired.position[:, order], t_terms,
+                        terms[:, :, term_order], TERM_NAMES)
+
+
 def _motion_section(out: Path, inputs: ReportInputs, animation: bool,
                     video: VideoWriter | None,
                     fps: float, log: Callable[[str], None]) -> dict[str, Any]:
@@ -171,7 +183,9 @@ def _motion_section(out: Path, inputs: ReportInputs, animation: bool,
     if animation:
         log(f'writing {HTML_FILE} ({len(frames)} frames at {frames.fps:g} fps)')
         try:
-            section['animation'] = write_motion_html(out / HTML_FILE, inputs.config.robot, frames)
+            section['animation'] = write_motion_html(
+                out / HTML_FILE, inputs.config.robot, frames,
+                plots=motion_plots(inputs.run, frames, inputs.config))
         except ViewerUnavailable as err:
             log(str(err))
             section['animation'] = {'unavailable': str(err)}

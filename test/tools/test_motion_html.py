@@ -118,7 +118,10 @@ def _chromium() -> str:
 
 def _browse(url: str, profile: Path, budget_ms: int, *, screenshot: Path | None = None) -> str:
     """Run headless Chromium on `url` for `budget_ms` of virtual time; return the DOM."""
+    # All compositor stages run before each frame is drawn: virtual time then advances as
+    # the page's timers ask, also on a loaded machine (without, it ran ahead or stalled).
     args = [_chromium(), '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
+            '--run-all-compositor-stages-before-draw',
             '--no-first-run', '--disable-background-networking',
             '--disable-component-update', '--disable-sync', f'--user-data-dir={profile}',
             '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
