@@ -50,6 +50,10 @@ FIGURE_SIZES = {**dict.fromkeys((*RUN_FIGURES, STUDY_FIGURE, GAIN_RULE_FIGURE), 
 
 #: Errors below this [mrad] are drawn at it on the study figure's log axis (numerical zero).
 _LOG_FLOOR_MRAD = 1e-4
+#: A left − right difference below this times the largest |value| is rounding (a note).
+_ROUNDING = 1e-9
+#: The SI unit of a panel's unit, in which a note gives the rounding difference.
+_SI_UNITS = {'µrad': 'rad', 'mrad': 'rad', 'rad': 'rad', 'mN·m': 'N·m', 'N·m': 'N·m'}
 #: Line colours of the joints of one leg (the other leg repeats them).
 _LEG_COLOURS = ('C0', 'C1', 'C2', 'C3', 'C4')
 
@@ -130,6 +134,35 @@ def _lines(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str],
                     label='desired' if j == index[-1] else None)
 
 
+def mirror_difference(values: np.ndarray, pairs: Sequence[tuple[int, int]]) -> float:
+    """Return max |left − right| over the joints of `pairs` of `values` (N, n), NaN left out."""
+    return float(np.nanmax(np.abs(values[:, [lf for _, lf in pairs]]
+                                  - values[:, [r for r, _ in pairs]]), initial=0.0))
+
+
+def is_rounding(values: np.ndarray, difference: float) -> bool:
+    """
+    Whether a left − right `difference` of `values` (N, n) is rounding, not a difference.
+
+    It is when it stays below _ROUNDING times the largest |value|: the legs then compute the
+    same numbers in another order, and a panel of it would draw noise at full height.
+    """
+    scale = float(np.nanmax(np.abs(values), initial=0.0))
+    return difference <= _ROUNDING * scale
+
+
+def difference_note(difference: float, unit: str) -> str:
+    """Return the one line that stands for a rounding-noise difference panel."""
+    text = (f"the left leg's curves are the right's (mirror image): max |left − right| = "
+            f'{difference:.2g}')
+    return f'{text} {unit}' + (' (rounding)' if difference else '')
+
+
+def _note(fig: Figure, text: str) -> None:
+    """Write a one-line note under the figure's panels (kept in its layout)."""
+    fig.supxlabel(text, fontsize=12, color='0.25')
+
+
 def _difference(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str],
                 pairs: Sequence[tuple[int, int]], scale: float, unit: str) -> None:
     """Panel of left − right per joint, times `scale`, in `unit`."""
@@ -137,11 +170,28 @@ def _difference(ax: Any, t: np.ndarray, values: np.ndarray, names: Sequence[str]
         ax.plot(t, scale * (values[:, left] - values[:, r]), color=colour, linewidth=1.6,
                 label=names[left].replace('left_', 'left − right '))
     _style(ax, 'left − right (mirror image)', f'difference [{unit}]')
-    worst = float(np.nanmax(np.abs(values[:, [lf for _, lf in pairs]]
-                                   - values[:, [r for r, _ in pairs]]), initial=0.0))
+    worst = mirror_difference(values, pairs)
     ax.text(0.02, 0.95, f'max |left − right| = {scale * worst:.3g} {unit}',
             transform=ax.transAxes, fontsize=11, va='top',
             bbox={'facecolor': 'white', 'edgecolor': '0.7', 'alpha': 0.9})
+
+
+def _mirror_panel(values: np.ndarray, pairs: Sequence[tuple[int, int]] | None, scale: float,
+                  unit: str) -> tuple[bool, str | None]:
+    """
+    Whether a left − right panel is drawn and, if not, the note that stands for it.
+
+    No pairs: neither. A rounding difference (:func:`is_rounding`): the note, in the SI
+    unit of `unit` (the panel's, after `scale`); a real difference: the panel.
+    """
+    if pairs is None:
+        return False, None
+    worst = mirror_difference(values, pairs)
+    if is_rounding(values, worst):
+        si = _SI_UNITS.get(unit)
+        return False, (difference_note(worst, si) if si else
+                       difference_note(scale * worst, unit))
+    return True, None
 
 
 def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str], title: str,
@@ -151,31 +201,37 @@ def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str],
     """
     One line per joint of `values` (N, n) × `scale` in `unit` against `t` (N,) [s].
 
-    Two legs of the same joints: the right leg, then left − right (× diff[0] in diff[1]);
+    Two legs of the same joints: the right leg, then left − right (× diff[0] in diff[1]),
+    or a one-line note of its largest value where it is rounding (:func:`is_rounding`);
     otherwise one panel per half of the joints. `reference` (N, n) dashed over the lines,
     `limit` [N m] dotted at ±limit, the plan's `knots` [s] as faint vertical lines.
     """
     fig = _new_figure()
     fig.suptitle(title, fontsize=15)
-    values = _finite(values) * scale
+    raw = _finite(values)
+    values = raw * scale
     reference = None if reference is None else reference * scale
     pairs = mirror_pairs(names)
+    d_scale, d_unit = diff or (1.0, unit)
+    panel, note = _mirror_panel(raw, pairs, d_scale, d_unit)
     groups = ([('right leg', [r for r, _ in pairs])] if pairs is not None
               else _leg_groups(names))
-    axes = fig.subplots(1, 2, sharex=True, squeeze=False)[0]
-    for ax, (panel, index) in zip(axes, groups):
+    axes = fig.subplots(1, 2 if panel or pairs is None else 1, sharex=True,
+                        squeeze=False)[0]
+    for ax, (title_k, index) in zip(axes, groups):
         _lines(ax, t, values, names, index, reference=reference)
         if limit is not None:
             for sign in (1.0, -1.0):
                 ax.axhline(sign * limit * scale, color='0.35', linewidth=1.0, linestyle=':',
                            label='torque limit ±%g N·m' % limit if sign > 0 else None)
         _knot_lines(ax, t, knots)
-        _style(ax, panel, unit)
+        _style(ax, title_k, unit)
         ax.legend(fontsize=10, loc='best', framealpha=0.85)
-    if pairs is not None:
-        d_scale, d_unit = diff or (1.0, unit)
-        _difference(axes[1], t, values / scale, names, pairs, d_scale, d_unit)
+    if panel:
+        _difference(axes[1], t, raw, names, pairs, d_scale, d_unit)
         axes[1].legend(fontsize=9, loc='lower right', framealpha=0.85)
+    if note:
+        _note(fig, note)
     return fig
 
 
@@ -188,8 +244,9 @@ def _total_torque_figure(t: np.ndarray, total: np.ndarray, gravity: np.ndarray,
                  'its dynamic part τ − G', fontsize=15)
     total, dynamic = _finite(total), 1e3 * _finite(total - gravity)
     pairs = mirror_pairs(names)
+    panel, note = _mirror_panel(total, pairs, 1e3, 'mN·m')
     index = [r for r, _ in pairs] if pairs is not None else list(range(len(names)))
-    axes = fig.subplots(1, 3 if pairs is not None else 2, sharex=True, squeeze=False)[0]
+    axes = fig.subplots(1, 3 if panel else 2, sharex=True, squeeze=False)[0]
     _lines(axes[0], t, total, names, index)
     if limit is not None:
         for sign in (1.0, -1.0):
@@ -201,9 +258,11 @@ def _total_torque_figure(t: np.ndarray, total: np.ndarray, gravity: np.ndarray,
     for ax in axes[:2]:
         _knot_lines(ax, t, knots)
         ax.legend(fontsize=9, loc='best', framealpha=0.85)
-    if pairs is not None:
+    if panel:
         _difference(axes[2], t, total, names, pairs, 1e3, 'mN·m')
         axes[2].legend(fontsize=9, loc='lower right', framealpha=0.85)
+    if note:
+        _note(fig, note)
     return fig
 
 
@@ -214,15 +273,16 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
 
     At micro-radian errors the measured line hides the desired one; the twin axis [µrad]
     shows what separates them. With two mirror legs the panels are the right leg's and the
-    last is left − right of the measured positions.
+    last is left − right of the measured positions, or a note where that is rounding.
     """
     fig = _new_figure()
     fig.suptitle('Fig. 12 — actual joint trajectory: desired (dashed) and measured (solid) '
                  '[deg]; tracking error q_desired − q on the right axis [µrad]', fontsize=14)
     q, q_ref = _finite(q), _finite(q_ref)
     pairs = mirror_pairs(names)
+    panel, note = _mirror_panel(q, pairs, 1e6, 'µrad')
     index = [r for r, _ in pairs] if pairs is not None else list(range(len(names)))
-    panels = len(index) + (pairs is not None)
+    panels = len(index) + panel
     cols = min(3, panels)
     axes = fig.subplots(math.ceil(panels / cols), cols, sharex=True, squeeze=False).ravel()
     for k, j in enumerate(index):
@@ -243,15 +303,20 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
         if k == 0:
             handles = ax.get_legend_handles_labels()[0] + twin.get_legend_handles_labels()[0]
             ax.legend(handles=handles, fontsize=9, loc='upper left', framealpha=0.85)
-    if pairs is not None:
+    if panel:
         ax = axes[len(index)]
         _difference(ax, t, q, names, pairs, 1e6, 'µrad')
         ax.set_title('left − right, measured', fontsize=12)
         ax.legend(fontsize=8, loc='lower right', framealpha=0.85)
-    for ax in axes[panels:]:
-        ax.set_visible(False)
+    for k in range(panels, len(axes)):
+        axes[k].set_visible(False)
+        # The panel above an empty place is the last of its column: its time axis shows.
+        axes[k - cols].tick_params(labelbottom=True)
+        axes[k - cols].set_xlabel('time [s]', fontsize=11)
     for ax in axes[-cols:]:
         ax.set_xlabel('time [s]', fontsize=11)
+    if note:
+        _note(fig, note)
     return fig
 
 
@@ -263,7 +328,8 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
     `t_terms` (M,) [s] and `terms` (M, 4, n) [N m] are the torque terms on the sim time axis
     (:func:`biped_control.report.build.terms_time_base`); `torque_limit` [N m] is drawn on fig. 11
     when the total torque comes within half of it. Each figure shows the right leg and the
-    left − right difference (:func:`mirror_pairs`).
+    left − right difference (:func:`mirror_pairs`), or a note of its largest value where it
+    is rounding.
     """
     names = list(run.state.names)
     t, q, q_ref = run.tracking()

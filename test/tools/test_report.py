@@ -234,7 +234,7 @@ def test_small_torque_terms_are_drawn_in_millinewton_metres(drawn, from_bag, nam
 
 
 def test_fig11_shows_the_dynamic_part_on_its_own_axis(drawn, from_bag):
-    total_ax, dynamic_ax, diff_ax = drawn[FIG11].axes
+    total_ax, dynamic_ax = drawn[FIG11].axes
     right = _right(from_bag)
     terms = from_bag['terms']
     total = terms[:, TERM_NAMES.index('total')]
@@ -244,7 +244,9 @@ def test_fig11_shows_the_dynamic_part_on_its_own_axis(drawn, from_bag):
     _assert_drawn(_panel_lines(dynamic_ax, 5), 1e3 * (total - gravity)[:, right], 1e-12)
     # The dynamic part is what figs. 9 and 11 hide: small against gravity, yet not zero.
     assert 1e-6 < np.max(np.abs(total - gravity)) < 0.01 * np.max(np.abs(gravity))
-    assert 'left − right' in diff_ax.get_title()
+    # The legs' difference is rounding: one line under the panels instead of a third panel.
+    note = drawn[FIG11].get_supxlabel()
+    assert 'max |left − right|' in note and note.endswith('N·m (rounding)')
 
 
 def test_fig12_has_a_panel_per_joint_with_the_error_on_a_twin_axis(drawn, from_bag):
