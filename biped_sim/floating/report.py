@@ -52,6 +52,7 @@ LOADED = 0.01
 _FIGURE_SIZE_PX = (1400, 800)
 _DPI = 100
 _GRAVITY = 9.81                 # m/s^2, as the MJCF's
+_STILL_M = 1e-6                 # m: a CoM axis whose offsets stay within this is not drawn
 
 
 def robot_mass(description: RobotDescription) -> float:
@@ -167,64 +168,111 @@ def sole_outlines(motion: Motion, description: RobotDescription) -> list[np.ndar
 def save_zmp_figure(path: Path, result: FloatingResult, outlines: list[np.ndarray],
                     push: Push | None = None) -> Path:
     """
-    Draw the measured ZMP (coloured by time) and the planned one over the soles.
+    Draw the measured ZMP over the soles (coloured by time) and both ZMPs against time.
 
-    Left: the whole support polygon (the hull of both soles); right: the same zoomed on the
-    ZMP's path, which stays within millimetres of the middle in the motions here. The
-    planned ZMP is drawn where the result has one (a run read from a bag has none).
+    Left: the whole support polygon (the hull of both soles) seen from above, the measured
+    ZMP's path on it. Right: its x and y [mm] against time, measured and planned (where the
+    result has a plan: a run read from a bag has none), the push shaded: the paths go there
+    and back along one line, which a plane drawing would draw over itself.
     """
-    fig = _new_figure()
-    whole, zoom = fig.subplots(1, 2)
-    hull = support_polygon(np.vstack(outlines))
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     measured = result.zmp[:, :2] * 1e3
     planned = bool(np.isfinite(result.planned_zmp).any())
-    points = None
-    for axes in (whole, zoom):
-        axes.fill(*np.vstack([hull, hull[:1]]).T * 1e3, color='0.92', label='support polygon')
-        for corners in outlines:
-            axes.plot(*np.vstack([corners, corners[:1]]).T * 1e3, color='0.4', lw=1)
-        if planned:
-            axes.plot(*result.planned_zmp[:, :2].T * 1e3, color='k', lw=1.5,
-                      label='planned ZMP')
-        points = axes.scatter(*measured.T, c=result.t, s=4, cmap='viridis',
-                              label='measured ZMP')
-        if push is not None:
-            during = (result.t >= push.start) & (result.t < push.start + push.duration)
-            axes.plot(*measured[during].T, 'o', mfc='none', color='C3', ms=5,
-                      label='during the push')
-        axes.set(xlabel='x [mm]', ylabel='y [mm]')
+    series = np.stack([result.zmp[:, :2], np.where(planned, result.planned_zmp[:, :2], 0.0)],
+                      axis=1)
+    padded = np.concatenate([series, np.zeros(series.shape[:2] + (1,))], axis=2)
+    still = [k for k in still_axes(padded) if k < 2]          # on the floor: x and y only
+    moving = [k for k in range(2) if k not in still]
+    fig = _new_figure()
+    names = ['xyz'[k] for k in moving] or ['x']
+    panels = fig.subplot_mosaic([['whole', name] for name in names], width_ratios=(1.0, 1.3))
+    whole = panels['whole']
+    hull = support_polygon(np.vstack(outlines))
+    whole.fill(*np.vstack([hull, hull[:1]]).T * 1e3, color='0.92')
+    for corners in outlines:
+        whole.plot(*np.vstack([corners, corners[:1]]).T * 1e3, color='0.4', lw=1)
+    points = whole.scatter(*measured.T, c=result.t, s=6, cmap='viridis')
+    handles = [Patch(facecolor='0.92', edgecolor='0.4', label='support polygon'),
+               Line2D([], [], marker='o', linestyle='none', markersize=6,
+                      color=points.cmap(0.5), label='measured ZMP (colour: time)')]
+    if push is not None:
+        during = (result.t >= push.start) & (result.t < push.start + push.duration)
+        whole.plot(*measured[during].T, 'o', mfc='none', color='C3', ms=6)
+        handles.append(Line2D([], [], marker='o', mfc='none', color='C3', linestyle='none',
+                              markersize=6, label='during the push'))
+    whole.set(xlabel='x [mm]', ylabel='y [mm]')
     whole.set_aspect('equal', adjustable='datalim')
     for leg, corners in zip(LEGS, outlines):
         whole.annotate(f'{leg} sole', corners.mean(axis=0) * 1e3, ha='center', color='0.4')
-    path_xy = np.vstack([measured, result.planned_zmp[:, :2] * 1e3])
-    path_xy = path_xy[np.isfinite(path_xy).all(axis=1)]    # NaN: no contact force, no QP
-    low, high = (path_xy.min(axis=0), path_xy.max(axis=0)) if len(path_xy) else (
-        np.zeros(2), np.zeros(2))
-    pad = max(0.5, 0.15 * float((high - low).max()))       # mm
-    zoom.set(xlim=(low[0] - pad, high[0] + pad), ylim=(low[1] - pad, high[1] + pad),
-             title='zoomed on the path (x and y not to one scale)')
-    whole.set_title(f'{result.motion}: ZMP over the support polygon')
-    whole.legend(loc='upper right')
-    fig.colorbar(points, ax=zoom, label='t [s]')
+    whole.set_title(f'{result.motion}: measured ZMP over the support polygon')
+    whole.legend(handles=handles, loc='upper center', bbox_to_anchor=(0.5, -0.08), ncols=2)
+    fig.colorbar(points, ax=whole, label='t [s]', location='right', shrink=0.7)
+    title = 'the ZMP against time'
+    for k in still:
+        title += (f'\n{"xy"[k]}: within {np.nanmax(np.abs(series[..., k])) * 1e3:.1g} mm of '
+                  '0 (not drawn)')
+    for k in moving:
+        axes = panels['xy'[k]]
+        if planned:
+            axes.plot(result.t, result.planned_zmp[:, k] * 1e3, color='k', lw=1.2,
+                      ls=(0, (4, 3)), label='planned', zorder=3)
+        axes.plot(result.t, measured[:, k], color='C0', lw=1.6, label='measured')
+        _shade_push(axes, push)
+        axes.set(ylabel=f'ZMP {"xy"[k]} [mm]')
+        axes.grid(True, color='0.9')
+    first, last = panels[names[0]], panels[names[-1]]
+    first.set_title(title)
+    if moving:
+        first.legend(loc='upper right')
+    last.set_xlabel('t [s]')
+    for name in names[:-1]:
+        panels[name].sharex(last)
     return _save(fig, path)
 
 
+def still_axes(offsets: np.ndarray) -> list[int]:
+    """
+    Return the axes (0 x, 1 y, 2 z) along which the offsets (N, 2, 3) [m] are rounding.
+
+    `offsets` holds a planned and a measured point less where they start (the CoM) or 0
+    (the ZMP); along an axis where both stay within _STILL_M nothing moves (the sway's x),
+    and a panel of it would draw noise at full height. NaN (no contact force) is left out.
+    """
+    return [k for k in range(3) if not np.nanmax(np.abs(offsets[..., k]), initial=0.0)
+            > _STILL_M]
+
+
 def save_com_figure(path: Path, result: FloatingResult, push: Push | None = None) -> Path:
-    """Draw the CoM planned and measured per axis (from the planned start) and the error."""
-    fig = _new_figure()
-    grid = fig.subplots(4, 1, sharex=True)
+    """
+    Draw the CoM planned and measured per axis (from the planned start) and the error.
+
+    An axis along which neither moves (:func:`still_axes`) gets no panel; the title says
+    how far it stayed.
+    """
     origin = result.com_ref[0]
-    for k, (axes, name) in enumerate(zip(grid, 'xyz')):
-        axes.plot(result.t, (result.com_ref[:, k] - origin[k]) * 1e3, 'k', label='planned')
-        axes.plot(result.t, (result.com[:, k] - origin[k]) * 1e3, 'C0', label='measured')
-        axes.set_ylabel(f'{name} [mm]')
+    offsets = np.stack([result.com_ref - origin, result.com - origin], axis=1)
+    still = still_axes(offsets)
+    moving = [k for k in range(3) if k not in still]
+    fig = _new_figure()
+    grid = fig.subplots(len(moving) + 1, 1, sharex=True, squeeze=False)[:, 0]
+    for axes, k in zip(grid, moving):
+        axes.plot(result.t, offsets[:, 0, k] * 1e3, 'k', label='planned')
+        axes.plot(result.t, offsets[:, 1, k] * 1e3, 'C0', label='measured')
+        axes.set_ylabel(f'{"xyz"[k]} [mm]')
         _shade_push(axes, push)
-    grid[0].legend(loc='upper right')
-    start = ', '.join(f'{c:.1f}' for c in origin * 1e3)
-    grid[0].set_title(f'{result.motion}: centre of mass, from the planned start ({start}) mm')
-    grid[3].plot(result.t, result.com_error * 1e3, 'C3')
-    grid[3].set(ylabel='|error| [mm]', xlabel='t [s]')
-    _shade_push(grid[3], push)
+    if moving:
+        grid[0].legend(loc='upper right')
+    start = ', '.join(f'{np.round(c, 1) + 0.0:.1f}' for c in origin * 1e3)
+    title = f'{result.motion}: centre of mass, from the planned start ({start}) mm'
+    for k in still:
+        title += (f'\n{"xyz"[k]}: planned and measured within '
+                  f'{np.nanmax(np.abs(offsets[..., k])) * 1e3:.1g} mm of the start (not drawn)')
+    grid[0].set_title(title)
+    grid[-1].plot(result.t, result.com_error * 1e3, 'C3')
+    grid[-1].set(ylabel='|error| [mm]', xlabel='t [s]')
+    _shade_push(grid[-1], push)
     return _save(fig, path)
 
 
