@@ -425,24 +425,30 @@ def write_floating_video(path: Path, result: FloatingResult, config: BipedConfig
     Replay `result` into an MP4 at `fps`; return the number of frames.
 
     Each frame shows the newest state at or before its time, from a camera that starts
-    on the robot and follows the base horizontally (:func:`biped_sim.render.floating_view`).
+    on the robot and follows the base horizontally (:func:`biped_sim.render.floating_view`),
+    with the marks of :mod:`biped_sim.floating.overlays` (CoM, ZMP, support polygon,
+    contact forces, the push while it acts, a magnified top view) and the phase.
     Raises :class:`biped_sim.render.RenderUnavailable` where no OpenGL context can be made.
     """
+    from biped_sim.floating import overlays as marks
+
     config = floating_config(config)
     times = frame_times(float(result.t[0]), float(result.t[-1]), fps)
     shown = states_shown(result.t, times)
     shifts = follow_shifts(result.base_position[shown])
     view = floating_view(config.robot, result.qpos[0])
-
-    def label(t: float) -> str:
-        if push is not None and push.start <= t < push.start + push.duration:
-            return 'push'
-        return result.motion
+    phases = marks.phase_labels(result, shown, push)
 
     with MotionRenderer(config, VIDEO_SIZE, view) as renderer:
+        soles = marks.soles_at(renderer, result.qpos[shown])
+        frames = marks.frame_overlays(result, shown, soles, push)
+        window = marks.inset_window(frames)
+
         def draw(k: int) -> np.ndarray:
-            image = renderer.render_qpos(result.qpos[shown[k]], shifts[k])
-            return renderer.caption(image, f't = {times[k]:6.3f} s   {label(times[k])}')
+            image = renderer.render_qpos(result.qpos[shown[k]], shifts[k],
+                                         marks.overlay_marks(frames[k], renderer.model))
+            return marks.annotate(renderer, image, f't = {times[k]:6.3f} s   {phases[k]}',
+                                  frames, k, shifts[k], window)
 
         write_video(path, len(times), fps, renderer.size, draw, progress=progress)
     return len(times)
