@@ -136,13 +136,13 @@ def scene_model(config: BipedConfig) -> mujoco.MjModel:
 
 def _add_floor(spec: mujoco.MjSpec, description: RobotDescription) -> None:
     """Give the floor its checker: the floating base's ground, or a new visual plane."""
-    # A 2-D checker texture holds 2 x 2 squares; on a plane with texuniform, texrepeat is
-    # repetitions per metre.
+    # A 2-D checker texture holds 2 x 2 squares; on a plane with texuniform, a texture repeats
+    # 2 / texrepeat m (measured: test/tools/test_motion_views.py finds the squares' side).
     spec.add_texture(name='floor_checker', type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=FLOOR_RGB[0],
                      rgb2=FLOOR_RGB[1], width=64, height=64)
     material = spec.add_material(name='floor_checker', texuniform=True,
-                                 texrepeat=[500.0 / FLOOR_SQUARE_MM] * 2,
+                                 texrepeat=[1000.0 / FLOOR_SQUARE_MM] * 2,
                                  reflectance=0.0, specular=0.0, rgba=[1.0, 1.0, 1.0, 1.0])
     material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = 'floor_checker'
     if description.base == 'floating':
