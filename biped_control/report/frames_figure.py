@@ -38,6 +38,7 @@ _AXIS_COLOURS = ('#d62728', '#2ca02c', '#1f77b4')
 _LEG_COLOURS = {'right': '0.15', 'left': '0.55'}
 _JOINT_COLOUR = '#6a3d9a'
 _LABEL_PT = 14                   # label size [pt]: >= 8 px at the README's 900 px width
+_LABEL_PAD_PX = 3.0              # clear space around each label
 #: Leader lengths [px] and directions [deg] tried for a label, nearest first.
 _LEADER_PX = (38.0, 60.0, 85.0, 115.0)
 _DIRECTIONS_DEG = tuple(range(0, 360, 20))
@@ -107,6 +108,18 @@ def _pose_labels(frames: np.ndarray) -> list[Label]:
     return labels
 
 
+def _text_size(label: Label) -> tuple[float, float]:
+    """Return the (width, height) [px] a label takes, with a margin of _LABEL_PAD_PX."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
+
+    bold = 'bold' if label.colour == _JOINT_COLOUR else 'normal'
+    width, height, _ = TextToPath().get_text_width_height_descent(
+        label.text, FontProperties(size=_LABEL_PT, weight=bold), ismath=False)
+    points = _DPI / 72.0
+    return width * points + 2 * _LABEL_PAD_PX, 1.3 * height * points + 2 * _LABEL_PAD_PX
+
+
 def _annotate(ax: Any, fig: Figure, labels: Sequence[Label], drawn: np.ndarray) -> None:
     """Write `labels` on the 3-D axes `ax` on leader lines, clear of `drawn` (P, 3) [mm]."""
     from mpl_toolkits.mplot3d import proj3d
@@ -120,8 +133,7 @@ def _annotate(ax: Any, fig: Figure, labels: Sequence[Label], drawn: np.ndarray) 
 
     data, anchors = to_pixels(np.array([label.anchor for label in labels]))
     _, obstacles = to_pixels(drawn)
-    height = 1.25 * _LABEL_PT * _DPI / 72.0
-    sizes = np.array([[0.62 * height * len(label.text) + 6.0, height] for label in labels])
+    sizes = np.array([_text_size(label) for label in labels])
     centres = place_labels(anchors, sizes, obstacles, np.asarray(ax.bbox.extents))
     for label, point, anchor, centre in zip(labels, data, anchors, centres):
         ax.annotate(label.text, xy=point, xycoords='data', xytext=centre - anchor,
