@@ -12,7 +12,8 @@ there in the legends. Controls: play / pause, one frame back and forward, the pl
 a slider over the frames with the phases marked on it, the sim time and the phase, the joint
 plotted (also chosen by clicking a link; hovering one names its joint). Keys: space plays or
 pauses, the arrows step a frame, Home and End go to the first and last frame. The run plays
-at its real pace on load and loops; ``motion.html#t=2.5`` opens paused at that sim time.
+at its real pace on load and loops; ``motion.html#t=2.5`` opens paused at that sim time,
+``#speed=0.25`` at a quarter of the pace (both: ``#t=2.5&speed=0.25``).
 The body's ``data-frame`` attribute is the frame shown, ``data-joint`` the joint plotted.
 """
 
@@ -512,6 +513,14 @@ const start = /[#&]t=([0-9.eE+-]+)/.exec(location.hash);
 if (start) {
   elapsed = Math.max(0, parseFloat(start[1]) - t0);
   setPlaying(false);
+}
+const pace = /[#&]speed=([0-9.eE+-]+)/.exec(location.hash);
+if (pace && parseFloat(pace[1]) > 0) {
+  speed = parseFloat(pace[1]);
+  if (![...speedSelect.options].some(o => parseFloat(o.value) === speed)) {
+    speedSelect.add(new Option(speed + '×', String(speed)));
+  }
+  speedSelect.value = [...speedSelect.options].find(o => parseFloat(o.value) === speed).value;
 }
 viewer.set_3d_pane_size();
 drawPhasebar();
