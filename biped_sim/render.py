@@ -15,9 +15,10 @@ sim time and the plan's phase written in the top-left corner; :func:`write_still
 pose. :func:`write_motion_media` writes both for a report and says in one line when there is
 no OpenGL context to render with. A floating-base model is drawn from MuJoCo's whole ``qpos``
 (base pose and joints, :meth:`MotionRenderer.render_qpos`) from :func:`floating_view`, a
-camera above the ground that follows the base horizontally, with marks of the caller's drawn
-into the scene (:class:`SceneMarks`: arrows, lines, spheres, discs) and text at points of the
-world (:meth:`MotionRenderer.project`); :func:`write_video` encodes any sequence of frames.
+camera above the ground that follows the base horizontally once it has left its start
+(:func:`follow_shifts`), with marks of the caller's drawn into the scene (:class:`SceneMarks`:
+arrows, lines, spheres, discs) and text at points of the world
+(:meth:`MotionRenderer.project`); :func:`write_video` encodes any sequence of frames.
 
 The floor is added to the rendered model only (:func:`scene_model`), as a plane that neither
 collides nor has mass: the plant's model, and so every simulated run, is unchanged.
@@ -79,6 +80,7 @@ _DEFAULT_GL = 'egl'
 #: room for the torso to lean and move before it leaves the picture.
 _FLOATING_ROOM = 1.5
 _FLOATING_ELEVATION = -20.0      # deg: from above, the ground under the soles in view
+_FOLLOW_SLACK = 0.02             # m the floating base moves before the camera follows it
 _MAX_GEOMS = 1000                # scene capacity: the model's geoms and the marks
 
 
@@ -457,10 +459,18 @@ def floating_view(description: RobotDescription, qpos: np.ndarray) -> CameraView
                       azimuth=pose.azimuth, elevation=_FLOATING_ELEVATION, fovy=pose.fovy)
 
 
-def follow_shifts(base_positions: Sequence[np.ndarray]) -> np.ndarray:
-    """Camera shifts (F, 3) [m] that follow the base horizontally from its first position."""
+def follow_shifts(base_positions: Sequence[np.ndarray],
+                  slack: float = _FOLLOW_SLACK) -> np.ndarray:
+    """
+    Camera shifts (F, 3) [m] that follow the base horizontally once it leaves its start.
+
+    Along x and y the camera stays put while the base is within `slack` [m] of its first
+    position, and then keeps it at `slack`: a sway of millimetres moves against a floor at
+    rest (a camera that followed it would move the floor instead), a fall stays in view.
+    """
     base = np.asarray(base_positions, dtype=float)
-    shifts = base - base[0]
+    away = base - base[0]
+    shifts = np.sign(away) * np.maximum(np.abs(away) - slack, 0.0)
     shifts[:, 2] = 0.0          # the ground stays where it is in the picture
     return shifts
 
