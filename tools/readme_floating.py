@@ -4,7 +4,8 @@ Make the README's pictures of the floating biped from a `biped_floating` folder.
 Usage: ``python tools/readme_floating.py runs/floating-<timestamp>/sway`` (a folder written
 by ``biped_floating MOTION -o DIR --video``), or ``make readme-floating``, which takes the
 newest sway of `make floating`. Writes ``docs/figures/floating_<motion>.gif`` (the video as
-:mod:`readme_motion` makes its GIF: every third frame, 480 px wide, looping) and
+:mod:`readme_motion` makes its GIF: every third frame, 480 px wide, looping, the legs' and the
+marks' colours kept in its palette) and
 ``docs/figures/floating_<motion>_zmp.png`` (the ZMP figure, 960 px wide).
 """
 
@@ -14,6 +15,8 @@ from pathlib import Path
 
 from PIL import Image
 
+from biped_control.report.motion_html import LEG_RGB
+from biped_sim.floating import overlays
 from readme_motion import TARGET, gif_frames, write_gif
 
 VIDEO, ZMP, SUMMARY = 'motion.mp4', 'zmp_path.png', 'summary.json'
@@ -34,7 +37,9 @@ def main(argv: list[str], target: Path = TARGET) -> int:
     target.mkdir(parents=True, exist_ok=True)
     gif, figure = target / f'floating_{motion}.gif', target / f'floating_{motion}_zmp.png'
     frames, fps = gif_frames(run / VIDEO)
-    write_gif(frames, fps, gif)
+    marks = (*LEG_RGB.values(), overlays.COM_RGB, overlays.ZMP_RGB, overlays.POLYGON_RGB,
+             overlays.FORCE_RGB, overlays.PUSH_RGB)
+    write_gif(frames, fps, gif, keep=[tuple(round(255 * c) for c in rgb) for rgb in marks])
     with Image.open(run / ZMP) as image:
         height = round(image.height * FIGURE_WIDTH / image.width)
         image.convert('RGB').resize((FIGURE_WIDTH, height), Image.LANCZOS).save(

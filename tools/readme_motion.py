@@ -9,6 +9,7 @@ the video, scaled to WIDTH px, looping) and ``docs/figures/robot.png``.
 
 import sys
 from pathlib import Path
+from typing import Sequence
 
 import imageio.v2 as imageio
 import numpy as np
@@ -18,6 +19,7 @@ VIDEO, STILL, GIF = 'motion.mp4', 'robot.png', 'motion.gif'
 WIDTH = 480          # px, GIF width
 STILL_WIDTH = 720    # px, still width in the README
 PALETTE_COLOURS = 192
+KEEP_SHARE = 0.01    # the band of a colour kept in the palette, as a share of the frames
 STEP = 3             # keep every STEP-th video frame: 30 fps -> 10 fps (GIF delays are in 10 ms)
 TARGET = Path(__file__).resolve().parent.parent / 'docs' / 'figures'
 
@@ -38,9 +40,19 @@ def gif_frames(video: Path, width: int = WIDTH, step: int = STEP) -> tuple[list,
     return frames, fps
 
 
-def write_gif(frames: list, fps: float, path: Path) -> None:
-    """Write `frames` as a looping GIF at `fps`, on one palette of them all (no flicker)."""
-    montage = Image.fromarray(np.vstack([np.asarray(frame) for frame in frames]))
+def write_gif(frames: list, fps: float, path: Path, keep: Sequence[Sequence[int]] = ()) -> None:
+    """
+    Write `frames` as a looping GIF at `fps`, on one palette of them all (no flicker).
+
+    The colours `keep` (rgb 0..255) get entries of their own: small marks of a colour (a
+    force arrow, the CoM) would otherwise be merged into a larger area's colour.
+    """
+    rows = [np.asarray(frame) for frame in frames]
+    if keep:
+        # A band of each colour the size of KEEP_SHARE of the frames.
+        band = max(1, round(KEEP_SHARE * len(rows) * rows[0].shape[0]))
+        rows += [np.full((band, rows[0].shape[1], 3), rgb, dtype=np.uint8) for rgb in keep]
+    montage = Image.fromarray(np.vstack(rows))
     palette = montage.quantize(colors=PALETTE_COLOURS, method=Image.Quantize.MEDIANCUT)
     quantized = [frame.quantize(palette=palette, dither=Image.Dither.NONE) for frame in frames]
     quantized[0].save(path, save_all=True, append_images=quantized[1:], loop=0,
