@@ -7,6 +7,8 @@
 #   make study   a parameter study on Ray: the paper's mismatch x disturbance grid (STUDY_SPEC=...)
 #   make floating   the floating biped's sway and squat in process: figures, report, videos
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
+#   make readme  the README's pictures remade from fresh runs: the demo's and the floating sway's
+#   make readme-figures   docs/figures/ (figs. 8-12 ...) from the newest demo run
 #   make readme-motion   docs/figures/motion.gif and robot.png from the newest demo run
 #   make readme-floating   docs/figures/floating_sway.gif and its ZMP figure (make floating)
 #   make clean   remove .venv and build artefacts (runs/ is kept)
@@ -60,7 +62,7 @@ RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
 .PHONY: help venv demo test test-quick bench study floating clean ros2-tools readme-motion \
-	readme-floating
+	readme-floating readme readme-figures
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -144,9 +146,31 @@ floating: venv
 	done; \
 	echo "Reports: $$run/sway/floating.md $$run/squat/floating.md"
 
+# Every picture of the README from fresh runs, into runs/readme-<timestamp>/: the demo (its
+# report's figures, video and still) and the floating sway with its video, then the tools that
+# copy them into docs/figures/ (test/tools/test_readme_images.py checks that they match).
+readme: venv
+	@set -e; run=runs/readme-$$(date +%Y%m%d-%H%M%S); \
+	$(VENV)/bin/biped_launch --duration $(DEMO_DURATION) --record $$run/bag --quiet; \
+	$(VENV)/bin/biped_report $$run/bag -o $$run --workspace --study --video --animation; \
+	$(VENV)/bin/biped_floating sway -o $$run/sway --video; \
+	$(VENV_PY) tools/readme_figures.py $$run; \
+	$(VENV_PY) tools/readme_motion.py $$run; \
+	$(VENV_PY) tools/readme_floating.py $$run/sway
+
+# The README's figures (figs. 8-12, workspace, study, frames ...) from a demo run:
+# RUN=runs/<timestamp>, by default the newest one with a report.md.
+RUN ?=
+readme-figures: venv
+	@set -e; run="$(RUN)"; \
+	if [ -z "$$run" ]; then \
+		run=$$(ls -d runs/*/report.md 2>/dev/null | sort | tail -n 1 | xargs -r dirname); \
+	fi; \
+	[ -n "$$run" ] || { echo "no run with a report.md in runs/: make demo first" >&2; exit 1; }; \
+	$(VENV_PY) tools/readme_figures.py "$$run"
+
 # The README's GIF of the sweep and still of the robot from a demo run: RUN=runs/<timestamp>,
 # by default the newest run with a motion.mp4.
-RUN ?=
 readme-motion: venv
 	@set -e; run="$(RUN)"; \
 	if [ -z "$$run" ]; then \

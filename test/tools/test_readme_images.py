@@ -1,0 +1,102 @@
+"""
+docs/figures/ holds what a fresh run draws: the README's pictures against ones made now.
+
+The runs `make readme` makes are made again here: the demo (the pipeline recorded for 6 s,
+`biped_report --workspace --study --video --animation`) and the floating sway
+(`biped_floating sway --video`); the tools copy their pictures into a folder of the test's,
+as `make readme` copies them into docs/figures/. Each copy is compared with the committed
+one by what it shows, not by its bytes (encoders and fonts may change those): the same size
+(and for a GIF the same number of frames and pace), a mean |difference| of at most
+MEAN_LEVELS and at most CHANGED_SHARE of the pixels off by more than CHANGED_LEVELS.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from helpers import REPO
+
+DOCS = REPO / 'docs' / 'figures'
+TOOLS = REPO / 'tools'
+DURATION = 6.0              # s of sim time: the demo's
+RUN_TIMEOUT = 600.0         # s (wall) per command
+MEAN_LEVELS = 2.0           # mean |difference| [0..255 levels]
+CHANGED_LEVELS = 64.0       # a pixel this far off counts as changed
+CHANGED_SHARE = 0.005       # of the pixels
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(1800)]
+
+
+def _tool(name: str):
+    """Import tools/<name>.py (the tools import one another: tools/ on the path)."""
+    sys.path.insert(0, str(TOOLS))
+    try:
+        spec = importlib.util.spec_from_file_location(name, TOOLS / f'{name}.py')
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(TOOLS))
+    return module
+
+
+def _run(args: list[str], cwd: Path) -> None:
+    env = {**os.environ, 'MUJOCO_GL': os.environ.get('MUJOCO_GL', 'egl')}
+    done = subprocess.run([sys.executable, '-m', *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=RUN_TIMEOUT)
+    assert done.returncode == 0, f'{args[0]} failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}'
+
+
+@pytest.fixture(scope='module')
+def fresh(tmp_path_factory) -> Path:
+    """Make the README's pictures from fresh runs into a folder; return that folder."""
+    work = tmp_path_factory.mktemp('readme')
+    run, target = work / 'run', work / 'figures'
+    _run(['biped_control.cli.launch', '--duration', str(DURATION), '--record',
+          str(run / 'bag'), '--quiet'], work)
+    _run(['biped_sim.cli.report', str(run / 'bag'), '-o', str(run), '--workspace', '--study',
+          '--video', '--animation'], work)
+    _run(['biped_sim.cli.floating', 'sway', '-o', str(run / 'sway'), '--video'], work)
+    assert _tool('readme_figures').main([str(run)], target) == 0
+    assert _tool('readme_motion').main([str(run)], target) == 0
+    assert _tool('readme_floating').main([str(run / 'sway')], target) == 0
+    return target
+
+
+def _frames(path: Path) -> tuple[list[np.ndarray], list[int]]:
+    """Return a picture's frames (RGB) and their durations [ms] (a PNG: one frame, 0)."""
+    frames, durations = [], []
+    with Image.open(path) as image:
+        for k in range(getattr(image, 'n_frames', 1)):
+            image.seek(k)
+            frames.append(np.asarray(image.convert('RGB'), dtype=float))
+            durations.append(image.info.get('duration', 0))
+    return frames, durations
+
+
+def _names() -> list[str]:
+    figures, motion, floating = (_tool(name) for name in
+                                 ('readme_figures', 'readme_motion', 'readme_floating'))
+    return [*figures.FIGURES, motion.GIF, motion.STILL, 'floating_sway.gif',
+            'floating_sway_zmp.png']
+
+
+@pytest.mark.parametrize('name', _names())
+def test_the_readmes_picture_is_what_a_fresh_run_draws(fresh, name):
+    committed, durations = _frames(DOCS / name)
+    made, made_durations = _frames(fresh / name)
+    assert len(made) == len(committed) and made_durations == durations, name
+    assert made[0].shape == committed[0].shape, (name, made[0].shape, committed[0].shape)
+    for k, (a, b) in enumerate(zip(made, committed)):
+        difference = np.abs(a - b).max(axis=-1)
+        changed = float(np.mean(difference > CHANGED_LEVELS))
+        assert difference.mean() <= MEAN_LEVELS and changed <= CHANGED_SHARE, (
+            f'{name} frame {k}: mean |difference| {difference.mean():.2f} levels, '
+            f'{changed:.2%} of the pixels changed: make readme')
