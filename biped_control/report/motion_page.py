@@ -426,6 +426,7 @@ function show(k) {
 }
 
 let playing = true, elapsed = 0, last = null, speed = 1;
+const MAX_TICK = 50;     // ms: 1.5 frames at 30 fps
 function frameAt(seconds) {
   return Math.min(count - 1, Math.max(0, Math.floor(seconds * data.fps + 1e-6)));
 }
@@ -500,7 +501,9 @@ function tick() {
   const now = performance.now();
   if (playing) {
     if (last !== null) {
-      elapsed += speed * (now - last) / 1000;
+      // A stall (the first draw compiling its shaders, a busy machine) holds the run for its
+      // length instead of jumping over its frames: at most MAX_TICK of the run per tick.
+      elapsed += speed * Math.min(now - last, MAX_TICK) / 1000;
       // Loop, with a one-frame pause on the last frame.
       if (elapsed > span + 1 / data.fps) { elapsed = 0; }
     }
