@@ -428,9 +428,13 @@ def write_video(path: Path, count: int, fps: float, size: tuple[int, int],
 
     def encode(tmp: Path) -> None:
         # The temporary name has no .mp4 extension, so the container is named for ffmpeg.
+        # Without the macroblock tree a frame's quantisers do not depend on the frames after
+        # it: the same picture in two videos is encoded alike.
         writer = imageio_ffmpeg.write_frames(str(tmp), size, fps=fps,
                                              codec='libx264', quality=_CRF_QUALITY,
-                                             macro_block_size=16, output_params=['-f', 'mp4'])
+                                             macro_block_size=16,
+                                             output_params=['-f', 'mp4', '-x264-params',
+                                                            'mbtree=0'])
         writer.send(None)
         bar = tqdm(total=count, unit='frame', desc=f'rendering {path.name}',
                    file=sys.stderr, disable=not (progress and sys.stderr.isatty()),

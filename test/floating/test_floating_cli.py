@@ -208,6 +208,8 @@ def test_the_video_has_a_frame_per_step_of_the_fps_and_shows_the_push(tmp_path, 
     # Before the push the two runs are the same state; after it the torso has moved.
     assert difference[0] < 0.5
     assert max(difference[-3:]) > 5.0 * max(difference[0], 0.1), difference
-    # The unpushed robot stands still: its last frame is its first (encoding noise aside).
+    # The unpushed robot stands still: its last frame is its frame at 0.1 s (encoding noise
+    # aside), once the soles carry its weight (from then on its contact forces are drawn).
     still_frames = videos['still']
-    assert np.abs(still_frames[-1].astype(int) - still_frames[0]).mean() < 0.5
+    loaded = round(0.1 * DEFAULT_FPS)
+    assert np.abs(still_frames[-1].astype(int) - still_frames[loaded]).mean() < 0.5
