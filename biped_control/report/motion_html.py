@@ -75,8 +75,14 @@ def viewer_bundle() -> str:
                                 f'({err.strerror})') from err
 
 
-def scene_description(description: RobotDescription) -> dict[str, Any]:
-    """Return the robot's shapes for the page: per link its segment, axis, toe; the floor."""
+def scene_description(description: RobotDescription,
+                      floor_z: float | None = None) -> dict[str, Any]:
+    """
+    Return the robot's shapes for the page: per link its segment, axis, toe; the floor.
+
+    The floor lies at `floor_z` [m] (a floating base's ground: 0), by default at
+    :func:`~.motion_frames.floor_height` under the fixed robot.
+    """
     radius = description.link_radius
     links = []
     for leg in biped_structure(description):
@@ -92,7 +98,8 @@ def scene_description(description: RobotDescription) -> dict[str, Any]:
                         'joint': list(_JOINT_RGB), 'torso': list(_TORSO_RGB),
                         'edge': list(_EDGE_RGB), 'floor': [list(c) for c in _FLOOR_RGB]},
             'torso_opacity': _TORSO_OPACITY,
-            'floor': {'z': floor_height(description, _TOE_SCALE * radius),
+            'floor': {'z': (floor_height(description, _TOE_SCALE * radius) if floor_z is None
+                            else float(floor_z)),
                       'square': FLOOR_SQUARE_MM * 1e-3, 'half_size': _FLOOR_HALF_SIZE}}
 
 
@@ -101,7 +108,7 @@ def _camera(view: CameraView) -> dict[str, Any]:
             'fovy': view.fovy}
 
 
-def _rounded(values: np.ndarray) -> list:
+def rounded(values: np.ndarray) -> list:
     """`values` as nested lists of _SIGNIFICANT significant digits (NaN, Inf: None)."""
     def one(x: float) -> float | None:
         if not math.isfinite(x):
@@ -112,20 +119,25 @@ def _rounded(values: np.ndarray) -> list:
 
 def plots_payload(frames: MotionFrames, plots: MotionPlots) -> dict[str, Any]:
     """Return the plot panel's data: per frame q actual and desired [deg], terms [N m]."""
-    return {'q': _rounded(np.degrees(frames.q)), 'q_desired': _rounded(np.degrees(
+    return {'q': rounded(np.degrees(frames.q)), 'q_desired': rounded(np.degrees(
         plots.q_desired)), 'term_names': list(plots.term_names),
-        'terms': {name: _rounded(plots.terms[:, k]) for k, name in enumerate(plots.term_names)}}
+        'terms': {name: rounded(plots.terms[:, k]) for k, name in enumerate(plots.term_names)}}
 
 
 def motion_payload(description: RobotDescription, frames: MotionFrames,
-                   view: CameraView | None = None,
-                   plots: MotionPlots | None = None) -> dict[str, Any]:
+                   view: CameraView | None = None, plots: MotionPlots | None = None, *,
+                   panels: list[dict[str, Any]] | None = None,
+                   world: dict[str, Any] | None = None) -> dict[str, Any]:
     """
     Return the page's data: the scene, the camera, per frame its time, phase, link poses.
 
     ``poses[k]`` lists, for each body of :func:`~.motion_frames.body_names` in order, its
     position [m] and quaternion [x, y, z, w] in the torso frame (7 numbers per body);
-    ``plots`` is :func:`plots_payload` of `plots`, or None without them.
+    ``plots`` is :func:`plots_payload` of `plots`, or `panels` as they are (each a dict of
+    ``title``, ``unit`` and ``series``: ``label``, ``values`` (F,), ``colour``, ``width``,
+    ``dash``), or None without either. `world` (a floating base, see
+    :func:`biped_sim.floating.page.world_payload`) places the torso per frame and carries
+    the balance's marks; the floor is then the ground, z = 0.
     """
     poses = body_poses(description, frames.q)
     # scipy's quaternions are scalar-last [x, y, z, w], three.js's order.
@@ -134,12 +146,14 @@ def motion_payload(description: RobotDescription, frames: MotionFrames,
     phases = sorted(set(frames.phase))
     return {'bodies': list(body_names(description)),
             'joints': list(description.joint_names),
-            'scene': scene_description(description),
+            'scene': scene_description(description, None if world is None else 0.0),
             'camera': _camera(view or workspace_view(description)),
             'fps': frames.fps, 't': np.round(frames.t, 6).tolist(),
             'phases': phases, 'phase': [phases.index(p) for p in frames.phase],
             'poses': np.round(flat.reshape(len(frames), -1), _DECIMALS).tolist(),
-            'plots': None if plots is None else plots_payload(frames, plots)}
+            'plots': (plots_payload(frames, plots) if plots is not None else
+                      None if panels is None else {'panels': panels}),
+            'world': world}
 
 
 def render_html(payload: dict[str, Any], bundle: str) -> str:
@@ -152,11 +166,18 @@ def render_html(payload: dict[str, Any], bundle: str) -> str:
 
 
 def write_motion_html(path: Path, description: RobotDescription, frames: MotionFrames,
-                      view: CameraView | None = None,
-                      plots: MotionPlots | None = None) -> dict[str, Any]:
-    """Write the page of `frames` to `path` (atomically); return the report's section."""
-    text = render_html(motion_payload(description, frames, view, plots), viewer_bundle())
+                      view: CameraView | None = None, plots: MotionPlots | None = None, *,
+                      panels: list[dict[str, Any]] | None = None,
+                      world: dict[str, Any] | None = None) -> dict[str, Any]:
+    """
+    Write the page of `frames` to `path` (atomically); return the report's section.
+
+    The arguments are :func:`motion_payload`'s.
+    """
+    payload = motion_payload(description, frames, view, plots, panels=panels, world=world)
+    text = render_html(payload, viewer_bundle())
     write_text_atomic(Path(path), text)
     return {'file': Path(path).name, 'frames': len(frames), 'fps': frames.fps,
-            'bytes': len(text.encode('utf-8')), 'plots': plots is not None,
+            'bytes': len(text.encode('utf-8')),
+            'plots': plots is not None or panels is not None,
             'viewer': 'MeshCat (three.js), embedded from the meshcat package'}

@@ -5,15 +5,19 @@ PAGE is the HTML with three placeholders, ``@BUNDLE@`` (MeshCat's viewer bundle)
 (the run as JSON) and ``@PLAYER@`` (PLAYER, the script below); nothing is fetched.
 
 The player draws the robot over its floor with a legend (the legs' colours, the floor's
-squares) and, where the data has plots, a panel of two plots under it: the joint positions
-of the chosen joint's leg (actual solid, desired dashed) [deg] and the torque terms of the
-chosen joint [N m], the plan's phases shaded, a cursor at the frame shown and the values
-there in the legends. Controls: play / pause, one frame back and forward, the playback speed,
-a slider over the frames with the phases marked on it, the sim time and the phase, the joint
-plotted (also chosen by clicking a link; hovering one names its joint). Keys: space plays or
-pauses, the arrows step a frame, Home and End go to the first and last frame. The run plays
-at its real pace on load and loops; ``motion.html#t=2.5`` opens paused at that sim time,
-``#speed=0.25`` at a quarter of the pace (both: ``#t=2.5&speed=0.25``).
+squares) and, where the data has plots, a panel of plots under it, the plan's phases shaded, a
+cursor at the frame shown and the values there in the legends: for a fixed base the joint
+positions of the chosen joint's leg (actual solid, desired dashed) [deg] and the torque terms
+of the chosen joint [N m]; for a floating base the data's own panels. A floating base's data
+(``world``) also places the torso per frame, adds the feet and draws the balance's marks: the
+CoM with its foot on the floor, the ZMP, the support polygon, the contact forces (over the
+robot, as arrows from the centres of pressure) and the push, labelled, while it acts. Controls:
+play / pause, one frame back and forward, the playback speed, a slider over the frames with the
+phases marked on it, the sim time and the phase, the joint plotted (fixed base; also chosen by
+clicking a link; hovering one names its joint). Keys: space plays or pauses, the arrows step a
+frame, Home and End go to the first and last frame. The run plays at its real pace on load and
+loops; ``motion.html#t=2.5`` opens paused at that sim time, ``#speed=0.25`` at a quarter of the
+pace (both: ``#t=2.5&speed=0.25``).
 The body's ``data-frame`` attribute is the frame shown, ``data-joint`` the joint plotted.
 """
 
@@ -33,6 +37,8 @@ PAGE = """<!DOCTYPE html>
   #legend .swatch { display: inline-block; width: 12px; height: 12px; margin: 0 5px -1px 0;
                     border: 1px solid #444; }
   #legend .hint { color: #666; font-size: 11px; margin-top: 2px; }
+  #push-label { position: absolute; display: none; pointer-events: none; font-weight: bold;
+                font-size: 14px; color: #cc008c; text-shadow: 0 0 3px #fff, 0 0 3px #fff; }
   #tip { position: absolute; display: none; pointer-events: none; padding: 3px 7px;
          font-size: 12px; color: #fff; background: rgba(30, 30, 30, 0.88);
          border-radius: 3px; white-space: nowrap; }
@@ -60,12 +66,10 @@ PAGE = """<!DOCTYPE html>
 <div id="view">
   <div id="meshcat-pane"></div>
   <div id="legend"></div>
+  <div id="push-label"></div>
   <div id="tip"></div>
 </div>
-<div id="plots">
-  <canvas id="plot-q" aria-label="joint positions"></canvas>
-  <canvas id="plot-tau" aria-label="torque terms"></canvas>
-</div>
+<div id="plots"></div>
 <div id="player">
   <button id="play" type="button" title="play / pause (space)">Pause</button>
   <button id="back" type="button" title="one frame back (left arrow)">&#9664;</button>
@@ -172,15 +176,115 @@ const paths = scene.links.map((link, b) => {
   return path;
 });
 
-// The camera of the video: MeshCat orbits its camera about the origin of /Cameras/default,
-// whose child "rotated" is y-up; world (x, y, z) is (x, z, -y) there.
+// The camera of the video. MeshCat's camera sits under /Cameras/default/rotated, which is
+// y-up: world (x, y, z) is (x, z, -y) there; its orbit controls turn it about their target,
+// a point of three.js's own (y-up) world, which is the camera's look-at point.
 const cam = data.camera;
-viewer.set_transform(['Cameras', 'default'],
-                     new THREE.Matrix4().makeTranslation(...cam.lookat).toArray());
-const offset = cam.position.map((v, i) => v - cam.lookat[i]);
-viewer.camera.position.set(offset[0], offset[2], -offset[1]);
+const yUp = p => new THREE.Vector3(p[0], p[2], -p[1]);
+viewer.camera.position.copy(yUp(cam.position));
+viewer.controls.target.copy(yUp(cam.lookat));
 viewer.camera.fov = cam.fovy;
 viewer.camera.updateProjectionMatrix();
+viewer.controls.update();
+
+// --- a floating base: the torso's pose per frame, the feet, the balance's marks ------------
+const world = data.world;
+const marks = {};
+function flatMaterial(rgb, opacity) {
+  const m = new THREE.MeshBasicMaterial({color: colour(rgb)});
+  if (opacity < 1) { m.transparent = true; m.opacity = opacity; }
+  return m;
+}
+// Drawn over the robot: a force rising from under the ankle would be hidden by the shank.
+function onTop(object) {
+  object.traverse(o => {
+    if (o.material) { o.material.depthTest = false; o.material.transparent = true; }
+    o.renderOrder = 10;
+  });
+  return object;
+}
+function line(rgb, loop) {
+  const geometry = new THREE.BufferGeometry().setFromPoints([new THREE.Vector3()]);
+  const material = new THREE.LineBasicMaterial({color: colour(rgb)});
+  return loop ? new THREE.LineLoop(geometry, material) : new THREE.Line(geometry, material);
+}
+if (world) {
+  world.feet.forEach(foot => {
+    const box = new THREE.Mesh(new THREE.BoxGeometry(...foot.half_size.map(h => 2 * h)),
+                               material(scene.colours[foot.leg], 1));
+    box.position.set(...foot.position);
+    box.quaternion.set(...foot.quaternion);
+    const path = ['biped', scene.links[foot.link].name, 'foot'];
+    viewer.set_object(path, box);
+  });
+  const c = world.colours, lift = world.above_floor;
+  marks.com = sphere([0, 0, 0], world.com_radius, flatMaterial(c.com, 1));
+  marks.comLine = line(c.com, false);
+  marks.comRing = new THREE.Mesh(new THREE.RingGeometry(0.6 * world.com_radius,
+                                                        world.com_radius, 32),
+                                 flatMaterial(c.com, 1));
+  marks.zmp = new THREE.Mesh(new THREE.CircleGeometry(world.zmp_radius, 32),
+                             flatMaterial(c.zmp, 1));
+  marks.polygon = line(c.support, true);
+  marks.forces = world.forces[0].map(() => onTop(new THREE.ArrowHelper(
+    new THREE.Vector3(0, 0, 1), new THREE.Vector3(), 0.01, colour(c.force).getHex(),
+    0.008, 0.005)));
+  marks.push = onTop(new THREE.ArrowHelper(new THREE.Vector3(1, 0, 0), new THREE.Vector3(),
+                                           0.04, colour(c.push).getHex(), 0.012, 0.008));
+  [['com', marks.com], ['com_line', marks.comLine], ['com_ring', marks.comRing],
+   ['zmp', marks.zmp], ['support', marks.polygon], ['push', marks.push],
+   ...marks.forces.map((arrow, i) => ['force_' + i, arrow])].forEach(
+    ([name, object]) => viewer.set_object(['marks', name], object));
+  marks.comRing.position.z = lift;
+  marks.zmp.position.z = 2 * lift;
+}
+const pushLabel = document.getElementById('push-label');
+const along = new THREE.Vector3();
+function showMarks(k) {
+  const b = world.base[k];
+  matrix.compose(new THREE.Vector3(b[0], b[1], b[2]),
+                 new THREE.Quaternion(b[3], b[4], b[5], b[6]), unit);
+  viewer.set_transform(['biped'], matrix.toArray());
+  const com = world.com[k], lift = world.above_floor;
+  marks.com.position.set(...com);
+  marks.comLine.geometry.setFromPoints([new THREE.Vector3(...com),
+                                        new THREE.Vector3(com[0], com[1], lift)]);
+  marks.comRing.position.set(com[0], com[1], lift);
+  const zmp = world.zmp[k];
+  marks.zmp.visible = zmp !== null;
+  if (zmp) { marks.zmp.position.set(zmp[0], zmp[1], 2 * lift); }
+  marks.polygon.geometry.setFromPoints(world.support[k].map(
+    p => new THREE.Vector3(p[0], p[1], lift)));
+  marks.forces.forEach((arrow, i) => {
+    const force = world.forces[k][i], centre = world.pressure_centres[k][i];
+    along.set(...force);
+    const length = along.length() * world.force_scale;
+    arrow.visible = centre !== null && length > 1e-4;
+    if (arrow.visible) {
+      arrow.position.set(centre[0], centre[1], lift);
+      arrow.setDirection(along.normalize());
+      arrow.setLength(length, Math.min(0.008, 0.4 * length), 0.005);
+    }
+  });
+  const push = world.push[k];
+  marks.push.visible = push !== null;
+  pushLabel.style.display = 'none';
+  if (push) {
+    const tail = new THREE.Vector3(...push.tail), tip = new THREE.Vector3(...push.tip);
+    marks.push.position.copy(tail);
+    marks.push.setDirection(tip.clone().sub(tail).normalize());
+    marks.push.setLength(tip.distanceTo(tail), 0.012, 0.008);
+    // The label beside the arrow's tail, where the camera sees it.
+    viewer.camera.updateMatrixWorld();
+    const seen = yUp(push.tail).project(viewer.camera), r = pane.getBoundingClientRect();
+    if (seen.z < 1) {
+      pushLabel.textContent = push.label;
+      pushLabel.style.display = 'block';
+      pushLabel.style.left = ((seen.x + 1) / 2 * r.width - pushLabel.offsetWidth - 6) + 'px';
+      pushLabel.style.top = ((1 - seen.y) / 2 * r.height - 10) + 'px';
+    }
+  }
+}
 
 // The legend: the legs' colours, the floor's squares, what the mouse does.
 const legend = document.getElementById('legend');
@@ -195,6 +299,10 @@ function legendRow(rgb, label) {
 legendRow(scene.colours.right, 'right leg');
 legendRow(scene.colours.left, 'left leg');
 legendRow(scene.colours.floor[1], 'floor: ' + Math.round(1000 * floor.square) + ' mm squares');
+if (world) {
+  legend.append(document.createElement('br'));
+  world.legend.forEach(([label, name]) => legendRow(world.colours[name], label));
+}
 const hint = document.createElement('div');
 hint.className = 'hint';
 hint.textContent = 'drag: turn, wheel: zoom; hover a link: its joint, click: plot it';
@@ -372,26 +480,46 @@ function drawPlot(canvas, key, make, k) {
   g.textAlign = 'left';
 }
 
+// The panels: the data's own (a floating run: fixed series), or the chosen joint's leg and
+// torque terms (a fixed run: they follow the joint chosen).
+function jointPanels() {
+  const leg = scene.links[chosen].leg, series = [];
+  legJoints(leg).forEach((j, i) => {
+    const bold = j === chosen, name = data.joints[j].replace(leg + '_', '');
+    series.push({values: plots.q_desired.map(row => row[j]), colour: '#222', width: 1,
+                 dash: [4, 3], label: bold ? name + ' desired' : null});
+    series.push({values: plots.q.map(row => row[j]), colour: JOINT_COLOURS[i % 5],
+                 width: bold ? 2.6 : 1.4, label: name + (bold ? ' actual' : '')});
+  });
+  return [{key: 'q ' + chosen, title: leg + ' leg joint positions', unit: 'deg',
+           series: series},
+          {key: 'tau ' + chosen, title: data.joints[chosen] + ' torque terms', unit: 'N·m',
+           series: plots.term_names.map((name, i) => ({
+             values: plots.terms[name].map(row => row[chosen]), colour: TERM_COLOURS[i % 5],
+             width: name === 'total' ? 2.2 : 1.5, label: name}))}];
+}
+const plotCanvases = [];
 function drawPlots(k) {
   if (!plots) { return; }
-  const leg = scene.links[chosen].leg;
-  drawPlot(document.getElementById('plot-q'), 'q ' + chosen, () => {
-    const series = [];
-    legJoints(leg).forEach((j, i) => {
-      const bold = j === chosen, name = data.joints[j].replace(leg + '_', '');
-      series.push({values: plots.q_desired.map(row => row[j]), colour: '#222', width: 1,
-                   dash: [4, 3], label: bold ? name + ' desired' : null});
-      series.push({values: plots.q.map(row => row[j]), colour: JOINT_COLOURS[i % 5],
-                   width: bold ? 2.6 : 1.4, label: name + (bold ? ' actual' : '')});
+  const panels = plots.panels || jointPanels();
+  while (plotCanvases.length < panels.length) {
+    const canvas = document.createElement('canvas');
+    canvas.addEventListener('click', ev => {
+      const p = canvas.layer;
+      if (!p) { return; }
+      const r = canvas.getBoundingClientRect();
+      const t = t0 + span * (ev.clientX - r.left - p.left) / p.width;
+      seek(Math.round((t - t0) * data.fps));
     });
-    return drawLayer(document.getElementById('plot-q'), leg + ' leg joint positions', 'deg',
-                     series);
-  }, k);
-  drawPlot(document.getElementById('plot-tau'), 'tau ' + chosen, () => drawLayer(
-    document.getElementById('plot-tau'), data.joints[chosen] + ' torque terms', 'N·m',
-    plots.term_names.map((name, i) => ({
-      values: plots.terms[name].map(row => row[chosen]), colour: TERM_COLOURS[i % 5],
-      width: name === 'total' ? 2.2 : 1.5, label: name}))), k);
+    plotPanel.append(canvas);
+    plotCanvases.push(canvas);
+  }
+  panels.forEach((panel, i) => {
+    const canvas = plotCanvases[i];
+    canvas.setAttribute('aria-label', panel.title);
+    drawPlot(canvas, panel.key || panel.title,
+             () => drawLayer(canvas, panel.title, panel.unit, panel.series), k);
+  });
 }
 function choose(j) {
   chosen = j;
@@ -399,10 +527,8 @@ function choose(j) {
   document.body.dataset.joint = data.joints[j];
   drawPlots(current);
 }
-if (!plots) {
-  plotPanel.style.display = 'none';
-  jointSelect.style.display = 'none';
-}
+if (!plots) { plotPanel.style.display = 'none'; }
+if (!plots || plots.panels) { jointSelect.style.display = 'none'; }
 
 // --- the player -----------------------------------------------------------------------------
 const scrub = document.getElementById('scrub'), button = document.getElementById('play');
@@ -418,6 +544,7 @@ function show(k) {
     matrix.compose(new THREE.Vector3(...p), new THREE.Quaternion(...q), unit);
     viewer.set_transform(paths[b], matrix.toArray());
   }
+  if (world) { showMarks(k); }
   viewer.set_dirty();
   scrub.value = k;
   label.textContent = 't = ' + data.t[k].toFixed(3) + ' s   ' + data.phases[data.phase[k]];
@@ -454,16 +581,6 @@ document.addEventListener('keydown', ev => {
                 End: () => seek(count - 1)};
   if (keys[ev.key]) { ev.preventDefault(); keys[ev.key](); }
 });
-['plot-q', 'plot-tau'].forEach(id => {
-  const canvas = document.getElementById(id);
-  canvas.addEventListener('click', ev => {
-    const p = canvas.layer;
-    if (!p) { return; }
-    const r = canvas.getBoundingClientRect();
-    const t = t0 + span * (ev.clientX - r.left - p.left) / p.width;
-    seek(Math.round((t - t0) * data.fps));
-  });
-});
 
 // Hovering a link names its joint (and its angle); clicking one plots it.
 const tip = document.getElementById('tip');
@@ -490,7 +607,7 @@ pane.addEventListener('mousemove', ev => {
 pane.addEventListener('mouseleave', () => { tip.style.display = 'none'; });
 pane.addEventListener('click', ev => {
   const j = pick(ev);
-  if (j !== null && plots) { choose(j); }
+  if (j !== null && plots && !plots.panels) { choose(j); }
 });
 
 window.addEventListener('resize', () => { drawPhasebar(); drawPlots(current); });

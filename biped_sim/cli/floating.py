@@ -35,7 +35,7 @@ from biped_sim.floating import report
 from biped_sim.floating.loop import Push, run_floating
 from biped_sim.floating.push_recovery import (
     RESOLUTION, PushBound)
-from biped_sim.floating.run_outputs import find_pushes, outcome_line, write_videos
+from biped_sim.floating.run_outputs import find_pushes, outcome_line, write_page, write_videos
 
 PROG = 'biped_floating'
 DEFAULT_PUSH_AT = 1.0       # s, into the hold before the motion's first move ends
@@ -115,6 +115,7 @@ def _run(args: argparse.Namespace) -> int:
         report.save_push_figure(out / report.PUSH_FIGURE, bounds)
     if args.video:
         summary['video'] = write_videos(out, result, config, push, bounds)
+    summary['animation'] = write_page(out, result, config, push)
     report.write_summary(out / report.SUMMARY_FILE, summary)
     report.write_markdown(out / report.REPORT_FILE, summary)
     print(outcome_line(summary, out / report.REPORT_FILE))

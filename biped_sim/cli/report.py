@@ -19,9 +19,10 @@ A bag of a floating-base run (``base: floating`` in the run's parameters: its ru
 overrides or its parameter file) gets the floating report instead
 (:mod:`biped_sim.floating.bag_report`): the ZMP path over the support polygon, CoM tracking,
 contact forces, torso height and tilt, the fall or not, and with ``--video`` motion.mp4 of
-the robot on its feet; ``--study`` there is the largest push the standing robot survives,
-bisected in process (forward and sideways, with a video of each with ``--video``), and
-``--workspace`` and ``--animation``, which apply to the fixed base, are said to and skipped.
+the robot on its feet, with ``--animation`` motion.html with its balance drawn; ``--study``
+there is the largest push the standing robot survives, bisected in process (forward and
+sideways, with a video of each with ``--video``), and ``--workspace``, which applies to the
+fixed base, is said to and skipped.
 
 The tool lives in biped_sim, not with the report in biped_control, because ``--study`` runs
 the simulator (:func:`biped_sim.study.discussion.run_discussion_study`) and ``--video`` renders the
@@ -183,7 +184,6 @@ def _floating_report(args: argparse.Namespace, config: BipedConfig,
     from biped_sim.floating.report import PUSH_FIGURE
 
     skipped = tuple(flag for flag, asked in (('--workspace', args.workspace),
-                                             ('--animation', args.animation),
                                              ('--fps', args.fps != DEFAULT_FPS)) if asked)
     for flag in skipped:
         print(f'{flag}: applies to the fixed base; not made for a floating-base run',
@@ -192,11 +192,13 @@ def _floating_report(args: argparse.Namespace, config: BipedConfig,
         recording = read_floating_run(args.bag, config, progress=True)
         summary = build_floating_report(args.output, recording, config, run_facts=facts,
                                         find_push=args.study, video=args.video,
-                                        skipped=skipped)
+                                        animation=args.animation, skipped=skipped)
     except (BagError, ReportError, OSError) as err:
         raise _InputError(str(err)) from err
     written = [*summary['figures'], *([PUSH_FIGURE] if args.study else []),
-               *summary.get('video', {}).get('files', []), SUMMARY_FILE, REPORT_FILE]
+               *summary.get('video', {}).get('files', []),
+               *[page for page in [summary.get('animation', {}).get('file')] if page],
+               SUMMARY_FILE, REPORT_FILE]
     for name in written:
         print(f'wrote {args.output / name}')
     print(outcome_line(summary, args.output / REPORT_FILE))

@@ -8,9 +8,11 @@ the CoM planned against measured, the contact forces against m g, the torso's he
 tilt, the fall or not, and ``motion.mp4`` of the robot on its feet. Written into OUT as
 ``summary.json`` and ``report.md`` (the names of the fixed-base report). The fixed-base
 sections (the paper's figs. 8-12 and the joint tracking, the workspace, the disturbance
-study, the browser player) describe the legs hanging from a fixed torso and are not made;
-the report says so. The push study is the largest push the standing robot survives, bisected
-on the in-process loop with the run's parameters (:mod:`biped_sim.floating.push_recovery`).
+study) describe the legs hanging from a fixed torso and are not made; the report says so.
+With `animation`, ``motion.html`` shows the run in a browser with its balance drawn
+(:mod:`biped_sim.floating.page`). The push study is the largest push the standing robot
+survives, bisected on the in-process loop with the run's parameters
+(:mod:`biped_sim.floating.push_recovery`).
 """
 
 from __future__ import annotations
@@ -26,16 +28,15 @@ from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.contracts.topics import PUSH
 from biped_sim.floating import report
 from biped_sim.floating.bag import FloatingRecording
-from biped_sim.floating.run_outputs import find_pushes, write_videos
+from biped_sim.floating.run_outputs import find_pushes, write_page, write_videos
 from biped_sim.floating.push_recovery import RESOLUTION, PushBound
 
 #: Marks the summary.json of a floating run (the fixed-base report does not merge it).
 SUMMARY_SCHEMA = 'biped_report/floating/1'
 #: What the report of a floating run leaves out, and why (a paragraph of report.md).
-FIXED_BASE_ONLY = ('The paper\'s figures 8-12 and the joint tracking, the workspace, the '
-                   'disturbance study and the browser player (motion.html) describe the legs '
-                   'hanging from a fixed torso: they apply to the fixed base (`base: fixed`) '
-                   'and are not made for this run.')
+FIXED_BASE_ONLY = ('The paper\'s figures 8-12 and the joint tracking, the workspace and the '
+                   'disturbance study describe the legs hanging from a fixed torso: they apply '
+                   'to the fixed base (`base: fixed`) and are not made for this run.')
 NOT_IN_A_BAG = ('A bag holds what the nodes publish: the QP\'s planned ZMP and contact '
                 'wrenches, its status and the controller\'s time per step are not in it. The '
                 'ZMP and its margin are those of the `zmp` and `support_polygon` the '
@@ -64,7 +65,7 @@ def pipeline_source(bag: Path) -> str:
 def build_floating_report(out: Path, recording: FloatingRecording, config: BipedConfig, *,
                           run_facts: dict[str, Any], find_push: bool = False,
                           push_resolution: float = RESOLUTION, video: bool = False,
-                          skipped: tuple[str, ...] = (),
+                          animation: bool = False, skipped: tuple[str, ...] = (),
                           log: Callable[[str], None] = _log_default) -> dict[str, Any]:
     """
     Write the floating report of `recording` into `out` (created if missing); return its summary.
@@ -72,7 +73,8 @@ def build_floating_report(out: Path, recording: FloatingRecording, config: Biped
     `config` is the run's; `run_facts` (the run info, the parameter file, the overrides) go
     to the summary as they are. `find_push` bisects the largest push survived forward and
     sideways in process (``push_recovery.png``, and with `video` a video of each largest
-    one); `video` renders ``motion.mp4`` (one line and no video without an OpenGL context).
+    one); `video` renders ``motion.mp4`` (one line and no video without an OpenGL context),
+    `animation` writes ``motion.html``.
     `skipped` names options asked for that do not apply to a floating run (said in the
     report). Raises OSError when a file cannot be written.
     """
@@ -103,6 +105,8 @@ def build_floating_report(out: Path, recording: FloatingRecording, config: Biped
         report.save_push_figure(out / report.PUSH_FIGURE, bounds)
     if video:
         summary['video'] = write_videos(out, result, config, push, bounds)
+    if animation:
+        summary['animation'] = write_page(out, result, config, push)
     notes = [NOT_IN_A_BAG, *([] if PUSH in recording.message_counts else [PUSH_NOT_RECORDED]),
              *([PUSH_IN_PROCESS] if find_push else []), FIXED_BASE_ONLY]
     if skipped:

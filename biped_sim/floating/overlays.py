@@ -48,7 +48,8 @@ _STILL_SPEED = 1e-6             # m/s: a planned CoM slower than this holds
 _MOVES = {(0, 1): 'CoM forward', (0, -1): 'CoM back', (1, 1): 'CoM to the left',
           (1, -1): 'CoM to the right', (2, 1): 'CoM up', (2, -1): 'CoM down'}
 _INSET = 0.34                   # inset side / image height
-_INSET_MIN_MM = 2.0             # mm, the inset shows at least +-this about its middle
+#: mm, the half sides the top view takes: the smallest that holds the paths.
+_INSET_HALF_MM = (2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0)
 
 
 @dataclass(frozen=True)
@@ -176,20 +177,20 @@ def legend_entries(push: bool) -> list[tuple[str, tuple[int, int, int]]]:
 
 
 def annotate(renderer: MotionRenderer, image: np.ndarray, text: str,
-             overlays: Sequence[FrameOverlay], k: int, shift: np.ndarray,
-             inset: tuple[np.ndarray, float]) -> np.ndarray:
+             overlays: Sequence[FrameOverlay], k: int, shift: np.ndarray) -> np.ndarray:
     """
     Return frame `k`'s `image` with its caption, legends, push label and top-view inset.
 
-    `shift` (3,) [m] is the frame's camera shift; `inset` the middle (2,) [m] and the half
-    side [m] of the top view (:func:`inset_window`).
+    `shift` (3,) [m] is the frame's camera shift. Frame k is drawn from the frames up to it
+    only (the legend has the push from its start on, the top view the paths so far), so
+    two runs alike until a push are drawn alike until then.
     """
     picture = Image.fromarray(renderer.caption(image, text))
     draw = ImageDraw.Draw(picture)
     height = renderer.size[1]
     font = ImageFont.load_default(size=max(9, round(0.035 * height)))
     margin = round(0.02 * height)
-    pushed = any(o.push is not None for o in overlays)
+    pushed = any(o.push is not None for o in overlays[:k + 1])
     draw_legend(draw, legend_entries(pushed), font, (margin, height - 3 * margin - font.size))
     overlay = overlays[k]
     for force, centre in zip(overlay.forces, overlay.pressure_centres):
@@ -207,7 +208,7 @@ def annotate(renderer: MotionRenderer, image: np.ndarray, text: str,
         spot = ends[0] + back * np.array([reach, 0.8 * font.size])   # beyond the arrow's tail
         draw.text(tuple(spot), label, fill=_rgb255(PUSH_RGB), font=font, anchor='mm',
                   stroke_width=2, stroke_fill=(255, 255, 255))
-    _draw_inset(draw, overlays[:k + 1], inset, renderer.size, font)
+    _draw_inset(draw, overlays[:k + 1], inset_window(overlays[:k + 1]), renderer.size, font)
     return np.asarray(picture)
 
 
@@ -229,12 +230,19 @@ def _arrow(draw: ImageDraw.ImageDraw, ends: np.ndarray, rgb: tuple[int, int, int
 
 
 def inset_window(overlays: Sequence[FrameOverlay]) -> tuple[np.ndarray, float]:
-    """Return the top view's middle (2,) [m] and half side [m]: all CoMs and ZMPs in view."""
+    """
+    Return the top view's middle (2,) [m] and half side [m] for the frames `overlays`.
+
+    The middle is the first CoM (over the feet): it stays put, so the paths move in the
+    view. The half side is the first of _INSET_HALF_MM that holds every CoM and ZMP of the
+    frames with a margin: it grows in a few steps when a push throws them far.
+    """
+    middle = overlays[0].com[:2].copy()
     points = np.vstack([[o.com[:2] for o in overlays], [o.zmp[:2] for o in overlays]])
     points = points[np.isfinite(points).all(axis=1)]
-    low, high = points.min(axis=0), points.max(axis=0)
-    half = max(_INSET_MIN_MM * 1e-3, 0.6 * float((high - low).max()))
-    return 0.5 * (low + high), half
+    reach = float(np.abs(points - middle).max()) * 1e3 if len(points) else 0.0
+    half = next((h for h in _INSET_HALF_MM if h >= 1.25 * reach), _INSET_HALF_MM[-1])
+    return middle, half * 1e-3
 
 
 def _draw_inset(draw: ImageDraw.ImageDraw, overlays: Sequence[FrameOverlay],

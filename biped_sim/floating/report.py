@@ -409,6 +409,11 @@ def write_markdown(path: Path, summary: Mapping[str, Any], *, source: str = IN_P
             lines += [f"No video: {video['unavailable']}", '']
         else:
             lines += [f'Videos: {", ".join(f"[{f}]({f})" for f in video["files"])}', '']
+    page = summary.get('animation')
+    if page and 'file' in page:
+        lines += [f"[`{page['file']}`]({page['file']}): the run in 3-D in a browser (one file, "
+                  'offline), its CoM, ZMP, support polygon, contact forces and push drawn, '
+                  'with plots of the CoM, the ZMP and the contact forces.', '']
     text = '\n'.join(lines).rstrip('\n') + '\n'
     return write_atomic(path, lambda tmp: tmp.write_text(text))
 
@@ -442,13 +447,12 @@ def write_floating_video(path: Path, result: FloatingResult, config: BipedConfig
     with MotionRenderer(config, VIDEO_SIZE, view) as renderer:
         soles = marks.soles_at(renderer, result.qpos[shown])
         frames = marks.frame_overlays(result, shown, soles, push)
-        window = marks.inset_window(frames)
 
         def draw(k: int) -> np.ndarray:
             image = renderer.render_qpos(result.qpos[shown[k]], shifts[k],
                                          marks.overlay_marks(frames[k], renderer.model))
             return marks.annotate(renderer, image, f't = {times[k]:6.3f} s   {phases[k]}',
-                                  frames, k, shifts[k], window)
+                                  frames, k, shifts[k])
 
         write_video(path, len(times), fps, renderer.size, draw, progress=progress)
     return len(times)

@@ -1,9 +1,9 @@
 """
-What a floating-base run writes besides its summary: the push bisection, the videos, the line.
+What a floating-base run writes besides its summary: the push bisection, the videos, the page.
 
 Shared by `biped_floating` (a run in process) and the floating bag report (a recorded run),
 so that both bisect the largest survived push with the same progress bar, render the same
-videos and end with the same one-line outcome.
+videos, write the same ``motion.html`` and end with the same one-line outcome.
 """
 
 from __future__ import annotations
@@ -68,6 +68,20 @@ def write_videos(out: Path, result: FloatingResult, config: BipedConfig, push: P
         return {'unavailable': str(err)}
     return {'files': files, 'frames': frames, 'fps': report.DEFAULT_FPS,
             'size_px': list(report.VIDEO_SIZE)}
+
+
+def write_page(out: Path, result: FloatingResult, config: BipedConfig,
+               push: Push | None) -> dict[str, Any]:
+    """Write ``motion.html`` of the run (:mod:`biped_sim.floating.page`); say why if none."""
+    from biped_control.report.motion_html import ViewerUnavailable
+    from biped_sim.floating.page import HTML_FILE, write_floating_page
+
+    _log(f'writing {HTML_FILE}')
+    try:
+        return write_floating_page(out / HTML_FILE, result, config, push=push)
+    except ViewerUnavailable as err:
+        _log(str(err))
+        return {'unavailable': str(err)}
 
 
 def _bound_push(bound: PushBound) -> Push:

@@ -225,10 +225,10 @@ def test_every_file_is_written_and_the_report_shows_the_numbers(report_run, summ
     assert all(f']({name})' in text for name in report.RUN_FIGURES)
     assert 'apply to the fixed base' in text
     assert 'The `push` topic is not in the bag' not in text    # the launcher records it
-    # The fixed-base sections asked for are said to be skipped, and not made.
+    # The fixed-base sections asked for are said to be skipped, and not made; motion.html is
+    # the floating base's own.
     assert '--workspace: applies to the fixed base' in done.stderr
-    assert '--animation: applies to the fixed base' in done.stderr
-    assert not (out / 'workspace.png').exists() and not (out / 'motion.html').exists()
+    assert not (out / 'workspace.png').exists() and (out / 'motion.html').is_file()
     assert not (out / 'fig12_actual_trajectory.png').exists()
 
 
