@@ -309,7 +309,13 @@ hint.textContent = 'drag: turn, wheel: zoom; hover a link: its joint, click: plo
 legend.append(hint);
 
 // --- the plan's phases: shaded on the plots, marked on the slider -------------------------
-const PHASE_TINT = {sweep: '#dde9f7', move: '#f7e7cf', hold: '#ececec'};
+// The tint of a phase: the sweep, a move (of the joints or the CoM), a push acting, a hold.
+function tint(name) {
+  if (/push \d/.test(name)) { return '#f6d5ec'; }
+  if (/sweep/.test(name)) { return '#dde9f7'; }
+  if (/move|CoM/.test(name)) { return '#f7e7cf'; }
+  return '#ececec';
+}
 const spans = [];
 for (let k = 0; k < count; k++) {
   const name = data.phases[data.phase[k]];
@@ -341,7 +347,7 @@ function drawPhasebar() {
   spans.forEach((s, i) => {
     const a = i ? 0.5 * (x(s.first - 1) + x(s.first)) : 0;
     const b = i < spans.length - 1 ? 0.5 * (x(s.last) + x(s.last + 1)) : w;
-    g.fillStyle = PHASE_TINT[s.name] || '#eeeeee';
+    g.fillStyle = tint(s.name);
     g.fillRect(a, 4, b - a, h - 8);
     g.fillStyle = '#333';
     g.textAlign = 'center';
@@ -403,7 +409,7 @@ function drawLayer(canvas, title, unit, series) {
   const x = i => left + pw * (count > 1 ? (data.t[i] - t0) / span : 0);
   const y = v => top + ph * (hi - v) / (hi - lo);
   spans.forEach(s => {
-    g.fillStyle = PHASE_TINT[s.name] || '#eeeeee';
+    g.fillStyle = tint(s.name);
     g.globalAlpha = 0.6;
     g.fillRect(x(s.first), top, Math.max(1, x(s.last) - x(s.first)), ph);
     g.globalAlpha = 1;

@@ -41,6 +41,10 @@ def _hex(rgb: Sequence[float]) -> str:
     return '#' + ''.join(f'{round(255 * c):02x}' for c in rgb)
 
 
+#: The measured CoM's colour per axis in the plots: y the marks' CoM colour (the sway's).
+_COM_AXIS_COLOURS = ('#1f77b4', _hex(overlays.COM_RGB), '#8c564b')
+
+
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) from MuJoCo's (w, x, y, z) to three.js's (x, y, z, w)."""
     return np.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
@@ -121,7 +125,7 @@ def balance_panels(result: FloatingResult, shown: np.ndarray) -> list[dict[str, 
         axis = 'xyz'[k]
         for row, kind in enumerate(('planned', 'measured')):
             series.append({'label': f'CoM {axis} {kind}', 'width': 1.2 if row == 0 else 2.2,
-                           'colour': '#222222' if row == 0 else _hex(overlays.COM_RGB),
+                           'colour': '#222222' if row == 0 else _COM_AXIS_COLOURS[k],
                            'dash': dashes[kind], 'values': rounded(1e3 * offsets[shown, row, k])})
     for k in stepping:
         series.append({'label': f'ZMP {"xy"[k]} measured', 'width': 1.6, 'dash': [],
