@@ -69,7 +69,7 @@ def shots(page, tmp_path_factory):
 
 
 def _view(image: np.ndarray) -> np.ndarray:
-    """The 3-D view: below the legend (its swatches have the marks' colours), above the plots."""
+    """Return the 3-D view: under the legend (swatches of the marks' colours), over the plots."""
     red = np.flatnonzero(_near(image, CURSOR_RGB, 20.0).sum(axis=1))
     red = red[red > 0.4 * image.shape[0]]       # the plots' cursor, not the ZMP's swatch
     assert len(red), 'no plot cursor'
