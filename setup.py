@@ -25,6 +25,7 @@ console_scripts = [
     'biped_report = biped_sim.cli.report:main',
     'biped_study = biped_sim.cli.study:main',
     'biped_floating = biped_sim.cli.floating:main',
+    'biped_view = biped_control.cli.view:main',
 ]
 
 

@@ -2,23 +2,24 @@
 The robot rendered offscreen by MuJoCo: the replay video of a recorded run and a still.
 
 :class:`MotionRenderer` draws the generated MJCF (:func:`biped_sim.mjcf.load_model`, the one
-robot description) at given joint positions offscreen with MuJoCo's own renderer
-(``mjr_render`` into an offscreen buffer, as ``mujoco.Renderer`` does) from a fixed camera above
-the hips that frames the legs' whole workspace, so that every frame of every run is drawn at one
-scale. The picture has a floor of FLOOR_SQUARE_MM checker squares under the legs (the fixed
-base's at :func:`~biped_control.report.motion_frames.floor_height`, the floating base's on its
-ground plane), the torso box see-through with its edges drawn (the hips and the folded legs sit
-inside it) and a legend naming the legs' colours and the floor's squares.
-:func:`write_motion_video` replays :class:`~biped_control.report.motion_frames.MotionFrames`
-(the recorded `joint_states` sampled at the video's frame rate by stamp) into an MP4 with the
-sim time and the plan's phase written in the top-left corner; :func:`write_still` draws one
-pose. :func:`write_motion_media` writes both for a report and says in one line when there is
-no OpenGL context to render with. A floating-base model is drawn from MuJoCo's whole ``qpos``
-(base pose and joints, :meth:`MotionRenderer.render_qpos`) from :func:`floating_view`, a
-camera above the ground that follows the base horizontally once it has left its start
-(:func:`follow_shifts`), with marks of the caller's drawn into the scene (:class:`SceneMarks`:
-arrows, lines, spheres, discs) and text at points of the world
-(:meth:`MotionRenderer.project`); :func:`write_video` encodes any sequence of frames.
+robot description) at given joint positions offscreen with MuJoCo's own renderer (``mjr_render``
+into an offscreen buffer, as ``mujoco.Renderer`` does) from a fixed camera above the hips that
+frames the legs' whole workspace, so that every frame of every run is drawn at one scale. The
+picture has a floor of FLOOR_SQUARE_MM checker squares under the legs (the fixed base's at
+:func:`~biped_control.report.motion_frames.floor_height`, the floating base's on its ground
+plane), the torso box see-through with its edges drawn (the hips and the folded legs sit inside
+it) and a legend naming the legs' colours and the floor's squares. :func:`write_motion_video`
+replays :class:`~biped_control.report.motion_frames.MotionFrames` (the recorded `joint_states`
+sampled at the video's frame rate by stamp) into an MP4 with the sim time and the plan's phase
+written in the top-left corner; :func:`write_still` draws one pose. :func:`write_motion_media`
+writes both for a report and says in one line when there is no OpenGL context to render with. A
+floating-base model is drawn from MuJoCo's whole ``qpos`` (base pose and joints,
+:meth:`MotionRenderer.render_qpos`) from
+:func:`~biped_control.report.motion_frames.floating_view`, a camera above the ground that
+follows the base horizontally once it has left its start (:func:`follow_shifts`), with marks of
+the caller's drawn into the scene (:class:`SceneMarks`: arrows, lines, spheres, discs) and text
+at points of the world (:meth:`MotionRenderer.project`); :func:`write_video` encodes any
+sequence of frames.
 
 The floor is added to the rendered model only (:func:`scene_model`), as a plane that neither
 collides nor has mass: the plant's model, and so every simulated run, is unchanged.
@@ -76,10 +77,6 @@ _CRF_QUALITY = 8                 # imageio's 0..10 quality of the H.264 stream
 #: MUJOCO_GL value -> the MuJoCo module whose GLContext makes an offscreen context.
 _GL_BACKENDS = {'egl': 'mujoco.egl', 'osmesa': 'mujoco.osmesa', 'glfw': 'mujoco.glfw'}
 _DEFAULT_GL = 'egl'
-#: Camera distance of the floating robot's view / that of the view framing its start pose:
-#: room for the torso to lean and move before it leaves the picture.
-_FLOATING_ROOM = 1.5
-_FLOATING_ELEVATION = -20.0      # deg: from above, the ground under the soles in view
 _FOLLOW_SLACK = 0.02             # m the floating base moves before the camera follows it
 _MAX_GEOMS = 1000                # scene capacity: the model's geoms and the marks
 
@@ -448,19 +445,6 @@ def write_video(path: Path, count: int, fps: float, size: tuple[int, int],
             writer.close()
 
     return write_atomic(path, encode)
-
-
-def floating_view(description: RobotDescription, qpos: np.ndarray) -> CameraView:
-    """
-    Return a camera (world axes) on the floating robot at MuJoCo positions `qpos` and the ground.
-
-    It frames the robot's pose as :func:`pose_view` does, from farther away (room for the
-    torso to move) and from above, so that the ground around the soles is in view.
-    """
-    qpos = np.asarray(qpos, dtype=float)
-    pose = pose_view(description, qpos[7:])      # torso frame: moved to the base's place
-    return CameraView(lookat=pose.lookat + qpos[:3], distance=_FLOATING_ROOM * pose.distance,
-                      azimuth=pose.azimuth, elevation=_FLOATING_ELEVATION, fovy=pose.fovy)
 
 
 def follow_shifts(base_positions: Sequence[np.ndarray],

@@ -10,7 +10,9 @@ all cleanly. It takes the launch file's arguments (``mode:=realtime end_time:=2.
 - ``--params-file F`` (the ``params_file`` argument), ``-p NAME:=VALUE`` for every node;
 - ``--duration S``: the plant stops stepping at sim time S (``end_time``) and says so; the
   launcher then stops the nodes, the recorder last so that it has every message;
-- ``--record DIR``: record every pipeline topic into the bag DIR.
+- ``--record DIR``: record every pipeline topic into the bag DIR;
+- ``--view [PORT]``: also start `biped_view`, a live 3-D view of the run on
+  http://127.0.0.1:PORT/ (:mod:`biped_control.cli.view`).
 
 Every node's parameters are resolved and checked before anything starts: a bad one is one
 line and exit 2. Each child gets SIGTERM to stop (handled like Ctrl-C; a child still
@@ -37,6 +39,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from biped_control.cli.support import OneLineParser, UsageError
+from biped_control.cli.view import DEFAULT_PORT as VIEW_PORT
 from biped_control.contracts.exit_codes import (
     EXIT_FAILURE, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE)
 from biped_control.process.graceful_stop import PARENT_DEATH_SIGNAL
@@ -179,6 +182,9 @@ def _parser() -> argparse.ArgumentParser:
                         help='stop everything after this much simulated time')
     parser.add_argument('--quiet', action='store_true',
                         help="forward only the nodes' warnings, errors and progress")
+    parser.add_argument('--view', nargs='?', const=VIEW_PORT, type=int, default=None,
+                        metavar='PORT', help='serve a live 3-D view of the run on '
+                        f'http://127.0.0.1:PORT/ (default port {VIEW_PORT}): biped_view')
     return parser
 
 
@@ -249,6 +255,11 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
                                     RECORDING_MARKER)
             while not (recorder.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
                 pass
+        if args.view is not None:
+            launch.start('biped_view', 'biped_control.cli.view',
+                         ['--port', str(args.view), '--ros-args',
+                          *node_ros_arguments('biped_view', values, args.param),
+                          '-p', f"base:={effective['mujoco_plant']['base']}"])
         for spec in NODES:
             if interrupted.is_set() or launch.dead():
                 break

@@ -39,6 +39,10 @@ _ELEVATION = -22.0
 _FRAME_MARGIN = 0.85             # camera distance / the distance whose view holds the sphere
 #                                  around the workspace box (its corners are empty)
 _WORKSPACE_SAMPLES = 20_000      # joint samples per leg for the framed box
+#: Camera distance of the floating robot's view / that of the view framing its start pose:
+#: room for the torso to lean and move before it leaves the picture.
+_FLOATING_ROOM = 1.5
+_FLOATING_ELEVATION = -20.0      # deg: from above, the ground under the soles in view
 
 
 @dataclass(frozen=True)
@@ -116,6 +120,19 @@ def pose_view(description: RobotDescription, q: np.ndarray) -> CameraView:
               for k, leg in zip((0, N_LEG_JOINTS), LEGS)]
     origins = np.vstack([f[:, :3, 3] for f in frames])     # DH frames 0..5: the link ends
     return _framing(np.vstack([corners, origins]), margin=1.0)
+
+
+def floating_view(description: RobotDescription, qpos: np.ndarray) -> CameraView:
+    """
+    Return a camera (world axes) on the floating robot at MuJoCo positions `qpos` and the ground.
+
+    It frames the robot's pose as :func:`pose_view` does, from farther away (room for the
+    torso to move) and from above, so that the ground around the soles is in view.
+    """
+    qpos = np.asarray(qpos, dtype=float)
+    pose = pose_view(description, qpos[7:])      # torso frame: moved to the base's place
+    return CameraView(lookat=pose.lookat + qpos[:3], distance=_FLOATING_ROOM * pose.distance,
+                      azimuth=pose.azimuth, elevation=_FLOATING_ELEVATION, fovy=pose.fovy)
 
 
 def _framing(cloud: np.ndarray, margin: float = _FRAME_MARGIN) -> CameraView:

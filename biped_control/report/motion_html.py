@@ -33,10 +33,11 @@ from biped_control.config import RobotDescription
 from biped_control.report.errors import ReportError
 from biped_control.report.files import write_text_atomic
 from biped_control.report.motion_frames import (
-    CameraView, MotionFrames, MotionPlots, body_names, body_poses, floor_height,
+    CameraView, MotionFrames, MotionPlots, body_names, body_poses, floating_view, floor_height,
     workspace_view)
 from biped_control.report.motion_page import PAGE, PLAYER
-from biped_control.structure import biped_structure, torso_half_size
+from biped_control.structure import (
+    biped_structure, foot_structure, standing_height, torso_half_size)
 
 HTML_FILE = 'motion.html'
 #: The viewer bundle inside the `meshcat` package.
@@ -103,6 +104,25 @@ def scene_description(description: RobotDescription,
                       'square': FLOOR_SQUARE_MM * 1e-3, 'half_size': _FLOOR_HALF_SIZE}}
 
 
+def feet_description(description: RobotDescription) -> list[dict[str, Any]]:
+    """
+    Return each foot's box (a floating base's) in the frame of its leg's last link body.
+
+    ``link`` is that body's index in joint order; ``position`` [m] the box's centre,
+    ``quaternion`` (x, y, z, w) its axes and ``half_size`` [m] its half sides.
+    """
+    feet, first = [], 0
+    for leg in biped_structure(description):
+        foot = foot_structure(description, leg)
+        centre = foot.placement[:3, :3] @ foot.com + foot.placement[:3, 3]
+        feet.append({'leg': leg.leg, 'link': first + len(leg.links) - 1,
+                     'position': centre.tolist(), 'half_size': foot.half_size.tolist(),
+                     'quaternion': Rotation.from_matrix(foot.placement[:3, :3]).as_quat()
+                     .tolist()})
+        first += len(leg.links)
+    return feet
+
+
 def _camera(view: CameraView) -> dict[str, Any]:
     return {'lookat': view.lookat.tolist(), 'position': view.position.tolist(),
             'fovy': view.fovy}
@@ -136,8 +156,8 @@ def motion_payload(description: RobotDescription, frames: MotionFrames,
     ``plots`` is :func:`plots_payload` of `plots`, or `panels` as they are (each a dict of
     ``title``, ``unit`` and ``series``: ``label``, ``values`` (F,), ``colour``, ``width``,
     ``dash``), or None without either. `world` (a floating base, see
-    :func:`biped_sim.floating.page.world_payload`) places the torso per frame and carries
-    the balance's marks; the floor is then the ground, z = 0.
+    :func:`biped_sim.floating.page.world_payload`) places the torso per frame, adds the feet
+    and carries the balance's marks; the floor is then the ground, z = 0.
     """
     poses = body_poses(description, frames.q)
     # scipy's quaternions are scalar-last [x, y, z, w], three.js's order.
@@ -163,6 +183,46 @@ def render_html(payload: dict[str, Any], bundle: str) -> str:
     data, bundle = data.replace('</', '<\\/'), bundle.replace('</script', '<\\/script')
     return (PAGE.replace('@BUNDLE@', bundle, 1).replace('@DATA@', data, 1)
             .replace('@PLAYER@', PLAYER, 1))
+
+
+def live_payload(description: RobotDescription, fps: float) -> dict[str, Any]:
+    """
+    Return the data of the live view's page: the robot's scene, one frame, ``live``.
+
+    The page fetches the newest state (``state``, :func:`live_state`) `fps` times a second
+    and draws it in that one frame. A floating base stands on the ground (z = 0) with its
+    feet, framed as :func:`~.motion_frames.floating_view` frames it standing at q = 0.
+    """
+    n = len(description.joint_names)
+    frames = MotionFrames(fps=float(fps), t=np.zeros(1), state_index=np.zeros(1, dtype=int),
+                          q=np.zeros((1, n)), phase=('live',))
+    world, view = None, None
+    if description.base == 'floating':
+        height = standing_height(description)
+        world = {'feet': feet_description(description),
+                 'base': [[0.0, 0.0, height, 0.0, 0.0, 0.0, 1.0]]}
+        view = floating_view(description, np.concatenate([[0.0, 0.0, height, 1.0, 0.0, 0.0,
+                                                           0.0], np.zeros(n)]))
+    payload = motion_payload(description, frames, view, world=world)
+    payload['live'] = {'fps': float(fps)}
+    return payload
+
+
+def live_state(description: RobotDescription, t: float, q: np.ndarray,
+               base: np.ndarray | None, received: int) -> dict[str, Any]:
+    """
+    Return the live view's ``state``: the link poses of joints `q` (n,) [rad] at sim time `t`.
+
+    ``poses`` as :func:`motion_payload`'s frames have them, ``base`` the floating torso's
+    position [m] and quaternion (x, y, z, w) (or None), ``received`` the states taken so far
+    (one per page's request at most: the ones in between are dropped).
+    """
+    poses = body_poses(description, q)
+    quat = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
+    flat = np.concatenate([poses[:, :3, 3], quat], axis=1).ravel()
+    return {'t': float(t), 'poses': np.round(flat, _DECIMALS).tolist(),
+            'base': None if base is None else np.round(base, _DECIMALS).tolist(),
+            'received': int(received)}
 
 
 def write_motion_html(path: Path, description: RobotDescription, frames: MotionFrames,

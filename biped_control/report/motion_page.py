@@ -58,6 +58,8 @@ PAGE = """<!DOCTYPE html>
   #scrub::-moz-range-thumb { width: 12px; height: 28px; background: rgba(20, 20, 20, 0.75);
                              border: 0; border-radius: 2px; }
   #time { font-family: monospace; min-width: 15em; }
+  body.live #play, body.live #back, body.live #forward, body.live #speed, body.live #track,
+  body.live #joint { display: none; }
   #play { min-width: 4.5em; }
   button, select { font-size: 13px; }
 </style>
@@ -208,7 +210,7 @@ function line(rgb, loop) {
   const material = new THREE.LineBasicMaterial({color: colour(rgb)});
   return loop ? new THREE.LineLoop(geometry, material) : new THREE.Line(geometry, material);
 }
-if (world) {
+if (world && world.feet) {
   world.feet.forEach(foot => {
     const box = new THREE.Mesh(new THREE.BoxGeometry(...foot.half_size.map(h => 2 * h)),
                                material(scene.colours[foot.leg], 1));
@@ -217,6 +219,8 @@ if (world) {
     const path = ['biped', scene.links[foot.link].name, 'foot'];
     viewer.set_object(path, box);
   });
+}
+if (world && world.com) {
   const c = world.colours, lift = world.above_floor;
   marks.com = sphere([0, 0, 0], world.com_radius, flatMaterial(c.com, 1));
   marks.comLine = line(c.com, false);
@@ -245,6 +249,7 @@ function showMarks(k) {
   matrix.compose(new THREE.Vector3(b[0], b[1], b[2]),
                  new THREE.Quaternion(b[3], b[4], b[5], b[6]), unit);
   viewer.set_transform(['biped'], matrix.toArray());
+  if (!world.com) { return; }
   const com = world.com[k], lift = world.above_floor;
   marks.com.position.set(...com);
   marks.comLine.geometry.setFromPoints([new THREE.Vector3(...com),
@@ -305,7 +310,8 @@ if (world) {
 }
 const hint = document.createElement('div');
 hint.className = 'hint';
-hint.textContent = 'drag: turn, wheel: zoom; hover a link: its joint, click: plot it';
+hint.textContent = 'drag: turn, wheel: zoom; hover a link: its joint' +
+                   (data.plots && !data.plots.panels ? ', click: plot it' : '');
 legend.append(hint);
 
 // --- the plan's phases: shaded on the plots, marked on the slider -------------------------
@@ -648,9 +654,34 @@ if (pace && parseFloat(pace[1]) > 0) {
   }
   speedSelect.value = [...speedSelect.options].find(o => parseFloat(o.value) === speed).value;
 }
+// Live: the newest state the view node holds, fetched at the page's rate; a state that came
+// and went between two fetches is never drawn (the node drops frames, not the run's steps).
+function live() {
+  setPlaying(false);
+  document.body.classList.add('live');
+  let drawn = 0;
+  async function poll() {
+    try {
+      const reply = await fetch('state', {cache: 'no-store'});
+      const state = reply.ok ? await reply.json() : {};
+      if (state.poses) {
+        data.poses[0] = state.poses;
+        if (world && state.base) { world.base[0] = state.base; }
+        drawn += 1;
+        show(0);
+        label.textContent = 't = ' + state.t.toFixed(3) + ' s   live: ' + drawn + ' drawn';
+        document.body.dataset.received = state.received;
+        document.body.dataset.drawn = drawn;
+        document.body.dataset.stamp = state.t;
+      } else { label.textContent = 'live: waiting for joint_states'; }
+    } catch (err) { label.textContent = 'live: the view node does not answer'; }
+    setTimeout(poll, 1000 / data.live.fps);
+  }
+  poll();
+}
 viewer.set_3d_pane_size();
 drawPhasebar();
 document.body.dataset.joint = data.joints[chosen];
 show(frameAt(elapsed));
-setInterval(tick, 1000 / data.fps);
+if (data.live) { live(); } else { setInterval(tick, 1000 / data.fps); }
 """

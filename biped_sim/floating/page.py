@@ -21,14 +21,12 @@ import numpy as np
 
 from biped_control.config import LEGS, BipedConfig
 from biped_control.report.motion_frames import (
-    DEFAULT_FPS, MotionFrames, frame_times, states_shown)
-from biped_control.report.motion_html import HTML_FILE, rounded, write_motion_html
-from biped_control.structure import biped_structure, foot_structure
+    DEFAULT_FPS, MotionFrames, floating_view, frame_times, states_shown)
+from biped_control.report.motion_html import (
+    HTML_FILE, feet_description, rounded, write_motion_html)
 from biped_sim.floating import overlays
 from biped_sim.floating.loop import FloatingResult, Push
 from biped_sim.floating.report import floating_config, still_axes
-from biped_sim.mjcf import rotation_to_quaternion
-from biped_sim.render import floating_view
 
 __all__ = ['HTML_FILE', 'balance_panels', 'world_payload', 'write_floating_page']
 
@@ -48,20 +46,6 @@ _COM_AXIS_COLOURS = ('#1f77b4', _hex(overlays.COM_RGB), '#8c564b')
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) from MuJoCo's (w, x, y, z) to three.js's (x, y, z, w)."""
     return np.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
-
-
-def _feet(config: BipedConfig) -> list[dict[str, Any]]:
-    """Each foot's box in the frame of its leg's last link body (index in joint order)."""
-    feet, first = [], 0
-    for leg in biped_structure(config.robot):
-        foot = foot_structure(config.robot, leg)
-        centre = foot.placement[:3, :3] @ foot.com + foot.placement[:3, 3]
-        feet.append({'leg': leg.leg, 'link': first + len(leg.links) - 1,
-                     'position': centre.tolist(), 'half_size': foot.half_size.tolist(),
-                     'quaternion': _xyzw(rotation_to_quaternion(foot.placement[:3, :3]))
-                     .tolist()})
-        first += len(leg.links)
-    return feet
 
 
 def _rows(values: np.ndarray) -> list:
@@ -90,7 +74,7 @@ def world_payload(result: FloatingResult, shown: np.ndarray, marks: Sequence[Any
                        'tip': np.round(tip, _DECIMALS).tolist(),
                        'label': f'push {np.linalg.norm(mark.push):.0f} N'})
     return {
-        'base': np.round(base, _DECIMALS).tolist(), 'feet': _feet(config),
+        'base': np.round(base, _DECIMALS).tolist(), 'feet': feet_description(config.robot),
         'com': _rows([m.com for m in marks]), 'zmp': _rows([m.zmp for m in marks]),
         'forces': [np.round(m.forces, 3).tolist() for m in marks],
         'pressure_centres': [_rows(m.pressure_centres) for m in marks],

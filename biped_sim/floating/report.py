@@ -23,11 +23,12 @@ from biped_control.floating.contact import support_polygon
 from biped_control.model import build_model
 from biped_control.floating.motions import Motion
 from biped_control.report.files import write_atomic
-from biped_control.report.motion_frames import DEFAULT_FPS, frame_times, states_shown
+from biped_control.report.motion_frames import (
+    DEFAULT_FPS, floating_view, frame_times, states_shown)
 from biped_sim.floating.loop import FloatingResult, Push
 from biped_sim.floating.push_recovery import PUSH_DURATION, PUSH_START, PushBound, velocity_change
 from biped_sim.render import (
-    VIDEO_SIZE, MotionRenderer, floating_view, follow_shifts, write_video)
+    VIDEO_SIZE, MotionRenderer, follow_shifts, write_video)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -429,11 +430,12 @@ def write_floating_video(path: Path, result: FloatingResult, config: BipedConfig
     """
     Replay `result` into an MP4 at `fps`; return the number of frames.
 
-    Each frame shows the newest state at or before its time, from a camera that starts
-    on the robot and follows the base horizontally (:func:`biped_sim.render.floating_view`),
-    with the marks of :mod:`biped_sim.floating.overlays` (CoM, ZMP, support polygon,
-    contact forces, the push while it acts, a magnified top view) and the phase.
-    Raises :class:`biped_sim.render.RenderUnavailable` where no OpenGL context can be made.
+    Each frame shows the newest state at or before its time, from a camera that starts on the
+    robot (:func:`biped_control.report.motion_frames.floating_view`) and follows the base
+    horizontally once it has left its start, with the marks of
+    :mod:`biped_sim.floating.overlays` (CoM, ZMP, support polygon, contact forces, the push
+    while it acts, a magnified top view) and the phase. Raises
+    :class:`biped_sim.render.RenderUnavailable` where no OpenGL context can be made.
     """
     from biped_sim.floating import overlays as marks
 

@@ -1,0 +1,152 @@
+"""
+The live view's node: the newest `joint_states` (and floating `base_state`) for a browser.
+
+:class:`ViewNode` reads the run's state best effort with a history of one message, on a
+reader node that no executor spins: nothing runs in this process per message (DDS keeps the
+newest in the reader's history and drops the one before), and the run's loop never waits
+for it (a best-effort reader acknowledges nothing). :class:`LiveServer` serves on
+``127.0.0.1`` the page (:func:`biped_control.report.motion_html.live_payload`: the player of
+``motion.html`` in its live mode, MeshCat's bundle inside, nothing fetched from elsewhere) at
+``/`` and at ``/state`` the newest state as JSON
+(:func:`biped_control.report.motion_html.live_state`), taken and decoded only when a page
+asks for it. A page asks at its frame rate: the states in between are dropped, not the run's
+steps.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+from http import HTTPStatus
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from biped_control.config import RobotDescription
+from biped_control.contracts.topics import BASE_STATE, JOINT_STATES
+from biped_control.report.motion_html import (
+    live_payload, live_state, render_html, viewer_bundle)
+
+NODE_NAME = 'biped_view'
+#: Only this machine can reach the view.
+HOST = '127.0.0.1'
+#: The newest message only, acknowledged to no one: the writer never waits for this reader.
+NEWEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                        reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+
+
+class Latest:
+    """The newest message of each topic, taken from the readers when asked; thread-safe."""
+
+    def __init__(self, subscriptions: dict[str, Any]) -> None:
+        """Take from `subscriptions` (topic -> a subscription no executor takes from)."""
+        self._lock = threading.Lock()
+        self._subscriptions = subscriptions
+        self._messages: dict[str, Any] = {}
+        self.taken = 0
+
+    def newest(self) -> dict[str, Any]:
+        """Return the newest message of each topic so far (what came since the last call)."""
+        with self._lock:
+            for topic, subscription in self._subscriptions.items():
+                with subscription.handle:
+                    taken = subscription.handle.take_message(subscription.msg_type, False)
+                if taken is not None:
+                    self._messages[topic] = taken[0]
+                    self.taken += topic == JOINT_STATES
+            return dict(self._messages)
+
+
+def state_of(description: RobotDescription, latest: Latest) -> dict[str, Any]:
+    """Return the ``/state`` reply: the newest state decoded (``{}`` before the first)."""
+    messages = latest.newest()
+    if JOINT_STATES not in messages:
+        return {}
+    msg = messages[JOINT_STATES]
+    index = {name: k for k, name in enumerate(msg.name)}
+    q = np.array([msg.position[index[name]] if name in index else 0.0
+                  for name in description.joint_names])
+    t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+    base = None
+    if BASE_STATE in messages:
+        pose = messages[BASE_STATE].pose.pose
+        base = np.array([pose.position.x, pose.position.y, pose.position.z,
+                         pose.orientation.x, pose.orientation.y, pose.orientation.z,
+                         pose.orientation.w])
+    return live_state(description, t, q, base, latest.taken)
+
+
+class LiveServer:
+    """Serves the live page and the newest state on ``HOST:port`` from a thread of its own."""
+
+    def __init__(self, description: RobotDescription, latest: Latest, port: int,
+                 fps: float) -> None:
+        """Bind ``HOST:port`` (0: any free port) and start serving; OSError if it cannot."""
+        page = render_html(live_payload(description, fps), viewer_bundle()).encode('utf-8')
+
+        class Handler(BaseHTTPRequestHandler):
+            def do_GET(self) -> None:  # noqa: N802 (the name http.server calls)
+                if self.path in ('/', '/index.html'):
+                    self._reply(page, 'text/html; charset=utf-8')
+                elif self.path.split('?')[0] == '/state':
+                    body = json.dumps(state_of(description, latest)).encode('utf-8')
+                    self._reply(body, 'application/json')
+                else:
+                    self.send_error(HTTPStatus.NOT_FOUND)
+
+            def _reply(self, body: bytes, kind: str) -> None:
+                self.send_response(HTTPStatus.OK)
+                self.send_header('Content-Type', kind)
+                self.send_header('Content-Length', str(len(body)))
+                self.send_header('Cache-Control', 'no-store')
+                self.end_headers()
+                self.wfile.write(body)
+
+            def log_message(self, *args: Any) -> None:
+                """Log nothing per request (a page asks 30 times a second)."""
+
+        self._server = ThreadingHTTPServer((HOST, port), Handler)
+        self._server.daemon_threads = True
+        self.port = int(self._server.server_address[1])
+        self._thread = threading.Thread(target=self._server.serve_forever, name='live-view',
+                                        daemon=True)
+        self._thread.start()
+
+    @property
+    def url(self) -> str:
+        """Return the page's address."""
+        return f'http://{HOST}:{self.port}/'
+
+    def close(self) -> None:
+        """Stop serving and free the port."""
+        self._server.shutdown()
+        self._server.server_close()
+        self._thread.join(timeout=5.0)
+
+
+class ViewNode(Node):
+    """Serves the newest state of the run to browsers (see the module)."""
+
+    def __init__(self, description: RobotDescription, port: int, fps: float) -> None:
+        """Read the run's state on a reader node and serve the view on ``HOST:port``."""
+        super().__init__(NODE_NAME)
+        topics = [JOINT_STATES] + ([BASE_STATE] if description.base == 'floating' else [])
+        types = {JOINT_STATES: JointState, BASE_STATE: Odometry}
+        # Not spun: its subscriptions' messages wait in DDS until a page asks for the newest.
+        self._reader = Node(f'{NODE_NAME}_reader', context=self.context)
+        self.latest = Latest({topic: self._reader.create_subscription(
+            types[topic], topic, lambda _message: None, NEWEST_QOS) for topic in topics})
+        self.server = LiveServer(description, self.latest, port, fps)
+        self.get_logger().info(f'live view on {self.server.url} (following '
+                               f"{', '.join(topics)})")
+
+    def stop_work(self) -> None:
+        """Stop the server and the reader (run_node calls it on a stop request)."""
+        self.server.close()
+        self._reader.destroy_node()
