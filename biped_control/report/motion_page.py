@@ -304,7 +304,7 @@ function legendRow(rgb, label) {
 legendRow(scene.colours.right, 'right leg');
 legendRow(scene.colours.left, 'left leg');
 legendRow(scene.colours.floor[1], 'floor: ' + Math.round(1000 * floor.square) + ' mm squares');
-if (world) {
+if (world && world.legend) {
   legend.append(document.createElement('br'));
   world.legend.forEach(([label, name]) => legendRow(world.colours[name], label));
 }
