@@ -4,7 +4,8 @@ The live view's node: the newest `joint_states` (and floating `base_state`) for 
 :class:`ViewNode` reads the run's state best effort with a history of one message, on a
 reader node that no executor spins: nothing runs in this process per message (DDS keeps the
 newest in the reader's history and drops the one before), and the run's loop never waits
-for it (a best-effort reader acknowledges nothing). :class:`LiveServer` serves on
+for it (a best-effort reader acknowledges nothing). Both nodes keep the wall clock, so that
+neither reads the run's /clock. :class:`LiveServer` serves on
 ``127.0.0.1`` the page (:func:`biped_control.report.motion_html.live_payload`: the player of
 ``motion.html`` in its live mode, MeshCat's bundle inside, nothing fetched from elsewhere) at
 ``/`` and at ``/state`` the newest state as JSON
@@ -24,6 +25,7 @@ from typing import Any
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -135,11 +137,16 @@ class ViewNode(Node):
 
     def __init__(self, description: RobotDescription, port: int, fps: float) -> None:
         """Read the run's state on a reader node and serve the view on ``HOST:port``."""
-        super().__init__(NODE_NAME)
+        # On the wall clock whatever the parameter file says: on sim time each node would
+        # read the run's kHz /clock.
+        wall = [Parameter('use_sim_time', Parameter.Type.BOOL, False)]
+        super().__init__(NODE_NAME, parameter_overrides=wall)
         topics = [JOINT_STATES] + ([BASE_STATE] if description.base == 'floating' else [])
         types = {JOINT_STATES: JointState, BASE_STATE: Odometry}
         # Not spun: its subscriptions' messages wait in DDS until a page asks for the newest.
-        self._reader = Node(f'{NODE_NAME}_reader', context=self.context)
+        self._reader = Node(f'{NODE_NAME}_reader', context=self.context,
+                            parameter_overrides=wall, start_parameter_services=False,
+                            enable_rosout=False)
         self.latest = Latest({topic: self._reader.create_subscription(
             types[topic], topic, lambda _message: None, NEWEST_QOS) for topic in topics})
         self.server = LiveServer(description, self.latest, port, fps)
