@@ -1,0 +1,121 @@
+"""
+`biped_launch --view`: a live 3-D view of the running pipeline, in a real headless Chromium.
+
+The real pipeline runs (lockstep) with ``--view PORT``; while it runs, ``/state`` gives the
+newest state, whose sim time advances, and a screenshot of the page shows both legs over the
+checker floor, drawn from states it fetched during the run (the DOM says how many and the
+sim time of the last). The launcher and the view end cleanly (exit 0) with the run. Then a
+real-time run keeps its pace with the view as without it (within TOLERANCE): the view reads
+best effort and takes a state only when a page asks, so the loop never waits for it. (A
+lockstep run, which takes every core it can get, loses what the view's DDS reader costs the
+machine, about 3 % of a core here; on two cores shared with other work that is not
+measurable to 5 % from one run to the next.)
+"""
+
+import json
+import re
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from biped_control.report.motion_html import LEG_RGB, _FLOOR_RGB
+from helpers.browser import browse
+from helpers.ros_harness import NodeProcess
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
+
+WINDOW = (1000, 700)        # px
+RUN_S = 60.0                # s of sim time: long enough to look at while it runs
+RATE_RUN_S = 5.0            # s of sim time (and of wall time: real time) per run
+TOLERANCE = 0.05            # of the real-time factor
+RTF = re.compile(r'run summary: real-time factor ([0-9.]+)')
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def _state(port: int) -> dict:
+    with urllib.request.urlopen(f'http://127.0.0.1:{port}/state', timeout=5) as reply:
+        return json.loads(reply.read())
+
+
+def _wait_for_state(port: int, launch: NodeProcess, timeout: float = 90.0) -> dict:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        assert launch.proc.poll() is None, f'biped_launch ended:\n{launch.log()[-3000:]}'
+        try:
+            state = _state(port)
+            if state.get('poses'):
+                return state
+        except OSError:
+            pass
+        time.sleep(0.2)
+    raise AssertionError(f'no state on port {port} within {timeout} s:\n{launch.log()[-3000:]}')
+
+
+def _leg_pixels(image: np.ndarray, leg: str, tol: float = 0.12) -> int:
+    rgb = image.astype(float)
+    norm = np.linalg.norm(rgb, axis=-1, keepdims=True)
+    target = np.asarray(LEG_RGB[leg]) / np.linalg.norm(LEG_RGB[leg])
+    lit = norm[..., 0] > 60.0
+    return int(np.sum(lit & (np.linalg.norm(rgb / np.maximum(norm, 1e-9) - target,
+                                            axis=-1) < tol)))
+
+
+def test_the_live_view_follows_the_running_pipeline(tmp_path):
+    port = _free_port()
+    launch = NodeProcess('biped_control.cli.launch',
+                         ['--duration', str(RUN_S), '--view', str(port), '--quiet'],
+                         tmp_path / 'launch.log')
+    try:
+        first = _wait_for_state(port, launch)
+        shot = tmp_path / 'live.png'
+        browse(f'http://127.0.0.1:{port}/', tmp_path / 'profile', 1500, WINDOW,
+               screenshot=shot)
+        dom = browse(f'http://127.0.0.1:{port}/', tmp_path / 'profile2', 1500, WINDOW)
+        later = _state(port)
+        running = launch.proc.poll() is None
+    finally:
+        code = launch.stop()
+    assert running, 'the run ended before the view was looked at: make RUN_S longer'
+    assert later['t'] > first['t'], (first['t'], later['t'])
+    assert len(later['poses']) == 7 * 10
+    drawn = int(re.search(r'<body[^>]*data-drawn="(\d+)"', dom).group(1))
+    stamp = float(re.search(r'<body[^>]*data-stamp="([0-9.]+)"', dom).group(1))
+    assert drawn >= 10 and first['t'] < stamp, (drawn, stamp)
+    with Image.open(shot) as image:
+        pixels = np.asarray(image.convert('RGB'))
+    view = pixels[60:-40]
+    for leg in LEG_RGB:
+        assert _leg_pixels(view, leg) > 300, f'the {leg} leg is not drawn'
+    for rgb in _FLOOR_RGB:
+        assert (np.linalg.norm(view.astype(float) - 255 * np.asarray(rgb), axis=-1)
+                < 10.0).mean() > 0.02
+    # Stopped by Ctrl-C (SIGINT) mid-run: the launcher and every child end cleanly.
+    assert code == 0, launch.log()[-3000:]
+
+
+def _real_time_factor(view: bool) -> float:
+    """Return the real-time factor of a real-time run of RATE_RUN_S (the plant's summary)."""
+    args = ['--duration', str(RATE_RUN_S), '-p', 'mode:=realtime', '--quiet']
+    if view:
+        args += ['--view', str(_free_port())]
+    done = subprocess.run([sys.executable, '-m', 'biped_control.cli.launch', *args],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return float(RTF.findall(done.stdout + done.stderr)[-1])
+
+
+def test_a_real_time_run_keeps_its_pace_with_the_view():
+    without, with_view = _real_time_factor(False), _real_time_factor(True)
+    assert without == pytest.approx(1.0, abs=TOLERANCE), 'the machine cannot run in real time'
+    assert with_view == pytest.approx(without, rel=TOLERANCE), (without, with_view)
