@@ -182,6 +182,10 @@ def check_frames(base: str, tf: list[TFMessage], static: TFMessage, states: dict
     by_stamp: dict[int, list[TFMessage]] = defaultdict(list)
     for msg in tf:
         by_stamp[stamp_of(msg)].append(msg)
+    # The probe's readers match the plant's writers one at a time: /tf may have matched before
+    # joint_states did, so its first messages can be of states this probe never heard.
+    heard = min(states) if not floating else max(min(states), min(bases))
+    by_stamp = {stamp: msgs for stamp, msgs in by_stamp.items() if stamp >= heard}
     assert set(by_stamp) <= set(states), 'a /tf stamp that is no state of this robot'
     first, last = min(by_stamp), max(by_stamp)
     missing = [s for s in states if first <= s <= last and s not in by_stamp]
