@@ -22,7 +22,7 @@ and becomes the plan; its tolerances and outcome follow the controller
   one), stamped with its stamp. `desired` is the plan there, `actual` the state (its
   acceleration the backward difference of the velocities of consecutive states), `error`
   desired - actual, for every joint in plan order; `time_from_start` counts from the
-  trajectory's start.
+  trajectory's start. The goals' status is published again with each feedback.
 - A path or goal-time violation aborts the goal and, like a cancel, holds the robot where it
   is: the plan becomes one knot at rest at the newest measured positions, within the limits.
   A canceled goal ends canceled (result code 0, as the controller leaves it).
@@ -289,6 +289,7 @@ class TrajectoryActionServer:
         outcome = judge(tracking, goal.end, goal.tolerances, self._space.names)
         k = len(stamps) - 1 if outcome is None else outcome.index
         goal.handle.publish_feedback(self._feedback(tracking, k, int(stamps[k]), goal.start))
+        self._republish_status()
         if outcome is None:
             return
         if outcome.code == Result.SUCCESSFUL:
@@ -296,6 +297,20 @@ class TrajectoryActionServer:
         else:
             self._finish(ServerGoalHandle.abort, outcome.code, outcome.message)
             self._hold()
+
+    def _republish_status(self) -> None:
+        """
+        Publish the goals' status again (rclpy publishes it only when a goal changes state).
+
+        An rclpy action client learns a goal's status from the status topic only, and drops a
+        status of a goal whose response it has not yet had: the response and the status come
+        by different DDS readers, in no guaranteed order. A client that had the two statuses
+        of a new goal (accepted, executing) before its response believes the goal's status
+        unknown until it ends, and `ros2 action send_goal` then sends no cancel on Ctrl-C.
+        Published with every feedback, the status reaches it within a feedback period. rclpy
+        has no public call for it: this is the one its goal handles make.
+        """
+        self._server._handle.publish_status()
 
     def _feedback(self, tracking: Tracking, k: int, stamp_ns: int,
                   start: float) -> FollowJointTrajectory.Feedback:

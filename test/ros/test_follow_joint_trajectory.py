@@ -18,12 +18,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from action_msgs.msg import GoalStatus
+from action_msgs.msg import GoalStatus, GoalStatusArray
 from builtin_interfaces.msg import Duration, Time
 from control_msgs.action import FollowJointTrajectory
 from control_msgs.msg import JointTolerance
 from rclpy.action import ActionClient
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -227,6 +227,33 @@ def test_a_goal_succeeds_with_feedback_at_the_documented_rate(robot):
     assert start <= starts[0] and seconds(last.desired.time_from_start) >= 2.0
     _, q, _ = robot.state_after(end + 0.5)
     assert abs(q[KNEE] - 1.0) <= 0.01
+
+
+def test_an_executing_goals_status_is_published_again_with_its_feedback(robot):
+    """
+    A reader that missed the status messages of a goal's start hears that it executes.
+
+    An rclpy client learns a goal's status only from the status topic and drops statuses that
+    come before the goal's response; a volatile reader created while the goal executes is
+    such a client: rclpy's server alone publishes nothing more until the goal ends.
+    """
+    sent = robot.send(knee(0.5, 3.0))
+    wait_until(lambda: len(sent.feedback) >= 2, WAIT, 'feedback')
+    uuid = bytes(sent.handle.goal_id.uuid)
+    heard: list[GoalStatusArray] = []
+    reader = robot.node.create_subscription(
+        GoalStatusArray, f'{ACTION}/_action/status', heard.append,
+        QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.VOLATILE))
+    try:
+        wait_until(lambda: any(bytes(s.goal_info.goal_id.uuid) == uuid
+                               and s.status == GoalStatus.STATUS_EXECUTING
+                               for msg in list(heard) for s in msg.status_list),
+                   10.0, 'a status saying the goal executes')
+    finally:
+        robot.node.destroy_subscription(reader)
+    status, result = robot.result(sent)
+    assert (status, result.error_code) == (GoalStatus.STATUS_SUCCEEDED, Result.SUCCESSFUL)
 
 
 def seconds(value) -> float:

@@ -71,12 +71,12 @@ def test_ros2_action_lists_the_action_and_sends_a_goal_with_feedback(ros2_env, t
         slow = start('ros2', 'action', 'send_goal', '--feedback', ACTION, TYPE, SLOW)
         slow.wait_for_log('Feedback:', timeout=WAIT)
         slow.stop(signal.SIGINT)
-        planner.wait_for_log('Goal canceled: holding the current position.', timeout=WAIT)
         canceled = slow.log()
+        assert 'Canceling goal...' in canceled, canceled[-3000:]
+        planner.wait_for_log('Goal canceled: holding the current position.', timeout=WAIT)
     out = sent.stdout
     assert sent.returncode == 0, out + sent.stderr
     assert 'Goal accepted with ID' in out and 'Feedback:' in out, out[-3000:]
     assert 'error_code: 0' in out and 'Goal successfully reached!' in out, out[-3000:]
     assert out.rstrip().endswith('Goal finished with status: SUCCEEDED'), out[-3000:]
     assert ended_at >= sent_at + 1.0 and abs(knee - 1.0) < 0.01, (sent_at, ended_at, knee)
-    assert 'Canceling goal...' in canceled, canceled[-3000:]
