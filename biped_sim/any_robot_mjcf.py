@@ -12,19 +12,17 @@ from) with the plant's physics, as :mod:`biped_sim.mjcf` writes them for the pap
 - each moving joint's range widened by `hard_stop_margin_deg` (revolute; a prismatic joint's
   stops sit at its limits), stops as stiff as the timestep allows (:func:`stop_solref`,
   :data:`STOP_SOLIMP`), no armature, damping or friction (the controller's model has none);
-- one ``motor`` per moving joint, in the robot's joint order, gear 1, no control range: the
-  plant's drive clamps the torques to each joint's effort limit.
+- one ``motor`` per moving joint, gear 1, its control range the joint's effort limit (what
+  a drive can give: MuJoCo clamps what it applies).
 
-MuJoCo may number its joints in another order than Pinocchio (bodies in another order of
-children): :class:`UrdfPlantModel` gives the ``qpos`` and ``qvel`` index of each joint in the
-robot's order, so ``qpos[model.qpos_index]`` is ``q`` as the controller reads it.
+The reduced URDF lists its joints in the robot's order (Pinocchio's), so MuJoCo's joints,
+``qpos``, ``qvel`` and actuators are in that order too: ``qpos`` is ``q`` as the controller
+reads it, ``ctrl`` the torques it sends (checked at every build).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import mujoco
 import numpy as np
 
@@ -35,18 +33,14 @@ _COMPILER = '<mujoco><compiler fusestatic="false" discardvisual="false" ' \
             'inertiafromgeom="false" angle="radian"/></mujoco>'
 
 
-@dataclass(frozen=True)
-class UrdfPlantModel:
-    """A compiled plant model and where each joint of the robot's order lives in it."""
-
-    model: mujoco.MjModel
-    qpos_index: np.ndarray          # (n,) qpos address of joint k of the robot's order
-    dof_index: np.ndarray           # (n,) dof (qvel, qfrc) address of joint k
-
-
 def build_urdf_plant(robot: UrdfRobot, *, timestep: float, hard_stop_margin_deg: float,
-                     gravity: float = 9.81) -> UrdfPlantModel:
-    """Compile `robot` for the plant (module docstring); raise ValueError for bad settings."""
+                     gravity: float = 9.81) -> mujoco.MjModel:
+    """
+    Compile `robot` for the plant (module docstring); raise ValueError for bad settings.
+
+    Raises RuntimeError if MuJoCo's joints are not the robot's moving joints in its order
+    (the reduction and MuJoCo's parser disagree: a defect, not a user error).
+    """
     if not timestep > 0.0:
         raise ValueError(f'timestep: must be > 0, got {timestep}')
     if not hard_stop_margin_deg >= 0.0:
@@ -72,9 +66,11 @@ def build_urdf_plant(robot: UrdfRobot, *, timestep: float, hard_stop_margin_deg:
         actuator = spec.add_actuator(name=spec_joint.name, target=spec_joint.name,
                                      trntype=mujoco.mjtTrn.mjTRN_JOINT)
         actuator.set_to_motor()
-        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.ctrlrange = (-spec_joint.effort, spec_joint.effort)
     model = spec.compile()
-    return UrdfPlantModel(
-        model=model,
-        qpos_index=np.array([model.joint(name).qposadr[0] for name in robot.joint_names]),
-        dof_index=np.array([model.joint(name).dofadr[0] for name in robot.joint_names]))
+    names = tuple(model.joint(k).name for k in range(model.njnt))
+    if names != robot.joint_names or model.nq != model.nv or model.nu != len(names):
+        raise RuntimeError(f'MuJoCo reads the joints {names} of {robot.source}, not '
+                           f'{robot.joint_names}')
+    return model

@@ -121,12 +121,12 @@ def parse_urdf(text: str, *, source: str = 'robot_description',
              if joint.get('type') != 'fixed']
     if not specs:
         raise UrdfError(f'{source}: no joint moves (every joint is fixed or held)')
+    order = _in_pinocchio_order(robot, source)
     ET.indent(robot)
-    urdf = ET.tostring(robot, encoding='unicode')
     by_name = {spec.name: spec for spec in specs}
     return UrdfRobot(
-        name=robot.get('name', ''), urdf=urdf,
-        joints=tuple(by_name[name] for name in _pinocchio_order(urdf, source)),
+        name=robot.get('name', ''), urdf=ET.tostring(robot, encoding='unicode'),
+        joints=tuple(by_name[name] for name in order),
         held=tuple(j.get('name') for j in movable if j.get('name') in held),
         source=source, notes=tuple(notes))
 
@@ -266,17 +266,27 @@ def _check_inertial(link: ET.Element, what: str) -> None:
                         ' break the triangle inequality (no rigid body has them)')
 
 
-def _pinocchio_order(urdf: str, source: str) -> list[str]:
+def _in_pinocchio_order(robot: ET.Element, source: str) -> list[str]:
     """
-    Return the joint names in the order Pinocchio's URDF parser gives them.
+    Put the joint elements of `robot` in Pinocchio's order; return the moving joints' names.
 
-    That is the order of `joint_states`, the plans and the commands: depth first from the
-    root, a link's children in an order of Pinocchio's own, by name (the paper's biped, whose
-    DESIGN.md order is right leg first, comes left leg first by this path). MuJoCo
-    takes children in document order: the plant indexes its joints by name.
+    Pinocchio's URDF parser walks the tree depth first, a link's children in an order of its
+    own (by name: the paper's biped, whose DESIGN.md order is right leg first, comes left leg
+    first by this path); MuJoCo walks it taking children in document order. Written in
+    Pinocchio's order, the reduced URDF gives both the same order, which is the order of
+    `joint_states`, the plans and the commands, and of MuJoCo's ``qpos``, ``qvel`` and
+    actuators.
     """
     try:
-        model = pin.buildModelFromXML(urdf)
+        model = pin.buildModelFromXML(ET.tostring(robot, encoding='unicode'))
     except (RuntimeError, ValueError) as err:
         raise UrdfError(f'{source}: Pinocchio cannot read it ({err})') from None
+    walked = [frame.name for frame in model.frames
+              if frame.type in (pin.FrameType.JOINT, pin.FrameType.FIXED_JOINT)]
+    rank = {name: k for k, name in enumerate(walked)}
+    joints = robot.findall('joint')
+    for joint in joints:
+        robot.remove(joint)
+    for joint in sorted(joints, key=lambda j: rank.get(j.get('name'), len(rank))):
+        robot.append(joint)
     return list(model.names[1:])

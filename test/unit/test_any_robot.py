@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import xml.etree.ElementTree as ET
 
 import mujoco
 import numpy as np
@@ -45,16 +46,14 @@ def pin_terms(model, q, v):
     return mass, pin.rnea(model, data, q, v, np.zeros(model.nv))
 
 
-def mujoco_terms(compiled, q, v):
-    """Return MuJoCo's M(q) and qfrc_bias in the robot's joint order."""
-    model, data = compiled.model, mujoco.MjData(compiled.model)
-    data.qpos[compiled.qpos_index] = q
-    data.qvel[compiled.dof_index] = v
+def mujoco_terms(model, q, v):
+    """Return MuJoCo's M(q) and qfrc_bias (qpos, qvel in the robot's joint order)."""
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = q, v
     mujoco.mj_forward(model, data)
     full = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, full)
-    index = compiled.dof_index
-    return full[np.ix_(index, index)], data.qfrc_bias[index].copy()
+    return full, data.qfrc_bias.copy()
 
 
 def random_states(robot, count=10, seed=0):
@@ -136,7 +135,7 @@ def test_a_prismatic_joint_carries_its_mass_against_gravity():
         np.testing.assert_allclose(m_q, [[2.5]], rtol=0, atol=1e-12)
         np.testing.assert_allclose(g_q, [2.5 * G], rtol=0, atol=1e-12)
     # A prismatic joint's stops sit at its limits (the margin is an angle).
-    np.testing.assert_allclose(compiled.model.jnt_range[0], (-0.2, 0.3), rtol=0, atol=0)
+    np.testing.assert_allclose(compiled.jnt_range[0], (-0.2, 0.3), rtol=0, atol=0)
 
 
 # -- the four robots of example-robot-data ---------------------------------------------------
@@ -165,7 +164,7 @@ def test_each_example_robot_has_equal_dynamics_in_pinocchio_and_mujoco(example):
     robot = load_urdf(example.path, joints=example.joints, hold=example.hold)
     model, compiled = build_urdf_model(robot), plant(robot)
     mass = sum(inertia.mass for inertia in model.inertias)
-    assert compiled.model.body_subtreemass[0] == pytest.approx(mass, rel=1e-12)
+    assert compiled.body_subtreemass[0] == pytest.approx(mass, rel=1e-12)
     for q, v in random_states(robot):
         m_pin, b_pin = pin_terms(model, q, v)
         m_mj, b_mj = mujoco_terms(compiled, q, v)
@@ -178,13 +177,15 @@ def test_each_example_robot_has_equal_dynamics_in_pinocchio_and_mujoco(example):
 def test_each_example_plant_has_a_motor_and_widened_stops_per_joint_in_the_robots_order(
         example):
     robot = load_urdf(example.path, joints=example.joints, hold=example.hold)
-    model = plant(robot).model
+    model = plant(robot)
     assert model.nu == len(robot.joints)
     margin = math.radians(MARGIN_DEG)
     for k, spec in enumerate(robot.joints):
         joint_id = model.actuator_trnid[k, 0]
-        assert model.joint(joint_id).name == spec.name
-        assert model.actuator_gear[k, 0] == 1.0 and not model.actuator_ctrllimited[k]
+        assert model.joint(joint_id).name == spec.name == model.joint(k).name
+        assert model.jnt_qposadr[joint_id] == model.jnt_dofadr[joint_id] == k
+        assert model.actuator_gear[k, 0] == 1.0 and model.actuator_ctrllimited[k]
+        np.testing.assert_array_equal(model.actuator_ctrlrange[k], (-spec.effort, spec.effort))
         np.testing.assert_allclose(model.jnt_range[joint_id],
                                    (spec.lower - margin, spec.upper + margin), rtol=0,
                                    atol=1e-15)
@@ -312,3 +313,15 @@ def test_a_robot_description_is_not_changed_by_a_second_reading():
     robot = parse_urdf(TWO_LINK)
     again = parse_urdf(robot.urdf)
     assert dataclasses.replace(again, source=robot.source) == robot
+
+
+def test_the_reduced_urdf_gives_mujoco_pinocchios_joint_order_where_the_document_differs():
+    talos = next(e for e in EXAMPLES if e.name == 'talos_legs')
+    document = [j.get('name') for j in ET.parse(talos.path).getroot().iter('joint')
+                if j.get('type') != 'fixed']
+    robot = load_urdf(talos.path)           # all 32 joints: torso, head, arms, legs
+    assert sorted(robot.joint_names) == sorted(document)
+    assert list(robot.joint_names) != document, 'this URDF no longer tests the reordering'
+    model = plant(robot)
+    assert [model.joint(k).name for k in range(model.njnt)] == list(robot.joint_names)
+    assert tuple(build_urdf_model(robot).names[1:]) == robot.joint_names
