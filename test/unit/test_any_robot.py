@@ -317,7 +317,7 @@ def test_a_robot_description_is_not_changed_by_a_second_reading():
 
 def test_the_reduced_urdf_gives_mujoco_pinocchios_joint_order_where_the_document_differs():
     talos = next(e for e in EXAMPLES if e.name == 'talos_legs')
-    document = [j.get('name') for j in ET.parse(talos.path).getroot().iter('joint')
+    document = [j.get('name') for j in ET.parse(talos.path).getroot().findall('joint')
                 if j.get('type') != 'fixed']
     robot = load_urdf(talos.path)           # all 32 joints: torso, head, arms, legs
     assert sorted(robot.joint_names) == sorted(document)
