@@ -30,10 +30,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 
+from biped_control.any_robot.pinocchio_model import UrdfDynamics
 from biped_control.config import ControllerConfig, RobotDescription
 from biped_control.robot import Robot
 from biped_control.contracts.topics import TERM_NAMES
@@ -121,6 +123,12 @@ def check_torque_limit(torque_limit: float, description: RobotDescription) -> No
                          f'limit {description.joint_effort_limit:g} N*m (joint_effort_limit)')
 
 
+class JointSpaceRobot(Protocol):
+    """What the law needs of a robot: its fixed-base Pinocchio model, joints in q's order."""
+
+    model: pin.Model
+
+
 @dataclass(frozen=True)
 class Gains:
     """Per-joint servo gains: K_p [1/s^2], K_v [1/s], K_i [1/s^3], each (n,)."""
@@ -170,10 +178,14 @@ def stack_state(positions: np.ndarray, velocities: np.ndarray, out: np.ndarray) 
 class ComputedTorqueController:
     """The control law on a Pinocchio model (possibly a mismatched one, for studies)."""
 
-    def __init__(self, robot: Robot, gains: Gains, torque_limit: float,
-                 integral_limit: float = 0.0) -> None:
-        """Control `robot`'s model with `gains`, saturating at +-torque_limit [N m]."""
-        if not torque_limit > 0.0:
+    def __init__(self, robot: Robot | JointSpaceRobot | UrdfDynamics, gains: Gains,
+                 torque_limit: float | np.ndarray, integral_limit: float = 0.0) -> None:
+        """
+        Control `robot`'s model with `gains`, saturating at +-torque_limit [N m].
+
+        `torque_limit` is one for every joint or one per joint (a robot from its URDF).
+        """
+        if not np.all(np.asarray(torque_limit) > 0.0):
             raise ValueError(f'torque_limit must be > 0, got {torque_limit}')
         self.robot = robot
         self._model, self._data = robot.model, robot.model.createData()
@@ -213,15 +225,16 @@ class ComputedTorqueController:
         self._integral_on = bool(np.any(gains.ki))
 
     @property
-    def torque_limit(self) -> float:
-        """Symmetric saturation [N m] of every joint; it may be changed at run time."""
+    def torque_limit(self) -> float | np.ndarray:
+        """Symmetric saturation [N m], one or per joint; it may be changed at run time."""
         return self._torque_limit
 
     @torque_limit.setter
-    def torque_limit(self, torque_limit: float) -> None:
-        self._torque_limit = float(torque_limit)
+    def torque_limit(self, torque_limit: float | np.ndarray) -> None:
+        limit = np.asarray(torque_limit, dtype=float)
+        self._torque_limit = float(limit) if limit.ndim == 0 else limit.copy()
         # As arrays: a ufunc with a Python-float operand costs several times one with arrays.
-        self._upper = np.full(self._model.nv, self._torque_limit)
+        self._upper = np.broadcast_to(limit, (self._model.nv,)).copy()
         self._lower = -self._upper
 
     @property
@@ -253,6 +266,24 @@ class ComputedTorqueController:
         gains = Gains.from_natural_frequency(config.natural_frequency_hz, config.damping_ratio,
                                              config.integral_gain, robot.model.nv)
         return cls(robot, gains, config.torque_limit, config.integral_limit)
+
+    @classmethod
+    def of_urdf(cls, dynamics: UrdfDynamics, config: ControllerConfig
+                ) -> ComputedTorqueController:
+        """
+        Build the controller of a robot read from its URDF, on its exact model.
+
+        The gains are the `computed_torque_controller` parameters'; the law saturates at each
+        joint's effort limit (the URDF's: what its drives can give). Raises ValueError for a
+        ``model_mass_scale`` other than 1 (the studies scale the paper's biped only).
+        """
+        if config.model_mass_scale != 1.0:
+            raise ValueError(f'model_mass_scale: {config.model_mass_scale:g} scales the '
+                             "paper's biped only; a robot from its URDF has 1")
+        gains = Gains.from_natural_frequency(config.natural_frequency_hz, config.damping_ratio,
+                                             config.integral_gain, dynamics.model.nv)
+        efforts = np.array([joint.effort for joint in dynamics.robot.joints])
+        return cls(dynamics, gains, efforts, config.integral_limit)
 
     def reset(self) -> None:
         """Forget the integrated error (e.g. after a plant reset)."""

@@ -17,6 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from tqdm import tqdm
 
+from biped_control.any_robot import UrdfRobot
+from biped_control.any_robot.pinocchio_model import UrdfDynamics
 from biped_control.config import BipedConfig, ControllerConfig, PlantConfig, load_config
 from biped_control.control import ComputedTorqueController
 from biped_control.contracts.topics import TERM_NAMES
@@ -93,7 +95,8 @@ class ClosedLoopResult:
 def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None = None,
                     controller: ControllerConfig | None = None,
                     plant: PlantConfig | None = None, initial_q: np.ndarray | None = None,
-                    terms: bool = True, progress: bool = False) -> ClosedLoopResult:
+                    terms: bool = True, progress: bool = False,
+                    robot: UrdfRobot | None = None) -> ClosedLoopResult:
     """
     Simulate `duration` seconds of the plant tracking `plan` under computed torque.
 
@@ -106,14 +109,24 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     the other three term rows are NaN: for studies that need the motion, not the split.
     A simulation that diverges raises :class:`biped_sim.divergence.PlantDiverged` (one line:
     the joint, the sim time, MuJoCo's cause) at the step it happens.
+
+    With `robot` (read from its URDF) the plant and the controller's exact model are that
+    robot's (:meth:`MujocoPlant.of_urdf`, :class:`UrdfDynamics`), the law saturating at each
+    joint's effort limit; `config` then gives the gains and the plant's settings only.
     """
     config = config or load_config()
     controller_config = controller or config.controller
     plant_config = plant or config.plant
     if not duration > 0.0:
         raise ValueError(f'duration must be > 0, got {duration}')
-    sim = MujocoPlant(config.robot, plant_config)
-    law = ComputedTorqueController.from_config(Robot(config.robot), controller_config)
+    if robot is None:
+        sim = MujocoPlant(config.robot, plant_config)
+        law = ComputedTorqueController.from_config(Robot(config.robot), controller_config)
+        joint_names = config.robot.joint_names
+    else:
+        sim = MujocoPlant.of_urdf(robot, plant_config)
+        law = ComputedTorqueController.of_urdf(UrdfDynamics.of(robot), controller_config)
+        joint_names = robot.joint_names
     dt = plant_config.timestep
     steps = int(round(duration / dt))
     n = sim.model.nv
@@ -164,5 +177,5 @@ def run_closed_loop(plan: Plan, duration: float, *, config: BipedConfig | None =
     # of the same q, after the loop, so that undisturbed runs do not pay for it per step.
     dist = (disturbance_torque(sim.disturbance_amplitude, q)
             if np.any(sim.disturbance_amplitude) else np.zeros((rows, n)))
-    return ClosedLoopResult(joint_names=config.robot.joint_names, t=t, q=q, qd=qd, q_ref=q_ref,
+    return ClosedLoopResult(joint_names=joint_names, t=t, q=q, qd=qd, q_ref=q_ref,
                             qd_ref=qd_ref, qdd_ref=qdd_ref, terms=split, disturbance=dist)

@@ -30,7 +30,8 @@ posture hold) leaves the drive's :attr:`Drive.armature` out: it is the step's nu
 the robot's inertia. Below its limit the drive changes nothing: no armature, no bias, the
 command as MuJoCo's ``ctrl`` exactly, so every unsaturated run is bit for bit what it was. A
 cheap test per step (two norms) tells when no joint can be at its limit; only then are the
-joints looked at one by one. The command the plant reports (``ctrl``) stays the clamped
+joints looked at one by one (with a limit per joint, against the smallest limit and the
+largest back-EMF). The command the plant reports (``ctrl``) stays the clamped
 command: the voltage's loss is the actuator's bias (``biasprm[0]``, its force
 ``ctrl + bias``).
 """
@@ -47,18 +48,23 @@ _NONE = int(mujoco.mjtBias.mjBIAS_NONE)
 class Drive:
     """The voltage limit of the joints' drives on a MuJoCo model (see the module docstring)."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, *, effort_limit: float,
-                 no_load_speed: float, dofs: slice) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, *,
+                 effort_limit: float | np.ndarray, no_load_speed: float, dofs: slice) -> None:
         """
         Drive the actuators of `model` (one per joint, in joint order) on the `dofs` of `data`.
 
-        `effort_limit` [N m] is the current limit L, `no_load_speed` [rad/s] where the
-        torque-speed line reaches zero; the model's timestep makes the implicit armature.
+        `effort_limit` [N m] is the current limit L, one for all joints or one per joint (a
+        robot from its URDF), `no_load_speed` [rad/s] where the torque-speed line reaches
+        zero; the model's timestep makes the implicit armature.
         """
         if not no_load_speed > 0.0:
             raise ValueError(f'no_load_speed: must be > 0, got {no_load_speed}')
         self.limit = effort_limit
         self.back_emf = effort_limit / no_load_speed          # B [N m s/rad]
+        # The cheap test's bounds: no joint is at its limit while |ctrl| + max B |qd| is
+        # below the smallest L (one limit: L and B themselves, the same test bit for bit).
+        self._test_limit = float(np.min(effort_limit))
+        self._test_back_emf = float(np.max(self.back_emf))
         self._ctrl, self._qd = data.ctrl, data.qvel[dofs]
         self._armature = model.dof_armature[dofs]
         self._biastype = model.actuator_biastype
@@ -81,7 +87,7 @@ class Drive:
         must then do its first half (M and its factor) again.
         """
         norm = self._norm
-        if norm(self._ctrl) + self.back_emf * norm(self._qd) < self.limit:
+        if norm(self._ctrl) + self._test_back_emf * norm(self._qd) < self._test_limit:
             return self.release()
         ctrl, qd, b, limit = self._ctrl, self._qd, self.back_emf, self.limit
         voltage, line, at_limit, scratch = self._voltage, self._line, self._at_limit, self._bool

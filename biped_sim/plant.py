@@ -19,7 +19,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from biped_control.any_robot import UrdfRobot
 from biped_control.config import PlantConfig, RobotDescription
+from biped_sim.any_robot_mjcf import build_urdf_plant
 from biped_sim.divergence import WarningWatch
 from biped_sim.drive import Drive
 from biped_sim.mjcf import load_model
@@ -60,9 +62,11 @@ def load_actuated_model(description: RobotDescription, config: PlantConfig
     return description, model
 
 
-def effort_bounds(limit: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return the clamp's upper and lower bounds (n,) at +-`limit` [N m] and its mask (n,)."""
-    return np.full(n, limit), np.full(n, -limit), np.zeros(n, dtype=bool)
+def effort_bounds(limit: float | np.ndarray, n: int
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the clamp's bounds (n,) at +-`limit` [N m] (one, or per joint) and its mask."""
+    upper = np.broadcast_to(np.asarray(limit, dtype=float), (n,)).copy()
+    return upper, -upper, np.zeros(n, dtype=bool)
 
 
 class MujocoPlant:
@@ -76,8 +80,32 @@ class MujocoPlant:
         model-mismatch factor of the studies); its drives have the torque-speed line of
         ``config.no_load_speed``; MuJoCo's warnings end the run.
         """
-        description, self.model = load_actuated_model(description, config)
-        self.effort_limit = description.joint_effort_limit
+        description, model = load_actuated_model(description, config)
+        self._setup(model, description.joint_effort_limit, config)
+
+    @classmethod
+    def of_urdf(cls, robot: UrdfRobot, config: PlantConfig) -> MujocoPlant:
+        """
+        Return the plant of a robot read from its URDF: its joints' own effort limits.
+
+        The model is :func:`biped_sim.any_robot_mjcf.build_urdf_plant`'s at the plant's
+        timestep and hard stops. Raises ValueError for a ``plant_mass_scale`` other than 1
+        (the mass-mismatch studies scale the paper's biped's description, not a URDF).
+        """
+        if config.plant_mass_scale != 1.0:
+            raise ValueError(f'plant_mass_scale: {config.plant_mass_scale:g} scales the '
+                             "paper's biped only; a robot from its URDF has 1")
+        plant = cls.__new__(cls)
+        plant._setup(build_urdf_plant(robot, timestep=config.timestep,
+                                      hard_stop_margin_deg=config.hard_stop_margin_deg),
+                     np.array([joint.effort for joint in robot.joints]), config)
+        return plant
+
+    def _setup(self, model: mujoco.MjModel, effort_limit: float | np.ndarray,
+               config: PlantConfig) -> None:
+        """Take `model` (actuated in joint order) with `effort_limit` (one, or per joint)."""
+        self.model = model
+        self.effort_limit = effort_limit
         self.data = mujoco.MjData(self.model)
         n = self.model.nv
         self._upper, self._lower, self._clamped = effort_bounds(self.effort_limit, n)

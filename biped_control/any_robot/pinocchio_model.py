@@ -10,6 +10,8 @@ effort limits.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import pinocchio as pin
 
 from biped_control.any_robot.description import UrdfRobot
@@ -29,3 +31,16 @@ def build_urdf_model(robot: UrdfRobot, gravity: float = 9.81) -> pin.Model:
                            f' of {robot.source}, not {robot.joint_names}')
     model.gravity.linear[:] = (0.0, 0.0, -gravity)
     return model
+
+
+@dataclass(frozen=True)
+class UrdfDynamics:
+    """A robot from its URDF with its Pinocchio model: what the computed-torque law controls."""
+
+    robot: UrdfRobot
+    model: pin.Model
+
+    @classmethod
+    def of(cls, robot: UrdfRobot, gravity: float = 9.81) -> UrdfDynamics:
+        """Build the model of `robot` (:func:`build_urdf_model`)."""
+        return cls(robot, build_urdf_model(robot, gravity))
