@@ -16,15 +16,14 @@ from __future__ import annotations
 import os
 import signal
 import subprocess
-import sys
 import threading
 import time
 
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from helpers import REPO
 from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.node_args import refusal, ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -59,14 +58,6 @@ PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        durability=DurabilityPolicy.VOLATILE)
 
 pytestmark = pytest.mark.timeout(120)
-
-
-def ros_args(**params: object) -> list[str]:
-    """Return a node's command line: the package's parameter file, then `-p` overrides."""
-    args = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
-    for name, value in params.items():
-        args += ['-p', f'{name}:={value}']
-    return args
 
 
 class Recorder:
@@ -179,26 +170,16 @@ def test_a_foreign_plan_outside_the_limits_is_refused_and_the_sweep_goes_on(tmp_
 
 def test_a_too_short_sweep_ends_the_planner_in_one_line():
     """The planner never publishes a plan beyond the limits: a 0.2 s sweep is a bad setting."""
-    proc = subprocess.run([sys.executable, '-m', PLANNER, *ros_args(sweep_duration=0.2)],
-                          cwd=REPO, stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                          timeout=30)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert len(lines) == 1 and lines[0].startswith(
-        '[FATAL] parameter error: sweep_duration: 0.2 s is too short for the joint limits: '
-    ), lines
+    assert refusal(PLANNER, timeout=30, sweep_duration=0.2).startswith(
+        '[FATAL] parameter error: sweep_duration: 0.2 s is too short for the joint limits: ')
 
 
 def test_unstable_gains_are_refused_at_start_up_in_one_line():
     """f_n above half the sampled loop's stability limit: exit 2, one line naming the limit."""
-    proc = subprocess.run([sys.executable, '-m', CONTROLLER,
-                           *ros_args(natural_frequency_hz=100.0)], cwd=REPO,
-                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=30)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert lines == ['[FATAL] parameter error: natural_frequency_hz: 100 Hz is not below '
-                     "65.92 Hz, 0.5 of the sampled loop's stability limit 131.85 Hz at "
-                     "timestep 0.001 s and damping_ratio 1 (Jury's test)"], lines
+    assert refusal(CONTROLLER, timeout=30, natural_frequency_hz=100.0) == (
+        '[FATAL] parameter error: natural_frequency_hz: 100 Hz is not below '
+        "65.92 Hz, 0.5 of the sampled loop's stability limit 131.85 Hz at "
+        "timestep 0.001 s and damping_ratio 1 (Jury's test)")
 
 
 @pytest.mark.slow

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import math
 import subprocess
-import sys
 
 import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from helpers.ros_harness import REPO, probe_node, processes, wait_until
+from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.node_args import refusal, ros_args
 
 from biped_control.control import GAIN_MARGIN, check_integral_gain, integral_gain_limit
 
@@ -29,14 +29,6 @@ NODE = 'computed_torque_controller'
 DEFAULT_LIMIT = 2.0 * (2.0 * math.pi * 10.0) ** 3
 
 pytestmark = pytest.mark.timeout(120)
-
-
-def ros_args(**params: object) -> list[str]:
-    """Return the controller's command line: the package's file, then `-p` overrides."""
-    args = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
-    for name, value in params.items():
-        args += ['-p', f'{name}:={value}']
-    return args
 
 
 def _max_real_pole(natural_frequency_hz: float, damping_ratio: float, ki: float) -> float:
@@ -66,15 +58,8 @@ def test_the_message_names_the_parameter_and_the_limit():
 
 
 def test_an_unstable_integral_gain_ends_the_controller_at_start_up_in_one_line():
-    proc = subprocess.run([sys.executable, '-m', CONTROLLER, *ros_args(integral_gain=1000000.0)],
-                          cwd=REPO, stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                          timeout=60)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stderr
-    assert len(lines) == 1 and lines[0].startswith(
-        '[FATAL] parameter error: integral_gain: 1e+06 1/s^3 is not below 2.481e+05 1/s^3'
-    ), lines
-    assert 'Traceback' not in proc.stdout + proc.stderr
+    assert refusal(CONTROLLER, integral_gain=1000000.0).startswith(
+        '[FATAL] parameter error: integral_gain: 1e+06 1/s^3 is not below 2.481e+05 1/s^3')
 
 
 def _value(value: float) -> ParameterValue:

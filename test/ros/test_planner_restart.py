@@ -18,7 +18,8 @@ import threading
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from helpers.ros_harness import REPO, probe_node, processes, wait_until
+from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.node_args import ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -45,14 +46,6 @@ PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50000,
 AFTER = 2.0
 
 pytestmark = pytest.mark.timeout(180)
-
-
-def ros_args(**params: object) -> list[str]:
-    """Return a node's command line: the package's parameter file, then `-p` overrides."""
-    args = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
-    for name, value in params.items():
-        args += ['-p', f'{name}:={value}']
-    return args
 
 
 class Rows:

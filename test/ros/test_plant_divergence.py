@@ -15,7 +15,8 @@ import threading
 import numpy as np
 import pytest
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from helpers.ros_harness import REPO, probe_node, processes, wait_until
+from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.node_args import ros_args
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
@@ -46,15 +47,6 @@ PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        durability=DurabilityPolicy.VOLATILE)
 
 pytestmark = pytest.mark.timeout(120)
-
-
-def ros_args(**params: object) -> list[str]:
-    """Return the plant's command line: the package's parameter file, then `-p` overrides."""
-    args = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
-    for name, value in params.items():
-        text = '[' + ', '.join(map(repr, value)) + ']' if isinstance(value, tuple) else value
-        args += ['-p', f'{name}:={text}']
-    return args
 
 
 def in_process_line(plant, damping: float) -> str:
