@@ -18,7 +18,8 @@ import numpy as np
 from tqdm import tqdm
 
 from biped_control.contracts.topics import (
-    DESIRED_JOINT_STATES, JOINT_REFERENCE, JOINT_STATES, TORQUE_TERMS)
+    DESIRED_JOINT_STATES, DIAGNOSTICS, DIAGNOSTICS_TYPE, JOINT_REFERENCE, JOINT_STATES,
+    TORQUE_TERMS)
 
 #: Topics a report needs, with their types.
 REQUIRED_TOPICS = {
@@ -26,6 +27,8 @@ REQUIRED_TOPICS = {
     DESIRED_JOINT_STATES: 'sensor_msgs/msg/JointState',
     TORQUE_TERMS: 'std_msgs/msg/Float64MultiArray',
 }
+#: Read when recorded: the plant's status and outage counts.
+OPTIONAL_TOPICS = {DIAGNOSTICS: DIAGNOSTICS_TYPE}
 
 
 class BagError(ValueError):
@@ -44,6 +47,24 @@ class JointSeries:
 
 
 @dataclass(frozen=True)
+class PlantStatus:
+    """One status of the plant on `diagnostics`: what its loop did and its outage counts."""
+
+    t: float                    # s, sim time of the plant's current state (the stamp)
+    level: int                  # diagnostic_msgs/DiagnosticStatus level (0 OK, 1 WARN, ...)
+    message: str                # the loop's condition ('lockstep', 'holding at t = ...', ...)
+    values: dict[str, str]      # the counts of the run summary's outage line, by name
+
+
+def plant_statuses(msg: Any) -> list[PlantStatus]:
+    """Return the statuses of one DiagnosticArray message (any object of its fields)."""
+    t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+    return [PlantStatus(t, int(status.level), status.message,
+                        {value.key: value.value for value in status.values})
+            for status in msg.status]
+
+
+@dataclass(frozen=True)
 class RecordedRun:
     """A pipeline run read back from its bag."""
 
@@ -54,6 +75,8 @@ class RecordedRun:
     terms: np.ndarray            # (M, 4, n) N m
     plan_rows: np.ndarray | None  # (K, 1 + 3n) the last plan in the bag, if recorded
     message_counts: dict[str, int]
+    #: The plant's statuses on `diagnostics` in log order; None: the topic is not recorded.
+    status: tuple[PlantStatus, ...] | None = None
 
     def tracking(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (t (N,), q (N, n), q_ref (N, n)) for the states the controller answered."""
@@ -143,11 +166,14 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
     rows: dict[str, list] = {topic: [] for topic in REQUIRED_TOPICS}
     names: dict[str, tuple[str, ...]] = {}
     terms_t: list[float] = []
+    status: list[PlantStatus] = []
     plan_rows = None
 
     def take(topic: str, timestamp: int, msg: Any) -> None:
         nonlocal plan_rows
-        if topic == TORQUE_TERMS:
+        if topic == DIAGNOSTICS:
+            status.extend(plant_statuses(msg))
+        elif topic == TORQUE_TERMS:
             dims = msg.layout.dim
             rows[TORQUE_TERMS].append(msg.data.reshape(dims[0].size, dims[1].size))
             terms_t.append(timestamp * 1e-9)
@@ -161,8 +187,8 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
                 (stamp, msg.position, msg.velocity,
                  msg.effort if len(msg.effort) else np.zeros(len(msg.name))))
 
-    counts = read_topics(path, REQUIRED_TOPICS, take, also=(JOINT_REFERENCE,),
-                         progress=progress)
+    counts = read_topics(path, {**REQUIRED_TOPICS, **OPTIONAL_TOPICS}, take,
+                         also=(JOINT_REFERENCE,), optional=OPTIONAL_TOPICS, progress=progress)
     for topic in (JOINT_STATES, DESIRED_JOINT_STATES, TORQUE_TERMS):
         if not rows[topic]:
             raise BagError(f"{path}: topic '{topic}' has no messages")
@@ -170,7 +196,8 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
         path=path, state=_series(names[JOINT_STATES], rows[JOINT_STATES]),
         desired=_series(names[DESIRED_JOINT_STATES], rows[DESIRED_JOINT_STATES]),
         terms_receive_t=np.array(terms_t), terms=np.array(rows[TORQUE_TERMS]),
-        plan_rows=plan_rows, message_counts=counts)
+        plan_rows=plan_rows, message_counts=counts,
+        status=tuple(status) if DIAGNOSTICS in counts else None)
 
 
 def format_tracking_table(run: RecordedRun) -> str:

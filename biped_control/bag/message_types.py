@@ -4,7 +4,9 @@ Message type definitions for a bag: the Jazzy type store, completed from the ame
 A rosbag2 bag carries the definition of every type it records. rosbags' Jazzy store knows
 the common interfaces; :func:`register_type` adds any other type (and each type it refers
 to) from its `.msg` file, found the way ROS finds it, so the recorder can record any topic of
-the graph. Pure: no rclpy.
+the graph. The types an action puts on topics (``pkg/action/Name_FeedbackMessage`` on
+``.../_action/feedback``: the goal's id and the feedback) come from its `.action` file, as
+rosidl generates them (:func:`action_type_definition`). Pure: no rclpy.
 """
 
 from __future__ import annotations
@@ -35,26 +37,81 @@ def _name_references(fielddefs: Any) -> Iterable[str]:
         yield from walk(node)
 
 
+#: The parts of an action's `.action` file, in order, by the suffix of their type's name.
+_ACTION_PARTS = ('_Goal', '_Result', '_Feedback')
+#: The messages rosidl wraps an action's parts in for its topics: suffix -> definition (the
+#: part's type is ``{part}``). Only the feedback is a topic's; the status is
+#: action_msgs/msg/GoalStatusArray, a message like any other.
+_ACTION_WRAPPERS = {'_FeedbackMessage': ('unique_identifier_msgs/UUID goal_id\n'
+                                         '{part}_Feedback feedback\n')}
+
+
+def action_type_definition(text: str, msgtype: str) -> str:
+    """
+    Return the `.msg` definition of `msgtype`, one type an action generates, from `text`.
+
+    `text` is the action's `.action` file; `msgtype` is ``pkg/action/Name_Goal``, ``_Result``,
+    ``_Feedback`` (a section of the file) or ``_FeedbackMessage`` (the feedback topic's
+    type: the goal's id and the feedback, as rosidl generates it). ValueError for another.
+    """
+    base, _, suffix = msgtype.rpartition('_')
+    suffix = f'_{suffix}'
+    if suffix in _ACTION_WRAPPERS:
+        return _ACTION_WRAPPERS[suffix].format(part=base)
+    if suffix not in _ACTION_PARTS:
+        raise ValueError(f"'{msgtype}' is no type an action generates")
+    sections = [[]]
+    for line in text.splitlines():
+        if line.strip() == '---':
+            sections.append([])
+        else:
+            sections[-1].append(line)
+    if len(sections) != len(_ACTION_PARTS):
+        raise ValueError(f'{msgtype}: the .action file has {len(sections)} sections, not 3')
+    return '\n'.join(sections[_ACTION_PARTS.index(suffix)]) + '\n'
+
+
+def _definition(name: str) -> str | None:
+    """Return the `.msg` text of type `name` from the ament prefixes (None: not found)."""
+    package, kind, short = name.split('/', 2)
+    if kind == 'msg':
+        for share in _share_dirs():
+            path = share / package / 'msg' / f'{short}.msg'
+            if path.is_file():
+                return path.read_text()
+    elif kind == 'action':
+        action = short.split('_', 1)[0]      # action names are CamelCase, without '_'
+        for share in _share_dirs():
+            path = share / package / 'action' / f'{action}.action'
+            if path.is_file():
+                try:
+                    return action_type_definition(path.read_text(), name)
+                except ValueError:
+                    return None
+    return None
+
+
 def register_type(typestore: Any, msgtype: str) -> None:
     """
-    Make sure `typestore` knows `msgtype` ('pkg/msg/Name'), with every type it refers to.
+    Make sure `typestore` knows `msgtype`, with every type it refers to.
 
-    Types the Jazzy store lacks are read from `share/<pkg>/msg/<Name>.msg` of the ament
-    prefixes (and this Python's prefix). Raises TypesysError if a definition is not found.
+    `msgtype` is 'pkg/msg/Name' or a type an action generates ('pkg/action/Name_Feedback',
+    ..._FeedbackMessage). Types the Jazzy store lacks are read from
+    `share/<pkg>/msg/<Name>.msg` (`share/<pkg>/action/<Name>.action`) of the ament prefixes
+    (and this Python's prefix). Raises TypesysError if a definition is not found.
     """
     todo = [msgtype]
     while todo:
         name = todo.pop()
         if name in typestore.fielddefs:
             continue
-        package, _, short = name.partition('/msg/')
-        for share in _share_dirs():
-            path = share / package / 'msg' / f'{short}.msg'
-            if path.is_file():
-                types = get_types_from_msg(path.read_text(), name)
-                typestore.register(types)
-                todo.extend(_name_references(types[name]))
-                break
-        else:
-            raise TypesysError(f"message type '{name}' is unknown (no {package}/msg/{short}.msg"
-                               f' in the ament prefixes)')
+        text = _definition(name) if name.count('/') == 2 else None
+        if text is None:
+            raise TypesysError(f"message type '{name}' is unknown (no definition of it in the "
+                               'ament prefixes)')
+        # Relative field types name messages of the package, in an action's file too.
+        package, kind, short = name.split('/', 2)
+        types = get_types_from_msg(text, f'{package}/msg/{short}')
+        types = {name: types.pop(f'{package}/msg/{short}'), **types}
+        typestore.register(types)
+        todo.extend(_name_references(types[name]))

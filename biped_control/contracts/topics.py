@@ -20,6 +20,15 @@ JOINT_TRAJECTORY = 'joint_trajectory'
 #: control_msgs/action/FollowJointTrajectory, the planner's action under its node's name
 #: (`/<ns>/trajectory_planner/follow_joint_trajectory`), as JointTrajectoryController's.
 FOLLOW_JOINT_TRAJECTORY = '~/follow_joint_trajectory'
+#: The topics of that action (hidden: `ros2 topic list --include-hidden-topics`), relative to
+#: the namespace, under the planner's node name: every goal's feedback with the goal's id,
+#: and the goals' statuses (transient-local, depth 1, as rcl_action publishes them).
+ACTION_FEEDBACK = 'trajectory_planner/follow_joint_trajectory/_action/feedback'
+ACTION_STATUS = 'trajectory_planner/follow_joint_trajectory/_action/status'
+ACTION_TOPICS: dict[str, str] = {
+    ACTION_FEEDBACK: 'control_msgs/action/FollowJointTrajectory_FeedbackMessage',
+    ACTION_STATUS: 'action_msgs/msg/GoalStatusArray',
+}
 DESIRED_JOINT_STATES = 'desired_joint_states'
 EFFORT_COMMANDS = 'effort_commands'
 TORQUE_TERMS = 'torque_terms'

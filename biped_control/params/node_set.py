@@ -23,7 +23,8 @@ from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
 from biped_control.params.sources import (
     ParameterError, build_checked, check_ros_parameters, parse_command_line, resolve)
 from biped_control.contracts.topics import (
-    FLOATING_TOPICS, JOINT_GOAL, JOINT_TRAJECTORY, PIPELINE_TOPICS, PUSH)
+    ACTION_TOPICS, DIAGNOSTICS, FLOATING_TOPICS, JOINT_GOAL, JOINT_TRAJECTORY, PIPELINE_TOPICS,
+    PUSH)
 
 PACKAGE = 'biped_control'
 
@@ -186,11 +187,12 @@ def recorded_topics(base: str) -> list[str]:
     """
     Return the topics a run of `base` records.
 
-    The pipeline's and the requests to the planner (`joint_goal`, `joint_trajectory`); on the
-    floating base also its streams and plan (FLOATING_TOPICS) and the pushes requested
-    (`push`).
+    The pipeline's, the plant's outages (`diagnostics`), the requests to the planner
+    (`joint_goal`, `joint_trajectory`) and its action's feedback and goal statuses
+    (ACTION_TOPICS); on the floating base also its streams and plan (FLOATING_TOPICS) and the
+    pushes requested (`push`).
     """
-    topics = [*PIPELINE_TOPICS, JOINT_GOAL, JOINT_TRAJECTORY]
+    topics = [*PIPELINE_TOPICS, DIAGNOSTICS, JOINT_GOAL, JOINT_TRAJECTORY, *ACTION_TOPICS]
     return topics + [*FLOATING_TOPICS, PUSH] if base == 'floating' else topics
 
 

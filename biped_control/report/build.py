@@ -8,8 +8,10 @@ The paper's results from a recorded run, and the rest of them computed: figures 
   ``fig10_coriolis_centrifugal_torque.png``, ``fig11_total_torque.png`` (the `torque_terms`
   rows), ``fig12_actual_trajectory.png`` (measured against desired) and
   ``tracking_error.png``, and ``inertial_torque.png`` (the inertial row M(q)v); per joint
-  RMS / max / final tracking error, peak torque of each term, the run's parameters and its
-  real-time factor;
+  RMS / max / final tracking error, peak torque of each term, the run's parameters, its
+  real-time factor and the plant's outages (holds, passive dynamics, late commands: from
+  its `diagnostics` in the bag, :mod:`.outages`), marked on the tracking figures, which then
+  say over which steps they were computed;
 - always: the static joint torques that hold a set of named poses, without and with a given
   toe force (:mod:`.static_torques`), ``frames.png``, both legs with their DH frames
   (:mod:`.frames_figure`), and Table 2's joint ranges, human and robot, against the
@@ -63,6 +65,7 @@ from biped_control.report.joint_ranges import joint_ranges
 from biped_control.report.motion_frames import (
     DEFAULT_FPS, MotionFrames, MotionPlots, sample_motion, sample_plots)
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
+from biped_control.report.outages import outage_section, tracking_scope
 from biped_control.report.parameters import load_parameters, parameters_summary
 from biped_control.report.run_info import read_run_info
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE, static_torques
@@ -132,10 +135,15 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
     limit = config.controller.torque_limit
     saturated = int(np.sum(np.abs(run.terms[:, TERM_NAMES.index('total')]) >= limit * (1 - 1e-12)))
     _, _, time_base = terms_time_base(run)
+    outages = outage_section(run.status)
     return {
         'bag': str(run.path),
         'message_counts': dict(sorted(run.message_counts.items())),
         'matched_samples': int(len(t)),
+        'recorded_states': int(len(run.state.t)),
+        'outages': outages,
+        'tracking_scope': tracking_scope(outages, int(len(t)), int(len(run.state.t)),
+                                         float(t[0]), float(t[-1])),
         'sim_time_s': {'start': float(t[0]), 'end': float(t[-1]),
                        'duration': float(t[-1] - t[0])},
         'real_time_factor': real_time_factor(run),
@@ -314,7 +322,9 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
         section = _run_section(inputs)
         log(f'writing figs. 8-12 of {inputs.bag} into {out}')
         t_terms, terms, _ = terms_time_base(inputs.run)
-        for name, fig in run_figures(inputs.run, t_terms, terms, config.controller.torque_limit):
+        for name, fig in run_figures(inputs.run, t_terms, terms, config.controller.torque_limit,
+                                     outages=section['outages']['events'],
+                                     scope=section['tracking_scope']):
             write_atomic(out / name, partial(save_figure, fig))
             figures[name] = list(FIGURE_SIZES[name])
         summary['run'] = section

@@ -11,6 +11,7 @@ paths and makes every write atomic. matplotlib is imported only when a figure is
 from __future__ import annotations
 
 import math
+import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator, Mapping, Sequence
 
@@ -118,6 +119,35 @@ def _knot_lines(ax: Any, t: np.ndarray, knots: Sequence[float]) -> None:
                    label=None if i else 'plan knot')
 
 
+def _with_scope(title: str, scope: str | None) -> str:
+    """Return `title` with `scope` (over which steps, if said) wrapped on the lines under it."""
+    return title if scope is None else '\n'.join([title, *textwrap.wrap(scope, 170)])
+
+
+def _outage_marks(ax: Any, t: np.ndarray, outages: Sequence[Mapping[str, Any]]) -> None:
+    """
+    Mark the plant's outages (:func:`biped_control.report.outages.outage_section`'s events).
+
+    A hold (sim time frozen) is a red vertical line at its time, labelled with its wall
+    length; a stretch of passive dynamics or late steps a shaded span.
+    """
+    if not len(t):
+        return
+    labelled: set[str] = set()
+    for event in outages:
+        start, end, kind = event['start_s'], event['end_s'], event['kind']
+        if end < t[0] or start > t[-1]:
+            continue
+        if kind == 'hold':
+            label = f"hold, {event['wall_s']:.2f} s wall (sim time frozen)"
+            ax.axvline(start, color='tab:red', linewidth=1.6, linestyle='--',
+                       label=None if 'hold' in labelled else label)
+        elif end > start:
+            ax.axvspan(start, end, color='tab:red', alpha=0.12,
+                       label=None if kind in labelled else kind)
+        labelled.add(kind)
+
+
 def _finite(values: np.ndarray) -> np.ndarray:
     """NaN/Inf (a run that went unstable) as NaN, which leaves a gap instead of breaking axes."""
     return np.where(np.isfinite(values), values, np.nan)
@@ -197,17 +227,21 @@ def _mirror_panel(values: np.ndarray, pairs: Sequence[tuple[int, int]] | None, s
 def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str], title: str,
                         unit: str, *, scale: float = 1.0, diff: tuple[float, str] | None = None,
                         reference: np.ndarray | None = None, limit: float | None = None,
-                        knots: Sequence[float] = ()) -> Figure:
+                        knots: Sequence[float] = (),
+                        outages: Sequence[Mapping[str, Any]] = (),
+                        scope: str | None = None) -> Figure:
     """
     One line per joint of `values` (N, n) × `scale` in `unit` against `t` (N,) [s].
 
     Two legs of the same joints: the right leg, then left − right (× diff[0] in diff[1]),
     or a one-line note of its largest value where it is rounding (:func:`is_rounding`);
     otherwise one panel per half of the joints. `reference` (N, n) dashed over the lines,
-    `limit` [N m] dotted at ±limit, the plan's `knots` [s] as faint vertical lines.
+    `limit` [N m] dotted at ±limit, the plan's `knots` [s] as faint vertical lines, the
+    plant's `outages` marked (:func:`_outage_marks`) and `scope` (over which steps the
+    values were computed) under the title.
     """
     fig = _new_figure()
-    fig.suptitle(title, fontsize=15)
+    fig.suptitle(_with_scope(title, scope), fontsize=15 if scope is None else 12)
     raw = _finite(values)
     values = raw * scale
     reference = None if reference is None else reference * scale
@@ -225,6 +259,7 @@ def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str],
                 ax.axhline(sign * limit * scale, color='0.35', linewidth=1.0, linestyle=':',
                            label='torque limit ±%g N·m' % limit if sign > 0 else None)
         _knot_lines(ax, t, knots)
+        _outage_marks(ax, t, outages)
         _style(ax, title_k, unit)
         ax.legend(fontsize=10, loc='best', framealpha=0.85)
     if panel:
@@ -267,17 +302,21 @@ def _total_torque_figure(t: np.ndarray, total: np.ndarray, gravity: np.ndarray,
 
 
 def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
-                              names: Sequence[str]) -> Figure:
+                              names: Sequence[str],
+                              outages: Sequence[Mapping[str, Any]] = (),
+                              scope: str | None = None) -> Figure:
     """
     Fig. 12: one small panel per joint, desired and measured [deg], the error on a twin axis.
 
     At micro-radian errors the measured line hides the desired one; the twin axis [µrad]
     shows what separates them. With two mirror legs the panels are the right leg's and the
-    last is left − right of the measured positions, or a note where that is rounding.
+    last is left − right of the measured positions, or a note where that is rounding. The
+    plant's `outages` are marked on each panel, `scope` goes under the title.
     """
     fig = _new_figure()
-    fig.suptitle('Fig. 12 — actual joint trajectory: desired (dashed) and measured (solid) '
-                 '[deg]; tracking error q_desired − q on the right axis [µrad]', fontsize=14)
+    title = ('Fig. 12 — actual joint trajectory: desired (dashed) and measured (solid) '
+             '[deg]; tracking error q_desired − q on the right axis [µrad]')
+    fig.suptitle(_with_scope(title, scope), fontsize=14 if scope is None else 12)
     q, q_ref = _finite(q), _finite(q_ref)
     pairs = mirror_pairs(names)
     panel, note = _mirror_panel(q, pairs, 1e6, 'µrad')
@@ -294,6 +333,7 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
         twin = ax.twinx()
         twin.plot(t, 1e6 * (q_ref[:, j] - q[:, j]), color='0.45', linewidth=0.9,
                   label='error')
+        _outage_marks(ax, t, outages)
         twin.set_ylabel('error [µrad]', fontsize=10, color='0.35')
         twin.tick_params(labelsize=9, colors='0.35')
         ax.set_title(names[j], fontsize=12)
@@ -321,7 +361,8 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
 
 
 def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
-                torque_limit: float) -> Iterator[tuple[str, Figure]]:
+                torque_limit: float, outages: Sequence[Mapping[str, Any]] = (),
+                scope: str | None = None) -> Iterator[tuple[str, Figure]]:
     """
     Draw figs. 8-12, the inertial term and the tracking error: (file name, figure), RUN_FIGURES.
 
@@ -329,7 +370,9 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
     (:func:`biped_control.report.build.terms_time_base`); `torque_limit` [N m] is drawn on fig. 11
     when the total torque comes within half of it. Each figure shows the right leg and the
     left − right difference (:func:`mirror_pairs`), or a note of its largest value where it
-    is rounding.
+    is rounding. The plant's `outages` (:func:`biped_control.report.outages.outage_section`'s
+    events) are marked on fig. 12 and the tracking error, which say under their title over
+    which steps they were computed (`scope`, when an outage happened).
     """
     names = list(run.state.names)
     t, q, q_ref = run.tracking()
@@ -356,10 +399,12 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
         t_terms, total, term['gravity'], names,
         torque_limit if np.nanmax(np.abs(_finite(total)), initial=0.0) > 0.5 * torque_limit
         else None, knots)
-    yield FIG12, _actual_trajectory_figure(t, q, q_ref, names)
+    yield FIG12, _actual_trajectory_figure(t, q, q_ref, names, outages,
+                                           None if scope is None else f'Tracking {scope}.')
     yield TRACKING_ERROR_FIGURE, _joint_lines_figure(
         t, q_ref - q, names, 'Tracking error e = q_desired − q_measured',
-        'tracking error [mrad]', scale=1e3, diff=(1e6, 'µrad'), knots=knots)
+        'tracking error [mrad]', scale=1e3, diff=(1e6, 'µrad'), knots=knots, outages=outages,
+        scope=None if scope is None else f'{scope[0].upper()}{scope[1:]}.')
 
 
 # -- the discussion, measured ---------------------------------------------------------------

@@ -18,6 +18,7 @@ import numpy as np
 from biped_control.contracts.topics import TERM_NAMES
 from biped_control.report.figures import (
     FIG08, FIG09, FIG10, FIG11, FIG12, INERTIAL_FIGURE, TRACKING_ERROR_FIGURE)
+from biped_control.report.outages import outage_lines
 
 #: The Markdown report, written next to the summary it is rendered from.
 REPORT_FILE = 'report.md'
@@ -130,7 +131,12 @@ def _run_md(run: Mapping[str, Any]) -> list[str]:
                           ', '.join(f'`{o}`' for o in run['overrides_ignored'])))
     lines += [_table(('fact', 'value'), facts, ('---', '---')), '',
               f"The real-time factor is computed from the bag itself: {rtf['method']}.", '']
+    if 'outages' in run:
+        lines += ['### Outages (holds, passive dynamics, late commands)', '',
+                  *outage_lines(run['outages'])]
     lines += ['### Tracking error and peak torques', '']
+    if run.get('tracking_scope'):
+        lines += [f"Tracking {run['tracking_scope']}.", '']
     header = ('joint', 'RMS error [mrad]', 'max error [mrad]', 'final error [mrad]',
               *(f'peak {t.replace("_", "/")} [N·m]' for t in TERM_NAMES))
     rows = [(j['name'], _num(1e3 * j['rms_rad']), _num(1e3 * j['max_rad']),

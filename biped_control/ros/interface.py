@@ -31,7 +31,8 @@ from biped_control.ros.messages import (  # noqa: F401 - re-exported: the interf
     effort_values, joint_state, joint_state_arrays, ns_from_time, plan_message, plan_table,
     seconds_to_ns, time_from_ns, torque_terms_array, torque_terms_message)
 from biped_control.contracts.topics import (  # noqa: F401 - re-exported, as above
-    BASE_STATE, CLOCK, DESIRED_JOINT_STATES, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_GOAL,
+    ACTION_FEEDBACK, ACTION_STATUS, ACTION_TOPICS, BASE_STATE, CLOCK, DESIRED_JOINT_STATES,
+    DIAGNOSTICS, DIAGNOSTICS_TYPE, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_GOAL,
     JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY, MOTION_REFERENCE, PIPELINE_TOPICS, PUSH,
     ROBOT_DESCRIPTION, SUPPORT_POLYGON, TORQUE_TERMS, ZMP)
 
@@ -88,6 +89,12 @@ GOAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 
 #: A push on the floating torso (`push`): reliable and volatile, as `ros2 topic pub` sends.
 PUSH_QOS = GOAL_QOS
+#: The planner action's topics as rcl_action publishes them: the feedback reliable and
+#: volatile (depth 10), the goals' statuses reliable and transient-local (depth 1).
+ACTION_FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.VOLATILE)
+ACTION_STATUS_QOS = PLAN_QOS
 #: The floating plant's per-step topics, published with every joint_states.
 FLOATING_PLANT_TOPICS = (BASE_STATE, IMU, *FOOT_WRENCHES)
 #: The whole-body controller's per-step topics besides the fixed base's, one per state.
@@ -106,4 +113,6 @@ TOPIC_QOS: dict[str, QoSProfile] = {
     **{topic: LOOP_PUB_QOS for topic in FLOATING_PLANT_TOPICS}, PUSH: PUSH_QOS,
     **{topic: LOOP_PUB_QOS for topic in FLOATING_CONTROLLER_TOPICS},
     MOTION_REFERENCE: PLAN_QOS,
+    DIAGNOSTICS: PLAN_QOS,
+    ACTION_FEEDBACK: ACTION_FEEDBACK_QOS, ACTION_STATUS: ACTION_STATUS_QOS,
 }

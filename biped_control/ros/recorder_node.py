@@ -3,9 +3,11 @@ The recorder node: topics to a rosbag2 bag (MCAP storage), like `ros2 bag record
 
     bag_recorder -o DIR [TOPIC ...] [--use-sim-time] [--no-robot] [--ros-args ...]
 
-Without topics it records the pipeline (`PIPELINE_TOPICS`, `joint_goal` and
-`joint_trajectory`; a floating run names its topics,
-:func:`biped_control.params.node_set.recorded_topics`).
+Without topics it records the pipeline (`PIPELINE_TOPICS`), the plant's outages
+(`diagnostics`), `joint_goal`, `joint_trajectory` and the planner action's feedback and goal
+statuses (`ACTION_TOPICS`, whose types come from the `.action` file,
+:mod:`biped_control.bag.message_types`); a floating run names its topics,
+:func:`biped_control.params.node_set.recorded_topics`.
 Subscriptions are raw: the serialized CDR bytes go into the bag as they arrived, never decoded
 or re-encoded. Pipeline topics are subscribed at once, with a deep history and the QoS
 their publishers offer, as `ros2 bag record` adapts it (:func:`biped_control.bag.qos_match.
@@ -70,7 +72,8 @@ from rosbags.typesys import TypesysError
 
 from biped_control.bag import qos_match, stamps, writer as bag_writer
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import FLOATING_TOPICS, JOINT_TRAJECTORY, PUSH, TF
+from biped_control.contracts.topics import (
+    ACTION_TOPICS, DIAGNOSTICS, DIAGNOSTICS_TYPE, FLOATING_TOPICS, JOINT_TRAJECTORY, PUSH, TF)
 from biped_control.params.node_set import recorded_topics
 from biped_control.ros import interface as ros_interface
 from biped_control.ros.parameters import ParameterError
@@ -101,13 +104,24 @@ def _known_topics() -> dict[str, str]:
     return {**ros_interface.PIPELINE_TOPICS,
             ros_interface.JOINT_GOAL: 'sensor_msgs/msg/JointState',
             JOINT_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory', **FLOATING_TOPICS,
-            PUSH: 'geometry_msgs/msg/WrenchStamped'}
+            PUSH: 'geometry_msgs/msg/WrenchStamped', DIAGNOSTICS: DIAGNOSTICS_TYPE,
+            **ACTION_TOPICS}
 
 
 def message_class(msgtype: str) -> type:
-    """Import the Python class of 'pkg/msg/Name' (ImportError/AttributeError if absent)."""
-    package, _, name = msgtype.partition('/msg/')
-    return getattr(importlib.import_module(f'{package}.msg'), name)
+    """
+    Import the Python class of 'pkg/msg/Name' (ImportError/AttributeError if absent).
+
+    Also of a type an action generates, 'pkg/action/Name_FeedbackMessage' and the like, which
+    rosidl puts in the module of the action's class.
+    """
+    package, _, rest = msgtype.partition('/')
+    kind, _, name = rest.partition('/')
+    module = importlib.import_module(f'{package}.{kind}')
+    if kind == 'action':
+        action = getattr(module, name.split('_', 1)[0])
+        module = importlib.import_module(action.__module__)
+    return getattr(module, name)
 
 
 def subscription_qos(reliability: str, durability: str) -> QoSProfile:

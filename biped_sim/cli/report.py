@@ -45,6 +45,7 @@ from biped_control.report.build import build_report, read_inputs
 from biped_control.report.errors import ReportError
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.motion_frames import DEFAULT_FPS
+from biped_control.report.outages import outage_console
 from biped_control.report.parameters import load_parameters
 from biped_control.report.run_info import RUN_INFO_FILE, read_run_info
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE
@@ -255,6 +256,10 @@ def console_tables(summary: dict) -> str:
         for joint in run['tracking_error']['joints']:
             lines.append(f"{joint['name']:<17} {1e3 * joint['rms_rad']:>10.5f} "
                          f"{1e3 * joint['max_rad']:>10.5f} {1e3 * joint['final_rad']:>10.5f}")
+        if run.get('tracking_scope'):
+            lines.append(f"Tracking {run['tracking_scope']}.")
+        if 'outages' in run:
+            lines.append(outage_console(run['outages']))
     study = summary.get('study')
     if study:
         threshold = study['miss_threshold_rad']

@@ -50,13 +50,13 @@ from biped_control.floating.contact import support_margin, support_polygon
 from biped_control.floating.free_joint import quaternion_to_rotation
 from biped_control.model import build_model
 from biped_control.floating.motions import Motion
-from biped_control.bag.analysis import BagError, read_topics
+from biped_control.bag.analysis import BagError, PlantStatus, plant_statuses, read_topics
 from biped_control.ros.floating.messages import base_state_arrays, wrench_arrays
 from biped_control.ros.messages import MessageError
 from biped_control.ros.floating.motion_plan import motion_from_message
 from biped_control.contracts.topics import (
-    BASE_STATE, FLOATING_TOPICS, FOOT_WRENCHES, JOINT_STATES, MOTION_REFERENCE, PUSH,
-    SUPPORT_POLYGON, ZMP)
+    BASE_STATE, DIAGNOSTICS, DIAGNOSTICS_TYPE, FLOATING_TOPICS, FOOT_WRENCHES, JOINT_STATES,
+    MOTION_REFERENCE, PUSH, SUPPORT_POLYGON, ZMP)
 from biped_control.floating.wholebody import WholeBodySettings
 from biped_sim.floating.loop import FloatingResult
 from biped_sim.floating.plant import Push
@@ -65,8 +65,8 @@ from biped_sim.floating.plant import Push
 REQUIRED_TOPICS = {JOINT_STATES: 'sensor_msgs/msg/JointState',
                    **{name: FLOATING_TOPICS[name] for name in (
                        BASE_STATE, *FOOT_WRENCHES, ZMP, SUPPORT_POLYGON, MOTION_REFERENCE)}}
-#: Read when recorded: pushes requested on the topic.
-OPTIONAL_TOPICS = {PUSH: 'geometry_msgs/msg/WrenchStamped'}
+#: Read when recorded: pushes requested on the topic, the plant's status and outage counts.
+OPTIONAL_TOPICS = {PUSH: 'geometry_msgs/msg/WrenchStamped', DIAGNOSTICS: DIAGNOSTICS_TYPE}
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,8 @@ class FloatingRecording:
     polygons: tuple[np.ndarray, ...]   # per row, the published support polygon (k, 2) [m]
     push: Push | None                  # the run's push (parameters or the push topic)
     message_counts: dict[str, int]
+    #: The plant's statuses on `diagnostics` in log order; None: the topic is not recorded.
+    status: tuple[PlantStatus, ...] | None = None
 
 
 def _stamp_ns(msg: Any) -> int:
@@ -307,4 +309,7 @@ def read_floating_run(path: str | Path, config: BipedConfig, *, progress: bool =
                              polygons=tuple(rows['polygon'][:n]),
                              push=_push(config, result, messages[PUSH],
                                         messages[JOINT_STATES]),
-                             message_counts=counts)
+                             message_counts=counts,
+                             status=tuple(status for _, msg in messages[DIAGNOSTICS]
+                                          for status in plant_statuses(msg))
+                             if DIAGNOSTICS in counts else None)

@@ -9,6 +9,8 @@ tilt, the fall or not, and ``motion.mp4`` of the robot on its feet. Written into
 ``summary.json`` and ``report.md`` (the names of the fixed-base report). The fixed-base
 sections (the paper's figs. 8-12 and the joint tracking, the workspace, the disturbance
 study) describe the legs hanging from a fixed torso and are not made; the report says so.
+The plant's outages (holds, passive dynamics, late commands: its `diagnostics`) are named
+in a paragraph of report.md (:mod:`biped_control.report.outages`).
 With `animation`, ``motion.html`` shows the run in a browser with its balance drawn
 (:mod:`biped_sim.floating.page`). The push study is the largest push the standing robot
 survives, bisected on the in-process loop with the run's parameters
@@ -25,6 +27,7 @@ from typing import Any, Callable
 
 from biped_control.config import BipedConfig
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
+from biped_control.report.outages import outage_section
 from biped_control.contracts.topics import PUSH
 from biped_sim.floating import report
 from biped_sim.floating.bag import FloatingRecording
@@ -50,6 +53,19 @@ PUSH_NOT_RECORDED = ('The `push` topic is not in the bag (`bag_recorder` records
 PUSH_IN_PROCESS = ('The push study is not of the recorded run: it bisects the push on the '
                    'in-process loop (MuJoCo and the whole-body QP, no ROS; the controller '
                    'node runs the same controller) with this run\'s parameters.')
+
+
+def outage_note(outages: dict[str, Any]) -> str:
+    """Return the paragraph of report.md that names the plant's outages (or says none)."""
+    if not outages['recorded']:
+        return ("Outages: not recorded (the bag has no `diagnostics`, the plant's status; "
+                '`bag_recorder` records it by default).')
+    if not outages['any']:
+        return (f"Outages: none (the plant's status, `diagnostics`, {outages['statuses']} "
+                'messages, counts no hold, passive step, late step, stale command or foreign '
+                'writer).')
+    return ('Outages (the plant\'s `diagnostics`): '
+            + '; '.join(event['line'] for event in outages['events']) + '.')
 
 
 def _log_default(message: str) -> None:
@@ -107,7 +123,9 @@ def build_floating_report(out: Path, recording: FloatingRecording, config: Biped
         summary['video'] = write_videos(out, result, config, push, bounds)
     if animation:
         summary['animation'] = write_page(out, result, config, push)
-    notes = [NOT_IN_A_BAG, *([] if PUSH in recording.message_counts else [PUSH_NOT_RECORDED]),
+    summary['outages'] = outages = outage_section(recording.status)
+    notes = [outage_note(outages), NOT_IN_A_BAG,
+             *([] if PUSH in recording.message_counts else [PUSH_NOT_RECORDED]),
              *([PUSH_IN_PROCESS] if find_push else []), FIXED_BASE_ONLY]
     if skipped:
         notes.append(f"Asked for and not made (fixed base only): {', '.join(skipped)}.")

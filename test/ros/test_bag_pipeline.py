@@ -94,7 +94,7 @@ def test_a_killed_recorders_pipeline_bag_is_reported_after_reindex(tmp_path):
     bag = tmp_path / 'bag'
     with processes(tmp_path) as start:
         recorder = start('biped_control.cli.bag_recorder', '-o', str(bag), *PARAMS)
-        recorder.wait_for_log('recording 8 topics to')
+        recorder.wait_for_log('recording 11 topics to')
         start('biped_control.ros.planner_node', *PARAMS)
         start('biped_control.ros.controller_node', *PARAMS)
         plant = start('biped_sim.plant_node', *PARAMS)

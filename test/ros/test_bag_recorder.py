@@ -172,7 +172,7 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
         # nothing publishes /clock here (the recorder's own timers run on the wall clock).
         recorder = start(MODULE, '-o', str(bag), '--ros-args', '--params-file',
                          'config/biped.yaml')
-        recorder.wait_for_log('recording 8 topics to')
+        recorder.wait_for_log('recording 11 topics to')
         states = publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS)
         commands = publisher(node, Float64MultiArray, ri.EFFORT_COMMANDS, PROBE_QOS)
         wait_matched(recorder, plan_pub, states, commands)
@@ -197,6 +197,8 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
                  for name, msgtype in ri.PIPELINE_TOPICS.items()}
     all_types['/joint_goal'] = 'sensor_msgs/msg/JointState'
     all_types['/joint_trajectory'] = 'trajectory_msgs/msg/JointTrajectory'
+    all_types['/diagnostics'] = ri.DIAGNOSTICS_TYPE
+    all_types.update({f'/{name}': msgtype for name, msgtype in ri.ACTION_TOPICS.items()})
     # With joint_states recorded, the robot comes along (test_bag_robot.py checks it).
     all_types.update({'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
                       '/robot_description': 'std_msgs/msg/String'})
@@ -210,7 +212,8 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
                 for raw in data['/joint_reference']] == [plan()]
         assert [deserialize_message(raw, JointState) for raw in data['/joint_goal']] == [
             state(7)]
-        for topic in ('/clock', '/desired_joint_states', '/torque_terms', '/joint_trajectory'):
+        for topic in ('/clock', '/desired_joint_states', '/torque_terms', '/joint_trajectory',
+                      '/diagnostics', *(f'/{name}' for name in ri.ACTION_TOPICS)):
             assert data[topic] == []
     times = log_times_in_file_order(bag)
     assert len(times) == 2 * n + 2 + n + 2   # the recorded ones, n /tf, /tf_static, URDF
@@ -309,7 +312,7 @@ def test_a_burst_on_three_topics_is_recorded_completely(tmp_path):
     n = 5000
     with probe_node('recorder_probe') as node, processes(tmp_path) as start:
         recorder = start(MODULE, '-o', str(bag))
-        recorder.wait_for_log('recording 8 topics to')
+        recorder.wait_for_log('recording 11 topics to')
         pubs = [publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS),
                 publisher(node, Float64MultiArray, ri.EFFORT_COMMANDS, PROBE_QOS),
                 publisher(node, Float64MultiArray, ri.TORQUE_TERMS, PROBE_QOS)]

@@ -18,7 +18,7 @@ import pytest
 import yaml
 from rosbags.rosbag2 import Reader
 
-from biped_control.ros.interface import PIPELINE_TOPICS
+from biped_control.ros.interface import DIAGNOSTICS, PIPELINE_TOPICS
 from helpers.ros_harness import probe_node, processes
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
@@ -98,6 +98,8 @@ def test_two_namespaced_robots_run_as_if_alone(tmp_path):
         assert len(single['clock']) == len(single['joint_states']) == steps
         assert sorted(side_by_side) == sorted(single), robot
         for topic, messages in single.items():
+            if topic == DIAGNOSTICS:
+                continue        # the plant's status: published on the wall clock, with wall times
             assert side_by_side[topic] == messages, (
                 f'{robot} {topic}: {len(side_by_side[topic])} messages side by side, '
                 f'{len(messages)} alone, or different contents')
