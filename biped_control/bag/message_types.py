@@ -12,12 +12,13 @@ rosidl generates them (:func:`action_type_definition`). Pure: no rclpy.
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 from typing import Any, Iterable
 
 from rosbags.interfaces import Nodetype
-from rosbags.typesys import TypesysError, get_types_from_msg
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 
 
 def _share_dirs() -> list[Path]:
@@ -115,3 +116,48 @@ def register_type(typestore: Any, msgtype: str) -> None:
         types = {name: types.pop(f'{package}/msg/{short}'), **types}
         typestore.register(types)
         todo.extend(_name_references(types[name]))
+
+
+def _alias(name: str) -> str:
+    """Return `name` spelled as a message ('pkg/action/Name_Feedback' -> 'pkg/msg/...')."""
+    package, kind, short = name.split('/', 2)
+    return f'{package}/msg/{short}' if kind == 'action' else name
+
+
+def _aliased(node: Any) -> Any:
+    """Return a field's type node with every action type's name spelled as a message's."""
+    kind, detail = node
+    if kind == Nodetype.NAME:
+        return kind, _alias(detail)
+    if kind in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+        return kind, (_aliased(detail[0]), *detail[1:])
+    return node
+
+
+def message_definition(typestore: Any, msgtype: str) -> str:
+    """
+    Return the ros2msg text of `msgtype` with every type it refers to, as a bag's schema.
+
+    rosbags writes only 'pkg/msg/Name' types into a definition; an action's types
+    ('pkg/action/Name_Feedback') are written under their own names all the same, in the same
+    format (the field's type, then each referred type after a ``MSG: <type>`` line), so that
+    any ros2msg reader decodes the feedback topic from the bag alone.
+    """
+    names, todo = [], [msgtype]
+    while todo:
+        name = todo.pop()
+        if name not in names:
+            names.append(name)
+            todo.extend(_name_references(typestore.fielddefs[name]))
+    actions = [name for name in names if name.split('/')[1] == 'action']
+    if not actions:
+        return typestore.generate_msgdef(msgtype, ros_version=2)[0]
+    scratch = get_typestore(Stores.EMPTY)
+    scratch.register({_alias(name): (typestore.fielddefs[name][0], [
+        (field, _aliased(node)) for field, node in typestore.fielddefs[name][1]])
+        for name in names})
+    text = scratch.generate_msgdef(_alias(msgtype), ros_version=2)[0]
+    for name in actions:      # spelled 'pkg/Name_Feedback' in a definition
+        package, _, short = name.split('/', 2)
+        text = re.sub(rf'(?<![\w/]){re.escape(package)}/{re.escape(short)}(?!\w)', name, text)
+    return text

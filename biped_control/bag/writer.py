@@ -42,7 +42,7 @@ from rosbags.typesys import Stores, get_typestore
 from biped_control.bag import metadata as bag_metadata, reindex
 from biped_control.bag.mcap_file import McapFileWriter, finish_file
 from biped_control.bag.reorder import REORDER_WINDOW, LogTimeOrder
-from biped_control.bag.message_types import register_type
+from biped_control.bag.message_types import message_definition, register_type
 
 #: rosbag2 metadata version written (Jazzy's).
 BAG_VERSION = bag_metadata.BAG_VERSION
@@ -274,7 +274,7 @@ class BagWriter:
         with self._types_lock:
             register_type(self.typestore, topic.msgtype)
             if topic.msgtype not in self._schemas:
-                msgdef, _ = self.typestore.generate_msgdef(topic.msgtype, ros_version=2)
+                msgdef = message_definition(self.typestore, topic.msgtype)
                 self._schemas[topic.msgtype] = self._file.add_schema(
                     topic.msgtype, 'ros2msg', msgdef.encode())
             type_hash = self.typestore.hash_rihs01(topic.msgtype)
