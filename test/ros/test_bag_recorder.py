@@ -17,6 +17,7 @@ in rosbags and in the report again. The bags are read back with two independent 
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -100,6 +101,14 @@ def log_times_in_file_order(bag: Path) -> list[int]:
     with path.open('rb') as stream:
         return [message.log_time for record in StreamReader(stream).records
                 if isinstance(record, Message) for message in [record]]
+
+
+def rosidl_hash(msgtype: str) -> str:
+    """The RIHS01 hash rosidl generated for an action's type (the .json beside its .action)."""
+    package, kind, name = msgtype.split('/')
+    path = Path(sys.prefix) / 'share' / package / kind / f"{name.split('_')[0]}.json"
+    hashes = json.loads(path.read_text())['type_hashes']
+    return next(h['hash_string'] for h in hashes if h['type_name'] == msgtype)
 
 
 def read_rosbags(bag: Path) -> tuple[dict[str, str], dict[str, list[bytes]], list]:
@@ -230,7 +239,9 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
     with path.open('rb') as stream:
         channels = make_reader(stream).get_summary().channels.values()
     for channel in channels:
-        expected_hash = typestore.hash_rihs01(all_types[channel.topic])
+        msgtype = all_types[channel.topic]
+        expected_hash = (typestore.hash_rihs01(msgtype) if msgtype in typestore.fielddefs
+                         else rosidl_hash(msgtype))
         assert channel.metadata['topic_type_hash'] == expected_hash, channel.topic
         assert topics[channel.topic]['topic_metadata']['type_description_hash'] == (
             expected_hash)
