@@ -121,7 +121,7 @@ def _knot_lines(ax: Any, t: np.ndarray, knots: Sequence[float]) -> None:
 
 def _with_scope(title: str, scope: str | None) -> str:
     """Return `title` with `scope` (over which steps, if said) wrapped on the lines under it."""
-    return title if scope is None else '\n'.join([title, *textwrap.wrap(scope, 170)])
+    return title if scope is None else '\n'.join([title, *textwrap.wrap(scope, 120)])
 
 
 def _outage_marks(ax: Any, t: np.ndarray, outages: Sequence[Mapping[str, Any]]) -> None:

@@ -256,7 +256,9 @@ def outage_lines(section: dict[str, Any]) -> list[str]:
               f"controller losses {totals.get('controller_losses', 0)}, passive steps "
               f"{totals.get('passive_steps', 0)}, late steps {totals.get('late_steps', 0)}, "
               f"stale commands {totals.get('stale_commands', 0)}, foreign writers "
-              f"{totals.get('foreign_writers', 0)}.", '']
+              f"{totals.get('foreign_writers', 0)}."
+              + (' The real-time factor measured from the bag counts the holds\' wall time.'
+                 if float(totals.get('held_wall_s', 0) or 0) > 0 else ''), '']
     return lines
 
 

@@ -104,7 +104,7 @@ def log_times_in_file_order(bag: Path) -> list[int]:
 
 
 def rosidl_hash(msgtype: str) -> str:
-    """The RIHS01 hash rosidl generated for an action's type (the .json beside its .action)."""
+    """Return the RIHS01 hash rosidl generated for an action's type (its .json)."""
     package, kind, name = msgtype.split('/')
     path = Path(sys.prefix) / 'share' / package / kind / f"{name.split('_')[0]}.json"
     hashes = json.loads(path.read_text())['type_hashes']
