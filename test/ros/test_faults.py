@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -28,6 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
+from biped_control.contracts.topics import DIAGNOSTICS
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_PUB_QOS,
     LOOP_QOS, effort_command, joint_state, ns_from_time)
@@ -172,7 +174,8 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     The plant steps on, and applies, its controller's commands only: a run recorded while
     the foreign node publishes gives exactly the bytes of a clean run on every topic, once
     the foreign commands are left out (the recorder hears every writer, as ros2 bag record
-    does; the controller never commands exact zeros).
+    does; the controller never commands exact zeros), but for the plant's status
+    (`diagnostics`, published on the wall clock), which counts the foreign writer.
     """
     duration = '2.0'
     clean = tmp_path / 'clean'
@@ -192,6 +195,13 @@ def test_foreign_commands_leave_a_lockstep_bag_unchanged(tmp_path, probe):
     got['/effort_commands'] = [data for data in got['/effort_commands'] if any(
         deserialize_message(data, Float64MultiArray).data)]
     assert sorted(got) == sorted(expected)
+    statuses = {run: [deserialize_message(data, DiagnosticArray).status[0] for data in
+                      messages.pop(f'/{DIAGNOSTICS}')] for run, messages in
+                (('clean', expected), ('foreign', got))}
+    last = {run: {value.key: value.value for value in found[-1].values}
+            for run, found in statuses.items()}
+    assert last['clean']['foreign_writers'] == '0', last['clean']
+    assert last['foreign']['foreign_writers'] == '1', last['foreign']
     for topic in expected:
         assert got[topic] == expected[topic], f'{topic} differs from the clean run'
     assert re.search(r'ignoring /effort_commands from /fault_probe \(writer [0-9a-f.]+\): not '
