@@ -30,7 +30,9 @@ def parse_arguments(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog='bag_recorder', description='Record topics to a rosbag2 bag (MCAP storage).')
     parser.add_argument('topics', nargs='*', metavar='TOPIC',
-                        help='topics to record (default: the pipeline topics and joint_goal)')
+                        help='topics to record (default: the pipeline topics, diagnostics, '
+                             'joint_goal, joint_trajectory and the planner action\'s feedback '
+                             'and status)')
     parser.add_argument('-o', '--output', type=Path, default=None,
                         help='bag directory to create (default: rosbag2_YYYY_MM_DD-HH_MM_SS); '
                              'it must not exist')
