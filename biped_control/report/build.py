@@ -65,7 +65,7 @@ from biped_control.report.joint_ranges import joint_ranges
 from biped_control.report.motion_frames import (
     DEFAULT_FPS, MotionFrames, MotionPlots, sample_motion, sample_plots)
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
-from biped_control.report.outages import outage_section, tracking_scope
+from biped_control.report.outages import outage_section, tracking_scope, unanswered_spans
 from biped_control.report.parameters import load_parameters, parameters_summary
 from biped_control.report.run_info import read_run_info
 from biped_control.report.static_torques import DEFAULT_TOE_FORCE, static_torques
@@ -136,14 +136,16 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
     saturated = int(np.sum(np.abs(run.terms[:, TERM_NAMES.index('total')]) >= limit * (1 - 1e-12)))
     _, _, time_base = terms_time_base(run)
     outages = outage_section(run.status)
+    unanswered = unanswered_spans(run.state.t, run.desired.t)
     return {
         'bag': str(run.path),
         'message_counts': dict(sorted(run.message_counts.items())),
         'matched_samples': int(len(t)),
         'recorded_states': int(len(run.state.t)),
         'outages': outages,
+        'unanswered_states': unanswered,
         'tracking_scope': tracking_scope(outages, int(len(t)), int(len(run.state.t)),
-                                         float(t[0]), float(t[-1])),
+                                         float(t[0]), float(t[-1]), unanswered),
         'sim_time_s': {'start': float(t[0]), 'end': float(t[-1]),
                        'duration': float(t[-1] - t[0])},
         'real_time_factor': real_time_factor(run),
@@ -324,6 +326,7 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
         t_terms, terms, _ = terms_time_base(inputs.run)
         for name, fig in run_figures(inputs.run, t_terms, terms, config.controller.torque_limit,
                                      outages=section['outages']['events'],
+                                     unanswered=section['unanswered_states'],
                                      scope=section['tracking_scope']):
             write_atomic(out / name, partial(save_figure, fig))
             figures[name] = list(FIGURE_SIZES[name])

@@ -119,17 +119,44 @@ def _knot_lines(ax: Any, t: np.ndarray, knots: Sequence[float]) -> None:
                    label=None if i else 'plan knot')
 
 
+#: The outages drawn as a span of sim time (:func:`_outage_marks`).
+_SPANS = ('late steps',)
+
+
+def gaps_broken(t: np.ndarray, *series: np.ndarray) -> tuple[np.ndarray, ...]:
+    """
+    Return `t` (N,) and each of `series` (N, n) with a NaN row in every gap of `t`.
+
+    A gap is a step over 1.5 times the usual one (the median: a state answered twice gives a
+    step of zero), where states are left out of the tracking (passive dynamics); a line is
+    then broken there instead of drawn straight across it.
+    """
+    steps = np.diff(t)
+    if not np.any(steps > 0.0):
+        return (t, *series)
+    gap = steps > 1.5 * float(np.median(steps[steps > 0.0]))
+    if not gap.any():
+        return (t, *series)
+    at = np.flatnonzero(gap) + 1
+    t = np.insert(t.astype(float), at, np.nan)
+    return (t, *(np.insert(values.astype(float), at, np.nan, axis=0) for values in series))
+
+
 def _with_scope(title: str, scope: str | None) -> str:
     """Return `title` with `scope` (over which steps, if said) wrapped on the lines under it."""
     return title if scope is None else '\n'.join([title, *textwrap.wrap(scope, 120)])
 
 
-def _outage_marks(ax: Any, t: np.ndarray, outages: Sequence[Mapping[str, Any]]) -> None:
+def _outage_marks(ax: Any, t: np.ndarray, outages: Sequence[Mapping[str, Any]],
+                  unanswered: Sequence[Mapping[str, Any]] = ()) -> None:
     """
     Mark the plant's outages (:func:`biped_control.report.outages.outage_section`'s events).
 
     A hold (sim time frozen) is a red vertical line at its time, labelled with its wall
-    length; a stretch of passive dynamics or late steps a shaded span.
+    length; a stretch of late steps a shaded span; the stretches of states the controller did
+    not answer (`unanswered`, :func:`biped_control.report.outages.unanswered_spans`: passive
+    dynamics, dated by the bag itself) a darker span. Stale commands and foreign writers are
+    counted between two statuses, not timed: not marked.
     """
     if not len(t):
         return
@@ -142,10 +169,13 @@ def _outage_marks(ax: Any, t: np.ndarray, outages: Sequence[Mapping[str, Any]]) 
             label = f"hold, {event['wall_s']:.2f} s wall (sim time frozen)"
             ax.axvline(start, color='tab:red', linewidth=1.6, linestyle='--',
                        label=None if 'hold' in labelled else label)
-        elif end > start:
+        elif kind in _SPANS and end > start:
             ax.axvspan(start, end, color='tab:red', alpha=0.12,
                        label=None if kind in labelled else kind)
         labelled.add(kind)
+    for k, span in enumerate(unanswered):
+        ax.axvspan(span['start_s'], span['end_s'], color='tab:red', alpha=0.25, linewidth=0,
+                   label=None if k else 'no answer: left out')
 
 
 def _finite(values: np.ndarray) -> np.ndarray:
@@ -229,6 +259,7 @@ def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str],
                         reference: np.ndarray | None = None, limit: float | None = None,
                         knots: Sequence[float] = (),
                         outages: Sequence[Mapping[str, Any]] = (),
+                        unanswered: Sequence[Mapping[str, Any]] = (),
                         scope: str | None = None) -> Figure:
     """
     One line per joint of `values` (N, n) × `scale` in `unit` against `t` (N,) [s].
@@ -259,7 +290,7 @@ def _joint_lines_figure(t: np.ndarray, values: np.ndarray, names: Sequence[str],
                 ax.axhline(sign * limit * scale, color='0.35', linewidth=1.0, linestyle=':',
                            label='torque limit ±%g N·m' % limit if sign > 0 else None)
         _knot_lines(ax, t, knots)
-        _outage_marks(ax, t, outages)
+        _outage_marks(ax, t, outages, unanswered)
         _style(ax, title_k, unit)
         ax.legend(fontsize=10, loc='best', framealpha=0.85)
     if panel:
@@ -304,6 +335,7 @@ def _total_torque_figure(t: np.ndarray, total: np.ndarray, gravity: np.ndarray,
 def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
                               names: Sequence[str],
                               outages: Sequence[Mapping[str, Any]] = (),
+                              unanswered: Sequence[Mapping[str, Any]] = (),
                               scope: str | None = None) -> Figure:
     """
     Fig. 12: one small panel per joint, desired and measured [deg], the error on a twin axis.
@@ -333,7 +365,7 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
         twin = ax.twinx()
         twin.plot(t, 1e6 * (q_ref[:, j] - q[:, j]), color='0.45', linewidth=0.9,
                   label='error')
-        _outage_marks(ax, t, outages)
+        _outage_marks(ax, t, outages, unanswered)
         twin.set_ylabel('error [µrad]', fontsize=10, color='0.35')
         twin.tick_params(labelsize=9, colors='0.35')
         ax.set_title(names[j], fontsize=12)
@@ -362,6 +394,7 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
 
 def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
                 torque_limit: float, outages: Sequence[Mapping[str, Any]] = (),
+                unanswered: Sequence[Mapping[str, Any]] = (),
                 scope: str | None = None) -> Iterator[tuple[str, Figure]]:
     """
     Draw figs. 8-12, the inertial term and the tracking error: (file name, figure), RUN_FIGURES.
@@ -371,8 +404,9 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
     when the total torque comes within half of it. Each figure shows the right leg and the
     left − right difference (:func:`mirror_pairs`), or a note of its largest value where it
     is rounding. The plant's `outages` (:func:`biped_control.report.outages.outage_section`'s
-    events) are marked on fig. 12 and the tracking error, which say under their title over
-    which steps they were computed (`scope`, when an outage happened).
+    events) and the stretches of unanswered states (`unanswered`) are marked on fig. 12 and
+    the tracking error, which say under their title over which steps they were computed
+    (`scope`, when an outage happened) and break their lines across a left-out stretch.
     """
     names = list(run.state.names)
     t, q, q_ref = run.tracking()
@@ -399,12 +433,13 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
         t_terms, total, term['gravity'], names,
         torque_limit if np.nanmax(np.abs(_finite(total)), initial=0.0) > 0.5 * torque_limit
         else None, knots)
-    yield FIG12, _actual_trajectory_figure(t, q, q_ref, names, outages,
+    t, q, q_ref = gaps_broken(t, q, q_ref)
+    yield FIG12, _actual_trajectory_figure(t, q, q_ref, names, outages, unanswered,
                                            None if scope is None else f'Tracking {scope}.')
     yield TRACKING_ERROR_FIGURE, _joint_lines_figure(
         t, q_ref - q, names, 'Tracking error e = q_desired − q_measured',
         'tracking error [mrad]', scale=1e3, diff=(1e6, 'µrad'), knots=knots, outages=outages,
-        scope=None if scope is None else f'{scope[0].upper()}{scope[1:]}.')
+        unanswered=unanswered, scope=None if scope is None else f'{scope[0].upper()}{scope[1:]}.')
 
 
 # -- the discussion, measured ---------------------------------------------------------------

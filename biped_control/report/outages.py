@@ -33,6 +33,10 @@ if TYPE_CHECKING:       # the bag reader loads only when a bag is reported
 #: The counts of an outage-free run, by the status's value names.
 COUNTS = ('holds', 'controller_losses', 'passive_steps', 'late_steps', 'stale_commands',
           'foreign_writers')
+#: Fewer answered states than this between two unanswered ones do not end a stretch.
+_MERGED = 50
+#: At most this many stretches of unanswered states are named in a tracking scope.
+_SPANS_NAMED = 4
 _HOLDING = 'holding at t = '
 _PASSIVE = 'passive dynamics'
 #: Counted outages without a condition of their own: value name -> event kind.
@@ -61,13 +65,42 @@ class Outage:
         return f'{self.kind} at t = {span}: {self.count} ({self.detail})'
 
 
+def unanswered_spans(state_t: Sequence[float], answered_t: Sequence[float]
+                     ) -> list[dict[str, Any]]:
+    """
+    Return the stretches of recorded states the controller did not answer, in order.
+
+    `state_t` (N,) [s] are the recorded states' stamps in order, `answered_t` the stamps
+    that have an answer (`desired_joint_states`). Each stretch is {'start_s', 'end_s' (the
+    first and last unanswered state's sim time), 'states' (unanswered in it)}: what the
+    tracking leaves out, from the bag itself (a status is published at most once a second,
+    so it dates a stretch of passive dynamics only to within that). A few answered states
+    inside one (fewer than _MERGED: late answers of a controller that resumed) do not split it.
+    """
+    answered = {round(t * 1e9) for t in answered_t}
+    spans: list[dict[str, Any]] = []
+    run = _MERGED                   # answered states since the last unanswered one
+    for t in state_t:
+        if round(t * 1e9) in answered:
+            run += 1
+            continue
+        if run < _MERGED:
+            spans[-1]['end_s'] = float(t)
+            spans[-1]['states'] += 1
+        else:
+            spans.append({'start_s': float(t), 'end_s': float(t), 'states': 1})
+        run = 0
+    return spans
+
+
 def tracking_scope(outages: dict[str, Any], matched: int, states: int, start: float,
-                   end: float) -> str | None:
+                   end: float, unanswered: Sequence[dict[str, Any]] = ()) -> str | None:
     """
     Say over which steps the tracking was computed when an outage happened (None: none did).
 
     `outages` is :func:`outage_section`'s; `matched` of `states` recorded states have the
-    controller's answer (`desired_joint_states` of their stamp), sim time `start`–`end` [s].
+    controller's answer (`desired_joint_states` of their stamp), sim time `start`–`end` [s];
+    `unanswered` are the stretches left out (:func:`unanswered_spans`).
     """
     if not outages['any']:
         return None
@@ -75,10 +108,12 @@ def tracking_scope(outages: dict[str, Any], matched: int, states: int, start: fl
             f'answered (sim time {start:.3f}–{end:.3f} s)')
     if states > matched:
         text += f'; {states - matched} states without an answer are left out'
-    passive = [e for e in outages['events'] if e['kind'] == 'passive']
-    if passive:
-        text += ' (passive dynamics at ' + ', '.join(
-            f"t = {e['start_s']:.3f}–{e['end_s']:.3f} s" for e in passive) + ')'
+        shown = [f"{span['states']} at t = {span['start_s']:.3f}–{span['end_s']:.3f} s"
+                 for span in unanswered[:_SPANS_NAMED]]
+        if shown:
+            more = len(unanswered) - len(shown)
+            text += (' (' + ', '.join(shown) + (f' and {more} more' if more > 0 else '')
+                     + ')')
     holds = [e for e in outages['events'] if e['kind'] == 'hold']
     if holds:
         text += ('; sim time was frozen during the hold' + ('s' if len(holds) > 1 else '')
@@ -154,7 +189,8 @@ class _Reader:
         self.events.append(Outage(
             'passive', start.t, status.t,
             None, int(_number(status.values, 'passive_steps') - steps),
-            f'{start.message}; steps of zero torque + damping'))
+            f'{start.message}; steps of zero torque + damping; dated by the status, '
+            'published at most once a second'))
 
     def _counted(self, kind: str, status: PlantStatus, added: int,
                  values: dict[str, str]) -> None:

@@ -8,9 +8,12 @@ counts the plant would have added between them.
 
 from __future__ import annotations
 
+import numpy as np
+
 from biped_control.bag.analysis import PlantStatus
 from biped_control.report.outages import (
-    outage_console, outage_events, outage_lines, outage_section, tracking_scope)
+    outage_console, outage_events, outage_lines, outage_section, tracking_scope,
+    unanswered_spans)
 
 
 def values(holds=0, held=0.0, losses=0, passive=0, late=0, stale=0,
@@ -83,9 +86,20 @@ def test_passive_dynamics_span_from_its_status_to_the_next_condition():
     [passive] = outage_events(statuses)
     assert (passive.kind, passive.start_s, passive.end_s, passive.count) == (
         'passive', 0.5, 3.5, 3000)
-    scope = tracking_scope(outage_section(statuses), 1001, 4001, 0.0, 4.0)
-    assert '3000 states without an answer are left out' in scope
-    assert 'passive dynamics at t = 0.500–3.500 s' in scope
+    t = np.arange(4001) * 1e-3
+    answered = np.concatenate([t[:500], t[3500:]])
+    spans = unanswered_spans(t, answered)
+    assert spans == [{'start_s': 0.5, 'end_s': t[3499], 'states': 3000}]
+    scope = tracking_scope(outage_section(statuses), 1001, 4001, 0.0, 4.0, spans)
+    assert '3000 states without an answer are left out (3000 at t = 0.500–3.499 s)' in scope
+
+
+def test_a_few_late_answers_do_not_split_a_stretch_without_answers():
+    t = np.arange(1000) * 1e-3
+    answered = np.concatenate([t[:100], t[300:303], t[600:]])
+    assert unanswered_spans(t, answered) == [
+        {'start_s': 0.1, 'end_s': t[599], 'states': 497}]
+    assert unanswered_spans(t, t) == []
 
 
 def test_late_steps_of_consecutive_statuses_are_one_stretch():
