@@ -17,6 +17,7 @@ in rosbags and in the report again. The bags are read back with two independent 
 
 from __future__ import annotations
 
+import json
 import signal
 import subprocess
 import sys
@@ -102,6 +103,14 @@ def log_times_in_file_order(bag: Path) -> list[int]:
                 if isinstance(record, Message) for message in [record]]
 
 
+def rosidl_hash(msgtype: str) -> str:
+    """Return the RIHS01 hash rosidl generated for an action's type (its .json)."""
+    package, kind, name = msgtype.split('/')
+    path = Path(sys.prefix) / 'share' / package / kind / f"{name.split('_')[0]}.json"
+    hashes = json.loads(path.read_text())['type_hashes']
+    return next(h['hash_string'] for h in hashes if h['type_name'] == msgtype)
+
+
 def read_rosbags(bag: Path) -> tuple[dict[str, str], dict[str, list[bytes]], list]:
     """(topic -> type, topic -> payloads, connections) read with `rosbags` (uses metadata)."""
     with Reader(bag) as reader:
@@ -172,7 +181,7 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
         # nothing publishes /clock here (the recorder's own timers run on the wall clock).
         recorder = start(MODULE, '-o', str(bag), '--ros-args', '--params-file',
                          'config/biped.yaml')
-        recorder.wait_for_log('recording 8 topics to')
+        recorder.wait_for_log('recording 11 topics to')
         states = publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS)
         commands = publisher(node, Float64MultiArray, ri.EFFORT_COMMANDS, PROBE_QOS)
         wait_matched(recorder, plan_pub, states, commands)
@@ -197,6 +206,8 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
                  for name, msgtype in ri.PIPELINE_TOPICS.items()}
     all_types['/joint_goal'] = 'sensor_msgs/msg/JointState'
     all_types['/joint_trajectory'] = 'trajectory_msgs/msg/JointTrajectory'
+    all_types['/diagnostics'] = ri.DIAGNOSTICS_TYPE
+    all_types.update({f'/{name}': msgtype for name, msgtype in ri.ACTION_TOPICS.items()})
     # With joint_states recorded, the robot comes along (test_bag_robot.py checks it).
     all_types.update({'/tf': 'tf2_msgs/msg/TFMessage', '/tf_static': 'tf2_msgs/msg/TFMessage',
                       '/robot_description': 'std_msgs/msg/String'})
@@ -210,7 +221,8 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
                 for raw in data['/joint_reference']] == [plan()]
         assert [deserialize_message(raw, JointState) for raw in data['/joint_goal']] == [
             state(7)]
-        for topic in ('/clock', '/desired_joint_states', '/torque_terms', '/joint_trajectory'):
+        for topic in ('/clock', '/desired_joint_states', '/torque_terms', '/joint_trajectory',
+                      '/diagnostics', *(f'/{name}' for name in ri.ACTION_TOPICS)):
             assert data[topic] == []
     times = log_times_in_file_order(bag)
     assert len(times) == 2 * n + 2 + n + 2   # the recorded ones, n /tf, /tf_static, URDF
@@ -227,7 +239,9 @@ def test_records_pipeline_topics_exactly_on_sigint(tmp_path):
     with path.open('rb') as stream:
         channels = make_reader(stream).get_summary().channels.values()
     for channel in channels:
-        expected_hash = typestore.hash_rihs01(all_types[channel.topic])
+        msgtype = all_types[channel.topic]
+        expected_hash = (typestore.hash_rihs01(msgtype) if msgtype in typestore.fielddefs
+                         else rosidl_hash(msgtype))
         assert channel.metadata['topic_type_hash'] == expected_hash, channel.topic
         assert topics[channel.topic]['topic_metadata']['type_description_hash'] == (
             expected_hash)
@@ -309,7 +323,7 @@ def test_a_burst_on_three_topics_is_recorded_completely(tmp_path):
     n = 5000
     with probe_node('recorder_probe') as node, processes(tmp_path) as start:
         recorder = start(MODULE, '-o', str(bag))
-        recorder.wait_for_log('recording 8 topics to')
+        recorder.wait_for_log('recording 11 topics to')
         pubs = [publisher(node, JointState, ri.JOINT_STATES, PROBE_QOS),
                 publisher(node, Float64MultiArray, ri.EFFORT_COMMANDS, PROBE_QOS),
                 publisher(node, Float64MultiArray, ri.TORQUE_TERMS, PROBE_QOS)]
