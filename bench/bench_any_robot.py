@@ -1,5 +1,5 @@
 """
-Benchmark 11: any robot from its URDF, in process: the loop's rate against its joints.
+Benchmark 12: any robot from its URDF, in process: the loop's rate against its joints.
 
     python bench/bench_any_robot.py [--quick] [--repeats N] [--clock cpu|wall]
 
@@ -127,9 +127,9 @@ def law_cost(case: Case, result, repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run benchmark 11 and print its table."""
+    """Run benchmark 12 and print its table."""
     args = common.parse_args(__doc__.strip().splitlines()[0], argv=argv)
-    common.print_header('Benchmark 11: any robot from its URDF, in process', args)
+    common.print_header('Benchmark 12: any robot from its URDF, in process', args)
     repeats = args.repeats or (2 if args.quick else 5)
     config = load_config()
     duration = QUICK_S if args.quick else SWEEP_S
