@@ -22,6 +22,8 @@ reads it, ``ctrl`` the torques it sends (checked at every build).
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 import mujoco
 import numpy as np
@@ -39,8 +41,17 @@ def build_urdf_plant(robot: UrdfRobot, *, timestep: float, hard_stop_margin_deg:
     Compile `robot` for the plant (module docstring); raise ValueError for bad settings.
 
     Raises RuntimeError if MuJoCo's joints are not the robot's moving joints in its order
-    (the reduction and MuJoCo's parser disagree: a defect, not a user error).
+    (the reduction and MuJoCo's parser disagree: a defect, not a user error). Each call
+    returns a model of its own, a copy of one compiled for the same arguments (as
+    :func:`biped_sim.mjcf.load_model`: a study or a benchmark builds a plant per run).
     """
+    return copy.copy(_compiled(robot, timestep, hard_stop_margin_deg, gravity))
+
+
+@functools.lru_cache(maxsize=16)
+def _compiled(robot: UrdfRobot, timestep: float, hard_stop_margin_deg: float,
+              gravity: float) -> mujoco.MjModel:
+    """Compile and check the model of :func:`build_urdf_plant` (kept: not to be modified)."""
     if not timestep > 0.0:
         raise ValueError(f'timestep: must be > 0, got {timestep}')
     if not hard_stop_margin_deg >= 0.0:

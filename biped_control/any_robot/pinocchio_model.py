@@ -10,6 +10,7 @@ effort limits.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import pinocchio as pin
@@ -22,8 +23,15 @@ def build_urdf_model(robot: UrdfRobot, gravity: float = 9.81) -> pin.Model:
     Return the fixed-base Pinocchio model of `robot`, gravity `gravity` [m/s^2] along -z.
 
     Raises RuntimeError if its joints differ from the robot's (the reduction and the parser
-    disagree: a defect, not a user error).
+    disagree: a defect, not a user error). Each call returns a model of its own, a copy of
+    one built for the same arguments.
     """
+    return pin.Model(_built(robot, gravity))
+
+
+@functools.lru_cache(maxsize=16)
+def _built(robot: UrdfRobot, gravity: float) -> pin.Model:
+    """Build and check the model of :func:`build_urdf_model` (kept: not to be modified)."""
     model = pin.buildModelFromXML(robot.urdf)
     names = tuple(model.names[1:])
     if names != robot.joint_names or model.nq != model.nv or model.nv != len(names):

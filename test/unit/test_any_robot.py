@@ -100,28 +100,31 @@ TWO_LINK = urdf(
     joint('elbow', 'upper', 'lower', xyz=(0.0, 0.0, -L1)))
 
 
-def two_link_closed_form(q):
+def two_link_closed_form(q, gravity=G):
     """Return M(q) and g(q) of TWO_LINK (angles from hanging straight down)."""
     q1, q2 = q
     m11 = I1 + I2 + M1 * C1**2 + M2 * (L1**2 + C2**2 + 2 * L1 * C2 * math.cos(q2))
     m12 = I2 + M2 * (C2**2 + L1 * C2 * math.cos(q2))
     m22 = I2 + M2 * C2**2
     # Gravity along -z, links hanging along -z: torque about +y of the weights.
-    g1 = G * ((M1 * C1 + M2 * L1) * math.sin(q1) + M2 * C2 * math.sin(q1 + q2))
-    g2 = G * M2 * C2 * math.sin(q1 + q2)
+    g1 = gravity * ((M1 * C1 + M2 * L1) * math.sin(q1) + M2 * C2 * math.sin(q1 + q2))
+    g2 = gravity * M2 * C2 * math.sin(q1 + q2)
     return np.array([[m11, m12], [m12, m22]]), np.array([g1, g2])
 
 
-def test_a_two_link_arm_has_its_closed_form_mass_matrix_and_gravity_in_both_models():
+@pytest.mark.parametrize('gravity', [G, 1.62])
+def test_a_two_link_arm_has_its_closed_form_mass_matrix_and_gravity_in_both_models(gravity):
     robot = parse_urdf(TWO_LINK)
     assert robot.joint_names == ('shoulder', 'elbow')
-    model, compiled = build_urdf_model(robot, G), plant(robot)
+    model = build_urdf_model(robot, gravity)
+    compiled = build_urdf_plant(robot, timestep=TIMESTEP, hard_stop_margin_deg=MARGIN_DEG,
+                                gravity=gravity)
     for q, _ in random_states(robot):
-        mass, gravity = two_link_closed_form(q)
+        mass, torques = two_link_closed_form(q, gravity)
         for m_q, g_q in (pin_terms(model, q, np.zeros(2)),
                          mujoco_terms(compiled, q, np.zeros(2))):
             np.testing.assert_allclose(m_q, mass, rtol=0, atol=1e-12)
-            np.testing.assert_allclose(g_q, gravity, rtol=0, atol=1e-12)
+            np.testing.assert_allclose(g_q, torques, rtol=0, atol=1e-12)
 
 
 def test_a_prismatic_joint_carries_its_mass_against_gravity():
