@@ -11,6 +11,7 @@
 #   make readme-figures   docs/figures/ (figs. 8-12 ...) from the newest demo run
 #   make readme-motion   docs/figures/motion.gif and robot.png from the newest demo run
 #   make readme-floating   docs/figures/floating_sway.gif and its ZMP figure (make floating)
+#   make readme-views   docs/figures/ screenshots of motion.html (both bases) and the live view
 #   make clean   remove .venv and build artefacts (runs/ is kept)
 #
 # Python 3.12 is found by tools/find_python312.sh (override: make venv PYTHON=/path/to/python3.12).
@@ -62,7 +63,7 @@ RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export ROS_AUTOMATIC_DISCOVERY_RANGE ROS_DOMAIN_ID RMW_IMPLEMENTATION
 
 .PHONY: help venv demo test test-quick bench study floating clean ros2-tools readme-motion \
-	readme-floating readme readme-figures
+	readme-floating readme readme-figures readme-views
 
 help:
 	@sed -n 's/^#   make /  make /p' $(firstword $(MAKEFILE_LIST))
@@ -148,7 +149,9 @@ floating: venv
 
 # Every picture of the README from fresh runs, into runs/readme-<timestamp>/: the demo (its
 # report's figures, video and still) and the floating sway with its video, then the tools that
-# copy them into docs/figures/ (test/tools/test_readme_images.py checks that they match).
+# copy them into docs/figures/ (test/tools/test_readme_images.py checks that they match), the
+# last one screenshotting both runs' motion.html and the live view of a run it starts itself
+# (headless Chromium; test/tools/test_readme_views.py checks what they show).
 readme: venv
 	@set -e; run=runs/readme-$$(date +%Y%m%d-%H%M%S); \
 	$(VENV)/bin/biped_launch --duration $(DEMO_DURATION) --record $$run/bag --quiet; \
@@ -156,7 +159,8 @@ readme: venv
 	$(VENV)/bin/biped_floating sway -o $$run/sway --video; \
 	$(VENV_PY) tools/readme_figures.py $$run; \
 	$(VENV_PY) tools/readme_motion.py $$run; \
-	$(VENV_PY) tools/readme_floating.py $$run/sway
+	$(VENV_PY) tools/readme_floating.py $$run/sway; \
+	$(VENV_PY) tools/readme_views.py $$run $$run/sway
 
 # The README's figures (figs. 8-12, workspace, study, frames ...) from a demo run:
 # RUN=runs/<timestamp>, by default the newest one with a report.md.
@@ -191,6 +195,23 @@ readme-floating: venv
 	[ -n "$$run" ] || { echo "no floating sway with a motion.mp4 in runs/: make floating first" >&2; \
 		exit 1; }; \
 	$(VENV_PY) tools/readme_floating.py "$$run"
+
+# The README's screenshots of the browser views: motion.html of a demo run (RUN=runs/<ts>, by
+# default the newest with a motion.html) and of a floating sway (FLOATING_RUN, by default the
+# newest of make floating), and the live view of a run started for it (headless Chromium).
+readme-views: venv
+	@set -e; run="$(RUN)"; sway="$(FLOATING_RUN)"; \
+	if [ -z "$$run" ]; then \
+		run=$$(ls -d runs/[0-9]*/motion.html 2>/dev/null | sort | tail -n 1 | xargs -r dirname); \
+	fi; \
+	if [ -z "$$sway" ]; then \
+		sway=$$(ls -d runs/floating-*/sway/motion.html 2>/dev/null | sort | tail -n 1 \
+			| xargs -r dirname); \
+	fi; \
+	[ -n "$$run" ] || { echo "no run with a motion.html in runs/: make demo first" >&2; exit 1; }; \
+	[ -n "$$sway" ] || { echo "no floating sway with a motion.html in runs/: make floating first" \
+		>&2; exit 1; }; \
+	$(VENV_PY) tools/readme_views.py "$$run" "$$sway"
 
 # Install the real ROS 2 tools into .venv where their sources are present (once per venv).
 ros2-tools: venv

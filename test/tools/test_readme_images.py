@@ -8,12 +8,19 @@ as `make readme` copies them into docs/figures/. Each copy is compared with the 
 one by what it shows, not by its bytes (encoders and fonts may change those): the same size
 (and for a GIF the same number of frames and pace), a mean |difference| of at most
 MEAN_LEVELS and at most CHANGED_SHARE of the pixels off by more than CHANGED_LEVELS.
+
+The browser views' screenshots (``tools/readme_views.py``) are made too: those of the two
+runs' ``motion.html``, paused pages of deterministic runs, are compared like the rest; the
+live view's, taken while a run goes, shows whichever state the page held then, so it is
+checked by what it shows (both legs over the floor, as test_readme_views.py checks the
+committed one). Without Chromium they are not made, and their tests skip, saying so.
 """
 
 from __future__ import annotations
 
 import importlib.util
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -23,6 +30,7 @@ import pytest
 from PIL import Image
 
 from helpers import REPO
+from helpers.view_pixels import view_problems
 
 DOCS = REPO / 'docs' / 'figures'
 TOOLS = REPO / 'tools'
@@ -67,7 +75,21 @@ def fresh(tmp_path_factory) -> Path:
     assert _tool('readme_figures').main([str(run)], target) == 0
     assert _tool('readme_motion').main([str(run)], target) == 0
     assert _tool('readme_floating').main([str(run / 'sway')], target) == 0
+    if _browser():
+        assert _tool('readme_views').main([str(run), str(run / 'sway')], target) == 0
     return target
+
+
+def _browser() -> bool:
+    """Whether there is a Chromium for the browser views' screenshots."""
+    return any(shutil.which(name) for name in ('chromium', 'chromium-browser'))
+
+
+def _made(fresh: Path, name: str) -> Path:
+    """Return the fresh picture `name`; skip where no Chromium made it."""
+    if not (fresh / name).exists() and not _browser():
+        pytest.skip(f'{name}: no chromium on PATH (Debian: apt-get install -y chromium)')
+    return fresh / name
 
 
 def _frames(path: Path) -> tuple[list[np.ndarray], list[int]]:
@@ -82,16 +104,16 @@ def _frames(path: Path) -> tuple[list[np.ndarray], list[int]]:
 
 
 def _names() -> list[str]:
-    figures, motion, floating = (_tool(name) for name in
-                                 ('readme_figures', 'readme_motion', 'readme_floating'))
+    figures, motion, views = (_tool(name) for name in
+                              ('readme_figures', 'readme_motion', 'readme_views'))
     return [*figures.FIGURES, motion.GIF, motion.STILL, 'floating_sway.gif',
-            'floating_sway_zmp.png']
+            'floating_sway_zmp.png', views.FIXED_SHOT, views.FLOATING_SHOT]
 
 
 @pytest.mark.parametrize('name', _names())
 def test_the_readmes_picture_is_what_a_fresh_run_draws(fresh, name):
     committed, durations = _frames(DOCS / name)
-    made, made_durations = _frames(fresh / name)
+    made, made_durations = _frames(_made(fresh, name))
     assert len(made) == len(committed) and made_durations == durations, name
     assert made[0].shape == committed[0].shape, (name, made[0].shape, committed[0].shape)
     for k, (a, b) in enumerate(zip(made, committed)):
@@ -100,3 +122,12 @@ def test_the_readmes_picture_is_what_a_fresh_run_draws(fresh, name):
         assert difference.mean() <= MEAN_LEVELS and changed <= CHANGED_SHARE, (
             f'{name} frame {k}: mean |difference| {difference.mean():.2f} levels, '
             f'{changed:.2%} of the pixels changed: make readme')
+
+
+def test_a_fresh_live_view_shows_the_robot_on_the_floor(fresh):
+    views = _tool('readme_views')
+    made, _ = _frames(_made(fresh, views.LIVE_SHOT))
+    committed, _ = _frames(DOCS / views.LIVE_SHOT)
+    assert made[0].shape == committed[0].shape
+    # Under the legend, over the status line.
+    assert view_problems(made[0][70:-40].astype(np.uint8)) == []
