@@ -1,0 +1,192 @@
+"""
+Benchmark 11: the lockstep pipeline with and without the live view, a page polling it.
+
+    python bench/bench_view.py [--quick] [--repeats N] [--duration S]
+
+`biped_launch --duration S --quiet` (lockstep, unrecorded, the paper's sweep and its hold)
+runs alternately without ``--view``, with ``--view PORT`` and a page polling it, and with
+the view but no page (A B C, C B A, ...). The page is a client thread in this process that
+does what the live page does: it asks ``/state`` of the view, and asks again 1/30 s after
+each reply (the page's 30 states a second), from the view's first answer until the launcher
+ends. Figures: the loop's steps/s (the plant's ``end_time reached`` line: its steps over its
+wall time from the first to the last step), medians over the repeats with their range, the
+median of the per-repeat ratios with / without (goal >= 0.95: the view never slows the
+loop) and no page / without (what the view's DDS reader alone costs), and what the page got:
+replies a second and how many of them held a newer state than the reply before (the rest
+were frames dropped).
+
+The machine's load changes the rates far more than the view does: the header's load
+average says what it was; the ratio of alternating runs is what compares.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from dataclasses import dataclass
+
+import common
+from bench_pipeline import _END, isolate_dds
+
+GOAL_RATIO = 0.95           # with / without the view
+DURATION = 10.0             # s of sim time per run
+QUICK_DURATION = 1.0        # s of sim time per run
+REPEATS = 5
+PAGE_FPS = 30.0             # states a second the page asks for (biped_view's default)
+_STOP_GRACE = 10.0          # s, SIGINT -> SIGKILL of the launcher
+
+
+@dataclass
+class ViewRun:
+    """Figures of one run of the pipeline: the loop, and what a polling page got."""
+
+    steps: int
+    loop_wall: float        # s, the plant's wall time from its first to its last step
+    replies: int = 0        # /state replies with a state
+    fresh: int = 0          # of them, holding a newer sim time than the reply before
+    polled_wall: float = 0.0  # s from the first to the last reply
+
+    @property
+    def rate(self) -> float:
+        """Steps per second of the loop."""
+        return self.steps / self.loop_wall
+
+
+class Page:
+    """A client thread asking the view's ``/state`` as the live page does, PAGE_FPS a second."""
+
+    def __init__(self, port: int) -> None:
+        """Start asking ``http://127.0.0.1:port/state`` (refused until the view serves)."""
+        self._url = f'http://127.0.0.1:{port}/state'
+        self._stop = threading.Event()
+        self.replies = self.fresh = 0
+        self._first = self._last = 0.0
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        newest = -1.0
+        while not self._stop.wait(1.0 / PAGE_FPS):
+            try:
+                with urllib.request.urlopen(self._url, timeout=2.0) as reply:
+                    state = json.loads(reply.read())
+            except OSError:
+                continue
+            if 't' not in state:
+                continue
+            now = time.monotonic()
+            self._first = self._first or now
+            self._last = now
+            self.replies += 1
+            self.fresh += state['t'] > newest
+            newest = max(newest, state['t'])
+
+    def close(self) -> tuple[int, int, float]:
+        """Stop asking; return (replies, fresh replies, s from the first to the last)."""
+        self._stop.set()
+        self._thread.join(5.0)
+        return self.replies, self.fresh, self._last - self._first
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
+
+
+def run_launch(duration: float, view: bool, page: bool) -> ViewRun:
+    """Run ``biped_launch --duration`` (with ``--view``, a `page` polling it); its figures."""
+    args = [sys.executable, '-m', 'biped_control.cli.launch', '--duration', repr(duration),
+            '--quiet']
+    port = _free_port()
+    if view:
+        args += ['--view', str(port)]
+    proc = subprocess.Popen(args, cwd=common.REPO, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = None
+    try:
+        if view and page:
+            client = Page(port)
+        out, _ = proc.communicate(timeout=120.0 + 4.0 * duration)
+    finally:
+        polled = client.close() if client is not None else (0, 0, 0.0)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(_STOP_GRACE)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    match = _END.search(out)
+    if proc.returncode != 0 or match is None:
+        raise RuntimeError(f'biped_launch {" ".join(args[3:])} failed (exit code '
+                           f'{proc.returncode}):\n{out[-2000:]}')
+    return ViewRun(steps=int(match.group(4)), loop_wall=float(match.group(3)),
+                   replies=polled[0], fresh=polled[1], polled_wall=polled[2])
+
+
+def benchmark_11(args: argparse.Namespace) -> None:
+    """Lockstep steps/s without and with the live view and a page polling it."""
+    duration = args.duration or (QUICK_DURATION if args.quick else DURATION)
+    repeats = args.repeats or (1 if args.quick else REPEATS)
+    print(f'\n## 11. Lockstep pipeline without and with the live view ({duration:g} s of sim '
+          f'time, biped_launch; a page asking /state {PAGE_FPS:g} times a second); '
+          f'{repeats} interleaved repeats')
+    runs: dict[str, list[ViewRun]] = {'without': [], 'with': [], 'no_page': []}
+
+    def case(name: str) -> float:
+        run = run_launch(duration, view=name != 'without', page=name == 'with')
+        runs[name].append(run)
+        return run.rate
+
+    rates = common.interleave({name: (lambda name=name: case(name)) for name in runs},
+                              repeats, warmup=0)
+    common.print_table(['case', 'median [steps/s]', 'range'], [
+        ['lockstep, no view', f'{common.median(rates["without"]):.0f}',
+         common.spread(rates['without'], '.0f')],
+        ['lockstep, --view and a page polling it', f'{common.median(rates["with"]):.0f}',
+         common.spread(rates['with'], '.0f')],
+        ['lockstep, --view, no page', f'{common.median(rates["no_page"]):.0f}',
+         common.spread(rates['no_page'], '.0f')]])
+    for run in runs['with']:
+        per_s = run.replies / run.polled_wall if run.polled_wall else 0.0
+        print(f'page: {run.replies} states in {run.polled_wall:.1f} s ({per_s:.1f} a second), '
+              f'{run.fresh} of them newer than the one before; the loop {run.steps} steps in '
+              f'{run.loop_wall:.2f} s')
+    ratios = common.paired_ratios(rates['with'], rates['without'])
+    common.ratio_line('with / without the live view (steps/s)', common.median(ratios),
+                      goal=GOAL_RATIO, detail=f"per repeat {common.spread(ratios, '.3f')}")
+    ratios = common.paired_ratios(rates['no_page'], rates['without'])
+    common.ratio_line('the view without a page / without the view (steps/s)',
+                      common.median(ratios), detail=f"per repeat {common.spread(ratios, '.3f')}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run benchmark 11 and print its figures."""
+    def add(parser: argparse.ArgumentParser) -> None:
+        parser.add_argument('--duration', type=float, default=None, metavar='S',
+                            help=f's of sim time per run (default {DURATION:g}; --quick '
+                                 f'{QUICK_DURATION:g})')
+    args = common.parse_args(__doc__.split('\n\n')[0].strip(), add, argv)
+    if args.duration is not None and not args.duration > 0:
+        print('bench_view.py: --duration must be > 0', file=sys.stderr)
+        return 2
+    isolate_dds()
+    common.print_header('Benchmark 11: the lockstep pipeline with and without the live view',
+                        args)
+    print(f"dds: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']}, ROS_AUTOMATIC_DISCOVERY_RANGE="
+          f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    benchmark_11(args)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
