@@ -13,7 +13,8 @@ parameter by its name) and:
   launcher then stops the nodes, the recorder last so that it has every message;
 - ``--record DIR``: record every pipeline topic into the bag DIR;
 - ``--view [PORT]``: also start `biped_view`, a live 3-D view of the run on
-  http://127.0.0.1:PORT/ (:mod:`biped_control.cli.view`).
+  http://127.0.0.1:PORT/ (:mod:`biped_control.cli.view`), before the nodes: they start once
+  it serves (its address is printed, also with ``--quiet``).
 
 Every node's parameters are resolved and checked before anything starts: a bad one is one
 line and exit 2. Each child gets SIGTERM to stop (handled like Ctrl-C; a child still
@@ -51,12 +52,14 @@ START_MARKER = 'starting at '
 END_MARKER = 'end_time reached'
 #: Line the recorder logs once its subscriptions are in place.
 RECORDING_MARKER = 'recording'
+#: Line biped_view logs once it serves (its address): the nodes start after it.
+VIEW_MARKER = 'live view on '
 _STOP_GRACE = 5.0      # s, SIGTERM -> SIGKILL, as ros2 launch
 _DRAIN_TIME = 0.5      # s between stopping the nodes and stopping the recorder
 _TAIL_LINES = 20
 _PR_SET_PDEATHSIG = 1  # prctl option: signal to get when the parent dies
 #: Lines that --quiet still forwards.
-_QUIET_KEEP = ('[WARN]', '[ERROR]', '[FATAL]', 'real-time factor', 'Traceback')
+_QUIET_KEEP = ('[WARN]', '[ERROR]', '[FATAL]', 'real-time factor', 'Traceback', VIEW_MARKER)
 
 
 @dataclass
@@ -258,10 +261,15 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
             while not (recorder.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
                 pass
         if args.view is not None:
-            launch.start('biped_view', 'biped_control.cli.view',
-                         ['--port', str(args.view), '--ros-args',
-                          *node_ros_arguments('biped_view', values, args.param),
-                          '-p', f"base:={effective['mujoco_plant']['base']}"])
+            # Serving before the run begins: its start-up does not share the cores with the
+            # loop's first steps, and a page follows the run from t = 0.
+            view = launch.start('biped_view', 'biped_control.cli.view',
+                                ['--port', str(args.view), '--ros-args',
+                                 *node_ros_arguments('biped_view', values, args.param),
+                                 '-p', f"base:={effective['mujoco_plant']['base']}"],
+                                VIEW_MARKER)
+            while not (view.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
+                pass
         for spec in NODES:
             if interrupted.is_set() or launch.dead():
                 break
