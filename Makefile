@@ -197,18 +197,22 @@ readme-floating: venv
 	$(VENV_PY) tools/readme_floating.py "$$run"
 
 # The README's screenshots of the browser views: motion.html of a demo run (RUN=runs/<ts>, by
-# default the newest with a motion.html) and of a floating sway (FLOATING_RUN, by default the
-# newest of make floating), and the live view of a run started for it (headless Chromium).
+# default the newest fixed-base one: with a motion.html and the DH frames' frames.png) and of a
+# floating sway (FLOATING_RUN, by default the newest of make floating), and the live view of a
+# run started for it (headless Chromium).
 readme-views: venv
 	@set -e; run="$(RUN)"; sway="$(FLOATING_RUN)"; \
 	if [ -z "$$run" ]; then \
-		run=$$(ls -d runs/[0-9]*/motion.html 2>/dev/null | sort | tail -n 1 | xargs -r dirname); \
+		run=$$(for d in $$(ls -d runs/[0-9]*/ 2>/dev/null | sort -r); do \
+			[ -f $$d/motion.html ] && [ -f $$d/frames.png ] && { echo $${d%/}; break; }; \
+		done; true); \
 	fi; \
 	if [ -z "$$sway" ]; then \
 		sway=$$(ls -d runs/floating-*/sway/motion.html 2>/dev/null | sort | tail -n 1 \
 			| xargs -r dirname); \
 	fi; \
-	[ -n "$$run" ] || { echo "no run with a motion.html in runs/: make demo first" >&2; exit 1; }; \
+	[ -n "$$run" ] || { echo "no fixed-base run with a motion.html in runs/: make demo first" \
+		>&2; exit 1; }; \
 	[ -n "$$sway" ] || { echo "no floating sway with a motion.html in runs/: make floating first" \
 		>&2; exit 1; }; \
 	$(VENV_PY) tools/readme_views.py "$$run" "$$sway"
