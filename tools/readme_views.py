@@ -114,39 +114,45 @@ def live_screenshot(path: Path) -> None:
     port = _free_port()
     env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE':
            os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')}
-    launch = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch', '--duration',
-                               str(LIVE_RUN_S), '-p', 'mode:=realtime', '-p',
-                               f'real_time_factor:={LIVE_RTF!r}', '--view', str(port),
-                               '--quiet'], env=env, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.PIPE, text=True)
-    try:
-        deadline = time.monotonic() + START_TIMEOUT
-        while True:
+    # The launcher's output into a file (a pipe nobody reads could fill and stop it).
+    with tempfile.TemporaryFile(mode='w+') as log:
+        launch = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch',
+                                   '--duration', str(LIVE_RUN_S), '-p', 'mode:=realtime', '-p',
+                                   f'real_time_factor:={LIVE_RTF!r}', '--view', str(port),
+                                   '--quiet'], env=env, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            _wait_for_live_state(port, launch, log)
+            screenshot(f'http://127.0.0.1:{port}/', path)
             if launch.poll() is not None:
-                raise ViewError(f'biped_launch --view ended (exit code {launch.returncode}): '
-                                f'{launch.stderr.read()[-2000:]}')
-            try:
-                t = _live_time(port)
-            except OSError:
-                t = None
-            if t is not None and t >= LIVE_FROM_T:
-                break
-            if time.monotonic() > deadline:
-                raise ViewError(f'the live view had no state past t = {LIVE_FROM_T:g} s within '
-                                f'{START_TIMEOUT:g} s')
-            time.sleep(0.2)
-        screenshot(f'http://127.0.0.1:{port}/', path)
+                raise ViewError('the run ended before the live view was screenshotted')
+        finally:
+            if launch.poll() is None:
+                launch.send_signal(signal.SIGINT)
+                try:
+                    launch.wait(STOP_TIMEOUT)
+                except subprocess.TimeoutExpired:
+                    launch.kill()
+                    launch.wait()
+
+
+def _wait_for_live_state(port: int, launch: subprocess.Popen, log) -> None:
+    """Return once the live view on `port` serves a state past LIVE_FROM_T; ViewError if not."""
+    deadline = time.monotonic() + START_TIMEOUT
+    while True:
         if launch.poll() is not None:
-            raise ViewError('the run ended before the live view was screenshotted')
-    finally:
-        if launch.poll() is None:
-            launch.send_signal(signal.SIGINT)
-            try:
-                launch.wait(STOP_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                launch.kill()
-                launch.wait()
-        launch.stderr.close()
+            log.seek(0)
+            raise ViewError(f'biped_launch --view ended (exit code {launch.returncode}): '
+                            f'{log.read()[-2000:]}')
+        try:
+            t = _live_time(port)
+        except (OSError, ValueError):   # not serving yet, or a reply cut short
+            t = None
+        if t is not None and t >= LIVE_FROM_T:
+            return
+        if time.monotonic() > deadline:
+            raise ViewError(f'the live view had no state past t = {LIVE_FROM_T:g} s within '
+                            f'{START_TIMEOUT:g} s')
+        time.sleep(0.2)
 
 
 def main(argv: list[str], target: Path = TARGET) -> int:
