@@ -22,6 +22,7 @@ average says what it was; the ratio of alternating runs is what compares.
 from __future__ import annotations
 
 import argparse
+import http.client
 import json
 import os
 import signal
@@ -30,11 +31,11 @@ import subprocess
 import sys
 import threading
 import time
-import urllib.request
 from dataclasses import dataclass
+from pathlib import Path
 
 import common
-from bench_pipeline import _END, isolate_dds
+from bench_pipeline import _END, _proc_cpu, isolate_dds
 
 GOAL_RATIO = 0.95           # with / without the view
 DURATION = 10.0             # s of sim time per run
@@ -42,6 +43,8 @@ QUICK_DURATION = 1.0        # s of sim time per run
 REPEATS = 5
 PAGE_FPS = 30.0             # states a second the page asks for (biped_view's default)
 _STOP_GRACE = 10.0          # s, SIGINT -> SIGKILL of the launcher
+_CPU_PERIOD = 0.1           # s between samples of the view's CPU time
+VIEW_MODULE = 'biped_control.cli.view'
 
 
 @dataclass
@@ -53,6 +56,7 @@ class ViewRun:
     replies: int = 0        # /state replies with a state
     fresh: int = 0          # of them, holding a newer sim time than the reply before
     polled_wall: float = 0.0  # s from the first to the last reply
+    view_cpu: float | None = None  # the view process's CPU s per wall s during the loop
 
     @property
     def rate(self) -> float:
@@ -65,7 +69,7 @@ class Page:
 
     def __init__(self, port: int) -> None:
         """Start asking ``http://127.0.0.1:port/state`` (refused until the view serves)."""
-        self._url = f'http://127.0.0.1:{port}/state'
+        self._port = port
         self._stop = threading.Event()
         self.replies = self.fresh = 0
         self._first = self._last = 0.0
@@ -74,11 +78,14 @@ class Page:
 
     def _run(self) -> None:
         newest = -1.0
+        # One kept-alive connection, as a browser's fetch keeps it (a new one after an error).
+        connection = http.client.HTTPConnection('127.0.0.1', self._port, timeout=2.0)
         while not self._stop.wait(1.0 / PAGE_FPS):
             try:
-                with urllib.request.urlopen(self._url, timeout=2.0) as reply:
-                    state = json.loads(reply.read())
-            except OSError:
+                connection.request('GET', '/state')
+                state = json.loads(connection.getresponse().read())
+            except (OSError, http.client.HTTPException, ValueError):
+                connection.close()
                 continue
             if 't' not in state:
                 continue
@@ -88,6 +95,7 @@ class Page:
             self.replies += 1
             self.fresh += state['t'] > newest
             newest = max(newest, state['t'])
+        connection.close()
 
     def close(self) -> tuple[int, int, float]:
         """Stop asking; return (replies, fresh replies, s from the first to the last)."""
@@ -102,6 +110,49 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+def _child(parent: int, module: str) -> int | None:
+    """Return the pid of the child of `parent` running ``python -m module``, or None."""
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            ppid = int(stat.read_text().rsplit(')', 1)[1].split()[1])
+            if ppid == parent and module in (stat.parent / 'cmdline').read_text():
+                return int(stat.parent.name)
+        except (OSError, ValueError, IndexError):
+            continue
+    return None
+
+
+class ViewCpu:
+    """The CPU time of the launcher's `biped_view` process, sampled from a thread."""
+
+    def __init__(self, launcher: int) -> None:
+        """Sample the view child of process `launcher` every _CPU_PERIOD s until closed."""
+        self._launcher = launcher
+        self._pid: int | None = None
+        self.samples: list[tuple[float, float]] = []     # (monotonic s, CPU s)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(_CPU_PERIOD):
+            self._pid = self._pid or _child(self._launcher, VIEW_MODULE)
+            if self._pid is not None:
+                try:
+                    self.samples.append((time.monotonic(), _proc_cpu(self._pid)))
+                except OSError:
+                    pass
+
+    def share(self, start: float, end: float) -> float | None:
+        """Return the view's CPU s per wall s from `start` to `end` (monotonic), or None."""
+        self._stop.set()
+        self._thread.join(5.0)
+        inside = [sample for sample in self.samples if start <= sample[0] <= end]
+        if len(inside) < 2 or inside[-1][0] - inside[0][0] < 0.5 * (end - start):
+            return None
+        return (inside[-1][1] - inside[0][1]) / (inside[-1][0] - inside[0][0])
+
+
 def run_launch(duration: float, view: bool, page: bool) -> ViewRun:
     """Run ``biped_launch --duration`` (with ``--view``, a `page` polling it); its figures."""
     args = [sys.executable, '-m', 'biped_control.cli.launch', '--duration', repr(duration),
@@ -111,11 +162,23 @@ def run_launch(duration: float, view: bool, page: bool) -> ViewRun:
         args += ['--view', str(port)]
     proc = subprocess.Popen(args, cwd=common.REPO, stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    client = None
+    lines: list[str] = []
+    ended: list[float] = []            # when the plant's end_time line came
+
+    def read() -> None:
+        for line in proc.stdout:
+            lines.append(line)
+            if not ended and _END.search(line):
+                ended.append(time.monotonic())
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    client = cpu = None
     try:
-        if view and page:
-            client = Page(port)
-        out, _ = proc.communicate(timeout=120.0 + 4.0 * duration)
+        if view:
+            cpu = ViewCpu(proc.pid)
+            client = Page(port) if page else None
+        proc.wait(timeout=120.0 + 4.0 * duration)
+        reader.join(5.0)
     finally:
         polled = client.close() if client is not None else (0, 0, 0.0)
         if proc.poll() is None:
@@ -125,12 +188,15 @@ def run_launch(duration: float, view: bool, page: bool) -> ViewRun:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+    out = ''.join(lines)
     match = _END.search(out)
-    if proc.returncode != 0 or match is None:
+    if proc.returncode != 0 or match is None or not ended:
         raise RuntimeError(f'biped_launch {" ".join(args[3:])} failed (exit code '
                            f'{proc.returncode}):\n{out[-2000:]}')
-    return ViewRun(steps=int(match.group(4)), loop_wall=float(match.group(3)),
-                   replies=polled[0], fresh=polled[1], polled_wall=polled[2])
+    loop_wall = float(match.group(3))
+    return ViewRun(steps=int(match.group(4)), loop_wall=loop_wall, replies=polled[0],
+                   fresh=polled[1], polled_wall=polled[2],
+                   view_cpu=cpu.share(ended[0] - loop_wall, ended[0]) if cpu else None)
 
 
 def benchmark_11(args: argparse.Namespace) -> None:
@@ -161,6 +227,12 @@ def benchmark_11(args: argparse.Namespace) -> None:
         print(f'page: {run.replies} states in {run.polled_wall:.1f} s ({per_s:.1f} a second), '
               f'{run.fresh} of them newer than the one before; the loop {run.steps} steps in '
               f'{run.loop_wall:.2f} s')
+    for name, label in (('with', 'watched'), ('no_page', 'unwatched')):
+        shares = [run.view_cpu for run in runs[name] if run.view_cpu is not None]
+        if shares:
+            print(f'biped_view CPU during the loop, {label}: median '
+                  f'{100 * common.median(shares):.1f} % of a core '
+                  f"({common.spread([100 * x for x in shares], '.1f')} %)")
     ratios = common.paired_ratios(rates['with'], rates['without'])
     common.ratio_line('with / without the live view (steps/s)', common.median(ratios),
                       goal=GOAL_RATIO, detail=f"per repeat {common.spread(ratios, '.3f')}")

@@ -18,6 +18,7 @@ numpy: no rclpy, no MuJoCo.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -244,6 +245,12 @@ def body_names(description: RobotDescription) -> tuple[str, ...]:
     return tuple(link.body_name for leg in biped_structure(description) for link in leg.links)
 
 
+@functools.lru_cache(maxsize=8)
+def _leg_links(description: RobotDescription) -> tuple:
+    """Each leg's links, built once per description (the live view asks for poses often)."""
+    return tuple(leg.links for leg in biped_structure(description))
+
+
 def body_poses(description: RobotDescription, q: np.ndarray) -> np.ndarray:
     """
     Poses of the link bodies in the torso frame; q (..., n) -> (..., n, 4, 4).
@@ -254,9 +261,9 @@ def body_poses(description: RobotDescription, q: np.ndarray) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     out = np.empty(q.shape + (4, 4))
     k = 0
-    for leg in biped_structure(description):
+    for links in _leg_links(description):
         pose = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
-        for link in leg.links:
+        for link in links:
             turn = dh_matrix(link.axis[2] * q[..., k], 0.0, 0.0, 0.0)
             pose = pose @ link.placement @ turn
             out[..., k, :, :] = pose

@@ -93,6 +93,12 @@ class LiveServer:
         page = render_html(live_payload(description, fps), viewer_bundle()).encode('utf-8')
 
         class Handler(BaseHTTPRequestHandler):
+            # Keep-alive: a page's 30 requests a second share one connection and one thread;
+            # without Nagle's algorithm, a reply's body does not wait for the client's
+            # delayed acknowledgement of its headers (40 ms).
+            protocol_version = 'HTTP/1.1'
+            disable_nagle_algorithm = True
+
             def do_GET(self) -> None:  # noqa: N802 (the name http.server calls)
                 if self.path in ('/', '/index.html'):
                     self._reply(page, 'text/html; charset=utf-8')
