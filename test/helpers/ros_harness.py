@@ -97,6 +97,7 @@ class NodeProcess(LoggedProcess):
 
 
 Process = TypeVar('Process', bound=LoggedProcess)
+T = TypeVar('T')
 
 
 @contextlib.contextmanager
@@ -153,6 +154,20 @@ def probe_node(name: str = 'test_probe', parameter_overrides: list | None = None
         thread.join(5.0)
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+
+
+def on_executor(node: Node, call: Callable[[], T], timeout: float = 30.0) -> T:
+    """
+    Run `call` on the thread that spins `node` (a :func:`probe_node`) and return its result.
+
+    Jazzy's rclpy ActionClient files a request's future only after the request is sent,
+    without a lock: sent from the test's thread while the executor spins, the answer can be
+    taken in between, dropped as "unexpected", and the future never completes (seen under
+    load). On the executor's own thread the request is filed before anything is taken.
+    """
+    task = node.executor.create_task(call)
+    wait_until(task.done, timeout, f'{getattr(call, "__name__", "a call")} on the executor')
+    return task.result()
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str) -> None:

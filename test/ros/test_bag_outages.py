@@ -26,7 +26,7 @@ import pytest
 from builtin_interfaces.msg import Duration
 from control_msgs.action import FollowJointTrajectory
 from helpers import REPO
-from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.ros_harness import on_executor, probe_node, processes, wait_until
 from mcap.reader import make_reader
 from rclpy.action import ActionClient
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -92,16 +92,17 @@ def _decoded(bag: Path) -> tuple[dict[str, str], dict[str, list]]:
     return types, messages
 
 
-def _send_goal(client: ActionClient) -> tuple[bytes, int]:
+def _send_goal(node, client: ActionClient) -> tuple[bytes, int]:
     """Send a knee move of 0.5 s; return its goal id and the result's status."""
     assert client.wait_for_server(timeout_sec=30.0), 'no action server'
     trajectory = JointTrajectory(joint_names=['right_knee'], points=[JointTrajectoryPoint(
         positions=[0.3], time_from_start=Duration(sec=0, nanosec=500_000_000))])
-    sent = client.send_goal_async(FollowJointTrajectory.Goal(trajectory=trajectory))
+    sent = on_executor(node, lambda: client.send_goal_async(
+        FollowJointTrajectory.Goal(trajectory=trajectory)))
     wait_until(sent.done, 30, 'the goal response')
     handle = sent.result()
     assert handle.accepted
-    result = handle.get_result_async()
+    result = on_executor(node, handle.get_result_async)
     wait_until(result.done, 60, 'the goal result')
     return bytes(handle.goal_id.uuid), result.result().status
 
@@ -112,7 +113,7 @@ def test_a_goal_s_feedback_and_status_are_in_the_bag_and_a_clean_run_has_no_outa
         client = ActionClient(node, FollowJointTrajectory, ACTION)
 
         def during(_controller) -> None:
-            sent['id'], sent['status'] = _send_goal(client)
+            sent['id'], sent['status'] = _send_goal(node, client)
 
         bag, _ = _record(tmp_path, 2.0, during)
         client.destroy()

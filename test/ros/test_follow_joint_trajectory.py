@@ -33,7 +33,7 @@ from biped_control.ros.interface import (
     GOAL_QOS, JOINT_REFERENCE, JOINT_STATES, JOINT_TRAJECTORY, PLAN_QOS, ns_from_time,
     plan_table)
 from helpers import REPO
-from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.ros_harness import on_executor, probe_node, processes, wait_until
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
 
@@ -154,7 +154,8 @@ class Robot:
             sent.feedback.append(msg.feedback)
             sent.arrived.append(time.monotonic())
 
-        future = self.client.send_goal_async(request, on_feedback)
+        future = on_executor(self.node,
+                             lambda: self.client.send_goal_async(request, on_feedback))
         wait_until(future.done, WAIT, 'the goal response')
         sent.handle = future.result()
         assert sent.handle.accepted
@@ -162,7 +163,7 @@ class Robot:
 
     def result(self, sent: Sent, timeout=WAIT):
         """Wait for and return the goal's (status, result)."""
-        future = sent.handle.get_result_async()
+        future = on_executor(self.node, sent.handle.get_result_async)
         wait_until(future.done, timeout, 'the result')
         response = future.result()
         return response.status, response.result
@@ -334,7 +335,7 @@ def test_a_cancel_holds_at_the_current_position(robot):
                >= 1.0, WAIT, 'the knee halfway')
     moving = sent.feedback[-1]
     assert moving.actual.velocities[KNEE] > 0.1
-    cancel = sent.handle.cancel_goal_async()
+    cancel = on_executor(robot.node, sent.handle.cancel_goal_async)
     wait_until(cancel.done, WAIT, 'the cancel response')
     assert len(cancel.result().goals_canceling) == 1
     status, result = robot.result(sent)
@@ -366,7 +367,7 @@ def test_with_no_goal_time_tolerance_an_unreached_goal_waits(robot):
     wait_until(lambda: sent.feedback, WAIT, 'feedback')
     robot.state_after(trajectory_start(sent) + 0.5 + 1.0)
     assert sent.handle.status == GoalStatus.STATUS_EXECUTING
-    cancel = sent.handle.cancel_goal_async()
+    cancel = on_executor(robot.node, sent.handle.cancel_goal_async)
     wait_until(cancel.done, WAIT, 'the cancel response')
     status, _ = robot.result(sent)
     assert status == GoalStatus.STATUS_CANCELED
@@ -407,9 +408,9 @@ def test_the_floating_planner_refuses_every_goal_with_the_reason(tmp_path):
         action = f'/floating_action{ACTION}'
         client = ActionClient(node, FollowJointTrajectory, action)
         wait_until(client.server_is_ready, WAIT, f'the action server {action}')
-        future = client.send_goal_async(knee(1.0, 1.0))
+        future = on_executor(node, lambda: client.send_goal_async(knee(1.0, 1.0)))
         wait_until(future.done, WAIT, 'the goal response')
-        response = future.result().get_result_async()
+        response = on_executor(node, future.result().get_result_async)
         wait_until(response.done, WAIT, 'the result')
         client.destroy()
     result = response.result()

@@ -28,7 +28,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 
 from helpers import REPO
 from helpers.ros2_processes import commands
-from helpers.ros_harness import probe_node, wait_until
+from helpers.ros_harness import on_executor, probe_node, wait_until
 
 HELPERS = REPO / 'test' / 'helpers'
 # The Jazzy packages' type hashes (RIHS01). TFMessage's is the one Jazzy systems announce for
@@ -124,11 +124,10 @@ def test_follow_joint_trajectory_goal_gets_its_result_from_another_process(tmp_p
         wait_until(lambda: client.server_is_ready() or server.proc.poll() is not None,
                    START_TIMEOUT, f'the action server of {action}')
         assert client.server_is_ready(), server.log()
-        handle = _wait_for(
-            client.send_goal_async(_goal(), lambda msg: feedback.append(msg.feedback)),
-            'the goal to be answered')
+        handle = _wait_for(on_executor(node, lambda: client.send_goal_async(
+            _goal(), lambda msg: feedback.append(msg.feedback))), 'the goal to be answered')
         assert handle.accepted
-        response = _wait_for(handle.get_result_async(), 'the result')
+        response = _wait_for(on_executor(node, handle.get_result_async), 'the result')
         # Feedback and result travel on different channels: either may come first.
         wait_until(lambda: bool(feedback), START_TIMEOUT, 'the feedback')
         endpoints = node.get_publishers_info_by_topic(f'/{action}/_action/feedback')
