@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -170,6 +171,8 @@ def run_case(duration: float, record: bool, priority: int = 0, cpu_latency: int 
                      higher_is_better=True)
     common.goal_line(f'fresh commands ({label})', 100 * figures['fresh'], 100 * GOAL_FRESH,
                      '%', higher_is_better=True)
+    own = re.search(r'realtime commands: (.*)', run.logs.get('mujoco_plant', ''))
+    print(f"the plant's own count: {own.group(1) if own else 'none (no realtime line)'}")
     print(f"latency state -> command ({label}): p50 {1e6 * figures['p50']:.0f} us, "
           f"max {1e6 * figures['max']:.0f} us")
     common.goal_line(f'latency p99 ({label})', 1e6 * figures['p99'], 1e6 * GOAL_P99, 'us')

@@ -165,6 +165,31 @@ class Outages:
                 + ('' if not self.foreign else f" ({v['foreign_writer_names']})"))
 
 
+class RealtimeCommands:
+    """
+    What each realtime step applied, from the controller's first answer on.
+
+    ``fresh``: the answer to the state just before (the command says which state it answers,
+    :func:`~biped_control.ros.messages.command_answer`); ``older``: an older answer, or one
+    that does not say, still within ``command_age``; ``held``: no usable command, the
+    posture hold (the outages' late steps). The run summary's realtime line.
+    """
+
+    def __init__(self) -> None:
+        self.fresh = 0
+        self.older = 0
+        self.held = 0
+
+    def line(self) -> str | None:
+        """Return the run summary's realtime line (None before the first answer)."""
+        steps = self.fresh + self.older + self.held
+        if not steps:
+            return None
+        return (f'{100.0 * self.fresh / steps:.1f} % of {steps} steps with a fresh command '
+                f'(the answer to the state just before), {self.older} with an older answer, '
+                f'{self.held} held without a command')
+
+
 class PlantOutputs(Protocol):
     """What the machine asks of its node."""
 
@@ -254,6 +279,9 @@ class PlantMachine:
         self._waiting_since = math.nan      # wall time the state in flight was published
         self._lost_wall: float | None = None    # lockstep hold: when the controller was lost
         self._command_k = 0                 # the step it arrived at
+        self._command_answers: int | None = None    # the state [ns] it says it answers
+        #: What the realtime steps applied (the run summary's realtime line).
+        self.realtime = RealtimeCommands()
         self._lone_anchor = (0.0, 0)        # (wall, steps): origin of the lone pacing
         self._rtf_mark = (0.0, 0)           # (wall, steps) at the last real-time factor log
 
@@ -267,11 +295,16 @@ class PlantMachine:
         """Take the first knot (10,) [rad] of a new plan: the pose of the next start or reset."""
         self._plan_q = np.array(first_q, dtype=float)
 
-    def accept(self, tau: np.ndarray | None) -> np.ndarray:
-        """Record command `tau` (10,) [N m] as the latest valid one (None: refused); return it."""
+    def accept(self, tau: np.ndarray | None, answers: int | None = None) -> np.ndarray:
+        """
+        Record command `tau` (10,) [N m] as the latest valid one (None: refused); return it.
+
+        `answers`: the stamp [ns] of the state it says it answers (None: it does not say).
+        """
         if tau is not None:
             self._last_valid[:] = tau
             self._command_wall, self._command_k = self._clock(), self.k
+            self._command_answers = answers
         return self._last_valid
 
     def command(self, tau: np.ndarray | None, answers: int | None = None) -> None:
@@ -414,6 +447,10 @@ class PlantMachine:
         timeout = self.config.command_timeout
         age = self.config.command_age
         if now - self._command_wall <= age and self.k - self._command_k < self._age_steps:
+            if self._command_answers == self.k * self._dt_ns:
+                self.realtime.fresh += 1
+            else:
+                self.realtime.older += 1
             if self._hold_q is not None:
                 self._hold_q = None
                 self._throttled.info(f'commands resumed at t = {self.time:.3f} s: hold '
@@ -433,6 +470,7 @@ class PlantMachine:
             self._hold_q, self._hold_t = self.plant.q.copy(), self.time
         if self._command_wall > -math.inf:
             self.outages.count('late_steps')
+            self.realtime.held += 1
         if silent > timeout and not gone:
             self._throttled.warning(f'no command for {silent:.3f} s: holding the posture of '
                                     f't = {self._hold_t:.3f} s', key='silent')

@@ -453,9 +453,9 @@ class MujocoPlantNode(Node):
             if self._stop.is_set() or STOP.is_set() or not self.context.ok():
                 return False
             if msg is not None:
-                tau, _ = self._validated(msg)
+                tau, answers = self._validated(msg)
                 with self._lock:
-                    self._machine.accept(tau)
+                    self._machine.accept(tau, answers)
             elif now >= spin_from:
                 os.sched_yield()        # let this core's DDS receive thread run
 
@@ -504,6 +504,9 @@ class MujocoPlantNode(Node):
                   else rclpy.logging.get_logger(f'{self.get_name()}.shutdown'))
         if summary is not None:
             logger.info(f'run summary: {summary}')
+        realtime = self._machine.realtime.line()
+        if realtime is not None:
+            logger.info(f'realtime commands: {realtime}')
         logger.info(f'run outages: {self._machine.outage_summary()}')
         if self.context.ok():
             self._publish_status(final=True)

@@ -60,6 +60,16 @@ def test_bench_realtime_quick_prints_benchmark_3():
     assert re.search(r'goal fresh commands \(without recorder\): [\d.e+]+ %', out), out
     assert re.search(r'latency state -> command \(without recorder\): p50 \d+ us', out), out
     assert re.search(r'goal latency p99 \(without recorder\): [\d.e+]+ us', out), out
+    # The plant's own count of its realtime steps (the run summary's line) tells the share
+    # of fresh commands the probe measures from outside.
+    probe = re.search(r'goal fresh commands \(without recorder\): ([\d.]+) %', out)
+    own = re.search(r"the plant's own count: ([\d.]+) % of (\d+) steps with a fresh command "
+                    r'\(the answer to the state just before\), (\d+) with an older answer, '
+                    r'(\d+) held without a command', out)
+    assert probe and own, out
+    assert abs(float(own.group(1)) - float(probe.group(1))) <= 3.0, out
+    fresh = round(float(own.group(1)) / 100 * int(own.group(2)))
+    assert abs(fresh + int(own.group(3)) + int(own.group(4)) - int(own.group(2))) <= 1, out
 
 
 @pytest.mark.slow

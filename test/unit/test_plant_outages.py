@@ -182,3 +182,28 @@ def test_a_lone_plant_catching_up_past_end_time_ends_once():
     assert rig.machine.phase is Phase.ENDED and rig.machine.k == 5
     assert rig.log.text().count('end_time reached') == 1
     assert rig.machine.outages.passive_steps == 5
+
+
+def test_realtime_counts_fresh_older_and_held_steps_for_the_run_summary():
+    rig = Rig(mode='realtime')
+    rig.start(Q0)
+    rig.machine.publish()
+    machine = rig.machine
+    assert machine.realtime.line() is None           # before the controller's first answer
+    for _ in range(50):                              # the answer to the state in hand
+        machine.accept(np.zeros(N), answers=machine.k * DT_NS)
+        assert machine.realtime_step()
+    for _ in range(30):                              # the answer to an older state
+        machine.accept(np.zeros(N), answers=(machine.k - 1) * DT_NS)
+        assert machine.realtime_step()
+    machine.accept(np.zeros(N))                      # a command that does not say
+    assert machine.realtime_step()
+    rig.clock.now += 2 * rig.config.command_age      # then nothing usable: held
+    for _ in range(19):
+        assert machine.realtime_step()
+    counts = machine.realtime
+    assert (counts.fresh, counts.older, counts.held) == (50, 31, 19)
+    assert machine.outages.late_steps == 19
+    assert counts.line() == ('50.0 % of 100 steps with a fresh command (the answer to the '
+                             'state just before), 31 with an older answer, 19 held without a '
+                             'command')
