@@ -31,8 +31,8 @@ from std_msgs.msg import Empty, String
 from biped_control.contracts.topics import CLAIM, LIVELINESS
 from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import LIVELINESS_LEASE, LIVELINESS_QOS, PLAN_QOS
-from biped_control.ros.messages import type_name
 from biped_control.ros.pump import NeverExecuted
+from biped_control.ros.reader_wait import all_matched
 from biped_control.ros.writer_take import WriterTake, gid_text, publisher_gid
 
 #: The graph's node name of an endpoint whose node it has not learnt yet.
@@ -171,10 +171,11 @@ class PeerMatch:
       (every reader of the same type that the graph knows must be matched by `writer`, and
       every such writer of the peer's topic by `reader`: the loop's readers are volatile,
       and a state sent before the controller's reader matched would stall lockstep at step
-      0), and it claims this process (or makes no claims). A reader of the same type with a
-      QoS that can never match would hold it False; the graph's QoS of remote endpoints
-      reports infinite durations in a form that ``qos_check_compatible`` misreads, so it is
-      not filtered on.
+      0), and it claims this process (or makes no claims), by
+      :func:`~biped_control.ros.reader_wait.all_matched`. Endpoints whose QoS can never
+      match (a transient-local reader of the volatile states) are left out: counted, one
+      held a plant's controller unmatched for as long as it was in the graph (the plant
+      then ran lone after its controller_wait).
     - :meth:`accepts`: a message taken from `reader`
       (:class:`~biped_control.ros.pump.SubscriptionPump`) comes from the peer, by the writer
       GID it came with (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12
@@ -225,8 +226,6 @@ class PeerMatch:
         self._node, self._writer, self._reader = node, writer, reader
         self._role, self._settle, self._wanted = role, settle, name
         self._on_foreign = on_foreign
-        self._type = type_name(writer.msg_type)
-        self._peer_type = type_name(reader.msg_type)
         #: This process's DDS participant (the GUID prefix of its writers).
         self.me = publisher_gid(writer)[:_PREFIX]
         self._alive_writer = node.create_publisher(
@@ -337,15 +336,14 @@ class PeerMatch:
         now = time.monotonic()
         if force or counts != self._counts or now - self._checked > self.REFRESH:
             self._counts, self._checked = counts, now
-            self._ask_graph(counts)
+            self._ask_graph()
 
-    def _ask_graph(self, counts: tuple[int, int]) -> None:
+    def _ask_graph(self) -> None:
         node = self._node
-        readers = [info for info in node.get_subscriptions_info_by_topic(
-            self._writer.topic_name) if info.topic_type == self._type]
-        writers = [info for info in node.get_publishers_info_by_topic(
-            self._reader.topic_name) if info.topic_type == self._peer_type]
-        self._ready = counts[0] >= len(readers) and counts[1] >= len(writers)
+        confirm = not self._ready
+        out, readers = all_matched(node, self._writer, writer=True, confirm=confirm)
+        into, writers = all_matched(node, self._reader, writer=False, confirm=confirm)
+        self._ready = out and into
         now = time.monotonic()
         for info in writers:
             self._seen.setdefault(_participant(info), now)

@@ -181,7 +181,10 @@ class BagRecorder(Node):
         clock = self.resolve_topic_name(ros_interface.CLOCK)
         if sim_time and clock not in requested:
             self._subscribe_known(clock, *known[clock], record=False)
-        for name in requested:
+        # The states last: a plant waiting for this node (its ``recorder``) learns our readers
+        # in the order they are created, so once it sees this one it knows them all
+        # (biped_control.ros.reader_wait).
+        for name in sorted(requested, key=lambda name: name == states_topic):
             if name in self._topics or name in self._waiting:
                 continue
             if name in known:

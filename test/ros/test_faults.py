@@ -42,7 +42,8 @@ PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',
                               'biped_control.ros.controller_node', 'biped_sim.plant_node')
 #: The probes' readers: deep enough that a hiccup of the test process drops nothing, and
 #: volatile as the streams are (a plant starts stepping once every reader it knows of is
-#: matched, so a probe created before the plant gets its first states).
+#: matched; a probe that must get its very first state is named to it as its ``recorder``,
+#: since the plant may learn of the probe only after it started: reader_wait).
 PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
@@ -342,7 +343,8 @@ def test_a_controller_notices_its_killed_plant_and_answers_the_next(tmp_path, pr
         plant.proc.kill()
         controller.wait_for_log('lost: its liveliness lease ran out', 10)
         restarted = states.count()
-        start(PLANT, *PARAMS)
+        # The probe must get the new plant's first state: named, it is waited for.
+        start(PLANT, *PARAMS, '-p', f'recorder:={probe.get_name()}')
         wait_until(lambda: states.count() > restarted + 2000, 60, 'lockstep with the new plant')
         log = controller.log()
     assert re.search(f'plant {_peer_named("/mujoco_plant")} lost: its liveliness lease ran out',
