@@ -109,9 +109,13 @@ class _Lease:
     Fast DDS reports a writer alive from its first renewal, which it sends one announcement
     period (2/3 of the lease) after it starts or after this reader matched it, and not alive
     one lease after its last one; a writer that counts as neither (killed before its first
-    renewal) is taken as not alive once this reader is a lease old. A participant with no
-    writer on the topic makes no leases (a controller or plant of one's own): only the graph
-    tells when it is gone.
+    renewal) is taken as not alive once this reader has matched it for a lease. That time
+    runs from the match, not from this reader's creation: the reader is created as soon as
+    the participant shows as a would-be peer, and on a loaded machine its liveliness writer
+    can be discovered (and matched) long after; counted from the creation, a live peer whose
+    first renewal was still to come was declared lost ("plant ... lost" while it ran). A
+    participant with no writer on the topic makes no leases (a controller or plant of one's
+    own): only the graph tells when it is gone.
     """
 
     def __init__(self, node: Node, topic: str) -> None:
@@ -126,6 +130,7 @@ class _Lease:
                 self._reader.handle,
                 QoSSubscriptionEventType.RCL_SUBSCRIPTION_LIVELINESS_CHANGED)
         self._created = time.monotonic()
+        self._matched: float | None = None      # monotonic [s]: first seen matched
 
     def alive(self, now: float) -> bool:
         """Tell whether the writer is alive at `now` (monotonic [s])."""
@@ -135,7 +140,10 @@ class _Lease:
             return True
         if status is not None and status.not_alive_count > 0:
             return False
-        return (now - self._created <= LIVELINESS_LEASE
+        if self._matched is None and self._reader.get_publisher_count() > 0:
+            self._matched = now
+        since = self._created if self._matched is None else self._matched
+        return (now - since <= LIVELINESS_LEASE
                 or self._node.count_publishers(self._reader.topic_name) == 0)
 
     def destroy(self) -> None:
@@ -175,7 +183,11 @@ class PeerMatch:
       :func:`~biped_control.ros.reader_wait.all_matched`. Endpoints whose QoS can never
       match (a transient-local reader of the volatile states) are left out: counted, one
       held a plant's controller unmatched for as long as it was in the graph (the plant
-      then ran lone after its controller_wait).
+      then ran lone after its controller_wait). Once matched both ways, the peer stays
+      matched while it is the peer: a reader that joins later (a `ros2 topic echo`, a
+      recorder) is not the peer's, and counting it until it matched made a loaded plant
+      whose controller was late by a command_timeout take the controller for gone ("no
+      controller matched" as an echo started).
     - :meth:`accepts`: a message taken from `reader`
       (:class:`~biped_control.ros.pump.SubscriptionPump`) comes from the peer, by the writer
       GID it came with (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12
@@ -199,8 +211,8 @@ class PeerMatch:
       one announcement period (2/3 of the lease) after it starts or after the reader
       matched it, so a peer killed right after it matched is never reported not alive: a
       writer that counts neither as alive nor as not alive is taken as not alive once its
-      reader here is a lease old (the reader is created when the participant first shows as
-      a would-be peer, so a live one has renewed by then).
+      reader here has matched it for a lease (a live one has renewed by then; see
+      :class:`_Lease` for why not a lease after the reader's creation).
 
     The peer, once chosen, stays the peer while a writer of it is alive, in the graph and
     not claiming another process, so a second node of the same kind is foreign. Asking the
@@ -343,7 +355,7 @@ class PeerMatch:
         confirm = not self._ready
         out, readers = all_matched(node, self._writer, writer=True, confirm=confirm)
         into, writers = all_matched(node, self._reader, writer=False, confirm=confirm)
-        self._ready = out and into
+        matched = out and into
         now = time.monotonic()
         for info in writers:
             self._seen.setdefault(_participant(info), now)
@@ -364,10 +376,12 @@ class PeerMatch:
                         if claims[participant] in ('me', 'free')),
                        key=lambda participant: (self._seen[participant], participant))
         if self.peer in alive:
+            self._ready = self._ready or matched    # once matched, the peer stays matched
             return
         if self.peer is not None:
             self._lose(present, claims.get(self.peer))
         self.peer = alive[0] if alive else None
+        self._ready = matched
         self._publish_claim()
         if self.peer is not None:
             node.get_logger().info(f'{self._role}: {self._name(self.peer)} (participant '

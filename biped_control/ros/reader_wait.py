@@ -126,6 +126,7 @@ class ReaderWait:
         """Watch `node`'s writers; wait for the reader node `recorder` of `topic` (resolved)."""
         self._node, self._recorder, self._topic = node, recorder, topic
         self._seen = not recorder
+        self._unmatchable_said = False
         if recorder:
             node.get_logger().info(f'waiting for {recorder} to read {topic} before the first '
                                    'step')
@@ -146,4 +147,24 @@ class ReaderWait:
         if seen and not self._seen:
             self._seen = True
             node.get_logger().info(f'{self._recorder} reads {self._topic}: the run may start')
+        elif not seen and not self._unmatchable_said:
+            self._say_unmatchable()
         return seen
+
+    def _say_unmatchable(self) -> None:
+        """Say once why the recorder's reader of the states, if in the graph, never matches."""
+        writer = next((writer for writer in self._node.publishers
+                       if writer.topic_name == self._topic), None)
+        if writer is None:
+            return
+        heard = {bytes(info.endpoint_gid) for info in hearing_readers(self._node, writer)}
+        for info in self._node.get_subscriptions_info_by_topic(self._topic):
+            if (info.node_name != _UNKNOWN_NODE and bytes(info.endpoint_gid) not in heard
+                    and names_node(self._recorder, info.node_name, info.node_namespace)):
+                self._unmatchable_said = True
+                asked, offered = _policies(info.qos_profile), _policies(writer.qos_profile)
+                self._node.get_logger().warning(
+                    f'{self._recorder} reads {self._topic} as {" + ".join(asked)}, which '
+                    f'this plant\'s {" + ".join(offered)} writer can never serve: the run '
+                    'waits for a reader of it that can match')
+                return
