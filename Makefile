@@ -3,7 +3,7 @@
 #   make demo    the pipeline on the paper's sweep, recorded, and its report (creates .venv)
 #   make test    the test suite (creates .venv first if needed)
 #   make test-quick   the pure units, test/unit: no DDS, no pipeline processes (under a minute)
-#   make bench   every bench/bench_*.py with --quick (override: BENCH_ARGS=...)
+#   make bench   every bench/bench_*.py and bench/stress_lockstep.py with --quick (BENCH_ARGS=...)
 #   make study   a parameter study on Ray: the paper's mismatch x disturbance grid (STUDY_SPEC=...)
 #   make floating   the floating biped's sway and squat in process: figures, report, videos
 #   make venv    create or refresh .venv: Python 3.12, pinned requirements, editable package
@@ -213,7 +213,7 @@ test-quick: venv
 
 bench: venv
 	@set -e; found=0; \
-	for f in bench/bench_*.py; do \
+	for f in bench/bench_*.py bench/stress_lockstep.py; do \
 		[ -e "$$f" ] || continue; \
 		found=1; \
 		echo "== $$f $(BENCH_ARGS)"; \
