@@ -10,7 +10,8 @@ then N runs of ``biped_launch --duration S`` one after the other, each with a DD
 its own, and reads every node's log of each run (:data:`LOSS`): a clean lockstep run has
 none of these lines, since planner, controller and plant live from its first step to its
 last. Also counted per run: whether it finished (exit 0 and the plant's "end_time reached"),
-its wall time, its real-time factor and the outages the plant's summary counts. Lines of
+its wall time, its real-time factor and the holds of a late controller (sim time frozen,
+degraded but no loss) that the plant's summary counts. Lines of
 the controller after the plant's last step (the plant ended, which is no loss) are not
 counted.
 
@@ -28,6 +29,7 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import common
 
@@ -41,8 +43,8 @@ LOSS = {
     'ignored / nowhere': re.compile(r'does not take this node|commands go nowhere'),
     'standby / busy': re.compile(r'standby: plant|answers another plant'),
 }
-#: Holds of a silent controller: degraded but not lost (counted apart).
-HOLD = re.compile(r'no command for [\d.]+ s: holding')
+#: The holds of a silent controller the plant's summary counts: degraded, not lost.
+_HOLDS = re.compile(r'run outages: holds (\d+)')
 #: The plant's last step, after which its peers' silence is no loss.
 _END = re.compile(r'\[mujoco_plant\]: end_time reached at t = [\d.]+ s: real-time factor '
                   r'([\d.]+)')
@@ -70,6 +72,8 @@ def classify(log: str) -> tuple[dict[str, int], int, list[str]]:
     """
     Return (loss kind: count, holds, the loss lines) of a launch's merged output.
 
+    The holds are those the plant's summary counts (its hold lines are throttled).
+
     Only the lines before the plant's "end_time reached" count: once the plant stops, the
     controller's "no joint_states" and its plant's departure are the run's end.
     """
@@ -83,7 +87,8 @@ def classify(log: str) -> tuple[dict[str, int], int, list[str]]:
                 losses[kind] += 1
                 lines.append(line.strip())
                 break
-    return losses, len(HOLD.findall(body)), lines
+    holds = _HOLDS.search(log)
+    return losses, 0 if holds is None else int(holds.group(1)), lines
 
 
 def start_busy_loops(count: int) -> list[subprocess.Popen]:
@@ -100,8 +105,8 @@ def stop_busy_loops(loops: list[subprocess.Popen]) -> None:
         loop.wait()
 
 
-def run_once(duration: float, domain: int, timeout: float) -> Run:
-    """Run ``biped_launch --duration`` in DDS domain `domain`; return what it did."""
+def run_once(duration: float, domain: int, timeout: float, log_path: Path | None) -> Run:
+    """Run ``biped_launch --duration`` in DDS domain `domain`; return what it did (log it)."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     started = time.monotonic()
     proc = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch', '--duration',
@@ -120,6 +125,8 @@ def run_once(duration: float, domain: int, timeout: float) -> Run:
             log, _ = proc.communicate()
         exit_code = None
     wall = time.monotonic() - started
+    if log_path is not None:
+        log_path.write_text(log)
     end = _END.search(log)
     losses, holds, lines = classify(log)
     outages = _OUTAGES.search(log)
@@ -146,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
                             help='sim time of a run [s] (default 3; --quick 1)')
         parser.add_argument('--timeout', type=float, default=180.0,
                             help='wall time allowed per run [s] before it is stopped')
+        parser.add_argument('--logs', type=Path, default=None, metavar='DIR',
+                            help='also write each run\'s output to DIR/run-N.log')
     args = common.parse_args(__doc__.split('\n\n')[0].strip(), add, argv)
     runs = args.runs if args.runs is not None else (2 if args.quick else 20)
     busy = args.busy if args.busy is not None else (1 if args.quick else 2)
@@ -158,11 +167,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f'{runs} runs of {duration:g} s sim beside {busy} busy loops; DDS domains '
           f'{base}.. (one per run, cycling through {_DOMAINS}), ROS_AUTOMATIC_DISCOVERY_RANGE='
           f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+    if args.logs is not None:
+        args.logs.mkdir(parents=True, exist_ok=True)
     loops = start_busy_loops(busy)
     done: list[Run] = []
     try:
         for index in range(runs):
-            done.append(run_once(duration, base + index % _DOMAINS, args.timeout))
+            log_path = None if args.logs is None else args.logs / f'run-{index + 1}.log'
+            done.append(run_once(duration, base + index % _DOMAINS, args.timeout, log_path))
             print(f'run {index + 1}/{runs}: finished {done[-1].finished}, '
                   f'{sum(done[-1].losses.values())} loss lines', flush=True)
     finally:
@@ -178,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     unfinished = sum(not run.finished for run in done)
     print(f'runs with a false peer loss: {sum(bool(sum(r.losses.values())) for r in done)} of '
           f'{len(done)} ({false} lines); runs not finished: {unfinished}; holds: '
-          f'{sum(run.holds for run in done)} lines')
+          f'{sum(run.holds for run in done)}')
     return 0
 
 

@@ -112,8 +112,9 @@ class _Lease:
     renewal) is taken as not alive once this reader has matched it for a lease. That time
     runs from the match, not from this reader's creation: the reader is created as soon as
     the participant shows as a would-be peer, and on a loaded machine its liveliness writer
-    can be discovered (and matched) long after; counted from the creation, a live peer whose
-    first renewal was still to come was declared lost ("plant ... lost" while it ran). A
+    can be discovered (and matched) later; counted from the creation, a live peer whose
+    writer was matched more than a third of a lease late would be taken as not alive before
+    its first renewal could come. A
     participant with no writer on the topic makes no leases (a controller or plant of one's
     own): only the graph tells when it is gone.
     """
@@ -174,7 +175,11 @@ class PeerMatch:
       claims another process is taken (:attr:`taken`): a second controller of one plant
       stands by, a second plant of one controller waits, each saying so. A candidate with a
       claim writer whose claim has not arrived yet is no candidate until it does; one without
-      a claim writer (a controller or plant of one's own) is free.
+      a claim writer (a controller or plant of one's own) is free. The peer stays the peer
+      while its claim is on its way: a starting process's claim writer shows in the graph
+      just after the endpoints it was chosen by, and dropping it then, as "unknown", said
+      "plant ... lost: its liveliness lease ran out" 10-25 ms after choosing a plant that
+      was still starting (in 1-2 of 20 runs beside two busy loops).
     - :meth:`__call__`: the peer is matched both ways, so a message sent now reaches it
       (every reader of the same type that the graph knows must be matched by `writer`, and
       every such writer of the peer's topic by `reader`: the loop's readers are volatile,
@@ -373,7 +378,8 @@ class PeerMatch:
         self.taken = {participant: self._claims[participant] for participant in named
                       if claims[participant] == 'other'}
         alive = sorted((participant for participant in named
-                        if claims[participant] in ('me', 'free')),
+                        if claims[participant] in ('me', 'free')
+                        or (participant == self.peer and claims[participant] == 'unknown')),
                        key=lambda participant: (self._seen[participant], participant))
         if self.peer in alive:
             self._ready = self._ready or matched    # once matched, the peer stays matched

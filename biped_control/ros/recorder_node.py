@@ -192,6 +192,9 @@ class BagRecorder(Node):
             else:
                 self._waiting.append(name)
                 self.get_logger().info(f'waiting for topic {name}')
+        order = {name: index for index, name in enumerate(requested)}     # for the summary
+        self._topics = dict(sorted(self._topics.items(),
+                                   key=lambda item: order.get(item[0], -1)))
         if self._robot is not None:
             for name, msgtype, qos in self._robot.topics():
                 self._bag.add_topic(name, msgtype, qos)

@@ -33,6 +33,8 @@ def test_losses_and_holds_before_the_end_are_counted():
             't = 0.500 s, sim time frozen, until the controller answers\n'
             '[mujoco_plant] [INFO] [2.2] [mujoco_plant]: no controller matched: passive '
             'dynamics (zero torque + damping) at real time x 1\n')
-    losses, holds, lines = stress_lockstep.classify(_START + body + _END)
+    summary = ('[mujoco_plant] [INFO] [9.1] [mujoco_plant]: run outages: holds 1 (0.051 s '
+               'wall, sim time frozen; longest 0.051 s), controller losses 1\n')
+    losses, holds, lines = stress_lockstep.classify(_START + body + _END + summary)
     assert losses['lost'] == 1 and losses['no controller matched'] == 1
     assert sum(losses.values()) == 2 and holds == 1 and len(lines) == 2
