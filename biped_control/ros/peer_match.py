@@ -31,8 +31,8 @@ from std_msgs.msg import Empty, String
 from biped_control.contracts.topics import CLAIM, LIVELINESS
 from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import LIVELINESS_LEASE, LIVELINESS_QOS, PLAN_QOS
-from biped_control.ros.messages import type_name
 from biped_control.ros.pump import NeverExecuted
+from biped_control.ros.reader_wait import all_matched
 from biped_control.ros.writer_take import WriterTake, gid_text, publisher_gid
 
 #: The graph's node name of an endpoint whose node it has not learnt yet.
@@ -109,9 +109,14 @@ class _Lease:
     Fast DDS reports a writer alive from its first renewal, which it sends one announcement
     period (2/3 of the lease) after it starts or after this reader matched it, and not alive
     one lease after its last one; a writer that counts as neither (killed before its first
-    renewal) is taken as not alive once this reader is a lease old. A participant with no
-    writer on the topic makes no leases (a controller or plant of one's own): only the graph
-    tells when it is gone.
+    renewal) is taken as not alive once this reader has matched it for a lease. That time
+    runs from the match, not from this reader's creation: the reader is created as soon as
+    the participant shows as a would-be peer, and on a loaded machine its liveliness writer
+    can be discovered (and matched) later; counted from the creation, a live peer whose
+    writer was matched more than a third of a lease late would be taken as not alive before
+    its first renewal could come. A
+    participant with no writer on the topic makes no leases (a controller or plant of one's
+    own): only the graph tells when it is gone.
     """
 
     def __init__(self, node: Node, topic: str) -> None:
@@ -126,6 +131,7 @@ class _Lease:
                 self._reader.handle,
                 QoSSubscriptionEventType.RCL_SUBSCRIPTION_LIVELINESS_CHANGED)
         self._created = time.monotonic()
+        self._matched: float | None = None      # monotonic [s]: first seen matched
 
     def alive(self, now: float) -> bool:
         """Tell whether the writer is alive at `now` (monotonic [s])."""
@@ -135,7 +141,10 @@ class _Lease:
             return True
         if status is not None and status.not_alive_count > 0:
             return False
-        return (now - self._created <= LIVELINESS_LEASE
+        if self._matched is None and self._reader.get_publisher_count() > 0:
+            self._matched = now
+        since = self._created if self._matched is None else self._matched
+        return (now - since <= LIVELINESS_LEASE
                 or self._node.count_publishers(self._reader.topic_name) == 0)
 
     def destroy(self) -> None:
@@ -166,15 +175,24 @@ class PeerMatch:
       claims another process is taken (:attr:`taken`): a second controller of one plant
       stands by, a second plant of one controller waits, each saying so. A candidate with a
       claim writer whose claim has not arrived yet is no candidate until it does; one without
-      a claim writer (a controller or plant of one's own) is free.
+      a claim writer (a controller or plant of one's own) is free. The peer stays the peer
+      while its claim is on its way: a starting process's claim writer shows in the graph
+      just after the endpoints it was chosen by, and dropping it then, as "unknown", said
+      "plant ... lost: its liveliness lease ran out" 10-25 ms after choosing a plant that
+      was still starting (in 1-2 of 20 runs beside two busy loops).
     - :meth:`__call__`: the peer is matched both ways, so a message sent now reaches it
       (every reader of the same type that the graph knows must be matched by `writer`, and
       every such writer of the peer's topic by `reader`: the loop's readers are volatile,
       and a state sent before the controller's reader matched would stall lockstep at step
-      0), and it claims this process (or makes no claims). A reader of the same type with a
-      QoS that can never match would hold it False; the graph's QoS of remote endpoints
-      reports infinite durations in a form that ``qos_check_compatible`` misreads, so it is
-      not filtered on.
+      0), and it claims this process (or makes no claims), by
+      :func:`~biped_control.ros.reader_wait.all_matched`. Endpoints whose QoS can never
+      match (a transient-local reader of the volatile states) are left out: counted, one
+      held a plant's controller unmatched for as long as it was in the graph (the plant
+      then ran lone after its controller_wait). Once matched both ways, the peer stays
+      matched while it is the peer: a reader that joins later (a `ros2 topic echo`, a
+      recorder) is not the peer's, and counting it until it matched made a loaded plant
+      whose controller was late by a command_timeout take the controller for gone ("no
+      controller matched" as an echo started).
     - :meth:`accepts`: a message taken from `reader`
       (:class:`~biped_control.ros.pump.SubscriptionPump`) comes from the peer, by the writer
       GID it came with (:class:`~biped_control.ros.writer_take.WriterTake`), whose first 12
@@ -198,8 +216,8 @@ class PeerMatch:
       one announcement period (2/3 of the lease) after it starts or after the reader
       matched it, so a peer killed right after it matched is never reported not alive: a
       writer that counts neither as alive nor as not alive is taken as not alive once its
-      reader here is a lease old (the reader is created when the participant first shows as
-      a would-be peer, so a live one has renewed by then).
+      reader here has matched it for a lease (a live one has renewed by then; see
+      :class:`_Lease` for why not a lease after the reader's creation).
 
     The peer, once chosen, stays the peer while a writer of it is alive, in the graph and
     not claiming another process, so a second node of the same kind is foreign. Asking the
@@ -225,8 +243,6 @@ class PeerMatch:
         self._node, self._writer, self._reader = node, writer, reader
         self._role, self._settle, self._wanted = role, settle, name
         self._on_foreign = on_foreign
-        self._type = type_name(writer.msg_type)
-        self._peer_type = type_name(reader.msg_type)
         #: This process's DDS participant (the GUID prefix of its writers).
         self.me = publisher_gid(writer)[:_PREFIX]
         self._alive_writer = node.create_publisher(
@@ -337,15 +353,14 @@ class PeerMatch:
         now = time.monotonic()
         if force or counts != self._counts or now - self._checked > self.REFRESH:
             self._counts, self._checked = counts, now
-            self._ask_graph(counts)
+            self._ask_graph()
 
-    def _ask_graph(self, counts: tuple[int, int]) -> None:
+    def _ask_graph(self) -> None:
         node = self._node
-        readers = [info for info in node.get_subscriptions_info_by_topic(
-            self._writer.topic_name) if info.topic_type == self._type]
-        writers = [info for info in node.get_publishers_info_by_topic(
-            self._reader.topic_name) if info.topic_type == self._peer_type]
-        self._ready = counts[0] >= len(readers) and counts[1] >= len(writers)
+        confirm = not self._ready
+        out, readers = all_matched(node, self._writer, writer=True, confirm=confirm)
+        into, writers = all_matched(node, self._reader, writer=False, confirm=confirm)
+        matched = out and into
         now = time.monotonic()
         for info in writers:
             self._seen.setdefault(_participant(info), now)
@@ -363,13 +378,16 @@ class PeerMatch:
         self.taken = {participant: self._claims[participant] for participant in named
                       if claims[participant] == 'other'}
         alive = sorted((participant for participant in named
-                        if claims[participant] in ('me', 'free')),
+                        if claims[participant] in ('me', 'free')
+                        or (participant == self.peer and claims[participant] == 'unknown')),
                        key=lambda participant: (self._seen[participant], participant))
         if self.peer in alive:
+            self._ready = self._ready or matched    # once matched, the peer stays matched
             return
         if self.peer is not None:
             self._lose(present, claims.get(self.peer))
         self.peer = alive[0] if alive else None
+        self._ready = matched
         self._publish_claim()
         if self.peer is not None:
             node.get_logger().info(f'{self._role}: {self._name(self.peer)} (participant '

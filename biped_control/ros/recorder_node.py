@@ -195,7 +195,10 @@ class BagRecorder(Node):
         clock = self.resolve_topic_name(ros_interface.CLOCK)
         if sim_time and clock not in requested:
             self._subscribe_known(clock, *known[clock], record=False)
-        for name in requested:
+        # The states last: a plant waiting for this node (its ``recorder``) learns our readers
+        # in the order they are created, so once it sees this one it knows them all
+        # (biped_control.ros.reader_wait).
+        for name in sorted(requested, key=lambda name: name == states_topic):
             if name in self._topics or name in self._waiting:
                 continue
             if name in known:
@@ -203,6 +206,9 @@ class BagRecorder(Node):
             else:
                 self._waiting.append(name)
                 self.get_logger().info(f'waiting for topic {name}')
+        order = {name: index for index, name in enumerate(requested)}     # for the summary
+        self._topics = dict(sorted(self._topics.items(),
+                                   key=lambda item: order.get(item[0], -1)))
         if self._robot is not None:
             for name, msgtype, qos in self._robot.topics():
                 self._bag.add_topic(name, msgtype, qos)
