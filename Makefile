@@ -230,7 +230,7 @@ ros2-tools: venv
 
 test: venv ros2-tools
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
-	$(VENV_PY) -m pytest test/ -q --timeout=$(TEST_TIMEOUT) $(PYTEST_ARGS)
+	$(VENV_PY) -m pytest test/ -q --timeout=$(TEST_TIMEOUT) --durations=25 $(PYTEST_ARGS)
 
 # The pure units (test/unit, marker `unit`): no DDS, no process of the pipeline, no ros2 tools.
 test-quick: venv
