@@ -181,7 +181,7 @@ class RealtimeCommands:
         self.held = 0
 
     def line(self) -> str | None:
-        """Return the run summary's realtime line (None before the first answer)."""
+        """Return what the realtime steps applied, as the run summary says it (None: no step)."""
         steps = self.fresh + self.older + self.held
         if not steps:
             return None

@@ -254,14 +254,20 @@ class TrajectoryActionServer:
         active = self._active
         if active is None or bytes(active.handle.goal_id.uuid) != bytes(handle.goal_id.uuid):
             return CancelResponse.REJECT
-        self._states.take()
         self._finish(ServerGoalHandle.canceled, Result.SUCCESSFUL,
                      'Goal canceled: holding the current position.')
         self._hold()
         return CancelResponse.ACCEPT
 
     def _hold(self) -> None:
-        """Make the plan a hold at the newest measured positions (else the reference now)."""
+        """
+        Make the plan a hold at the newest measured positions (else the reference now).
+
+        The states that came since the last look are taken first: the hold's positions are
+        then the state of "now" the plan is made at, not one a monitor period older (a knee
+        at 3.7 rad/s was held 0.07 rad behind where it was).
+        """
+        self._states.take()
         q = self._states.newest_q
         try:
             table, described = self._plan_now(lambda now: plan_hold(
