@@ -128,6 +128,8 @@ def _play(args: Any) -> int:
 
     if not args.rate > 0.0:
         raise UsageError(f'--rate: must be > 0, got {args.rate}')
+    if not args.delay >= 0.0:
+        raise UsageError(f'--delay: must be >= 0, got {args.delay}')
     information = read_metadata(args.bag)
     path = bag_file(args.bag)
     if not is_finished(path):
@@ -154,6 +156,11 @@ def _play(args: Any) -> int:
             _clock_thread(node, args.clock, position, stop_clock)
         played = 0
         while True:
+            delay_end = time.monotonic() + args.delay
+            while (left := delay_end - time.monotonic()) > 0:
+                if STOP.is_set():
+                    return EXIT_INTERRUPTED
+                time.sleep(min(left, _POLL))
             schedule = Schedule(start, time.monotonic(), args.rate)
             for topic, log_time, data in messages(path, list(publishers)):
                 while (wait := schedule.deadline(log_time) - time.monotonic()) > 0:
@@ -195,6 +202,10 @@ def build_parser() -> OneLineParser:
     play.add_argument('--clock', type=float, nargs='?', const=40.0, default=None,
                       metavar='HZ', help='publish the bag time on /clock at HZ (default 40) '
                       'instead of the recorded /clock')
+    play.add_argument('-d', '--delay', type=float, default=0.0, metavar='S',
+                      help='wait S seconds before playing (each loop), so that readers match '
+                      'the new publishers first: a volatile reader gets nothing published '
+                      'before (as ros2 bag play --delay; default 0)')
     play.add_argument('-l', '--loop', action='store_true', help='play the bag again and again')
     play.set_defaults(run=_play)
     reindex = commands.add_parser('reindex', help="make a killed recorder's bag readable: "

@@ -150,7 +150,11 @@ def test_play_publishes_the_bag_back_with_its_qos_and_pace(tmp_path):
                          'probe_status', '--no-robot')
         recorder.wait_for_log('waiting for topic /probe_status')
         begin = time.monotonic()
-        player = start('biped_control.cli.bag', 'play', str(bag), '--rate', str(rate))
+        # The recorder reads volatile (as ros2 bag record, to hear volatile writers too): it
+        # gets what the player publishes once their endpoints have matched, so the player
+        # waits a moment first, as ros2 bag play --delay does.
+        player = start('biped_control.cli.bag', 'play', str(bag), '--rate', str(rate),
+                       '--delay', '2.0')
         player.proc.wait(60)
         took = time.monotonic() - begin
         assert player.proc.returncode == 0, player.log()
@@ -175,7 +179,7 @@ def test_play_publishes_the_bag_back_with_its_qos_and_pace(tmp_path):
         'RELIABLE', 'TRANSIENT_LOCAL')
     assert (qos['/probe_status'].reliability.name, qos['/probe_status'].durability.name) == (
         'BEST_EFFORT', 'VOLATILE')
-    assert took >= 0.399 / rate, f'played 0.4 s of bag in {took:.3f} s at rate {rate}'
+    assert took >= 2.0 + 0.399 / rate, f'played 0.4 s of bag in {took:.3f} s at rate {rate}'
 
 
 def test_play_refuses_what_the_bag_lacks_in_one_line(tmp_path):
@@ -184,6 +188,9 @@ def test_play_refuses_what_the_bag_lacks_in_one_line(tmp_path):
     done = bag_tool('play', str(bag), '--topics', '/nothing')
     assert done.returncode == 2
     assert done.stderr.strip() == 'biped_bag: error: --topics: not in the bag: /nothing'
+    done = bag_tool('play', str(bag), '--delay', '-1')
+    assert done.returncode == 2
+    assert done.stderr.strip() == 'biped_bag: error: --delay: must be >= 0, got -1.0'
     shutil.rmtree(bag)
     done = bag_tool('play', str(bag))
     assert done.returncode == 1 and done.stderr.count('\n') == 1
