@@ -30,14 +30,18 @@ def near(image: np.ndarray, rgb, tol: float) -> np.ndarray:
     return np.linalg.norm(image.astype(float) - np.asarray(rgb, dtype=float), axis=-1) < tol
 
 
-def hue_pixels(image: np.ndarray, rgb, tol: float = 0.12) -> int:
-    """Count the lit pixels of the colour `rgb` (0..1) at any brightness."""
-    values = image.astype(float)
+def hue_mask(image: np.ndarray, rgb, tol: float = 0.12) -> np.ndarray:
+    """Return where `image` (rgb or rgba, 0..255) is lit in the colour `rgb` at any brightness."""
+    values = image[..., :3].astype(float)
     norm = np.linalg.norm(values, axis=-1, keepdims=True)
     target = np.asarray(rgb) / np.linalg.norm(rgb)
     lit = norm[..., 0] > 60.0
-    return int(np.sum(lit & (np.linalg.norm(values / np.maximum(norm, 1e-9) - target,
-                                            axis=-1) < tol)))
+    return lit & (np.linalg.norm(values / np.maximum(norm, 1e-9) - target, axis=-1) < tol)
+
+
+def hue_pixels(image: np.ndarray, rgb, tol: float = 0.12) -> int:
+    """Count the lit pixels of the colour `rgb` (0..1) at any brightness."""
+    return int(np.sum(hue_mask(image, rgb, tol)))
 
 
 def plot_top(image: np.ndarray) -> int | None:

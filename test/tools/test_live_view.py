@@ -27,6 +27,7 @@ from PIL import Image
 from biped_control.report.motion_html import LEG_RGB, _FLOOR_RGB
 from helpers.browser import browse
 from helpers.ros_harness import NodeProcess
+from helpers.view_pixels import hue_pixels
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
@@ -62,15 +63,6 @@ def _wait_for_state(port: int, launch: NodeProcess, timeout: float = 90.0) -> di
     raise AssertionError(f'no state on port {port} within {timeout} s:\n{launch.log()[-3000:]}')
 
 
-def _leg_pixels(image: np.ndarray, leg: str, tol: float = 0.12) -> int:
-    rgb = image.astype(float)
-    norm = np.linalg.norm(rgb, axis=-1, keepdims=True)
-    target = np.asarray(LEG_RGB[leg]) / np.linalg.norm(LEG_RGB[leg])
-    lit = norm[..., 0] > 60.0
-    return int(np.sum(lit & (np.linalg.norm(rgb / np.maximum(norm, 1e-9) - target,
-                                            axis=-1) < tol)))
-
-
 def test_the_live_view_follows_the_running_pipeline(tmp_path):
     port = _free_port()
     launch = NodeProcess('biped_control.cli.launch',
@@ -96,7 +88,7 @@ def test_the_live_view_follows_the_running_pipeline(tmp_path):
         pixels = np.asarray(image.convert('RGB'))
     view = pixels[60:-40]
     for leg in LEG_RGB:
-        assert _leg_pixels(view, leg) > 300, f'the {leg} leg is not drawn'
+        assert hue_pixels(view, LEG_RGB[leg]) > 300, f'the {leg} leg is not drawn'
     for rgb in _FLOOR_RGB:
         assert (np.linalg.norm(view.astype(float) - 255 * np.asarray(rgb), axis=-1)
                 < 10.0).mean() > 0.02

@@ -9,11 +9,7 @@ pace (the frame shown after 0.5 s and 2.5 s of the page's clock), and a page ope
 """
 
 import json
-import os
 import re
-import shutil
-import signal
-import subprocess
 from pathlib import Path
 
 import mujoco
@@ -29,10 +25,11 @@ from biped_control.report.motion_html import (
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
 from biped_sim.mjcf import load_model
+from helpers.browser import browse
+from helpers.view_pixels import hue_pixels
 
 FPS = 30.0
 RUN_S = 3.0                 # s of the sweep simulated for the browser (moving throughout)
-BROWSER_TIMEOUT = 90.0      # s (wall) per Chromium run
 WINDOW = (800, 600)         # px
 MAX_BYTES_10_S = 5_000_000  # the page of a 10 s run stays below this
 
@@ -108,40 +105,6 @@ def test_the_page_fetches_nothing_and_a_10_s_run_stays_small(page, config):
 
 
 # -- in a real browser ----------------------------------------------------------------------
-def _chromium() -> str:
-    for name in ('chromium', 'chromium-browser'):
-        found = shutil.which(name)
-        if found:
-            return found
-    pytest.skip('no chromium on PATH (Debian: apt-get install -y chromium)')
-
-
-def _browse(url: str, profile: Path, budget_ms: int, *, screenshot: Path | None = None) -> str:
-    """Run headless Chromium on `url` for `budget_ms` of virtual time; return the DOM."""
-    # All compositor stages run before each frame is drawn: virtual time then advances as
-    # the page's timers ask, also on a loaded machine (without, it ran ahead or stalled).
-    args = [_chromium(), '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
-            '--run-all-compositor-stages-before-draw',
-            '--no-first-run', '--disable-background-networking',
-            '--disable-component-update', '--disable-sync', f'--user-data-dir={profile}',
-            '--use-gl=angle', '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-            f'--window-size={WINDOW[0]},{WINDOW[1]}', '--hide-scrollbars',
-            f'--virtual-time-budget={budget_ms}',
-            f'--screenshot={screenshot}' if screenshot else '--dump-dom', url]
-    # Its own session, so that the browser's helper processes end with it, also on failure.
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                            start_new_session=True)
-    try:
-        out, _ = proc.communicate(timeout=BROWSER_TIMEOUT)
-    finally:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.wait()
-    assert proc.returncode == 0, f'chromium exited with {proc.returncode}'
-    return out
-
 
 def _shown_frame(dom: str) -> int:
     match = re.search(r'<body[^>]*data-frame="(\d+)"', dom)
@@ -149,27 +112,17 @@ def _shown_frame(dom: str) -> int:
     return int(match.group(1))
 
 
-def _leg_pixels(image: np.ndarray, leg: str, tol: float = 0.12) -> int:
-    """Count pixels of the leg's colour at any brightness (its hue: rgb direction)."""
-    rgb = image[..., :3].astype(float)
-    norm = np.linalg.norm(rgb, axis=-1, keepdims=True)
-    target = np.asarray(LEG_RGB[leg]) / np.linalg.norm(LEG_RGB[leg])
-    lit = norm[..., 0] > 60.0
-    return int(np.sum(lit & (np.linalg.norm(rgb / np.maximum(norm, 1e-9) - target,
-                                            axis=-1) < tol)))
-
-
 def test_chromium_draws_both_legs_and_they_move(page, tmp_path):
     shots = []
     for budget in (500, 2500):
         shot = tmp_path / f'shot_{budget}.png'
-        _browse(page.as_uri(), tmp_path / f'profile_{budget}', budget, screenshot=shot)
+        browse(page.as_uri(), tmp_path / f'profile_{budget}', budget, WINDOW, screenshot=shot)
         with Image.open(shot) as image:
             assert image.size == WINDOW
             shots.append(np.asarray(image.convert('RGB')))
     for shot in shots:
         for leg in LEG_RGB:
-            assert _leg_pixels(shot, leg) > 500, f'the {leg} leg is not drawn'
+            assert hue_pixels(shot, LEG_RGB[leg]) > 500, f'the {leg} leg is not drawn'
     # The 3-D view (the player's bar at the bottom shows the time, which changes too).
     view = slice(0, WINDOW[1] - 60)
     moved = np.abs(shots[0][view].astype(float) - shots[1][view]).sum(axis=-1) > 60.0
@@ -177,9 +130,9 @@ def test_chromium_draws_both_legs_and_they_move(page, tmp_path):
 
 
 def test_chromium_plays_at_the_runs_pace_and_holds_a_chosen_time(page, tmp_path):
-    early = _shown_frame(_browse(page.as_uri(), tmp_path / 'p1', 500))
-    late = _shown_frame(_browse(page.as_uri(), tmp_path / 'p2', 2500))
+    early = _shown_frame(browse(page.as_uri(), tmp_path / 'p1', 500, WINDOW))
+    late = _shown_frame(browse(page.as_uri(), tmp_path / 'p2', 2500, WINDOW))
     # 2 s more of the page's clock is 2 s more of the run: 60 frames at 30 fps.
     assert abs((late - early) - 2.0 * FPS) <= 3, (early, late)
-    paused = _shown_frame(_browse(page.as_uri() + '#t=1.2', tmp_path / 'p3', 1500))
+    paused = _shown_frame(browse(page.as_uri() + '#t=1.2', tmp_path / 'p3', 1500, WINDOW))
     assert paused == round(1.2 * FPS)

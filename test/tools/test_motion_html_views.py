@@ -23,6 +23,7 @@ from biped_control.report.motion_html import LEG_RGB, _FLOOR_RGB, write_motion_h
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
 from helpers.browser import browse
+from helpers.view_pixels import hue_pixels
 
 FPS = 30.0
 RUN_S = 3.0                 # s of the sweep (moving throughout)
@@ -58,15 +59,6 @@ def _near(image: np.ndarray, rgb, tol: float) -> np.ndarray:
     return np.linalg.norm(image.astype(float) - np.asarray(rgb, dtype=float), axis=-1) < tol
 
 
-def _leg_pixels(image: np.ndarray, leg: str, tol: float = 0.12) -> int:
-    rgb = image.astype(float)
-    norm = np.linalg.norm(rgb, axis=-1, keepdims=True)
-    target = np.asarray(LEG_RGB[leg]) / np.linalg.norm(LEG_RGB[leg])
-    lit = norm[..., 0] > 60.0
-    return int(np.sum(lit & (np.linalg.norm(rgb / np.maximum(norm, 1e-9) - target,
-                                            axis=-1) < tol)))
-
-
 def _plot_top(image: np.ndarray) -> int:
     """Return the first row of the plot panel: below it the rows hold the cursor's red."""
     red = _near(image, CURSOR_RGB, 40.0).sum(axis=1)
@@ -91,7 +83,7 @@ def test_the_3d_view_shows_the_robot_over_the_checker_floor(shots):
     for t, image in shots.items():
         view = image[:_plot_top(image) - 10]
         for leg in LEG_RGB:
-            assert _leg_pixels(view, leg) > 300, f't = {t}: the {leg} leg is not drawn'
+            assert hue_pixels(view, LEG_RGB[leg]) > 300, f't = {t}: the {leg} leg is not drawn'
         # The floor's two colours (an unlit material) each cover a part of the view.
         for rgb in _FLOOR_RGB:
             share = _near(view, 255 * np.asarray(rgb), 10.0).mean()

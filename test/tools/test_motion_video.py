@@ -32,22 +32,13 @@ from biped_sim.render import (
     STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE, MotionRenderer, still_pose,
     write_motion_media)
 from helpers.ros_harness import NodeProcess
+from helpers.view_pixels import hue_pixels
 
 FPS = 30.0
 RUN_S = 1.0                # s of sim time simulated in process (the sweep is moving)
 BAG_S = 1.0                # s of sim time recorded by the pipeline
 LAUNCH_TIMEOUT = 120.0     # s (wall)
 REPORT_TIMEOUT = 180.0     # s (wall)
-
-
-def _leg_pixels(image: np.ndarray, leg: str, tol: float = 0.12) -> int:
-    """Count pixels of the leg's colour at any brightness (its hue: rgb direction)."""
-    rgb = image[..., :3].astype(float)
-    norm = np.linalg.norm(rgb, axis=-1, keepdims=True)
-    target = np.asarray(LEG_RGB[leg]) / np.linalg.norm(LEG_RGB[leg])
-    lit = norm[..., 0] > 60.0
-    return int(np.sum(lit & (np.linalg.norm(rgb / np.maximum(norm, 1e-9) - target,
-                                            axis=-1) < tol)))
 
 
 # -- in process: a short closed-loop run ------------------------------------------------------
@@ -148,7 +139,8 @@ def test_the_robot_moves_over_the_sweep(decoded):
     assert _changed(video[0], video[len(video) // 2]) > 100
     assert _changed(video[len(video) // 2], video[-1]) > 1000
     for leg in LEG_RGB:
-        assert _leg_pixels(video[0], leg) > 200 and _leg_pixels(video[-1], leg) > 200
+        assert hue_pixels(video[0], LEG_RGB[leg]) > 200
+        assert hue_pixels(video[-1], LEG_RGB[leg]) > 200
 
 
 def test_still_shows_both_legs_at_mid_sweep(media, config, renderer):
@@ -157,7 +149,7 @@ def test_still_shows_both_legs_at_mid_sweep(media, config, renderer):
         assert image.format == 'PNG' and image.size == STILL_SIZE
         still = np.asarray(image.convert('RGB'))
     for leg in LEG_RGB:
-        assert _leg_pixels(still, leg) > 1000, f'the {leg} leg is not in {STILL_FILE}'
+        assert hue_pixels(still, LEG_RGB[leg]) > 1000, f'the {leg} leg is not in {STILL_FILE}'
     assert section['still'] == STILL_FILE
     # Mid-sweep: half-way between the limits, which the video starts on.
     q = still_pose(config.robot)

@@ -25,21 +25,13 @@ from biped_sim.mjcf import load_model
 from biped_sim.render import (
     FLOOR_GEOM, FLOOR_SQUARE_MM, STILL_FILE, VIDEO_FILE, VIDEO_SIZE, MotionRenderer,
     legend_entries, scene_model, write_motion_media)
+from helpers.view_pixels import hue_mask
 
 FPS = 10.0                 # frames per second of the video checked (every frame is)
 RUN_S = 6.0                # s: the demo's run, the sweep and its hold
 EDGE = 0.02                # the robot stays this fraction of the picture away from its edges
 LEGEND_BAND = 0.12         # the bottom of the picture holds the legend, not the robot
 FAR_MM = 110.0             # squares this far from the torso middle lie outside the legs' reach
-
-
-def _leg_pixels(image: np.ndarray, leg: str, tol: float = 0.12) -> np.ndarray:
-    """Return the mask of pixels of the leg's colour at any brightness (its hue)."""
-    rgb = image[..., :3].astype(float)
-    norm = np.linalg.norm(rgb, axis=-1, keepdims=True)
-    target = np.asarray(LEG_RGB[leg]) / np.linalg.norm(LEG_RGB[leg])
-    lit = norm[..., 0] > 60.0
-    return lit & (np.linalg.norm(rgb / np.maximum(norm, 1e-9) - target, axis=-1) < tol)
 
 
 @pytest.fixture(scope='module')
@@ -70,7 +62,7 @@ def test_every_frame_shows_both_legs_inside_the_picture(media):
     above_legend = round((1.0 - LEGEND_BAND) * height)
     for k, frame in enumerate(video):
         for leg in LEG_RGB:
-            mask = _leg_pixels(frame[:above_legend], leg)
+            mask = hue_mask(frame[:above_legend], LEG_RGB[leg])
             # The end of the sweep folds the legs inside the torso box: still seen.
             assert mask.sum() > 200, f'frame {k}: the {leg} leg is not seen ({mask.sum()} px)'
             rows, cols = np.nonzero(mask)
@@ -84,7 +76,7 @@ def test_the_camera_is_above_the_hips_and_the_robot_fills_the_middle(config, med
     view = workspace_view(config.robot)
     assert view.position[2] > 0.05 and view.elevation < 0.0     # hips at z = 0, looking down
     height = video.shape[1]
-    rows = np.concatenate([np.nonzero(_leg_pixels(frame, leg))[0]
+    rows = np.concatenate([np.nonzero(hue_mask(frame, LEG_RGB[leg]))[0]
                            for frame in video for leg in LEG_RGB])
     # Over the run the legs span the picture's middle, not its top or bottom only.
     assert np.percentile(rows, 5) < 0.45 * height and np.percentile(rows, 95) > 0.5 * height
