@@ -87,6 +87,11 @@ def test_tf_message_reaches_another_process(tmp_path):
         wait_until(lambda: bool(received) or publisher.proc.poll() is not None,
                    START_TIMEOUT, 'a TFMessage on /tf')
         assert received, publisher.log()
+        # A writer's node name comes on ros_discovery_info, apart from the writer itself:
+        # until it has come, the graph names the writer's node '_NODE_NAME_UNKNOWN_'.
+        wait_until(lambda: all(e.node_name != '_NODE_NAME_UNKNOWN_'
+                               for e in node.get_publishers_info_by_topic('/tf')),
+                   START_TIMEOUT, "the /tf writer's node name")
         endpoints = node.get_publishers_info_by_topic('/tf')
     transform = received[0].transforms[0]
     assert (transform.header.frame_id, transform.child_frame_id) == ('world', 'pelvis')
