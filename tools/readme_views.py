@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import socket
 import subprocess
@@ -35,6 +34,7 @@ from pathlib import Path
 
 from PIL import Image
 
+from headless_chromium import ChromiumMissing, run_chromium
 from readme_motion import TARGET
 
 HTML = 'motion.html'
@@ -47,7 +47,6 @@ BUDGET_MS = 1500            # virtual time the page runs before the screenshot
 LIVE_RUN_S = 20.0           # s of sim time the live run lasts at most
 LIVE_RTF = 0.25             # its real-time factor: the 5 s sweep lasts 20 s of wall time
 LIVE_FROM_T = 0.5           # s of sim time: the browser starts once the run is past it
-BROWSER_TIMEOUT = 90.0      # s (wall) per Chromium run
 START_TIMEOUT = 90.0        # s (wall) for the live view's first state
 STOP_TIMEOUT = 20.0         # s (wall) for the launcher to end after Ctrl-C
 
@@ -56,43 +55,18 @@ class ViewError(RuntimeError):
     """A screenshot could not be made: no browser, no page, no live state."""
 
 
-def chromium() -> str:
-    """Return Chromium's path; ViewError where there is none."""
-    for name in ('chromium', 'chromium-browser'):
-        found = shutil.which(name)
-        if found:
-            return found
-    raise ViewError('no chromium on PATH (Debian: apt-get install -y chromium)')
-
-
 def screenshot(url: str, path: Path, window: tuple[int, int] = WINDOW,
                budget_ms: int = BUDGET_MS) -> None:
     """Screenshot `url` in headless Chromium after `budget_ms` of virtual time into `path`."""
     with tempfile.TemporaryDirectory(prefix='readme_views_') as profile:
         raw = Path(profile) / 'shot.png'
-        args = [chromium(), '--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
-                '--run-all-compositor-stages-before-draw', '--no-first-run',
-                '--disable-background-networking', '--disable-component-update',
-                '--disable-sync', f'--user-data-dir={profile}/profile', '--use-gl=angle',
-                '--use-angle=swiftshader', '--enable-unsafe-swiftshader',
-                f'--window-size={window[0]},{window[1]}', '--hide-scrollbars',
-                f'--virtual-time-budget={budget_ms}', f'--screenshot={raw}', url]
-        # A session of its own: Chromium's helper processes end with it, also on a timeout.
-        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                start_new_session=True)
         try:
-            proc.wait(timeout=BROWSER_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            pass
-        finally:
-            try:
-                os.killpg(proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            proc.wait()
-        if proc.returncode != 0 or not raw.is_file():
-            raise ViewError(f'chromium made no screenshot of {url} (exit code '
-                            f'{proc.returncode})')
+            code, _ = run_chromium(url, Path(profile) / 'profile', budget_ms, window,
+                                   screenshot=raw)
+        except ChromiumMissing as error:
+            raise ViewError(str(error)) from None
+        if code != 0 or not raw.is_file():
+            raise ViewError(f'chromium made no screenshot of {url} (exit code {code})')
         with Image.open(raw) as image:
             image.convert('RGB').save(path, optimize=True)
 
