@@ -11,7 +11,7 @@ URDF, UR5, Panda (fingers held), Solo12 (base fixed), Talos's legs and the whole
   one RNEA per step, the form of studies) tracking the robot's sweep (the paper's for the
   biped; :func:`biped_control.any_robot.motions.sweep` otherwise), steps/s;
 - the limit: a bare loop of one ``mj_step`` and one ``rnea`` per step on the same robot's
-  MuJoCo and Pinocchio models, steps/s;
+  MuJoCo and Pinocchio models (benchmark 1's ``BareLoop``), steps/s;
 - the law's own step (``ComputedTorqueController.torque_into``) per step and per joint, on
   the loop's recorded states.
 
@@ -27,9 +27,8 @@ from pathlib import Path
 from typing import Callable
 
 import common
-import mujoco
 import numpy as np
-import pinocchio as pin
+from bench_closed_loop import BareLoop
 
 from biped_control import load_config
 from biped_control.any_robot import UrdfRobot, load_urdf, parse_urdf
@@ -61,10 +60,8 @@ class Case:
     name: str
     dof: int
     loop: Callable[[float], object]        # runs the closed loop for a duration
-    plant: MujocoPlant
-    model: pin.Model
+    bare: BareLoop
     law: ComputedTorqueController
-    q0: np.ndarray
 
 
 def _robots_dir() -> Path:
@@ -77,9 +74,9 @@ def _urdf_case(name: str, robot: UrdfRobot, config) -> Case:
     return Case(name, len(robot.joints),
                 lambda duration: run_closed_loop(plan, duration, config=config, robot=robot,
                                                  terms=False),
-                MujocoPlant.of_urdf(robot, config.plant), UrdfDynamics.of(robot).model,
-                ComputedTorqueController.of_urdf(UrdfDynamics.of(robot), config.controller),
-                plan.sample(0.0)[0])
+                BareLoop(MujocoPlant.of_urdf(robot, config.plant), UrdfDynamics.of(robot).model,
+                         plan.sample(0.0)[0]),
+                ComputedTorqueController.of_urdf(UrdfDynamics.of(robot), config.controller))
 
 
 def cases(config) -> list[Case]:
@@ -88,29 +85,15 @@ def cases(config) -> list[Case]:
     biped = Robot(config.robot)
     out = [Case('biped (DH)', 10,
                 lambda duration: run_closed_loop(plan, duration, config=config, terms=False),
-                MujocoPlant(config.robot, config.plant), biped.model,
-                ComputedTorqueController.from_config(biped, config.controller),
-                plan.sample(0.0)[0])]
+                BareLoop(MujocoPlant(config.robot, config.plant), biped.model,
+                         plan.sample(0.0)[0]),
+                ComputedTorqueController.from_config(biped, config.controller))]
     out.append(_urdf_case('biped (URDF)', parse_urdf(build_urdf(config.robot)), config))
     root = _robots_dir()
     for name, (relative, joints, hold) in EXAMPLES.items():
         out.append(_urdf_case(name, load_urdf(root / relative, joints=joints, hold=hold),
                               config))
     return out
-
-
-def bare_loop(case: Case, steps: int) -> None:
-    """Run `steps` of one mj_step and one rnea on the case's models, from its start at rest."""
-    plant = case.plant
-    plant.reset(case.q0)
-    model, data = plant.model, plant.data
-    pin_model, pin_data = case.model, case.model.createData()
-    qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
-    zeros = np.zeros(model.nv)
-    rnea, step = pin.rnea, mujoco.mj_step
-    for _ in range(steps):
-        ctrl[:] = rnea(pin_model, pin_data, qpos, qvel, zeros)
-        step(model, data)
 
 
 def law_cost(case: Case, result, repeats: int) -> float:
@@ -144,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
             return (steps + 1) / common.time_once(run)
         figures = common.interleave({
             'loop': loop,
-            'bare': lambda case=case: steps / common.time_once(lambda: bare_loop(case, steps)),
+            'bare': lambda case=case: steps / common.time_once(lambda: case.bare.run(steps)),
         }, repeats)
         ratio = common.median(common.paired_ratios(figures['loop'], figures['bare']))
         law = law_cost(case, last[0], repeats)

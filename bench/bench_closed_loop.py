@@ -57,12 +57,12 @@ def _subnormal_count(*arrays: np.ndarray) -> int:
 
 
 class BareLoop:
-    """The limit: mj_step + one rnea per step on the candidate's model, nothing recorded."""
+    """The limit: mj_step + one rnea per step on a plant and its robot's model, nothing kept."""
 
-    def __init__(self, config, q0: np.ndarray) -> None:
-        self.plant = MujocoPlant(config.robot, config.plant)
-        self.robot = Robot(config.robot)
-        self.pin_data = self.robot.model.createData()
+    def __init__(self, plant: MujocoPlant, pin_model: pin.Model, q0: np.ndarray) -> None:
+        self.plant = plant
+        self.pin_model = pin_model
+        self.pin_data = pin_model.createData()
         self.q0 = q0
         self.subnormals = 0
 
@@ -71,7 +71,7 @@ class BareLoop:
         plant = self.plant
         plant.reset(self.q0)
         model, data = plant.model, plant.data
-        pin_model, pin_data = self.robot.model, self.pin_data
+        pin_model, pin_data = self.pin_model, self.pin_data
         qpos, qvel, ctrl = data.qpos, data.qvel, data.ctrl
         zeros = np.zeros(model.nv)
         rnea, step = pin.rnea, mujoco.mj_step
@@ -171,7 +171,8 @@ def main(argv: list[str] | None = None) -> int:
     dt = config.plant.timestep
     steps = int(round(duration / dt))
     rows = steps + 1
-    bare = BareLoop(config, plan.sample(0.0)[0])
+    bare = BareLoop(MujocoPlant(config.robot, config.plant), Robot(config.robot).model,
+                    plan.sample(0.0)[0])
     results = []     # the last run, for the subnormal check and the parts table
 
     def run() -> None:
