@@ -118,8 +118,9 @@ class RobotDescription:
     """
 
     joint_names: tuple[str, ...] = _spec(
-        'joint order of every message and array: right leg j1..j5, then left leg',
-        kind='str_list', length=N_JOINTS)
+        'joint order of every message and array: right leg j1..j5, then left leg (a robot '
+        "from robot_description_file: its URDF's moving joints, which a given list must "
+        'match)', kind='str_list')
     link_lengths: tuple[float, ...] = _spec(
         'Table 4 link lengths l1..l5', 'm', kind='float_list', length=N_LEG_JOINTS,
         positive=True, high=10.0)
@@ -172,10 +173,24 @@ class RobotDescription:
                              positive=True, high=1000.0)
     ground_friction: float = _spec('Coulomb friction coefficient of the soles on the ground '
                                    '(floating base)', positive=True, high=10.0)
+    robot_description_file: str = _spec(
+        'path of a URDF: every node runs that robot (fixed base) instead of the paper\'s '
+        'biped, its joints, limits and inertias from the file; empty: the biped of this '
+        'description', kind='str')
+    robot_joints: str = _spec(
+        'robot_description_file: the joints that move, comma-separated shell patterns '
+        "(Talos's legs: leg_*), every other one held fixed at zero; empty: every joint",
+        kind='str')
+    robot_hold: str = _spec(
+        'robot_description_file: joints held fixed at zero, comma-separated shell patterns '
+        "(Panda's fingers: panda_finger_joint*); empty: none", kind='str')
 
     def __post_init__(self) -> None:
         """Check the relations between fields that single-field rules cannot."""
-        if len(set(self.joint_names)) != N_JOINTS:
+        if not self.robot_description_file and len(self.joint_names) != N_JOINTS:
+            raise ConfigError(f'joint_names: expected {N_JOINTS} values, got '
+                              f'{len(self.joint_names)}')
+        if len(set(self.joint_names)) != len(self.joint_names):
             raise ConfigError('joint_names: names must be unique')
         for i, (lo, hi) in enumerate(zip(self.joint_lower_limits_deg,
                                          self.joint_upper_limits_deg)):

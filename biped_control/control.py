@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from biped_control.any_robot.pinocchio_model import UrdfDynamics
+from biped_control.any_robot.selection import joint_limits, selected_robot
 from biped_control.config import ControllerConfig, RobotDescription
 from biped_control.robot import Robot
 from biped_control.contracts.topics import TERM_NAMES
@@ -105,15 +106,14 @@ def check_plan(plan: Trajectory, description: RobotDescription) -> None:
     Raise TrajectoryLimitError, naming joint, time and limit, if `plan` leaves the limits.
 
     The limits are the description's: joint positions, ``joint_velocity_limit`` and
-    ``joint_acceleration_limit``, sampled every millisecond and at every knot
-    (:func:`biped_control.trajectory.check_limits`). The controller refuses such a plan and
-    the planner never publishes one.
+    ``joint_acceleration_limit`` (a robot from its URDF: its joints' own ranges and velocity
+    limits, :func:`biped_control.any_robot.selection.joint_limits`), sampled every
+    millisecond and at every knot (:func:`biped_control.trajectory.check_limits`). The
+    controller refuses such a plan and the planner never publishes one.
     """
-    check_limits(plan, np.tile(description.lower_limits, 2),
-                 np.tile(description.upper_limits, 2),
-                 velocity_limit=description.joint_velocity_limit,
-                 acceleration_limit=description.joint_acceleration_limit,
-                 joint_names=description.joint_names)
+    limits = joint_limits(description)
+    check_limits(plan, limits.lower, limits.upper, velocity_limit=limits.velocity,
+                 acceleration_limit=limits.acceleration, joint_names=limits.names)
 
 
 def check_torque_limit(torque_limit: float, description: RobotDescription) -> None:
@@ -284,6 +284,20 @@ class ComputedTorqueController:
                                              config.integral_gain, dynamics.model.nv)
         efforts = np.array([joint.effort for joint in dynamics.robot.joints])
         return cls(dynamics, gains, efforts, config.integral_limit)
+
+    @classmethod
+    def of_description(cls, description: RobotDescription, config: ControllerConfig
+                       ) -> ComputedTorqueController:
+        """
+        Build the controller of the robot `description` runs (the node's choice).
+
+        The paper's biped (:meth:`from_config`), or the robot of its
+        ``robot_description_file`` on its exact model (:meth:`of_urdf`).
+        """
+        robot = selected_robot(description)
+        if robot is None:
+            return cls.from_config(Robot(description), config)
+        return cls.of_urdf(UrdfDynamics.of(robot, description.gravity), config)
 
     def reset(self) -> None:
         """Forget the integrated error (e.g. after a plant reset)."""

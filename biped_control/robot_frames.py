@@ -25,13 +25,18 @@ stamp, as an odometry source broadcasts it. Pure: no rclpy.
 from __future__ import annotations
 
 import sys
+import xml.etree.ElementTree as ET
 from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
 from rosbags.typesys import Stores, get_typestore
 
+from biped_control.any_robot import UrdfError, UrdfRobot
+from biped_control.any_robot.selection import selected_robot
+from biped_control.config import RobotDescription
 from biped_control.contracts.frames import TORSO_FRAME, WORLD_FRAME
+from biped_control.model import build_model
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 ROOT_LINK = 'torso'
@@ -61,6 +66,11 @@ def _body_links(model: pin.Model) -> dict[int, str]:
         if frame.type == pin.FrameType.BODY:
             links.setdefault(frame.parentJoint, frame.name)
     return links
+
+
+def _floats(element: ET.Element, key: str) -> np.ndarray:
+    """Return the three numbers of a URDF attribute (``xyz``, ``rpy``); zeros if absent."""
+    return np.array([float(v) for v in element.get(key, '0 0 0').split()])
 
 
 def _placement_values(placement: pin.SE3) -> np.ndarray:
@@ -185,15 +195,6 @@ class RobotFrames:
             translations.append(placement.translation.copy())
             rotations.append(_xyzw(placement.rotation))
             axes.append(np.asarray(joint.axis, dtype=float))
-        #: (parent link, child link) of each moving joint, in joint order, with the prefix.
-        self.moving = _prefixed(pairs, frame_prefix)
-        self._translations = np.array(translations)
-        # A joint's rotation is its placement's quaternion a times the turn by q about its
-        # axis u, a (sin(q/2) u, cos(q/2)) = sin(q/2) a (u, 0) + cos(q/2) a: two constant
-        # quaternions per joint.
-        self._turn_sin = _quaternion_product(np.array(rotations),
-                                             np.pad(np.array(axes), ((0, 0), (0, 1))))
-        self._turn_cos = np.array(rotations)
         static_pairs, static_values = [], []
         for frame in model.frames:
             link = links[frame.parentJoint]
@@ -208,9 +209,71 @@ class RobotFrames:
                 foot = model.frames[model.getFrameId(frame.name[:-len('_sole')] + '_foot')]
                 static_pairs.append((foot.name, frame.name))
                 static_values.append(_placement_values(foot.placement.actInv(frame.placement)))
+        self._set_up(pairs, translations, rotations, axes, static_pairs, static_values,
+                     frame_prefix)
+
+    @classmethod
+    def of_urdf(cls, robot: UrdfRobot, frame_prefix: str = '') -> RobotFrames:
+        """
+        Return the frames of a robot read from its URDF, from its reduced URDF's joints.
+
+        Each moving joint (revolute) gives parent link -> child link, its ``<origin>`` turned
+        about its ``<axis>`` by q; each fixed joint (held ones too) its ``<origin>`` on
+        `/tf_static`, as robot_state_publisher reads the same file. Raises UrdfError for a
+        prismatic joint (its frame slides: not written yet; hold it, or ``publish_tf:
+        false``).
+        """
+        frames = cls.__new__(cls)
+        frames.floating = False
+        frames.joint_names = robot.joint_names
+        moving: dict[str, tuple] = {}
+        static_pairs, static_values = [], []
+        for joint in ET.fromstring(robot.urdf).findall('joint'):
+            pair = (joint.find('parent').get('link'), joint.find('child').get('link'))
+            origin = joint.find('origin')
+            xyz = _floats(origin, 'xyz') if origin is not None else np.zeros(3)
+            rpy = _floats(origin, 'rpy') if origin is not None else np.zeros(3)
+            rotation = _xyzw(pin.rpy.rpyToMatrix(*rpy))
+            if joint.get('type') == 'fixed':
+                static_pairs.append(pair)
+                static_values.append(np.concatenate([xyz, rotation]))
+            elif joint.get('type') == 'revolute':
+                axis = joint.find('axis')
+                u = _floats(axis, 'xyz') if axis is not None else np.array([1.0, 0.0, 0.0])
+                moving[joint.get('name')] = (pair, xyz, rotation, u / np.linalg.norm(u))
+            else:
+                raise UrdfError(f"{robot.source}: joint {joint.get('name')!r} is "
+                                f"{joint.get('type')}: no /tf for it yet (hold it, or "
+                                'publish_tf: false)')
+        rows = [moving[name] for name in robot.joint_names]
+        frames._set_up([r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows],
+                       [r[3] for r in rows], static_pairs, static_values, frame_prefix)
+        return frames
+
+    @classmethod
+    def of_description(cls, description: RobotDescription,
+                       frame_prefix: str = '') -> RobotFrames:
+        """Return the frames of the robot `description` runs: the biped's, or its URDF's."""
+        robot = selected_robot(description)
+        if robot is None:
+            return cls(build_model(description), frame_prefix)
+        return cls.of_urdf(robot, frame_prefix)
+
+    def _set_up(self, pairs: list, translations: list, rotations: list, axes: list,
+                static_pairs: list, static_values: list, frame_prefix: str) -> None:
+        """Keep the moving joints' placements and axes and the fixed ones; make templates."""
+        #: (parent link, child link) of each moving joint, in joint order, with the prefix.
+        self.moving = _prefixed(pairs, frame_prefix)
+        self._translations = np.array(translations)
+        # A joint's rotation is its placement's quaternion a times the turn by q about its
+        # axis u, a (sin(q/2) u, cos(q/2)) = sin(q/2) a (u, 0) + cos(q/2) a: two constant
+        # quaternions per joint.
+        self._turn_sin = _quaternion_product(np.array(rotations),
+                                             np.pad(np.array(axes), ((0, 0), (0, 1))))
+        self._turn_cos = np.array(rotations)
         #: (parent link, child link) of each fixed joint (the toes; the feet and soles).
         self.fixed = _prefixed(static_pairs, frame_prefix)
-        self._static_values = np.array(static_values)
+        self._static_values = np.array(static_values).reshape(-1, 7)
         self._moving = _Template(self.moving)
         self._static = _Template(self.fixed)
         self._base = (_Template(_prefixed([(WORLD_FRAME, TORSO_FRAME)], frame_prefix))

@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 
 from biped_control.any_robot import UrdfRobot
+from biped_control.any_robot.selection import selected_robot
 from biped_control.config import PlantConfig, RobotDescription
 from biped_sim.any_robot_mjcf import build_urdf_plant
 from biped_sim.divergence import WarningWatch
@@ -84,22 +85,42 @@ class MujocoPlant:
         self._setup(model, description.joint_effort_limit, config)
 
     @classmethod
-    def of_urdf(cls, robot: UrdfRobot, config: PlantConfig) -> MujocoPlant:
+    def of_urdf(cls, robot: UrdfRobot, config: PlantConfig, gravity: float = 9.81
+                ) -> MujocoPlant:
         """
         Return the plant of a robot read from its URDF: its joints' own effort limits.
 
         The model is :func:`biped_sim.any_robot_mjcf.build_urdf_plant`'s at the plant's
-        timestep and hard stops. Raises ValueError for a ``plant_mass_scale`` other than 1
-        (the mass-mismatch studies scale the paper's biped's description, not a URDF).
+        timestep and hard stops, gravity `gravity` [m/s^2]. Raises ValueError for a
+        ``plant_mass_scale`` other than 1 (the mass-mismatch studies scale the paper's
+        biped's description, not a URDF) or a ``disturbance_amplitude`` (the biped's ten
+        joints') that is not zero.
         """
         if config.plant_mass_scale != 1.0:
             raise ValueError(f'plant_mass_scale: {config.plant_mass_scale:g} scales the '
                              "paper's biped only; a robot from its URDF has 1")
+        if np.any(config.disturbance_amplitude):
+            raise ValueError("disturbance_amplitude: the paper's biped's ten joints only; a "
+                             'robot from its URDF has none (zeros)')
         plant = cls.__new__(cls)
         plant._setup(build_urdf_plant(robot, timestep=config.timestep,
-                                      hard_stop_margin_deg=config.hard_stop_margin_deg),
+                                      hard_stop_margin_deg=config.hard_stop_margin_deg,
+                                      gravity=gravity),
                      np.array([joint.effort for joint in robot.joints]), config)
         return plant
+
+    @classmethod
+    def of_description(cls, description: RobotDescription, config: PlantConfig) -> MujocoPlant:
+        """
+        Return the plant of the robot `description` runs (the node's choice).
+
+        The paper's biped, or the robot of its ``robot_description_file``
+        (:meth:`of_urdf`), at the description's gravity.
+        """
+        robot = selected_robot(description)
+        if robot is None:
+            return cls(description, config)
+        return cls.of_urdf(robot, config, gravity=description.gravity)
 
     def _setup(self, model: mujoco.MjModel, effort_limit: float | np.ndarray,
                config: PlantConfig) -> None:

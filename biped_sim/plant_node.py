@@ -25,7 +25,8 @@ the machine to DDS:
   most once a second, ``_STATUS_PERIOD``) and at the end; the same counts close the log
   (``run outages:``);
 - `robot_description` (std_msgs/String, reliable + transient-local, as
-  robot_state_publisher publishes it): the URDF of the simulated robot, once;
+  robot_state_publisher publishes it): the URDF of the simulated robot, once (a robot from
+  ``robot_description_file``: the reduced file it simulates, held joints fixed, no meshes);
 - `/tf` after each state and `/tf_static` once, the links' frames as robot_state_publisher
   would publish them (:mod:`biped_control.ros.tf_broadcaster`; ``publish_tf``,
   ``frame_prefix``);
@@ -66,6 +67,7 @@ from std_srvs.srv import SetBool, Trigger
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
+from biped_control.any_robot.selection import robot_urdf
 from biped_control.config import PlantConfig, RobotDescription
 from biped_control.contracts.exit_codes import EXIT_FAILURE
 from biped_control.contracts.topics import DIAGNOSTICS
@@ -90,7 +92,6 @@ from biped_control.ros.serialized import SerializedMessage
 from biped_control.ros.tf_broadcaster import TfBroadcaster
 from biped_control.ros.writer_take import gid_text
 from biped_control.process.throttle import LogThrottle
-from biped_control.urdf import build_urdf
 from biped_sim.divergence import PlantDiverged
 from biped_sim.plant import MujocoPlant
 from biped_sim.plant_machine import MAX_LAG, THROTTLE, Phase, PlantMachine
@@ -179,7 +180,7 @@ class MujocoPlantNode(Node):
         """Create the publishers; publish the URDF of the simulated robot (once)."""
         self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION,
                                                       ROBOT_DESCRIPTION_QOS)
-        self._description_pub.publish(String(data=build_urdf(
+        self._description_pub.publish(String(data=robot_urdf(
             description.with_mass_scale(config.plant_mass_scale))))
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
@@ -244,7 +245,10 @@ class MujocoPlantNode(Node):
 
     def _make_plant(self, description: RobotDescription, config: PlantConfig) -> MujocoPlant:
         """Return the plant this node runs (before anything else is set up or logged)."""
-        return MujocoPlant(description, config)
+        try:
+            return MujocoPlant.of_description(description, config)
+        except ValueError as err:       # a setting of the biped's only, given for a URDF
+            raise ParameterError(str(err)) from None
 
     def _start_pose(self, first_knot: np.ndarray) -> np.ndarray:
         """Return the pose (10,) [rad] of a start or reset from a plan's first knot."""

@@ -86,6 +86,12 @@
     # points at the sole's corners, point contacts with Coulomb friction, the same four
     # corners a whole-body controller's contact model uses). Rubber soles on a hard floor.
     ground_friction: 0.8
+    # Any robot: a URDF file runs every node on that robot (fixed base) instead of the biped
+    # above (empty); robot_joints / robot_hold: comma-separated patterns of the joints that
+    # move / are held fixed at zero (Panda: robot_hold: panda_finger_joint*).
+    robot_description_file: ''
+    robot_joints: ''
+    robot_hold: ''
 
 mujoco_plant:
   ros__parameters:

@@ -18,7 +18,7 @@ from rclpy.utilities import remove_ros_args
 
 from biped_control.bag import writer as bag_writer
 from biped_control.config import (
-    SHARED_SECTION, ConfigError, RobotDescription, build_section, read_parameter_file)
+    SHARED_SECTION, RobotDescription, build_section, read_parameter_file)
 from biped_control.params.sources import (
     ParameterError, matches, parse_command_line, read_params_file)
 from biped_control.ros.recorder_node import NODE_NAME, BagRecorder, default_topics
@@ -56,7 +56,9 @@ def recorded_robot(argv: list[str]) -> RobotDescription:
     ``-p [NODE:]NAME:=VALUE`` rule of the robot description aimed at all nodes or at this one,
     in order. A file needs no node section: one with only `/**` is a valid parameter file.
     Other parameters in those sections are the nodes' (or rcl's) business, not checked here.
-    A bad file or value raises ConfigError.
+    With ``robot_description_file`` it is that URDF's robot (the nodes check its joint
+    names). A bad file or value raises ConfigError, a URDF the pipeline cannot drive
+    UrdfError.
     """
     names = {f.name for f in fields(RobotDescription)}
     fqn = f'/{NODE_NAME}'
@@ -70,8 +72,12 @@ def recorded_robot(argv: list[str]) -> RobotDescription:
     for rule in command_line.rules:
         if rule.name in names and (rule.node is None or matches(rule.node, fqn)):
             values[rule.name] = rule.value
-    return build_section(RobotDescription, {name: values[name] for name in names
-                                            if name in values}, SHARED_SECTION)
+    description = build_section(RobotDescription, {name: values[name] for name in names
+                                                   if name in values}, SHARED_SECTION)
+    if not description.robot_description_file:
+        return description
+    from biped_control.any_robot.selection import described
+    return described(description, joint_names_given=False)
 
 
 def main(args: list[str] | None = None) -> int:
@@ -103,7 +109,7 @@ def main(args: list[str] | None = None) -> int:
     if not options.no_robot:
         try:
             robot = recorded_robot(argv)
-        except (ConfigError, OSError) as err:
+        except (ValueError, OSError) as err:     # a ConfigError, or a URDF's UrdfError
             print(f'[FATAL] parameter error: {err}', file=sys.stderr, flush=True)
             return 2
     recorders: list[BagRecorder] = []

@@ -12,6 +12,9 @@ parameter by its name) and:
 - ``--duration S``: the plant stops stepping at sim time S (``end_time``) and says so; the
   launcher then stops the nodes, the recorder last so that it has every message;
 - ``--record DIR``: record every pipeline topic into the bag DIR;
+- ``--robot FILE.urdf`` (the ``robot`` argument): every node runs that robot, fixed base,
+  instead of the paper's biped (``robot_description_file``; ``robot_hold:=`` and
+  ``robot_joints:=`` select its joints);
 - ``--view [PORT]``: also start `biped_view`, a live 3-D view of the run on
   http://127.0.0.1:PORT/ (:mod:`biped_control.cli.view`), before the nodes: they start once
   it serves (its address is printed, also with ``--quiet``).
@@ -185,6 +188,11 @@ def _parser() -> argparse.ArgumentParser:
                         help='record every pipeline topic into the rosbag2 bag DIR (MCAP)')
     parser.add_argument('--duration', type=float, default=None, metavar='SECONDS',
                         help='stop everything after this much simulated time')
+    parser.add_argument('--robot', type=Path, default=None, metavar='FILE.urdf',
+                        help='run this robot from its URDF (fixed base) instead of the '
+                             "paper's biped: the robot launch argument, robot_description_file "
+                             'on every node; robot_hold:=PATTERNS holds joints (Panda\'s '
+                             'fingers)')
     parser.add_argument('--quiet', action='store_true',
                         help="forward only the nodes' warnings, errors and progress")
     parser.add_argument('--view', nargs='?', const=VIEW_PORT, type=int, default=None,
@@ -199,6 +207,8 @@ def _launch_arguments(args: argparse.Namespace) -> dict[str, str]:
     texts = list(args.arguments)
     if args.params_file is not None:
         texts.append(f'params_file:={args.params_file}')
+    if args.robot is not None:
+        texts.append(f'robot:={args.robot.resolve()}')
     if args.record is not None:
         texts += ['record:=true', f'bag:={args.record}']
     if args.duration is not None:

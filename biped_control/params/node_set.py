@@ -19,9 +19,10 @@ import difflib
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
+from biped_control.config import NODE_SECTIONS, RobotDescription
 from biped_control.params.sources import (
-    ParameterError, build_checked, check_ros_parameters, parse_command_line, resolve)
+    ParameterError, build_checked, build_robot, check_ros_parameters, parse_command_line,
+    resolve)
 from biped_control.contracts.topics import (
     ACTION_TOPICS, DIAGNOSTICS, FLOATING_TOPICS, JOINT_GOAL, JOINT_TRAJECTORY, PIPELINE_TOPICS,
     PUSH)
@@ -99,6 +100,10 @@ LAUNCH_ARGUMENTS = (
     LaunchArgument('params_file', '', 'ROS parameter file laid over the installed '
                    'config/biped.yaml, which every node reads first (empty: none)'),
     *parameter_arguments(),
+    LaunchArgument('robot', '', 'every node: path of a URDF, the robot they run (fixed base): '
+                   'robot_description_file, which it sets (empty: the parameter files\' '
+                   "robot, the paper's biped)", tuple(spec.executable for spec in NODES),
+                   'robot_description_file'),
     LaunchArgument('record', 'false', 'true: record every pipeline topic with bag_recorder '
                    '(the plant starts stepping once the recorder reads its streams)'),
     LaunchArgument('bag', 'biped_bag', 'output directory of the recording'),
@@ -106,6 +111,8 @@ LAUNCH_ARGUMENTS = (
                    'with the URDF (where it is installed)'),
 )
 _BY_NAME = {argument.name: argument for argument in LAUNCH_ARGUMENTS}
+#: The parameters that say which robot runs: the recorder gets them too.
+ROBOT_PARAMETERS = ('robot_description_file', 'robot_joints', 'robot_hold')
 _BOOLEANS = ('true', 'false')
 
 
@@ -175,7 +182,7 @@ def check_node_set(arguments: Mapping[str, str],
         try:
             resolved = resolve(line, spec.executable, f'/{spec.executable}')
             check_ros_parameters(resolved)
-            build_checked(RobotDescription, SHARED_SECTION, resolved)
+            build_robot(resolved)
             build_checked(NODE_SECTIONS[spec.executable], spec.executable, resolved)
         except ParameterError as err:
             raise ParameterError(f'{spec.executable}: {err}') from None
@@ -201,7 +208,8 @@ def recorder_arguments(arguments: Mapping[str, str], base: str = 'fixed') -> lis
     Return the recorder's arguments: the bag directory, its topics, the parameter file.
 
     The recorder's default topics are the fixed base's; a floating run names its own and
-    tells the recorder its base (``-p base:=...``), so that the robot in the bag (URDF, /tf)
+    tells the recorder its base (``-p base:=...``), and a run of a robot from its URDF its
+    file and selection (:data:`ROBOT_PARAMETERS`), so that the robot in the bag (URDF, /tf)
     is the one that runs.
     """
     args = ['-o', arguments['bag']]
@@ -212,4 +220,7 @@ def recorder_arguments(arguments: Mapping[str, str], base: str = 'fixed') -> lis
         ros_args += ['--params-file', arguments['params_file']]
     if base != 'fixed':
         ros_args += ['-p', f'base:={base}']
+    for argument in LAUNCH_ARGUMENTS:
+        if argument.parameter in ROBOT_PARAMETERS and arguments.get(argument.name):
+            ros_args += ['-p', f'{argument.parameter}:={arguments[argument.name]}']
     return args + (['--ros-args', *ros_args] if ros_args else [])

@@ -212,6 +212,8 @@ class Resolved:
 
     values: dict[str, Any]
     sources: dict[str, str]
+    #: The installed file's values of the shared section (the biped's joint_names).
+    installed: dict[str, Any] = dataclasses.field(default_factory=dict)
 
     def set(self, name: str, value: Any, source: str) -> None:
         """Let `source` give parameter `name` its value (a later source wins)."""
@@ -229,9 +231,9 @@ def resolve(command_line: CommandLine, kind: str, fqn: str,
     """
     own = set(node_parameter_names(kind))
     everywhere = package_parameter_names()
-    resolved = Resolved({}, {})
     installed = installed or default_config_path()
     base = dict(read_params_file(installed))
+    resolved = Resolved({}, {}, dict(base.get(SHARED_SECTION, {})))
     for section in (SHARED_SECTION, kind):
         for name, value in base.get(section, {}).items():
             resolved.set(name, value, f'{installed}')
@@ -271,6 +273,28 @@ def build_checked(cls: type, section: str, resolved: Resolved) -> Any:
         key = re.split(r'[\[:]', str(err), maxsplit=1)[0]
         source = resolved.sources.get(key)
         raise ParameterError(f'{err} (from {source})' if source else str(err)) from None
+
+
+def build_robot(resolved: Resolved) -> RobotDescription:
+    """
+    Validate the shared robot description of `resolved`: the biped's, or its URDF robot's.
+
+    With ``robot_description_file`` set, the URDF is read and its moving joints become the
+    ``joint_names`` (:func:`biped_control.any_robot.selection.described`: the one place that
+    says which robot runs); a ``joint_names`` other than the installed file's (the biped's,
+    which a copy of that file carries too) must be those. A URDF the pipeline cannot drive
+    is a ParameterError in one line.
+    """
+    description = build_checked(RobotDescription, SHARED_SECTION, resolved)
+    if not (description.robot_description_file or description.robot_joints
+            or description.robot_hold):
+        return description              # the paper's biped: no URDF to read
+    from biped_control.any_robot.selection import UrdfError, described
+    try:
+        return described(description, joint_names_given=(
+            list(description.joint_names) != list(resolved.installed.get('joint_names', ()))))
+    except UrdfError as err:
+        raise ParameterError(str(err)) from None
 
 
 def check_ros_parameters(resolved: Resolved) -> None:

@@ -56,7 +56,7 @@ from biped_control.control import (
     check_torque_limit)
 from biped_control.ros.controller_step import ControllerStep
 from biped_control.ros.controller_wiring import LockstepControllerNode
-from biped_control.robot import Robot
+from biped_control.any_robot.selection import selected_robot
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_REFERENCE, JOINT_STATES, LOOP_PUB_QOS,
     LOOP_QOS, PLAN_QOS, TORQUE_TERMS, MessageError, plan_table)
@@ -79,9 +79,12 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
     def __init__(self) -> None:
         super().__init__(NODE_NAME)
         self._description = description = declare_robot(self)
+        #: The robot of robot_description_file (None: the paper's biped).
+        self._urdf = selected_robot(description)
         self._config = declare_node_config(self, SECTION, dynamic=DYNAMIC_PARAMETERS)
         try:
             self._check_limits(self._config)
+            self._law = ComputedTorqueController.of_description(description, self._config)
         except ValueError as err:
             raise ParameterError(str(err)) from None
         stamps_are_sim_time(self, 'the plan is sampled at the stamps of the joint states')
@@ -94,7 +97,6 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
                              if self._config.cpu_latency_us >= 0 else None)
         self._names = description.joint_names
         self._n = len(self._names)
-        self._law = ComputedTorqueController.from_config(Robot(description), self._config)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._step = ControllerStep(self._law, self._names,
@@ -211,8 +213,9 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
 
     def _warn_saturation(self, saturated: np.ndarray) -> None:
         names = ', '.join(name for name, hit in zip(self._names, saturated) if hit)
-        self._throttled.warning(
-            f'torque saturated at +-{self._law.torque_limit:g} N*m on: {names}', key='saturated')
+        limit = ('its URDF effort limit' if self._urdf is not None
+                 else f'+-{self._law.torque_limit:g} N*m')
+        self._throttled.warning(f'torque saturated at {limit} on: {names}', key='saturated')
 
     # -- parameters -------------------------------------------------------------------------
     def _on_set_parameters(self, parameters: list) -> SetParametersResult:
@@ -220,6 +223,9 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
         if not changes:
             return SetParametersResult(successful=True)
         try:
+            if self._urdf is not None and 'torque_limit' in changes:
+                raise ValueError(f'torque_limit: {self._urdf.source} saturates each joint at '
+                                 'its URDF effort limit, not at torque_limit')
             config = with_changes(self._config, **changes)
             self._check_limits(config)
         except ValueError as err:       # a ConfigError too
@@ -228,7 +234,8 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
         self._config = config
         self._law.gains = Gains.from_natural_frequency(
             config.natural_frequency_hz, config.damping_ratio, config.integral_gain, self._n)
-        self._law.torque_limit = config.torque_limit
+        if self._urdf is None:
+            self._law.torque_limit = config.torque_limit
         self._log_gains('new gains')
         return SetParametersResult(successful=True)
 
@@ -237,7 +244,8 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
         check_gains(config.natural_frequency_hz, config.damping_ratio, config.timestep)
         check_integral_gain(config.integral_gain, config.natural_frequency_hz,
                             config.damping_ratio)
-        check_torque_limit(config.torque_limit, self._description)
+        if self._urdf is None:
+            check_torque_limit(config.torque_limit, self._description)
 
     def _log_gains(self, what: str) -> None:
         config, gains = self._config, self._law.gains
@@ -245,8 +253,15 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
             f'{what}: f_n {config.natural_frequency_hz:g} Hz (K_p {gains.kp[0]:.6g} 1/s^2, '
             f'K_v {gains.kv[0]:.6g} 1/s), zeta {config.damping_ratio:g}, K_i '
             f'{config.integral_gain:g} 1/s^3 (clamp {config.integral_limit:g} rad*s), '
-            f'torque limit {config.torque_limit:g} N*m, model mass scale '
+            f'torque limit {self._torque_limit_words(config)}, model mass scale '
             f'{config.model_mass_scale:g}')
+
+    def _torque_limit_words(self, config: ControllerConfig) -> str:
+        """Return the law's saturation in words: torque_limit, or the URDF's effort limits."""
+        if self._urdf is None:
+            return f'{config.torque_limit:g} N*m'
+        return (f'the effort limits of {self._urdf.name or self._urdf.source} '
+                f'({", ".join(f"{j.effort:g}" for j in self._urdf.joints)} N*m)')
 
     def destroy_node(self) -> None:
         """

@@ -22,8 +22,8 @@ from rclpy.node import Node
 
 from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
 from biped_control.params.sources import (
-    CommandLine, ParameterError, Resolved, build_checked, check_ros_parameters, describe_range,
-    resolve)
+    CommandLine, ParameterError, Resolved, build_checked, build_robot, check_ros_parameters,
+    describe_range, resolve)
 
 __all__ = ['ParameterError', 'declare_node_config', 'declare_robot', 'startup_base',
            'use_command_line']
@@ -77,8 +77,12 @@ def _kind(node: Node) -> str:
 
 def _declare(node: Node, cls: type, section: str, resolved: Resolved,
              dynamic: tuple[str, ...]) -> Any:
-    settings = build_checked(cls, section, resolved)
-    for field in dataclasses.fields(cls):
+    return _declared(node, build_checked(cls, section, resolved), dynamic)
+
+
+def _declared(node: Node, settings: Any, dynamic: tuple[str, ...]) -> Any:
+    """Declare every field of the validated `settings` on `node`; return them."""
+    for field in dataclasses.fields(type(settings)):
         value = getattr(settings, field.name)
         value = list(value) if isinstance(value, tuple) else value
         node.declare_parameter(field.name, value,
@@ -92,7 +96,9 @@ def declare_robot(node: Node) -> RobotDescription:
     """
     Declare the shared robot description (read-only) from every source and validate it.
 
-    Also checks every source of this node's parameters (unknown names, bad files), and gives
+    With ``robot_description_file`` set it is that URDF's robot (its ``joint_names`` the
+    URDF's moving joints: :func:`biped_control.params.sources.build_robot`). Also checks
+    every source of this node's parameters (unknown names, bad files), and gives
     ``use_sim_time`` its resolved value (the installed file's without another source).
     """
     resolved = _resolved(node, _kind(node))
@@ -100,7 +106,7 @@ def declare_robot(node: Node) -> RobotDescription:
     use_sim_time = resolved.values['use_sim_time']
     if node.get_parameter('use_sim_time').value != use_sim_time:
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])
-    return _declare(node, RobotDescription, SHARED_SECTION, resolved, ())
+    return _declared(node, build_robot(resolved), ())
 
 
 def _startup_name(kind: str) -> str:

@@ -66,6 +66,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
+from biped_control.any_robot.selection import joint_limits, start_sweep
 from biped_control.control import check_plan
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot)
@@ -78,7 +79,6 @@ from biped_control.ros.sim_time import StateStampOnDemand, stamps_are_sim_time
 from biped_control.ros.trajectory_action import TrajectoryActionServer
 from biped_control.ros.interface import (
     GOAL_QOS, JOINT_GOAL, JOINT_REFERENCE, JOINT_TRAJECTORY, PLAN_QOS, plan_message)
-from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'trajectory_planner'
@@ -119,8 +119,8 @@ class TrajectoryPlannerNode(Node):
         super().__init__(NODE_NAME)
         self._description = description = declare_robot(self)
         self._config = declare_node_config(self, SECTION)
-        sweep = paper_sweep(description, self._config).to_knots()
         try:
+            sweep = start_sweep(description, self._config).to_knots()
             check_plan(sweep, description)
         except TrajectoryLimitError as err:
             raise ParameterError(f'sweep_duration: {self._config.sweep_duration:g} s is too '
@@ -128,11 +128,9 @@ class TrajectoryPlannerNode(Node):
         self._sweep = sweep
         stamps_are_sim_time(self, "a plan's times are the stamps of the plant's joint_states")
         self._stamps = StateStampOnDemand(self)
-        self._space = JointSpace(tuple(description.joint_names),
-                                 np.tile(description.lower_limits, 2),
-                                 np.tile(description.upper_limits, 2),
-                                 description.joint_velocity_limit,
-                                 description.joint_acceleration_limit)
+        limits = joint_limits(description)
+        self._space = JointSpace(limits.names, limits.lower, limits.upper, limits.velocity,
+                                 limits.acceleration)
 
         self._publisher = self.create_publisher(Float64MultiArray, JOINT_REFERENCE, PLAN_QOS)
         self._goal_sub = self.create_subscription(JointState, JOINT_GOAL, self._on_goal,
@@ -171,10 +169,8 @@ class TrajectoryPlannerNode(Node):
         self._start_timer = None
         if decision == 'sweep':
             self._publish(self._sweep)
-            start = ', '.join(f'{v:g}' for v in self._description.joint_lower_limits_deg)
-            goal = ', '.join(f'{v:g}' for v in self._description.joint_upper_limits_deg)
-            began = (f'published the sweep on {self._publisher.topic_name}: ({start}) deg to '
-                     f'({goal}) deg, t = {self._sweep.start_time:g} .. '
+            began = (f'published the sweep on {self._publisher.topic_name}: '
+                     f'{self._sweep_words()}, t = {self._sweep.start_time:g} .. '
                      f'{self._sweep.end_time:g} s')
         else:
             began = (f'a run is under way (the plant is at t = {stamp_ns / 1e9:.3f} s): not '
@@ -186,6 +182,17 @@ class TrajectoryPlannerNode(Node):
             f'{self._config.move_duration:g} s), {self._trajectory_sub.topic_name} (at most '
             f'{self._config.max_trajectory_points} points) and the action {self._action.name}; '
             f'now is the newest stamp of {self._stamps.topic_name}')
+
+    def _sweep_words(self) -> str:
+        """Return where the sweep goes: the biped's limits [deg], a URDF robot's knots."""
+        description = self._description
+        if not description.robot_description_file:
+            start = ', '.join(f'{v:g}' for v in description.joint_lower_limits_deg)
+            goal = ', '.join(f'{v:g}' for v in description.joint_upper_limits_deg)
+            return f'({start}) deg to ({goal}) deg'
+        start, goal = (', '.join(f'{v:.4g}' for v in self._sweep.q[k])
+                       for k in (0, -1))
+        return f'({start}) to ({goal}) rad or m, joints {", ".join(self._space.names)}'
 
     # -- requests ---------------------------------------------------------------------------
     def _on_goal(self, msg: JointState) -> None:

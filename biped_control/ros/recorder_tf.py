@@ -55,12 +55,11 @@ class RobotInBag:
 
         `recorded`: the resolved names of the topics recorded from the graph.
         """
+        from biped_control.any_robot.selection import robot_urdf
         from biped_control.robot_frames import RobotFrames, string_message
-        from biped_control.model import build_model
-        from biped_control.urdf import build_urdf
 
-        self.frames = RobotFrames(build_model(description))
-        self.urdf = string_message(build_urdf(description))
+        self.frames = RobotFrames.of_description(description)
+        self.urdf = string_message(robot_urdf(description))
         self.description_topic = node.resolve_topic_name(ROBOT_DESCRIPTION)
         #: The floating base's `base_state` topic, whose poses give world -> torso (else None).
         self.base_topic = (node.resolve_topic_name(BASE_STATE) if self.frames.floating

@@ -3,7 +3,8 @@ The plant's live frames: `/tf` with every state and `/tf_static` once, as robot_
 
 :class:`TfBroadcaster` publishes what robot_state_publisher would publish from the plant's
 `joint_states` (:mod:`biped_control.robot_frames`: the URDF's link names after
-``frame_prefix``, the model's forward kinematics), but from the plant itself, with the state:
+``frame_prefix``, the model's forward kinematics; a robot from its URDF: that file's links
+and joints), but from the plant itself, with the state:
 one TFMessage per state with that state's stamp, published as CDR bytes written in place (no
 message object per state), and the fixed joints once on `/tf_static`, transient-local so that
 a late RViz gets them. On the floating base the plant adds ``world`` -> ``torso``, the torso's
@@ -25,7 +26,6 @@ from tf2_msgs.msg import TFMessage
 
 from biped_control.config import PlantConfig, RobotDescription
 from biped_control.contracts.topics import TF, TF_STATIC
-from biped_control.model import build_model
 from biped_control.robot_frames import RobotFrames
 
 #: tf2_ros::DynamicBroadcasterQoS.
@@ -46,7 +46,7 @@ class TfBroadcaster:
         self.enabled = config.publish_tf
         if not self.enabled:
             return
-        self._frames = frames = RobotFrames(build_model(description), config.frame_prefix)
+        self._frames = frames = RobotFrames.of_description(description, config.frame_prefix)
         order = frames.order(description.joint_names)
         #: The plant's joint order as the model's (None: the same).
         self._columns = None if np.array_equal(order, np.arange(len(order))) else order

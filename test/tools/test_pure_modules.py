@@ -16,7 +16,7 @@ PURE = [
     'biped_control.config', 'biped_control.kinematics', 'biped_control.structure',
     'biped_control.model', 'biped_control.urdf', 'biped_control.ik', 'biped_control.robot',
     'biped_control.lagrange_euler', 'biped_control.trajectory', 'biped_control.cartesian',
-    'biped_control.robot_frames',
+    'biped_control.robot_frames', 'biped_control.any_robot.selection',
     'biped_control.control', 'biped_control.plan_requests', 'biped_control.trajectory_tolerances',
     'biped_control.ros.controller_step', 'biped_control.ros.messages',
     'biped_control.ros.serialized', 'biped_control.workspace', 'biped_control.scenarios',

@@ -1,0 +1,145 @@
+"""
+The nodes run any robot from its URDF over DDS: `biped_launch --robot FILE.urdf`, lockstep.
+
+Truths: on example-robot-data's UR5, Panda (fingers held), Solo12 (base fixed) and Talos's
+legs, the planner, the controller and the plant started by `biped_launch --robot` run the
+robot of the file (their ``joint_names`` are its moving joints), the recorded bag reads back
+with the independent `rosbags` reader with that robot's joint names on `joint_states` and
+its URDF on `/robot_description`, the run ends at `end_time`, and the states track the plan
+within 1 mrad (the controller's model is the plant's, exactly). On UR5 and Panda a
+`joint_trajectory` in that robot's joint names (all of them, in reverse order) replaces the
+sweep mid-run and is tracked to its last point. A URDF the pipeline cannot drive, or a
+`joint_names` that is not the file's, ends a node (or the launcher) in one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.qos import QoSProfile
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from biped_control.any_robot import load_urdf
+from biped_control.any_robot.motions import home_posture
+from biped_control.bag.analysis import read_run
+from biped_control.contracts.topics import JOINT_TRAJECTORY
+from helpers.example_robots import EXAMPLES, ExampleRobot
+from helpers.node_args import refusal
+from helpers.ros_harness import probe_node, processes, wait_until
+
+pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
+
+LAUNCH = 'biped_control.cli.launch'
+END_TIME = 2.0              # s (sim)
+SWEEP = 2.0                 # s: within UR5's velocity limits (3.15 rad/s)
+TRACKED = 1e-3              # rad: the exact model tracks within 1 mrad
+#: The robots whose sweep a joint_trajectory replaces mid-run.
+WITH_TRAJECTORY = ('ur5', 'panda')
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def selection(example: ExampleRobot) -> list[str]:
+    """Return the launch arguments that select the example's moving joints."""
+    args = []
+    if example.joints:
+        args.append(f"robot_joints:={','.join(example.joints)}")
+    if example.hold:
+        args.append(f"robot_hold:={','.join(example.hold)}")
+    return args
+
+
+def trajectory_goal(example: ExampleRobot) -> tuple[tuple[str, ...], np.ndarray]:
+    """Return the robot's joint names, reversed, and a goal a tenth of each range from home."""
+    robot = load_urdf(example.path, joints=example.joints, hold=example.hold)
+    span = np.array([joint.upper - joint.lower for joint in robot.joints])
+    goal = home_posture(robot) - 0.05 * span
+    return robot.joint_names[::-1], goal[::-1]
+
+
+def send_trajectory(launch, names: tuple[str, ...], goal: np.ndarray) -> None:
+    """Publish one joint_trajectory (stamp 0: now) to `goal` in 1 s, once the run began."""
+    with probe_node('any_robot_probe') as probe:
+        publisher = probe.create_publisher(JointTrajectory, JOINT_TRAJECTORY, QoSProfile(depth=1))
+        wait_until(lambda: publisher.get_subscription_count() >= 1, 60.0,
+                   'the planner to subscribe joint_trajectory')
+        launch.wait_for_log('starting at', timeout=90.0)
+        point = JointTrajectoryPoint(positions=list(goal))
+        point.time_from_start.sec = 1
+        publisher.publish(JointTrajectory(joint_names=list(names), points=[point]))
+        launch.wait_for_log('accepted joint_trajectory', timeout=30.0)
+
+
+def bag_topics(bag) -> dict[str, list]:
+    """Return the decoded messages of /joint_states' first state and /robot_description."""
+    found: dict[str, list] = {'/joint_states': [], '/robot_description': []}
+    with Reader(bag) as reader:
+        for connection, _, raw in reader.messages():
+            if connection.topic in found and not found[connection.topic]:
+                found[connection.topic].append(
+                    TYPESTORE.deserialize_cdr(raw, connection.msgtype))
+    return found
+
+
+@pytest.mark.parametrize('example', EXAMPLES, ids=[e.name for e in EXAMPLES])
+def test_the_nodes_run_a_robot_from_its_urdf(example, tmp_path):
+    robot = load_urdf(example.path, joints=example.joints, hold=example.hold)
+    bag = tmp_path / 'bag'
+    with processes(tmp_path) as start:
+        launch = start(LAUNCH, '--robot', str(example.path), '--duration', f'{END_TIME}',
+                       '--record', str(bag), f'sweep_duration:={SWEEP}', *selection(example))
+        if example.name in WITH_TRAJECTORY:
+            names, goal = trajectory_goal(example)
+            send_trajectory(launch, names, goal)
+        assert launch.proc.wait(180.0) == 0, launch.log()
+    log = launch.log()
+    assert f'end_time reached at t = {END_TIME:.3f} s' in log, log
+    run = read_run(bag)
+    assert run.state.names == robot.joint_names
+    assert run.state.t[-1] == pytest.approx(END_TIME, abs=1e-9)
+    worst = max(peak for _, _, peak, _ in run.joint_errors())
+    assert worst < TRACKED, f'{example.name}: tracking error {worst} rad'
+    decoded = bag_topics(bag)
+    assert tuple(decoded['/joint_states'][0].name) == robot.joint_names
+    assert decoded['/robot_description'][0].data == robot.urdf
+    if example.name in WITH_TRAJECTORY:
+        final = dict(zip(names, goal))
+        expected = np.array([final[name] for name in robot.joint_names])
+        np.testing.assert_allclose(run.state.position[-1], expected, atol=TRACKED)
+        assert run.message_counts['joint_trajectory'] == 1
+
+
+def write(tmp_path, name: str, text: str) -> str:
+    """Write `text` to the file `name` in `tmp_path`; return its path."""
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+_CONTINUOUS = '''<robot name="wheel">
+  <link name="base"/>
+  <link name="wheel"><inertial><mass value="1"/>
+    <inertia ixx="0.1" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+  <joint name="spin" type="continuous"><parent link="base"/><child link="wheel"/>
+    <axis xyz="0 0 1"/><limit effort="1" velocity="1"/></joint>
+</robot>'''
+
+
+def test_a_urdf_that_does_not_parse_is_refused_in_one_line(tmp_path):
+    path = write(tmp_path, 'broken.urdf', '<robot name="x"><link name="a">')
+    line = refusal('biped_control.ros.controller_node', robot_description_file=path)
+    assert f'robot_description_file: {path}: not a URDF: the XML does not parse' in line
+
+
+def test_an_unsupported_joint_is_refused_in_one_line(tmp_path):
+    path = write(tmp_path, 'wheel.urdf', _CONTINUOUS)
+    line = refusal('biped_sim.plant_node', robot_description_file=path)
+    assert "joint 'spin' is continuous" in line, line
+
+
+def test_joint_names_that_are_not_the_urdfs_are_refused(tmp_path):
+    example = EXAMPLES[0]
+    line = refusal('biped_control.ros.planner_node', robot_description_file=str(example.path),
+                   joint_names=('a', 'b'))
+    assert 'joint_names: a, b are not the moving joints of' in line, line
