@@ -8,11 +8,15 @@ with the independent `rosbags` reader with that robot's joint names on `joint_st
 its URDF on `/robot_description`, the run ends at `end_time`, and the states track the plan
 within 1 mrad (the controller's model is the plant's, exactly). On UR5 and Panda a
 `joint_trajectory` in that robot's joint names (all of them, in reverse order) replaces the
-sweep mid-run and is tracked to its last point. A URDF the pipeline cannot drive, or a
-`joint_names` that is not the file's, ends a node (or the launcher) in one line, exit 2.
+sweep mid-run and is tracked to its last point. The ``robot`` launch argument
+(``biped_launch --robot``) sets the file on every node and the recorder. A URDF the pipeline
+cannot drive, or a `joint_names` that is not the file's, ends a node in one line, exit 2.
 """
 
 from __future__ import annotations
+
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -25,6 +29,9 @@ from biped_control.any_robot import load_urdf
 from biped_control.any_robot.motions import home_posture
 from biped_control.bag.analysis import read_run
 from biped_control.contracts.topics import JOINT_TRAJECTORY
+from biped_control.params.node_set import (
+    NODES, node_ros_arguments, parse_launch_arguments, recorder_arguments)
+from helpers import REPO
 from helpers.example_robots import EXAMPLES, ExampleRobot
 from helpers.node_args import refusal
 from helpers.ros_harness import probe_node, processes, wait_until
@@ -110,6 +117,18 @@ def test_the_nodes_run_a_robot_from_its_urdf(example, tmp_path):
         assert run.message_counts['joint_trajectory'] == 1
 
 
+def test_the_robot_argument_sets_the_file_on_every_node_and_the_recorder():
+    values = parse_launch_arguments(['robot:=/r/ur5.urdf', 'robot_hold:=finger*',
+                                     'record:=true'])
+    for spec in NODES:
+        rules = node_ros_arguments(spec.executable, values)
+        assert 'robot_description_file:=/r/ur5.urdf' in rules, spec.executable
+        assert 'robot_hold:=finger*' in rules, spec.executable
+    recorder = recorder_arguments(values)
+    assert 'robot_description_file:=/r/ur5.urdf' in recorder
+    assert 'robot_hold:=finger*' in recorder
+
+
 def write(tmp_path, name: str, text: str) -> str:
     """Write `text` to the file `name` in `tmp_path`; return its path."""
     path = tmp_path / name
@@ -143,3 +162,14 @@ def test_joint_names_that_are_not_the_urdfs_are_refused(tmp_path):
     line = refusal('biped_control.ros.planner_node', robot_description_file=str(example.path),
                    joint_names=('a', 'b'))
     assert 'joint_names: a, b are not the moving joints of' in line, line
+
+
+def test_biped_launch_refuses_a_bad_urdf_before_starting_anything(tmp_path):
+    path = write(tmp_path, 'wheel.urdf', _CONTINUOUS)
+    proc = subprocess.run([sys.executable, '-m', LAUNCH, '--robot', path, '--duration', '1'],
+                          cwd=REPO, stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "joint 'spin' is continuous" in lines[0], lines
+    assert proc.stdout == ''
