@@ -1,5 +1,5 @@
 """
-Benchmark 13: any robot from its URDF over DDS, lockstep: tracking error and steps/s.
+Benchmark 14: any robot from its URDF over DDS, lockstep: tracking error and steps/s.
 
     python bench/bench_any_robot_dds.py [--quick] [--repeats N] [--duration S]
 
@@ -77,14 +77,14 @@ def launched(name: str, duration: float, bag: Path) -> tuple[float, float, int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run benchmark 13 and print its table."""
+    """Run benchmark 14 and print its table."""
     def add(parser) -> None:
         parser.add_argument('--duration', type=float, default=None,
                             help=f'sim time per run [s] (default {DURATION_S:g}; --quick '
                                  f'{QUICK_S:g})')
     args = common.parse_args(__doc__.strip().splitlines()[0], add, argv)
     isolate_dds()
-    common.print_header('Benchmark 13: any robot from its URDF over DDS, lockstep', args)
+    common.print_header('Benchmark 14: any robot from its URDF over DDS, lockstep', args)
     repeats = args.repeats or (1 if args.quick else 3)
     duration = args.duration or (QUICK_S if args.quick else DURATION_S)
     config = load_config()

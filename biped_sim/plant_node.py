@@ -35,6 +35,9 @@ the machine to DDS:
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
   log (every ``_RTF_LOG_PERIOD``, and a summary at shutdown) on the steady clock.
 
+With ``robot_description_file`` (a URDF: :mod:`biped_control.any_robot.selection`) it
+simulates that robot (:meth:`biped_sim.plant.MujocoPlant.of_urdf`) and publishes its frames.
+
 With ``base: floating`` the node is :class:`biped_sim.floating.plant_node.FloatingPlantNode`:
 this node over the floating plant, with its base state, IMU, foot wrench and push topics.
 

@@ -251,6 +251,9 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
         return int(done.code or 0)
     values = _launch_arguments(args)
     effective = check_node_set(values, args.param)
+    if args.view is not None and effective['mujoco_plant']['robot_description_file']:
+        raise UsageError("--view draws the paper's biped only, not a robot from its URDF "
+                         '(robot_description_file)')
     if is_true(values['robot_state_publisher']):
         raise UsageError('robot_state_publisher:=true needs ros2 launch '
                          '(launch/biped.launch.py); biped_urdf writes the URDF')

@@ -34,6 +34,11 @@ joints' speed or acceleration limit, is refused with one line and the current pl
 the reference blends from the measured state back onto the plan
 (:mod:`biped_control.ros.controller_step`); the line that says so is throttled (one a second).
 
+With ``robot_description_file`` (a URDF: :mod:`biped_control.any_robot.selection`) the law
+runs on that robot's exact Pinocchio model and saturates each joint at its URDF effort limit
+(:meth:`~biped_control.control.ComputedTorqueController.of_urdf`); `torque_limit`, the
+biped's, is then not used, and a run-time change to it is refused.
+
 Started with ``base: floating`` the process runs the whole-body controller instead
 (:mod:`biped_control.ros.floating.controller_node`), under the same node name.
 """

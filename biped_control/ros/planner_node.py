@@ -48,6 +48,10 @@ killed planner's writer died with it. A plant that published no state for the wh
 (paused, ended, or held in lockstep by a silent controller) is taken for one that has not
 begun.
 
+With ``robot_description_file`` (a URDF: :mod:`biped_control.any_robot.selection`) the sweep
+is that robot's, from the middle of each joint's range a quarter of the range up, and the
+requests name its joints, within its URDF ranges and velocity limits.
+
 Started with ``base: floating`` it publishes the motion named by `motion` instead
 (:class:`biped_control.ros.floating.planner_node.FloatingPlannerNode`).
 """
