@@ -34,6 +34,7 @@ from biped_control.params.node_set import (
 from helpers import REPO
 from helpers.example_robots import EXAMPLES, ExampleRobot
 from helpers.node_args import refusal
+from helpers.ros2_processes import commands
 from helpers.ros_harness import probe_node, processes, wait_until
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
@@ -127,6 +128,17 @@ def test_the_robot_argument_sets_the_file_on_every_node_and_the_recorder():
     recorder = recorder_arguments(values)
     assert 'robot_description_file:=/r/ur5.urdf' in recorder
     assert 'robot_hold:=finger*' in recorder
+
+
+def test_ros2_launch_runs_a_robot_from_its_urdf(ros2_env, tmp_path):
+    example = EXAMPLES[0]
+    with commands(tmp_path, ros2_env) as start:
+        launch = start('ros2', 'launch', 'biped_control', 'biped.launch.py',
+                       f'robot:={example.path}', 'end_time:=1.0', f'sweep_duration:={SWEEP}')
+        assert launch.proc.wait(150.0) == 0, launch.log()[-4000:]
+    log = launch.log()
+    assert 'end_time reached at t = 1.000 s' in log, log[-4000:]
+    assert 'joints shoulder_pan_joint, shoulder_lift_joint' in log, log[-4000:]
 
 
 def write(tmp_path, name: str, text: str) -> str:
