@@ -388,6 +388,10 @@ class PlannerConfig:
         high=1_000_000)
     motion: str = _spec('floating base: the motion planned for the whole-body controller '
                         '(biped_control.floating.motions.MOTION_NAMES)', kind='str')
+    start_posture: str = _spec(
+        'robot_description_file: a YAML file of joint name: position [rad or m], where the '
+        'sweep starts (joints it does not name: the middle of their range); empty: the '
+        "middle of every joint's range", kind='str')
 
 
 #: Section name of each node in the parameter file and the dataclass of its settings.

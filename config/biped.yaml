@@ -229,3 +229,6 @@ trajectory_planner:
     max_trajectory_points: 10000
     # Floating base: the motion the whole-body controller tracks (stand, sway, squat, ...).
     motion: stand
+    # A robot from its URDF (robot_description_file): a YAML file of joint: position where
+    # its sweep starts; empty: the middle of every joint's range.
+    start_posture: ''

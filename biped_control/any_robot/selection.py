@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from biped_control.any_robot.description import UrdfError, UrdfRobot, load_urdf
-from biped_control.any_robot.motions import sweep
+from biped_control.any_robot.motions import read_posture, sweep
 from biped_control.config import PlannerConfig, RobotDescription
 from biped_control.scenarios import paper_sweep
 from biped_control.trajectory import Quintic
@@ -113,14 +113,24 @@ def start_sweep(description: RobotDescription, planner: PlannerConfig) -> Quinti
     Return the sweep a planner publishes at a fresh start, over ``sweep_duration``.
 
     The biped: the paper's (:func:`biped_control.scenarios.paper_sweep`). A URDF robot: from
-    its home posture, the middle of each range, a quarter of each range up
-    (:func:`biped_control.any_robot.motions.sweep`; TrajectoryLimitError if that is faster
-    than a joint's velocity limit).
+    ``start_posture`` (default its home posture, the middle of each range), a quarter of
+    each range up (:func:`biped_control.any_robot.motions.sweep`; TrajectoryLimitError if
+    that is faster than a joint's velocity limit). Raises UrdfError for a bad
+    ``start_posture``, or one given for the biped.
     """
     robot = selected_robot(description)
     if robot is None:
+        if planner.start_posture:
+            raise UrdfError(f"start_posture: {planner.start_posture}: the paper's sweep "
+                            "starts on the biped's lower limits; start_posture is for a robot "
+                            'from robot_description_file')
         return paper_sweep(description, planner)
-    return sweep(robot, planner.sweep_duration, start_time=planner.sweep_start_time)
+    try:
+        start = read_posture(robot, planner.start_posture) if planner.start_posture else None
+    except UrdfError as err:
+        raise UrdfError(f'start_posture: {err}') from None
+    return sweep(robot, planner.sweep_duration, start_time=planner.sweep_start_time,
+                 start=start)
 
 
 def robot_urdf(description: RobotDescription) -> str:

@@ -49,8 +49,9 @@ killed planner's writer died with it. A plant that published no state for the wh
 begun.
 
 With ``robot_description_file`` (a URDF: :mod:`biped_control.any_robot.selection`) the sweep
-is that robot's, from the middle of each joint's range a quarter of the range up, and the
-requests name its joints, within its URDF ranges and velocity limits.
+is that robot's, from `start_posture` (default: the middle of each joint's range) a quarter
+of the range up, and the requests name its joints, within its URDF ranges and velocity
+limits.
 
 Started with ``base: floating`` it publishes the motion named by `motion` instead
 (:class:`biped_control.ros.floating.planner_node.FloatingPlannerNode`).
@@ -70,7 +71,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from biped_control.any_robot.selection import joint_limits, start_sweep
+from biped_control.any_robot.selection import UrdfError, joint_limits, start_sweep
 from biped_control.control import check_plan
 from biped_control.ros.parameters import (
     ParameterError, declare_node_config, declare_robot)
@@ -126,6 +127,8 @@ class TrajectoryPlannerNode(Node):
         try:
             sweep = start_sweep(description, self._config).to_knots()
             check_plan(sweep, description)
+        except UrdfError as err:        # a bad start_posture
+            raise ParameterError(str(err)) from None
         except TrajectoryLimitError as err:
             raise ParameterError(f'sweep_duration: {self._config.sweep_duration:g} s is too '
                                  f'short for the joint limits: {err}') from None

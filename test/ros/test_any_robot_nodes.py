@@ -10,7 +10,8 @@ within 1 mrad (the controller's model is the plant's, exactly). On UR5 and Panda
 `joint_trajectory` in that robot's joint names (all of them, in reverse order) replaces the
 sweep mid-run and is tracked to its last point. The ``robot`` launch argument
 (``biped_launch --robot``) sets the file on every node and the recorder. A URDF the pipeline
-cannot drive, or a `joint_names` that is not the file's, ends a node in one line, exit 2.
+cannot drive, a `joint_names` that is not the file's or a `start_posture` outside the ranges
+ends a node in one line, exit 2.
 """
 
 from __future__ import annotations
@@ -174,6 +175,13 @@ def test_joint_names_that_are_not_the_urdfs_are_refused(tmp_path):
     line = refusal('biped_control.ros.planner_node', robot_description_file=str(example.path),
                    joint_names=('a', 'b'))
     assert 'joint_names: a, b are not the moving joints of' in line, line
+
+
+def test_a_start_posture_outside_the_range_is_refused_by_the_planner(tmp_path):
+    path = write(tmp_path, 'home.yaml', 'elbow_joint: 9.0\n')
+    line = refusal('biped_control.ros.planner_node', robot_description_file=str(EXAMPLES[0].path),
+                   start_posture=path)
+    assert f'start_posture: {path}: elbow_joint: 9 is outside its range' in line, line
 
 
 def test_biped_launch_refuses_a_bad_urdf_before_starting_anything(tmp_path):
