@@ -11,7 +11,7 @@ Solo12 (base fixed) and Talos's legs from example-robot-data, in interleaved rep
   robot's sweep (the paper's for the biped; a 2 s sweep from home otherwise), steps/s
   (the plant's own count and wall time);
 - the limit: the bare loop of one ``mj_step`` and one ``rnea`` per step of the same robot,
-  in this process (:func:`bench_any_robot.bare_loop`), steps/s; the ratio is the median of
+  in this process (:class:`bench_closed_loop.BareLoop`), steps/s; the ratio is the median of
   the per-repeat ratios;
 - once per robot, ``biped_launch --robot FILE --record`` (the documented command, the
   recorder on): the max tracking error of the bag (``biped_control.bag.analysis``) and that
@@ -29,7 +29,7 @@ import tempfile
 from pathlib import Path
 
 import common
-from bench_any_robot import EXAMPLES, _robots_dir, bare_loop, cases
+from bench_any_robot import EXAMPLES, _robots_dir, cases
 from bench_pipeline import isolate_dds, run_pipeline
 
 from biped_control import load_config
@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
             figures = common.interleave({
                 'pipeline': lambda params=params: run_pipeline(duration, params=params).rate,
                 'bare': lambda case=case: steps / common.time_once(
-                    lambda: bare_loop(case, steps)),
+                    lambda: case.bare.run(steps)),
             }, repeats)
             ratio = common.median(common.paired_ratios(figures['pipeline'], figures['bare']))
             error, recorded, dof = launched(name, duration, Path(tmp) / name)
