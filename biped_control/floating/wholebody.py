@@ -134,9 +134,15 @@ class StepReport:
 
 @dataclass(slots=True)
 class _FrameMotion:
-    """One frame at the step's state, world-aligned axes at the frame (LOCAL_WORLD_ALIGNED)."""
+    """
+    One frame at the step's state, world-aligned axes at the frame (LOCAL_WORLD_ALIGNED).
 
-    placement: pin.SE3
+    Views into the controller's Pinocchio data where Pinocchio gives them: valid until the
+    next step's terms.
+    """
+
+    rotation: np.ndarray     # (3, 3) the frame's orientation in the world
+    translation: np.ndarray  # (3,) m, its origin in the world
     jacobian: np.ndarray   # (6, nv) [linear; angular]
     drift: np.ndarray      # (6,) its classical acceleration at a = 0 (Jdot v)
     velocity: np.ndarray   # (6,) [m/s; rad/s]
@@ -171,6 +177,11 @@ class _Task(ABC):
                  reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
         """Return the task's (J (m, nv), target (m,)): its acceleration J a should be target."""
 
+    def add_to(self, problem: _Formulation, state: _RobotState,
+               reference: TaskReference) -> None:
+        """Add the task's weighted cost at `state` to `problem`."""
+        problem.add_cost(self.weight, *self.equation(state, reference))
+
 
 @dataclass(frozen=True)
 class _ComTask(_Task):
@@ -193,7 +204,7 @@ class _TorsoTask(_Task):
                  reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
         """Return (the torso's angular Jacobian, desired angular acceleration less its drift)."""
         torso = state.torso
-        rotation = torso.placement.rotation
+        rotation = torso.rotation
         error = rotation @ pin.log3(rotation.T @ reference.torso_rotation)
         return (torso.jacobian[3:],
                 self.kp * error - self.kd * torso.velocity[3:] - torso.drift[3:])
@@ -209,8 +220,8 @@ class _SwingFootTask(_Task):
                  reference: TaskReference) -> tuple[np.ndarray, np.ndarray]:
         """Return (the sole's Jacobian, desired spatial acceleration less its drift)."""
         sole, foot = state.soles[self.leg], reference.feet[self.leg]
-        rotation = sole.placement.rotation
-        linear = (foot.acceleration + self.kp * (foot.position - sole.placement.translation)
+        rotation = sole.rotation
+        linear = (foot.acceleration + self.kp * (foot.position - sole.translation)
                   + self.kd * (foot.velocity - sole.velocity[:3]))
         angular = (self.kp * rotation @ pin.log3(rotation.T @ foot.rotation)
                    - self.kd * sole.velocity[3:])
@@ -229,27 +240,52 @@ class _PostureTask(_Task):
         return (self.selection,
                 self.kp * (reference.posture - state.q[7:]) - self.kd * state.v[6:])
 
+    def add_to(self, problem: _Formulation, state: _RobotState,
+               reference: TaskReference) -> None:
+        """Add the cost on the joints' accelerations: J^T J is the identity on their block."""
+        _, target = self.equation(state, reference)
+        problem.add_joint_cost(self.weight, target)
+
 
 class _Formulation:
     """
-    One step's QP in x = [a (nv), forces]: min 1/2 x^T H x + g^T x s.t. A x = b.
+    The QP of one contact pattern in x = [a (nv), forces], its arrays refilled at every step.
 
-    Its cost gathers the tasks' terms and the regularisation; its equality rows are the
-    floating-base dynamics (rows 0..5) and one block of six per contact sole. It also holds
-    J_f (n forces, nv), the corners' Jacobian, which maps the forces into the dynamics.
+    ``min 1/2 x^T H x + g^T x`` s.t. ``A x = b`` and ``lower <= C x <= upper``. The cost gathers
+    the tasks' terms and the regularisation; the equality rows are the floating-base dynamics
+    (rows 0..5) and one block of six per contact sole; the inequality rows the constant
+    friction pyramids, then the joint torques' bounds. It also holds J_f (n forces, nv), the
+    corners' Jacobian, which maps the forces into the dynamics. The arrays are allocated once
+    per pattern (ProxQP copies what it is given): a step writes every entry that can change.
     """
 
-    __slots__ = ('nv', 'hessian', 'gradient', 'a_eq', 'b_eq', 'force_jacobian')
+    __slots__ = ('nv', 'n_friction', 'hessian', 'gradient', 'a_eq', 'b_eq', 'force_jacobian',
+                 'sole_jacobian', 'corner_skew', 'c_in', 'lower', 'upper', '_diagonal')
 
-    def __init__(self, nv: int, n_forces: int, n_eq: int) -> None:
-        """Start from a zero cost and zero rows for `n_forces` force variables."""
+    def __init__(self, nv: int, n_forces: int, n_eq: int, friction: np.ndarray) -> None:
+        """Allocate the arrays for `n_forces` forces; `friction` holds the constant rows of C."""
         self.nv = nv
         nx = nv + n_forces
+        self.n_friction = n_friction = len(friction)
         self.hessian = np.zeros((nx, nx))
+        self._diagonal = self.hessian.reshape(-1)[::nx + 1]     # a view of H's
         self.gradient = np.zeros(nx)
         self.a_eq = np.zeros((n_eq, nx))
         self.b_eq = np.zeros(n_eq)
         self.force_jacobian = np.zeros((n_forces, nv))
+        #: The contact soles' Jacobians (6 per sole, nv), column-major as LAPACK reads them.
+        self.sole_jacobian = np.zeros((n_eq - 6, nv), order='F')
+        #: [r]x (3, 3) of each contact corner's offset r from its sole's origin, stacked.
+        self.corner_skew = np.zeros((n_forces, 3))
+        self.c_in = np.zeros((n_friction + nv - 6, nx))
+        self.c_in[:n_friction] = friction
+        self.lower = np.full(len(self.c_in), -_INFINITY)
+        self.upper = np.zeros(len(self.c_in))
+
+    def start(self) -> None:
+        """Start the step's cost from zero."""
+        self.hessian.fill(0.0)
+        self.gradient.fill(0.0)
 
     def add_cost(self, weight: float, jacobian: np.ndarray, target: np.ndarray) -> None:
         """Add ``weight / 2 |J a - target|^2`` (less its constant) to the cost."""
@@ -257,35 +293,31 @@ class _Formulation:
         self.hessian[:nv, :nv] += weight * jacobian.T @ jacobian
         self.gradient[:nv] -= weight * jacobian.T @ target
 
+    def add_joint_cost(self, weight: float, target: np.ndarray) -> None:
+        """Add ``weight / 2 |a_joints - target|^2``: the cost of J = [0 I] without its product."""
+        self._diagonal[6:self.nv] += weight
+        self.gradient[6:self.nv] -= weight * target
+
     def regularise(self, acceleration_weight: float, force_weight: float) -> None:
         """Add ``(w_a |a|^2 + w_f |f|^2) / 2``: H positive definite, the forces' split unique."""
-        diagonal = self.hessian.reshape(-1)[::len(self.hessian) + 1]    # a view of H's
-        diagonal[:self.nv] += acceleration_weight
-        diagonal[self.nv:] += force_weight
-
-
-@dataclass(slots=True)
-class _Bounds:
-    """The inequality rows ``lower <= C x <= upper`` of one step's QP."""
-
-    matrix: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
+        self._diagonal[:self.nv] += acceleration_weight
+        self._diagonal[self.nv:] += force_weight
 
 
 @dataclass
 class _ContactQP:
-    """The QP of one contact pattern and its constant blocks."""
+    """The QP of one contact pattern: its solver and its formulation's arrays."""
 
     legs: tuple[int, ...]         # indices into LEGS of the feet in contact
     qp: object                    # proxsuite.proxqp.dense.QP
-    friction: np.ndarray          # (5 * corners, nx) constant pyramid rows over x = [a, f]
+    problem: _Formulation
     initialised: bool = False
 
-    def solve(self, problem: _Formulation, bounds: _Bounds) -> object:
-        """Solve `problem` (warm-started from this pattern's last solution); ProxQP's results."""
+    def solve(self) -> object:
+        """Solve the problem (warm-started from this pattern's last solution); ProxQP's results."""
+        problem = self.problem
         args = (problem.hessian, problem.gradient, problem.a_eq, problem.b_eq,
-                bounds.matrix, bounds.lower, bounds.upper)
+                problem.c_in, problem.lower, problem.upper)
         if self.initialised:
             self.qp.update(*args)
         else:
@@ -297,14 +329,19 @@ class _ContactQP:
         return self.qp.results
 
 
-def _skew(r: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+#: ``r @ _SKEW`` is the cross-product matrix [r]x of each row r of an (n, 3) array, flattened
+#: row by row to (n, 9): [r]x[i, j] = -eps_ijk r_k (exact: every product is by 0 or +-1).
+_SKEW = np.zeros((3, 9))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _SKEW[_k, 3 * _i + _j], _SKEW[_k, 3 * _j + _i] = -1.0, 1.0
 
 
 def torso_tilt(q: np.ndarray) -> float:
     """Angle [rad] between the torso's z axis and the world's, of Pinocchio's q."""
-    rotation = pin.Quaternion(np.asarray(q[3:7])).toRotationMatrix()
-    return math.acos(min(1.0, max(-1.0, rotation[2, 2])))
+    x, y = float(q[3]), float(q[4])
+    # The rotation's (2, 2) entry, as Eigen's toRotationMatrix writes it.
+    z_z = 1.0 - (2.0 * x * x + 2.0 * y * y)
+    return math.acos(min(1.0, max(-1.0, z_z)))
 
 
 class WholeBodyController:
@@ -325,6 +362,8 @@ class WholeBodyController:
         self.torso = self.model.getFrameId('torso')
         self.sole_corners = [self.settings.cop_scale * foot_structure(description, leg)
                              .sole_corners for leg in biped_structure(description)]
+        self._lower = np.tril_indices(self.model.nv, -1)   # M's strict lower triangle
+        self._zero_acceleration = np.zeros(self.model.nv)
         self._make_tasks()
         self._qps: dict[tuple[bool, ...], _ContactQP] = {}
         self._failed = 0
@@ -371,7 +410,7 @@ class WholeBodyController:
         for k in range(_CORNERS * len(legs)):
             friction[_PYRAMID_ROWS * k:_PYRAMID_ROWS * (k + 1),
                      nv + 3 * k:nv + 3 * k + 3] = pyramid
-        made = _ContactQP(legs=legs, qp=qp, friction=friction)
+        made = _ContactQP(legs=legs, qp=qp, problem=_Formulation(nv, n_forces, n_eq, friction))
         self._qps[contact] = made
         return made
 
@@ -387,12 +426,12 @@ class WholeBodyController:
         """
         state = self._read_state(q, v)
         solver = self._contact_qp(tuple(bool(c) for c in reference.contact))
-        n_forces = 3 * _CORNERS * len(solver.legs)
-        problem = _Formulation(self.model.nv, n_forces, 6 + 6 * len(solver.legs))
+        problem = solver.problem
         self._add_task_costs(problem, state, reference, solver.legs)
         self._add_contact_rows(problem, state, solver.legs)
         self._add_dynamics_rows(problem, state)
-        result = solver.solve(problem, self._bounds(problem, state, solver))
+        self._add_bounds(problem, state)
+        result = solver.solve()
         return self._report(t, state, reference, solver.legs, problem, result)
 
     def _read_state(self, q: np.ndarray, v: np.ndarray) -> _RobotState:
@@ -404,11 +443,12 @@ class WholeBodyController:
         """
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
-        mass = np.triu(data.M) + np.triu(data.M, 1).T
+        mass = data.M.copy()          # computeAllTerms fills the upper triangle
+        mass[self._lower] = mass.T[self._lower]
         h = data.nle.copy()
         j_com = data.Jcom.copy()
         com, com_velocity = data.com[0].copy(), data.vcom[0].copy()
-        pin.centerOfMass(model, data, q, v, np.zeros(model.nv))
+        pin.centerOfMass(model, data, q, v, self._zero_acceleration)
         com_drift = data.acom[0].copy()
         pin.updateFramePlacements(model, data)
         torso = self._frame_motion(self.torso)
@@ -422,11 +462,11 @@ class WholeBodyController:
         model, data = self.model, self.data
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         placement = data.oMf[frame]
-        jacobian = pin.getFrameJacobian(model, data, frame, world)
-        drift = pin.getFrameClassicalAcceleration(model, data, frame, world).vector
-        velocity = pin.getFrameVelocity(model, data, frame, world).vector
-        return _FrameMotion(placement=placement, jacobian=jacobian, drift=drift,
-                            velocity=velocity)
+        return _FrameMotion(
+            rotation=placement.rotation, translation=placement.translation,
+            jacobian=pin.getFrameJacobian(model, data, frame, world),
+            drift=pin.getFrameClassicalAcceleration(model, data, frame, world).vector,
+            velocity=pin.getFrameVelocity(model, data, frame, world).vector)
 
     def _add_task_costs(self, problem: _Formulation, state: _RobotState,
                         reference: TaskReference, legs: tuple[int, ...]) -> None:
@@ -435,9 +475,10 @@ class WholeBodyController:
 
         The order is fixed: the sums into one Hessian make the bits of the result.
         """
+        problem.start()
         swing = tuple(task for task in self._foot_tasks if task.leg not in legs)
         for task in (self._com_task, self._torso_task, *swing, self._posture_task):
-            problem.add_cost(task.weight, *task.equation(state, reference))
+            task.add_to(problem, state, reference)
         problem.regularise(self.settings.acceleration_weight, self.settings.force_weight)
 
     def _add_contact_rows(self, problem: _Formulation, state: _RobotState,
@@ -447,44 +488,47 @@ class WholeBodyController:
 
         Six rows per sole: its spatial acceleration ``J a = -Jdot v - damping * J v`` (zero
         with the sole's velocity braked), kept to the part the soles' Jacobian can reach.
+        A corner at r (world axes) from the sole's origin moves with ``J_lin - [r]x J_ang``.
         """
-        nv, row = self.model.nv, 6
+        nv, damping = self.model.nv, self.settings.contact_damping
         for k, leg in enumerate(legs):
             sole = state.soles[leg]
-            problem.a_eq[row:row + 6, :nv] = sole.jacobian
-            problem.b_eq[row:row + 6] = -sole.drift - self.settings.contact_damping * sole.velocity
-            row += 6
-            for c, corner in enumerate(self.sole_corners[leg]):
-                r = sole.placement.rotation @ corner
-                first = 3 * (_CORNERS * k + c)
-                problem.force_jacobian[first:first + 3] = \
-                    sole.jacobian[:3] - _skew(r) @ sole.jacobian[3:]
+            problem.sole_jacobian[6 * k:6 * (k + 1)] = sole.jacobian
+            problem.b_eq[6 + 6 * k:12 + 6 * k] = -sole.drift - damping * sole.velocity
+            rows = slice(3 * _CORNERS * k, 3 * _CORNERS * (k + 1))
+            skew = problem.corner_skew[rows]
+            offsets = self.sole_corners[leg] @ sole.rotation.T         # (4, 3): R c per corner
+            np.matmul(offsets, _SKEW, out=skew.reshape(_CORNERS, 9))
+            turning = skew @ sole.jacobian[3:]
+            np.subtract(sole.jacobian[:3], turning.reshape(_CORNERS, 3, nv),
+                        out=problem.force_jacobian[rows].reshape(_CORNERS, 3, nv))
         if legs:
-            problem.b_eq[6:] = _in_range(problem.a_eq[6:, :nv], problem.b_eq[6:])
+            problem.a_eq[6:, :nv] = problem.sole_jacobian
+            problem.b_eq[6:] = _in_range(problem.sole_jacobian, problem.b_eq[6:])
 
     def _add_dynamics_rows(self, problem: _Formulation, state: _RobotState) -> None:
         """Add rows 0..5, the unactuated rows of ``M a + h = J_f^T f`` (J_f: the contact rows')."""
         nv = self.model.nv
         problem.a_eq[:6, :nv] = state.mass[:6]
-        problem.a_eq[:6, nv:] = -problem.force_jacobian[:, :6].T
-        problem.b_eq[:6] = -state.h[:6]
+        problem.a_eq[:6, nv:] = problem.force_jacobian[:, :6].T
+        np.negative(problem.a_eq[:6, nv:], out=problem.a_eq[:6, nv:])
+        problem.b_eq[:6] = state.h[:6]
+        np.negative(problem.b_eq[:6], out=problem.b_eq[:6])
 
-    def _bounds(self, problem: _Formulation, state: _RobotState,
-                solver: _ContactQP) -> _Bounds:
+    def _add_bounds(self, problem: _Formulation, state: _RobotState) -> None:
         """
-        Return the inequality rows: friction, normal force, then the joint torques' bounds.
+        Write the inequality rows after the friction ones: the joint torques' bounds.
 
-        Five rows per corner force (its friction pyramid and ``f_z >= 0``), then
+        Five constant rows per corner force (its friction pyramid and ``f_z >= 0``), then
         ``|tau| <= joint_effort_limit`` with ``tau = M_j a + h_j - J_f,j^T f``.
         """
-        n_friction = len(solver.friction)
-        torque = np.hstack((state.mass[6:], -problem.force_jacobian[:, 6:].T))
+        nv, first = self.model.nv, problem.n_friction
+        torque = problem.c_in[first:]
+        torque[:, :nv] = state.mass[6:]
+        np.negative(problem.force_jacobian[:, 6:].T, out=torque[:, nv:])
         h_joints = state.h[6:]
-        return _Bounds(
-            matrix=np.vstack((solver.friction, torque)),
-            lower=np.concatenate((np.full(n_friction, -_INFINITY),
-                                  -self.effort_limit - h_joints)),
-            upper=np.concatenate((np.zeros(n_friction), self.effort_limit - h_joints)))
+        np.subtract(-self.effort_limit, h_joints, out=problem.lower[first:])
+        np.subtract(self.effort_limit, h_joints, out=problem.upper[first:])
 
     def _report(self, t: float, state: _RobotState, reference: TaskReference,
                 legs: tuple[int, ...], problem: _Formulation, result: object) -> StepReport:
@@ -494,35 +538,47 @@ class WholeBodyController:
         status = result.info.status
         inertial = state.mass[6:] @ x[:nv]
         contact = problem.force_jacobian[:, 6:].T @ x[nv:]
-        tau = np.clip(inertial + state.h[6:] - contact, -self.effort_limit, self.effort_limit)
-        forces, wrenches, corners = self._planned_contact(state, legs, x[nv:])
+        tau = inertial + state.h[6:] - contact
+        np.clip(tau, -self.effort_limit, self.effort_limit, out=tau)
+        forces, wrenches, corners, zmp = self._planned_contact(state, problem, legs, x[nv:])
         self._failed = 0 if status in _SOLVED else self._failed + 1
         fall = self._check_fall(t, state.q, reference, status)
         return StepReport(tau=tau, acceleration=x[:nv], wrenches=wrenches,
-                          corner_forces=forces, corners=corners,
-                          zmp=_planned_zmp(forces, corners), status=status.name,
+                          corner_forces=forces, corners=corners, zmp=zmp, status=status.name,
                           iterations=int(result.info.iter), fall=fall, inertial=inertial,
                           nonlinear=state.h[6:], contact=-contact)
 
-    def _planned_contact(self, state: _RobotState, legs: tuple[int, ...],
-                         f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _planned_contact(self, state: _RobotState, problem: _Formulation,
+                         legs: tuple[int, ...], f: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """
-        Return the planned contact of the QP's forces `f`: (forces, wrenches, corners).
+        Return the planned contact of the QP's forces `f`: (forces, wrenches, corners, ZMP).
 
         Corner forces per leg (2, 4, 3) [N], their wrench about each sole frame's origin
-        (2, 6) [N, N m] and the corners in the world (2, 4, 3) [m]; zeros for a lifted foot.
+        (2, 6) [N, N m] (zeros for a lifted foot), the corners in the world (2, 4, 3) [m] and
+        the ZMP (3,) [m] of those forces (NaN without contact). A sole's moment is
+        ``sum_c r_c x f_c`` (the corners' cross-product matrices of the contact rows); their
+        moment about the world origin adds ``o x F`` per sole.
         """
-        corners = np.zeros((2, _CORNERS, 3))
         forces = np.zeros((2, _CORNERS, 3))
         wrenches = np.zeros((2, 6))
         for k, leg in enumerate(legs):
-            forces[leg] = f[3 * _CORNERS * k:3 * _CORNERS * (k + 1)].reshape(_CORNERS, 3)
+            rows = slice(3 * _CORNERS * k, 3 * _CORNERS * (k + 1))
+            forces[leg] = f[rows].reshape(_CORNERS, 3)
+            wrenches[leg, :3] = forces[leg].sum(axis=0)
+            # [r]x^T = -[r]x: the stacked matrices' transpose applied to f is minus the moment.
+            np.negative(f[rows] @ problem.corner_skew[rows], out=wrenches[leg, 3:])
+        corners = np.empty((2, _CORNERS, 3))
+        origins = np.empty((2, 3))
         for i, sole in enumerate(state.soles):
-            origin, rotation = sole.placement.translation, sole.placement.rotation
-            corners[i] = origin + self.sole_corners[i] @ rotation.T
-            wrenches[i, :3] = forces[i].sum(axis=0)
-            wrenches[i, 3:] = _cross(corners[i] - origin, forces[i]).sum(axis=0)
-        return forces, wrenches, corners
+            np.matmul(self.sole_corners[i], sole.rotation.T, out=corners[i])
+            origins[i] = sole.translation
+        corners += origins[:, None]
+        total = wrenches[:, :3].sum(axis=0)
+        if not total[2] > MIN_NORMAL_FORCE:
+            return forces, wrenches, corners, np.full(3, np.nan)
+        moment = (_cross(origins, wrenches[:, :3]) + wrenches[:, 3:]).sum(axis=0)
+        return forces, wrenches, corners, centre_of_pressure(total, moment, np.zeros(3))
 
     def _check_fall(self, t: float, q: np.ndarray, reference: TaskReference,
                     status: object) -> str | None:
@@ -554,6 +610,9 @@ def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
     the feet cannot be pulled apart sideways, and a drift along that direction
     (from joint velocities, or the damping of a sliding foot) has no acceleration that
     cancels it: the ground takes it as an internal force. Kept, it makes the QP infeasible.
+    The range is spanned by the left singular vectors of the singular values above
+    ``_RANK_TOLERANCE`` of the largest. (`jacobian` column-major: numpy's svd then needs no
+    copy of it before LAPACK's.)
     """
     u, singular, _ = np.linalg.svd(jacobian, full_matrices=False)
     basis = u[:, singular > _RANK_TOLERANCE * singular[0]]
@@ -562,15 +621,8 @@ def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross product of (n, 3) arrays (np.cross costs ten times more at this size)."""
-    return np.stack((a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]), axis=1)
-
-
-def _planned_zmp(forces: np.ndarray, corners: np.ndarray) -> np.ndarray:
-    """ZMP (3,) on z = 0 of point forces (.., 3) at points (.., 3); NaN when nothing pushes."""
-    f = forces.reshape(-1, 3)
-    total = f.sum(axis=0)
-    if not total[2] > MIN_NORMAL_FORCE:
-        return np.full(3, np.nan)
-    moment = _cross(corners.reshape(-1, 3), f).sum(axis=0)    # about the world origin
-    return centre_of_pressure(total, moment, np.zeros(3))
+    out = np.empty(a.shape)
+    np.subtract(a[:, 1] * b[:, 2], a[:, 2] * b[:, 1], out=out[:, 0])
+    np.subtract(a[:, 2] * b[:, 0], a[:, 0] * b[:, 2], out=out[:, 1])
+    np.subtract(a[:, 0] * b[:, 1], a[:, 1] * b[:, 0], out=out[:, 2])
+    return out
