@@ -72,8 +72,8 @@ def zero_moment_point(wrenches: Sequence[tuple[np.ndarray, np.ndarray, np.ndarra
     return centre_of_pressure(force, moment, reference, ground_height)
 
 
-def _cross2(o: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
-    return float((a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]))
+def _cross2(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 
 
 def support_polygon(points: np.ndarray) -> np.ndarray:
@@ -83,15 +83,17 @@ def support_polygon(points: np.ndarray) -> np.ndarray:
     `points` is (n, 2) or (n, 3) (z ignored). Andrew's monotone chain: points on an edge
     are dropped, so a rectangle of contact corners gives its four corners, lowest x first.
     Fewer than three distinct points give a degenerate polygon (a point or a segment).
+    The chain runs on Python floats: for a handful of points numpy's per-call cost
+    (its row-wise unique above all) was most of the time.
     """
     xy = np.asarray(points, dtype=float)
     if xy.ndim != 2 or xy.shape[1] not in (2, 3) or len(xy) == 0:
         raise ValueError(f'support polygon: expected (n, 2) or (n, 3) points, got {xy.shape}')
-    unique = np.unique(xy[:, :2], axis=0)           # sorted by x, then y
+    unique = sorted(set(map(tuple, xy[:, :2].tolist())))      # by x, then y
     if len(unique) < 3:
-        return unique
-    lower: list[np.ndarray] = []
-    upper: list[np.ndarray] = []
+        return np.array(unique).reshape(-1, 2)
+    lower: list[tuple[float, float]] = []
+    upper: list[tuple[float, float]] = []
     for chain, ordered in ((lower, unique), (upper, unique[::-1])):
         for p in ordered:
             while len(chain) >= 2 and _cross2(chain[-2], chain[-1], p) <= 0.0:
