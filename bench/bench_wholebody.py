@@ -51,11 +51,8 @@ import common
 import mujoco
 import numpy as np
 import pinocchio as pin
-from geometry_msgs.msg import WrenchStamped
-from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
 from scipy.optimize import minimize
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
@@ -68,9 +65,7 @@ from biped_control.robot import Robot
 from biped_control.ros.floating.messages import base_state_message, imu_message, wrench_message
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, effort_values, joint_state_template
 from biped_control.ros.serialized import SerializedMessage
-from biped_control.contracts.topics import BASE_STATE, FOOT_WRENCHES
-from biped_control.ros.floating.controller_step import (
-    SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns)
+from biped_control.ros.floating.controller_step import SIDE_TOPICS, StampMatcher, WholeBodyStep
 from biped_control.scenarios import paper_sweep
 from biped_control.floating.wholebody import WholeBodyController
 from biped_sim.floating.loop import run_floating
@@ -91,7 +86,6 @@ LOCKSTEP_MOTION = 'sway'  # the floating pipeline's motion in section 4
 LOCKSTEP_SIM = 2.0        # s of sim time per lockstep run in section 4
 QUICK_LOCKSTEP_SIM = 0.5  # s, the same in --quick mode
 SERVED_DIVIDERS = (1, 2, 3, 4, 5)   # a controller answering every n-th state of the plant
-_SIDE_TYPES = {BASE_STATE: Odometry, **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
 _ANSWERED = re.compile(r'answered (\d+) joint_states: mean (\d+) us, max (\d+) us')
 
 
@@ -278,13 +272,13 @@ def node_step_costs(description, config, steps: int) -> dict[str, np.ndarray]:
     The plant's side as :class:`FloatingPlantNode` does it (its four floating messages,
     serialized as ``publish`` does, and the joint state's bytes; then the command decoded and
     the plant stepped), the controller's as :class:`WholeBodyControllerNode` (the four
-    messages decoded and paired by stamp, :meth:`WholeBodyStep.answer`, whose QP step is
-    timed apart, and its four messages serialized).
+    messages' bytes read and paired by stamp, :meth:`WholeBodyStep.command`, whose QP step
+    is timed apart, and :meth:`WholeBodyStep.complete`, then its four messages' bytes).
     """
     motion = make_motion(LOCKSTEP_MOTION, description)
     plant = FloatingPlant(description, config.plant)
     plant.reset(motion.start.q[7:])
-    step = WholeBodyStep(description)
+    step = WholeBodyStep(description, deserialize=deserialize_message)
     step.reference = motion.reference
     qp = _Stopwatch(step.controller.step)
     step.controller.step = qp
@@ -308,19 +302,16 @@ def node_step_costs(description, config, steps: int) -> dict[str, np.ndarray]:
             out[:] = values
         data = state.data
         published = read()
-        joints = deserialize_message(data, JointState)
-        at = stamp_ns(joints)
+        at, joints = step.read_state(data)
         for topic, message in zip(SIDE_TOPICS, side):
-            message = deserialize_message(message, _SIDE_TYPES[topic])
-            matcher.add(topic, stamp_ns(message), message)
+            matcher.add(topic, *step.read_side(topic, message))
         if matcher.missing(at):
             raise RuntimeError(f'state {k}: a side message lost its stamp')
         paired = read()
-        answer = step.answer(joints, matcher.take(at))
+        step.command(joints, matcher.take(at))
+        step.complete()
         answered = read()
-        command = serialize_message(answer.effort)
-        for message in (answer.terms, answer.zmp, answer.polygon):
-            serialize_message(message)
+        command, *_ = (step.effort.data, step.terms.data, step.zmp.data, step.polygon_data)
         serialized = read()
         plant.step(effort_values(deserialize_message(command, Float64MultiArray), n))
         stepped = read()

@@ -28,11 +28,9 @@ fresh controller, as in a new run, so identical lockstep runs give identical com
 
 from __future__ import annotations
 
-import functools
 import time
 
-from geometry_msgs.msg import PointStamped, PolygonStamped, WrenchStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PointStamped, PolygonStamped
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -45,16 +43,14 @@ from biped_control.ros.pump import POLL, NeverExecuted
 from biped_control.ros.sim_time import stamps_are_sim_time
 from biped_control.ros.floating.motion_plan import motion_from_message
 from biped_control.ros.parameters import declare_node_config, declare_robot
-from biped_control.contracts.topics import (
-    BASE_STATE, FOOT_WRENCHES, MOTION_REFERENCE, SUPPORT_POLYGON, ZMP)
+from biped_control.contracts.topics import MOTION_REFERENCE, SUPPORT_POLYGON, ZMP
 from biped_control.ros.floating.controller_step import (
-    SIDE_TOPICS, StampMatcher, WholeBodyStep, stamp_ns)
+    SIDE_TOPICS, SIDE_TYPES, StampMatcher, WholeBodyStep)
 
 NODE_NAME = SECTION = 'computed_torque_controller'
 
 #: Longest wait for the `base_state` and foot wrenches of a joint state's stamp [s, wall].
 SIDE_WAIT = 1.0
-_SIDE_TYPES = {BASE_STATE: Odometry, **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
 
 
 class WholeBodyControllerNode(LockstepControllerNode):
@@ -68,9 +64,8 @@ class WholeBodyControllerNode(LockstepControllerNode):
         description = declare_robot(self)
         self._config = declare_node_config(self, SECTION)
         stamps_are_sim_time(self, 'the motion is sampled at the stamps of the joint states')
-        self._step = WholeBodyStep(description)
+        self._step = WholeBodyStep(description, deserialize=deserialize_message)
         self._matcher = StampMatcher(SIDE_TOPICS)
-        self._decode_state = functools.partial(deserialize_message, message_type=JointState)
         self._motion_name: str | None = None
         self._previous_stamp: int | None = None
         self._peer: bytes | None = None     # the plant answered so far
@@ -97,7 +92,7 @@ class WholeBodyControllerNode(LockstepControllerNode):
         never = NeverExecuted()
         side_subs = {topic: self.create_subscription(kind, topic, _ignore, LOOP_QOS, raw=True,
                                                      callback_group=never)
-                     for topic, kind in _SIDE_TYPES.items()}
+                     for topic, kind in SIDE_TYPES.items()}
         self._state_sub = self.create_subscription(JointState, JOINT_STATES, _ignore, LOOP_QOS,
                                                    raw=True, callback_group=never)
         self._answer_plant(self._effort_pub, self._state_sub, POLL, side_subs)
@@ -130,36 +125,37 @@ class WholeBodyControllerNode(LockstepControllerNode):
         began = time.perf_counter()
         while (newer := self._pump.take(0.0)) is not None:
             data = newer        # realtime mode: stale states queued behind a slow step
+        step = self._step
         try:
-            joints = self._decode_state(data)
-        except Exception as err:    # rclpy raises a bare RuntimeError on malformed bytes
-            self._throttled.error(f'refused {JOINT_STATES}: not a JointState: {err}')
+            stamp, state = step.read_state(data)
+        except MessageError as err:
+            self._throttled.error(f'refused {JOINT_STATES}: {err}')
             return
-        stamp = stamp_ns(joints)
         self._note_state_arrival()
         self._start_afresh_if_new_plant(stamp)
         side = self._side_messages(stamp)
         if side is None:
             return
         try:
-            answer = self._step.answer(joints, side)
+            report = step.command(state, side)
         except MessageError as err:
             self._throttled.error(f'refused the state at t = {stamp / 1e9:.3f} s: {err} '
                                   '(no command sent)')
             return
         if self._await_reader:
             self._wait_for_command_reader()
-        self._effort_pub.publish(answer.effort)
-        self._terms_pub.publish(answer.terms)
-        self._zmp_pub.publish(answer.zmp)
-        self._polygon_pub.publish(answer.polygon)
+        self._effort_pub.publish(step.effort.data)
+        step.complete()
+        self._terms_pub.publish(step.terms.data)
+        self._zmp_pub.publish(step.zmp.data)
+        self._polygon_pub.publish(step.polygon_data)
         self._answered += 1
         elapsed = time.perf_counter() - began
         self._answer_total += elapsed
         self._answer_max = max(self._answer_max, elapsed)
-        if answer.report.fall is not None and not self._fell:
+        if report.fall is not None and not self._fell:
             self._fell = True
-            self.get_logger().error(f'{answer.report.fall}; still answering every state')
+            self.get_logger().error(f'{report.fall}; still answering every state')
 
     def _side_messages(self, stamp: int) -> dict | None:
         """Return the side messages of `stamp` by topic, or None (warned) when one is late."""
@@ -173,11 +169,11 @@ class WholeBodyControllerNode(LockstepControllerNode):
                 data = self._side_pumps[topic].take(remaining if topic == missing[0] else 0.0)
                 while data is not None:
                     try:
-                        message = deserialize_message(data, _SIDE_TYPES[topic])
-                    except Exception as err:   # malformed bytes: a bare RuntimeError
+                        side_stamp, message = self._step.read_side(topic, data)
+                    except MessageError as err:
                         self._throttled.error(f'refused {topic}: {err}')
                     else:
-                        matcher.add(topic, stamp_ns(message), message)
+                        matcher.add(topic, side_stamp, message)
                     data = self._side_pumps[topic].take(0.0)
         missing = matcher.missing(stamp)
         found = matcher.take(stamp)
