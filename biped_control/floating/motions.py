@@ -22,6 +22,7 @@ Pure computation (Pinocchio, numpy): no rclpy, no simulator.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -123,15 +124,36 @@ class Motion:
                 active = move
         return active.sample(t)
 
+    @cached_property
+    def _still(self) -> tuple[tuple[FootReference, ...], np.ndarray, np.ndarray]:
+        """The parts of every reference that do not move: (feet, torso rotation, posture)."""
+        feet = tuple(FootReference(position=_frozen(sole.translation),
+                                   rotation=_frozen(sole.rotation),
+                                   velocity=_frozen(np.zeros(3)),
+                                   acceleration=_frozen(np.zeros(3)))
+                     for sole in self.start.soles)
+        return feet, _frozen(np.eye(3)), _frozen(self.start.q[7:])
+
     def reference(self, t: float) -> TaskReference:
-        """Task reference at time t [s] (the last one after the end)."""
+        """
+        Task reference at time t [s] (the last one after the end).
+
+        Its unmoving parts (soles, torso rotation, posture) are the same read-only arrays at
+        every t: built once, not per control step.
+        """
         offset, velocity, acceleration = self.com_offset(t)
-        feet = tuple(FootReference(position=sole.translation.copy(),
-                                   rotation=sole.rotation.copy()) for sole in self.start.soles)
+        feet, torso_rotation, posture = self._still
         return TaskReference(
             com=self.start.com + offset, com_velocity=velocity, com_acceleration=acceleration,
-            torso_rotation=np.eye(3), torso_height=self.start.torso_height + offset[2],
-            contact=(True, True), feet=feet, posture=self.start.q[7:].copy())
+            torso_rotation=torso_rotation, torso_height=self.start.torso_height + offset[2],
+            contact=(True, True), feet=feet, posture=posture)
+
+
+def _frozen(values: np.ndarray) -> np.ndarray:
+    """Return a read-only copy of `values` (shared by references: nobody may write it)."""
+    copied = np.array(values, dtype=float)
+    copied.setflags(write=False)
+    return copied
 
 
 def _moves(moves: list[tuple[np.ndarray, float]], t0: float = HOLD) -> tuple[Quintic, ...]:
