@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 import proxsuite
+from scipy.linalg import lapack
 
 from biped_control.config import LEGS, RobotDescription
 from biped_control.floating.contact import MIN_NORMAL_FORCE, centre_of_pressure
@@ -53,6 +54,7 @@ _RANK_TOLERANCE = 1e-9   # singular values below this fraction of the largest ar
 _SOLVED = (proxsuite.proxqp.PROXQP_SOLVED,)
 _FIRST_GUESS = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 _WARM_START = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+_SVD = lapack.dgesvd
 
 
 @dataclass(frozen=True)
@@ -611,10 +613,12 @@ def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
     (from joint velocities, or the damping of a sliding foot) has no acceleration that
     cancels it: the ground takes it as an internal force. Kept, it makes the QP infeasible.
     The range is spanned by the left singular vectors of the singular values above
-    ``_RANK_TOLERANCE`` of the largest. (`jacobian` column-major: numpy's svd then needs no
-    copy of it before LAPACK's.)
+    ``_RANK_TOLERANCE`` of the largest: LAPACK's dgesvd on the column-major `jacobian`,
+    called directly (numpy's svd, dgesdd through its gufunc, costs a third more here).
     """
-    u, singular, _ = np.linalg.svd(jacobian, full_matrices=False)
+    u, singular, _, info = _SVD(jacobian, compute_uv=1, full_matrices=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f'SVD of the contact Jacobian: LAPACK error {info}')
     basis = u[:, singular > _RANK_TOLERANCE * singular[0]]
     return basis @ (basis.T @ target)
 
