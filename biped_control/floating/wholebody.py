@@ -51,10 +51,13 @@ _PYRAMID_ROWS = 5
 _CORNERS = 4
 _INFINITY = 1e20
 _RANK_TOLERANCE = 1e-9   # singular values below this fraction of the largest are zero
+_FULL_RANK_BOUND = 1e-5  # a lower bound of sigma_min / sigma_max above this: full rank
 _SOLVED = (proxsuite.proxqp.PROXQP_SOLVED,)
 _FIRST_GUESS = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
 _WARM_START = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
 _SVD = lapack.dgesvd
+_CHOLESKY = lapack.dpotrf          # upper factor; the other triangle zeroed
+_TRIANGULAR_INVERSE = lapack.dtrtri
 
 
 @dataclass(frozen=True)
@@ -615,12 +618,37 @@ def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
     The range is spanned by the left singular vectors of the singular values above
     ``_RANK_TOLERANCE`` of the largest: LAPACK's dgesvd on the column-major `jacobian`,
     called directly (numpy's svd, dgesdd through its gufunc, costs a third more here).
+    A Jacobian of full row rank by that rule (the yawed posture of the sway) reaches every
+    target: :func:`_full_row_rank` tells so for a fifth of the SVD's cost, and the target is
+    then returned as it is (the projection on the whole space).
     """
+    if _full_row_rank(jacobian):
+        return target
     u, singular, _, info = _SVD(jacobian, compute_uv=1, full_matrices=0)
     if info != 0:
         raise np.linalg.LinAlgError(f'SVD of the contact Jacobian: LAPACK error {info}')
     basis = u[:, singular > _RANK_TOLERANCE * singular[0]]
     return basis @ (basis.T @ target)
+
+
+def _full_row_rank(jacobian: np.ndarray) -> bool:
+    """
+    Tell whether `jacobian` (m <= n) certainly has every singular value above the tolerance.
+
+    A sufficient test: with ``J J^T = U^T U`` (Cholesky), ``sigma_min^2 = lambda_min(J J^T)
+    >= 1 / |U^-1|_F^2`` and ``sigma_max <= |J|_F``, so ``sigma_min / sigma_max >= 1 /
+    (|U^-1|_F |J|_F)``. True when that bound exceeds :data:`_FULL_RANK_BOUND`, four orders
+    of magnitude above ``_RANK_TOLERANCE``, far beyond the rounding of these products (the
+    sway's soles: a bound of 4e-3 for a ratio of 1e-2). False when it does not, or the
+    Cholesky fails (a rank-deficient J J^T): then the SVD decides.
+    """
+    factor, info = _CHOLESKY(jacobian @ jacobian.T)
+    if info != 0:
+        return False
+    inverse, info = _TRIANGULAR_INVERSE(factor)
+    if info != 0:
+        return False
+    return bool(np.linalg.norm(inverse) * np.linalg.norm(jacobian) * _FULL_RANK_BOUND < 1.0)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
