@@ -285,6 +285,31 @@ def test_a_second_plant_of_one_controller_waits_in_one_line(tmp_path):
     assert_no_stale_command_applied(states, commands)
 
 
+def test_a_controller_its_plant_does_not_obey_tells_its_user(tmp_path):
+    """
+    A controller whose plant is configured for another `controller_name` says so, once.
+
+    The plant (waiting briefly, then lone: passive dynamics) publishes states and ignores the
+    controller's commands, naming it once; the controller, answering, is told by the graph
+    that the plant's reader of its commands never matched it, and says the plant does not
+    take it for its controller, naming the parameter, instead of driving nothing silently.
+    """
+    with processes(tmp_path) as start:
+        plant = start(PLANT, *_plant('controller_name:=other_controller', 'controller_wait:=0.5',
+                                     'end_time:=30.0'))
+        start(PLANNER, *PARAMS)
+        controller = start(CONTROLLER, *PARAMS)
+        controller.wait_for_log('plant /mujoco_plant does not take this node for its '
+                                'controller (see its controller_name)', 60)
+        plant.wait_for_log('ignoring /effort_commands from /computed_torque_controller', 10)
+        time.sleep(1.0)
+        log, controller_log = plant.log(), controller.log()
+    assert 'controller: /computed_torque_controller' not in log, log[-2000:]
+    assert log.count('ignoring /effort_commands from /computed_torque_controller') == 1, log
+    assert controller_log.count('does not take this node for its controller') == 1, \
+        controller_log
+
+
 def _sigstop_run(tmp_path, end_time: float, loss: str, *params: str,
                  env: dict[str, str] | None = None
                  ) -> tuple[list, list, list, str, float, float, float, tuple]:
