@@ -19,7 +19,7 @@ from tqdm import tqdm
 
 from biped_control.contracts.topics import (
     DESIRED_JOINT_STATES, DIAGNOSTICS, DIAGNOSTICS_TYPE, JOINT_REFERENCE, JOINT_STATES,
-    TORQUE_TERMS)
+    ROBOT_DESCRIPTION, TORQUE_TERMS)
 
 #: Topics a report needs, with their types.
 REQUIRED_TOPICS = {
@@ -77,6 +77,8 @@ class RecordedRun:
     message_counts: dict[str, int]
     #: The plant's statuses on `diagnostics` in log order; None: the topic is not recorded.
     status: tuple[PlantStatus, ...] | None = None
+    #: The URDF of the robot that ran (the first `robot_description`); None: not recorded.
+    robot_description: str | None = None
 
     def tracking(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return (t (N,), q (N, n), q_ref (N, n)) for the states the controller answered."""
@@ -168,10 +170,13 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
     terms_t: list[float] = []
     status: list[PlantStatus] = []
     plan_rows = None
+    urdf: str | None = None
 
     def take(topic: str, timestamp: int, msg: Any) -> None:
-        nonlocal plan_rows
-        if topic == DIAGNOSTICS:
+        nonlocal plan_rows, urdf
+        if topic == ROBOT_DESCRIPTION:
+            urdf = msg.data if urdf is None else urdf
+        elif topic == DIAGNOSTICS:
             status.extend(plant_statuses(msg))
         elif topic == TORQUE_TERMS:
             dims = msg.layout.dim
@@ -188,7 +193,8 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
                  msg.effort if len(msg.effort) else np.zeros(len(msg.name))))
 
     counts = read_topics(path, {**REQUIRED_TOPICS, **OPTIONAL_TOPICS}, take,
-                         also=(JOINT_REFERENCE,), optional=OPTIONAL_TOPICS, progress=progress)
+                         also=(JOINT_REFERENCE, ROBOT_DESCRIPTION), optional=OPTIONAL_TOPICS,
+                         progress=progress)
     for topic in (JOINT_STATES, DESIRED_JOINT_STATES, TORQUE_TERMS):
         if not rows[topic]:
             raise BagError(f"{path}: topic '{topic}' has no messages")
@@ -197,7 +203,7 @@ def read_run(path: str | Path, progress: bool = False) -> RecordedRun:
         desired=_series(names[DESIRED_JOINT_STATES], rows[DESIRED_JOINT_STATES]),
         terms_receive_t=np.array(terms_t), terms=np.array(rows[TORQUE_TERMS]),
         plan_rows=plan_rows, message_counts=counts,
-        status=tuple(status) if DIAGNOSTICS in counts else None)
+        status=tuple(status) if DIAGNOSTICS in counts else None, robot_description=urdf)
 
 
 def format_tracking_table(run: RecordedRun) -> str:

@@ -54,6 +54,7 @@ from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
 
+from biped_control.any_robot.description import UrdfError, UrdfRobot, parse_urdf
 from biped_control.config import BipedConfig
 from biped_control.report.errors import ReportError
 from biped_control.report.figures import (
@@ -118,12 +119,14 @@ def terms_time_base(run: RecordedRun) -> tuple[np.ndarray, np.ndarray, str]:
     return t, run.terms, 'receive times mapped onto sim time (approximate: counts differ)'
 
 
-def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
+def analyse_run(run: RecordedRun, config: BipedConfig,
+                robot: UrdfRobot | None = None) -> dict[str, Any]:
     """
     Tracking errors [rad], peak torques [N m], durations and real-time factor of a run.
 
     `run` is a :class:`biped_control.bag.analysis.RecordedRun`; `config` gives the torque
-    limit that counts as saturated.
+    limit that counts as saturated, or `robot` (a robot from its URDF) each joint's effort
+    limit.
     """
     names = list(run.state.names)
     t, _, _ = run.tracking()
@@ -132,7 +135,8 @@ def analyse_run(run: RecordedRun, config: BipedConfig) -> dict[str, Any]:
     peaks = np.max(np.abs(run.terms), axis=0)
     peak_torque = {term: dict(zip(names, map(float, peaks[k])))
                    for k, term in enumerate(TERM_NAMES)}
-    limit = config.controller.torque_limit
+    limit = (config.controller.torque_limit if robot is None
+             else np.array([joint.effort for joint in robot.joints]))
     saturated = int(np.sum(np.abs(run.terms[:, TERM_NAMES.index('total')]) >= limit * (1 - 1e-12)))
     _, _, time_base = terms_time_base(run)
     outages = outage_section(run.status)
@@ -217,6 +221,8 @@ class ReportInputs:
     config: BipedConfig
     overrides_applied: list[str]
     overrides_ignored: list[str]
+    #: The run's robot when it is not the paper's biped: from the bag's robot_description.
+    robot: UrdfRobot | None = None
 
 
 def read_inputs(*, bag: str | Path | None = None, params_file: str | Path | None = None,
@@ -237,7 +243,33 @@ def read_inputs(*, bag: str | Path | None = None, params_file: str | Path | None
         run = read_run(bag, progress=progress)
     info, info_path = read_run_info(bag, None if run_info is None else Path(run_info))
     params_path, config, applied, ignored = load_parameters(params_file, info, info_path)
-    return ReportInputs(bag, run, info, info_path, params_path, config, applied, ignored)
+    robot = None if run is None else bag_robot(run, config)
+    return ReportInputs(bag, run, info, info_path, params_path, config, applied, ignored, robot)
+
+
+def bag_robot(run: RecordedRun, config: BipedConfig) -> UrdfRobot | None:
+    """
+    Return the robot of a run that is not the paper's biped, read from its bag; None: the biped.
+
+    A run whose `joint_states` name the biped's joints is the biped's. Any other is a robot
+    from its URDF, which the recorder put in the bag (`robot_description`); ReportError
+    when the bag has none, or its joints are not those of the states.
+    """
+    names = tuple(run.state.names)
+    if names == tuple(config.robot.joint_names):
+        return None
+    if run.robot_description is None:
+        raise ReportError(f"{run.path}: joint_states name {', '.join(names)}, not the paper's "
+                          "biped's joints, and the bag has no robot_description to say which "
+                          'robot they are')
+    try:
+        robot = parse_urdf(run.robot_description, source=f'{run.path}: robot_description')
+    except UrdfError as err:
+        raise ReportError(str(err)) from None
+    if robot.joint_names != names:
+        raise ReportError(f"{run.path}: joint_states name {', '.join(names)}; the bag's "
+                          f"robot_description moves {', '.join(robot.joint_names)}")
+    return robot
 
 
 # -- the whole report -----------------------------------------------------------------------
@@ -268,8 +300,8 @@ def _log_default(message: str) -> None:
 
 def _run_section(inputs: ReportInputs) -> dict[str, Any]:
     """Return the summary's run section: the run's numbers and where its parameters came from."""
-    info, config = inputs.run_info, inputs.config
-    section = analyse_run(inputs.run, config)
+    info, config, robot = inputs.run_info, inputs.config, inputs.robot
+    section = analyse_run(inputs.run, config, robot)
     mode_stated = info is not None and 'mode' in info
     section.update({
         'mode': {'value': info['mode'] if mode_stated else config.plant.mode,
@@ -279,10 +311,39 @@ def _run_section(inputs: ReportInputs) -> dict[str, Any]:
         'run_info_file': None if inputs.run_info_file is None else str(inputs.run_info_file),
         'overrides_applied': inputs.overrides_applied,
         'overrides_ignored': inputs.overrides_ignored,
-        'torque_limit_Nm': config.controller.torque_limit,
+        'torque_limit_Nm': (config.controller.torque_limit if robot is None
+                            else {joint.name: joint.effort for joint in robot.joints}),
         'params_file': str(inputs.params_file),
     })
     return section
+
+
+def robot_section(robot: UrdfRobot) -> dict[str, Any]:
+    """Return the summary's robot section of a robot from its URDF: its joints and limits."""
+    return {'name': robot.name,
+            'source': "the bag's robot_description, the URDF the plant simulated, reduced: "
+                      'held joints fixed, no meshes',
+            'held_joints': list(robot.held),
+            'joints': [{'name': j.name, 'type': j.kind, 'lower': j.lower, 'upper': j.upper,
+                        'velocity_limit': j.velocity, 'effort_limit': j.effort}
+                       for j in robot.joints]}
+
+
+#: What a report of a robot from its URDF leaves out: the paper's biped's sections.
+BIPED_ONLY = "the paper's biped only"
+
+
+def refuse_biped_only(inputs: ReportInputs, **asked: bool) -> None:
+    """
+    Raise ReportError, in one line, when a robot's report is asked for the biped's parts.
+
+    `asked`: the command-line options given (``workspace=True``, ...), by name.
+    """
+    flags = [f"--{name.replace('_', '-')}" for name, given in asked.items() if given]
+    if inputs.robot is not None and flags:
+        raise ReportError(f"{' '.join(flags)}: {BIPED_ONLY} (not yet for a robot from its "
+                          f"URDF); {inputs.bag}'s robot is {inputs.robot.name or 'unnamed'}, "
+                          f'{len(inputs.robot.joints)} joints')
 
 
 def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = False,
@@ -308,7 +369,11 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ReportError(f'{out}: exists and is not a directory')
+    refuse_biped_only(inputs, workspace=workspace, study=study is not None,
+                      animation=animation, video=video is not None)
     out.mkdir(parents=True, exist_ok=True)
+    if inputs.robot is not None:
+        return _robot_report(out, inputs, log)
     config, params_file = inputs.config, str(inputs.params_file)
 
     summary = _previous_summary(out)
@@ -355,8 +420,44 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
         summary['gain_rule'] = section
     summary['figures'] = {name: figures[name] for name in sorted(figures)
                           if (out / name).is_file()}
+    return _write_summary(out, summary)
+
+
+def _write_summary(out: Path, summary: dict[str, Any]) -> dict[str, Any]:
+    """Write summary.json and report.md of `summary` into `out`; return it as written."""
     summary = _json_safe(summary)
     write_text_atomic(out / SUMMARY_FILE, json.dumps(summary, indent=2, ensure_ascii=False,
                                                      allow_nan=False) + '\n')
     write_text_atomic(out / REPORT_FILE, render_markdown(summary))
     return summary
+
+
+def _robot_report(out: Path, inputs: ReportInputs, log: Callable[[str], None]
+                  ) -> dict[str, Any]:
+    """
+    Write the report of a run of a robot from its URDF: its run, tracking and torques.
+
+    The same run section and figures as the biped's (each joint's effort limit for the
+    saturation, no limit line), and the robot's joints and limits; none of the paper's
+    sections (DH frames, Table 2, static torques, workspace, studies), whose robot it is
+    not. A previous report in `out` is replaced, not merged.
+    """
+    section = _run_section(inputs)
+    log(f'writing the run of {inputs.robot.name or "the robot"} ({inputs.bag}) into {out}')
+    t_terms, terms, _ = terms_time_base(inputs.run)
+    figures = {}
+    for name, fig in run_figures(inputs.run, t_terms, terms, None,
+                                 outages=section['outages']['events'],
+                                 unanswered=section['unanswered_states'],
+                                 scope=section['tracking_scope']):
+        write_atomic(out / name, partial(save_figure, fig))
+        figures[name] = list(FIGURE_SIZES[name])
+    return _write_summary(out, {
+        'schema': SUMMARY_SCHEMA,
+        'generated': time.strftime('%Y-%m-%d %H:%M:%S %Z'),
+        'params_file': str(inputs.params_file),
+        'overrides_applied': inputs.overrides_applied,
+        'robot': robot_section(inputs.robot),
+        'run': section,
+        'figures': dict(sorted(figures.items())),
+    })

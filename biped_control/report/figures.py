@@ -393,20 +393,21 @@ def _actual_trajectory_figure(t: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
 
 
 def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
-                torque_limit: float, outages: Sequence[Mapping[str, Any]] = (),
+                torque_limit: float | None, outages: Sequence[Mapping[str, Any]] = (),
                 unanswered: Sequence[Mapping[str, Any]] = (),
                 scope: str | None = None) -> Iterator[tuple[str, Figure]]:
     """
     Draw figs. 8-12, the inertial term and the tracking error: (file name, figure), RUN_FIGURES.
 
     `t_terms` (M,) [s] and `terms` (M, 4, n) [N m] are the torque terms on the sim time axis
-    (:func:`biped_control.report.build.terms_time_base`); `torque_limit` [N m] is drawn on fig. 11
-    when the total torque comes within half of it. Each figure shows the right leg and the
-    left − right difference (:func:`mirror_pairs`), or a note of its largest value where it
-    is rounding. The plant's `outages` (:func:`biped_control.report.outages.outage_section`'s
-    events) and the stretches of unanswered states (`unanswered`) are marked on fig. 12 and
-    the tracking error, which say under their title over which steps they were computed
-    (`scope`, when an outage happened) and break their lines across a left-out stretch.
+    (:func:`biped_control.report.build.terms_time_base`); `torque_limit` [N m] is drawn on
+    fig. 11 when the total torque comes within half of it (None: no one limit, none drawn).
+    Each figure shows the right leg and the left − right difference (:func:`mirror_pairs`),
+    or a note of its largest value where it is rounding. The plant's `outages`
+    (:func:`biped_control.report.outages.outage_section`'s events) and the stretches of
+    unanswered states (`unanswered`) are marked on fig. 12 and the tracking error, which say
+    under their title over which steps they were computed (`scope`, when an outage happened)
+    and break their lines across a left-out stretch.
     """
     names = list(run.state.names)
     t, q, q_ref = run.tracking()
@@ -431,8 +432,9 @@ def run_figures(run: RecordedRun, t_terms: np.ndarray, terms: np.ndarray,
     total = term['total']
     yield FIG11, _total_torque_figure(
         t_terms, total, term['gravity'], names,
-        torque_limit if np.nanmax(np.abs(_finite(total)), initial=0.0) > 0.5 * torque_limit
-        else None, knots)
+        torque_limit if torque_limit is not None
+        and np.nanmax(np.abs(_finite(total)), initial=0.0) > 0.5 * torque_limit else None,
+        knots)
     t, q, q_ref = gaps_broken(t, q, q_ref)
     yield FIG12, _actual_trajectory_figure(t, q, q_ref, names, outages, unanswered,
                                            None if scope is None else f'Tracking {scope}.')

@@ -95,8 +95,13 @@ def _parameters_md(params: Mapping[str, Any]) -> str:
     return _table(('parameter', 'value', 'unit'), rows, ('---', '---', '---'))
 
 
-def _run_md(run: Mapping[str, Any]) -> list[str]:
-    """Return the lines of the recorded-run section: facts, errors, peaks, claims, figures."""
+def _run_md(run: Mapping[str, Any], paper: bool = True) -> list[str]:
+    """
+    Return the lines of the recorded-run section: facts, errors, peaks, claims, figures.
+
+    `paper`: the paper's biped, its claims and its legs' mirror images; otherwise a robot from
+    its URDF, each joint saturating at its own effort limit.
+    """
     info = run['run_info']
     rtf = run['real_time_factor']
     # None stands for NaN/Inf in summary.json (a run that went unstable).
@@ -107,7 +112,7 @@ def _run_md(run: Mapping[str, Any]) -> list[str]:
                     for name, value in values.items()}
              for term, values in run['peak_torque_Nm'].items()}
     duration = run['sim_time_s']
-    lines = ['## Recorded run (paper §VI, figs. 8–12)', '',
+    lines = ['## Recorded run (paper §VI, figs. 8–12)' if paper else '## Recorded run', '',
              f"Bag `{run['bag']}`: {run['matched_samples']} control steps matched by stamp, "
              f"sim time {_fixed(duration['start'], 3)}–{_fixed(duration['end'], 3)} s "
              f"({_num(duration['duration'])} s). Messages: "
@@ -152,25 +157,34 @@ def _run_md(run: Mapping[str, Any]) -> list[str]:
     coriolis_joint, coriolis_peak = _worst([peaks['coriolis_centrifugal'][n] for n in names],
                                            names)
     total_joint, total_peak = _worst([peaks['total'][n] for n in names], names)
-    limit = f"the torque limit ({_num(run['torque_limit_Nm'])} N·m)"
+    limits = run['torque_limit_Nm']
+    limit = (f'the torque limit ({_num(limits)} N·m)' if not isinstance(limits, Mapping)
+             else "each joint's effort limit (its URDF's, the robot section)")
     saturation = (f"{limit} was reached in {run['saturated_samples']} joint samples"
                   if run['saturated_samples'] else f'{limit} was never reached')
+    tracking, torques = (
+        ('**Claim (fig. 12): the actual trajectory follows the desired one.**',
+         '**Claim (figs. 9–11): gravity varies with the pose and Coriolis/centrifugal terms '
+         'resist the motion, so the torque changes throughout.**') if paper else
+        ('**Tracking (fig. 12).**', '**Torques (figs. 9–11).**'))
     lines += [
-        '**Claim (fig. 12): the actual trajectory follows the desired one.** Measured: the '
+        f'{tracking} Measured: the '
         f'largest tracking error of any joint is {_num(1e3 * worst)} mrad '
         f'({_num(math.degrees(worst))}°, {worst_joint}); the largest RMS error '
         f'{_num(1e3 * worst_rms)} mrad ({worst_rms_joint}).', '',
-        '**Claim (figs. 9–11): gravity varies with the pose and Coriolis/centrifugal terms '
-        'resist the motion, so the torque changes throughout.** Measured: the gravity torque '
+        f'{torques} Measured: the gravity torque '
         f'peaks at {_num(gravity_peak)} N·m ({gravity_joint}), the Coriolis/centrifugal torque '
         f'at {_num(coriolis_peak)} N·m ({coriolis_joint}), the total applied torque at '
-        f'{_num(total_peak)} N·m ({total_joint}); {saturation}.', '',
-        *_dynamic_part_md(peaks, names),
-        '**Both legs are mirror images** (the same joint vector gives mirror-image poses) and '
-        'the sweep moves them alike, so their curves coincide: each figure shows the right '
-        'leg and, where the left leg would be, the left − right difference with its largest '
-        f'value. Largest |left − right| tracking error: '
-        f"{_num(1e6 * _mirror_gap([j['max_rad'] for j in joints], names))} µrad.", '',
+        f'{_num(total_peak)} N·m ({total_joint}); {saturation}.', '']
+    if paper:
+        lines += [
+            *_dynamic_part_md(peaks, names),
+            '**Both legs are mirror images** (the same joint vector gives mirror-image poses) '
+            'and the sweep moves them alike, so their curves coincide: each figure shows the '
+            'right leg and, where the left leg would be, the left − right difference with its '
+            'largest value. Largest |left − right| tracking error: '
+            f"{_num(1e6 * _mirror_gap([j['max_rad'] for j in joints], names))} µrad.", '']
+    lines += [
         _image(FIG08, 'Fig. 8: desired joint positions'), '',
         _image(FIG09, 'Fig. 9: gravity torque'), '',
         _image(FIG10, 'Fig. 10: Coriolis and centrifugal torque [mN·m]'), '',
@@ -454,8 +468,32 @@ def _gain_rule_md(rule: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _urdf_robot_md(summary: Mapping[str, Any]) -> str:
+    """Return report.md of a robot from its URDF: the robot, its run, its joints' limits."""
+    robot = summary['robot']
+    name = robot['name'] or 'a robot'
+    held = ', '.join(robot['held_joints']) or 'none'
+    rows = [(j['name'], j['type'], _num(j['lower']), _num(j['upper']),
+             _num(j['velocity_limit']), _num(j['effort_limit'])) for j in robot['joints']]
+    return '\n'.join([
+        f'# biped_control report: {name}', '',
+        f"A run of {name}, a robot from its URDF ({robot['source']}), on the pipeline's "
+        'planner, computed-torque controller and MuJoCo plant. Every number is in '
+        f"`{SUMMARY_FILE}` (SI units). The paper's sections (DH frames, Table 2, static "
+        'torques, workspace, studies) are of its biped and are not in this report.', '',
+        f"Generated {summary['generated']}.", '',
+        *_run_md(summary['run'], paper=False),
+        '## The robot', '',
+        f'{len(rows)} joints that move (held fixed: {held}), as the bag\'s '
+        'robot_description gives them:', '',
+        _table(('joint', 'type', 'lower [rad or m]', 'upper [rad or m]',
+                'velocity limit [rad/s or m/s]', 'effort limit [N·m or N]'), rows), ''])
+
+
 def render_markdown(summary: Mapping[str, Any]) -> str:
     """Return the report.md text of a summary (as written to summary.json)."""
+    if 'robot' in summary:
+        return _urdf_robot_md(summary)
     lines = ['# biped_control report', '',
              'Reproduction of Bharadwaj & Prateek (2019), "Kinematics and Dynamics of Lower Body '
              'of Autonomous Humanoid Biped Robot": the recorded run (figs. 8–12), static '

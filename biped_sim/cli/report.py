@@ -41,7 +41,7 @@ from typing import Any, Callable, Sequence
 from biped_control.cli.support import (
     OneLineParser, UsageError, finite_float, run_tool, sample_count)
 from biped_control.config import BipedConfig, ConfigError, default_config_path
-from biped_control.report.build import build_report, read_inputs
+from biped_control.report.build import build_report, read_inputs, refuse_biped_only
 from biped_control.report.errors import ReportError
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE
 from biped_control.report.motion_frames import DEFAULT_FPS
@@ -138,6 +138,11 @@ def run(args: argparse.Namespace) -> int:
     try:
         inputs = read_inputs(bag=args.bag, params_file=args.params_file,
                              run_info=args.run_info, progress=True)
+        try:
+            refuse_biped_only(inputs, workspace=args.workspace, study=args.study,
+                              animation=args.animation, video=args.video)
+        except ReportError as err:      # an option the bag's robot has not: usage, exit 2
+            raise UsageError(str(err)) from None
         study = _study(inputs.config) if args.study else None
         gain_rule = _gain_rule(inputs.config) if args.study else None
         summary = build_report(args.output, inputs, workspace=args.workspace, study=study,

@@ -16,6 +16,7 @@ ends a node in one line, exit 2.
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -29,7 +30,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from biped_control.any_robot import load_urdf
 from biped_control.any_robot.motions import home_posture
 from biped_control.bag.analysis import read_run
-from biped_control.contracts.topics import JOINT_TRAJECTORY
+from biped_control.contracts.topics import JOINT_TRAJECTORY, TERM_NAMES
 from biped_control.params.node_set import (
     NODES, node_ros_arguments, parse_launch_arguments, recorder_arguments)
 from helpers import REPO
@@ -117,6 +118,46 @@ def test_the_nodes_run_a_robot_from_its_urdf(example, tmp_path):
         expected = np.array([final[name] for name in robot.joint_names])
         np.testing.assert_allclose(run.state.position[-1], expected, atol=TRACKED)
         assert run.message_counts['joint_trajectory'] == 1
+        assert_the_report_is_the_robots(robot, run, bag, tmp_path / 'report')
+
+
+def report(bag, out, *options: str) -> subprocess.CompletedProcess:
+    """Run `biped_report BAG -o OUT` with `options`; return the finished process."""
+    return subprocess.run([sys.executable, '-m', 'biped_sim.cli.report', str(bag), '-o', str(out),
+                           *options], cwd=REPO, stdin=subprocess.DEVNULL, capture_output=True,
+                          text=True, timeout=120)
+
+
+def assert_the_report_is_the_robots(robot, run, bag, out) -> None:
+    """
+    `biped_report` of a robot's bag is that robot's: its name, joints and effort limits.
+
+    No word of the paper's biped (its 20 N*m torque limit, its DH frames, the paper's
+    claims); saturation counted against each joint's URDF effort limit; the biped's video
+    asked of it is refused in one line, exit 2, nothing written.
+    """
+    done = report(bag, out)
+    assert done.returncode == 0, done.stdout + done.stderr
+    text = (out / 'report.md').read_text()
+    summary = json.loads((out / 'summary.json').read_text())
+    assert text.startswith(f'# biped_control report: {robot.name}\n'), text[:200]
+    for biped_word in ('Bharadwaj', '20 N·m', '(paper Fig. 4, Table 2)', 'Claim (fig. 12)',
+                       'left − right', 'Static joint torques'):
+        assert biped_word not in text, biped_word
+    assert [j['name'] for j in summary['robot']['joints']] == list(robot.joint_names)
+    effort = np.array([joint.effort for joint in robot.joints])
+    assert summary['run']['torque_limit_Nm'] == dict(zip(robot.joint_names, effort))
+    total = np.abs(run.terms[:, TERM_NAMES.index('total')])
+    assert np.all(total <= effort + 1e-9), 'a torque past its joint\'s effort limit'
+    assert summary['run']['saturated_samples'] == int(np.sum(total >= effort * (1 - 1e-12)))
+    assert (out / 'fig12_actual_trajectory.png').is_file()
+    assert not (out / 'frames.png').exists(), "the biped's DH frames drawn for another robot"
+    refused = report(bag, tmp := out.parent / 'video', '--video')
+    assert refused.returncode == 2, refused.stdout + refused.stderr
+    lines = refused.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--video: the paper's biped only" in lines[0], lines
+    assert f"robot is {robot.name}, {len(robot.joints)} joints" in lines[0], lines
+    assert not tmp.exists()
 
 
 def test_the_robot_argument_sets_the_file_on_every_node_and_the_recorder():
