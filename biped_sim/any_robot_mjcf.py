@@ -48,6 +48,16 @@ def build_urdf_plant(robot: UrdfRobot, *, timestep: float, hard_stop_margin_deg:
     return copy.copy(_compiled(robot, timestep, hard_stop_margin_deg, gravity))
 
 
+def urdf_spec(robot: UrdfRobot) -> mujoco.MjSpec:
+    """
+    Return MuJoCo's spec of `robot`'s reduced URDF, every body and inertia as the URDF has them.
+
+    The plant's model (:func:`build_urdf_plant`) and the rendered one
+    (:mod:`biped_sim.any_robot_render`) are built on it.
+    """
+    return mujoco.MjSpec.from_string(robot.urdf.replace('</robot>', _COMPILER + '</robot>'))
+
+
 @functools.lru_cache(maxsize=16)
 def _compiled(robot: UrdfRobot, timestep: float, hard_stop_margin_deg: float,
               gravity: float) -> mujoco.MjModel:
@@ -56,7 +66,7 @@ def _compiled(robot: UrdfRobot, timestep: float, hard_stop_margin_deg: float,
         raise ValueError(f'timestep: must be > 0, got {timestep}')
     if not hard_stop_margin_deg >= 0.0:
         raise ValueError(f'hard_stop_margin_deg: must be >= 0, got {hard_stop_margin_deg}')
-    spec = mujoco.MjSpec.from_string(robot.urdf.replace('</robot>', _COMPILER + '</robot>'))
+    spec = urdf_spec(robot)
     spec.option.timestep = timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     spec.option.gravity = (0.0, 0.0, -gravity)

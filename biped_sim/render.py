@@ -90,7 +90,7 @@ def gl_backend() -> str:
     return os.environ.get('MUJOCO_GL', '').strip().lower() or _DEFAULT_GL
 
 
-def _gl_context(width: int, height: int) -> Any:
+def gl_context(width: int, height: int) -> Any:
     """Make and bind an offscreen GL context of the backend; RenderUnavailable if none."""
     backend = gl_backend()
     if backend not in _GL_BACKENDS:
@@ -257,7 +257,7 @@ class MotionRenderer:
         # qpos addresses of the joints in joint order (a floating base puts its own first).
         self._joints = [self.model.joint(name).qposadr[0] for name in config.robot.joint_names]
         self.size = (width, height)
-        self._gl = _gl_context(width, height)
+        self._gl = gl_context(width, height)
         self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
         self._scene = mujoco.MjvScene(self.model, maxgeom=_MAX_GEOMS)

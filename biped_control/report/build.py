@@ -64,7 +64,8 @@ from biped_control.report.files import write_atomic, write_text_atomic
 from biped_control.report.frames_figure import FRAMES_FIGURE, FRAMES_SIZE_PX, save_frames_figure
 from biped_control.report.joint_ranges import joint_ranges
 from biped_control.report.motion_frames import (
-    DEFAULT_FPS, MotionFrames, MotionPlots, sample_motion, sample_plots)
+    DEFAULT_FPS, HOLD, MOVE, MotionFrames, MotionPlots, frame_times, sample_motion,
+    sample_plots, states_shown)
 from biped_control.report.markdown import REPORT_FILE, SUMMARY_FILE, render_markdown
 from biped_control.report.outages import outage_section, tracking_scope, unanswered_spans
 from biped_control.report.parameters import load_parameters, parameters_summary
@@ -76,8 +77,9 @@ from biped_control.contracts.topics import TERM_NAMES
 if TYPE_CHECKING:
     from biped_control.bag.analysis import RecordedRun
 
-#: Writes a replay's video files: ``video(out, frames, config)`` returns its section.
-VideoWriter = Callable[[Path, MotionFrames, BipedConfig], Mapping[str, Any]]
+#: Writes a replay's video files: ``video(out, frames, config)`` returns its section; for a
+#: robot from its URDF ``video(out, frames, robot)``.
+VideoWriter = Callable[[Path, MotionFrames, 'BipedConfig | UrdfRobot'], Mapping[str, Any]]
 
 #: Marks a summary.json written by this module (older or foreign files are not merged).
 SUMMARY_SCHEMA = 'biped_report/1'
@@ -370,10 +372,10 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
     if out.exists() and not out.is_dir():
         raise ReportError(f'{out}: exists and is not a directory')
     refuse_biped_only(inputs, workspace=workspace, study=study is not None,
-                      animation=animation, video=video is not None)
+                      animation=animation)
     out.mkdir(parents=True, exist_ok=True)
     if inputs.robot is not None:
-        return _robot_report(out, inputs, log)
+        return _robot_report(out, inputs, video, fps, log)
     config, params_file = inputs.config, str(inputs.params_file)
 
     summary = _previous_summary(out)
@@ -432,15 +434,16 @@ def _write_summary(out: Path, summary: dict[str, Any]) -> dict[str, Any]:
     return summary
 
 
-def _robot_report(out: Path, inputs: ReportInputs, log: Callable[[str], None]
-                  ) -> dict[str, Any]:
+def _robot_report(out: Path, inputs: ReportInputs, video: VideoWriter | None, fps: float,
+                  log: Callable[[str], None]) -> dict[str, Any]:
     """
     Write the report of a run of a robot from its URDF: its run, tracking and torques.
 
     The same run section and figures as the biped's (each joint's effort limit for the
     saturation, no limit line), and the robot's joints and limits; none of the paper's
     sections (DH frames, Table 2, static torques, workspace, studies), whose robot it is
-    not. A previous report in `out` is replaced, not merged.
+    not. `video` (``video(out, frames, robot)``) renders the run at `fps`. A previous report
+    in `out` is replaced, not merged.
     """
     section = _run_section(inputs)
     log(f'writing the run of {inputs.robot.name or "the robot"} ({inputs.bag}) into {out}')
@@ -452,6 +455,14 @@ def _robot_report(out: Path, inputs: ReportInputs, log: Callable[[str], None]
                                  scope=section['tracking_scope']):
         write_atomic(out / name, partial(save_figure, fig))
         figures[name] = list(FIGURE_SIZES[name])
+    motion = {}
+    if video is not None:
+        frames = robot_motion_frames(inputs.run, fps)
+        motion = {'motion': {'fps': frames.fps, 'frames': len(frames),
+                             'sim_time_s': {'start': float(frames.t[0]),
+                                            'end': float(frames.t[-1])},
+                             'phases': sorted(set(frames.phase)),
+                             'video': dict(video(out, frames, inputs.robot))}}
     return _write_summary(out, {
         'schema': SUMMARY_SCHEMA,
         'generated': time.strftime('%Y-%m-%d %H:%M:%S %Z'),
@@ -460,4 +471,20 @@ def _robot_report(out: Path, inputs: ReportInputs, log: Callable[[str], None]
         'robot': robot_section(inputs.robot),
         'run': section,
         'figures': dict(sorted(figures.items())),
+        **motion,
     })
+
+
+def robot_motion_frames(run: RecordedRun, fps: float = DEFAULT_FPS) -> MotionFrames:
+    """
+    Return the replay frames of a robot's run at `fps`: its `joint_states` by stamp.
+
+    The phase of a frame is MOVE up to the plan's last knot and HOLD after it (there is no
+    paper's sweep to tell apart).
+    """
+    times = frame_times(float(run.state.t[0]), float(run.state.t[-1]), fps)
+    index = states_shown(run.state.t, times)
+    end = None if run.plan_rows is None else float(np.asarray(run.plan_rows)[-1, 0])
+    phase = tuple(HOLD if end is not None and t > end else MOVE for t in times)
+    return MotionFrames(fps=float(fps), t=times, state_index=index,
+                        q=run.state.position[index], phase=phase)

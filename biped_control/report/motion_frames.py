@@ -97,7 +97,7 @@ def workspace_view(description: RobotDescription, seed: int = 0) -> CameraView:
     for leg in LEGS:
         space = sample_workspace(description, leg, _WORKSPACE_SAMPLES, rng=seed)
         points += [space.points, space.hip[None, :]]
-    return _framing(np.vstack(points))
+    return framing(np.vstack(points))
 
 
 def floor_height(description: RobotDescription, toe_radius: float) -> float:
@@ -120,7 +120,7 @@ def pose_view(description: RobotDescription, q: np.ndarray) -> CameraView:
     frames = [LegKinematics(description, leg).link_frames(q[k:k + N_LEG_JOINTS], 'torso')
               for k, leg in zip((0, N_LEG_JOINTS), LEGS)]
     origins = np.vstack([f[:, :3, 3] for f in frames])     # DH frames 0..5: the link ends
-    return _framing(np.vstack([corners, origins]), margin=1.0)
+    return framing(np.vstack([corners, origins]), margin=1.0)
 
 
 def floating_view(description: RobotDescription, qpos: np.ndarray) -> CameraView:
@@ -136,7 +136,7 @@ def floating_view(description: RobotDescription, qpos: np.ndarray) -> CameraView
                       azimuth=pose.azimuth, elevation=_FLOATING_ELEVATION, fovy=pose.fovy)
 
 
-def _framing(cloud: np.ndarray, margin: float = _FRAME_MARGIN) -> CameraView:
+def framing(cloud: np.ndarray, margin: float = _FRAME_MARGIN) -> CameraView:
     """Return the camera looking at the middle of the points' box, filling the view."""
     low, high = cloud.min(axis=0), cloud.max(axis=0)
     radius = 0.5 * float(np.linalg.norm(high - low))

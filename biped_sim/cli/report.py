@@ -35,7 +35,6 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
-from functools import partial
 from typing import Any, Callable, Sequence
 
 from biped_control.cli.support import (
@@ -140,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
                              run_info=args.run_info, progress=True)
         try:
             refuse_biped_only(inputs, workspace=args.workspace, study=args.study,
-                              animation=args.animation, video=args.video)
+                              animation=args.animation)
         except ReportError as err:      # an option the bag's robot has not: usage, exit 2
             raise UsageError(str(err)) from None
         study = _study(inputs.config) if args.study else None
@@ -211,18 +210,29 @@ def _floating_report(args: argparse.Namespace, config: BipedConfig,
     return 0
 
 
-def _video_writer() -> Callable[[Path, Any, BipedConfig], dict[str, Any]]:
-    """Return the writer of motion.mp4 and robot.png, or one that says why there is none."""
+def _video_writer() -> Callable[[Path, Any, Any], dict[str, Any]]:
+    """
+    Return the writer of motion.mp4 and robot.png, or one that says why there is none.
+
+    It is called with the biped's configuration, or with the robot from its URDF that a bag
+    holds (:func:`biped_sim.any_robot_render.write_robot_media`).
+    """
     def log(message: str) -> None:
         print(message, file=sys.stderr, flush=True)
 
     try:
+        from biped_control.any_robot import UrdfRobot
+        from biped_sim.any_robot_render import write_robot_media
         from biped_sim.render import write_motion_media
     except (ImportError, RuntimeError) as err:   # importing MuJoCo refuses a bad MUJOCO_GL
         reason = f'cannot render ({err})'
         log(f'no video or still: {reason}')
         return lambda out, frames, config: {'unavailable': reason}
-    return partial(write_motion_media, progress=True, log=log)
+
+    def write(out: Path, frames: Any, model: BipedConfig | UrdfRobot) -> dict[str, Any]:
+        media = write_robot_media if isinstance(model, UrdfRobot) else write_motion_media
+        return media(out, frames, model, progress=True, log=log)
+    return write
 
 
 def _motion_files(motion: dict[str, Any]) -> list[str]:

@@ -8,7 +8,9 @@ with the independent `rosbags` reader with that robot's joint names on `joint_st
 its URDF on `/robot_description`, the run ends at `end_time`, and the states track the plan
 within 1 mrad (the controller's model is the plant's, exactly). On UR5 and Panda a
 `joint_trajectory` in that robot's joint names (all of them, in reverse order) replaces the
-sweep mid-run and is tracked to its last point. The ``robot`` launch argument
+sweep mid-run and is tracked to its last point, and `biped_report` of their bags is the
+robot's report (its name, joints, effort limits; nothing of the paper's biped); Panda's
+`--video` replays its run, the robot drawn from its model's links. The ``robot`` launch argument
 (``biped_launch --robot``) sets the file on every node and the recorder. A URDF the pipeline
 cannot drive, a `joint_names` that is not the file's or a `start_posture` outside the ranges
 ends a node in one line, exit 2.
@@ -17,11 +19,14 @@ ends a node in one line, exit 2.
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 
+import imageio.v2 as imageio
 import numpy as np
 import pytest
+from PIL import Image
 from rclpy.qos import QoSProfile
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
@@ -38,6 +43,9 @@ from helpers.example_robots import EXAMPLES, ExampleRobot
 from helpers.node_args import refusal
 from helpers.ros2_processes import commands
 from helpers.ros_harness import probe_node, processes, wait_until
+from helpers.view_pixels import hue_mask, hue_pixels
+from biped_sim.any_robot_render import JOINT_RGBA, LINK_RGBA
+from biped_sim.render import STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
 
@@ -48,6 +56,8 @@ TRACKED = 1e-3              # rad: the exact model tracks within 1 mrad
 #: The robots whose sweep a joint_trajectory replaces mid-run.
 WITH_TRAJECTORY = ('ur5', 'panda')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+VIDEO_FPS = 10.0            # frames a second of the robot's video (fewer frames to render)
+ROBOT_PIXELS = 500          # at least this many of the robot's colours in each frame
 
 
 def selection(example: ExampleRobot) -> list[str]:
@@ -119,6 +129,8 @@ def test_the_nodes_run_a_robot_from_its_urdf(example, tmp_path):
         np.testing.assert_allclose(run.state.position[-1], expected, atol=TRACKED)
         assert run.message_counts['joint_trajectory'] == 1
         assert_the_report_is_the_robots(robot, run, bag, tmp_path / 'report')
+    if example.name == 'panda':
+        assert_the_video_is_the_robots(bag, tmp_path / 'video')
 
 
 def report(bag, out, *options: str) -> subprocess.CompletedProcess:
@@ -152,12 +164,39 @@ def assert_the_report_is_the_robots(robot, run, bag, out) -> None:
     assert summary['run']['saturated_samples'] == int(np.sum(total >= effort * (1 - 1e-12)))
     assert (out / 'fig12_actual_trajectory.png').is_file()
     assert not (out / 'frames.png').exists(), "the biped's DH frames drawn for another robot"
-    refused = report(bag, tmp := out.parent / 'video', '--video')
+    refused = report(bag, tmp := out.parent / 'page', '--animation')
     assert refused.returncode == 2, refused.stdout + refused.stderr
     lines = refused.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--video: the paper's biped only" in lines[0], lines
+    assert len(lines) == 1 and "--animation: the paper's biped only" in lines[0], lines
     assert f"robot is {robot.name}, {len(robot.joints)} joints" in lines[0], lines
     assert not tmp.exists()
+
+
+def assert_the_video_is_the_robots(bag, out) -> None:
+    """
+    `biped_report --video` of a robot's bag replays it: a frame per tick, the robot moving.
+
+    Each frame shows the robot's sticks and joints (their colours, above the legend) and
+    the robot moves between the first frame and the last; the still is written.
+    """
+    done = report(bag, out, '--video', '--fps', f'{VIDEO_FPS:g}')
+    assert done.returncode == 0, done.stdout + done.stderr
+    reader = imageio.get_reader(out / VIDEO_FILE, format='FFMPEG')
+    try:
+        meta, video = reader.get_meta_data(), np.stack(list(reader.iter_data()))
+    finally:
+        reader.close()
+    assert len(video) == math.floor(END_TIME * VIDEO_FPS + 1e-9) + 1
+    assert video.shape[1:] == (VIDEO_SIZE[1], VIDEO_SIZE[0], 3) and meta['codec'] == 'h264'
+    scene = video[:, :int(0.85 * VIDEO_SIZE[1])]        # above the legend
+    for frame in scene:
+        assert hue_pixels(frame, LINK_RGBA[:3]) > ROBOT_PIXELS
+        assert hue_pixels(frame, JOINT_RGBA[:3]) > ROBOT_PIXELS
+    first, last = (hue_mask(scene[k], LINK_RGBA[:3]) for k in (0, -1))
+    assert np.sum(first ^ last) > ROBOT_PIXELS, 'the robot does not move in the video'
+    assert Image.open(out / STILL_FILE).size == STILL_SIZE
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['motion']['video']['frames'] == len(video)
 
 
 def test_the_robot_argument_sets_the_file_on_every_node_and_the_recorder():
