@@ -340,6 +340,12 @@ class ControllerConfig:
                                 'measured state back onto the plan', 's', positive=True,
                                 high=60.0)
     reengage_duration: float = _spec('duration of that blend', 's', positive=True, high=60.0)
+    recorder: str = _spec(
+        'node name of a recorder to wait for before the first command to a plant: once its '
+        'reader of joint_states is in the graph, every reader of this node\'s topics is '
+        'matched (the streams are volatile: its bag then holds the first commands); a plain '
+        'name matches that node in any namespace; empty: none (the launchers set it when '
+        'they record)', kind='str')
     model_mass_scale: float = _spec("factor on the controller model's link masses",
                                     positive=True, high=100.0)
     state_timeout: float = _spec('time without joint_states before the controller warns '

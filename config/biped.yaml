@@ -192,6 +192,11 @@ computed_torque_controller:
     # torque applied) back onto the plan over reengage_duration: no torque step.
     reengage_gap: 0.02          # s
     reengage_duration: 0.5      # s
+    # Before its first command to a plant, wait (at most 5 s) until this node (a recorder)
+    # reads joint_states and every reader of this node's topics is matched, so that its bag
+    # holds the first commands too (the streams are volatile); '' = wait for nobody.
+    # biped_launch and the launch file set it to bag_recorder when they record.
+    recorder: ''
     # The controller's model masses = link_masses * model_mass_scale (mismatch studies).
     model_mass_scale: 1.0
     state_timeout: 0.1          # s (wall) without joint_states before a warning

@@ -150,13 +150,15 @@ def node_ros_arguments(executable: str, arguments: Mapping[str, str],
     Return the ROS arguments (after ``--ros-args``) of node `executable` of the set.
 
     The parameter file first, then the parameters the launch arguments set for this node
-    (when recording, the plant's ``recorder`` is the recorder's node name), then `overrides`
+    (when recording, the plant's and the controller's ``recorder`` is the recorder's node
+    name), then `overrides`
     (``NAME:=VALUE`` rules for every node, ``biped_launch -p``).
     """
     args = []
     if arguments.get('params_file'):
         args += ['--params-file', arguments['params_file']]
-    if executable == 'mujoco_plant' and is_true(arguments.get('record', 'false')):
+    if (executable in ('mujoco_plant', 'computed_torque_controller')
+            and is_true(arguments.get('record', 'false'))):
         args += ['-p', f'recorder:={RECORDER.executable}']
     for argument in LAUNCH_ARGUMENTS:
         value = arguments.get(argument.name, argument.default)

@@ -34,6 +34,7 @@ from biped_control.process.graceful_stop import STOP
 from biped_control.ros.interface import JOINT_STATES
 from biped_control.ros.peer_match import PeerMatch
 from biped_control.ros.pump import PumpDispatch, SubscriptionPump
+from biped_control.ros.reader_wait import recorder_matched
 from biped_control.process.throttle import LogThrottle
 from biped_control.ros.writer_take import gid_text
 
@@ -68,6 +69,7 @@ class LockstepControllerNode(Node):
         self._ready = False
         self._plan_timer = None
         self._await_reader = True      # check that the plant's effort reader has matched
+        self._recorder_said = False    # the recorder was waited for (or said missing) once
         self._last_state_time: float | None = None   # time.monotonic() of the last state
         self._silent = False
         self._next_silence_log = 0.0
@@ -117,7 +119,7 @@ class LockstepControllerNode(Node):
         pumps (``self._pump``, ``self._side_pumps``) that drop any other writer's. `poll`
         [s]: the pumps' polling (0 blocks).
         """
-        self._effort_topic = effort_pub.topic_name
+        self._effort_topic, self._state_topic = effort_pub.topic_name, state_sub.topic_name
         self._plant_matched = PeerMatch(self, effort_pub, state_sub, 'plant',
                                         settle=_READER_WAIT)
         self._pump = SubscriptionPump(self, state_sub, poll=poll, peer=self._plant_matched)
@@ -161,6 +163,34 @@ class LockstepControllerNode(Node):
                     'controller (see its controller_name): it ignores these commands')
                 return
             time.sleep(0.001)
+        self._wait_for_recorder(deadline)
+
+    def _wait_for_recorder(self, deadline: float) -> None:
+        """
+        Wait, until `deadline` (time.monotonic()), for the `recorder` to read our topics.
+
+        The recorder's bag holds only what was published once its readers matched (the
+        streams are volatile): on a loaded machine it matched a controller's writers 20
+        states into a run. Once the graph shows its reader of the states, every reader of
+        ours it has is known and matched
+        (:func:`~biped_control.ros.reader_wait.recorder_matched`). Past the deadline, one
+        line says the bag may miss commands.
+        """
+        recorder = self._config.recorder
+        if not recorder or self._recorder_said:
+            return
+        while not recorder_matched(self, recorder, self._state_topic):
+            if STOP.is_set():
+                return
+            if time.monotonic() > deadline:
+                self._recorder_said = True
+                self.get_logger().warning(
+                    f'{recorder} does not read {self._state_topic} or has not matched every '
+                    f'topic of this node within {_READER_WAIT:g} s: its bag may miss the first '
+                    'commands')
+                return
+            time.sleep(0.001)
+        self._recorder_said = True
 
     # -- liveliness of the plant --------------------------------------------------------------
     def _note_state_arrival(self) -> None:

@@ -109,6 +109,23 @@ def all_matched(node: Any, endpoint: Any, *, writer: bool,
     return same and count >= len(after), after
 
 
+def recorder_matched(node: Any, recorder: str, topic: str) -> bool:
+    """
+    Tell whether `recorder` reads `topic` and every writer of `node` matched all its readers.
+
+    For a node that does not write `topic` (a controller, of the plant's states): the
+    recorder creates its reader of the states last, so once that reader is in this node's
+    graph, its readers of this node's topics are too (the module's docstring), and
+    :func:`all_matched` on every writer then covers them.
+    """
+    if not any(info.node_name != _UNKNOWN_NODE
+               and names_node(recorder, info.node_name, info.node_namespace)
+               for info in node.get_subscriptions_info_by_topic(topic)):
+        return False
+    return all(all_matched(node, writer, writer=True)[0] for writer in node.publishers
+               if writer.topic_name not in _INFRASTRUCTURE)
+
+
 class ReaderWait:
     """
     Whether a run may take its first step: every reader of this node's topics is matched.

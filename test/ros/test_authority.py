@@ -310,6 +310,40 @@ def test_a_controller_its_plant_does_not_obey_tells_its_user(tmp_path):
         controller_log
 
 
+def test_a_controller_waits_for_its_recorder_and_names_one_that_never_comes(tmp_path):
+    """
+    A controller told to wait for a recorder (`recorder`) commands nothing until it reads.
+
+    The plant's first state waits in lockstep while the controller waits for the recorder,
+    which never comes: after 5 s (wall) one line names it and says the bag may miss the
+    first commands, and the run then goes on from that same state and tracks as usual. (A
+    recorder that comes is waited for the same way: the launchers set `recorder` on the plant
+    and the controller when they record, test_launch_end.py.)
+    """
+    end_time = 0.5
+    with processes(tmp_path) as start, probe_node('authority_probe') as probe:
+        loop = _Loop(probe)
+        start(PLANNER, *PARAMS)
+        controller = start(CONTROLLER, *_plant('recorder:=absent_recorder'))
+        plant = start(PLANT, *_plant(f'end_time:={end_time}'))
+        wait_until(lambda: loop.count() >= 1, 60, "the plant's first state")
+        first_state = time.monotonic()
+        controller.wait_for_log('absent_recorder does not read /joint_states', 30)
+        warned = time.monotonic()
+        plant.wait_for_log('end_time reached', 60)
+        time.sleep(0.3)
+        states, commands, desired = loop.snapshot()
+        controller_log = controller.log()
+    assert commands, 'no command at all'
+    assert min(wall for _, _, wall in commands) > warned - 0.1, \
+        'a command was sent before the recorder was given up on'
+    assert warned - first_state > 4.0, f'waited {warned - first_state:.2f} s, not 5 s'
+    assert controller_log.count('its bag may miss the first commands') == 1, controller_log
+    assert len(states) == round(end_time / CONFIG.plant.timestep) + 1
+    assert_consecutive(states)
+    assert_tracks(states, desired)
+
+
 def _sigstop_run(tmp_path, end_time: float, loss: str, *params: str,
                  env: dict[str, str] | None = None
                  ) -> tuple[list, list, list, str, float, float, float, tuple]:

@@ -79,11 +79,14 @@ def test_every_node_parameter_is_a_launch_argument():
         assert ('timestep:=0.002' in rules) == (spec.executable != 'trajectory_planner')
 
 
-def test_a_recording_launch_has_the_plant_wait_for_the_recorder():
+def test_a_recording_launch_has_the_plant_and_the_controller_wait_for_the_recorder():
     values = parse_launch_arguments(['record:=true'])
-    assert 'recorder:=bag_recorder' in node_ros_arguments('mujoco_plant', values)
+    for node in ('mujoco_plant', 'computed_torque_controller'):
+        assert 'recorder:=bag_recorder' in node_ros_arguments(node, values), node
+        assert not any('recorder' in rule for rule in node_ros_arguments(
+            node, parse_launch_arguments([]))), node
     assert not any('recorder' in rule for rule in node_ros_arguments(
-        'mujoco_plant', parse_launch_arguments([])))
+        'trajectory_planner', values))
 
 
 @pytest.mark.slow

@@ -144,9 +144,10 @@ class WholeBodyControllerNode(LockstepControllerNode):
             return
         if self._await_reader:
             self._wait_for_command_reader()
+        # The command and its terms back to back (a bag that ends with the run has both).
         self._effort_pub.publish(step.effort.data)
-        step.complete()
         self._terms_pub.publish(step.terms.data)
+        step.complete()
         self._zmp_pub.publish(step.zmp.data)
         self._polygon_pub.publish(step.polygon_data)
         self._answered += 1

@@ -302,8 +302,9 @@ class WholeBodyStep:
 
         Writes :attr:`effort` (labelled with the state's stamp,
         :func:`~biped_control.ros.messages.answer_label`) and :attr:`terms`; publish the
-        command, then call :meth:`complete`. Without a reference the first state answered is
-        held (:func:`hold_reference`). Raises MessageError for a state that cannot be read.
+        command and the terms, then call :meth:`complete`. Without a reference the first
+        state answered is held (:func:`hold_reference`). Raises MessageError for a state that
+        cannot be read.
         """
         stamp, q_joints, v_joints = self._joint_arrays(state)
         q_base, v_base = self._base_arrays(side[BASE_STATE])
