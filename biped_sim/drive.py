@@ -110,7 +110,8 @@ class Drive:
         changed = not (self.engaged and np.array_equal(at_limit, self._engaged_at))
         if changed:
             self._armature[:] = 0.0
-            self._armature[at_limit] = self._step_armature
+            # One step armature for all joints, or one per joint (a robot from its URDF).
+            np.copyto(self._armature, self._step_armature, where=at_limit)
             self._engaged_at[:] = at_limit
         self.engaged = True
         return changed

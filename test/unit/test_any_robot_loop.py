@@ -57,6 +57,25 @@ def test_the_plant_clamps_each_joint_to_its_own_effort_limit(robot):
     assert not clamped.any()
 
 
+def test_one_joint_at_its_own_effort_limit_engages_its_own_drive(robot):
+    # A drive at its limit gets its own joint's armature, dt L_j / no_load_speed (a UR5 whose
+    # one joint reached its limit while the others did not ended its plant with a ValueError).
+    plant = MujocoPlant.of_urdf(robot, CONFIG.plant)
+    plant.reset(home_posture(robot))
+    efforts = np.array([joint.effort for joint in robot.joints])
+    own = CONFIG.plant.timestep * efforts / CONFIG.plant.no_load_speed
+    tau = np.zeros(len(efforts))
+    tau[0] = 10.0 * efforts[0]
+    for _ in range(50):
+        clamped = plant.step(tau)
+        assert clamped.tolist() == [True] + [False] * (len(efforts) - 1)
+        armature = plant.model.dof_armature
+        assert armature[0] == pytest.approx(own[0])
+        engaged = armature != 0.0
+        np.testing.assert_allclose(armature[engaged], own[engaged], rtol=1e-12)
+    assert plant.command[0] == efforts[0] and np.abs(plant.data.qvel[0]) > 0.0
+
+
 def test_a_sweep_too_fast_for_the_robot_is_refused_naming_the_joint(robot):
     # A rest-to-rest quintic over T peaks at 15/8 of its mean speed: the shortest sweep
     # within every joint's velocity limit takes 15/8 max(span_j / limit_j).
