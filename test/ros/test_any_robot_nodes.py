@@ -56,6 +56,7 @@ TRACKED = 1e-3              # rad: the exact model tracks within 1 mrad
 #: The robots whose sweep a joint_trajectory replaces mid-run.
 WITH_TRAJECTORY = ('ur5', 'panda')
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+TRAJECTORY_START = 0.5     # s (sim): when the joint_trajectory replaces the sweep
 VIDEO_FPS = 10.0            # frames a second of the robot's video (fewer frames to render)
 ROBOT_PIXELS = 500          # at least this many of the robot's colours in each frame
 
@@ -79,7 +80,15 @@ def trajectory_goal(example: ExampleRobot) -> tuple[tuple[str, ...], np.ndarray]
 
 
 def send_trajectory(launch, names: tuple[str, ...], goal: np.ndarray) -> None:
-    """Publish one joint_trajectory (stamp 0: now) to `goal` in 1 s, once the run began."""
+    """
+    Publish one joint_trajectory to `goal`, from TRAJECTORY_START for 1 s, once the run began.
+
+    Its start is a stamp (sim time), not "now": in lockstep the loop runs faster than the
+    wall clock, so a plan stamped "now" reached the controller 60 ms of sim time after the
+    planner's now (on a loaded machine), and the controller then jumped onto a plan that had
+    begun without it (a saturated shoulder on UR5). A future start keeps the sweep until
+    then and joins it there.
+    """
     with probe_node('any_robot_probe') as probe:
         publisher = probe.create_publisher(JointTrajectory, JOINT_TRAJECTORY, QoSProfile(depth=1))
         wait_until(lambda: publisher.get_subscription_count() >= 1, 60.0,
@@ -87,7 +96,9 @@ def send_trajectory(launch, names: tuple[str, ...], goal: np.ndarray) -> None:
         launch.wait_for_log('starting at', timeout=90.0)
         point = JointTrajectoryPoint(positions=list(goal))
         point.time_from_start.sec = 1
-        publisher.publish(JointTrajectory(joint_names=list(names), points=[point]))
+        trajectory = JointTrajectory(joint_names=list(names), points=[point])
+        trajectory.header.stamp.nanosec = int(TRAJECTORY_START * 1e9)
+        publisher.publish(trajectory)
         launch.wait_for_log('accepted joint_trajectory', timeout=30.0)
 
 
