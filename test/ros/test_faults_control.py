@@ -219,12 +219,18 @@ def test_a_starved_realtime_controller_leaves_the_robot_within_its_limits(tmp_pa
 
     The plant holds the posture it had; the controller blends back onto the plan: the run
     stays finite, within the joint limits, under the speed limit, with no torque slam.
+
+    Over UDP: the realtime plant goes on publishing its states while the controller is
+    stopped, and Fast DDS's shared-memory transport can lose a stopped process for good when
+    a writer fills its port queue meanwhile (a CI run: the controller never received a state
+    again), as with `controller_loss: passive` (test_authority.py).
     """
+    udp = {'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
     with processes(tmp_path) as start, probe_node('fault_starved') as node:
         states = Recorder(node, JOINT_STATES)
-        start(PLANNER, *ros_args())
-        controller = start(CONTROLLER, *ros_args())
-        plant = start(PLANT, *ros_args(mode='realtime', end_time=6.0))
+        start(PLANNER, *ros_args(), env=udp)
+        controller = start(CONTROLLER, *ros_args(), env=udp)
+        plant = start(PLANT, *ros_args(mode='realtime', end_time=6.0), env=udp)
         wait_until(lambda: any(stamp > 1.5e9 for stamp, *_ in states.rows()[-5:]), 60,
                    'sim time 1.5 s')
         os.kill(controller.proc.pid, signal.SIGSTOP)
