@@ -88,9 +88,12 @@ from biped_control.trajectory import KnotTable, TrajectoryLimitError
 
 NODE_NAME = SECTION = 'trajectory_planner'
 #: A writer of the states found this recently [s, wall] may not have delivered its first
-#: state yet (both sides must match): the start waits this long after finding one, past
-#: `start_wait` if need be. A plant that runs publishes a state every step.
-START_SILENCE = 0.5
+#: state yet (discovery names it before the reader matches it, and on a loaded machine the
+#: first sample takes a while more): the start waits this long after finding one, past
+#: `start_wait` if need be. A plant that runs publishes a state every step; a CI run's
+#: restarted planner, on two cores under a lockstep pair, once took the 0.5 s this was for
+#: a silent plant and swept.
+START_SILENCE = 2.0
 _START_POLL = 0.02     # s (wall) between looks at the states while starting
 
 
@@ -159,7 +162,8 @@ class TrajectoryPlannerNode(Node):
     def _look_at_the_run(self) -> None:
         """Timer while starting: start as :func:`start_decision` says, once it knows."""
         now = time.monotonic()
-        if self._writer_found is None and self._stamps.writer_count:
+        if self._writer_found is None and (self._stamps.writer_count or self.count_publishers(
+                self._stamps.topic_name)):
             self._writer_found = now
         self._start_if_known(self._stamps.now_ns(), now)
 
@@ -178,7 +182,7 @@ class TrajectoryPlannerNode(Node):
             self._publish(self._sweep)
             began = (f'published the sweep on {self._publisher.topic_name}: '
                      f'{self._sweep_words()}, t = {self._sweep.start_time:g} .. '
-                     f'{self._sweep.end_time:g} s')
+                     f'{self._sweep.end_time:g} s ({self._why_sweep(stamp_ns, found)})')
         else:
             began = (f'a run is under way (the plant is at t = {stamp_ns / 1e9:.3f} s): not '
                      f'publishing the sweep (t = {self._sweep.start_time:g} .. '
@@ -189,6 +193,16 @@ class TrajectoryPlannerNode(Node):
             f'{self._config.move_duration:g} s), {self._trajectory_sub.topic_name} (at most '
             f'{self._config.max_trajectory_points} points) and the action {self._action.name}; '
             f'now is the newest stamp of {self._stamps.topic_name}')
+
+    def _why_sweep(self, stamp_ns: int | None, found: float | None) -> str:
+        """Return what the states said that made this a fresh start, in a few words."""
+        if stamp_ns is not None:
+            return 'the plant is at t = 0'
+        if found is None:
+            return (f'no writer of {self._stamps.topic_name} within start_wait '
+                    f'{self._config.start_wait:g} s: no plant yet')
+        return (f'a writer of {self._stamps.topic_name} found {found:.1f} s ago has sent no '
+                'state: a plant that has not begun')
 
     def _sweep_words(self) -> str:
         """Return where the sweep goes: the biped's limits [deg], a URDF robot's knots."""
