@@ -41,6 +41,9 @@ from biped_control.ros.writer_take import gid_text
 _LOG_PERIOD = 1.0             # s (wall), throttle of repeated errors and warnings
 _SILENCE_LOG_PERIOD = 5.0     # s (wall), repetition of the "no joint_states" warning
 _READER_WAIT = 5.0            # s (wall), wait for the plant's effort reader to match
+#: s (wall) the standby line waits for the plant's node name: a name reaches other processes
+#: on ros_discovery_info, apart from the plant's writers, and may come a moment later.
+_NAME_WAIT = 2.0
 
 
 class LockstepControllerNode(Node):
@@ -76,7 +79,9 @@ class LockstepControllerNode(Node):
         self._pump: SubscriptionPump | None = None
         self._side_pumps: dict[str, SubscriptionPump] = {}
         self._state_timer = None
-        self._standby: tuple = ()      # the plants that obey another controller, last said
+        self._standby: tuple = ()      # the plants that obey another controller, last seen
+        self._standby_since = 0.0      # when they were first seen (wall, monotonic)
+        self._standby_said = True      # whether the standby line of them was said
 
     # -- start-up ---------------------------------------------------------------------------
     def _wait_for_plan(self, plan_sub: Any) -> None:
@@ -229,20 +234,24 @@ class LockstepControllerNode(Node):
         """
         peers = self._plant_matched
         taken = tuple(sorted((plant, claim) for plant, claim in peers.taken.items()))
-        if taken == self._standby:
+        if taken != self._standby:
+            was_standing_by, self._standby = bool(self._standby), taken
+            self._standby_since, self._standby_said = time.monotonic(), False
+            if was_standing_by and not taken and peers.peer is not None:
+                self.get_logger().info(f'standby over: answering plant {peers.peer_name}')
+        if self._standby_said or not taken or peers.peer is not None:
             return
-        was_standing_by, self._standby = bool(self._standby), taken
+        if (any(not peers.knows_name(plant) for plant, _ in taken)
+                and time.monotonic() - self._standby_since < _NAME_WAIT):
+            return                          # said once the plant's name is known
+        self._standby_said = True
         me = self.get_fully_qualified_name()
         for plant, (controller, name) in taken:
-            if peers.peer is not None:
-                break
             who = (f'another {me} (participant {gid_text(controller)})' if name == me
                    else f'{name or gid_text(controller)}, its controller_name')
             self.get_logger().warning(
                 f'standby: plant {peers.name_of(plant)} obeys {who}, not this process: '
                 f'answering none of its states until it is free')
-        if was_standing_by and not taken and peers.peer is not None:
-            self.get_logger().info(f'standby over: answering plant {peers.peer_name}')
 
     def _release_plant(self) -> None:
         """Release the pumps and the peer match (call before the node is destroyed)."""

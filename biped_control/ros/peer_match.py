@@ -300,6 +300,10 @@ class PeerMatch:
         """Return the node name of a writer GID or participant, else the bytes in hex."""
         return self._name(key)
 
+    def knows_name(self, key: bytes) -> bool:
+        """Tell whether the node name of a writer GID or participant is known yet."""
+        return key in self._names
+
     def accepts(self, gid: bytes) -> bool:
         """Tell whether a message from writer `gid` comes from the peer (else drop it)."""
         now = time.monotonic()

@@ -124,8 +124,7 @@ def _distinct(states: list) -> list:
     return [state for state in states if not (state[0] in seen or seen.add(state[0]))]
 
 
-def assert_no_stale_command_applied(states: list, commands: list,
-                                    unheard: int | None = None) -> None:
+def assert_no_stale_command_applied(states: list, commands: list, killed: int = 0) -> None:
     """
     Check that every state's effort answers the state before it, or is the passive torque.
 
@@ -133,25 +132,28 @@ def assert_no_stale_command_applied(states: list, commands: list,
     say which state they answer: so a command applied to any other state than the one it
     answers shows here as an effort that is no answer to the state before.
 
-    `unheard` is the stamp of a state whose answer the probe may never have received: a
-    controller killed (SIGKILL) just after writing it may have reached the plant and not
-    this third reader, and a dead writer repeats nothing. That step's effort must then
-    answer no other state the probe heard answered (it is not a stale command).
+    `killed`: how many controllers were killed (SIGKILL) in the run. The last command of
+    each may have reached the plant and not this third reader (a dead writer repeats
+    nothing), so that many states may have no answer the probe heard; the effort after each
+    must then be no answer to any other state (not a stale command).
     """
     answers = _answers(commands)
     states = _distinct(states)
+    unheard = []
     for before, state in zip(states, states[1:]):
         effort = state[3]
-        if before[0] == unheard and not answers[before[0]]:
-            assert not any(np.array_equal(effort, tau) for stamp, tau, _ in commands), (
+        if not answers[before[0]] and len(unheard) < killed:
+            unheard.append(before[0])
+            assert not any(np.array_equal(effort, tau) for _, tau, _ in commands), (
                 f'the state of t = {state[0] / 1e9:.3f} s shows the effort of a command '
                 'that answers another state: a stale command was applied')
             continue
         passive = np.array_equal(effort, -DAMPING * before[2])
         assert passive or any(np.array_equal(effort, tau) for tau in answers[before[0]]), (
             f'the state of t = {state[0] / 1e9:.3f} s shows an effort that answers no state '
-            f'of t = {before[0] / 1e9:.3f} s ({len(answers[before[0]])} commands answer it): '
-            'a stale command was applied')
+            f'of t = {before[0] / 1e9:.3f} s ({len(answers[before[0]])} commands heard '
+            f'answer it; unheard answers of a killed controller: {len(unheard)}): a stale '
+            'command was applied')
 
 
 def assert_consecutive(states: list) -> None:
@@ -262,7 +264,7 @@ def test_a_second_controller_of_the_same_name_stands_by_and_takes_over(tmp_path)
     stamps = [stamp for stamp, _ in desired]
     assert len(stamps) == len(set(stamps)), 'desired_joint_states twice for one state'
     assert_consecutive(states)
-    assert_no_stale_command_applied(states, commands)
+    assert_no_stale_command_applied(states, commands, killed=1)
     assert_tracks(states, desired)
     assert 'controller /computed_torque_controller lost' in log
     assert 'controller matched: lockstep again' in log
@@ -485,7 +487,5 @@ def test_a_killed_controller_is_noticed_and_lockstep_waits_for_the_next(tmp_path
     after = _frozen_during(held, killed + 2 * LIVELINESS_LEASE, time.monotonic())
     assert len(after) <= 1, 'sim time went on without a controller'
     assert_consecutive(states)
-    # The killed controller's last command may have reached the plant and not the probe.
-    last_answered = _distinct(held)[-2][0]
-    assert_no_stale_command_applied(states, commands, unheard=last_answered)
+    assert_no_stale_command_applied(states, commands, killed=1)
     print(f'killed controller noticed after {noticed:.3f} s')

@@ -163,7 +163,9 @@ def test_a_stopped_controller_s_hold_is_in_the_bag_and_named_by_the_report(tmp_p
     assert len(holds) == 1, run['outages']
     [hold] = holds
     stopped = times['resumed'] - times['stopped']
-    assert stopped - 1.0 < hold['wall_s'] < stopped + 1.0, (hold, stopped)
+    # The hold ends when the resumed controller answers again: on a loaded machine that
+    # took 1.0 s past the SIGCONT (3.009 s held for 2.0 s stopped in a CI run).
+    assert stopped - 1.0 < hold['wall_s'] < stopped + 2.0, (hold, stopped)
     assert 0.0 < hold['start_s'] < 2.0
     assert hold['start_s'] == hold['end_s']
     assert run['outages']['totals']['holds'] == 1
