@@ -21,15 +21,15 @@ from typing import Any, Callable
 
 import mujoco
 import numpy as np
-from PIL import Image, ImageDraw, ImageFont
+from PIL import Image
 
 from biped_control.any_robot.description import UrdfRobot
 from biped_control.report.files import write_atomic
 from biped_control.report.motion_frames import MotionFrames, framing
 from biped_sim.any_robot_mjcf import urdf_spec
 from biped_sim.render import (
-    FLOOR_RGB, STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE, RenderUnavailable, draw_legend,
-    gl_backend, gl_context, write_video)
+    FLOOR_RGB, STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE, OffscreenRenderer,
+    RenderUnavailable, gl_backend, write_video)
 
 #: Side [mm] of the floor's checker squares: the pictures' scale (robots of about a metre).
 FLOOR_SQUARE_MM = 100
@@ -39,8 +39,7 @@ _STICK_RADIUS = 0.025            # stick radius / the robot's size (its origins'
 _SHORTEST_STICK = 1e-4           # m: a child at its parent's origin gets no stick
 _FRAMING_SAMPLES = 60            # frames of the run whose link origins the camera frames
 _BACKDROP = ((1.0, 1.0, 1.0), (0.82, 0.85, 0.9))
-_TEXT_RGB = (20, 20, 20)
-_TEXT_SIZE = 0.045               # text height / image height
+_LEGEND_SIZE = 0.045             # legend text height / image height (the caption's)
 _MAX_GEOMS = 2000
 
 
@@ -105,86 +104,37 @@ def scene_model(robot: UrdfRobot, qs: np.ndarray) -> mujoco.MjModel:
     return spec.compile()
 
 
-class RobotRenderer:
+class RobotRenderer(OffscreenRenderer):
     """
     Draws the robot at joint positions q (n,) into RGB images (height, width, 3) uint8.
 
-    One offscreen GL context per renderer; :meth:`close` (or ``with``) frees it. Raises
-    RenderUnavailable when no context can be made.
+    The scene of :func:`scene_model`, framed by the run's link origins; one GL context per
+    renderer (:class:`biped_sim.render.OffscreenRenderer`).
     """
 
     def __init__(self, robot: UrdfRobot, qs: np.ndarray,
                  size: tuple[int, int] = VIDEO_SIZE) -> None:
         """Build the scene of `robot` framing the joint vectors `qs` (F, n) of its run."""
-        self.model = model = scene_model(robot, qs)
-        width, height = size
-        model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
-        model.vis.global_.offheight = max(height, model.vis.global_.offheight)
+        model = scene_model(robot, qs)
         picks = qs[np.linspace(0, len(qs) - 1, min(len(qs), _FRAMING_SAMPLES)).astype(int)]
-        view = framing(_origins(model, picks), margin=1.0)
-        model.vis.global_.fovy = view.fovy
-        model.vis.headlight.ambient[:] = 0.35
-        model.vis.headlight.diffuse[:] = 0.55
-        self.data = mujoco.MjData(model)
-        self.size = size
         self.name = robot.name or 'robot'
-        self._gl = gl_context(width, height)
-        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
-        self._scene = mujoco.MjvScene(model, maxgeom=_MAX_GEOMS)
-        self._option = mujoco.MjvOption()
-        self._rect = mujoco.MjrRect(0, 0, width, height)
-        self._pixels = np.empty((height, width, 3), dtype=np.uint8)
-        self.camera = mujoco.MjvCamera()
-        self.camera.type = mujoco.mjtCamera.mjCAMERA_FREE
-        self.camera.lookat[:] = view.lookat
-        self.camera.distance = view.distance
-        self.camera.azimuth = view.azimuth
-        self.camera.elevation = view.elevation
-        self._font = ImageFont.load_default(size=max(10, round(_TEXT_SIZE * height)))
-        self._legend = [(f'{self.name}: links', tuple(round(255 * c) for c in LINK_RGBA[:3])),
-                        ('joints', tuple(round(255 * c) for c in JOINT_RGBA[:3])),
-                        (f'floor: {FLOOR_SQUARE_MM} mm squares',
-                         tuple(round(255 * c) for c in FLOOR_RGB[1]))]
+        legend = [(f'{self.name}: links', tuple(round(255 * c) for c in LINK_RGBA[:3])),
+                  ('joints', tuple(round(255 * c) for c in JOINT_RGBA[:3])),
+                  (f'floor: {FLOOR_SQUARE_MM} mm squares',
+                   tuple(round(255 * c) for c in FLOOR_RGB[1]))]
+        super().__init__(model, size, framing(_origins(model, picks), margin=1.0), legend,
+                         legend_size=_LEGEND_SIZE, max_geoms=_MAX_GEOMS)
 
     def render(self, q: np.ndarray) -> np.ndarray:
         """Return the image of the robot at `q` (n,) on the backdrop."""
         self.data.qpos[:] = q
         mujoco.mj_kinematics(self.model, self.data)
-        self._gl.make_current()
-        mujoco.mjv_updateScene(self.model, self.data, self._option, None, self.camera,
-                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
-        return np.flipud(self._pixels).copy()   # OpenGL's rows run bottom-up
-
-    def caption(self, image: np.ndarray, text: str) -> np.ndarray:
-        """Return `image` with `text` in its top-left corner and the legend at the bottom."""
-        picture = Image.fromarray(image)
-        margin = round(0.02 * self.size[1])
-        draw = ImageDraw.Draw(picture)
-        draw.text((margin, margin), text, fill=_TEXT_RGB, font=self._font)
-        draw_legend(draw, self._legend, self._font, (margin, self.size[1] - margin))
-        return np.asarray(picture)
+        return self._read()
 
     def frame(self, frames: MotionFrames, k: int) -> np.ndarray:
         """Frame `k` of the replay: the state it shows and its sim time written on it."""
         return self.caption(self.render(frames.q[k]),
                             f't = {frames.t[k]:6.3f} s   {self.name}   {frames.phase[k]}')
-
-    def close(self) -> None:
-        """Free the rendering context and the GL context."""
-        self._gl.make_current()
-        self._context.free()
-        self._gl.free()
-
-    def __enter__(self) -> RobotRenderer:
-        """Use as a context manager: the GL context is freed on exit."""
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        """Free the GL context."""
-        self.close()
 
 
 def write_robot_media(out: Path, frames: MotionFrames, robot: UrdfRobot, *,

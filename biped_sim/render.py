@@ -36,7 +36,7 @@ import importlib
 import os
 import sys
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Self, Sequence
 
 import mujoco
 import numpy as np
@@ -226,41 +226,37 @@ class SceneMarks:
 Marks = Callable[[SceneMarks, mujoco.MjData], None]
 
 
-class MotionRenderer:
+class OffscreenRenderer:
     """
-    Draws the robot at joint positions q (n,) [rad] into RGB images (height, width, 3) uint8.
+    An offscreen MuJoCo view of a model from a fixed camera: images, a caption and a legend.
 
-    One offscreen GL context per renderer; :meth:`close` (or ``with``) frees it. Raises
-    RenderUnavailable when no context can be made (no EGL, an unusable ``MUJOCO_GL``).
+    What every picture of this package shares (the paper's biped's and a URDF robot's): the
+    model's offscreen buffer grown to `size` (width, height) [px], the camera of a
+    :class:`CameraView`, a soft headlight, images read back top row first, the caption in the
+    top-left corner and the legend at the bottom. One offscreen GL context per renderer;
+    :meth:`close` (or ``with``) frees it. Raises RenderUnavailable when no context can be
+    made (no EGL, an unusable ``MUJOCO_GL``).
     """
 
-    def __init__(self, config: BipedConfig, size: tuple[int, int] = VIDEO_SIZE,
-                 view: CameraView | None = None) -> None:
-        """Load the MJCF of `config` and open a renderer of `size` (width, height) [px]."""
-        view = view or workspace_view(config.robot)
-        self.model = scene_model(config)
+    def __init__(self, model: mujoco.MjModel, size: tuple[int, int], view: CameraView,
+                 legend: Sequence[tuple[str, tuple[int, int, int]]], *,
+                 legend_size: float = _LEGEND_SIZE, max_geoms: int = _MAX_GEOMS) -> None:
+        """Open a renderer of `model` at `size`, seen from `view`, with its `legend` entries."""
         width, height = size
-        self.model.vis.global_.offwidth = max(width, self.model.vis.global_.offwidth)
-        self.model.vis.global_.offheight = max(height, self.model.vis.global_.offheight)
-        self.model.vis.global_.fovy = view.fovy
-        # A soft headlight plus the model's top light: the legs read in 3-D from any side.
-        self.model.vis.headlight.ambient[:] = 0.35
-        self.model.vis.headlight.diffuse[:] = 0.55
-        self.model.light_diffuse[:] = _TOP_LIGHT   # the floor's squares not washed out
-        # The torso box would hide the hips and the upper links inside it: drawn see-through,
-        # its edges drawn as lines (:meth:`_draw`) so that it still reads as a box.
-        self._torso = self.model.body('torso').id
-        self._torso_geom = self.model.geom('torso_geom').id
-        self.model.geom_rgba[self._torso_geom, 3] = _TORSO_ALPHA
-        self._torso_half = self.model.geom_size[self._torso_geom].copy()
-        self.data = mujoco.MjData(self.model)
-        # qpos addresses of the joints in joint order (a floating base puts its own first).
-        self._joints = [self.model.joint(name).qposadr[0] for name in config.robot.joint_names]
+        model.vis.global_.offwidth = max(width, model.vis.global_.offwidth)
+        model.vis.global_.offheight = max(height, model.vis.global_.offheight)
+        model.vis.global_.fovy = view.fovy
+        # A soft headlight plus the model's own lights: the robot reads in 3-D from any side.
+        model.vis.headlight.ambient[:] = 0.35
+        model.vis.headlight.diffuse[:] = 0.55
+        self.model = model
+        self.data = mujoco.MjData(model)
         self.size = (width, height)
+        self.legend = list(legend)
         self._gl = gl_context(width, height)
-        self._context = mujoco.MjrContext(self.model, mujoco.mjtFontScale.mjFONTSCALE_150)
+        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150)
         mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._context)
-        self._scene = mujoco.MjvScene(self.model, maxgeom=_MAX_GEOMS)
+        self._scene = mujoco.MjvScene(model, maxgeom=max_geoms)
         self._option = mujoco.MjvOption()
         self._rect = mujoco.MjrRect(0, 0, width, height)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
@@ -273,8 +269,67 @@ class MotionRenderer:
         self._view = view
         self._lookat = np.array(view.lookat, dtype=float)
         self._font = ImageFont.load_default(size=max(10, round(_TEXT_SIZE * height)))
-        self._legend_font = ImageFont.load_default(size=max(9, round(_LEGEND_SIZE * height)))
-        self.legend = legend_entries(config.robot, self.model)
+        self._legend_font = ImageFont.load_default(size=max(9, round(legend_size * height)))
+
+    def _read(self, decorate: Callable[[mujoco.MjvScene], None] | None = None) -> np.ndarray:
+        """Render ``data`` as it stands (kinematics done), `decorate` the scene; the image."""
+        self._gl.make_current()
+        mujoco.mjv_updateScene(self.model, self.data, self._option, None, self.camera,
+                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
+        if decorate is not None:
+            decorate(self._scene)
+        mujoco.mjr_render(self._rect, self._scene, self._context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        return np.flipud(self._pixels).copy()   # OpenGL's rows run bottom-up
+
+    def caption(self, image: np.ndarray, text: str = '') -> np.ndarray:
+        """Return `image` with `text` written in its top-left corner and the legend."""
+        picture = Image.fromarray(image)
+        margin = round(0.02 * self.size[1])
+        draw = ImageDraw.Draw(picture)
+        if text:
+            draw.text((margin, margin), text, fill=_TEXT_RGB, font=self._font)
+        draw_legend(draw, self.legend, self._legend_font, (margin, self.size[1] - margin))
+        return np.asarray(picture)
+
+    def close(self) -> None:
+        """Free the rendering context and the GL context."""
+        self._gl.make_current()
+        self._context.free()
+        self._gl.free()
+
+    def __enter__(self) -> Self:
+        """Use as a context manager: the GL context is freed on exit."""
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        """Free the GL context."""
+        self.close()
+
+
+class MotionRenderer(OffscreenRenderer):
+    """
+    Draws the paper's biped at joint positions q (n,) [rad] into RGB images (h, w, 3) uint8.
+
+    The scene of :func:`scene_model`: the torso see-through with its edges drawn, the floor,
+    the top light; one GL context per renderer (:class:`OffscreenRenderer`).
+    """
+
+    def __init__(self, config: BipedConfig, size: tuple[int, int] = VIDEO_SIZE,
+                 view: CameraView | None = None) -> None:
+        """Load the MJCF of `config` and open a renderer of `size` (width, height) [px]."""
+        model = scene_model(config)
+        super().__init__(model, size, view or workspace_view(config.robot),
+                         legend_entries(config.robot, model))
+        model.light_diffuse[:] = _TOP_LIGHT   # the floor's squares not washed out
+        # The torso box would hide the hips and the upper links inside it: drawn see-through,
+        # its edges drawn as lines (:meth:`_draw`) so that it still reads as a box.
+        self._torso = model.body('torso').id
+        self._torso_geom = model.geom('torso_geom').id
+        model.geom_rgba[self._torso_geom, 3] = _TORSO_ALPHA
+        self._torso_half = model.geom_size[self._torso_geom].copy()
+        # qpos addresses of the joints in joint order (a floating base puts its own first).
+        self._joints = [model.joint(name).qposadr[0] for name in config.robot.joint_names]
 
     def render(self, q: np.ndarray) -> np.ndarray:
         """Return the image of the robot at `q` (n,) [rad] on the backdrop."""
@@ -315,50 +370,25 @@ class MotionRenderer:
         """Render the model at ``data.qpos`` at rest, the marks too, and read the image back."""
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
-        self._gl.make_current()
-        mujoco.mjv_updateScene(self.model, self.data, self._option, None, self.camera,
-                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)
-        for k in range(self._scene.ngeom):
-            geom = self._scene.geoms[k]
-            if (geom.objtype == mujoco.mjtObj.mjOBJ_GEOM and geom.objid == self._torso_geom):
-                geom.castshadow = 0     # a see-through box: its shadow would hide the legs'
-        extra = SceneMarks(self._scene)
-        extra.box_edges(self.data.xpos[self._torso], self.data.xmat[self._torso].reshape(3, 3),
-                        self._torso_half, _EDGE_RGBA, _EDGE_PX)
-        if marks is not None:
-            marks(extra, self.data)
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
-        return np.flipud(self._pixels).copy()   # OpenGL's rows run bottom-up
 
-    def caption(self, image: np.ndarray, text: str = '') -> np.ndarray:
-        """Return `image` with `text` written in its top-left corner and the legend."""
-        picture = Image.fromarray(image)
-        margin = round(0.02 * self.size[1])
-        draw = ImageDraw.Draw(picture)
-        if text:
-            draw.text((margin, margin), text, fill=_TEXT_RGB, font=self._font)
-        draw_legend(draw, self.legend, self._legend_font, (margin, self.size[1] - margin))
-        return np.asarray(picture)
+        def decorate(scene: mujoco.MjvScene) -> None:
+            for k in range(scene.ngeom):
+                geom = scene.geoms[k]
+                if geom.objtype == mujoco.mjtObj.mjOBJ_GEOM and geom.objid == self._torso_geom:
+                    geom.castshadow = 0     # a see-through box: its shadow would hide the legs'
+            extra = SceneMarks(scene)
+            extra.box_edges(self.data.xpos[self._torso],
+                            self.data.xmat[self._torso].reshape(3, 3), self._torso_half,
+                            _EDGE_RGBA, _EDGE_PX)
+            if marks is not None:
+                marks(extra, self.data)
+
+        return self._read(decorate)
 
     def frame(self, frames: MotionFrames, k: int) -> np.ndarray:
         """Frame `k` of the replay: the state it shows, its sim time and phase written on it."""
         return self.caption(self.render(frames.q[k]),
                             f't = {frames.t[k]:6.3f} s   {frames.phase[k]}')
-
-    def close(self) -> None:
-        """Free the rendering context and the GL context."""
-        self._gl.make_current()
-        self._context.free()
-        self._gl.free()
-
-    def __enter__(self) -> MotionRenderer:
-        """Use as a context manager: the GL context is freed on exit."""
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        """Free the GL context."""
-        self.close()
 
 
 def project_points(view: CameraView, size: tuple[int, int], points: np.ndarray) -> np.ndarray:
