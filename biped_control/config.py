@@ -177,6 +177,15 @@ class RobotDescription:
         'path of a URDF: every node runs that robot (fixed base) instead of the paper\'s '
         'biped, its joints, limits and inertias from the file; empty: the biped of this '
         'description', kind='str')
+    robot_description: str = _spec(
+        "a URDF itself (its XML), as robot_state_publisher's parameter of that name: every "
+        'node runs that robot, as with robot_description_file (give one of the two); empty: '
+        'none', kind='str')
+    robot_description_topic: str = _spec(
+        'a std_msgs/String topic to take the URDF from at start-up, as robot_state_publisher '
+        'publishes it (robot_description, transient local): every node waits for it and '
+        'runs that robot, its text then the robot_description parameter; empty: none',
+        kind='str')
     robot_joints: str = _spec(
         'robot_description_file: the joints that move, comma-separated shell patterns '
         "(Talos's legs: leg_*), every other one held fixed at zero; empty: every joint",
@@ -187,7 +196,11 @@ class RobotDescription:
 
     def __post_init__(self) -> None:
         """Check the relations between fields that single-field rules cannot."""
-        if not self.robot_description_file and len(self.joint_names) != N_JOINTS:
+        if self.robot_description_file and self.robot_description:
+            raise ConfigError('robot_description: a URDF is given both as a file '
+                              '(robot_description_file) and as text (robot_description); '
+                              'give one')
+        if not self.from_urdf and len(self.joint_names) != N_JOINTS:
             raise ConfigError(f'joint_names: expected {N_JOINTS} values, got '
                               f'{len(self.joint_names)}')
         if len(set(self.joint_names)) != len(self.joint_names):
@@ -202,6 +215,11 @@ class RobotDescription:
             raise ConfigError(f'foot_size[1]: foot width {self.foot_size[1]} m must be below '
                               f'the distance between the feet at the zero pose, '
                               f'2 link_lengths[0] = {feet_apart} m (the feet would overlap)')
+
+    @property
+    def from_urdf(self) -> bool:
+        """True when the robot is a URDF's (a file or its text), not the paper's biped."""
+        return bool(self.robot_description_file or self.robot_description)
 
     @property
     def dh_table(self) -> np.ndarray:

@@ -180,11 +180,23 @@ class MujocoPlantNode(Node):
         self._effort = self._state_msg.arrays['effort']
 
     def _set_up_publishers(self, description: RobotDescription, config: PlantConfig) -> None:
-        """Create the publishers; publish the URDF of the simulated robot (once)."""
-        self._description_pub = self.create_publisher(String, ROBOT_DESCRIPTION,
-                                                      ROBOT_DESCRIPTION_QOS)
-        self._description_pub.publish(String(data=robot_urdf(
-            description.with_mass_scale(config.plant_mass_scale))))
+        """
+        Create the publishers; publish the URDF of the simulated robot (once).
+
+        Not where the URDF came from (``robot_description_topic`` naming this node's
+        `robot_description`): that topic has its writer (robot_state_publisher), and a second
+        one with another text would leave each reader one of the two.
+        """
+        own = self.resolve_topic_name(ROBOT_DESCRIPTION)
+        if description.robot_description_topic and self.resolve_topic_name(
+                description.robot_description_topic) == own:
+            self.get_logger().info(f'not publishing {own}: the URDF came from it')
+            self._description_pub = None
+        else:
+            publisher = self.create_publisher(String, ROBOT_DESCRIPTION, ROBOT_DESCRIPTION_QOS)
+            publisher.publish(String(data=robot_urdf(
+                description.with_mass_scale(config.plant_mass_scale))))
+            self._description_pub = publisher
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
         self._tf = TfBroadcaster(self, description, config)

@@ -88,8 +88,13 @@
     ground_friction: 0.8
     # Any robot: a URDF file runs every node on that robot (fixed base) instead of the biped
     # above (empty); robot_joints / robot_hold: comma-separated patterns of the joints that
-    # move / are held fixed at zero (Panda: robot_hold: panda_finger_joint*).
+    # move / are held fixed at zero (Panda: robot_hold: panda_finger_joint*). Or the URDF
+    # itself as robot_description (robot_state_publisher's parameter), or a topic to read it
+    # from at start-up as robot_state_publisher publishes it (robot_description_topic:
+    # robot_description): give one of the three.
     robot_description_file: ''
+    robot_description: ''
+    robot_description_topic: ''
     robot_joints: ''
     robot_hold: ''
 

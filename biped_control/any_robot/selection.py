@@ -1,5 +1,9 @@
 """
-Which robot the nodes run: the paper's biped, or the robot of `robot_description_file`.
+Which robot the nodes run: the paper's biped, or a URDF's robot.
+
+The URDF is ``robot_description_file`` (a path) or ``robot_description`` (its text, as
+robot_state_publisher takes it, which a node given ``robot_description_topic`` fills with what
+it read there: :func:`biped_control.ros.robot_topic.wait_for_urdf`).
 
 The one place that turns the shared parameters into "the robot": every node, the launchers'
 check and the recorder call :func:`described` on the robot description they resolved, and
@@ -21,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from biped_control.any_robot.description import UrdfError, UrdfRobot, load_urdf
+from biped_control.any_robot.description import UrdfError, UrdfRobot, load_urdf, parse_urdf
 from biped_control.any_robot.motions import read_posture, sweep
 from biped_control.config import PlannerConfig, RobotDescription
 from biped_control.scenarios import paper_sweep
@@ -51,12 +55,31 @@ def _loaded(path: str, joints: str, hold: str) -> UrdfRobot:
     return load_urdf(path, joints=_patterns(joints) or None, hold=_patterns(hold))
 
 
+@functools.lru_cache(maxsize=8)
+def _parsed(text: str, source: str, joints: str, hold: str) -> UrdfRobot:
+    """Check and reduce the URDF `text` once (a parameter's or a topic's)."""
+    return parse_urdf(text, source=source, joints=_patterns(joints) or None,
+                      hold=_patterns(hold))
+
+
 def selected_robot(description: RobotDescription) -> UrdfRobot | None:
-    """Return the robot of ``robot_description_file`` (None: empty, the paper's biped)."""
-    if not description.robot_description_file:
-        return None
-    return _loaded(description.robot_description_file, description.robot_joints,
-                   description.robot_hold)
+    """Return the robot of ``robot_description_file`` or ``robot_description`` (None: biped)."""
+    if description.robot_description_file:
+        return _loaded(description.robot_description_file, description.robot_joints,
+                       description.robot_hold)
+    if description.robot_description:
+        source = description.robot_description_topic or 'the URDF text'
+        return _parsed(description.robot_description, source, description.robot_joints,
+                       description.robot_hold)
+    return None
+
+
+def urdf_parameter(description: RobotDescription) -> str:
+    """Return the name of the parameter that gives `description`'s URDF."""
+    if description.robot_description_file:
+        return 'robot_description_file'
+    return 'robot_description_topic' if description.robot_description_topic else (
+        'robot_description')
 
 
 def described(description: RobotDescription, *, joint_names_given: bool) -> RobotDescription:
@@ -64,15 +87,19 @@ def described(description: RobotDescription, *, joint_names_given: bool) -> Robo
     Return `description` with the URDF's joint names; the biped's description unchanged.
 
     `joint_names_given`: ``joint_names`` is not the installed file's (the biped's); then it
-    must be the URDF's moving joints, in their order. Raises UrdfError, in one line naming
+    must be the URDF's moving joints, in their order. A ``robot_description_topic`` whose URDF
+    is not read yet (a launcher's check, before any node waits for it) leaves `description`
+    as it is. Raises UrdfError, in one line naming
     the parameter, for a URDF the pipeline cannot drive, a floating base, or joint names
     that disagree.
     """
     try:
         robot = selected_robot(description)
     except UrdfError as err:
-        raise UrdfError(f'robot_description_file: {err}') from None
+        raise UrdfError(f'{urdf_parameter(description)}: {err}') from None
     if robot is None:
+        if description.robot_description_topic:
+            return description          # its URDF not read yet (the launchers' check)
         if description.robot_joints or description.robot_hold:
             raise UrdfError('robot_joints and robot_hold select the joints of '
                             'robot_description_file, which is empty (the paper\'s biped)')

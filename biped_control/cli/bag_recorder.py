@@ -74,7 +74,7 @@ def recorded_robot(argv: list[str]) -> RobotDescription:
             values[rule.name] = rule.value
     description = build_section(RobotDescription, {name: values[name] for name in names
                                                    if name in values}, SHARED_SECTION)
-    if not description.robot_description_file:
+    if not description.from_urdf:
         return description
     from biped_control.any_robot.selection import described
     return described(description, joint_names_given=False)

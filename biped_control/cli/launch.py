@@ -251,9 +251,11 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
         return int(done.code or 0)
     values = _launch_arguments(args)
     effective = check_node_set(values, args.param)
-    if args.view is not None and effective['mujoco_plant']['robot_description_file']:
+    if args.view is not None and any(effective['mujoco_plant'][name] for name in (
+            'robot_description_file', 'robot_description', 'robot_description_topic')):
         raise UsageError("--view draws the paper's biped only, not a robot from its URDF "
-                         '(robot_description_file)')
+                         '(robot_description_file, robot_description or '
+                         'robot_description_topic)')
     if is_true(values['robot_state_publisher']):
         raise UsageError('robot_state_publisher:=true needs ros2 launch '
                          '(launch/biped.launch.py); biped_urdf writes the URDF')

@@ -112,7 +112,8 @@ LAUNCH_ARGUMENTS = (
 )
 _BY_NAME = {argument.name: argument for argument in LAUNCH_ARGUMENTS}
 #: The parameters that say which robot runs: the recorder gets them too.
-ROBOT_PARAMETERS = ('robot_description_file', 'robot_joints', 'robot_hold')
+ROBOT_PARAMETERS = ('robot_description_file', 'robot_description', 'robot_description_topic',
+                    'robot_joints', 'robot_hold')
 _BOOLEANS = ('true', 'false')
 
 

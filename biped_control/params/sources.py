@@ -286,8 +286,7 @@ def build_robot(resolved: Resolved) -> RobotDescription:
     is a ParameterError in one line.
     """
     description = build_checked(RobotDescription, SHARED_SECTION, resolved)
-    if not (description.robot_description_file or description.robot_joints
-            or description.robot_hold):
+    if not (description.from_urdf or description.robot_joints or description.robot_hold):
         return description              # the paper's biped: no URDF to read
     from biped_control.any_robot.selection import UrdfError, described
     try:

@@ -265,7 +265,10 @@ def bag_robot(run: RecordedRun, config: BipedConfig) -> UrdfRobot | None:
                           "biped's joints, and the bag has no robot_description to say which "
                           'robot they are')
     try:
-        robot = parse_urdf(run.robot_description, source=f'{run.path}: robot_description')
+        # The states' joints move, any other is held: a bag of robot_state_publisher's full
+        # URDF (robot_description_topic) holds the joints the plant held (Panda's fingers).
+        robot = parse_urdf(run.robot_description, source=f'{run.path}: robot_description',
+                           joints=names)
     except UrdfError as err:
         raise ReportError(str(err)) from None
     if robot.joint_names != names:

@@ -24,6 +24,7 @@ from biped_control.config import NODE_SECTIONS, SHARED_SECTION, RobotDescription
 from biped_control.params.sources import (
     CommandLine, ParameterError, Resolved, build_checked, build_robot, check_ros_parameters,
     describe_range, resolve)
+from biped_control.ros.robot_topic import wait_for_urdf
 
 __all__ = ['ParameterError', 'declare_node_config', 'declare_robot', 'startup_base',
            'use_command_line']
@@ -96,13 +97,24 @@ def declare_robot(node: Node) -> RobotDescription:
     """
     Declare the shared robot description (read-only) from every source and validate it.
 
-    With ``robot_description_file`` set it is that URDF's robot (its ``joint_names`` the
-    URDF's moving joints: :func:`biped_control.params.sources.build_robot`). Also checks
-    every source of this node's parameters (unknown names, bad files), and gives
-    ``use_sim_time`` its resolved value (the installed file's without another source).
+    With ``robot_description_file`` or ``robot_description`` set it is that URDF's robot (its
+    ``joint_names`` the URDF's moving joints: :func:`biped_control.params.sources.build_robot`);
+    with ``robot_description_topic`` the node first waits for the URDF there
+    (:func:`biped_control.ros.robot_topic.wait_for_urdf`). Also checks every source of this
+    node's parameters (unknown names, bad files), and gives ``use_sim_time`` its resolved
+    value (the installed file's without another source).
     """
     resolved = _resolved(node, _kind(node))
     check_ros_parameters(resolved)
+    topic = resolved.values['robot_description_topic']
+    if topic and not resolved.sources.get('robot_description', '').startswith('topic '):
+        for given in ('robot_description_file', 'robot_description'):
+            if resolved.values[given]:
+                raise ParameterError(
+                    f'robot_description_topic: {topic!r} and {given} (from '
+                    f'{resolved.sources[given]}) both give the URDF; give one')
+        text, name = wait_for_urdf(node, str(topic))
+        resolved.set('robot_description', text, f'topic {name}')
     use_sim_time = resolved.values['use_sim_time']
     if node.get_parameter('use_sim_time').value != use_sim_time:
         node.set_parameters([Parameter('use_sim_time', Parameter.Type.BOOL, use_sim_time)])

@@ -207,7 +207,7 @@ class TrajectoryPlannerNode(Node):
     def _sweep_words(self) -> str:
         """Return where the sweep goes: the biped's limits [deg], a URDF robot's knots."""
         description = self._description
-        if not description.robot_description_file:
+        if not description.from_urdf:
             start = ', '.join(f'{v:g}' for v in description.joint_lower_limits_deg)
             goal = ', '.join(f'{v:g}' for v in description.joint_upper_limits_deg)
             return f'({start}) deg to ({goal}) deg'

@@ -14,6 +14,7 @@ so a bag never has two writers of one frame.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Collection
 
 from rclpy.node import Node
@@ -53,10 +54,18 @@ class RobotInBag:
         """
         Derive, of /tf, /tf_static and `robot_description`, those not in `recorded`.
 
-        `recorded`: the resolved names of the topics recorded from the graph.
+        `recorded`: the resolved names of the topics recorded from the graph. A
+        `description` that names a ``robot_description_topic`` gets its URDF from there
+        first, as the nodes do (:func:`biped_control.ros.robot_topic.wait_for_urdf`).
         """
-        from biped_control.any_robot.selection import robot_urdf
+        from biped_control.any_robot.selection import described, robot_urdf
         from biped_control.robot_frames import RobotFrames, string_message
+        from biped_control.ros.robot_topic import wait_for_urdf
+
+        if description.robot_description_topic and not description.robot_description:
+            text, _ = wait_for_urdf(node, description.robot_description_topic)
+            given = dataclasses.replace(description, robot_description=text)
+            description = described(given, joint_names_given=False)
 
         self.frames = RobotFrames.of_description(description)
         self.urdf = string_message(robot_urdf(description))

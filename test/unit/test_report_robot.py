@@ -66,3 +66,12 @@ def test_a_urdf_that_is_not_the_states_robot_is_refused_in_one_line():
     assert "the bag's robot_description moves shoulder_pan_joint" in str(err.value)
     with pytest.raises(ReportError, match='bag: robot_description: not a URDF'):
         bag_robot(recorded(ur5.joint_names, '<robot'), CONFIG)
+
+
+def test_a_bag_of_robot_state_publishers_full_urdf_holds_the_joints_the_states_do_not_name():
+    """robot_description_topic: the bag holds the URDF as published, Panda's fingers and all."""
+    panda = EXAMPLES[1]
+    arm = load_urdf(panda.path, hold=panda.hold)
+    robot = bag_robot(recorded(arm.joint_names, panda.path.read_text()), CONFIG)
+    assert robot.joint_names == arm.joint_names
+    assert set(robot.held) == {'panda_finger_joint1', 'panda_finger_joint2'}
