@@ -84,13 +84,19 @@ def _coerce(key: str, value: Any, meta: Mapping[str, Any]) -> Any:
         if meta['choices'] and value not in meta['choices']:
             raise ConfigError(f"{key}: must be one of {', '.join(meta['choices'])}, got {value!r}")
         return value
-    # Lists: 'float_list' or 'str_list'.
+    if kind == 'float_per_joint':       # one number for every joint, or one per joint
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return _check_number(key, value, meta)
+        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__') or not len(value):
+            raise ConfigError(f'{key}: expected a number or a list of one per joint, got '
+                              f'{value!r}')
+    # Lists: 'float_list', 'str_list' or a 'float_per_joint' list.
     if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
         raise ConfigError(f'{key}: expected a list, got {value!r}')
     items = list(value)
     if meta['length'] is not None and len(items) != meta['length']:
         raise ConfigError(f"{key}: expected {meta['length']} values, got {len(items)}")
-    item_meta = dict(meta, kind=kind.removesuffix('_list'))
+    item_meta = dict(meta, kind=kind.removesuffix('_list').removesuffix('_per_joint'))
     return tuple(_coerce(f'{key}[{i}]', item, item_meta) for i, item in enumerate(items))
 
 
@@ -341,9 +347,13 @@ class PlantConfig:
 class ControllerConfig:
     """Settings of the computed-torque controller (node `computed_torque_controller`)."""
 
-    natural_frequency_hz: float = _spec('closed-loop natural frequency f_n, wn = 2 pi f_n',
-                                        'Hz', positive=True, high=1000.0)
-    damping_ratio: float = _spec('closed-loop damping ratio zeta', positive=True, high=10.0)
+    natural_frequency_hz: float | tuple[float, ...] = _spec(
+        'closed-loop natural frequency f_n, wn = 2 pi f_n: one for every joint, or a list of '
+        'one per joint in joint_names order', 'Hz', kind='float_per_joint', positive=True,
+        high=1000.0)
+    damping_ratio: float | tuple[float, ...] = _spec(
+        'closed-loop damping ratio zeta: one for every joint, or a list of one per joint',
+        kind='float_per_joint', positive=True, high=10.0)
     integral_gain: float = _spec('integral gain K_i on the position error (0 = PD)',
                                  '1/s^3', low=0.0, high=1e9)
     integral_limit: float = _spec('anti-windup clamp on each integrated error', 'rad*s',
@@ -373,6 +383,21 @@ class ControllerConfig:
                                 'posture', 's (wall)', low=0.0, high=3600.0)
     realtime_priority: int = _realtime_priority()
     cpu_latency_us: int = _cpu_latency()
+
+    def __post_init__(self) -> None:
+        """Check that per-joint gains given as two lists have one length."""
+        frequency, zeta = self.natural_frequency_hz, self.damping_ratio
+        if isinstance(frequency, tuple) and isinstance(zeta, tuple) and len(frequency) != len(
+                zeta):
+            raise ConfigError(f'damping_ratio: {len(zeta)} values per joint, '
+                              f'natural_frequency_hz {len(frequency)}; give both for the same '
+                              'joints')
+
+    @property
+    def per_joint_gains(self) -> bool:
+        """True when natural_frequency_hz or damping_ratio is a list (one value per joint)."""
+        return any(isinstance(value, tuple)
+                   for value in (self.natural_frequency_hz, self.damping_ratio))
 
 
 @dataclass(frozen=True)
@@ -489,6 +514,29 @@ def load_config(path: str | Path | None = None) -> BipedConfig:
     return BipedConfig(robot=robot, plant=nodes['mujoco_plant'],
                        controller=nodes['computed_torque_controller'],
                        planner=nodes['trajectory_planner'])
+
+
+def per_joint(name: str, value: float | tuple[float, ...], names: tuple[str, ...]
+              ) -> np.ndarray:
+    """
+    Return a `float_per_joint` setting as one value per joint of `names` (n,).
+
+    A number is every joint's; a list must have one value per joint (ConfigError otherwise).
+    """
+    values = np.asarray(value, dtype=float)
+    if values.ndim == 0:
+        return np.full(len(names), float(values))
+    if len(values) != len(names):
+        raise ConfigError(f'{name}: {len(values)} values for the {len(names)} joints '
+                          f"({', '.join(names)}); give one for every joint, or one per joint")
+    return values.copy()
+
+
+def per_joint_text(value: float | tuple[float, ...]) -> str:
+    """Return a `float_per_joint` setting in words: ``10`` or ``[10, 10, 20]``."""
+    if isinstance(value, tuple):
+        return '[' + ', '.join(f'{v:g}' for v in value) + ']'
+    return f'{value:g}'
 
 
 def with_changes(settings: Any, **changes: Any) -> Any:

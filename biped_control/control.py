@@ -30,14 +30,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, Sequence
 
 import numpy as np
 import pinocchio as pin
 
 from biped_control.any_robot.pinocchio_model import UrdfDynamics
 from biped_control.any_robot.selection import joint_limits, selected_robot
-from biped_control.config import ControllerConfig, RobotDescription
+from biped_control.config import ControllerConfig, RobotDescription, per_joint, per_joint_text
 from biped_control.robot import Robot
 from biped_control.contracts.topics import TERM_NAMES
 from biped_control.trajectory import Trajectory, check_limits
@@ -54,20 +54,42 @@ def gain_limit_hz(timestep: float, damping_ratio: float) -> float:
     return x / (2.0 * math.pi * timestep)
 
 
-def check_gains(natural_frequency_hz: float, damping_ratio: float, timestep: float) -> None:
+def _joint_words(k: int, names: Sequence[str]) -> str:
+    """Return '[k] (name)' for joint `k` of a per-joint setting ('' for one for all)."""
+    if k < 0:
+        return ''
+    return f'[{k}] ({names[k]})' if k < len(names) else f'[{k}]'
+
+
+def _per_joint_pairs(natural_frequency_hz: float | np.ndarray, damping_ratio: float | np.ndarray
+                     ) -> list[tuple[int, float, float]]:
+    """(joint index or -1 for all, f_n, zeta) of every joint whose gains differ."""
+    f, zeta = np.asarray(natural_frequency_hz, float), np.asarray(damping_ratio, float)
+    if f.ndim == 0 and zeta.ndim == 0:
+        return [(-1, float(f), float(zeta))]
+    f, zeta = np.broadcast_arrays(np.atleast_1d(f), np.atleast_1d(zeta))
+    return [(k, float(a), float(b)) for k, (a, b) in enumerate(zip(f, zeta))]
+
+
+def check_gains(natural_frequency_hz: float | np.ndarray, damping_ratio: float | np.ndarray,
+                timestep: float, names: Sequence[str] = ()) -> None:
     """
     Raise ValueError, naming the limit, if the gains leave the stable region with margin.
 
     The limit is :data:`GAIN_MARGIN` times :func:`gain_limit_hz` at `timestep` [s] and
-    `damping_ratio`; `natural_frequency_hz` [Hz] must stay below it.
+    `damping_ratio`; `natural_frequency_hz` [Hz] must stay below it. Either may be one value
+    per joint (n,) (`names` the joints'): each joint is checked against its own limit, and
+    the message names the first joint past it.
     """
-    limit = gain_limit_hz(timestep, damping_ratio)
-    allowed = GAIN_MARGIN * limit
-    if not natural_frequency_hz < allowed:
-        raise ValueError(
-            f'natural_frequency_hz: {natural_frequency_hz:g} Hz is not below {allowed:.2f} Hz, '
-            f'{GAIN_MARGIN:g} of the sampled loop\'s stability limit {limit:.2f} Hz at '
-            f'timestep {timestep:g} s and damping_ratio {damping_ratio:g} (Jury\'s test)')
+    for k, frequency, zeta in _per_joint_pairs(natural_frequency_hz, damping_ratio):
+        limit = gain_limit_hz(timestep, zeta)
+        allowed = GAIN_MARGIN * limit
+        if not frequency < allowed:
+            joint = _joint_words(k, names)
+            raise ValueError(
+                f'natural_frequency_hz{joint}: {frequency:g} Hz is not below {allowed:.2f} Hz, '
+                f'{GAIN_MARGIN:g} of the sampled loop\'s stability limit {limit:.2f} Hz at '
+                f'timestep {timestep:g} s and damping_ratio{joint} {zeta:g} (Jury\'s test)')
 
 
 def integral_gain_limit(natural_frequency_hz: float, damping_ratio: float) -> float:
@@ -82,23 +104,61 @@ def integral_gain_limit(natural_frequency_hz: float, damping_ratio: float) -> fl
     return 2.0 * damping_ratio * wn ** 3
 
 
-def check_integral_gain(integral_gain: float, natural_frequency_hz: float,
-                        damping_ratio: float) -> None:
+def check_integral_gain(integral_gain: float, natural_frequency_hz: float | np.ndarray,
+                        damping_ratio: float | np.ndarray, names: Sequence[str] = ()) -> None:
     """
     Raise ValueError, naming the limit, if `integral_gain` [1/s^3] leaves the stable region.
 
     The limit is :data:`GAIN_MARGIN` times :func:`integral_gain_limit` at the gains' natural
     frequency [Hz] and damping ratio: the exact-model continuous-time bound, which the
-    sampled loop, a model mismatch and a realtime loop's delay only lower.
+    sampled loop, a model mismatch and a realtime loop's delay only lower. With gains per
+    joint (n,) the one K_i must pass every joint's; the message names the joint it fails.
     """
-    limit = integral_gain_limit(natural_frequency_hz, damping_ratio)
-    allowed = GAIN_MARGIN * limit
-    if not integral_gain < allowed:
-        raise ValueError(
-            f'integral_gain: {integral_gain:g} 1/s^3 is not below {allowed:.4g} 1/s^3, '
-            f'{GAIN_MARGIN:g} of the stability limit K_v K_p = {limit:.4g} 1/s^3 of the PID '
-            f'error dynamics at natural_frequency_hz {natural_frequency_hz:g} Hz and '
-            f'damping_ratio {damping_ratio:g} (Routh-Hurwitz: K_i < K_v K_p)')
+    for k, frequency, zeta in _per_joint_pairs(natural_frequency_hz, damping_ratio):
+        limit = integral_gain_limit(frequency, zeta)
+        allowed = GAIN_MARGIN * limit
+        if not integral_gain < allowed:
+            joint = _joint_words(k, names)
+            raise ValueError(
+                f'integral_gain: {integral_gain:g} 1/s^3 is not below {allowed:.4g} 1/s^3, '
+                f'{GAIN_MARGIN:g} of the stability limit K_v K_p = {limit:.4g} 1/s^3 of the PID '
+                f'error dynamics at natural_frequency_hz{joint} {frequency:g} Hz and '
+                f'damping_ratio{joint} {zeta:g} (Routh-Hurwitz: K_i < K_v K_p)')
+
+
+def joint_gains(config: ControllerConfig, names: Sequence[str]) -> Gains:
+    """
+    Return the law's gains of `config` for the joints `names`, each its own.
+
+    ``natural_frequency_hz`` and ``damping_ratio`` are each one value for every joint or a
+    list of one per joint (ConfigError for a list of another length).
+    """
+    names = tuple(names)
+    frequency = per_joint('natural_frequency_hz', config.natural_frequency_hz, names)
+    zeta = per_joint('damping_ratio', config.damping_ratio, names)
+    return Gains.from_natural_frequency(frequency, zeta, config.integral_gain, len(names))
+
+
+def gain_words(config: ControllerConfig, gains: Gains) -> str:
+    """Return the servo gains in words: f_n, K_p, K_v and zeta, one for all or per joint."""
+    if config.per_joint_gains:
+        return (f'f_n {per_joint_text(config.natural_frequency_hz)} Hz (K_p '
+                f'{per_joint_text(tuple(gains.kp))} 1/s^2, K_v '
+                f'{per_joint_text(tuple(gains.kv))} 1/s), zeta '
+                f'{per_joint_text(config.damping_ratio)}, per joint')
+    return (f'f_n {config.natural_frequency_hz:g} Hz (K_p {gains.kp[0]:.6g} 1/s^2, K_v '
+            f'{gains.kv[0]:.6g} 1/s), zeta {config.damping_ratio:g}')
+
+
+def check_controller_gains(config: ControllerConfig, names: Sequence[str]) -> None:
+    """Raise ValueError (a ConfigError too), naming the joint, for gains `names` cannot take."""
+    names = tuple(names)
+    frequency = per_joint('natural_frequency_hz', config.natural_frequency_hz, names)
+    zeta = per_joint('damping_ratio', config.damping_ratio, names)
+    if not config.per_joint_gains:
+        frequency, zeta = float(frequency[0]), float(zeta[0])
+    check_gains(frequency, zeta, config.timestep, names)
+    check_integral_gain(config.integral_gain, frequency, zeta, names)
 
 
 def check_plan(plan: Trajectory, description: RobotDescription) -> None:
@@ -138,13 +198,19 @@ class Gains:
     ki: np.ndarray
 
     @classmethod
-    def from_natural_frequency(cls, natural_frequency_hz: float, damping_ratio: float,
-                               integral_gain: float = 0.0, n_joints: int = 10) -> Gains:
-        """K_p = wn^2, K_v = 2 zeta wn with wn = 2 pi f_n; the same on every joint."""
-        wn = 2.0 * math.pi * natural_frequency_hz
+    def from_natural_frequency(cls, natural_frequency_hz: float | np.ndarray,
+                               damping_ratio: float | np.ndarray, integral_gain: float = 0.0,
+                               n_joints: int = 10) -> Gains:
+        """
+        K_p = wn^2, K_v = 2 zeta wn with wn = 2 pi f_n, per joint.
+
+        `natural_frequency_hz` and `damping_ratio` are each one value for every joint or one
+        per joint (n_joints,).
+        """
+        wn = 2.0 * math.pi * np.asarray(natural_frequency_hz, dtype=float)
+        zeta = np.asarray(damping_ratio, dtype=float)
         ones = np.ones(n_joints)
-        return cls(kp=wn ** 2 * ones, kv=2.0 * damping_ratio * wn * ones,
-                   ki=integral_gain * ones)
+        return cls(kp=wn ** 2 * ones, kv=2.0 * zeta * wn * ones, ki=integral_gain * ones)
 
 
 @dataclass(frozen=True)
@@ -263,8 +329,7 @@ class ComputedTorqueController:
         """
         if config.model_mass_scale != 1.0:
             robot = Robot(robot.description.with_mass_scale(config.model_mass_scale))
-        gains = Gains.from_natural_frequency(config.natural_frequency_hz, config.damping_ratio,
-                                             config.integral_gain, robot.model.nv)
+        gains = joint_gains(config, robot.description.joint_names)
         return cls(robot, gains, config.torque_limit, config.integral_limit)
 
     @classmethod
@@ -280,8 +345,7 @@ class ComputedTorqueController:
         if config.model_mass_scale != 1.0:
             raise ValueError(f'model_mass_scale: {config.model_mass_scale:g} scales the '
                              "paper's biped only; a robot from its URDF has 1")
-        gains = Gains.from_natural_frequency(config.natural_frequency_hz, config.damping_ratio,
-                                             config.integral_gain, dynamics.model.nv)
+        gains = joint_gains(config, dynamics.robot.joint_names)
         efforts = np.array([joint.effort for joint in dynamics.robot.joints])
         return cls(dynamics, gains, efforts, config.integral_limit)
 

@@ -69,7 +69,7 @@ _EXIT = 'Exit status: 0 stopped, 1 failure at run time, 2 bad parameter or argum
 def _describe(meta: dict[str, Any]) -> str:
     """Return a field's kind, unit and range, e.g. ``float [Hz], > 0 and <= 1000``."""
     kind = meta['kind'].replace('_list', f"[{meta['length']}]") if meta['length'] else \
-        meta['kind']
+        meta['kind'].replace('float_per_joint', 'float or float[joints]')
     unit = f" [{meta['unit']}]" if meta['unit'] else ''
     words = describe_range(meta)
     return f'{kind}{unit}' + (f', {words}' if words else '')

@@ -36,6 +36,13 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[Any]],
     return '\n'.join(lines)
 
 
+def _nums(value: float | list[float]) -> str:
+    """Format a gain: one number for every joint, or a list of one per joint."""
+    if isinstance(value, list):
+        return 'per joint: ' + ', '.join(_num(v) for v in value)
+    return _num(value)
+
+
 def _num(value: float | None, digits: int = 4) -> str:
     """Format `value` to `digits` significant digits; None (NaN/Inf in the summary) as '–'."""
     if value is None:
@@ -77,10 +84,10 @@ def _parameters_md(params: Mapping[str, Any]) -> str:
             f'[{_num(lo)}, {_num(hi)}]' for lo, hi in zip(params['joint_lower_limits_deg'],
                                                           params['joint_upper_limits_deg'])),
          'deg'),
-        ('natural frequency f_n', _num(params['natural_frequency_hz']), 'Hz'),
-        ('damping ratio ζ', _num(params['damping_ratio']), '–'),
-        ('K_p = ω_n²', _num(params['kp_1_s2']), '1/s²'),
-        ('K_v = 2ζω_n', _num(params['kv_1_s']), '1/s'),
+        ('natural frequency f_n', _nums(params['natural_frequency_hz']), 'Hz'),
+        ('damping ratio ζ', _nums(params['damping_ratio']), '–'),
+        ('K_p = ω_n²', _nums(params['kp_1_s2']), '1/s²'),
+        ('K_v = 2ζω_n', _nums(params['kv_1_s']), '1/s'),
         ('integral gain K_i', _num(params['integral_gain_1_s3']), '1/s³'),
         ('torque limit', _num(params['torque_limit_Nm']), 'N·m'),
         ("controller model mass scale", _num(params['model_mass_scale']), '–'),

@@ -12,6 +12,7 @@ import dataclasses
 from pathlib import Path
 from typing import Any, Sequence
 
+import numpy as np
 import yaml
 
 from biped_control.config import BipedConfig, default_config_path, load_config, with_changes
@@ -67,6 +68,12 @@ def load_parameters(params_file: str | Path | None, info: dict | None, info_path
     return params_path, config, applied, ignored
 
 
+def _one_or_each(values: float | Sequence[float] | np.ndarray) -> float | list[float]:
+    """Return a number as it is, a list (one value per joint) as floats; one-long: its value."""
+    array = np.atleast_1d(np.asarray(values, dtype=float))
+    return float(array[0]) if len(array) == 1 else [float(v) for v in array]
+
+
 def parameters_summary(config: BipedConfig) -> dict[str, Any]:
     """Return the parameters a report states, units in the keys (SI; angles as named)."""
     # Imported here: the control law loads Pinocchio, which a report needs only once it runs.
@@ -74,8 +81,9 @@ def parameters_summary(config: BipedConfig) -> dict[str, Any]:
 
     robot, controller, plant, planner = (config.robot, config.controller, config.plant,
                                          config.planner)
-    gains = Gains.from_natural_frequency(controller.natural_frequency_hz,
-                                         controller.damping_ratio, n_joints=1)
+    gains = Gains.from_natural_frequency(
+        np.asarray(controller.natural_frequency_hz), np.asarray(controller.damping_ratio),
+        n_joints=1)
     return {
         'link_lengths_m': list(robot.link_lengths),
         'link_masses_kg': list(robot.link_masses),
@@ -83,10 +91,11 @@ def parameters_summary(config: BipedConfig) -> dict[str, Any]:
         'gravity_m_s2': robot.gravity,
         'joint_lower_limits_deg': list(robot.joint_lower_limits_deg),
         'joint_upper_limits_deg': list(robot.joint_upper_limits_deg),
-        'natural_frequency_hz': controller.natural_frequency_hz,
-        'damping_ratio': controller.damping_ratio,
-        'kp_1_s2': float(gains.kp[0]),
-        'kv_1_s': float(gains.kv[0]),
+        # One value for every joint, or a list of one per joint.
+        'natural_frequency_hz': _one_or_each(controller.natural_frequency_hz),
+        'damping_ratio': _one_or_each(controller.damping_ratio),
+        'kp_1_s2': _one_or_each(gains.kp),
+        'kv_1_s': _one_or_each(gains.kv),
         'integral_gain_1_s3': controller.integral_gain,
         'integral_limit_rad_s': controller.integral_limit,
         'torque_limit_Nm': controller.torque_limit,

@@ -23,7 +23,9 @@ wiring to the plant, shared with the floating node, is
 :class:`~biped_control.ros.controller_wiring.LockstepControllerNode`.
 
 The gains (`natural_frequency_hz`, `damping_ratio`, `integral_gain`, `torque_limit`) may
-be changed at run time; the integrated error is kept across a change. Gains outside the
+be changed at run time; the integrated error is kept across a change. `natural_frequency_hz`
+and `damping_ratio` are each one value for every joint or a list of one per joint, each
+joint checked against its own limit. Gains outside the
 stable region of the sampled loop (with a margin, :func:`biped_control.control.check_gains`),
 an `integral_gain` that makes the PID error dynamics unstable (with the same margin,
 :func:`biped_control.control.check_integral_gain`) and a `torque_limit` above the joints'
@@ -57,8 +59,8 @@ from std_msgs.msg import Float64MultiArray
 
 from biped_control.config import ControllerConfig, with_changes
 from biped_control.control import (
-    ComputedTorqueController, Gains, check_gains, check_integral_gain, check_plan,
-    check_torque_limit)
+    ComputedTorqueController, check_controller_gains, check_plan, check_torque_limit,
+    gain_words, joint_gains)
 from biped_control.ros.controller_step import ControllerStep
 from biped_control.ros.controller_wiring import LockstepControllerNode
 from biped_control.any_robot.selection import selected_robot
@@ -87,6 +89,8 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
         #: The robot of robot_description_file (None: the paper's biped).
         self._urdf = selected_robot(description)
         self._config = declare_node_config(self, SECTION, dynamic=DYNAMIC_PARAMETERS)
+        self._names = description.joint_names
+        self._n = len(self._names)
         try:
             self._check_limits(self._config)
             self._law = ComputedTorqueController.of_description(description, self._config)
@@ -100,8 +104,6 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
         self._poll = 0.0 if fifo else POLL
         self._cpu_latency = (use_cpu_latency(self, self._config.cpu_latency_us)
                              if self._config.cpu_latency_us >= 0 else None)
-        self._names = description.joint_names
-        self._n = len(self._names)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._step = ControllerStep(self._law, self._names,
@@ -237,8 +239,7 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
             self.get_logger().warning(f'refused parameter change: {err}')
             return SetParametersResult(successful=False, reason=str(err))
         self._config = config
-        self._law.gains = Gains.from_natural_frequency(
-            config.natural_frequency_hz, config.damping_ratio, config.integral_gain, self._n)
+        self._law.gains = joint_gains(config, self._names)
         if self._urdf is None:
             self._law.torque_limit = config.torque_limit
         self._log_gains('new gains')
@@ -246,17 +247,14 @@ class ComputedTorqueControllerNode(LockstepControllerNode):
 
     def _check_limits(self, config: ControllerConfig) -> None:
         """Raise ValueError, naming the limit, for unstable gains or too high a torque_limit."""
-        check_gains(config.natural_frequency_hz, config.damping_ratio, config.timestep)
-        check_integral_gain(config.integral_gain, config.natural_frequency_hz,
-                            config.damping_ratio)
+        check_controller_gains(config, self._names)
         if self._urdf is None:
             check_torque_limit(config.torque_limit, self._description)
 
     def _log_gains(self, what: str) -> None:
         config, gains = self._config, self._law.gains
         self.get_logger().info(
-            f'{what}: f_n {config.natural_frequency_hz:g} Hz (K_p {gains.kp[0]:.6g} 1/s^2, '
-            f'K_v {gains.kv[0]:.6g} 1/s), zeta {config.damping_ratio:g}, K_i '
+            f'{what}: {gain_words(config, gains)}, K_i '
             f'{config.integral_gain:g} 1/s^3 (clamp {config.integral_limit:g} rad*s), '
             f'torque limit {self._torque_limit_words(config)}, model mass scale '
             f'{config.model_mass_scale:g}')

@@ -44,7 +44,9 @@ def _descriptor(name: str, meta: dict[str, Any], read_only: bool) -> ParameterDe
     descriptor = ParameterDescriptor(name=name, description=f"{meta['description']}{unit}",
                                      read_only=read_only, dynamic_typing=True)
     low = 0.0 if meta['positive'] else meta['low']
-    if meta['kind'] == 'float' and (low is not None or meta['high'] is not None):
+    # rclpy checks a floating-point range on a double only: a per-joint list is checked here.
+    if meta['kind'] in ('float', 'float_per_joint') and (low is not None
+                                                         or meta['high'] is not None):
         descriptor.floating_point_range = [FloatingPointRange(
             from_value=float(-math.inf if low is None else low),
             to_value=float(math.inf if meta['high'] is None else meta['high']), step=0.0)]
@@ -54,6 +56,8 @@ def _descriptor(name: str, meta: dict[str, Any], read_only: bool) -> ParameterDe
     words = describe_range(meta)
     if meta['length']:
         words = f"{meta['length']} values" + (f', each {words}' if words else '')
+    if meta['kind'] == 'float_per_joint':
+        words = 'a number, or a list of one per joint' + (f', each {words}' if words else '')
     if words and (meta['positive'] or meta['kind'] not in ('float', 'int')):
         descriptor.additional_constraints = words
     return descriptor

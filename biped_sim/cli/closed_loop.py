@@ -17,7 +17,7 @@ import dataclasses
 import sys
 import time
 
-from biped_control.config import ConfigError, load_config, with_changes
+from biped_control.config import ConfigError, load_config, per_joint_text, with_changes
 from biped_control.contracts.exit_codes import EXIT_FAILURE
 from biped_control.scenarios import paper_sweep
 from biped_sim.closed_loop import run_closed_loop
@@ -71,8 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     steps = len(result.t) - 1
     print(f'Closed loop (MuJoCo + computed torque, in process): {duration:g} s simulated, '
           f'{steps} steps in {wall:.2f} s wall ({steps / wall:,.0f} steps/s)')
-    print(f'controller: f_n = {controller.natural_frequency_hz:g} Hz, '
-          f'zeta = {controller.damping_ratio:g}, K_i = {controller.integral_gain:g}, '
+    print(f'controller: f_n = {per_joint_text(controller.natural_frequency_hz)} Hz, '
+          f'zeta = {per_joint_text(controller.damping_ratio)}, '
+          f'K_i = {controller.integral_gain:g}, '
           f'model mass scale = {controller.model_mass_scale:g}; disturbance amplitude = '
           f'{max(map(abs, plant.disturbance_amplitude)):g} N m')
     print(result.format_table())

@@ -78,7 +78,7 @@ def _sections() -> dict[str, tuple[str, ...]]:
     axes: dict[str, list[str]] = {}
     for section, cls in (('controller', ControllerConfig), ('plant', PlantConfig)):
         for f in dataclasses.fields(cls):
-            if f.metadata['kind'] in ('float', 'int', 'float_list'):
+            if f.metadata['kind'] in ('float', 'int', 'float_list', 'float_per_joint'):
                 axes.setdefault(f.name, []).append(section)
     return {name: tuple(sections) for name, sections in axes.items()}
 
@@ -347,6 +347,10 @@ def parse_spec(data: Any, *, name: str = 'study', base_dir: Path | None = None) 
         config = load_config(params_file)
     except ConfigError as err:
         raise SpecError(f'params_file: {err}') from None
+    if config.controller.per_joint_gains:
+        raise SpecError('params_file: natural_frequency_hz and damping_ratio are given per '
+                        'joint; a study and its stability limits take one value for every '
+                        'joint')
     engine = data.get('engine', 'closed_loop')
     if engine not in ENGINES:
         raise SpecError(f"engine: must be one of {', '.join(ENGINES)}, got {engine!r}")

@@ -295,6 +295,9 @@ def _set_parameters(node, client, **values):
     for name, value in values.items():
         if isinstance(value, str):
             typed = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+        elif isinstance(value, tuple):
+            typed = ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                   double_array_value=list(value))
         else:
             typed = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
         request.parameters.append(ParameterMsg(name=name, value=typed))
@@ -341,6 +344,54 @@ def test_gains_change_at_run_time(tmp_path):
         assert 'read-only' in results[2][1]
         assert 'torque_limit: expected a number' in results[3][1]
         for state in run[6:]:
+            step(*state)
+
+
+def test_gains_per_joint_drive_each_joint_and_change_at_run_time(tmp_path):
+    """
+    A list of f_n, one per joint, is each joint's gain: every answer is the law's with them.
+
+    At run time another list applies at once, by ``ros2 param set`` as by a service call;
+    a list of another length, or one joint past its own stability limit, is refused naming
+    the joint, and the gains in force stay.
+    """
+    first = (4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0, 11.0, 12.0, 13.0)
+    second = tuple(reversed(first))
+    with processes(tmp_path) as start, probe_node('probe_plant') as node:
+        plant = ProbePlant(node)
+        plant.send_plan(SWEEP)
+        controller = start(MODULE, *args(natural_frequency_hz='[' + ', '.join(map(str, first))
+                                         + ']', integral_gain=0.0))
+        client = node.create_client(SetParameters, f'/{NODE}/set_parameters')
+        plant.wait_ready()
+        assert client.wait_for_service(timeout_sec=5.0)
+        controller.wait_for_log('f_n [4, 5, 6, 7, 8, 9, 10, 11, 12, 13] Hz')
+        reference = law(natural_frequency_hz=first, integral_gain=0.0)
+        assert not np.allclose(reference.gains.kp, reference.gains.kp[0])
+        previous = None
+
+        def step(stamp, q, qd):
+            nonlocal previous
+            dt = 0.0 if previous is None else (stamp - previous) / 1e9
+            previous = stamp
+            q_ref, qd_ref, qdd_ref = SWEEP.sample(stamp / 1e9)
+            expected = reference.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
+            assert check_step(plant.step(stamp, q, qd), expected, stamp, SWEEP)
+
+        run = states(6)
+        for state in run[:2]:
+            step(*state)
+        assert _set_parameters(node, client, natural_frequency_hz=second) == [(True, '')]
+        controller.wait_for_log('new gains: f_n [13, 12, 11')
+        reference.gains = law(natural_frequency_hz=second, integral_gain=0.0).gains
+        for state in run[2:4]:
+            step(*state)
+        (ok, why), = _set_parameters(node, client, natural_frequency_hz=(10.0, 10.0))
+        assert not ok and 'natural_frequency_hz: 2 values for the 10 joints' in why, why
+        unstable = second[:3] + (80.0,) + second[4:]
+        (ok, why), = _set_parameters(node, client, natural_frequency_hz=unstable)
+        assert not ok and 'natural_frequency_hz[3] (right_knee): 80 Hz is not below' in why, why
+        for state in run[4:]:
             step(*state)
 
 

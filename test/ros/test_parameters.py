@@ -141,8 +141,8 @@ def test_bad_values_name_the_parameter_the_value_and_the_source(tmp_path):
     resolved = resolve(parse_command_line(
         ['exe', '--ros-args', '--params-file', str(INSTALLED), '-p',
          'natural_frequency_hz:=abc']), CONTROLLER, f'/{CONTROLLER}')
-    with pytest.raises(ParameterError, match=r"^natural_frequency_hz: expected a number, got "
-                       r"'abc' \(from -p natural_frequency_hz:=abc\)$"):
+    with pytest.raises(ParameterError, match=r"^natural_frequency_hz: expected a number or a "
+                       r"list of one per joint, got 'abc' \(from -p natural_frequency_hz:=abc\)$"):
         build_checked(NODE_SECTIONS[CONTROLLER], CONTROLLER, resolved)
     robot = _file(tmp_path, 'robot.yaml', {'/**': {'link_masses': [1.0, 2.0]}})
     resolved = resolve(parse_command_line(['exe', '--ros-args', '--params-file', str(robot)]),
@@ -189,8 +189,9 @@ def test_a_rule_next_to_the_file_takes_effect_whatever_the_name(tmp_path, rules,
 
 
 @pytest.mark.parametrize('kind, rule, line', [
-    (CONTROLLER, 'natural_frequency_hz:=abc', "natural_frequency_hz: expected a number, got "
-                                              "'abc' (from -p natural_frequency_hz:=abc)"),
+    (CONTROLLER, 'natural_frequency_hz:=abc', "natural_frequency_hz: expected a number or a "
+                                              "list of one per joint, got 'abc' (from -p "
+                                              "natural_frequency_hz:=abc)"),
     ('mujoco_plant', 'timestep:=abc', "timestep: expected a number, got 'abc'"),
     (CONTROLLER, 'natural_frequncy_hz:=5.0', 'did you mean natural_frequency_hz?'),
     ('trajectory_planner', 'move_durration:=1.0', 'did you mean move_duration?'),
