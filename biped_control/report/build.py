@@ -50,7 +50,7 @@ import time
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -176,12 +176,12 @@ def motion_frames(run: RecordedRun, config: BipedConfig, fps: float = DEFAULT_FP
 
 
 def motion_plots(run: RecordedRun, frames: MotionFrames,
-                 config: BipedConfig) -> MotionPlots:
-    """Return what motion.html plots at the frames: desired positions, torque terms."""
+                 joint_names: Sequence[str]) -> MotionPlots:
+    """Return what motion.html plots at the frames of `joint_names`: desired q, terms."""
     names = list(run.desired.names)
-    order = [names.index(name) for name in config.robot.joint_names]
+    order = [names.index(name) for name in joint_names]
     t_terms, terms, _ = terms_time_base(run)
-    term_order = [list(run.state.names).index(name) for name in config.robot.joint_names]
+    term_order = [list(run.state.names).index(name) for name in joint_names]
     return sample_plots(frames, run.desired.t, run.desired.position[:, order], t_terms,
                         terms[:, :, term_order], TERM_NAMES)
 
@@ -201,7 +201,7 @@ def _motion_section(out: Path, inputs: ReportInputs, animation: bool,
         try:
             section['animation'] = write_motion_html(
                 out / HTML_FILE, inputs.config.robot, frames,
-                plots=motion_plots(inputs.run, frames, inputs.config))
+                plots=motion_plots(inputs.run, frames, inputs.config.robot.joint_names))
         except ViewerUnavailable as err:
             log(str(err))
             section['animation'] = {'unavailable': str(err)}
@@ -374,11 +374,10 @@ def build_report(out: str | Path, inputs: ReportInputs, *, workspace: bool = Fal
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ReportError(f'{out}: exists and is not a directory')
-    refuse_biped_only(inputs, workspace=workspace, study=study is not None,
-                      animation=animation)
+    refuse_biped_only(inputs, workspace=workspace, study=study is not None)
     out.mkdir(parents=True, exist_ok=True)
     if inputs.robot is not None:
-        return _robot_report(out, inputs, video, fps, log)
+        return _robot_report(out, inputs, animation, video, fps, log)
     config, params_file = inputs.config, str(inputs.params_file)
 
     summary = _previous_summary(out)
@@ -437,7 +436,8 @@ def _write_summary(out: Path, summary: dict[str, Any]) -> dict[str, Any]:
     return summary
 
 
-def _robot_report(out: Path, inputs: ReportInputs, video: VideoWriter | None, fps: float,
+def _robot_report(out: Path, inputs: ReportInputs, animation: bool,
+                  video: VideoWriter | None, fps: float,
                   log: Callable[[str], None]) -> dict[str, Any]:
     """
     Write the report of a run of a robot from its URDF: its run, tracking and torques.
@@ -445,8 +445,9 @@ def _robot_report(out: Path, inputs: ReportInputs, video: VideoWriter | None, fp
     The same run section and figures as the biped's (each joint's effort limit for the
     saturation, no limit line), and the robot's joints and limits; none of the paper's
     sections (DH frames, Table 2, static torques, workspace, studies), whose robot it is
-    not. `video` (``video(out, frames, robot)``) renders the run at `fps`. A previous report
-    in `out` is replaced, not merged.
+    not. `animation` writes its motion.html (:mod:`.robot_page`) and `video`
+    (``video(out, frames, robot)``) renders the run, both at `fps`. A previous report in
+    `out` is replaced, not merged.
     """
     section = _run_section(inputs)
     log(f'writing the run of {inputs.robot.name or "the robot"} ({inputs.bag}) into {out}')
@@ -459,13 +460,16 @@ def _robot_report(out: Path, inputs: ReportInputs, video: VideoWriter | None, fp
         write_atomic(out / name, partial(save_figure, fig))
         figures[name] = list(FIGURE_SIZES[name])
     motion = {}
-    if video is not None:
+    if animation or video is not None:
         frames = robot_motion_frames(inputs.run, fps)
-        motion = {'motion': {'fps': frames.fps, 'frames': len(frames),
-                             'sim_time_s': {'start': float(frames.t[0]),
-                                            'end': float(frames.t[-1])},
-                             'phases': sorted(set(frames.phase)),
-                             'video': dict(video(out, frames, inputs.robot))}}
+        replay = {'fps': frames.fps, 'frames': len(frames),
+                  'sim_time_s': {'start': float(frames.t[0]), 'end': float(frames.t[-1])},
+                  'phases': sorted(set(frames.phase))}
+        if animation:
+            replay['animation'] = _robot_page(out, inputs, frames, log)
+        if video is not None:
+            replay['video'] = dict(video(out, frames, inputs.robot))
+        motion = {'motion': replay}
     return _write_summary(out, {
         'schema': SUMMARY_SCHEMA,
         'generated': time.strftime('%Y-%m-%d %H:%M:%S %Z'),
@@ -476,6 +480,20 @@ def _robot_report(out: Path, inputs: ReportInputs, video: VideoWriter | None, fp
         'figures': dict(sorted(figures.items())),
         **motion,
     })
+
+
+def _robot_page(out: Path, inputs: ReportInputs, frames: MotionFrames,
+                log: Callable[[str], None]) -> dict[str, Any]:
+    """Write the robot's motion.html; return its section (``unavailable`` without MeshCat)."""
+    from biped_control.report.motion_html import HTML_FILE, ViewerUnavailable
+    from biped_control.report.robot_page import write_robot_html
+    log(f'writing {HTML_FILE} ({len(frames)} frames at {frames.fps:g} fps)')
+    try:
+        return write_robot_html(out / HTML_FILE, inputs.robot, frames,
+                                motion_plots(inputs.run, frames, inputs.robot.joint_names))
+    except ViewerUnavailable as err:
+        log(str(err))
+        return {'unavailable': str(err)}
 
 
 def robot_motion_frames(run: RecordedRun, fps: float = DEFAULT_FPS) -> MotionFrames:

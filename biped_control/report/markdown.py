@@ -490,6 +490,7 @@ def _urdf_robot_md(summary: Mapping[str, Any]) -> str:
         'torques, workspace, studies) are of its biped and are not in this report.', '',
         f"Generated {summary['generated']}.", '',
         *_run_md(summary['run'], paper=False),
+        *(_motion_md(summary['motion']) if 'motion' in summary else []),
         '## The robot', '',
         f'{len(rows)} joints that move (held fixed: {held}), as the bag\'s '
         'robot_description gives them:', '',

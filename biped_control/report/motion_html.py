@@ -56,6 +56,9 @@ _JOINT_MARK_SCALE = 1.6          # joint cylinder radius / link radius (as the M
 _TOE_SCALE = 1.5                 # toe sphere radius / link radius (as the MJCF)
 _DECIMALS = 6                    # of the positions [m] and quaternions in the page (1 um)
 _SIGNIFICANT = 6                 # significant digits of the plotted values
+#: The scene's colours other than the links': joints, torso, its edges, the floor's squares.
+SCENE_COLOURS = {'joint': list(_JOINT_RGB), 'torso': list(_TORSO_RGB), 'edge': list(_EDGE_RGB),
+                 'floor': [list(c) for c in _FLOOR_RGB]}
 
 
 class ViewerUnavailable(ReportError):
@@ -95,9 +98,8 @@ def scene_description(description: RobotDescription,
     return {'links': links, 'link_radius': radius,
             'joint_radius': _JOINT_MARK_SCALE * radius, 'toe_radius': _TOE_SCALE * radius,
             'torso_half_size': torso_half_size(description).tolist(),
-            'colours': {**{leg: list(rgb) for leg, rgb in LEG_RGB.items()},
-                        'joint': list(_JOINT_RGB), 'torso': list(_TORSO_RGB),
-                        'edge': list(_EDGE_RGB), 'floor': [list(c) for c in _FLOOR_RGB]},
+            'colours': {**{leg: list(rgb) for leg, rgb in LEG_RGB.items()}, **SCENE_COLOURS},
+            'legend': [[leg, f'{leg} leg'] for leg in LEG_RGB],
             'torso_opacity': _TORSO_OPACITY,
             'floor': {'z': (floor_height(description, _TOE_SCALE * radius) if floor_z is None
                             else float(floor_z)),

@@ -156,20 +156,29 @@ const floorMesh = new THREE.Mesh(new THREE.PlaneGeometry(side, side),
 floorMesh.position.z = floor.z;
 viewer.set_object(['floor'], floorMesh);
 
-// The torso see-through, its edges drawn: the hips and folded legs inside stay in view.
-const torsoBox = new THREE.BoxGeometry(...scene.torso_half_size.map(h => 2 * h));
-const torso = new THREE.Mesh(torsoBox, material(scene.colours.torso, scene.torso_opacity));
-torso.renderOrder = 1;
-torso.add(new THREE.LineSegments(new THREE.EdgesGeometry(torsoBox),
-  new THREE.LineBasicMaterial({color: colour(scene.colours.edge)})));
-viewer.set_object(['biped', 'torso'], torso);
+// The torso see-through, its edges drawn: the hips and folded legs inside stay in view. A
+// robot without one (from its URDF) has the sticks from its fixed root to its first joints.
+if (scene.torso_half_size) {
+  const torsoBox = new THREE.BoxGeometry(...scene.torso_half_size.map(h => 2 * h));
+  const torso = new THREE.Mesh(torsoBox, material(scene.colours.torso, scene.torso_opacity));
+  torso.renderOrder = 1;
+  torso.add(new THREE.LineSegments(new THREE.EdgesGeometry(torsoBox),
+    new THREE.LineBasicMaterial({color: colour(scene.colours.edge)})));
+  viewer.set_object(['biped', 'torso'], torso);
+}
+if (scene.base_segments && scene.base_segments.length) {
+  const root = new THREE.Group(), rootMat = material(scene.colours[scene.links[0].leg], 1);
+  scene.base_segments.forEach(([a, b]) => root.add(cylinder(a, b, scene.link_radius, rootMat)));
+  viewer.set_object(['biped', 'root'], root);
+}
 const jointMat = material(scene.colours.joint, 1);
 const pickable = [];
 const paths = scene.links.map((link, b) => {
   const group = new THREE.Group(), legMat = material(scene.colours[link.leg], 1);
   const half = link.axis.map(v => v * scene.joint_radius);
   group.add(cylinder(half.map(v => -v), half, scene.joint_radius, jointMat));
-  group.add(cylinder([0, 0, 0], link.segment, scene.link_radius, legMat));
+  [link.segment, ...(link.extra || [])].filter(end => end).forEach(
+    end => group.add(cylinder([0, 0, 0], end, scene.link_radius, legMat)));
   group.add(sphere([0, 0, 0], scene.link_radius, legMat));
   if (link.toe) { group.add(sphere(link.toe, scene.toe_radius, legMat)); }
   group.children.forEach(mesh => { mesh.userData.joint = b; pickable.push(mesh); });
@@ -301,8 +310,7 @@ function legendRow(rgb, label) {
   entry.append(swatch, label);
   legend.append(entry);
 }
-legendRow(scene.colours.right, 'right leg');
-legendRow(scene.colours.left, 'left leg');
+scene.legend.forEach(([key, label]) => legendRow(scene.colours[key], label));
 legendRow(scene.colours.floor[1], 'floor: ' + Math.round(1000 * floor.square) + ' mm squares');
 if (world && world.legend) {
   legend.append(document.createElement('br'));
@@ -503,7 +511,8 @@ function jointPanels() {
     series.push({values: plots.q.map(row => row[j]), colour: JOINT_COLOURS[i % 5],
                  width: bold ? 2.6 : 1.4, label: name + (bold ? ' actual' : '')});
   });
-  return [{key: 'q ' + chosen, title: leg + ' leg joint positions', unit: 'deg',
+  const group = scene.torso_half_size ? leg + ' leg ' : '';    // a URDF robot: all its joints
+  return [{key: 'q ' + chosen, title: group + 'joint positions', unit: 'deg',
            series: series},
           {key: 'tau ' + chosen, title: data.joints[chosen] + ' torque terms', unit: 'N·m',
            series: plots.term_names.map((name, i) => ({

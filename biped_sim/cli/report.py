@@ -138,10 +138,13 @@ def run(args: argparse.Namespace) -> int:
         inputs = read_inputs(bag=args.bag, params_file=args.params_file,
                              run_info=args.run_info, progress=True)
         try:
-            refuse_biped_only(inputs, workspace=args.workspace, study=args.study,
-                              animation=args.animation)
+            refuse_biped_only(inputs, workspace=args.workspace, study=args.study)
         except ReportError as err:      # an option the bag's robot has not: usage, exit 2
             raise UsageError(str(err)) from None
+        if args.study and inputs.config.controller.per_joint_gains:
+            raise UsageError("--study: the paper's study and gain rule take one "
+                             'natural_frequency_hz and damping_ratio for every joint; the '
+                             "run's are per joint")
         study = _study(inputs.config) if args.study else None
         gain_rule = _gain_rule(inputs.config) if args.study else None
         summary = build_report(args.output, inputs, workspace=args.workspace, study=study,

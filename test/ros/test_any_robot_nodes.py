@@ -9,8 +9,9 @@ its URDF on `/robot_description`, the run ends at `end_time`, and the states tra
 within 1 mrad (the controller's model is the plant's, exactly). On UR5 and Panda a
 `joint_trajectory` in that robot's joint names (all of them, in reverse order) replaces the
 sweep mid-run and is tracked to its last point, and `biped_report` of their bags is the
-robot's report (its name, joints, effort limits; nothing of the paper's biped); Panda's
-`--video` replays its run, the robot drawn from its model's links. The ``robot`` launch argument
+robot's report (its name, joints, effort limits, its motion.html; nothing of the paper's
+biped); Panda's `--video` replays its run, the robot drawn from its model's links. The
+``robot`` launch argument
 (``biped_launch --robot``) sets the file on every node and the recorder. A URDF the pipeline
 cannot drive, a `joint_names` that is not the file's or a `start_posture` outside the ranges
 ends a node in one line, exit 2.
@@ -156,8 +157,9 @@ def assert_the_report_is_the_robots(robot, run, bag, out) -> None:
     `biped_report` of a robot's bag is that robot's: its name, joints and effort limits.
 
     No word of the paper's biped (its 20 N*m torque limit, its DH frames, the paper's
-    claims); saturation counted against each joint's URDF effort limit; the biped's video
-    asked of it is refused in one line, exit 2, nothing written.
+    claims); saturation counted against each joint's URDF effort limit; `--animation`
+    writes its motion.html with its plots; the biped's workspace asked of it is refused in
+    one line, exit 2, nothing written.
     """
     done = report(bag, out)
     assert done.returncode == 0, done.stdout + done.stderr
@@ -175,10 +177,15 @@ def assert_the_report_is_the_robots(robot, run, bag, out) -> None:
     assert summary['run']['saturated_samples'] == int(np.sum(total >= effort * (1 - 1e-12)))
     assert (out / 'fig12_actual_trajectory.png').is_file()
     assert not (out / 'frames.png').exists(), "the biped's DH frames drawn for another robot"
-    refused = report(bag, tmp := out.parent / 'page', '--animation')
+    page = report(bag, out.parent / 'page', '--animation')
+    assert page.returncode == 0, page.stdout + page.stderr
+    animation = json.loads((out.parent / 'page' / 'summary.json').read_text())['motion'][
+        'animation']
+    assert animation['file'] == 'motion.html' and animation['plots'], animation
+    refused = report(bag, tmp := out.parent / 'workspace', '--workspace')
     assert refused.returncode == 2, refused.stdout + refused.stderr
     lines = refused.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--animation: the paper's biped only" in lines[0], lines
+    assert len(lines) == 1 and "--workspace: the paper's biped only" in lines[0], lines
     assert f"robot is {robot.name}, {len(robot.joints)} joints" in lines[0], lines
     assert not tmp.exists()
 

@@ -1,0 +1,132 @@
+"""
+``motion.html`` of a robot from its URDF: its recorded run in 3-D, drawn from its joint frames.
+
+The page and its player are the biped's (:mod:`.motion_page`, :func:`.motion_html.render_html`);
+this gives them the robot's scene. One body per moving joint, in joint order, placed per
+frame by Pinocchio's forward kinematics of the reduced URDF the bag holds (the plant's and the
+controller's model); on each, the joint's axis as a short bar, a stick from its origin to each
+child joint's origin (a joint without a child: to its link's centre of mass), and the sticks
+from the fixed root to the first joints. A checker floor lies under the run's lowest joint
+origin and the camera frames every joint origin of the run, as the robot's video does
+(:mod:`biped_sim.any_robot_render`). The plots are each joint's position (actual and
+desired) and its torque terms. Pure: Pinocchio, no MuJoCo.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+from scipy.spatial.transform import Rotation
+
+from biped_control.any_robot.description import UrdfRobot
+from biped_control.any_robot.pinocchio_model import build_urdf_model
+from biped_control.report.files import write_text_atomic
+from biped_control.report.motion_frames import MotionFrames, MotionPlots, framing
+from biped_control.report.motion_html import (
+    SCENE_COLOURS, plots_payload, render_html, viewer_bundle)
+
+#: The sticks' colour (rgb 0..1), as the robot's video draws them.
+ROBOT_RGB = (0.93, 0.55, 0.2)
+#: Side [mm] of the floor's checker squares: the robot's video's (robots of about a metre).
+FLOOR_SQUARE_MM = 100
+_STICK_RADIUS = 0.02        # stick radius / the robot's size (its joint origins' box diagonal)
+_JOINT_SCALE = 1.6          # joint bar radius / stick radius
+_SHORTEST = 1e-4            # m: a stick shorter than this is not drawn
+_FRAMING_SAMPLES = 60       # frames of the run whose joint origins the camera frames
+_DECIMALS = 5               # of the poses (m, quaternion components)
+
+
+def _axes(model: pin.Model) -> list[np.ndarray]:
+    """Each joint's axis (3,) in its own frame: the motion it allows, rotation or slide."""
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.computeJointJacobians(model, data, q)
+    axes = []
+    for j in range(1, model.njoints):
+        column = pin.getJointJacobian(model, data, j, pin.LOCAL)[:, model.joints[j].idx_v]
+        linear, angular = column[:3], column[3:]
+        axes.append(angular if np.linalg.norm(angular) > 0.5 else linear)
+    return axes
+
+
+def _placements(model: pin.Model, qs: np.ndarray) -> np.ndarray:
+    """Each frame's joint placements (F, n, 4, 4) in the world (the fixed root's frame)."""
+    data = model.createData()
+    out = np.empty((len(qs), model.njoints - 1, 4, 4))
+    for k, q in enumerate(qs):
+        pin.forwardKinematics(model, data, q)
+        for j in range(1, model.njoints):
+            out[k, j - 1] = data.oMi[j].homogeneous
+    return out
+
+
+def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.ndarray, Any]:
+    """
+    Return the page's scene of `robot`, its joint placements per frame and its camera.
+
+    `qs` (F, n): the frames' joint positions; the floor and the camera take in every joint
+    origin of the run.
+    """
+    model = build_urdf_model(robot)
+    placements = _placements(model, qs)
+    origins = placements[:, :, :3, 3].reshape(-1, 3)
+    low, high = origins.min(axis=0), origins.max(axis=0)
+    size = max(float(np.linalg.norm(high - low)), 0.05)
+    radius = _STICK_RADIUS * size
+    links = []
+    for j, axis in zip(range(1, model.njoints), _axes(model)):
+        children = [c for c in range(1, model.njoints) if model.parents[c] == j]
+        ends = [model.jointPlacements[c].translation for c in children]
+        if not ends:
+            ends = [model.inertias[j].lever]
+        ends = [end.tolist() for end in ends if np.linalg.norm(end) > _SHORTEST]
+        links.append({'name': f'joint_{j}', 'leg': 'robot', 'joint': model.names[j],
+                      'segment': ends[0] if ends else None, 'extra': ends[1:],
+                      'axis': axis.tolist(), 'toe': None})
+    base = [[[0.0, 0.0, 0.0], model.jointPlacements[c].translation.tolist()]
+            for c in range(1, model.njoints) if model.parents[c] == 0
+            and np.linalg.norm(model.jointPlacements[c].translation) > _SHORTEST]
+    picks = np.linspace(0, len(qs) - 1, min(len(qs), _FRAMING_SAMPLES)).astype(int)
+    view = framing(np.vstack([placements[picks, :, :3, 3].reshape(-1, 3), [[0.0, 0.0, 0.0]]]),
+                   margin=1.0)
+    scene = {'links': links, 'link_radius': radius, 'joint_radius': _JOINT_SCALE * radius,
+             'toe_radius': radius, 'torso_half_size': None, 'base_segments': base,
+             'colours': {**SCENE_COLOURS, 'robot': list(ROBOT_RGB)},
+             'legend': [['robot', f'{robot.name or "robot"}: links'], ['joint', 'joints']],
+             'torso_opacity': 1.0,
+             'floor': {'z': float(min(low[2], 0.0) - 2.0 * radius),
+                       'square': FLOOR_SQUARE_MM * 1e-3,
+                       'half_size': float(max(1.5 * size, 0.5))}}
+    return scene, placements, view
+
+
+def robot_payload(robot: UrdfRobot, frames: MotionFrames,
+                  plots: MotionPlots | None = None) -> dict[str, Any]:
+    """Return the page's data of `robot`'s run: the scene, the camera, the frames' poses."""
+    scene, placements, view = robot_scene(robot, frames.q)
+    quat = Rotation.from_matrix(placements[..., :3, :3].reshape(-1, 3, 3)).as_quat()
+    flat = np.concatenate([placements[..., :3, 3],
+                           quat.reshape(placements.shape[:-2] + (4,))], axis=-1)
+    phases = sorted(set(frames.phase))
+    return {'bodies': [link['name'] for link in scene['links']],
+            'joints': list(robot.joint_names), 'scene': scene,
+            'camera': {'lookat': view.lookat.tolist(), 'position': view.position.tolist(),
+                       'fovy': view.fovy},
+            'fps': frames.fps, 't': np.round(frames.t, 6).tolist(),
+            'phases': phases, 'phase': [phases.index(p) for p in frames.phase],
+            'poses': np.round(flat.reshape(len(frames), -1), _DECIMALS).tolist(),
+            'plots': None if plots is None else plots_payload(frames, plots),
+            'world': None}
+
+
+def write_robot_html(path: Path, robot: UrdfRobot, frames: MotionFrames,
+                     plots: MotionPlots | None = None) -> dict[str, Any]:
+    """Write the page of `robot`'s `frames` to `path` (atomically); return its section."""
+    text = render_html(robot_payload(robot, frames, plots), viewer_bundle())
+    write_text_atomic(Path(path), text)
+    return {'file': Path(path).name, 'frames': len(frames), 'fps': frames.fps,
+            'bytes': len(text.encode('utf-8')), 'plots': plots is not None,
+            'viewer': 'MeshCat (three.js), embedded from the meshcat package'}
