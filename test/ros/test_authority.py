@@ -27,6 +27,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from biped_control import load_config
+from biped_control.control import ComputedTorqueController
+from biped_control.robot import Robot
+from biped_control.scenarios import paper_sweep
 from biped_control.contracts.topics import DIAGNOSTICS
 from biped_control.ros.interface import (
     DESIRED_JOINT_STATES, EFFORT_COMMANDS, JOINT_STATES, LIVELINESS_LEASE, LOOP_QOS,
@@ -34,6 +37,8 @@ from biped_control.ros.interface import (
 from biped_control.ros.messages import command_answer
 
 CONFIG = load_config()
+SWEEP = paper_sweep(CONFIG.robot, CONFIG.planner).to_knots()
+LAW = ComputedTorqueController.from_config(Robot(CONFIG.robot), CONFIG.controller)
 DT_NS = int(round(CONFIG.plant.timestep * 1e9))
 DAMPING = CONFIG.plant.timeout_damping      # N m s / rad
 PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
@@ -124,7 +129,20 @@ def _distinct(states: list) -> list:
     return [state for state in states if not (state[0] in seen or seen.add(state[0]))]
 
 
-def assert_no_stale_command_applied(states: list, commands: list, killed: int = 0) -> None:
+def law_answer(state: tuple) -> np.ndarray:
+    """
+    Return the controller's answer to `state` as the law computes it here (installed config).
+
+    Past the start's blend (``reengage_duration``) the reference is the planner's sweep at
+    the state's stamp; the law is memoryless with ``integral_gain`` 0 (the installed value):
+    the node's answer is this, bit for bit (test_controller_node.py checks it so).
+    """
+    stamp, q, qd = state[0], state[1], state[2]
+    q_ref, qd_ref, qdd_ref = SWEEP.sample(stamp / 1e9)
+    return LAW.compute(q, qd, q_ref, qd_ref, qdd_ref, 0.0).total
+
+
+def assert_no_stale_command_applied(states: list, commands: list, killed: bool = False) -> None:
     """
     Check that every state's effort answers the state before it, or is the passive torque.
 
@@ -132,28 +150,26 @@ def assert_no_stale_command_applied(states: list, commands: list, killed: int = 
     say which state they answer: so a command applied to any other state than the one it
     answers shows here as an effort that is no answer to the state before.
 
-    `killed`: how many controllers were killed (SIGKILL) in the run. The last command of
-    each may have reached the plant and not this third reader (a dead writer repeats
-    nothing), so that many states may have no answer the probe heard; the effort after each
-    must then be no answer to any other state (not a stale command).
+    `killed`: a controller was killed (SIGKILL) in the run. Its last commands may have
+    reached the plant and not this third reader (a dead writer repeats nothing; in a CI run
+    the probe missed two). A state whose answer the probe never heard must then show the
+    law's own answer to it, computed here (:func:`law_answer`), and no other state's.
     """
     answers = _answers(commands)
     states = _distinct(states)
-    unheard = []
     for before, state in zip(states, states[1:]):
         effort = state[3]
-        if not answers[before[0]] and len(unheard) < killed:
-            unheard.append(before[0])
-            assert not any(np.array_equal(effort, tau) for _, tau, _ in commands), (
-                f'the state of t = {state[0] / 1e9:.3f} s shows the effort of a command '
-                'that answers another state: a stale command was applied')
+        if killed and not answers[before[0]]:
+            np.testing.assert_allclose(
+                effort, law_answer(before), rtol=0.0, atol=1e-9,
+                err_msg=f'the state of t = {state[0] / 1e9:.3f} s shows an effort that is not '
+                        f'the answer to the state of t = {before[0] / 1e9:.3f} s')
             continue
         passive = np.array_equal(effort, -DAMPING * before[2])
         assert passive or any(np.array_equal(effort, tau) for tau in answers[before[0]]), (
             f'the state of t = {state[0] / 1e9:.3f} s shows an effort that answers no state '
             f'of t = {before[0] / 1e9:.3f} s ({len(answers[before[0]])} commands heard '
-            f'answer it; unheard answers of a killed controller: {len(unheard)}): a stale '
-            'command was applied')
+            'answer it): a stale command was applied')
 
 
 def assert_consecutive(states: list) -> None:
@@ -243,7 +259,8 @@ def test_a_second_controller_of_the_same_name_stands_by_and_takes_over(tmp_path)
         start(PLANNER, *PARAMS)
         first = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
-        wait_until(lambda: loop.count() > 300, 60, 'lockstep with the first controller')
+        # Past the start's blend (reengage_duration 0.5 s): the law's answers are computable.
+        wait_until(lambda: loop.count() > 600, 60, 'lockstep with the first controller')
         second = start(CONTROLLER, *PARAMS)
         second.wait_for_log('standby: plant /mujoco_plant obeys another '
                             '/computed_torque_controller', 30)
@@ -264,7 +281,7 @@ def test_a_second_controller_of_the_same_name_stands_by_and_takes_over(tmp_path)
     stamps = [stamp for stamp, _ in desired]
     assert len(stamps) == len(set(stamps)), 'desired_joint_states twice for one state'
     assert_consecutive(states)
-    assert_no_stale_command_applied(states, commands, killed=1)
+    assert_no_stale_command_applied(states, commands, killed=True)
     assert_tracks(states, desired)
     assert 'controller /computed_torque_controller lost' in log
     assert 'controller matched: lockstep again' in log
@@ -469,7 +486,8 @@ def test_a_killed_controller_is_noticed_and_lockstep_waits_for_the_next(tmp_path
         start(PLANNER, *PARAMS)
         controller = start(CONTROLLER, *PARAMS)
         plant = start(PLANT, *PARAMS)
-        wait_until(lambda: loop.count() > 500, 60, 'lockstep states')
+        # Past the start's blend (reengage_duration 0.5 s): the law's answers are computable.
+        wait_until(lambda: loop.count() > 800, 60, 'lockstep states')
         killed, killed_epoch = time.monotonic(), time.time()
         controller.proc.kill()
         plant.wait_for_log('lost: its liveliness lease ran out', 10)
@@ -487,5 +505,5 @@ def test_a_killed_controller_is_noticed_and_lockstep_waits_for_the_next(tmp_path
     after = _frozen_during(held, killed + 2 * LIVELINESS_LEASE, time.monotonic())
     assert len(after) <= 1, 'sim time went on without a controller'
     assert_consecutive(states)
-    assert_no_stale_command_applied(states, commands, killed=1)
+    assert_no_stale_command_applied(states, commands, killed=True)
     print(f'killed controller noticed after {noticed:.3f} s')

@@ -94,7 +94,8 @@ def test_robot_state_publisher_where_it_is_missing_is_said(ros2_env, tmp_path):
                                  '(-p natural_frequncy_hz:=5.0); did you mean '
                                  'natural_frequency_hz?'),
     ('natural_frequency_hz:=abc', "computed_torque_controller: natural_frequency_hz: expected "
-                                  "a number, got 'abc' (from -p natural_frequency_hz:=abc)"),
+                                  "a number or a list of one per joint, got 'abc' (from -p "
+                                  "natural_frequency_hz:=abc)"),
     ('timestep:=abc', "timestep: expected a number, got 'abc' (from -p timestep:=abc)"),
 ], ids=['typo', 'gain', 'timestep'])
 def test_biped_launch_refuses_a_bad_parameter_before_starting(rule, line):

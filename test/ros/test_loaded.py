@@ -128,7 +128,9 @@ def test_realtime_beside_two_busy_loops_holds_instead_of_flailing(tmp_path):
     share, steps, older, held = (float(counted.group(1)), int(counted.group(2)),
                                  int(counted.group(3)), int(counted.group(4)))
     assert 3800 <= steps <= 4000, steps
-    assert abs(round(share / 100 * steps) + older + held - steps) <= 1
+    # The share is printed to 0.1 %: the fresh count it stands for is known to 0.05 % of the
+    # steps (2 of 4,000), plus one for rounding.
+    assert abs(share / 100 * steps + older + held - steps) <= 0.0005 * steps + 1
     late = re.search(r'late steps (\d+)', log)
     assert late and int(late.group(1)) == held, log[-2000:]
     # Repeated conditions throttled: at most one line a second of each, over a 4 s run.
