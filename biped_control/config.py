@@ -309,6 +309,10 @@ class PlantConfig:
         'had then, gravity compensated, critically damped at this natural frequency',
         'Hz', positive=True, high=100.0)
     viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
+    view_rate: float = _spec(
+        'most copies a second of the newest state on view/joint_states (and view/base_state) '
+        'for live viewers (biped_view), published only while one reads them; 0: none',
+        'Hz (wall)', low=0.0, high=1000.0)
     publish_tf: bool = _spec(
         "publish /tf (every state) and /tf_static (once, transient-local): the links' frames "
         "by the model's forward kinematics, robot_state_publisher's names", kind='bool')

@@ -30,6 +30,8 @@ the machine to DDS:
 - `/tf` after each state and `/tf_static` once, the links' frames as robot_state_publisher
   would publish them (:mod:`biped_control.ros.tf_broadcaster`; ``publish_tf``,
   ``frame_prefix``);
+- `view/joint_states`: a copy of the newest state for live viewers, at most ``view_rate``
+  a second and only while one reads it (:class:`~biped_control.ros.view_copy.ViewCopy`);
 - `joint_reference`: the first knot of the latest plan (the pose of a start or reset);
 - services ``~/reset`` (std_srvs/Trigger) and ``~/pause`` (std_srvs/SetBool);
 - the command watchdog (``command_timeout``), the lone-plant pacer and the real-time factor
@@ -92,6 +94,7 @@ from biped_control.ros.runner import run_node
 from biped_control.process.scheduling import (
     CpuLatencyRequest, use_cpu_latency, use_realtime_priority)
 from biped_control.ros.serialized import SerializedMessage
+from biped_control.ros.view_copy import ViewCopy
 from biped_control.ros.tf_broadcaster import TfBroadcaster
 from biped_control.ros.writer_take import gid_text
 from biped_control.process.throttle import LogThrottle
@@ -199,6 +202,7 @@ class MujocoPlantNode(Node):
             self._description_pub = publisher
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK, CLOCK_QOS)
         self._state_pub = self.create_publisher(JointState, JOINT_STATES, LOOP_PUB_QOS)
+        self._view = ViewCopy(self, config.view_rate, self._view_types())
         self._tf = TfBroadcaster(self, description, config)
         self._status_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS, PLAN_QOS)
         self._status_version = -1
@@ -307,8 +311,18 @@ class MujocoPlantNode(Node):
         self._state_pub.publish(self._state_msg.data)
         self._clock_pub.publish(self._clock_msg.data)
         self._tf.publish(stamp_ns, q)
+        if self._view.due():
+            self._publish_view(stamp_ns)
         if self._viewer is not None:
             self._sync_viewer()
+
+    def _view_types(self) -> dict[str, type]:
+        """Return the topics the live viewers' copy holds (topic -> message class)."""
+        return {JOINT_STATES: JointState}
+
+    def _publish_view(self, stamp_ns: int) -> None:
+        """Publish the live viewers' copy of the state just published (stamp `stamp_ns`)."""
+        self._view.publish(JOINT_STATES, self._state_msg.data)
 
     def arm_watchdog(self, armed: bool) -> None:
         """(Re)start or stop the command_timeout timer."""

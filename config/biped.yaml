@@ -133,6 +133,9 @@ mujoco_plant:
     command_age: 0.003          # s (wall and sim)
     hold_frequency_hz: 5.0      # Hz
     viewer: false
+    # The live view (biped_view, biped_launch --view) reads a copy of the newest state, this
+    # many a second at most, instead of every step's (0: none).
+    view_rate: 60.0             # Hz (wall): twice the page's 30 a second
     # Live frames for RViz and Foxglove: /tf with every state and /tf_static once
     # (transient-local), robot_state_publisher's frame names, each after frame_prefix
     # (e.g. r1/ for several robots; /tf is global, not namespaced).

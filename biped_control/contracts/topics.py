@@ -78,6 +78,13 @@ CLAIM = 'lockstep_peer'
 #: change (at most once a second) and when the run ends.
 DIAGNOSTICS = 'diagnostics'
 DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
+#: The plant's copy of its newest state for live viewers: `view/joint_states` (and on the
+#: floating base `view/base_state`), the same messages as the loop's, at most `view_rate`
+#: a second of wall time and only while a viewer reads them (best effort, depth 1), so that a
+#: viewer never receives every step (:class:`biped_control.ros.view_copy.ViewCopy`).
+VIEW_PREFIX = 'view/'
+VIEW_JOINT_STATES = VIEW_PREFIX + JOINT_STATES
+VIEW_BASE_STATE = VIEW_PREFIX + BASE_STATE
 
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
 #: tau = M(q) v + h(q, qd) + G(q), and the total.

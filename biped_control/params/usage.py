@@ -32,9 +32,10 @@ _TYPES = {**t.PIPELINE_TOPICS, **t.FLOATING_TOPICS, t.JOINT_GOAL: 'sensor_msgs/m
           t.JOINT_TRAJECTORY: 'trajectory_msgs/msg/JointTrajectory',
           t.PUSH: 'geometry_msgs/msg/WrenchStamped', t.ROBOT_DESCRIPTION: 'std_msgs/msg/String',
           t.TF: 'tf2_msgs/msg/TFMessage', t.TF_STATIC: 'tf2_msgs/msg/TFMessage',
-          t.DIAGNOSTICS: t.DIAGNOSTICS_TYPE}
+          t.DIAGNOSTICS: t.DIAGNOSTICS_TYPE, t.VIEW_JOINT_STATES: 'sensor_msgs/msg/JointState',
+          t.VIEW_BASE_STATE: 'nav_msgs/msg/Odometry'}
 _PLANT_FIXED = ((t.CLOCK, t.JOINT_STATES, t.ROBOT_DESCRIPTION, t.TF, t.TF_STATIC,
-                 t.DIAGNOSTICS),
+                 t.DIAGNOSTICS, t.VIEW_JOINT_STATES),
                 (t.EFFORT_COMMANDS, t.JOINT_REFERENCE))
 #: Per node and base (the shared parameter `base`): (published, subscribed) topics.
 TOPICS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
@@ -51,7 +52,8 @@ TOPICS: dict[str, dict[str, tuple[tuple[str, ...], tuple[str, ...]]]] = {
     },
     'mujoco_plant': {
         'fixed': _PLANT_FIXED,
-        'floating': ((*_PLANT_FIXED[0], t.BASE_STATE, t.IMU, *t.FOOT_WRENCHES),
+        'floating': ((*_PLANT_FIXED[0], t.BASE_STATE, t.IMU, *t.FOOT_WRENCHES,
+                      t.VIEW_BASE_STATE),
                      (*_PLANT_FIXED[1], t.PUSH)),
     },
 }

@@ -1,10 +1,12 @@
 """
 The live view's node: the newest `joint_states` (and floating `base_state`) for a browser.
 
-:class:`ViewNode` reads the run's state best effort with a history of one message, on a
-reader node that no executor spins: nothing runs in this process per message (DDS keeps the
-newest in the reader's history and drops the one before), and the run's loop never waits
-for it (a best-effort reader acknowledges nothing). Both nodes keep the wall clock, so that
+:class:`ViewNode` reads the plant's copy of its state for viewers (`view/joint_states`,
+`view/base_state`: at most the plant's `view_rate` a second, :mod:`biped_control.ros.view_copy`),
+never every step's, best effort with a history of one message, on a reader node that no
+executor spins: nothing runs in this process per message (DDS keeps the newest in the
+reader's history and drops the one before), and the run's loop never waits for it (a
+best-effort reader acknowledges nothing). Both nodes keep the wall clock, so that
 neither reads the run's /clock. :class:`LiveServer` serves on
 ``127.0.0.1`` the page (:func:`biped_control.report.motion_html.live_payload`: the player of
 ``motion.html`` in its live mode, MeshCat's bundle inside, nothing fetched from elsewhere) at
@@ -26,21 +28,17 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import BASE_STATE, JOINT_STATES
+from biped_control.contracts.topics import BASE_STATE, JOINT_STATES, VIEW_PREFIX
 from biped_control.report.motion_html import (
     live_payload, live_state, render_html, viewer_bundle)
+from biped_control.ros.view_copy import VIEW_QOS
 
 NODE_NAME = 'biped_view'
 #: Only this machine can reach the view.
 HOST = '127.0.0.1'
-#: The newest message only, acknowledged to no one: the writer never waits for this reader.
-NEWEST_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                        reliability=ReliabilityPolicy.BEST_EFFORT,
-                        durability=DurabilityPolicy.VOLATILE)
 
 
 class Latest:
@@ -154,10 +152,12 @@ class ViewNode(Node):
                             parameter_overrides=wall, start_parameter_services=False,
                             enable_rosout=False)
         self.latest = Latest({topic: self._reader.create_subscription(
-            types[topic], topic, lambda _message: None, NEWEST_QOS) for topic in topics})
+            types[topic], VIEW_PREFIX + topic, lambda _message: None, VIEW_QOS)
+            for topic in topics})
         self.server = LiveServer(description, self.latest, port, fps)
         self.get_logger().info(f'live view on {self.server.url} (following '
-                               f"{', '.join(topics)})")
+                               f"{', '.join(VIEW_PREFIX + topic for topic in topics)}, the "
+                               "plant's copy for viewers)")
 
     def stop_work(self) -> None:
         """Stop the server and the reader (run_node calls it on a stop request)."""

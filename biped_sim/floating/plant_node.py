@@ -13,6 +13,7 @@ lockstep machine, commands, services, `joint_states` and `/clock`) running a
   like `joint_states` so that a recorder gets every sample;
 - on `/tf`, after each state, ``world`` -> ``torso`` (the pose of `base_state`) beside the
   joints' frames (:mod:`biped_control.ros.tf_broadcaster`);
+- `view/base_state` with the viewers' `view/joint_states`, of the same state;
 - `push` (geometry_msgs/WrenchStamped, a force in world axes at the torso's centre of mass):
   applied from the next step for ``push_duration``; a push in another frame, with
   non-finite or out-of-range values or a torque is refused in one throttled line. The
@@ -99,6 +100,15 @@ class FloatingPlantNode(MujocoPlantNode):
             publisher.publish(wrench_message(stamp_ns, wrench))
         super().publish_state(stamp_ns, q, qd, effort)
         self._tf.publish_base(stamp_ns, plant.base_state()[0])
+
+    def _view_types(self) -> dict[str, type]:
+        """Return the viewers' topics: the joints' state and the torso's pose (`base_state`)."""
+        return {**super()._view_types(), BASE_STATE: Odometry}
+
+    def _publish_view(self, stamp_ns: int) -> None:
+        """Publish the viewers' copy: the torso's `base_state` first, then the joints'."""
+        self._view.publish(BASE_STATE, base_state_message(stamp_ns, *self._plant.base_state()))
+        super()._publish_view(stamp_ns)
 
     def _on_push(self, msg: WrenchStamped) -> None:
         try:
