@@ -6,9 +6,9 @@ newest state, whose sim time advances, and a screenshot of the page shows both l
 checker floor, drawn from states it fetched during the run (the DOM says how many and the
 sim time of the last). The launcher and the view end cleanly (exit 0) with the run. Then a
 real-time run keeps its pace with the view as without it (within TOLERANCE): the view reads
-best effort and takes a state only when a page asks, so the loop never waits for it. (A
-lockstep run, which takes every core it can get, loses what the view's DDS reader costs the
-machine, about 3 % of a core here; on two cores shared with other work that is not
+best effort the plant's copy for viewers and takes a state only when a page asks, so the
+loop never waits for it. (A lockstep run, which takes every core it can get, loses what the
+view costs the machine, 1.4 % of a core unwatched here; on two cores that is not
 measurable to 5 % from one run to the next.)
 """
 
