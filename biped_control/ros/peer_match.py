@@ -102,6 +102,12 @@ def _ignore(_message: object) -> None:
     """Drop a message: the callback of a subscription only taken from directly (never run)."""
 
 
+#: A peer heard from this recently [s, monotonic] is alive, whatever its lease says
+#: (:meth:`PeerMatch._not_alive`): half a lease, so that a dead peer is still noticed within a
+#: lease of its death.
+HEARD_ALIVE = 0.5 * LIVELINESS_LEASE
+
+
 class _Lease:
     """
     The liveliness of one participant's lockstep writer, read on a reader of its own topic.
@@ -266,6 +272,8 @@ class PeerMatch:
         #: Participant: monotonic time it was first seen writing `reader`'s topic.
         self._seen: dict[bytes, float] = {}
         self._first_heard: dict[bytes, float] = {}
+        #: Monotonic time of the peer's newest message that :meth:`accepts` saw.
+        self._peer_heard = -math.inf
         self._warned: set[bytes] = set()
         self._settled: set[bytes] = set()
         self._candidates: set[bytes] = set()    # participants that read `writer`'s topic
@@ -309,6 +317,7 @@ class PeerMatch:
         now = time.monotonic()
         participant = gid[:_PREFIX]
         if participant == self.peer:
+            self._peer_heard = now
             return True
         self._refresh()
         if participant != self.peer and self._may_become_peer(participant):
@@ -323,6 +332,7 @@ class PeerMatch:
                 time.sleep(0.001)
                 self._refresh(force=True)
         if participant == self.peer:
+            self._peer_heard = now
             return True
         if self._on_foreign is not None:
             self._on_foreign(gid, self._names.get(gid))
@@ -449,14 +459,25 @@ class PeerMatch:
         return self._names.get(key, gid_text(key))
 
     def _not_alive(self, participants: set[bytes], now: float) -> set[bytes]:
-        """Return those of `participants` whose lease ran out; follow the leases of these."""
+        """
+        Return those of `participants` whose lease ran out; follow the leases of these.
+
+        The peer heard from within HEARD_ALIVE is alive whatever its lease says: its
+        renewals go out every 2/3 of a lease, so a process starved of the CPU for a third of
+        a lease just before one (a second node starting on a loaded machine) lets its lease
+        run out while its messages still come (a CI run: the plant's states resumed 19 ms
+        after its controller had taken it for dead and turned to another plant). A dead or
+        stopped peer is still noticed: within HEARD_ALIVE of its last message, if its lease
+        ran out first.
+        """
         for participant in self._leases.keys() - participants:
             self._leases.pop(participant).destroy()
         for participant in participants - self._leases.keys():
             self._leases[participant] = _Lease(
                 self._node, liveliness_topic(self._reader.topic_name, participant))
         return {participant for participant, lease in self._leases.items()
-                if not lease.alive(now)}
+                if not lease.alive(now)
+                and not (participant == self.peer and now - self._peer_heard < HEARD_ALIVE)}
 
     def destroy(self) -> None:
         """Release the leases and the claims' take buffer (call before the node goes)."""
