@@ -8,6 +8,8 @@ is no Chromium.
 
 from __future__ import annotations
 
+import json
+import re
 from pathlib import Path
 
 import pytest
@@ -24,3 +26,12 @@ def browse(url: str, profile: Path, budget_ms: int, window: tuple[int, int], *,
         pytest.skip(str(error))
     assert code == 0, f'chromium exited with {code}'
     return out
+
+
+def page_data(page: Path) -> dict:
+    """Return the data a motion.html page embeds (its ``motion-data`` JSON), as written."""
+    text = page.read_text(encoding='utf-8')
+    match = re.search(r'<script id="motion-data" type="application/json">(.*?)</script>',
+                      text, re.S)
+    assert match, f'{page}: no motion-data in the page'
+    return json.loads(match.group(1).replace('<\\/', '</'))

@@ -145,6 +145,26 @@ def check_step(answer, expected, stamp_ns, plan):
     return bool(np.array_equal(tau, expected.total))
 
 
+class LawSteps:
+    """
+    Send states to the node one by one; check each answer against `reference` run here.
+
+    The reference law is sampled on SWEEP at each state's stamp, with the time since the
+    state before; a call returns whether the answer is the law's bit for bit.
+    """
+
+    def __init__(self, plant: ProbePlant, reference: ComputedTorqueController) -> None:
+        self._plant, self._reference = plant, reference
+        self._previous: int | None = None
+
+    def __call__(self, stamp: int, q: np.ndarray, qd: np.ndarray) -> bool:
+        dt = 0.0 if self._previous is None else (stamp - self._previous) / 1e9
+        self._previous = stamp
+        q_ref, qd_ref, qdd_ref = SWEEP.sample(stamp / 1e9)
+        expected = self._reference.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
+        return check_step(self._plant.step(stamp, q, qd), expected, stamp, SWEEP)
+
+
 def test_commands_follow_the_law_and_the_plan(tmp_path):
     """Not ready before the plan; then every state is answered exactly by the law."""
     with processes(tmp_path) as start, probe_node('probe_plant') as node:
@@ -317,15 +337,7 @@ def test_gains_change_at_run_time(tmp_path):
         assert client.wait_for_service(timeout_sec=5.0)
         reference = law(integral_gain=200.0)
         run = states(8)
-        previous = None
-
-        def step(stamp, q, qd):
-            nonlocal previous
-            dt = 0.0 if previous is None else (stamp - previous) / 1e9
-            previous = stamp
-            q_ref, qd_ref, qdd_ref = SWEEP.sample(stamp / 1e9)
-            expected = reference.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
-            check_step(plant.step(stamp, q, qd), expected, stamp, SWEEP)
+        step = LawSteps(plant, reference)
 
         for state in run[:3]:
             step(*state)
@@ -368,31 +380,22 @@ def test_gains_per_joint_drive_each_joint_and_change_at_run_time(tmp_path):
         controller.wait_for_log('f_n [4, 5, 6, 7, 8, 9, 10, 11, 12, 13] Hz')
         reference = law(natural_frequency_hz=first, integral_gain=0.0)
         assert not np.allclose(reference.gains.kp, reference.gains.kp[0])
-        previous = None
-
-        def step(stamp, q, qd):
-            nonlocal previous
-            dt = 0.0 if previous is None else (stamp - previous) / 1e9
-            previous = stamp
-            q_ref, qd_ref, qdd_ref = SWEEP.sample(stamp / 1e9)
-            expected = reference.compute(q, qd, q_ref, qd_ref, qdd_ref, dt)
-            assert check_step(plant.step(stamp, q, qd), expected, stamp, SWEEP)
-
+        step = LawSteps(plant, reference)
         run = states(6)
         for state in run[:2]:
-            step(*state)
+            assert step(*state)
         assert _set_parameters(node, client, natural_frequency_hz=second) == [(True, '')]
         controller.wait_for_log('new gains: f_n [13, 12, 11')
         reference.gains = law(natural_frequency_hz=second, integral_gain=0.0).gains
         for state in run[2:4]:
-            step(*state)
+            assert step(*state)
         (ok, why), = _set_parameters(node, client, natural_frequency_hz=(10.0, 10.0))
         assert not ok and 'natural_frequency_hz: 2 values for the 10 joints' in why, why
         unstable = second[:3] + (80.0,) + second[4:]
         (ok, why), = _set_parameters(node, client, natural_frequency_hz=unstable)
         assert not ok and 'natural_frequency_hz[3] (right_knee): 80 Hz is not below' in why, why
         for state in run[4:]:
-            step(*state)
+            assert step(*state)
 
 
 def test_saturation_is_warned_and_visible(tmp_path):

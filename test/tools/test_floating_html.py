@@ -9,7 +9,6 @@ label) only while it acts; the plot panel has the red cursor at each time. The p
 the torso's pose per frame, which moves after the push, and the phases of the video.
 """
 
-import json
 import re
 from pathlib import Path
 
@@ -23,7 +22,7 @@ from biped_control.report.motion_html import LEG_RGB, _FLOOR_RGB
 from biped_sim.floating import overlays, report
 from biped_sim.floating.loop import Push, run_floating
 from biped_sim.floating.page import write_floating_page
-from helpers.browser import browse
+from helpers.browser import browse, page_data
 
 PUSH = Push(force=np.array([0.0, 25.0, 0.0]), start=0.3, duration=0.1)
 RUN_S = 0.7                 # s simulated: before, during and after the push
@@ -94,10 +93,7 @@ def test_the_push_is_drawn_and_labelled_while_it_acts_only(shots):
 
 
 def test_the_page_moves_the_torso_and_names_the_phases(page, tmp_path):
-    text = page.read_text(encoding='utf-8')
-    match = re.search(r'<script id="motion-data" type="application/json">(.*?)</script>',
-                      text, re.S)
-    data = json.loads(match.group(1).replace('<\\/', '</'))
+    data = page_data(page)
     base = np.asarray(data['world']['base'])
     assert base.shape == (len(data['t']), 7)
     # The push moves the torso sideways (+y), by tens of micrometres.

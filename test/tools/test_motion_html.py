@@ -8,7 +8,6 @@ pace (the frame shown after 0.5 s and 2.5 s of the page's clock), and a page ope
 ``#t=...`` holds that frame, paused.
 """
 
-import json
 import re
 from pathlib import Path
 
@@ -25,7 +24,7 @@ from biped_control.report.motion_html import (
 from biped_control.scenarios import paper_sweep
 from biped_sim import run_closed_loop
 from biped_sim.mjcf import load_model
-from helpers.browser import browse
+from helpers.browser import browse, page_data
 from helpers.view_pixels import hue_pixels
 
 FPS = 30.0
@@ -53,13 +52,6 @@ def page(frames, config, tmp_path_factory) -> Path:
     return path
 
 
-def _payload(page: Path) -> dict:
-    text = page.read_text(encoding='utf-8')
-    match = re.search(r'<script id="motion-data" type="application/json">(.*?)</script>',
-                      text, re.S)
-    return json.loads(match.group(1).replace('<\\/', '</'))
-
-
 def test_link_poses_are_mujocos_body_poses(config):
     model = load_model(config.robot, timestep=config.plant.timestep,
                        hard_stop_margin_deg=config.plant.hard_stop_margin_deg)
@@ -79,7 +71,7 @@ def test_link_poses_are_mujocos_body_poses(config):
 
 
 def test_the_page_carries_every_frame_as_position_and_quaternion(page, frames, config):
-    payload = _payload(page)
+    payload = page_data(page)
     assert payload['bodies'] == list(body_names(config.robot))
     assert len(payload['t']) == len(payload['poses']) == len(frames)
     np.testing.assert_allclose(payload['t'], frames.t, atol=1e-6)

@@ -9,8 +9,6 @@ nothing; in a real headless Chromium it draws the robot's sticks, names the robo
 legend, and the robot moves between two moments of the page's clock.
 """
 
-import json
-import re
 from pathlib import Path
 
 import mujoco
@@ -28,7 +26,7 @@ from biped_control.report.motion_html import HTML_FILE, viewer_bundle
 from biped_control.report.robot_page import ROBOT_RGB, write_robot_html
 from biped_sim import run_closed_loop
 from biped_sim.any_robot_mjcf import urdf_spec
-from helpers.browser import browse
+from helpers.browser import browse, page_data
 from helpers.example_robots import EXAMPLES
 from helpers.view_pixels import hue_pixels
 
@@ -60,15 +58,8 @@ def page(robot, frames, tmp_path_factory) -> Path:
     return path
 
 
-def _payload(page: Path) -> dict:
-    text = page.read_text(encoding='utf-8')
-    match = re.search(r'<script id="motion-data" type="application/json">(.*?)</script>',
-                      text, re.S)
-    return json.loads(match.group(1).replace('<\\/', '</'))
-
-
 def test_the_pages_joint_poses_are_mujocos_body_poses(robot, frames, page):
-    payload = _payload(page)
+    payload = page_data(page)
     assert payload['joints'] == list(robot.joint_names)
     model = urdf_spec(robot).compile()
     data = mujoco.MjData(model)
@@ -89,7 +80,7 @@ def test_the_page_fetches_nothing_and_names_the_robot(page, robot):
     text = page.read_text(encoding='utf-8')
     assert '<script src' not in text and '<link' not in text
     assert viewer_bundle() in text.replace('<\\/script', '</script')
-    scene = _payload(page)['scene']
+    scene = page_data(page)['scene']
     assert scene['legend'][0] == ['robot', f'{robot.name}: links']
     assert scene['torso_half_size'] is None and scene['base_segments']
 
