@@ -11,7 +11,10 @@ calls it. Writes into ``docs/figures/``:
   (``#t=FLOATING_T``), its CoM, ZMP, support polygon and contact forces drawn;
 - ``live_view.png``: the live view of a run started here (``biped_launch --view``, in real
   time slowed to LIVE_RTF, so that the screenshot catches the sweep under way), taken while
-  it runs; the run is then stopped (Ctrl-C).
+  it runs; the run is then stopped (Ctrl-C);
+- ``floating_live_view.png``: the live view of a floating sway started here (lockstep) with a
+  push scheduled for most of it (FLOATING_LIVE), taken while the push acts: the balance's
+  marks and the labelled push drawn from the states the view serves.
 
 Each is a headless Chromium screenshot (software WebGL, a virtual-time budget: as the tests'
 browser helper takes them) of WINDOW px, saved as an optimised PNG in full RGB (a palette
@@ -38,8 +41,8 @@ from headless_chromium import ChromiumMissing, run_chromium
 from readme_motion import TARGET
 
 HTML = 'motion.html'
-FIXED_SHOT, FLOATING_SHOT, LIVE_SHOT = ('motion_html.png', 'floating_motion_html.png',
-                                        'live_view.png')
+FIXED_SHOT, FLOATING_SHOT = 'motion_html.png', 'floating_motion_html.png'
+LIVE_SHOT, FLOATING_LIVE_SHOT = 'live_view.png', 'floating_live_view.png'
 WINDOW = (1000, 600)        # px
 FIXED_T = 2.5               # s: mid-sweep, every joint moving
 FLOATING_T = 1.0            # s: the sway's first extreme, the CoM over one foot
@@ -47,6 +50,14 @@ BUDGET_MS = 1500            # virtual time the page runs before the screenshot
 LIVE_RUN_S = 20.0           # s of sim time the live run lasts at most
 LIVE_RTF = 0.25             # its real-time factor: the 5 s sweep lasts 20 s of wall time
 LIVE_FROM_T = 0.5           # s of sim time: the browser starts once the run is past it
+#: The live runs: the launcher's arguments and the sim time [s] past which the browser starts.
+LIVE_RUNS = {
+    LIVE_SHOT: (['--duration', str(LIVE_RUN_S), '-p', 'mode:=realtime',
+                 '-p', f'real_time_factor:={LIVE_RTF!r}'], LIVE_FROM_T),
+    FLOATING_LIVE_SHOT: (['--duration', '34.0', '-p', 'base:=floating', '-p', 'motion:=sway',
+                          '-p', 'push_force:=[0.0, 10.0, 0.0]', '-p', 'push_start:=2.0',
+                          '-p', 'push_duration:=30.0'], 3.0),
+}
 START_TIMEOUT = 90.0        # s (wall) for the live view's first state
 STOP_TIMEOUT = 20.0         # s (wall) for the launcher to end after Ctrl-C
 
@@ -83,19 +94,18 @@ def _live_time(port: int) -> float | None:
         return json.loads(reply.read()).get('t')
 
 
-def live_screenshot(path: Path) -> None:
-    """Run the pipeline with the live view, screenshot the view past LIVE_FROM_T, stop the run."""
+def live_screenshot(path: Path, args: list[str], from_t: float) -> None:
+    """Run the launcher with `args` and the view, screenshot it past `from_t`, stop the run."""
     port = _free_port()
     env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE':
            os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')}
     # The launcher's output into a file (a pipe nobody reads could fill and stop it).
     with tempfile.TemporaryFile(mode='w+') as log:
-        launch = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch',
-                                   '--duration', str(LIVE_RUN_S), '-p', 'mode:=realtime', '-p',
-                                   f'real_time_factor:={LIVE_RTF!r}', '--view', str(port),
-                                   '--quiet'], env=env, stdout=log, stderr=subprocess.STDOUT)
+        launch = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch', *args,
+                                   '--view', str(port), '--quiet'],
+                                  env=env, stdout=log, stderr=subprocess.STDOUT)
         try:
-            _wait_for_live_state(port, launch, log)
+            _wait_for_live_state(port, launch, log, from_t)
             screenshot(f'http://127.0.0.1:{port}/', path)
             if launch.poll() is not None:
                 raise ViewError('the run ended before the live view was screenshotted')
@@ -109,8 +119,8 @@ def live_screenshot(path: Path) -> None:
                     launch.wait()
 
 
-def _wait_for_live_state(port: int, launch: subprocess.Popen, log) -> None:
-    """Return once the live view on `port` serves a state past LIVE_FROM_T; ViewError if not."""
+def _wait_for_live_state(port: int, launch: subprocess.Popen, log, from_t: float) -> None:
+    """Return once the live view on `port` serves a state past `from_t`; ViewError if not."""
     deadline = time.monotonic() + START_TIMEOUT
     while True:
         if launch.poll() is not None:
@@ -121,16 +131,16 @@ def _wait_for_live_state(port: int, launch: subprocess.Popen, log) -> None:
             t = _live_time(port)
         except (OSError, ValueError):   # not serving yet, or a reply cut short
             t = None
-        if t is not None and t >= LIVE_FROM_T:
+        if t is not None and t >= from_t:
             return
         if time.monotonic() > deadline:
-            raise ViewError(f'the live view had no state past t = {LIVE_FROM_T:g} s within '
+            raise ViewError(f'the live view had no state past t = {from_t:g} s within '
                             f'{START_TIMEOUT:g} s')
         time.sleep(0.2)
 
 
 def main(argv: list[str], target: Path = TARGET) -> int:
-    """Write the three screenshots of RUN `argv[0]` and FLOATING_RUN `argv[1]` into `target`."""
+    """Write the four screenshots, of RUN `argv[0]`, FLOATING_RUN `argv[1]`, into `target`."""
     if len(argv) != 2:
         print(__doc__.strip(), file=sys.stderr)
         return 2
@@ -144,11 +154,12 @@ def main(argv: list[str], target: Path = TARGET) -> int:
     try:
         for name, (page, t) in pages.items():
             screenshot(f'{page.resolve().as_uri()}#t={t:g}', target / name)
-        live_screenshot(target / LIVE_SHOT)
+        for name, (args, from_t) in LIVE_RUNS.items():
+            live_screenshot(target / name, args, from_t)
     except ViewError as err:
         print(f'error: {err}', file=sys.stderr)
         return 1
-    for name in (*pages, LIVE_SHOT):
+    for name in (*pages, *LIVE_RUNS):
         print(f'wrote {target / name} ({(target / name).stat().st_size / 1e3:.0f} kB)')
     return 0
 

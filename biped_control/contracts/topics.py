@@ -85,6 +85,12 @@ DIAGNOSTICS_TYPE = 'diagnostic_msgs/msg/DiagnosticArray'
 VIEW_PREFIX = 'view/'
 VIEW_JOINT_STATES = VIEW_PREFIX + JOINT_STATES
 VIEW_BASE_STATE = VIEW_PREFIX + BASE_STATE
+#: The floating base's marks for viewers, with the same copy: each foot's wrench
+#: (`view/<leg>_foot_wrench`, the loop's messages) and `view/push_acting`, the push on the
+#: torso in the step that led to the state (geometry_msgs/WrenchStamped, frame `world`, the
+#: force [N]; zero while none acts), whether scheduled or sent on `push`.
+PUSH_ACTING = 'push_acting'
+VIEW_PUSH_ACTING = VIEW_PREFIX + PUSH_ACTING
 
 #: Row labels of `torque_terms` (4 x 10): the computed-torque law's split of the applied torque,
 #: tau = M(q) v + h(q, qd) + G(q), and the total.

@@ -72,6 +72,19 @@ def zero_moment_point(wrenches: Sequence[tuple[np.ndarray, np.ndarray, np.ndarra
     return centre_of_pressure(force, moment, reference, ground_height)
 
 
+def measured_zmp(wrenches: np.ndarray) -> np.ndarray:
+    """
+    Return the ZMP (3,) [m] on z = 0 of foot wrenches (n, 6): force, moment about the origin.
+
+    The CoP of their sum, ``(-M_y, M_x, 0) / F_z`` (world axes); NaN where they carry no
+    weight.
+    """
+    total = np.asarray(wrenches, dtype=float).sum(axis=0)
+    if not total[2] > MIN_NORMAL_FORCE:
+        return np.full(3, np.nan)
+    return centre_of_pressure(total[:3], total[3:], np.zeros(3))
+
+
 def _cross2(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
     return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
 

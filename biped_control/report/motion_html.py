@@ -29,7 +29,8 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from biped_control.config import RobotDescription
+from biped_control.config import LEGS, RobotDescription
+from biped_control.report.balance_marks import marks_style
 from biped_control.report.errors import ReportError
 from biped_control.report.files import write_text_atomic
 from biped_control.report.motion_frames import (
@@ -193,7 +194,8 @@ def live_payload(description: RobotDescription, fps: float) -> dict[str, Any]:
 
     The page fetches the newest state (``state``, :func:`live_state`) `fps` times a second
     and draws it in that one frame. A floating base stands on the ground (z = 0) with its
-    feet, framed as :func:`~.motion_frames.floating_view` frames it standing at q = 0.
+    feet, framed as :func:`~.motion_frames.floating_view` frames it standing at q = 0, and
+    the marks of its balance (:mod:`.balance_marks`) wait for the state's.
     """
     n = len(description.joint_names)
     frames = MotionFrames(fps=float(fps), t=np.zeros(1), state_index=np.zeros(1, dtype=int),
@@ -202,7 +204,10 @@ def live_payload(description: RobotDescription, fps: float) -> dict[str, Any]:
     if description.base == 'floating':
         height = standing_height(description)
         world = {'feet': feet_description(description),
-                 'base': [[0.0, 0.0, height, 0.0, 0.0, 0.0, 1.0]]}
+                 'base': [[0.0, 0.0, height, 0.0, 0.0, 0.0, 1.0]],
+                 'com': [[0.0, 0.0, height]], 'zmp': [None], 'support': [[]], 'push': [None],
+                 'forces': [[[0.0, 0.0, 0.0]] * len(LEGS)],
+                 'pressure_centres': [[None] * len(LEGS)], **marks_style(push=True)}
         view = floating_view(description, np.concatenate([[0.0, 0.0, height, 1.0, 0.0, 0.0,
                                                            0.0], np.zeros(n)]))
     payload = motion_payload(description, frames, view, world=world)

@@ -676,6 +676,9 @@ function live() {
       if (state.poses) {
         data.poses[0] = state.poses;
         if (world && state.base) { world.base[0] = state.base; }
+        if (world && state.marks) {
+          Object.entries(state.marks).forEach(([key, value]) => { world[key][0] = value; });
+        }
         drawn += 1;
         show(0);
         label.textContent = 't = ' + state.t.toFixed(3) + ' s   live: ' + drawn + ' drawn';

@@ -1,19 +1,21 @@
 """
-The live view's node: the newest `joint_states` (and floating `base_state`) for a browser.
+The live view's node: the newest `joint_states` (and the floating base's) for a browser.
 
-:class:`ViewNode` reads the plant's copy of its state for viewers (`view/joint_states`,
-`view/base_state`: at most the plant's `view_rate` a second, :mod:`biped_control.ros.view_copy`),
-never every step's, best effort with a history of one message, on a reader node that no
-executor spins: nothing runs in this process per message (DDS keeps the newest in the
-reader's history and drops the one before), and the run's loop never waits for it (a
-best-effort reader acknowledges nothing). Both nodes keep the wall clock, so that
-neither reads the run's /clock. :class:`LiveServer` serves on
-``127.0.0.1`` the page (:func:`biped_control.report.motion_html.live_payload`: the player of
-``motion.html`` in its live mode, MeshCat's bundle inside, nothing fetched from elsewhere) at
-``/`` and at ``/state`` the newest state as JSON
-(:func:`biped_control.report.motion_html.live_state`), taken and decoded only when a page
-asks for it. A page asks at its frame rate: the states in between are dropped, not the run's
-steps.
+:class:`ViewNode` reads the plant's copy of its state for viewers (`view/joint_states`; on the
+floating base `view/base_state`, `view/<leg>_foot_wrench` and `view/push_acting`: at most the
+plant's `view_rate` a second, :mod:`biped_control.ros.view_copy`), never every step's,
+best effort with a history of one message, on a reader node that no executor spins: nothing
+runs in this process per message (DDS keeps the newest in the reader's history and drops the
+one before), and the run's loop never waits for it (a best-effort reader acknowledges
+nothing). Both nodes keep the wall clock, so that neither reads the run's /clock.
+:class:`LiveServer` serves on ``127.0.0.1`` the page
+(:func:`biped_control.report.motion_html.live_payload`: the player of ``motion.html`` in its
+live mode, MeshCat's bundle inside, nothing fetched from elsewhere) at ``/`` and at
+``/state`` the newest state as JSON (:func:`biped_control.report.motion_html.live_state`; on
+the floating base with the marks of its balance,
+:class:`biped_control.report.balance_marks.BalanceMarks`), taken and decoded only when a
+page asks for it. A page asks at its frame rate: the states in between are
+dropped, not the run's steps.
 """
 
 from __future__ import annotations
@@ -25,13 +27,16 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from biped_control.config import RobotDescription
-from biped_control.contracts.topics import BASE_STATE, JOINT_STATES, VIEW_PREFIX
+from biped_control.contracts.topics import (
+    BASE_STATE, FOOT_WRENCHES, JOINT_STATES, PUSH_ACTING, VIEW_PREFIX)
+from biped_control.report.balance_marks import BalanceMarks
 from biped_control.report.motion_html import (
     live_payload, live_state, render_html, viewer_bundle)
 from biped_control.ros.view_copy import VIEW_QOS
@@ -63,8 +68,20 @@ class Latest:
             return dict(self._messages)
 
 
-def state_of(description: RobotDescription, latest: Latest) -> dict[str, Any]:
-    """Return the ``/state`` reply: the newest state decoded (``{}`` before the first)."""
+def _wrench(message: WrenchStamped) -> np.ndarray:
+    """Return a WrenchStamped's force [N] and moment [N m] as one (6,) array."""
+    force, torque = message.wrench.force, message.wrench.torque
+    return np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z])
+
+
+def state_of(description: RobotDescription, latest: Latest,
+             balance: BalanceMarks | None = None) -> dict[str, Any]:
+    """
+    Return the ``/state`` reply: the newest state decoded (``{}`` before the first).
+
+    With `balance` (a floating base) and the copies of the torso's pose and the feet's
+    wrenches, its ``marks``: the CoM, ZMP, support polygon, contact forces and push.
+    """
     messages = latest.newest()
     if JOINT_STATES not in messages:
         return {}
@@ -79,7 +96,14 @@ def state_of(description: RobotDescription, latest: Latest) -> dict[str, Any]:
         base = np.array([pose.position.x, pose.position.y, pose.position.z,
                          pose.orientation.x, pose.orientation.y, pose.orientation.z,
                          pose.orientation.w])
-    return live_state(description, t, q, base, latest.taken)
+    state = live_state(description, t, q, base, latest.taken)
+    if balance is not None and base is not None and all(
+            topic in messages for topic in FOOT_WRENCHES):
+        push = messages.get(PUSH_ACTING)
+        state['marks'] = balance.marks(
+            base, q, np.array([_wrench(messages[topic]) for topic in FOOT_WRENCHES]),
+            np.zeros(3) if push is None else _wrench(push)[:3])
+    return state
 
 
 class LiveServer:
@@ -89,6 +113,7 @@ class LiveServer:
                  fps: float) -> None:
         """Bind ``HOST:port`` (0: any free port) and start serving; OSError if it cannot."""
         page = render_html(live_payload(description, fps), viewer_bundle()).encode('utf-8')
+        balance = BalanceMarks(description) if description.base == 'floating' else None
 
         class Handler(BaseHTTPRequestHandler):
             # Keep-alive: a page's 30 requests a second share one connection and one thread;
@@ -101,7 +126,7 @@ class LiveServer:
                 if self.path in ('/', '/index.html'):
                     self._reply(page, 'text/html; charset=utf-8')
                 elif self.path.split('?')[0] == '/state':
-                    body = json.dumps(state_of(description, latest)).encode('utf-8')
+                    body = json.dumps(state_of(description, latest, balance)).encode('utf-8')
                     self._reply(body, 'application/json')
                 else:
                     self.send_error(HTTPStatus.NOT_FOUND)
@@ -145,8 +170,10 @@ class ViewNode(Node):
         # read the run's kHz /clock.
         wall = [Parameter('use_sim_time', Parameter.Type.BOOL, False)]
         super().__init__(NODE_NAME, parameter_overrides=wall)
-        topics = [JOINT_STATES] + ([BASE_STATE] if description.base == 'floating' else [])
-        types = {JOINT_STATES: JointState, BASE_STATE: Odometry}
+        floating = [BASE_STATE, *FOOT_WRENCHES, PUSH_ACTING]
+        topics = [JOINT_STATES] + (floating if description.base == 'floating' else [])
+        types = {JOINT_STATES: JointState, BASE_STATE: Odometry, PUSH_ACTING: WrenchStamped,
+                 **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
         # Not spun: its subscriptions' messages wait in DDS until a page asks for the newest.
         self._reader = Node(f'{NODE_NAME}_reader', context=self.context,
                             parameter_overrides=wall, start_parameter_services=False,

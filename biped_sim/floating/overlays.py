@@ -26,23 +26,14 @@ from PIL import Image, ImageDraw, ImageFont
 
 from biped_control.config import LEGS
 from biped_control.floating.contact import support_polygon
+from biped_control.report.balance_marks import (
+    ABOVE_FLOOR, COM_RADIUS, COM_RGB, FORCE_RGB, FORCE_SCALE, POLYGON_RGB, PUSH_RGB, ZMP_RADIUS,
+    ZMP_RGB, push_arrow)
 from biped_sim.floating.loop import FloatingResult, Push
 from biped_sim.render import MotionRenderer, SceneMarks, draw_legend
 
-#: Colours (rgb 0..1) of the marks.
-COM_RGB = (0.95, 0.75, 0.05)
-ZMP_RGB = (0.85, 0.1, 0.1)
-POLYGON_RGB = (0.1, 0.55, 0.2)
-FORCE_RGB = (0.15, 0.65, 0.3)
-PUSH_RGB = (0.8, 0.0, 0.55)
-FORCE_SCALE = 2.5e-4            # m of arrow per N of contact force (170 N: 42 mm)
-_PUSH_SCALE = 1e-3              # m of arrow per N of push, within _PUSH_LENGTH
-_PUSH_LENGTH = (0.04, 0.08)     # m, shortest and longest push arrow
-_COM_RADIUS = 0.004             # m
-_ZMP_RADIUS = 0.0035            # m
 _RING = 0.0045                  # m, radius of the CoM's ring on the floor
 _ARROW_PX = 4                   # px, width of the arrows drawn over the picture
-_ABOVE_FLOOR = 4e-4             # m: marks on the floor drawn this high (not inside it)
 _TOUCHING = 1e-3                # m: a sole corner this close to the floor is in contact
 _STILL_SPEED = 1e-6             # m/s: a planned CoM slower than this holds
 _MOVES = {(0, 1): 'CoM forward', (0, -1): 'CoM back', (1, 1): 'CoM to the left',
@@ -141,27 +132,18 @@ def overlay_marks(overlay: FrameOverlay, model: mujoco.MjModel) -> Any:
         touching = corners[corners[:, 2] < _TOUCHING]
         if len(touching) >= 3:
             hull = support_polygon(touching)
-            ring = np.column_stack([hull, np.full(len(hull), _ABOVE_FLOOR)])
+            ring = np.column_stack([hull, np.full(len(hull), ABOVE_FLOOR)])
             for a, b in zip(ring, np.roll(ring, -1, axis=0)):
                 scene.line(a, b, (*POLYGON_RGB, 1.0), 3.0)
         com = overlay.com
-        floor = np.array([com[0], com[1], _ABOVE_FLOOR])
-        scene.sphere(com, _COM_RADIUS, (*COM_RGB, 1.0))
+        floor = np.array([com[0], com[1], ABOVE_FLOOR])
+        scene.sphere(com, COM_RADIUS, (*COM_RGB, 1.0))
         scene.line(com, floor, (*COM_RGB, 1.0), 2.0)
         scene.disc(floor, _RING, (*COM_RGB, 1.0))
         if np.isfinite(overlay.zmp).all():
-            scene.disc(np.array([*overlay.zmp[:2], 2 * _ABOVE_FLOOR]), _ZMP_RADIUS,
+            scene.disc(np.array([*overlay.zmp[:2], 2 * ABOVE_FLOOR]), ZMP_RADIUS,
                        (*ZMP_RGB, 1.0))
     return marks
-
-
-def push_arrow(force: np.ndarray, centre: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Return the push arrow's tail and tip (3,) [m]: pointing at `centre` along `force`."""
-    size = float(np.linalg.norm(force))
-    direction = force / size if size > 0 else np.array([1.0, 0.0, 0.0])
-    length = float(np.clip(_PUSH_SCALE * size, *_PUSH_LENGTH))
-    tip = centre - 0.02 * direction                 # stops 2 cm before the centre
-    return tip - length * direction, tip
 
 
 def _rgb255(rgb: Sequence[float]) -> tuple[int, int, int]:
@@ -195,7 +177,7 @@ def annotate(renderer: MotionRenderer, image: np.ndarray, text: str,
     overlay = overlays[k]
     for force, centre in zip(overlay.forces, overlay.pressure_centres):
         if np.isfinite(centre).all():
-            start = np.array([centre[0], centre[1], _ABOVE_FLOOR])
+            start = np.array([centre[0], centre[1], ABOVE_FLOOR])
             _arrow(draw, renderer.project(np.array([start, start + FORCE_SCALE * force]),
                                           shift), _rgb255(FORCE_RGB))
     if overlay.push is not None:

@@ -22,6 +22,8 @@ import numpy as np
 from biped_control.config import LEGS, BipedConfig
 from biped_control.report.motion_frames import (
     DEFAULT_FPS, MotionFrames, floating_view, frame_times, states_shown)
+from biped_control.report.balance_marks import (
+    COM_RGB, ZMP_RGB, marks_style, point_rows, push_payload)
 from biped_control.report.motion_html import (
     HTML_FILE, feet_description, rounded, write_motion_html)
 from biped_sim.floating import overlays
@@ -31,8 +33,6 @@ from biped_sim.floating.report import floating_config, still_axes
 __all__ = ['HTML_FILE', 'balance_panels', 'world_payload', 'write_floating_page']
 
 _DECIMALS = 6                   # of the positions [m] in the page (1 um)
-_MARK_RADIUS = {'com': 0.004, 'zmp': 0.0035}     # m, as the video's
-_ABOVE_FLOOR = 4e-4             # m: marks on the floor drawn this high
 
 
 def _hex(rgb: Sequence[float]) -> str:
@@ -40,18 +40,12 @@ def _hex(rgb: Sequence[float]) -> str:
 
 
 #: The measured CoM's colour per axis in the plots: y the marks' CoM colour (the sway's).
-_COM_AXIS_COLOURS = ('#1f77b4', _hex(overlays.COM_RGB), '#8c564b')
+_COM_AXIS_COLOURS = ('#1f77b4', _hex(COM_RGB), '#8c564b')
 
 
 def _xyzw(wxyz: np.ndarray) -> np.ndarray:
     """Quaternions (..., 4) from MuJoCo's (w, x, y, z) to three.js's (x, y, z, w)."""
     return np.concatenate([wxyz[..., 1:], wxyz[..., :1]], axis=-1)
-
-
-def _rows(values: np.ndarray) -> list:
-    """Rows of `values` rounded to 1 um, a row with a NaN as None."""
-    return [None if not np.isfinite(row).all() else np.round(row, _DECIMALS).tolist()
-            for row in np.asarray(values, dtype=float)]
 
 
 def world_payload(result: FloatingResult, shown: np.ndarray, marks: Sequence[Any],
@@ -64,29 +58,15 @@ def world_payload(result: FloatingResult, shown: np.ndarray, marks: Sequence[Any
     polygons (k, 2) [m]. Positions [m], forces [N], quaternions (x, y, z, w).
     """
     base = np.concatenate([result.qpos[shown, :3], _xyzw(result.qpos[shown, 3:7])], axis=1)
-    pushes = []
-    for mark in marks:
-        if mark.push is None:
-            pushes.append(None)
-            continue
-        tail, tip = overlays.push_arrow(mark.push, mark.torso)
-        pushes.append({'tail': np.round(tail, _DECIMALS).tolist(),
-                       'tip': np.round(tip, _DECIMALS).tolist(),
-                       'label': f'push {np.linalg.norm(mark.push):.0f} N'})
+    pushes = [None if mark.push is None else push_payload(mark.push, mark.torso)
+              for mark in marks]
     return {
         'base': np.round(base, _DECIMALS).tolist(), 'feet': feet_description(config.robot),
-        'com': _rows([m.com for m in marks]), 'zmp': _rows([m.zmp for m in marks]),
+        'com': point_rows([m.com for m in marks]), 'zmp': point_rows([m.zmp for m in marks]),
         'forces': [np.round(m.forces, 3).tolist() for m in marks],
-        'pressure_centres': [_rows(m.pressure_centres) for m in marks],
+        'pressure_centres': [point_rows(m.pressure_centres) for m in marks],
         'support': [np.round(polygon, _DECIMALS).tolist() for polygon in support],
-        'push': pushes, 'force_scale': overlays.FORCE_SCALE, 'above_floor': _ABOVE_FLOOR,
-        'com_radius': _MARK_RADIUS['com'], 'zmp_radius': _MARK_RADIUS['zmp'],
-        'colours': {'com': list(overlays.COM_RGB), 'zmp': list(overlays.ZMP_RGB),
-                    'support': list(overlays.POLYGON_RGB), 'force': list(overlays.FORCE_RGB),
-                    'push': list(overlays.PUSH_RGB)},
-        'legend': [['CoM', 'com'], ['ZMP', 'zmp'], ['support polygon', 'support'],
-                   [f'contact force ({overlays.FORCE_SCALE * 1e5:.0f} mm / 100 N)', 'force'],
-                   *([['push', 'push']] if any(p is not None for p in pushes) else [])]}
+        'push': pushes, **marks_style(any(p is not None for p in pushes))}
 
 
 def balance_panels(result: FloatingResult, shown: np.ndarray) -> list[dict[str, Any]]:
@@ -113,7 +93,7 @@ def balance_panels(result: FloatingResult, shown: np.ndarray) -> list[dict[str, 
                            'dash': dashes[kind], 'values': rounded(1e3 * offsets[shown, row, k])})
     for k in stepping:
         series.append({'label': f'ZMP {"xy"[k]} measured', 'width': 1.6, 'dash': [],
-                       'colour': _hex(overlays.ZMP_RGB),
+                       'colour': _hex(ZMP_RGB),
                        'values': rounded(1e3 * result.zmp[shown, k])})
     normal = result.wrenches[shown, :, 2]
     forces = [{'label': f'{leg} foot', 'width': 1.6, 'dash': [], 'colour': colour,

@@ -209,6 +209,11 @@ class FloatingPlant:
         self._requested.append(push)
         return push
 
+    @property
+    def push_acting(self) -> np.ndarray:
+        """The push (3,) [N, world] on the torso in the last step (zeros: none), a copy."""
+        return self._push.copy()
+
     def push_force(self, t: float) -> np.ndarray:
         """Return the sum of the pushes (3,) [N, world] acting in the step from sim time `t`."""
         force = np.zeros(3)

@@ -13,7 +13,9 @@ lockstep machine, commands, services, `joint_states` and `/clock`) running a
   like `joint_states` so that a recorder gets every sample;
 - on `/tf`, after each state, ``world`` -> ``torso`` (the pose of `base_state`) beside the
   joints' frames (:mod:`biped_control.ros.tf_broadcaster`);
-- `view/base_state` with the viewers' `view/joint_states`, of the same state;
+- `view/base_state`, `view/<leg>_foot_wrench` and `view/push_acting` (the push on the torso
+  in the step that led to the state) with the viewers' `view/joint_states`, of the same
+  state, so that a live view draws the torso, the contact forces, the ZMP and the push;
 - `push` (geometry_msgs/WrenchStamped, a force in world axes at the torso's centre of mass):
   applied from the next step for ``push_duration``; a push in another frame, with
   non-finite or out-of-range values or a torque is refused in one throttled line. The
@@ -37,6 +39,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
 from biped_control.config import PlantConfig, RobotDescription
+from biped_control.contracts.topics import PUSH_ACTING
 from biped_control.floating.motions import MotionError
 from biped_control.ros.floating.messages import (
     base_state_message, imu_message, push_force, wrench_message)
@@ -102,12 +105,18 @@ class FloatingPlantNode(MujocoPlantNode):
         self._tf.publish_base(stamp_ns, plant.base_state()[0])
 
     def _view_types(self) -> dict[str, type]:
-        """Return the viewers' topics: the joints' state and the torso's pose (`base_state`)."""
-        return {**super()._view_types(), BASE_STATE: Odometry}
+        """Return the viewers' topics: the joints', the torso's pose, the forces on the feet."""
+        return {**super()._view_types(), BASE_STATE: Odometry,
+                **{topic: WrenchStamped for topic in FOOT_WRENCHES}, PUSH_ACTING: WrenchStamped}
 
     def _publish_view(self, stamp_ns: int) -> None:
-        """Publish the viewers' copy: the torso's `base_state` first, then the joints'."""
-        self._view.publish(BASE_STATE, base_state_message(stamp_ns, *self._plant.base_state()))
+        """Publish the viewers' copy: the torso, the feet's wrenches, the push, then the joints."""
+        plant = self._plant
+        self._view.publish(BASE_STATE, base_state_message(stamp_ns, *plant.base_state()))
+        for topic, wrench in zip(FOOT_WRENCHES, plant.foot_wrenches):
+            self._view.publish(topic, wrench_message(stamp_ns, wrench))
+        self._view.publish(PUSH_ACTING, wrench_message(
+            stamp_ns, np.concatenate([plant.push_acting, np.zeros(3)])))
         super()._publish_view(stamp_ns)
 
     def _on_push(self, msg: WrenchStamped) -> None:

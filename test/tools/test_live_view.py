@@ -9,7 +9,10 @@ real-time run keeps its pace with the view as without it (within TOLERANCE): the
 best effort the plant's copy for viewers and takes a state only when a page asks, so the
 loop never waits for it. (A lockstep run, which takes every core it can get, loses what the
 view costs the machine, 1.4 % of a core unwatched here; on two cores that is not
-measurable to 5 % from one run to the next.)
+measurable to 5 % from one run to the next.) On the floating base, with a scheduled push, the
+view's state carries the marks of the robot's balance, and the page draws them: the contact
+forces carry the robot's weight, the ZMP and the CoM's foot lie in the support polygon, and
+the push is drawn, labelled, in the states of the steps it acts in and in none other.
 """
 
 import json
@@ -24,10 +27,12 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from biped_control.floating.contact import support_margin
+from biped_control.report.balance_marks import PUSH_RGB
 from biped_control.report.motion_html import LEG_RGB, _FLOOR_RGB
 from helpers.browser import browse
 from helpers.ros_harness import NodeProcess
-from helpers.view_pixels import hue_pixels
+from helpers.view_pixels import floating_problems, hue_pixels, near, view_problems
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(900)]
 
@@ -93,6 +98,70 @@ def test_the_live_view_follows_the_running_pipeline(tmp_path):
         assert (np.linalg.norm(view.astype(float) - 255 * np.asarray(rgb), axis=-1)
                 < 10.0).mean() > 0.02
     # Stopped by Ctrl-C (SIGINT) mid-run: the launcher and every child end cleanly.
+    assert code == 0, launch.log()[-3000:]
+
+
+#: The floating run's scheduled push: 10 N to the left from 2 s for 30 s of sim time, long
+#: enough for a browser to start and draw it while it acts.
+PUSH_START, PUSH_S, PUSH_N = 2.0, 30.0, 10.0
+STEP_S = 0.001
+
+
+def _pushed(t: float) -> bool | None:
+    """Tell whether the state stamped `t` follows a pushed step (None: too near an edge)."""
+    step = t - STEP_S                      # the state's marks are of the step that led to it
+    if min(abs(step - PUSH_START), abs(step - PUSH_START - PUSH_S)) < 0.01:
+        return None
+    return PUSH_START <= step < PUSH_START + PUSH_S
+
+
+def test_the_floating_live_view_draws_the_balance_and_the_push(tmp_path):
+    port = _free_port()
+    launch = NodeProcess('biped_control.cli.launch', [
+        '--duration', str(PUSH_START + PUSH_S + 4.0), '--view', str(port), '--quiet',
+        '-p', 'base:=floating', '-p', 'motion:=sway', '-p', f'push_force:=[0.0, {PUSH_N}, 0.0]',
+        '-p', f'push_start:={PUSH_START}', '-p', f'push_duration:={PUSH_S}'],
+        tmp_path / 'launch.log')
+    states = []
+    try:
+        _wait_for_state(port, launch)
+        while not states or states[-1]['t'] < PUSH_START + 1.0:
+            assert launch.proc.poll() is None, launch.log()[-3000:]
+            state = _state(port)
+            if 'marks' in state:
+                states.append(state)
+            time.sleep(0.05)
+        shot = tmp_path / 'live.png'
+        browse(f'http://127.0.0.1:{port}/', tmp_path / 'profile', 1500, WINDOW,
+               screenshot=shot)
+        states.append(_state(port))
+        running = launch.proc.poll() is None
+    finally:
+        code = launch.stop()
+    assert running and _pushed(states[-1]['t']), 'the push ended before the view was looked at'
+    before = [s for s in states if _pushed(s['t']) is False]
+    during = [s for s in states if _pushed(s['t'])]
+    assert len(before) >= 5 and len(during) >= 5, ([s['t'] for s in states])
+    assert all(s['marks']['push'] is None for s in before)
+    assert all(s['marks']['push']['label'] == f'push {PUSH_N:.0f} N' for s in during)
+    for state in states:
+        marks = state['marks']
+        weight = sum(force[2] for force in marks['forces'])
+        assert 300.0 < weight < 370.0, (state['t'], marks['forces'])    # 34.1 kg standing
+        polygon = np.asarray(marks['support'])
+        assert len(polygon) >= 4, (state['t'], polygon)
+        for point in (marks['zmp'], marks['com']):
+            assert support_margin(np.asarray(point[:2]), polygon) > 0.0, (state['t'], point)
+        base = np.asarray(state['base'])
+        # The push's arrow points at the torso, from where the push comes (-y: pushed +y).
+        if marks['push']:
+            assert marks['push']['tip'][1] - marks['push']['tail'][1] > 0.0
+            np.testing.assert_allclose(marks['push']['tip'][:1], base[:1], atol=1e-6)
+    with Image.open(shot) as image:
+        view = np.asarray(image.convert('RGB'))[60:-40]
+    assert not view_problems(view) + floating_problems(view), \
+        view_problems(view) + floating_problems(view)
+    assert near(view, 255 * np.asarray(PUSH_RGB), 40.0).sum() > 150, 'no push arrow'
     assert code == 0, launch.log()[-3000:]
 
 

@@ -11,9 +11,10 @@ MEAN_LEVELS and at most CHANGED_SHARE of the pixels off by more than CHANGED_LEV
 
 The browser views' screenshots (``tools/readme_views.py``) are made too: those of the two
 runs' ``motion.html``, paused pages of deterministic runs, are compared like the rest; the
-live view's, taken while a run goes, shows whichever state the page held then, so it is
-checked by what it shows (both legs over the floor, as test_readme_views.py checks the
-committed one). Without Chromium they are not made, and their tests skip, saying so.
+live views', taken while a run goes, show whichever state the page held then, so they are
+checked by what they show (both legs over the floor, and on the floating base the marks and
+the push, as test_readme_views.py checks the committed ones). Without Chromium they are not
+made, and their tests skip, saying so.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ import pytest
 from PIL import Image
 
 from helpers import REPO
-from helpers.view_pixels import view_problems
+from biped_control.report.balance_marks import PUSH_RGB
+from helpers.view_pixels import floating_problems, near, view_problems
 
 DOCS = REPO / 'docs' / 'figures'
 TOOLS = REPO / 'tools'
@@ -124,10 +126,14 @@ def test_the_readmes_picture_is_what_a_fresh_run_draws(fresh, name):
             f'{changed:.2%} of the pixels changed: make readme')
 
 
-def test_a_fresh_live_view_shows_the_robot_on_the_floor(fresh):
-    views = _tool('readme_views')
-    made, _ = _frames(_made(fresh, views.LIVE_SHOT))
-    committed, _ = _frames(DOCS / views.LIVE_SHOT)
+@pytest.mark.parametrize('name', _tool('readme_views').LIVE_RUNS)
+def test_a_fresh_live_view_shows_the_robot_on_the_floor(fresh, name):
+    made, _ = _frames(_made(fresh, name))
+    committed, _ = _frames(DOCS / name)
     assert made[0].shape == committed[0].shape
     # Under the legend, over the status line.
-    assert view_problems(made[0][70:-40].astype(np.uint8)) == []
+    view = made[0][70:-40].astype(np.uint8)
+    assert view_problems(view) == []
+    if name.startswith('floating'):
+        assert floating_problems(view) == []
+        assert near(view, 255 * np.asarray(PUSH_RGB), 40.0).sum() > 150, 'no push arrow'

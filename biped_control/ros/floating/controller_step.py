@@ -37,7 +37,7 @@ from std_msgs.msg import Float64MultiArray
 from biped_control.config import RobotDescription
 from biped_control.contracts.frames import WORLD_FRAME
 from biped_control.contracts.topics import BASE_STATE, FLOATING_TERM_NAMES, FOOT_WRENCHES
-from biped_control.floating.contact import MIN_NORMAL_FORCE, centre_of_pressure, support_polygon
+from biped_control.floating.contact import measured_zmp, support_polygon
 from biped_control.floating.wholebody import (
     FootReference, StepReport, TaskReference, WholeBodyController, WholeBodySettings)
 from biped_control.ros.floating.fixed_layout import FixedLayout
@@ -95,19 +95,6 @@ class StampMatcher:
 def stamp_ns(message: Any) -> int:
     """Return the header stamp [ns] of a stamped message."""
     return ns_from_time(message.header.stamp)
-
-
-def measured_zmp(wrenches: np.ndarray) -> np.ndarray:
-    """
-    Return the ZMP (3,) [m] on z = 0 of foot wrenches (n, 6): force, moment about the origin.
-
-    The CoP of their sum, ``(-M_y, M_x, 0) / F_z`` (world axes); NaN where they carry no
-    weight.
-    """
-    total = np.asarray(wrenches, dtype=float).sum(axis=0)
-    if not total[2] > MIN_NORMAL_FORCE:
-        return np.full(3, np.nan)
-    return centre_of_pressure(total[:3], total[3:], np.zeros(3))
 
 
 def hold_reference(controller: WholeBodyController, q: np.ndarray) -> TaskReference:
