@@ -164,8 +164,9 @@ class LiveServer:
 class ViewNode(Node):
     """Serves the newest state of the run to browsers (see the module)."""
 
-    def __init__(self, description: RobotDescription, port: int, fps: float) -> None:
-        """Read the run's state on a reader node and serve the view on ``HOST:port``."""
+    def __init__(self, description: RobotDescription, port: int, fps: float,
+                 priority: str = 'normal priority') -> None:
+        """Read the run's state on a reader node, serve the view on ``HOST:port``; log both."""
         # On the wall clock whatever the parameter file says: on sim time each node would
         # read the run's kHz /clock.
         wall = [Parameter('use_sim_time', Parameter.Type.BOOL, False)]
@@ -184,7 +185,7 @@ class ViewNode(Node):
         self.server = LiveServer(description, self.latest, port, fps)
         self.get_logger().info(f'live view on {self.server.url} (following '
                                f"{', '.join(VIEW_PREFIX + topic for topic in topics)}, the "
-                               "plant's copy for viewers)")
+                               f"plant's copy for viewers; {priority})")
 
     def stop_work(self) -> None:
         """Stop the server and the reader (run_node calls it on a stop request)."""

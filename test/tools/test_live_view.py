@@ -2,7 +2,8 @@
 `biped_launch --view`: a live 3-D view of the running pipeline, in a real headless Chromium.
 
 The real pipeline runs (lockstep) with ``--view PORT``; while it runs, ``/state`` gives the
-newest state, whose sim time advances, and a screenshot of the page shows both legs over the
+newest state, whose sim time advances, every thread of the view runs at SCHED_IDLE (it
+yields the CPU to the run's nodes), and a screenshot of the page shows both legs over the
 checker floor, drawn from states it fetched during the run (the DOM says how many and the
 sim time of the last). The launcher and the view end cleanly (exit 0) with the run. Then a
 real-time run keeps its pace with the view as without it (within TOLERANCE): the view reads
@@ -16,12 +17,14 @@ the push is drawn, labelled, in the states of the steps it acts in and in none o
 """
 
 import json
+import os
 import re
 import socket
 import subprocess
 import sys
 import time
 import urllib.request
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -68,6 +71,20 @@ def _wait_for_state(port: int, launch: NodeProcess, timeout: float = 90.0) -> di
     raise AssertionError(f'no state on port {port} within {timeout} s:\n{launch.log()[-3000:]}')
 
 
+def _view_threads(launcher: int) -> dict[int, int]:
+    """Return the scheduling policy of each thread of the launcher's biped_view child."""
+    for stat in Path('/proc').glob('[0-9]*/stat'):
+        try:
+            parent = int(stat.read_text().rsplit(')', 1)[1].split()[1])
+            if parent == launcher and b'biped_control.cli.view' in (
+                    stat.parent / 'cmdline').read_bytes():
+                return {int(task.name): os.sched_getscheduler(int(task.name))
+                        for task in (stat.parent / 'task').iterdir()}
+        except (OSError, ValueError, IndexError):
+            continue
+    raise AssertionError(f'no biped_view child of process {launcher}')
+
+
 def test_the_live_view_follows_the_running_pipeline(tmp_path):
     port = _free_port()
     launch = NodeProcess('biped_control.cli.launch',
@@ -80,10 +97,13 @@ def test_the_live_view_follows_the_running_pipeline(tmp_path):
                screenshot=shot)
         dom = browse(f'http://127.0.0.1:{port}/', tmp_path / 'profile2', 1500, WINDOW)
         later = _state(port)
+        policies = _view_threads(launch.proc.pid)
         running = launch.proc.poll() is None
     finally:
         code = launch.stop()
     assert running, 'the run ended before the view was looked at: make RUN_S longer'
+    # Every thread of the view (rclpy's, DDS's, the server's) yields the CPU to the run.
+    assert len(policies) > 3 and set(policies.values()) == {os.SCHED_IDLE}, policies
     assert later['t'] > first['t'], (first['t'], later['t'])
     assert len(later['poses']) == 7 * 10
     drawn = int(re.search(r'<body[^>]*data-drawn="(\d+)"', dom).group(1))
@@ -101,9 +121,9 @@ def test_the_live_view_follows_the_running_pipeline(tmp_path):
     assert code == 0, launch.log()[-3000:]
 
 
-#: The floating run's scheduled push: 10 N to the left from 2 s for 30 s of sim time, long
+#: The floating run's scheduled push: 10 N to the left from 3 s for 30 s of sim time, long
 #: enough for a browser to start and draw it while it acts.
-PUSH_START, PUSH_S, PUSH_N = 2.0, 30.0, 10.0
+PUSH_START, PUSH_S, PUSH_N = 3.0, 30.0, 10.0
 STEP_S = 0.001
 
 
@@ -141,7 +161,8 @@ def test_the_floating_live_view_draws_the_balance_and_the_push(tmp_path):
     assert running and _pushed(states[-1]['t']), 'the push ended before the view was looked at'
     before = [s for s in states if _pushed(s['t']) is False]
     during = [s for s in states if _pushed(s['t'])]
-    assert len(before) >= 5 and len(during) >= 5, ([s['t'] for s in states])
+    # The view runs on idle CPU only: under load it serves fewer states, never none.
+    assert len(before) >= 3 and len(during) >= 3, ([s['t'] for s in states])
     assert all(s['marks']['push'] is None for s in before)
     assert all(s['marks']['push']['label'] == f'push {PUSH_N:.0f} N' for s in during)
     for state in states:
