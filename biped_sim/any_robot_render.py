@@ -3,8 +3,10 @@ A robot from its URDF rendered offscreen by MuJoCo: the replay video of its run 
 
 The picture is the plant's model (:func:`biped_sim.any_robot_mjcf.urdf_spec` of the reduced
 URDF the bag holds) drawn from its own geometry: the URDF's primitive shapes where it has
-them, and since the reduction drops meshes, every link drawn as a stick, a capsule from its
-origin to each child link's origin, with a sphere at each joint that moves. A checker floor
+them, each link's meshes where their files are on this machine in a format MuJoCo reads
+(:attr:`~biped_control.any_robot.description.UrdfRobot.meshes`, in green), every other link
+drawn as a stick, a capsule from its origin to each child link's origin, and a sphere at
+each joint that moves. A checker floor
 of FLOOR_SQUARE_MM squares lies under the lowest link origin of the whole run and a camera
 from above frames every link origin of the run, so each frame is drawn at one scale; the sim
 time and the robot's name are written in the top-left corner. The added geoms neither
@@ -22,10 +24,12 @@ from typing import Any, Callable
 import mujoco
 import numpy as np
 from PIL import Image
+from scipy.spatial.transform import Rotation
 
 from biped_control.any_robot.description import UrdfRobot
 from biped_control.report.files import write_atomic
 from biped_control.report.motion_frames import MotionFrames, framing
+from biped_control.report.robot_page import MESH_RGB
 from biped_sim.any_robot_mjcf import urdf_spec
 from biped_sim.render import (
     FLOOR_RGB, STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE, OffscreenRenderer,
@@ -34,6 +38,7 @@ from biped_sim.render import (
 #: Side [mm] of the floor's checker squares: the pictures' scale (robots of about a metre).
 FLOOR_SQUARE_MM = 100
 LINK_RGBA = (0.93, 0.55, 0.2, 1.0)       # the sticks
+MESH_RGBA = (*MESH_RGB, 1.0)             # the links' meshes, as motion.html draws them
 JOINT_RGBA = (0.2, 0.45, 0.8, 1.0)       # the spheres at the moving joints
 _STICK_RADIUS = 0.025            # stick radius / the robot's size (its origins' box diagonal)
 _SHORTEST_STICK = 1e-4           # m: a child at its parent's origin gets no stick
@@ -54,6 +59,19 @@ def _origins(model: mujoco.MjModel, qs: np.ndarray) -> np.ndarray:
     return np.vstack(points)
 
 
+def _add_meshes(spec: mujoco.MjSpec, robot: UrdfRobot) -> set[str]:
+    """Add the robot's meshes (:attr:`UrdfRobot.meshes`) to `spec`; return the links drawn so."""
+    for k, mesh in enumerate(robot.meshes):
+        spec.add_mesh(name=f'link_mesh_{k}', file=mesh.file, scale=list(mesh.scale),
+                      inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        w_last = Rotation.from_euler('xyz', mesh.rpy).as_quat()       # fixed axes: URDF's rpy
+        spec.body(mesh.link).add_geom(
+            type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f'link_mesh_{k}', pos=list(mesh.xyz),
+            quat=[w_last[3], *w_last[:3]], rgba=MESH_RGBA, contype=0, conaffinity=0,
+            group=0, mass=0.0)
+    return {mesh.link for mesh in robot.meshes}
+
+
 def scene_model(robot: UrdfRobot, qs: np.ndarray) -> mujoco.MjModel:
     """
     Return the robot's model with its sticks, joint spheres, a floor and a backdrop added.
@@ -66,6 +84,7 @@ def scene_model(robot: UrdfRobot, qs: np.ndarray) -> mujoco.MjModel:
     size = max(float(np.linalg.norm(high - low)), 0.05)
     radius = _STICK_RADIUS * size
     spec = urdf_spec(robot)
+    meshed = _add_meshes(spec, robot)
     bodies = {plain.body(k).name: k for k in range(plain.nbody)}
     for name, k in bodies.items():
         if k == 0:
@@ -73,7 +92,7 @@ def scene_model(robot: UrdfRobot, qs: np.ndarray) -> mujoco.MjModel:
         parent = plain.body_parentid[k]
         offset = plain.body_pos[k]
         holder = spec.worldbody if parent == 0 else spec.body(plain.body(parent).name)
-        if np.linalg.norm(offset) > _SHORTEST_STICK:
+        if np.linalg.norm(offset) > _SHORTEST_STICK and plain.body(parent).name not in meshed:
             holder.add_geom(type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[radius, 0.0, 0.0],
                             fromto=[0.0, 0.0, 0.0, *offset], rgba=LINK_RGBA,
                             contype=0, conaffinity=0, group=0, mass=0.0)
@@ -119,6 +138,8 @@ class RobotRenderer(OffscreenRenderer):
         picks = qs[np.linspace(0, len(qs) - 1, min(len(qs), _FRAMING_SAMPLES)).astype(int)]
         self.name = robot.name or 'robot'
         legend = [(f'{self.name}: links', tuple(round(255 * c) for c in LINK_RGBA[:3])),
+                  *([('meshes', tuple(round(255 * c) for c in MESH_RGBA[:3]))]
+                    if robot.meshes else []),
                   ('joints', tuple(round(255 * c) for c in JOINT_RGBA[:3])),
                   (f'floor: {FLOOR_SQUARE_MM} mm squares',
                    tuple(round(255 * c) for c in FLOOR_RGB[1]))]

@@ -12,8 +12,12 @@ construction:
 
 - Joints the user holds (`hold`, or every joint outside `joints`; shell-style patterns such
   as ``leg_*``) become fixed at zero: Panda's fingers, Talos's arms.
-- Meshes are dropped with one note: dynamics need inertias, not meshes (``package://``
-  paths often name packages this machine does not have). Primitive shapes stay.
+- Meshes are dropped from it with one note: dynamics need inertias, not meshes. The pictures
+  draw them: :attr:`UrdfRobot.meshes` are the files of the links' meshes found on this
+  machine in a format MuJoCo reads (:mod:`biped_control.any_robot.meshes`; what is not found
+  gets one note), and :attr:`UrdfRobot.described_urdf` is the reduced text with them as
+  ``file://`` visuals, the text a bag and the `robot_description` topic carry. Primitive
+  shapes stay.
 - Joint damping and friction (``<dynamics>``) are dropped with one note: the plant is then
   exactly the model the controller has, as the paper's computed-torque law assumes.
 - ``<gazebo>``, ``<transmission>`` and ``<ros2_control>`` elements are dropped (they belong
@@ -39,6 +43,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 import pinocchio as pin
+
+from biped_control.any_robot.meshes import LinkMesh, link_meshes, with_meshes
 
 #: Joint types the pipeline drives: one degree of freedom, one actuator each.
 MOVING_TYPES = ('revolute', 'prismatic')
@@ -76,6 +82,12 @@ class UrdfRobot:
     held: tuple[str, ...]           # joints held fixed at zero, in the URDF's order
     source: str                     # where it came from (a path, or 'robot_description')
     notes: tuple[str, ...]          # one line per thing the reduction dropped
+    meshes: tuple[LinkMesh, ...] = ()   # the links' meshes the pictures can draw
+
+    @property
+    def described_urdf(self) -> str:
+        """The reduced URDF with :attr:`meshes` as visuals (``file://``): for bags and RViz."""
+        return with_meshes(self.urdf, self.meshes)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -91,16 +103,18 @@ def load_urdf(path: str | Path, *, joints: Sequence[str] | None = None,
         text = path.read_text(encoding='utf-8')
     except (OSError, UnicodeDecodeError) as err:
         raise UrdfError(f'{path}: cannot read it as a URDF ({err})') from None
-    return parse_urdf(text, source=str(path), joints=joints, hold=hold)
+    return parse_urdf(text, source=str(path), joints=joints, hold=hold, base=path.parent)
 
 
 def parse_urdf(text: str, *, source: str = 'robot_description',
-               joints: Sequence[str] | None = None, hold: Sequence[str] = ()) -> UrdfRobot:
+               joints: Sequence[str] | None = None, hold: Sequence[str] = (),
+               base: Path | None = None) -> UrdfRobot:
     """
     Check and reduce the URDF `text`; return the robot the pipeline drives.
 
     `joints` (patterns) selects the joints that move, every other one held; `hold`
-    (patterns) holds joints among those. Raises UrdfError naming `source` and the cause.
+    (patterns) holds joints among those; `base` is the folder of the URDF's file (its
+    relative mesh paths; None for a text). Raises UrdfError naming `source` and the cause.
     """
     try:
         robot = ET.fromstring(text)
@@ -115,7 +129,8 @@ def parse_urdf(text: str, *, source: str = 'robot_description',
     for joint in movable:
         if joint.get('name') in held:
             _hold(joint)
-    notes = _drop_foreign(robot) + _drop_meshes(robot) + _drop_dynamics(robot)
+    meshes, mesh_notes = link_meshes(robot, base)
+    notes = _drop_foreign(robot) + _drop_meshes(robot) + mesh_notes + _drop_dynamics(robot)
     links = {link.get('name'): link for link in robot.findall('link')}
     specs = [_joint_spec(joint, links, source) for joint in all_joints
              if joint.get('type') != 'fixed']
@@ -128,7 +143,7 @@ def parse_urdf(text: str, *, source: str = 'robot_description',
         name=robot.get('name', ''), urdf=ET.tostring(robot, encoding='unicode'),
         joints=tuple(by_name[name] for name in order),
         held=tuple(j.get('name') for j in movable if j.get('name') in held),
-        source=source, notes=tuple(notes))
+        source=source, notes=tuple(notes), meshes=meshes)
 
 
 def _matches(name: str, patterns: Iterable[str]) -> bool:

@@ -161,6 +161,11 @@ def start_sweep(description: RobotDescription, planner: PlannerConfig) -> Quinti
 
 
 def robot_urdf(description: RobotDescription) -> str:
-    """Return the URDF of the robot `description` runs: the biped's, or the reduced file."""
+    """
+    Return the URDF of the robot `description` runs: the biped's, or the reduced file's.
+
+    The reduced one with its meshes as ``file://`` visuals (:attr:`UrdfRobot.described_urdf`),
+    which a bag's report draws and RViz shows.
+    """
     robot = selected_robot(description)
-    return build_urdf(description) if robot is None else robot.urdf
+    return build_urdf(description) if robot is None else robot.described_urdf

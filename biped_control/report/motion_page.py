@@ -176,15 +176,41 @@ const pickable = [];
 const paths = scene.links.map((link, b) => {
   const group = new THREE.Group(), legMat = material(scene.colours[link.leg], 1);
   const half = link.axis.map(v => v * scene.joint_radius);
-  group.add(cylinder(half.map(v => -v), half, scene.joint_radius, jointMat));
-  [link.segment, ...(link.extra || [])].filter(end => end).forEach(
-    end => group.add(cylinder([0, 0, 0], end, scene.link_radius, legMat)));
-  group.add(sphere([0, 0, 0], scene.link_radius, legMat));
+  // A body with its link's meshes is drawn by them alone (below).
+  if (!link.meshed) {
+    group.add(cylinder(half.map(v => -v), half, scene.joint_radius, jointMat));
+    [link.segment, ...(link.extra || [])].filter(end => end).forEach(
+      end => group.add(cylinder([0, 0, 0], end, scene.link_radius, legMat)));
+    group.add(sphere([0, 0, 0], scene.link_radius, legMat));
+  }
   if (link.toe) { group.add(sphere(link.toe, scene.toe_radius, legMat)); }
   group.children.forEach(mesh => { mesh.userData.joint = b; pickable.push(mesh); });
   const path = ['biped', link.name];
   viewer.set_object(path, group);
   return path;
+});
+// A robot's meshes (from its URDF's files): each on the body of the joint that moves it, or
+// on the fixed root.
+function decoded(text, Kind) {
+  const bytes = Uint8Array.from(atob(text), c => c.charCodeAt(0));
+  return new Kind(bytes.buffer);
+}
+(scene.meshes || []).forEach((m, k) => {
+  const geometry = new THREE.BufferGeometry();
+  const position = new THREE.BufferAttribute(decoded(m.vertices, Float32Array), 3);
+  geometry.setAttribute('position', position);
+  geometry.setIndex(new THREE.BufferAttribute(decoded(m.faces, Uint32Array), 1));
+  geometry.computeVertexNormals();
+  const mesh = new THREE.Mesh(geometry, material(scene.colours.mesh, 1));
+  mesh.position.set(...m.position);
+  mesh.quaternion.set(...m.quaternion);
+  if (m.body === null) {
+    viewer.set_object(['biped', 'root', 'mesh_' + k], mesh);
+  } else {
+    mesh.userData.joint = m.body;
+    pickable.push(mesh);
+    viewer.set_object([...paths[m.body], 'mesh_' + k], mesh);
+  }
 });
 
 // The camera of the video. MeshCat's camera sits under /Cameras/default/rotated, which is

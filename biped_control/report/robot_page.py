@@ -5,15 +5,17 @@ The page and its player are the biped's (:mod:`.motion_page`, :func:`.motion_htm
 this gives them the robot's scene. One body per moving joint, in joint order, placed per
 frame by Pinocchio's forward kinematics of the reduced URDF the bag holds (the plant's and the
 controller's model); on each, the joint's axis as a short bar, a stick from its origin to each
-child joint's origin (a joint without a child: to its link's centre of mass), and the sticks
-from the fixed root to the first joints. A checker floor lies under the run's lowest joint
-origin and the camera frames every joint origin of the run, as the robot's video does
-(:mod:`biped_sim.any_robot_render`). The plots are each joint's position (actual and
-desired) and its torque terms. Pure: Pinocchio, no MuJoCo.
+child joint's origin (a joint without a child: to its link's centre of mass), or instead the
+meshes of the links it moves (the URDF's files found on this machine, STL or OBJ, merged to
+MESH_GRID, in the page), and the sticks from the fixed root to the first joints. A checker
+floor lies under the run's lowest joint origin and the camera frames every joint origin of
+the run, as the robot's video does (:mod:`biped_sim.any_robot_render`). The plots are each joint's
+position (actual and desired) and its torque terms. Pure: Pinocchio, no MuJoCo.
 """
 
 from __future__ import annotations
 
+import base64
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +24,7 @@ import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
 from biped_control.any_robot.description import UrdfRobot
+from biped_control.any_robot.meshes import read_mesh
 from biped_control.any_robot.pinocchio_model import build_urdf_model
 from biped_control.report.files import write_text_atomic
 from biped_control.report.motion_frames import MotionFrames, MotionPlots, framing
@@ -30,6 +33,10 @@ from biped_control.report.motion_html import (
 
 #: The sticks' colour (rgb 0..1), as the robot's video draws them.
 ROBOT_RGB = (0.93, 0.55, 0.2)
+#: The meshes' colour (rgb 0..1), as the robot's video draws them.
+MESH_RGB = (0.3, 0.7, 0.55)
+#: m: a page's meshes merge vertices closer than this (their level of detail).
+MESH_GRID = 1e-3
 #: Side [mm] of the floor's checker squares: the robot's video's (robots of about a metre).
 FLOOR_SQUARE_MM = 100
 _STICK_RADIUS = 0.02        # stick radius / the robot's size (its joint origins' box diagonal)
@@ -63,6 +70,33 @@ def _placements(model: pin.Model, qs: np.ndarray) -> np.ndarray:
     return out
 
 
+def _page_meshes(robot: UrdfRobot, model: pin.Model) -> list[dict[str, Any]]:
+    """
+    Return the robot's meshes for the page: each on the body of the joint that moves it.
+
+    ``body`` is the index of that joint's body (None: the fixed root), ``position`` and
+    ``quaternion`` (x, y, z, w) the mesh's pose in that joint's frame, ``vertices`` [m] and
+    ``faces`` little-endian float32 and uint32 in base64, merged to MESH_GRID. A file that
+    cannot be read is left out (the video draws what MuJoCo reads).
+    """
+    meshes = []
+    for mesh in robot.meshes:
+        frame = model.frames[model.getFrameId(mesh.link)]
+        scale = np.asarray(mesh.scale, dtype=float)
+        try:
+            vertices, faces = read_mesh(mesh.file, grid=MESH_GRID / float(np.abs(scale).min()))
+        except (OSError, ValueError):
+            continue
+        placed = frame.placement * pin.SE3(pin.rpy.rpyToMatrix(*mesh.rpy), np.array(mesh.xyz))
+        meshes.append({
+            'body': int(frame.parentJoint) - 1 if frame.parentJoint > 0 else None,
+            'position': np.round(placed.translation, 6).tolist(),
+            'quaternion': np.round(Rotation.from_matrix(placed.rotation).as_quat(), 6).tolist(),
+            'vertices': base64.b64encode((vertices * scale).astype('<f4').tobytes()).decode(),
+            'faces': base64.b64encode(faces.astype('<u4').tobytes()).decode()})
+    return meshes
+
+
 def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.ndarray, Any]:
     """
     Return the page's scene of `robot`, its joint placements per frame and its camera.
@@ -76,6 +110,8 @@ def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.nd
     low, high = origins.min(axis=0), origins.max(axis=0)
     size = max(float(np.linalg.norm(high - low)), 0.05)
     radius = _STICK_RADIUS * size
+    meshes = _page_meshes(robot, model)
+    meshed = {mesh['body'] for mesh in meshes}
     links = []
     for j, axis in zip(range(1, model.njoints), _axes(model)):
         children = [c for c in range(1, model.njoints) if model.parents[c] == j]
@@ -85,17 +121,19 @@ def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.nd
         ends = [end.tolist() for end in ends if np.linalg.norm(end) > _SHORTEST]
         links.append({'name': f'joint_{j}', 'leg': 'robot', 'joint': model.names[j],
                       'segment': ends[0] if ends else None, 'extra': ends[1:],
-                      'axis': axis.tolist(), 'toe': None})
+                      'axis': axis.tolist(), 'toe': None, 'meshed': j - 1 in meshed})
     base = [[[0.0, 0.0, 0.0], model.jointPlacements[c].translation.tolist()]
             for c in range(1, model.njoints) if model.parents[c] == 0
             and np.linalg.norm(model.jointPlacements[c].translation) > _SHORTEST]
     picks = np.linspace(0, len(qs) - 1, min(len(qs), _FRAMING_SAMPLES)).astype(int)
     view = framing(np.vstack([placements[picks, :, :3, 3].reshape(-1, 3), [[0.0, 0.0, 0.0]]]),
                    margin=1.0)
-    scene = {'links': links, 'link_radius': radius, 'joint_radius': _JOINT_SCALE * radius,
+    scene = {'links': links, 'meshes': meshes,
+             'link_radius': radius, 'joint_radius': _JOINT_SCALE * radius,
              'toe_radius': radius, 'torso_half_size': None, 'base_segments': base,
-             'colours': {**SCENE_COLOURS, 'robot': list(ROBOT_RGB)},
-             'legend': [['robot', f'{robot.name or "robot"}: links'], ['joint', 'joints']],
+             'colours': {**SCENE_COLOURS, 'robot': list(ROBOT_RGB), 'mesh': list(MESH_RGB)},
+             'legend': [['robot', f'{robot.name or "robot"}: links'],
+                        *([['mesh', 'meshes']] if robot.meshes else []), ['joint', 'joints']],
              'torso_opacity': 1.0,
              'floor': {'z': float(min(low[2], 0.0) - 2.0 * radius),
                        'square': FLOOR_SQUARE_MM * 1e-3,

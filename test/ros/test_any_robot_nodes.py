@@ -45,7 +45,7 @@ from helpers.node_args import refusal
 from helpers.ros2_processes import commands
 from helpers.ros_harness import probe_node, processes, wait_until
 from helpers.view_pixels import hue_mask, hue_pixels
-from biped_sim.any_robot_render import JOINT_RGBA, LINK_RGBA
+from biped_sim.any_robot_render import MESH_RGBA
 from biped_sim.render import STILL_FILE, STILL_SIZE, VIDEO_FILE, VIDEO_SIZE
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(240)]
@@ -134,7 +134,9 @@ def test_the_nodes_run_a_robot_from_its_urdf(example, tmp_path):
     assert worst < TRACKED, f'{example.name}: tracking error {worst} rad'
     decoded = bag_topics(bag)
     assert tuple(decoded['/joint_states'][0].name) == robot.joint_names
-    assert decoded['/robot_description'][0].data == robot.urdf
+    # The reduced URDF with its meshes' files, which the report draws (and RViz shows).
+    assert decoded['/robot_description'][0].data == robot.described_urdf
+    assert robot.meshes and 'file://' in robot.described_urdf
     if example.name in WITH_TRAJECTORY:
         final = dict(zip(names, goal))
         expected = np.array([final[name] for name in robot.joint_names])
@@ -194,8 +196,9 @@ def assert_the_video_is_the_robots(bag, out) -> None:
     """
     `biped_report --video` of a robot's bag replays it: a frame per tick, the robot moving.
 
-    Each frame shows the robot's sticks and joints (their colours, above the legend) and
-    the robot moves between the first frame and the last; the still is written.
+    Each frame shows the robot's meshes (their colour, above the legend: the bag's URDF names
+    their files, as the recorder wrote it) and the robot moves between the first frame and
+    the last; the still is written.
     """
     done = report(bag, out, '--video', '--fps', f'{VIDEO_FPS:g}')
     assert done.returncode == 0, done.stdout + done.stderr
@@ -208,9 +211,8 @@ def assert_the_video_is_the_robots(bag, out) -> None:
     assert video.shape[1:] == (VIDEO_SIZE[1], VIDEO_SIZE[0], 3) and meta['codec'] == 'h264'
     scene = video[:, :int(0.85 * VIDEO_SIZE[1])]        # above the legend
     for frame in scene:
-        assert hue_pixels(frame, LINK_RGBA[:3]) > ROBOT_PIXELS
-        assert hue_pixels(frame, JOINT_RGBA[:3]) > ROBOT_PIXELS
-    first, last = (hue_mask(scene[k], LINK_RGBA[:3]) for k in (0, -1))
+        assert hue_pixels(frame, MESH_RGBA[:3]) > ROBOT_PIXELS
+    first, last = (hue_mask(scene[k], MESH_RGBA[:3]) for k in (0, -1))
     assert np.sum(first ^ last) > ROBOT_PIXELS, 'the robot does not move in the video'
     assert Image.open(out / STILL_FILE).size == STILL_SIZE
     summary = json.loads((out / 'summary.json').read_text())

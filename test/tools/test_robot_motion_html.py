@@ -5,16 +5,21 @@ Truths: the page's joint poses (Pinocchio's forward kinematics of the reduced UR
 MuJoCo's body poses of the plant's model compiled from the same text, at every frame of a
 UR5 run of the in-process closed loop; each joint carries its own axis (Pinocchio's motion
 subspace against the URDF's `<axis>`, which MuJoCo compiles into `jnt_axis`); the page fetches
-nothing; in a real headless Chromium it draws the robot's sticks, names the robot in its
-legend, and the robot moves between two moments of the page's clock.
+nothing; each of its meshes (from the URDF's STL files, merged to the page's grid) is where
+MuJoCo's scene places the same file (every page vertex within 0.1 mm of one of MuJoCo's,
+the page's poses being rounded to 1e-5) at every tenth frame; in a real headless Chromium
+it draws the robot's meshes, names the robot in its legend, and the robot moves between two
+moments of the page's clock.
 """
 
+import base64
 from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 from PIL import Image
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from biped_control import load_config
@@ -23,9 +28,10 @@ from biped_control.any_robot.motions import sweep
 from biped_control.report.motion_frames import frame_times, states_shown
 from biped_control.report.motion_frames import MotionFrames
 from biped_control.report.motion_html import HTML_FILE, viewer_bundle
-from biped_control.report.robot_page import ROBOT_RGB, write_robot_html
+from biped_control.report.robot_page import MESH_RGB, write_robot_html
 from biped_sim import run_closed_loop
 from biped_sim.any_robot_mjcf import urdf_spec
+from biped_sim.any_robot_render import scene_model
 from helpers.browser import browse, page_data
 from helpers.example_robots import EXAMPLES
 from helpers.view_pixels import hue_pixels
@@ -76,6 +82,36 @@ def test_the_pages_joint_poses_are_mujocos_body_poses(robot, frames, page):
                                                      for n in robot.joint_names]], atol=1e-12)
 
 
+def _decoded(text: str, kind: str) -> np.ndarray:
+    return np.frombuffer(base64.b64decode(text), dtype=kind)
+
+
+def test_the_pages_meshes_are_where_mujoco_draws_them(robot, frames, page):
+    payload = page_data(page)
+    meshes = payload['scene']['meshes']
+    assert len(meshes) == len(robot.meshes) == 7
+    scene = scene_model(robot, frames.q)
+    data = mujoco.MjData(scene)
+    poses = np.asarray(payload['poses']).reshape(len(frames), -1, 7)
+    for k in range(0, len(frames), 10):
+        data.qpos[:] = frames.q[k]
+        mujoco.mj_kinematics(scene, data)
+        for index, mesh in enumerate(meshes):
+            mesh_id = scene.mesh(f'link_mesh_{index}').id
+            geom = int(np.flatnonzero((scene.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
+                                      & (scene.geom_dataid == mesh_id))[0])
+            start, count = scene.mesh_vertadr[mesh_id], scene.mesh_vertnum[mesh_id]
+            drawn = data.geom_xpos[geom] + scene.mesh_vert[start:start + count] @ \
+                data.geom_xmat[geom].reshape(3, 3).T
+            vertices = _decoded(mesh['vertices'], '<f4').reshape(-1, 3).astype(float)
+            faces = _decoded(mesh['faces'], '<u4').reshape(-1, 3)
+            assert faces.max() < len(vertices) and 0 < len(vertices) <= count
+            local = Rotation.from_quat(mesh['quaternion']).apply(vertices) + mesh['position']
+            body = poses[k, mesh['body']] if mesh['body'] is not None else [0, 0, 0, 0, 0, 0, 1]
+            world = Rotation.from_quat(body[3:]).apply(local) + body[:3]
+            assert cKDTree(drawn).query(world)[0].max() < 1e-4, (k, index)
+
+
 def test_the_page_fetches_nothing_and_names_the_robot(page, robot):
     text = page.read_text(encoding='utf-8')
     assert '<script src' not in text and '<link' not in text
@@ -94,7 +130,7 @@ def test_chromium_draws_the_robot_and_it_moves(page, tmp_path):
             shots.append(np.asarray(image.convert('RGB')))
     assert 'ur5: links' in browse(page.as_uri(), tmp_path / 'profile_dom', 300, WINDOW)
     for shot in shots:
-        assert hue_pixels(shot, ROBOT_RGB) > 500, 'the robot is not drawn'
+        assert hue_pixels(shot, MESH_RGB) > 2000, 'the robot is not drawn'
     view = slice(0, WINDOW[1] - 60)
     moved = np.abs(shots[0][view].astype(float) - shots[1][view]).sum(axis=-1) > 60.0
     assert moved.sum() > 500, 'the robot did not move between the screenshots'
