@@ -1,7 +1,7 @@
 """
 Benchmark 11: the lockstep pipeline with and without the live view, a page polling it.
 
-    python bench/bench_view.py [--quick] [--repeats N] [--duration S]
+    python bench/bench_view.py [--quick] [--repeats N] [--duration S] [--idle-page]
 
 `biped_launch --duration S --quiet` (lockstep, unrecorded, the paper's sweep and its hold)
 runs alternately without ``--view``, with ``--view PORT`` and a page polling it, and with
@@ -15,8 +15,11 @@ loop) and no page / without (what the view's DDS reader alone costs), and what t
 replies a second and how many of them held a newer state than the reply before (the rest
 were frames dropped).
 
-The machine's load changes the rates far more than the view does: the header's load
-average says what it was; the ratio of alternating runs is what compares.
+The page stands for a browser, whose own CPU on a two-core machine is taken from the loop
+whatever the view does; ``--idle-page`` runs it at SCHED_IDLE, as `biped_view` runs, so that
+what is left of a loss is the view's. The machine's load changes the rates far more than the
+view does: the header's load average says what it was; the ratio of alternating runs is
+what compares.
 """
 
 from __future__ import annotations
@@ -67,9 +70,15 @@ class ViewRun:
 class Page:
     """A client thread asking the view's ``/state`` as the live page does, PAGE_FPS a second."""
 
-    def __init__(self, port: int) -> None:
-        """Start asking ``http://127.0.0.1:port/state`` (refused until the view serves)."""
+    def __init__(self, port: int, idle: bool = False) -> None:
+        """
+        Start asking ``http://127.0.0.1:port/state`` (refused until the view serves).
+
+        `idle`: the asking thread runs at SCHED_IDLE, as the view does (a page that takes
+        no CPU from the loop: what is left of a loss is the view's).
+        """
         self._port = port
+        self._idle = idle
         self._stop = threading.Event()
         self.replies = self.fresh = 0
         self._first = self._last = 0.0
@@ -77,6 +86,8 @@ class Page:
         self._thread.start()
 
     def _run(self) -> None:
+        if self._idle:
+            os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))    # this thread only
         newest = -1.0
         # One kept-alive connection, as a browser's fetch keeps it (a new one after an error).
         connection = http.client.HTTPConnection('127.0.0.1', self._port, timeout=2.0)
@@ -153,8 +164,12 @@ class ViewCpu:
         return (inside[-1][1] - inside[0][1]) / (inside[-1][0] - inside[0][0])
 
 
-def run_launch(duration: float, view: bool, page: bool) -> ViewRun:
-    """Run ``biped_launch --duration`` (with ``--view``, a `page` polling it); its figures."""
+def run_launch(duration: float, view: bool, page: bool, idle_page: bool = False) -> ViewRun:
+    """
+    Run ``biped_launch --duration`` (with ``--view``, a `page` polling it); its figures.
+
+    `idle_page`: the page's thread at SCHED_IDLE (:class:`Page`).
+    """
     args = [sys.executable, '-m', 'biped_control.cli.launch', '--duration', repr(duration),
             '--quiet']
     port = _free_port()
@@ -176,7 +191,7 @@ def run_launch(duration: float, view: bool, page: bool) -> ViewRun:
     try:
         if view:
             cpu = ViewCpu(proc.pid)
-            client = Page(port) if page else None
+            client = Page(port, idle_page) if page else None
         proc.wait(timeout=120.0 + 4.0 * duration)
         reader.join(5.0)
     finally:
@@ -204,12 +219,14 @@ def benchmark_11(args: argparse.Namespace) -> None:
     duration = args.duration or (QUICK_DURATION if args.quick else DURATION)
     repeats = args.repeats or (1 if args.quick else REPEATS)
     print(f'\n## 11. Lockstep pipeline without and with the live view ({duration:g} s of sim '
-          f'time, biped_launch; a page asking /state {PAGE_FPS:g} times a second); '
+          f'time, biped_launch; a page asking /state {PAGE_FPS:g} times a second'
+          f"{', from a SCHED_IDLE thread' if args.idle_page else ''}); "
           f'{repeats} interleaved repeats')
     runs: dict[str, list[ViewRun]] = {'without': [], 'with': [], 'no_page': []}
 
     def case(name: str) -> float:
-        run = run_launch(duration, view=name != 'without', page=name == 'with')
+        run = run_launch(duration, view=name != 'without', page=name == 'with',
+                         idle_page=args.idle_page)
         runs[name].append(run)
         return run.rate
 
@@ -247,6 +264,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.add_argument('--duration', type=float, default=None, metavar='S',
                             help=f's of sim time per run (default {DURATION:g}; --quick '
                                  f'{QUICK_DURATION:g})')
+        parser.add_argument('--idle-page', action='store_true',
+                            help='the page asks from a SCHED_IDLE thread, as the view serves: '
+                                 'what the view alone costs the loop when watched')
     args = common.parse_args(__doc__.split('\n\n')[0].strip(), add, argv)
     if args.duration is not None and not args.duration > 0:
         print('bench_view.py: --duration must be > 0', file=sys.stderr)

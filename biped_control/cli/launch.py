@@ -16,8 +16,9 @@ parameter by its name) and:
   instead of the paper's biped (``robot_description_file``; ``robot_hold:=`` and
   ``robot_joints:=`` select its joints);
 - ``--view [PORT]``: also start `biped_view`, a live 3-D view of the run on
-  http://127.0.0.1:PORT/ (:mod:`biped_control.cli.view`), before the nodes: they start once
-  it serves (its address is printed, also with ``--quiet``).
+  http://127.0.0.1:PORT/ (:mod:`biped_control.cli.view`), before the nodes, of the robot
+  they run (the biped, or the ``--robot`` one): they start once it serves (its address is
+  printed, also with ``--quiet``).
 
 Every node's parameters are resolved and checked before anything starts: a bad one is one
 line and exit 2. Each child gets SIGTERM to stop (handled like Ctrl-C; a child still
@@ -244,18 +245,14 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
          interrupted: threading.Event) -> int:
     """Check everything, start the set, wait for its end, stop it; return the exit code."""
     from biped_control.params.node_set import (
-        NODES, RECORDER, check_node_set, is_true, node_ros_arguments, recorder_arguments)
+        NODES, RECORDER, check_node_set, is_true, node_ros_arguments, recorder_arguments,
+        robot_rules)
     try:
         args = parser.parse_args(argv)
     except SystemExit as done:    # --help
         return int(done.code or 0)
     values = _launch_arguments(args)
     effective = check_node_set(values, args.param)
-    if args.view is not None and any(effective['mujoco_plant'][name] for name in (
-            'robot_description_file', 'robot_description', 'robot_description_topic')):
-        raise UsageError("--view draws the paper's biped only, not a robot from its URDF "
-                         '(robot_description_file, robot_description or '
-                         'robot_description_topic)')
     if is_true(values['robot_state_publisher']):
         raise UsageError('robot_state_publisher:=true needs ros2 launch '
                          '(launch/biped.launch.py); biped_urdf writes the URDF')
@@ -281,7 +278,8 @@ def _run(parser: argparse.ArgumentParser, argv: list[str] | None,
             view = launch.start('biped_view', 'biped_control.cli.view',
                                 ['--port', str(args.view), '--ros-args',
                                  *node_ros_arguments('biped_view', values, args.param),
-                                 '-p', f"base:={effective['mujoco_plant']['base']}"],
+                                 '-p', f"base:={effective['mujoco_plant']['base']}",
+                                 *robot_rules(values)],
                                 VIEW_MARKER)
             while not (view.seen.wait(0.1) or interrupted.is_set() or launch.dead()):
                 pass

@@ -1,13 +1,15 @@
 """
 `biped_view`: a live 3-D view of the running robot, in any browser, at http://127.0.0.1:PORT/.
 
-Usage: ``biped_view [--port PORT] [--fps F] [--ros-args ...]`` (``ros2 run biped_control
-biped_view``), or ``biped_launch --view [PORT]``, which starts it with the pipeline. The page
-follows `joint_states` (and a floating base's `base_state`) as the run goes, drawn as
-``motion.html`` draws a recorded run; it needs no network (MeshCat's viewer is in the page)
-and listens on this machine only. The robot is the one of the ROS arguments, as the
-recorder's (:func:`biped_control.cli.bag_recorder.recorded_robot`: the last
-``--params-file``, then the ``-p`` rules of the robot description).
+Usage: ``biped_view [--port PORT] [--fps F] [--priority idle|normal] [--ros-args ...]``
+(``ros2 run biped_control biped_view``), or ``biped_launch --view [PORT]``, which starts it
+with the pipeline. The page follows the plant's copies of `joint_states` (and of a floating
+base's torso, foot wrenches and push) as the run goes, drawn as ``motion.html`` draws a
+recorded run; it needs no network (MeshCat's viewer is in the page) and listens on this
+machine only. The robot is the one of the ROS arguments, as the recorder's
+(:func:`biped_control.cli.bag_recorder.recorded_robot`: the last ``--params-file``, then the
+``-p`` rules of the robot description): the paper's biped, or a robot from its URDF (file,
+text or ``robot_description_topic``), drawn by its meshes.
 
 The view runs at Linux's SCHED_IDLE scheduling policy unless ``--priority normal``: it gets a
 core only when no other task of the machine wants it, and a waking node of the run preempts

@@ -223,7 +223,12 @@ def recorder_arguments(arguments: Mapping[str, str], base: str = 'fixed') -> lis
         ros_args += ['--params-file', arguments['params_file']]
     if base != 'fixed':
         ros_args += ['-p', f'base:={base}']
-    for argument in LAUNCH_ARGUMENTS:
-        if argument.parameter in ROBOT_PARAMETERS and arguments.get(argument.name):
-            ros_args += ['-p', f'{argument.parameter}:={arguments[argument.name]}']
+    ros_args += robot_rules(arguments)
     return args + (['--ros-args', *ros_args] if ros_args else [])
+
+
+def robot_rules(arguments: Mapping[str, str]) -> list[str]:
+    """Return the ``-p`` rules of the launch `arguments` that say which robot runs."""
+    return [rule for argument in LAUNCH_ARGUMENTS
+            if argument.parameter in ROBOT_PARAMETERS and arguments.get(argument.name)
+            for rule in ('-p', f'{argument.parameter}:={arguments[argument.name]}')]

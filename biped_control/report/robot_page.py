@@ -97,12 +97,14 @@ def _page_meshes(robot: UrdfRobot, model: pin.Model) -> list[dict[str, Any]]:
     return meshes
 
 
-def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.ndarray, Any]:
+def robot_scene(robot: UrdfRobot, qs: np.ndarray, *, reach: bool = False
+                ) -> tuple[dict[str, Any], np.ndarray, Any]:
     """
     Return the page's scene of `robot`, its joint placements per frame and its camera.
 
     `qs` (F, n): the frames' joint positions; the floor and the camera take in every joint
-    origin of the run.
+    origin of the run, and with `reach` the box of the robot's reach around its root (the
+    farthest joint origin's distance, above the floor: where a live run may take it).
     """
     model = build_urdf_model(robot)
     placements = _placements(model, qs)
@@ -126,8 +128,12 @@ def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.nd
             for c in range(1, model.njoints) if model.parents[c] == 0
             and np.linalg.norm(model.jointPlacements[c].translation) > _SHORTEST]
     picks = np.linspace(0, len(qs) - 1, min(len(qs), _FRAMING_SAMPLES)).astype(int)
-    view = framing(np.vstack([placements[picks, :, :3, 3].reshape(-1, 3), [[0.0, 0.0, 0.0]]]),
-                   margin=1.0)
+    framed = [placements[picks, :, :3, 3].reshape(-1, 3), [[0.0, 0.0, 0.0]]]
+    if reach:
+        extent = float(np.linalg.norm(origins, axis=1).max())
+        framed.append(np.array(np.meshgrid([-extent, extent], [-extent, extent],
+                                           [min(low[2], 0.0), extent])).reshape(3, -1).T)
+    view = framing(np.vstack(framed), margin=1.0)
     scene = {'links': links, 'meshes': meshes,
              'link_radius': radius, 'joint_radius': _JOINT_SCALE * radius,
              'toe_radius': radius, 'torso_half_size': None, 'base_segments': base,
@@ -141,13 +147,22 @@ def robot_scene(robot: UrdfRobot, qs: np.ndarray) -> tuple[dict[str, Any], np.nd
     return scene, placements, view
 
 
-def robot_payload(robot: UrdfRobot, frames: MotionFrames,
-                  plots: MotionPlots | None = None) -> dict[str, Any]:
-    """Return the page's data of `robot`'s run: the scene, the camera, the frames' poses."""
-    scene, placements, view = robot_scene(robot, frames.q)
+def _pose_rows(placements: np.ndarray) -> np.ndarray:
+    """Joint placements (F, n, 4, 4) as the page's poses (F, 7 n): position, quaternion."""
     quat = Rotation.from_matrix(placements[..., :3, :3].reshape(-1, 3, 3)).as_quat()
     flat = np.concatenate([placements[..., :3, 3],
                            quat.reshape(placements.shape[:-2] + (4,))], axis=-1)
+    return np.round(flat.reshape(len(placements), -1), _DECIMALS)
+
+
+def robot_payload(robot: UrdfRobot, frames: MotionFrames, plots: MotionPlots | None = None,
+                  reach: bool = False) -> dict[str, Any]:
+    """
+    Return the page's data of `robot`'s run: the scene, the camera, the frames' poses.
+
+    With `reach`, the camera also frames the robot's reach (:func:`robot_scene`).
+    """
+    scene, placements, view = robot_scene(robot, frames.q, reach=reach)
     phases = sorted(set(frames.phase))
     return {'bodies': [link['name'] for link in scene['links']],
             'joints': list(robot.joint_names), 'scene': scene,
@@ -155,9 +170,37 @@ def robot_payload(robot: UrdfRobot, frames: MotionFrames,
                        'fovy': view.fovy},
             'fps': frames.fps, 't': np.round(frames.t, 6).tolist(),
             'phases': phases, 'phase': [phases.index(p) for p in frames.phase],
-            'poses': np.round(flat.reshape(len(frames), -1), _DECIMALS).tolist(),
+            'poses': _pose_rows(placements).tolist(),
             'plots': None if plots is None else plots_payload(frames, plots),
             'world': None}
+
+
+class LiveRobot:
+    """The live view of a robot from its URDF: its page, and each state's joint poses."""
+
+    def __init__(self, robot: UrdfRobot) -> None:
+        """Build `robot`'s Pinocchio model (the page's and the plant's)."""
+        self.robot = robot
+        self._model = build_urdf_model(robot)
+
+    def payload(self, fps: float) -> dict[str, Any]:
+        """
+        Return the live page's data: the scene, one frame, ``live``.
+
+        The robot is first drawn at the middle of its joints' ranges; the camera frames it
+        there and its reach, where a run may take it.
+        """
+        middle = np.array([0.5 * (j.lower + j.upper) for j in self.robot.joints])
+        frames = MotionFrames(fps=float(fps), t=np.zeros(1), state_index=np.zeros(1, dtype=int),
+                              q=middle[None], phase=('live',))
+        payload = robot_payload(self.robot, frames, reach=True)
+        payload['live'] = {'fps': float(fps)}
+        return payload
+
+    def state(self, t: float, q: np.ndarray, received: int) -> dict[str, Any]:
+        """Return the ``state`` of joints `q` (n,) [rad or m] at sim time `t`, with `q`."""
+        return {'t': float(t), 'poses': _pose_rows(_placements(self._model, q[None]))[0].tolist(),
+                'q': np.round(q, 6).tolist(), 'base': None, 'received': int(received)}
 
 
 def write_robot_html(path: Path, robot: UrdfRobot, frames: MotionFrames,

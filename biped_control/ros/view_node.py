@@ -20,6 +20,7 @@ dropped, not the run's steps.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import threading
 from http import HTTPStatus
@@ -33,12 +34,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from biped_control.any_robot.description import UrdfRobot
+from biped_control.any_robot.selection import described, selected_robot
 from biped_control.config import RobotDescription
 from biped_control.contracts.topics import (
     BASE_STATE, FOOT_WRENCHES, JOINT_STATES, PUSH_ACTING, VIEW_PREFIX)
 from biped_control.report.balance_marks import BalanceMarks
 from biped_control.report.motion_html import (
     live_payload, live_state, render_html, viewer_bundle)
+from biped_control.report.robot_page import LiveRobot
+from biped_control.ros.robot_topic import wait_for_urdf
 from biped_control.ros.view_copy import VIEW_QOS
 
 NODE_NAME = 'biped_view'
@@ -74,13 +79,38 @@ def _wrench(message: WrenchStamped) -> np.ndarray:
     return np.array([force.x, force.y, force.z, torque.x, torque.y, torque.z])
 
 
-def state_of(description: RobotDescription, latest: Latest,
-             balance: BalanceMarks | None = None) -> dict[str, Any]:
+class Drawing:
+    """What the view draws: the paper's biped (on either base) or a robot from its URDF."""
+
+    def __init__(self, description: RobotDescription, robot: UrdfRobot | None) -> None:
+        """Draw `robot` (a URDF's) or, for None, the biped of `description`."""
+        self.description = description
+        self.joint_names = robot.joint_names if robot is not None else description.joint_names
+        self._robot = LiveRobot(robot) if robot is not None else None
+        #: A floating base's balance marks.
+        self.balance = (BalanceMarks(description)
+                        if robot is None and description.base == 'floating' else None)
+
+    def payload(self, fps: float) -> dict[str, Any]:
+        """Return the live page's data, asking for a state `fps` times a second."""
+        if self._robot is not None:
+            return self._robot.payload(fps)
+        return live_payload(self.description, fps)
+
+    def state(self, t: float, q: np.ndarray, base: np.ndarray | None,
+              received: int) -> dict[str, Any]:
+        """Return the page's ``state`` of joints `q` at sim time `t` (the torso at `base`)."""
+        if self._robot is not None:
+            return self._robot.state(t, q, received)
+        return live_state(self.description, t, q, base, received)
+
+
+def state_of(drawing: Drawing, latest: Latest) -> dict[str, Any]:
     """
     Return the ``/state`` reply: the newest state decoded (``{}`` before the first).
 
-    With `balance` (a floating base) and the copies of the torso's pose and the feet's
-    wrenches, its ``marks``: the CoM, ZMP, support polygon, contact forces and push.
+    On a floating base, with the copies of the torso's pose and the feet's wrenches, its
+    ``marks``: the CoM, ZMP, support polygon, contact forces and push.
     """
     messages = latest.newest()
     if JOINT_STATES not in messages:
@@ -88,7 +118,7 @@ def state_of(description: RobotDescription, latest: Latest,
     msg = messages[JOINT_STATES]
     index = {name: k for k, name in enumerate(msg.name)}
     q = np.array([msg.position[index[name]] if name in index else 0.0
-                  for name in description.joint_names])
+                  for name in drawing.joint_names])
     t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
     base = None
     if BASE_STATE in messages:
@@ -96,11 +126,11 @@ def state_of(description: RobotDescription, latest: Latest,
         base = np.array([pose.position.x, pose.position.y, pose.position.z,
                          pose.orientation.x, pose.orientation.y, pose.orientation.z,
                          pose.orientation.w])
-    state = live_state(description, t, q, base, latest.taken)
-    if balance is not None and base is not None and all(
+    state = drawing.state(t, q, base, latest.taken)
+    if drawing.balance is not None and base is not None and all(
             topic in messages for topic in FOOT_WRENCHES):
         push = messages.get(PUSH_ACTING)
-        state['marks'] = balance.marks(
+        state['marks'] = drawing.balance.marks(
             base, q, np.array([_wrench(messages[topic]) for topic in FOOT_WRENCHES]),
             np.zeros(3) if push is None else _wrench(push)[:3])
     return state
@@ -109,11 +139,9 @@ def state_of(description: RobotDescription, latest: Latest,
 class LiveServer:
     """Serves the live page and the newest state on ``HOST:port`` from a thread of its own."""
 
-    def __init__(self, description: RobotDescription, latest: Latest, port: int,
-                 fps: float) -> None:
+    def __init__(self, drawing: Drawing, latest: Latest, port: int, fps: float) -> None:
         """Bind ``HOST:port`` (0: any free port) and start serving; OSError if it cannot."""
-        page = render_html(live_payload(description, fps), viewer_bundle()).encode('utf-8')
-        balance = BalanceMarks(description) if description.base == 'floating' else None
+        page = render_html(drawing.payload(fps), viewer_bundle()).encode('utf-8')
 
         class Handler(BaseHTTPRequestHandler):
             # Keep-alive: a page's 30 requests a second share one connection and one thread;
@@ -126,7 +154,7 @@ class LiveServer:
                 if self.path in ('/', '/index.html'):
                     self._reply(page, 'text/html; charset=utf-8')
                 elif self.path.split('?')[0] == '/state':
-                    body = json.dumps(state_of(description, latest, balance)).encode('utf-8')
+                    body = json.dumps(state_of(drawing, latest)).encode('utf-8')
                     self._reply(body, 'application/json')
                 else:
                     self.send_error(HTTPStatus.NOT_FOUND)
@@ -171,8 +199,13 @@ class ViewNode(Node):
         # read the run's kHz /clock.
         wall = [Parameter('use_sim_time', Parameter.Type.BOOL, False)]
         super().__init__(NODE_NAME, parameter_overrides=wall)
+        if description.robot_description_topic and not description.robot_description:
+            text, _ = wait_for_urdf(self, description.robot_description_topic)
+            description = described(dataclasses.replace(description, robot_description=text),
+                                    joint_names_given=False)
+        drawing = Drawing(description, selected_robot(description))
         floating = [BASE_STATE, *FOOT_WRENCHES, PUSH_ACTING]
-        topics = [JOINT_STATES] + (floating if description.base == 'floating' else [])
+        topics = [JOINT_STATES] + (floating if drawing.balance is not None else [])
         types = {JOINT_STATES: JointState, BASE_STATE: Odometry, PUSH_ACTING: WrenchStamped,
                  **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
         # Not spun: its subscriptions' messages wait in DDS until a page asks for the newest.
@@ -182,7 +215,7 @@ class ViewNode(Node):
         self.latest = Latest({topic: self._reader.create_subscription(
             types[topic], VIEW_PREFIX + topic, lambda _message: None, VIEW_QOS)
             for topic in topics})
-        self.server = LiveServer(description, self.latest, port, fps)
+        self.server = LiveServer(drawing, self.latest, port, fps)
         self.get_logger().info(f'live view on {self.server.url} (following '
                                f"{', '.join(VIEW_PREFIX + topic for topic in topics)}, the "
                                f"plant's copy for viewers; {priority})")

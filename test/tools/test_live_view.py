@@ -13,7 +13,9 @@ view costs the machine, 1.4 % of a core unwatched here; on two cores that is not
 measurable to 5 % from one run to the next.) On the floating base, with a scheduled push, the
 view's state carries the marks of the robot's balance, and the page draws them: the contact
 forces carry the robot's weight, the ZMP and the CoM's foot lie in the support polygon, and
-the push is drawn, labelled, in the states of the steps it acts in and in none other.
+the push is drawn, labelled, in the states of the steps it acts in and in none other. A
+robot from its URDF (UR5, `--robot`) is drawn by its meshes, each state's bodies where the
+plant's MuJoCo model puts them at the state's joint positions.
 """
 
 import json
@@ -26,13 +28,18 @@ import time
 import urllib.request
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 from PIL import Image
 
+from biped_control.any_robot import load_urdf
 from biped_control.floating.contact import support_margin
 from biped_control.report.balance_marks import PUSH_RGB
 from biped_control.report.motion_html import LEG_RGB, _FLOOR_RGB
+from biped_control.report.robot_page import MESH_RGB
+from biped_sim.any_robot_mjcf import urdf_spec
+from helpers.example_robots import EXAMPLES
 from helpers.browser import browse
 from helpers.ros_harness import NodeProcess
 from helpers.view_pixels import floating_problems, hue_pixels, near, view_problems
@@ -183,6 +190,40 @@ def test_the_floating_live_view_draws_the_balance_and_the_push(tmp_path):
     assert not view_problems(view) + floating_problems(view), \
         view_problems(view) + floating_problems(view)
     assert near(view, 255 * np.asarray(PUSH_RGB), 40.0).sum() > 150, 'no push arrow'
+    assert code == 0, launch.log()[-3000:]
+
+
+def test_the_live_view_draws_a_robot_from_its_urdf(tmp_path):
+    robot = EXAMPLES[0]                                         # UR5
+    loaded = load_urdf(robot.path)
+    port = _free_port()
+    launch = NodeProcess('biped_control.cli.launch',
+                         ['--robot', str(robot.path), '--duration', '300', '--view', str(port),
+                          '--quiet'], tmp_path / 'launch.log')
+    try:
+        first = _wait_for_state(port, launch)
+        shot = tmp_path / 'live.png'
+        browse(f'http://127.0.0.1:{port}/', tmp_path / 'profile', 1500, WINDOW,
+               screenshot=shot)
+        later = _state(port)
+        running = launch.proc.poll() is None
+    finally:
+        code = launch.stop()
+    assert running and later['t'] > first['t'], (first['t'], later['t'])
+    # Each state's bodies are the plant model's at the state's joints (MuJoCo's placement).
+    model = urdf_spec(loaded).compile()
+    data = mujoco.MjData(model)
+    bodies = [model.jnt_bodyid[model.joint(name).id] for name in loaded.joint_names]
+    for state in (first, later):
+        q = np.asarray(state['q'])
+        assert all(j.lower - 0.1 <= x <= j.upper + 0.1 for j, x in zip(loaded.joints, q))
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        poses = np.asarray(state['poses']).reshape(len(bodies), 7)
+        np.testing.assert_allclose(poses[:, :3], data.xpos[bodies], atol=2e-5)
+    with Image.open(shot) as image:
+        view = np.asarray(image.convert('RGB'))[60:-40]
+    assert hue_pixels(view, MESH_RGB) > 2000, 'the robot\'s meshes are not drawn'
     assert code == 0, launch.log()[-3000:]
 
 
