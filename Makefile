@@ -149,7 +149,7 @@ floating: venv
 
 # Every picture of the README from fresh runs, into runs/readme-<timestamp>/: the demo (its
 # report's figures, video and still) and the floating sway with its video, then the tools that
-# copy them into docs/figures/ (test/tools/test_readme_images.py checks that they match), the
+# copy them into docs/figures/ (and draw the robots of example-robot-data by their meshes) (test/tools/test_readme_images.py checks that they match), the
 # last one screenshotting both runs' motion.html and the live view of a run it starts itself
 # (headless Chromium; test/tools/test_readme_views.py checks what they show).
 readme: venv
@@ -160,6 +160,7 @@ readme: venv
 	$(VENV_PY) tools/readme_figures.py $$run; \
 	$(VENV_PY) tools/readme_motion.py $$run; \
 	$(VENV_PY) tools/readme_floating.py $$run/sway; \
+	$(VENV_PY) tools/readme_robots.py; \
 	$(VENV_PY) tools/readme_views.py $$run $$run/sway
 
 # The README's figures (figs. 8-12, workspace, study, frames ...) from a demo run:

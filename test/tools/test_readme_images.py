@@ -4,10 +4,11 @@ docs/figures/ holds what a fresh run draws: the README's pictures against ones m
 The runs `make readme` makes are made again here: the demo (the pipeline recorded for 6 s,
 `biped_report --workspace --study --video --animation`) and the floating sway
 (`biped_floating sway --video`); the tools copy their pictures into a folder of the test's,
-as `make readme` copies them into docs/figures/. Each copy is compared with the committed
-one by what it shows, not by its bytes (encoders and fonts may change those): the same size
-(and for a GIF the same number of frames and pace), a mean |difference| of at most
-MEAN_LEVELS and at most CHANGED_SHARE of the pixels off by more than CHANGED_LEVELS.
+as `make readme` copies them into docs/figures/, and draw the URDF robots by their meshes.
+Each copy is compared with the committed one by what it shows, not by its bytes (encoders
+and fonts may change those): the same size (and for a GIF the same number of frames and
+pace), a mean |difference| of at most MEAN_LEVELS and at most CHANGED_SHARE of the pixels
+off by more than CHANGED_LEVELS.
 
 The browser views' screenshots (``tools/readme_views.py``) are made too: those of the two
 runs' ``motion.html``, paused pages of deterministic runs, are compared like the rest; the
@@ -77,6 +78,7 @@ def fresh(tmp_path_factory) -> Path:
     assert _tool('readme_figures').main([str(run)], target) == 0
     assert _tool('readme_motion').main([str(run)], target) == 0
     assert _tool('readme_floating').main([str(run / 'sway')], target) == 0
+    assert _tool('readme_robots').main([], target) == 0
     if _browser():
         assert _tool('readme_views').main([str(run), str(run / 'sway')], target) == 0
     return target
@@ -106,10 +108,10 @@ def _frames(path: Path) -> tuple[list[np.ndarray], list[int]]:
 
 
 def _names() -> list[str]:
-    figures, motion, views = (_tool(name) for name in
-                              ('readme_figures', 'readme_motion', 'readme_views'))
+    figures, motion, views, robots = (_tool(name) for name in (
+        'readme_figures', 'readme_motion', 'readme_views', 'readme_robots'))
     return [*figures.FIGURES, motion.GIF, motion.STILL, 'floating_sway.gif',
-            'floating_sway_zmp.png', views.FIXED_SHOT, views.FLOATING_SHOT]
+            'floating_sway_zmp.png', views.FIXED_SHOT, views.FLOATING_SHOT, robots.NAME]
 
 
 @pytest.mark.parametrize('name', _names())
