@@ -7,17 +7,22 @@ publisher with robot_state_publisher's QoS (std_msgs/String, reliable, transient
 depth 1) publishes Panda's full URDF, fingers and all; the run is then Panda's (its seven
 arm joints on `joint_states`, the fingers held by ``robot_hold``), tracked within 1 mrad, the
 plant leaves the topic to its writer (one writer, one text), and `biped_report` of the bag
-reads the robot from that full URDF. With the URDF's text as the ``robot_description``
-parameter (a parameter file, as a launch file hands robot_state_publisher its xacro output)
-the run is UR5's. Two sources of the URDF at once, or a text that is no URDF, end a node in
-one line, exit 2.
+reads the robot from that full URDF; `biped_view` with the same parameters waits too, and
+then serves Panda's page (its joints, and its meshes: their ``package://`` files found
+through ``AMENT_PREFIX_PATH``, as a ROS install finds them). With the URDF's text as the
+``robot_description`` parameter (a parameter file, as a launch file hands
+robot_state_publisher its xacro output) the run is UR5's. Two sources of the URDF at once, or
+a text that is no URDF, end a node in one line, exit 2.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import socket
 import subprocess
 import sys
+import urllib.request
 
 import pytest
 import yaml
@@ -27,7 +32,8 @@ from biped_control.any_robot import load_urdf
 from biped_control.bag.analysis import read_run
 from biped_control.ros.interface import ROBOT_DESCRIPTION_QOS
 from helpers import REPO
-from helpers.example_robots import EXAMPLES
+from helpers.browser import page_data
+from helpers.example_robots import EXAMPLES, robots_dir
 from helpers.node_args import refusal
 from helpers.ros_harness import probe_node, processes, wait_until
 
@@ -39,6 +45,12 @@ SWEEP = 2.0                 # s: within the arms' velocity limits
 TRACKED = 1e-3              # rad: the exact model tracks within 1 mrad
 UR5, PANDA = EXAMPLES[0], EXAMPLES[1]
 WAITING = 'robot_description_topic: waiting for the URDF on /robot_description'
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(('127.0.0.1', 0))
+        return probe.getsockname()[1]
 
 
 def _launch(start, bag, *args: str):
@@ -79,6 +91,30 @@ def test_every_node_waits_for_the_urdf_on_robot_description_and_runs_that_robot(
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads((out / 'summary.json').read_text())
     assert [j['name'] for j in summary['robot']['joints']] == list(robot.joint_names)
+
+
+def test_the_live_view_waits_for_the_urdf_on_robot_description_and_draws_that_robot(tmp_path):
+    robot = load_urdf(PANDA.path, hold=PANDA.hold)
+    port = _free_port()
+    # The wheel's prefix holds share/example-robot-data: package://example-robot-data/...
+    prefix = str(robots_dir().parents[2])
+    env = {**os.environ, 'AMENT_PREFIX_PATH': os.pathsep.join(
+        filter(None, [prefix, os.environ.get('AMENT_PREFIX_PATH')]))}
+    with processes(tmp_path) as start, probe_node('robot_state_publisher_stand_in') as probe:
+        view = start('biped_control.cli.view', '--port', str(port), '--ros-args',
+                     '-p', 'robot_description_topic:=robot_description',
+                     '-p', 'robot_hold:=panda_finger_joint*', env=env)
+        wait_until(lambda: WAITING in view.log(), 60.0, 'the view to wait for the URDF')
+        assert 'live view on' not in view.log()
+        publisher = probe.create_publisher(String, 'robot_description', ROBOT_DESCRIPTION_QOS)
+        publisher.publish(String(data=PANDA.path.read_text()))
+        wait_until(lambda: 'live view on' in view.log(), 60.0, 'the view to serve')
+        with urllib.request.urlopen(f'http://127.0.0.1:{port}/', timeout=10) as reply:
+            (tmp_path / 'live.html').write_bytes(reply.read())
+    data = page_data(tmp_path / 'live.html')
+    assert data['joints'] == list(robot.joint_names) and data['live']
+    assert len(data['scene']['meshes']) == len(robot.meshes) > 0
+    assert len(data['poses'][0]) == 7 * len(robot.joints)
 
 
 def test_the_urdf_as_the_robot_description_parameter_runs_that_robot(tmp_path):
