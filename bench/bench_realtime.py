@@ -2,7 +2,8 @@
 Benchmark 3: the pipeline in realtime mode at 1 kHz: real-time factor, freshness, latency.
 
     python bench/bench_realtime.py [--quick] [--duration S] [--no-record] [--priority P]
-                                   [--cpu-latency US]
+                                   [--cpu-latency US] [--floating-repeats N]
+                                   [--only fixed|floating]
 
 The three nodes run as `biped_launch -p mode:=realtime` starts them, for 10 s of sim time
 (1 s with ``--quick``), once alone and once with `bag_recorder` recording every pipeline
@@ -24,6 +25,13 @@ topics (as a recorder would be). ``--priority P`` runs the plant and the control
 ``realtime_priority:=P`` (SCHED_FIFO; needs root, CAP_SYS_NICE or an rtprio limit);
 ``--cpu-latency US`` with ``cpu_latency_us:=US`` (a PM QoS CPU wake-up latency bound held
 while they run; 0 keeps idle CPUs polling; needs root).
+
+The floating base (``base:=floating motion:=sway``, no probe, no recorder), run
+``--floating-repeats`` times (5; 1 with ``--quick``): its whole-body controller answers in
+about a step, so its answers are counted by age, from the plant's own summary line: the share
+of steps that applied the answer to the state just published (age 0), to the one before (age
+1: in time for a controller at 500 Hz on the 1 kHz plant), two before (333 Hz), older, and
+held. Goal: >= 99 % of the steps with an answer at most one step old, RTF >= 0.99.
 """
 
 from __future__ import annotations
@@ -44,6 +52,8 @@ from bench_pipeline import isolate_dds, run_pipeline
 GOAL_RTF = 0.99
 GOAL_FRESH = 0.99
 GOAL_P99 = 1e-3         # s
+GOAL_FLOATING_IN_TIME = 0.99    # share of floating steps with an answer at most 1 step old
+FLOATING_REPEATS = 5
 DURATION = 10.0         # s of sim time
 QUICK_DURATION = 1.0    # s of sim time
 _PROBE_PERIOD = 0.005   # s (wall) between the probe's takes
@@ -178,6 +188,49 @@ def run_case(duration: float, record: bool, priority: int = 0, cpu_latency: int 
     common.goal_line(f'latency p99 ({label})', 1e6 * figures['p99'], 1e6 * GOAL_P99, 'us')
 
 
+_AGES = re.compile(r'realtime commands: ([\d.]+) % of (\d+) steps .*?, (\d+) held without a '
+                   r'command; by the age of the state answered \(0, 1, 2, 3\+ steps\): '
+                   r'([\d., ]+) %')
+_ANSWERED = re.compile(r'answered (\d+) joint_states: mean (\d+) us, max (\d+) us')
+
+
+def run_floating_cases(duration: float, repeats: int) -> None:
+    """Run the floating base in realtime `repeats` times; print its answers by age, the goals."""
+    rows, in_time, rtfs = [], [], []
+    for repeat in range(repeats):
+        run = run_pipeline(duration, params=('mode:=realtime', 'base:=floating',
+                                             'motion:=sway'))
+        ages = _AGES.search(run.logs.get('mujoco_plant', ''))
+        answered = _ANSWERED.search(run.logs.get('computed_torque_controller', ''))
+        if ages is None or answered is None:
+            print(f'run {repeat + 1}: no realtime line or no answer count in the logs')
+            continue
+        steps, held = int(ages.group(2)), int(ages.group(3))
+        by_age = [float(value) for value in ages.group(4).split(', ')]
+        in_time.append(by_age[0] + by_age[1])
+        rtfs.append(run.rtf)
+        rows.append((str(repeat + 1), f'{run.rtf:.3f}', str(steps),
+                     *(f'{value:.1f}' for value in by_age), f'{100.0 * held / steps:.2f}',
+                     f'{by_age[0] + by_age[1]:.1f}', f'{by_age[0] + by_age[1] + by_age[2]:.1f}',
+                     f'{100.0 * int(answered.group(1)) / max(run.steps, 1):.1f}',
+                     f'{answered.group(2)} / {answered.group(3)}',
+                     ', '.join(f'{name} {1e6 * node.loop_cpu / max(run.steps, 1):.0f}'
+                               for name, node in run.nodes.items())))
+    print(f'\n### realtime, floating base (sway), {duration:g} s of sim time, {repeats} runs, '
+          'no recorder')
+    common.print_table(['run', 'RTF', 'steps', 'age 0 [%]', 'age 1 [%]', 'age 2 [%]',
+                        'age 3+ [%]', 'held [%]', '<= 1 step old [%]', '<= 2 steps old [%]',
+                        'states answered [%]', 'answer mean / max [us, wall]',
+                        'CPU per step [us]'], rows)
+    if not in_time:
+        print('goal floating answers at most one step old: no run counted: MISSED')
+        return
+    common.goal_line('floating real-time factor (worst run)', min(rtfs), GOAL_RTF, '',
+                     higher_is_better=True)
+    common.goal_line('floating steps with an answer at most one step old (worst run)',
+                     min(in_time), 100 * GOAL_FLOATING_IN_TIME, '%', higher_is_better=True)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run benchmark 3 and print its figures."""
     def add(parser: argparse.ArgumentParser) -> None:
@@ -190,6 +243,11 @@ def main(argv: list[str] | None = None) -> int:
                             help='realtime_priority of plant and controller (SCHED_FIFO 1-98)')
         parser.add_argument('--cpu-latency', type=int, default=-1, metavar='US',
                             help='cpu_latency_us of plant and controller (PM QoS bound, us)')
+        parser.add_argument('--floating-repeats', type=int, default=None, metavar='N',
+                            help=f'runs of the floating base (default {FLOATING_REPEATS}, '
+                                 'quick 1)')
+        parser.add_argument('--only', choices=('fixed', 'floating'), default=None,
+                            help='run only the fixed-base or the floating-base cases')
     args = common.parse_args(__doc__.split('\n\n')[0].strip(), add, argv)
     isolate_dds()
     common.print_header('Benchmark 3: realtime pipeline at 1 kHz', args)
@@ -197,9 +255,14 @@ def main(argv: list[str] | None = None) -> int:
           f"{os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     duration = args.duration or (QUICK_DURATION if args.quick else DURATION)
     start = time.monotonic()
-    run_case(duration, record=False, priority=args.priority, cpu_latency=args.cpu_latency)
-    if not (args.quick or args.no_record):
-        run_case(duration, record=True, priority=args.priority, cpu_latency=args.cpu_latency)
+    if args.only != 'floating':
+        run_case(duration, record=False, priority=args.priority, cpu_latency=args.cpu_latency)
+        if not (args.quick or args.no_record):
+            run_case(duration, record=True, priority=args.priority,
+                     cpu_latency=args.cpu_latency)
+    if args.only != 'fixed':
+        repeats = args.floating_repeats or (1 if args.quick else FLOATING_REPEATS)
+        run_floating_cases(duration, repeats)
     print(f'\n(benchmark wall time {time.monotonic() - start:.1f} s)')
     return 0
 

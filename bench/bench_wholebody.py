@@ -51,7 +51,7 @@ import common
 import mujoco
 import numpy as np
 import pinocchio as pin
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 from scipy.optimize import minimize
 from std_msgs.msg import Float64MultiArray
 
@@ -62,7 +62,7 @@ from biped_control.floating.free_joint import mujoco_to_pinocchio, pinocchio_to_
 from biped_control.model import build_model
 from biped_control.floating.motions import MOTION_NAMES, make_motion
 from biped_control.robot import Robot
-from biped_control.ros.floating.messages import base_state_message, imu_message, wrench_message
+from biped_control.ros.floating.state_layouts import FloatingStateBytes
 from biped_control.ros.messages import JOINT_STATE_ARRAYS, effort_values, joint_state_template
 from biped_control.ros.serialized import SerializedMessage
 from biped_control.ros.floating.controller_step import SIDE_TOPICS, StampMatcher, WholeBodyStep
@@ -269,11 +269,12 @@ def node_step_costs(description, config, steps: int) -> dict[str, np.ndarray]:
     """
     Section 4 (b): the nodes' per-state work on a closed-loop sway, timed per phase [s].
 
-    The plant's side as :class:`FloatingPlantNode` does it (its four floating messages,
-    serialized as ``publish`` does, and the joint state's bytes; then the command decoded and
-    the plant stepped), the controller's as :class:`WholeBodyControllerNode` (the four
-    messages' bytes read and paired by stamp, :meth:`WholeBodyStep.command`, whose QP step
-    is timed apart, and :meth:`WholeBodyStep.complete`, then its four messages' bytes).
+    The plant's side as :class:`FloatingPlantNode` does it (its four floating messages
+    written in place, :class:`FloatingStateBytes`, and the joint state's bytes; then the
+    command decoded and the plant stepped), the controller's as
+    :class:`WholeBodyControllerNode` (the four messages' bytes read and paired by stamp,
+    :meth:`WholeBodyStep.command`, whose QP step is timed apart, and
+    :meth:`WholeBodyStep.complete`, then its four messages' bytes).
     """
     motion = make_motion(LOCKSTEP_MOTION, description)
     plant = FloatingPlant(description, config.plant)
@@ -283,6 +284,7 @@ def node_step_costs(description, config, steps: int) -> dict[str, np.ndarray]:
     qp = _Stopwatch(step.controller.step)
     step.controller.step = qp
     matcher = StampMatcher(SIDE_TOPICS)
+    written = FloatingStateBytes(len(LEGS))
     state = SerializedMessage(joint_state_template(description.joint_names), JOINT_STATE_ARRAYS,
                               stamp='header.stamp')
     arrays = [state.arrays[name] for name in JOINT_STATE_ARRAYS]
@@ -293,10 +295,9 @@ def node_step_costs(description, config, steps: int) -> dict[str, np.ndarray]:
     for k in range(steps):
         stamp = k * dt_ns
         began = read()
-        side = [serialize_message(base_state_message(stamp, *plant.base_state())),
-                *(serialize_message(wrench_message(stamp, wrench))
-                  for wrench in plant.foot_wrenches)]
-        serialize_message(imu_message(stamp, *plant.imu()))
+        q_base, v_base = plant.base_state()
+        written.write(stamp, q_base, v_base, plant.imu(), plant.foot_wrenches)
+        side = [written.base_state, *written.wrenches]
         state.set_stamp_ns(stamp)
         for out, values in zip(arrays, (plant.q, plant.qd, plant.command)):
             out[:] = values

@@ -308,6 +308,10 @@ class PlantConfig:
         'realtime mode, commands older than command_age: the plant holds the position it '
         'had then, gravity compensated, critically damped at this natural frequency',
         'Hz', positive=True, high=100.0)
+    floating_hold_frequency_hz: float = _spec(
+        'the same hold with base: floating: the joint torques of the hold\'s start plus a '
+        'joint PD, critically damped at this natural frequency (stable from 15 to 30 Hz on '
+        'the paper\'s biped; softer lets it sag and fall)', 'Hz', low=10.0, high=35.0)
     viewer: bool = _spec('open the MuJoCo viewer (needs a display)', kind='bool')
     view_rate: float = _spec(
         'most copies a second of the newest state on view/joint_states (and view/base_state) '

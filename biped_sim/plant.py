@@ -134,6 +134,8 @@ class MujocoPlant:
         # Views of the command inputs, taken once (each attribute access builds a new view).
         self._ctrl, self._qfrc_applied = self.data.ctrl, self.data.qfrc_applied
         self.timestep = config.timestep
+        #: Hz, the natural frequency of the realtime mode's posture hold (:meth:`hold_torque`).
+        self.hold_frequency_hz = config.hold_frequency_hz
         self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
         self._disturbed = bool(np.any(self.disturbance_amplitude))
         self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
@@ -199,7 +201,8 @@ class MujocoPlant:
         self.step_command()
         return self._clamped
 
-    def hold_torque(self, q_hold: np.ndarray, frequency_hz: float) -> np.ndarray:
+    def hold_torque(self, q_hold: np.ndarray, frequency_hz: float,
+                    support: np.ndarray | None = None) -> np.ndarray:
         """
         Return the torque (10,) [N m] that holds posture `q_hold` [rad] (a scratch array).
 
@@ -207,7 +210,9 @@ class MujocoPlant:
         gravity and Coriolis terms compensated, the error critically damped, from MuJoCo's
         own model at the current state (without the armature of a drive's last step at its
         limit: that is the step's numerics, not the robot). Its speed decays without
-        overshoot, so holding cannot wind up energy, whatever the posture.
+        overshoot, so holding cannot wind up energy, whatever the posture. `support` (the
+        torque of the hold's start, which the floating plant's hold keeps) is not needed: a
+        fixed base's gravity is compensated exactly from its model.
         """
         mujoco.mj_forward(self.model, self.data)
         wn = 2.0 * np.pi * frequency_hz

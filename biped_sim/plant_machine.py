@@ -37,10 +37,13 @@ Phases (:class:`Phase`):
   ``command_age`` in wall time or in sim time (a plant catching up after it was starved
   itself takes many steps within one wall ms, and one torque held over all of them is
   open loop), holds the posture of that moment (gravity compensated, critically
-  damped at ``hold_frequency_hz``: :meth:`~biped_sim.plant.MujocoPlant.hold_torque`). A
-  starved controller thus finds the robot where it left it, at rest: zero torque would let
-  the legs fall and gather speed, which the controller would then meet with a slam. Only
-  with ``controller_loss: passive`` and no controller matched does it run passive.
+  damped at ``hold_frequency_hz``: :meth:`~biped_sim.plant.MujocoPlant.hold_torque`; the
+  floating base keeps the torque of that moment and adds a joint PD at
+  ``floating_hold_frequency_hz``:
+  :meth:`~biped_sim.floating.plant.FloatingPlant.hold_torque`). A starved controller thus
+  finds the robot where it left it, at rest: zero torque would let the legs fall and gather
+  speed, which the controller would then meet with a slam. Only with ``controller_loss:
+  passive`` and no controller matched does it run passive.
 - ``ENDED``: ``end_time`` reached; nothing steps any more.
 
 Orthogonal to the phase, :meth:`~PlantMachine.pause` holds stepping and publishing, and
@@ -172,22 +175,46 @@ class RealtimeCommands:
     ``fresh``: the answer to the state just before (the command says which state it answers,
     :func:`~biped_control.ros.messages.command_answer`); ``older``: an older answer, or one
     that does not say, still within ``command_age``; ``held``: no usable command, the
-    posture hold (the outages' late steps). The run summary's realtime line.
+    posture hold (the outages' late steps). ``by_age[n]``: the steps that applied the answer
+    to the state n steps before the one just published (n = 0: fresh; the last bin: n >=
+    :data:`AGE_BINS` - 1), ``unlabelled`` those whose command did not say: a controller at
+    1/m of the plant's rate is in time when its answers are at most m - 1 steps old (the
+    floating base's whole-body controller, whose answer takes longer than a step). The run
+    summary's realtime line.
     """
+
+    #: Bins of :attr:`by_age`: 0, 1, 2 and 3 or more steps.
+    AGE_BINS = 4
 
     def __init__(self) -> None:
         self.fresh = 0
         self.older = 0
         self.held = 0
+        self.by_age = [0] * self.AGE_BINS
+        self.unlabelled = 0
+
+    def applied(self, age: int | None) -> None:
+        """Count a step that applied a command answering the state `age` steps back (None)."""
+        if age is None:
+            self.unlabelled += 1
+            self.older += 1
+            return
+        self.by_age[min(max(age, 0), self.AGE_BINS - 1)] += 1
+        if age == 0:
+            self.fresh += 1
+        else:
+            self.older += 1
 
     def line(self) -> str | None:
         """Return what the realtime steps applied, as the run summary says it (None: no step)."""
         steps = self.fresh + self.older + self.held
         if not steps:
             return None
+        ages = ', '.join(f'{100.0 * count / steps:.1f}' for count in self.by_age)
         return (f'{100.0 * self.fresh / steps:.1f} % of {steps} steps with a fresh command '
                 f'(the answer to the state just before), {self.older} with an older answer, '
-                f'{self.held} held without a command')
+                f'{self.held} held without a command; by the age of the state answered (0, 1, '
+                f'2, 3+ steps): {ages} %, unlabelled {self.unlabelled}')
 
 
 class PlantOutputs(Protocol):
@@ -221,8 +248,8 @@ class PlantMachine:
     """
     The plant's phases and stepping rules over one plant.
 
-    A :class:`MujocoPlant`, or a :class:`FloatingPlant` in lockstep (it has no posture hold
-    for the realtime mode's missing commands: the node refuses that combination).
+    A :class:`MujocoPlant` or a :class:`FloatingPlant`: both hold a posture
+    (``hold_torque``) for the realtime mode's missing commands.
     """
 
     def __init__(self, plant: MujocoPlant | FloatingPlant, config: PlantConfig,
@@ -252,7 +279,6 @@ class PlantMachine:
         self._dt_ns = int(round(config.timestep * 1e9))
         self._end_k = round(config.end_time / config.timestep) if config.end_time > 0 else None
         self._damping = -config.timeout_damping
-        self._hold_hz = config.hold_frequency_hz
         self._names = joint_names(plant.model)
         self._rtf = config.real_time_factor
 
@@ -271,6 +297,7 @@ class PlantMachine:
         self._plan_q: np.ndarray | None = None    # rad, the first knot of the latest plan
         self._hold_q: np.ndarray | None = None    # rad, realtime: the posture held, if any
         self._hold_t = 0.0                  # s, sim time of that posture
+        self._hold_support = np.zeros(n)    # N m, the torque applied when the hold began
         self._created = clock()
         self.start_wall = math.nan
         self.last_step_wall = math.nan
@@ -443,14 +470,16 @@ class PlantMachine:
         """Realtime: step once at a deadline with the latest command or the safe torque."""
         if self.paused or self.phase is not Phase.REALTIME:
             return False
+        if self._end_k is not None and self.k >= self._end_k:
+            self._finish()                  # end_time: no step, none counted
+            return True
         now = self._clock()
         timeout = self.config.command_timeout
         age = self.config.command_age
         if now - self._command_wall <= age and self.k - self._command_k < self._age_steps:
-            if self._command_answers == self.k * self._dt_ns:
-                self.realtime.fresh += 1
-            else:
-                self.realtime.older += 1
+            answers = self._command_answers
+            self.realtime.applied(None if answers is None
+                                  else self.k - answers // self._dt_ns)
             if self._hold_q is not None:
                 self._hold_q = None
                 self._throttled.info(f'commands resumed at t = {self.time:.3f} s: hold '
@@ -468,13 +497,15 @@ class PlantMachine:
             return True
         if self._hold_q is None:
             self._hold_q, self._hold_t = self.plant.q.copy(), self.time
+            self._hold_support[:] = self.plant.command
         if self._command_wall > -math.inf:
             self.outages.count('late_steps')
             self.realtime.held += 1
         if silent > timeout and not gone:
             self._throttled.warning(f'no command for {silent:.3f} s: holding the posture of '
                                     f't = {self._hold_t:.3f} s', key='silent')
-        self._advance(self.plant.hold_torque(self._hold_q, self._hold_hz))
+        self._advance(self.plant.hold_torque(self._hold_q, self.plant.hold_frequency_hz,
+                                             self._hold_support))
         return True
 
     def slipped(self, lag: float) -> None:

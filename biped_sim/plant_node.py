@@ -474,14 +474,15 @@ class MujocoPlantNode(Node):
         (which does not see this subscription in realtime mode) and handing it the GIL. It
         blocks only until ``deadline_spin`` before the deadline and polls from there: on a
         virtual machine a blocked thread wakes late after its timeout or its message, time
-        the controller's answer to the next state would lose.
+        the controller's answer to the next state would lose. Past the deadline it still takes
+        what has arrived (without waiting): a plant whose steps overrun their period would
+        otherwise never see a command again.
         """
         spin_from = deadline - self._spin
         pump = self._pump
         while True:
             now = time.monotonic()
-            if now >= deadline:
-                return True
+            late = now >= deadline
             msg = pump.take(spin_from - now if now < spin_from else 0.0, False)
             if self._stop.is_set() or STOP.is_set() or not self.context.ok():
                 return False
@@ -489,6 +490,8 @@ class MujocoPlantNode(Node):
                 tau, answers = self._validated(msg)
                 with self._lock:
                     self._machine.accept(tau, answers)
+            elif late:
+                return True
             elif now >= spin_from:
                 os.sched_yield()        # let this core's DDS receive thread run
 

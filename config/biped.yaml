@@ -132,6 +132,11 @@ mujoco_plant:
     # loop tolerates about 10 ms of delay: a command must not outlive a few 1 ms steps.
     command_age: 0.003          # s (wall and sim)
     hold_frequency_hz: 5.0      # Hz
+    # The floating base's hold keeps the joint torques of its start (they carried the robot
+    # on its feet) and adds a joint PD: a fixed base's gravity compensation has no meaning for
+    # a robot the ground carries. Measured stable from 15 to 30 Hz (stopped mid-sway, at any
+    # time); at 5-10 Hz the robot sags and falls, at 40 Hz the 1 ms step makes it ring.
+    floating_hold_frequency_hz: 20.0   # Hz
     viewer: false
     # The live view (biped_view, biped_launch --view) reads a copy of the newest state, this
     # many a second at most, instead of every step's (0: none).

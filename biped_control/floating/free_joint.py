@@ -21,6 +21,9 @@ import numpy as np
 
 #: Sizes of the free joint's position (position + quaternion) and velocity coordinates.
 FREE_NQ, FREE_NV = 7, 6
+#: Indices of q that reorder the quaternion in q[3:7]: MuJoCo's (w, x, y, z) to Pinocchio's
+#: (x, y, z, w) and back (a fancy index: np.roll costs several times more per call).
+_XYZW, _WXYZ = [4, 5, 6, 3], [6, 3, 4, 5]
 
 
 def quaternion_to_rotation(wxyz: np.ndarray) -> np.ndarray:
@@ -43,7 +46,7 @@ def mujoco_to_pinocchio(qpos: np.ndarray, qvel: np.ndarray) -> tuple[np.ndarray,
     """Return Pinocchio's (q, v) of MuJoCo's (qpos, qvel) (copies; joints unchanged)."""
     q = _check('qpos', qpos, FREE_NQ).copy()
     v = _check('qvel', qvel, FREE_NV).copy()
-    q[3:7] = np.roll(q[3:7], -1)                                 # (w, x, y, z) -> (x, y, z, w)
+    q[3:7] = q[_XYZW]                                            # (w, x, y, z) -> (x, y, z, w)
     v[:3] = quaternion_to_rotation(qpos[3:7]).T @ v[:3]          # world -> torso axes
     return q, v
 
@@ -52,7 +55,7 @@ def pinocchio_to_mujoco(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.nd
     """Return MuJoCo's (qpos, qvel) of Pinocchio's (q, v) (copies; joints unchanged)."""
     qpos = _check('q', q, FREE_NQ).copy()
     qvel = _check('v', v, FREE_NV).copy()
-    qpos[3:7] = np.roll(qpos[3:7], 1)                            # (x, y, z, w) -> (w, x, y, z)
+    qpos[3:7] = qpos[_WXYZ]                                      # (x, y, z, w) -> (w, x, y, z)
     qvel[:3] = quaternion_to_rotation(qpos[3:7]) @ qvel[:3]      # torso -> world axes
     return qpos, qvel
 

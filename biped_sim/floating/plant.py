@@ -37,15 +37,9 @@ from biped_sim.drive import Drive
 from biped_sim.plant import disturbance_torque, effort_bounds, load_actuated_model
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """
-    Return ``a x b`` of two 3-vectors: np.cross's numbers, without its cost.
-
-    The same products and differences, each rounded alike (np.cross multiplies, then
-    subtracts); np.cross's generality costs more than the rest of a contact's measurement.
-    """
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+def _cross(a: list[float], b: list[float]) -> list[float]:
+    """Return ``a x b`` of two 3-vectors as Python floats (numpy's call costs more than this)."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 @dataclass(frozen=True)
@@ -64,6 +58,7 @@ class Push:
 #: One contact point of the last step: force on the foot (3,) [N, world], zero moment (3,),
 #: the contact point (3,) [m, world]: the (force, moment, point) of biped_control.floating.contact.
 ContactPoint = tuple[np.ndarray, np.ndarray, np.ndarray]
+_NO_CONTACTS = (np.zeros((0, 6)), np.zeros((0, 9)), np.zeros((0, 3)), np.zeros((0, 2), dtype=int))
 
 
 class FloatingPlant:
@@ -88,12 +83,16 @@ class FloatingPlant:
         self._upper, self._lower, self._clamped = effort_bounds(self.effort_limit, n)
         self._ctrl = self.data.ctrl
         self.timestep = config.timestep
+        #: Hz, the natural frequency of the realtime mode's posture hold (:meth:`hold_torque`).
+        self.hold_frequency_hz = config.floating_hold_frequency_hz
         self.push_duration = config.push_duration
         self.disturbance_amplitude = np.asarray(config.disturbance_amplitude, dtype=float)
         self._disturbed = bool(np.any(self.disturbance_amplitude))
         self._torso = self.model.body('torso').id
         self._feet = [self.model.geom(f'{leg}_foot_geom').id for leg in LEGS]
         self._sites = [self.model.site(f'{leg}_sole').id for leg in LEGS]
+        self._foot_bodies = self.model.geom_bodyid[self._feet].tolist()
+        self._foot_roots = self.model.body_rootid[self._foot_bodies].tolist()
         self._push = self.data.xfrc_applied[self._torso, :3]
         self._schedule: list[Push] = []
         if np.any(config.push_force):
@@ -108,10 +107,11 @@ class FloatingPlant:
         self.foot_wrenches = np.zeros((len(LEGS), 6))
         #: The same wrenches with the moment about each foot's sole site at contact time.
         self.sole_wrenches = np.zeros((len(LEGS), 6))
-        #: The contact points of the last step (force on the foot, zero moment, point).
-        self.contacts: list[ContactPoint] = []
+        #: The last step's contacts: forces in their frames, frames, points, geoms (n, ...).
+        self._contact_record = _NO_CONTACTS
         self._drive = Drive(self.model, self.data, effort_limit=self.effort_limit,
                             no_load_speed=config.no_load_speed, dofs=slice(FREE_NV, None))
+        self._hold_acc, self._hold_force = np.zeros(self.model.nv), np.zeros(self.model.nv)
         self._watch = WarningWatch(self.model, self.data)
         self._warnings, self._no_warning = self._watch.warnings, self._watch.clear
         self.reset(np.zeros(n))
@@ -143,7 +143,7 @@ class FloatingPlant:
         self._base_acceleration[:] = 0.0
         self.foot_wrenches[:] = 0.0
         self.sole_wrenches[:] = 0.0
-        self.contacts = []
+        self._contact_record = _NO_CONTACTS
 
     @property
     def time(self) -> float:
@@ -189,9 +189,37 @@ class FloatingPlant:
         accelerometer's reading; that of rest after a reset).
         """
         rotation = self.data.xmat[self._torso].reshape(3, 3)
-        orientation = np.roll(self.data.qpos[3:FREE_NQ], -1)
+        orientation = self.data.qpos[[4, 5, 6, 3]]               # (w, x, y, z) -> (x, y, z, w)
         specific_force = rotation.T @ (self._base_acceleration - self.model.opt.gravity)
         return orientation, self.data.qvel[3:FREE_NV].copy(), specific_force
+
+    def hold_torque(self, q_hold: np.ndarray, frequency_hz: float,
+                    support: np.ndarray) -> np.ndarray:
+        """
+        Return the joint torques (10,) [N m] that hold posture `q_hold` [rad] (a scratch array).
+
+        The realtime mode's hold while no command is recent enough: ``support + M_jj (wn^2
+        (q_hold - q) - 2 wn qd)`` with wn = 2 pi `frequency_hz` and M_jj the joints' block of
+        the mass matrix at this state (``mj_step1`` made it; less a drive's armature as the
+        fixed plant's hold). `support` is the torque applied when the hold began: the
+        controller's last, which carried the robot on its feet. The ground's forces are not
+        fed back: the last step's constraint forces, subtracted as a fixed base subtracts
+        gravity, make a delayed loop that rings and grows (seen at 5 and 20 Hz). A stopgap
+        that keeps a standing robot standing through an outage (stable from 15 to 30 Hz
+        stopped anywhere in the sway: the ``floating_hold_frequency_hz`` parameter), not a
+        balance controller: a robot falling when its controller went silent keeps falling.
+        """
+        wn = 2.0 * np.pi * frequency_hz
+        acc = self._hold_acc
+        np.subtract(q_hold, self.q, out=acc[FREE_NV:])
+        acc[FREE_NV:] *= wn * wn
+        acc[FREE_NV:] -= 2.0 * wn * self.qd
+        mujoco.mj_mulM(self.model, self.data, self._hold_force, acc)
+        hold = self._hold_force[FREE_NV:]
+        if self._drive.engaged:
+            hold -= self._drive.armature * acc[FREE_NV:]
+        hold += support
+        return hold
 
     # -- pushes -------------------------------------------------------------------------------
     def schedule(self, push: Push) -> None:
@@ -267,23 +295,51 @@ class FloatingPlant:
                            if push.start + push.duration > self._k * self.timestep]
 
     def _measure_contacts(self) -> None:
-        """Sum the contact forces MuJoCo applied in the last step per foot (before mj_step1)."""
+        """
+        Measure the contact forces MuJoCo applied in the last step (before mj_step1).
+
+        The wrench on each foot is MuJoCo's own sum of the external forces on the foot's body
+        (``cfrc_ext`` of :func:`mujoco.mj_rnePostConstraint`: the contacts', about the
+        subtree CoM of the body's root), moved to the world origin and to the sole site. Each
+        contact's force is read (:func:`mujoco.mj_contactForce`, in its contact frame) with its
+        frame, point and geoms, for :attr:`contacts`.
+        """
         model, data = self.model, self.data
-        self.foot_wrenches[:] = 0.0
-        self.sole_wrenches[:] = 0.0
-        self.contacts = []
-        local = self._local
-        for i in range(data.ncon):
-            contact = data.contact[i]
-            mujoco.mj_contactForce(model, data, i, local)
-            force = contact.frame.reshape(3, 3).T @ local[:3]    # rows of frame: contact axes
-            for k, geom in enumerate(self._feet):
-                if geom in (contact.geom1, contact.geom2):
-                    on_foot = force if contact.geom2 == geom else -force  # geom1 pushes geom2
-                    point = contact.pos.copy()
-                    self.sole_wrenches[k, :3] += on_foot
-                    self.sole_wrenches[k, 3:] += cross(point - data.site_xpos[self._sites[k]],
-                                                       on_foot)
-                    self.foot_wrenches[k, 3:] += cross(point, on_foot)
-                    self.contacts.append((on_foot, np.zeros(3), point))
-        self.foot_wrenches[:, :3] = self.sole_wrenches[:, :3]
+        n = data.ncon
+        local = np.empty((n, 6))
+        for i in range(n):
+            mujoco.mj_contactForce(model, data, i, local[i])
+        contact = data.contact
+        self._contact_record = (local, contact.frame[:n].copy(), contact.pos[:n].copy(),
+                                contact.geom[:n].copy())
+        mujoco.mj_rnePostConstraint(model, data)
+        external, centres, sites = data.cfrc_ext, data.subtree_com, data.site_xpos
+        for k, (body, root, site) in enumerate(zip(self._foot_bodies, self._foot_roots,
+                                                   self._sites)):
+            torque_x, torque_y, torque_z, *force = external[body].tolist()
+            centre = centres[root].tolist()     # the point cfrc_ext's torque is about
+            sole = sites[site].tolist()
+            at_origin = _cross(centre, force)
+            at_sole = _cross([c - s for c, s in zip(centre, sole)], force)
+            self.foot_wrenches[k] = (*force, torque_x + at_origin[0], torque_y + at_origin[1],
+                                     torque_z + at_origin[2])
+            self.sole_wrenches[k] = (*force, torque_x + at_sole[0], torque_y + at_sole[1],
+                                     torque_z + at_sole[2])
+
+    @property
+    def contacts(self) -> list[ContactPoint]:
+        """
+        The contact points of the feet in the last step: (force on the foot, zero moment, point).
+
+        The force in world axes (a contact frame's rows are its axes) with its sign on the foot
+        (geom1 pushes geom2), in MuJoCo's order of the contacts, for each foot in LEGS order.
+        """
+        local, frames, points, geoms = self._contact_record
+        found = []
+        for i in range(len(local)):
+            force = frames[i].reshape(3, 3).T @ local[i, :3]
+            for geom in self._feet:
+                if geom in geoms[i]:
+                    found.append((force if geoms[i, 1] == geom else -force, np.zeros(3),
+                                  points[i].copy()))
+        return found

@@ -23,10 +23,13 @@ lockstep machine, commands, services, `joint_states` and `/clock`) running a
 
 The start pose is the first knot of `joint_reference` stood on the ground
 (:func:`biped_control.floating.motions.place_on_ground`); a plan whose first knot cannot stand on
-both soles is refused. Lockstep only: the whole-body controller's QP costs too large a share of a
-1 kHz step for realtime deadlines (bench/RESULTS.md section 8), so ``mode: realtime`` ends
-the node at start-up. A lone floating plant (no controller) applies zero torque and joint
-damping like the fixed one: the robot falls.
+both soles is refused. Both modes: in ``mode: realtime`` the plant steps at its wall-clock
+deadlines with the latest answer, and holds the posture
+(:meth:`~biped_sim.floating.plant.FloatingPlant.hold_torque`) once none is recent enough; the
+whole-body controller answers the newest state it has (bench/RESULTS.md section 8 gives how
+many steps find a fresh answer). The side messages are written in place
+(:class:`~biped_control.ros.floating.state_layouts.FloatingStateBytes`). A lone floating plant
+(no controller) applies zero torque and joint damping like the fixed one: the robot falls.
 """
 
 from __future__ import annotations
@@ -38,14 +41,13 @@ from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import Imu
 
-from biped_control.config import PlantConfig, RobotDescription
+from biped_control.config import LEGS, PlantConfig, RobotDescription
 from biped_control.contracts.topics import PUSH_ACTING
 from biped_control.floating.motions import MotionError
-from biped_control.ros.floating.messages import (
-    base_state_message, imu_message, push_force, wrench_message)
+from biped_control.ros.floating.messages import push_force, wrench_message
+from biped_control.ros.floating.state_layouts import FloatingStateBytes
 from biped_control.ros.interface import (
     BASE_STATE, FOOT_WRENCHES, IMU, LOOP_PUB_QOS, PUSH, PUSH_QOS, MessageError)
-from biped_control.ros.parameters import ParameterError
 from biped_sim.floating.plant import FloatingPlant
 from biped_sim.plant_machine import Phase
 from biped_sim.plant_node import MujocoPlantNode
@@ -61,6 +63,7 @@ class FloatingPlantNode(MujocoPlantNode):
     def __init__(self) -> None:
         super().__init__()
         self._plant: FloatingPlant = self._machine.plant
+        self._side = FloatingStateBytes(len(LEGS))
         self._base_pub = self.create_publisher(Odometry, BASE_STATE, LOOP_PUB_QOS)
         self._imu_pub = self.create_publisher(Imu, IMU, LOOP_PUB_QOS)
         self._wrench_pubs = [self.create_publisher(WrenchStamped, topic, LOOP_PUB_QOS)
@@ -76,12 +79,7 @@ class FloatingPlantNode(MujocoPlantNode):
                                'falls')
 
     def _make_plant(self, description: RobotDescription, config: PlantConfig) -> FloatingPlant:
-        """Return the floating plant; refuse the realtime mode (ParameterError, one line)."""
-        if config.mode == 'realtime':
-            raise ParameterError(
-                "mode: 'realtime' with base: floating: the floating plant runs in lockstep "
-                "only (the whole-body controller's QP takes too much of each step for "
-                'realtime deadlines, bench/RESULTS.md section 8)')
+        """Return the floating plant of `description` with the plant settings `config`."""
         return FloatingPlant(description, config)
 
     def _start_pose(self, first_knot: np.ndarray) -> np.ndarray:
@@ -96,13 +94,15 @@ class FloatingPlantNode(MujocoPlantNode):
     def publish_state(self, stamp_ns: int, q: np.ndarray, qd: np.ndarray,
                       effort: np.ndarray) -> None:
         """Publish the floating topics of the state, then its `joint_states` and `/clock`."""
-        plant = self._plant
-        self._base_pub.publish(base_state_message(stamp_ns, *plant.base_state()))
-        self._imu_pub.publish(imu_message(stamp_ns, *plant.imu()))
-        for publisher, wrench in zip(self._wrench_pubs, plant.foot_wrenches):
-            publisher.publish(wrench_message(stamp_ns, wrench))
+        plant, side = self._plant, self._side
+        q_base, v_base = plant.base_state()
+        side.write(stamp_ns, q_base, v_base, plant.imu(), plant.foot_wrenches)
+        self._base_pub.publish(side.base_state)
+        self._imu_pub.publish(side.imu)
+        for publisher, wrench in zip(self._wrench_pubs, side.wrenches):
+            publisher.publish(wrench)
         super().publish_state(stamp_ns, q, qd, effort)
-        self._tf.publish_base(stamp_ns, plant.base_state()[0])
+        self._tf.publish_base(stamp_ns, q_base)
 
     def _view_types(self) -> dict[str, type]:
         """Return the viewers' topics: the joints', the torso's pose, the forces on the feet."""
@@ -111,10 +111,10 @@ class FloatingPlantNode(MujocoPlantNode):
 
     def _publish_view(self, stamp_ns: int) -> None:
         """Publish the viewers' copy: the torso, the feet's wrenches, the push, then the joints."""
-        plant = self._plant
-        self._view.publish(BASE_STATE, base_state_message(stamp_ns, *plant.base_state()))
-        for topic, wrench in zip(FOOT_WRENCHES, plant.foot_wrenches):
-            self._view.publish(topic, wrench_message(stamp_ns, wrench))
+        plant, side = self._plant, self._side
+        self._view.publish(BASE_STATE, side.base_state)
+        for topic, wrench in zip(FOOT_WRENCHES, side.wrenches):
+            self._view.publish(topic, wrench)
         self._view.publish(PUSH_ACTING, wrench_message(
             stamp_ns, np.concatenate([plant.push_acting, np.zeros(3)])))
         super()._publish_view(stamp_ns)

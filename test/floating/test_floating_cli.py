@@ -108,12 +108,13 @@ def test_a_push_above_the_bound_is_a_fall_reported_in_one_line_exit_0(tmp_path, 
     summary = _summary(out)
     run = run_floating(make_motion('stand', _description()), duration=1.0,
                        push=Push(force=np.array([HARD_PUSH, 0.0, 0.0]), start=HARD_PUSH_AT))
-    # The same fall, within a few steps: ProxQP's answers differ in their last bits from one
-    # process to another near a fall (seen 1e-13 apart after a few hundred steps), which
-    # moves the step the fall is detected at by up to 3 ms here.
+    # The same fall, within a few steps: ProxQP's answers differ in their last bits with the
+    # alignment of the arrays it is given (seen 1e-13 apart after a few hundred steps; the
+    # same process gives 0.089 s, PRIMAL_INFEASIBLE, and after an EGL context was made
+    # 0.095 s, MAX_ITER_REACHED), which moves the step the fall is detected at by 6 ms here.
     assert run.fall is not None and not summary['upright']
     assert _cause(summary['fall']) == _cause(run.fall)
-    assert summary['fall_time_s'] == pytest.approx(run.t[-1], abs=5e-3)
+    assert summary['fall_time_s'] == pytest.approx(run.t[-1], abs=10e-3)
     assert summary['push']['force_N'] == [HARD_PUSH, 0.0, 0.0]
     assert len(printed) == 1 and f"stand: FELL ({summary['fall']});" in printed[0], printed
     assert f"**fell ({summary['fall']})**" in (out / report.REPORT_FILE).read_text()

@@ -25,10 +25,11 @@ from biped_control.floating.motions import make_motion
 from biped_control.ros.floating.controller_step import (
     SIDE_TOPICS, InPlace, WholeBodyStep, stamp_ns)
 from biped_control.ros.floating.fixed_layout import FixedLayout
-from biped_control.ros.floating.messages import base_state_message, wrench_message
+from biped_control.ros.floating.messages import base_state_message, imu_message, wrench_message
+from biped_control.ros.floating.state_layouts import FloatingStateBytes
 from biped_control.ros.messages import MessageError, joint_state
 from biped_control.ros.serialized import cdr_bytes
-from biped_sim.floating.plant import FloatingPlant
+from biped_sim.floating.plant import FloatingPlant, Push
 
 CONFIG = load_config()
 FLOATING = dataclasses.replace(CONFIG.robot, base='floating')
@@ -78,6 +79,30 @@ def test_fixed_layouts_write_what_the_message_objects_serialize_to():
     assert layout.data == cdr_bytes(polygon)
     with pytest.raises(TypeError, match='only written'):
         layout.read(layout.data)
+
+
+def test_the_plants_side_messages_written_in_place_are_the_message_objects_bytes():
+    """On a pushed stand, every state's bytes written in place are those of the objects."""
+    plant = FloatingPlant(FLOATING, CONFIG.plant)
+    plant.reset(make_motion('stand', FLOATING).start.q[7:])
+    plant.schedule(Push(np.array([30.0, -20.0, 0.0]), 0.02, 0.05))
+    side = FloatingStateBytes(len(FOOT_WRENCHES))
+    rng = np.random.default_rng(7)
+    for k in range(100):
+        plant.step(rng.normal(0.0, 0.02, 10))
+        stamp = 1_000_000_007 * k + 3
+        q_base, v_base = plant.base_state()
+        side.write(stamp, q_base, v_base, plant.imu(), plant.foot_wrenches)
+        assert side.base_state == cdr_bytes(base_state_message(stamp, q_base, v_base))
+        assert side.imu == cdr_bytes(imu_message(stamp, *plant.imu()))
+        assert side.wrenches == [cdr_bytes(wrench_message(stamp, wrench))
+                                 for wrench in plant.foot_wrenches]
+    # And rclpy reads them back as the same numbers.
+    odometry = deserialize_message(side.base_state, Odometry)
+    assert odometry.pose.pose.orientation.w == q_base[6]
+    assert odometry.twist.twist.angular.z == v_base[5]
+    assert deserialize_message(side.wrenches[1], WrenchStamped).wrench.torque.y == \
+        plant.foot_wrenches[1, 4]
 
 
 def _state_bytes(stamp, plant):

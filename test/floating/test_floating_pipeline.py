@@ -4,13 +4,16 @@ End to end on the floating base: planner, whole-body controller and plant over F
 `biped_launch -p base:=floating -p motion:=... --duration ... --record ...` runs the three
 nodes in lockstep with the recorder; the bag is read back with the `mcap` reader and ROS's
 deserializer. The pipeline must reproduce the in-process loop (`run_floating`), publish the
-ZMP of the wrenches it recorded, stand still, end upright, and be deterministic.
+ZMP of the wrenches it recorded, stand still, end upright, and be deterministic. In
+``mode:=realtime`` (no recorder: a fourth busy process on two cores) the torso, heard by a
+probe, must sway as the in-process loop's does, and the plant's summary count every step.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -26,10 +29,13 @@ from sensor_msgs.msg import JointState
 
 from biped_control.config import load_config
 from biped_control.floating.motions import make_motion
+from biped_control.ros.floating.messages import base_state_arrays
+from biped_control.ros.interface import BASE_STATE
 from biped_control.ros.messages import ns_from_time
 from biped_control.contracts.topics import FOOT_WRENCHES
 from biped_sim.floating.loop import run_floating
 from helpers import REPO
+from helpers.ros_harness import probe_node
 
 FLOATING = dataclasses.replace(load_config().robot, base='floating')
 SWAY_TIME = 3.0     # s of sim time: the hold and the sway's first move and a half
@@ -39,10 +45,12 @@ TYPES = {'joint_states': JointState, 'base_state': Odometry, 'zmp': PointStamped
          **{topic: WrenchStamped for topic in FOOT_WRENCHES}}
 
 
-def _launch(bag: Path, motion: str, duration: float) -> subprocess.CompletedProcess:
+def _launch(bag: Path | None, motion: str, duration: float, *params: str
+            ) -> subprocess.CompletedProcess:
     """Run biped_launch on the floating base; past its time it gets Ctrl-C, then fail."""
     args = ['-p', 'base:=floating', '-p', f'motion:={motion}', '--duration', str(duration),
-            '--record', str(bag)]
+            *(arg for param in params for arg in ('-p', param)),
+            *(('--record', str(bag)) if bag is not None else ())]
     proc = subprocess.Popen([sys.executable, '-m', 'biped_control.cli.launch', *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
     try:
@@ -148,3 +156,57 @@ def test_two_lockstep_runs_give_identical_commands_and_states(runs):
     assert len(first['effort_commands']) == round(SWAY_TIME / DT) + 1
     assert first['effort_commands'] == second['effort_commands']
     assert first['joint_states'] == second['joint_states']
+
+
+#: The plant's realtime line in its run summary (biped_sim.plant_machine.RealtimeCommands).
+_REALTIME = re.compile(r'realtime commands: ([\d.]+) % of (\d+) steps with a fresh command '
+                       r'\(the answer to the state just before\), (\d+) with an older '
+                       r'answer, (\d+) held without a command; by the age of the state '
+                       r'answered \(0, 1, 2, 3\+ steps\): ([\d., ]+) %, unlabelled (\d+)')
+
+
+def test_a_realtime_floating_run_sways_as_in_process_and_counts_every_step():
+    """
+    A realtime floating run sways as the in-process loop does and counts every step.
+
+    ``mode:=realtime``: the plant steps on the wall clock with the whole-body controller's
+    latest answer. Heard by a probe, the torso follows the in-process (lockstep) loop's sway
+    within a third of its excursion and covers most of it (a posture hold would keep it still),
+    the robot ends upright, and the plant's summary accounts for every step it took.
+    """
+    heard: dict[int, np.ndarray] = {}
+
+    def on_base(data: bytes) -> None:
+        stamp, pose, _ = base_state_arrays(deserialize_message(data, Odometry))
+        heard[stamp] = pose
+    with probe_node('realtime_floating_probe') as node:
+        node.create_subscription(Odometry, BASE_STATE, on_base, 100, raw=True)
+        launched = _launch(None, 'sway', SWAY_TIME, 'mode:=realtime')
+    log = launched.stdout + launched.stderr
+    assert 'fall at' not in log, log[-3000:]
+    counted = _REALTIME.search(log)
+    assert counted, log[-3000:]
+    share, steps, older, held = (float(counted.group(1)), int(counted.group(2)),
+                                 int(counted.group(3)), int(counted.group(4)))
+    by_age = [float(value) for value in counted.group(5).split(', ')]
+    # Counted from the controller's first answer on, so a few steps short of the run's.
+    assert round(SWAY_TIME / DT) - 50 <= steps <= round(SWAY_TIME / DT), steps
+    assert abs(share / 100 * steps + older + held - steps) <= 0.0005 * steps + 1
+    # Every applied command says which state it answers: the ages and the holds are all.
+    assert by_age[0] == share and int(counted.group(6)) == 0
+    assert abs(sum(by_age) / 100 * steps + held - steps) <= 0.002 * steps + 2
+    late = re.search(r'late steps (\d+)', log)
+    assert late and int(late.group(1)) == held, log[-2000:]
+    reference = run_floating(make_motion('sway', FLOATING), duration=SWAY_TIME)
+    stamps = sorted(stamp for stamp in heard if stamp < round(SWAY_TIME * 1e9))
+    assert len(stamps) > 0.9 * SWAY_TIME / DT, f'{len(stamps)} states heard'
+    index = [round(stamp / (DT * 1e9)) for stamp in stamps]
+    y = np.array([heard[stamp][1] for stamp in stamps])     # the sway is sideways
+    expected = reference.base_position[index, 1]
+    sway = np.ptp(reference.base_position[:, 1])
+    deviation = np.abs(y - expected).max()
+    assert deviation < 0.35 * sway, (f'torso y {deviation * 1e3:.3f} mm from the in-process '
+                                     f'sway of {sway * 1e3:.3f} mm')
+    assert np.ptp(y) > 0.8 * sway, (np.ptp(y), sway)
+    o = heard[stamps[-1]][3:7]
+    assert math.degrees(math.acos(1.0 - 2.0 * (o[0] ** 2 + o[1] ** 2))) < 1.0

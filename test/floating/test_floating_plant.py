@@ -20,8 +20,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
-import subprocess
-import sys
 import threading
 import time
 from collections import defaultdict
@@ -34,7 +32,6 @@ import pytest
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from helpers import REPO
 from helpers.ros_harness import probe_node, processes, wait_until
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Float64MultiArray
@@ -49,7 +46,7 @@ from biped_control.ros.interface import (
     BASE_STATE, EFFORT_COMMANDS, FOOT_WRENCHES, IMU, JOINT_REFERENCE, JOINT_STATES, LOOP_QOS,
     PLAN_QOS, PUSH, PUSH_QOS, effort_command, ns_from_time, plan_message)
 from biped_control.trajectory import quintic
-from biped_control.floating.wholebody import WholeBodyController
+from biped_control.floating.wholebody import WholeBodyController, torso_tilt
 from biped_sim.floating.loop import run_floating
 from biped_sim.floating.plant import FloatingPlant, Push
 from biped_sim.plant import disturbance_torque
@@ -161,6 +158,60 @@ def test_standing_wrenches_carry_the_weight_under_the_com_and_the_imu_reads_g(pi
     np.testing.assert_array_equal(orientation, plant.base_state()[0][3:])
     np.testing.assert_allclose(specific_force, [0.0, 0.0, G], atol=0.01)
     np.testing.assert_allclose(gyro, np.zeros(3), atol=1e-3)        # rad/s
+
+
+def test_foot_wrenches_are_the_sums_of_the_contact_points_forces():
+    """Each foot's wrench (MuJoCo's cfrc_ext of its body) is its contacts' forces, summed."""
+    plant = FloatingPlant(FLOATING, CONFIG.plant)
+    standing = Stand(plant)
+    plant.schedule(Push(np.array([20.0, -15.0, 0.0]), 0.1, 0.1))
+    feet = [plant.model.geom(f'{leg}_foot_geom').id for leg in LEGS]
+    checked = 0
+    for _ in range(300):
+        standing.run(1)
+        sums = np.zeros((2, 6))
+        for force, _, point in plant.contacts:
+            # Each contact point's force on its foot: which foot by the sole nearest to it.
+            sole = np.argmin([np.linalg.norm(point[:2] - plant.data.geom_xpos[g][:2])
+                              for g in feet])
+            sums[sole] += np.concatenate([force, np.cross(point, force)])
+        np.testing.assert_allclose(plant.foot_wrenches, sums, rtol=0.0, atol=1e-9)
+        checked += len(plant.contacts) >= 4         # at least the corners of one sole
+    assert checked >= 299
+
+
+def test_the_realtime_hold_keeps_a_swaying_robot_standing_for_its_controller_to_resume():
+    """
+    The posture hold of a silent controller: joints held, torso upright, control resumes.
+
+    One second of the sway under the whole-body QP, then two seconds of ``hold_torque`` (as
+    the realtime plant applies it once no command is recent enough), then the QP again.
+    """
+    sway = make_motion('sway', FLOATING)
+    plant = FloatingPlant(FLOATING, CONFIG.plant)
+    plant.reset_floating(sway.start.q)
+    controller = WholeBodyController(FLOATING)
+
+    def control(steps: int) -> None:
+        for _ in range(steps):
+            q, v = plant.pinocchio_state()
+            report = controller.step(plant.time, q, v, sway.reference(plant.time))
+            assert report.fall is None, report.fall
+            plant.step(report.tau)
+    control(1000)
+    held, support = plant.q.copy(), plant.command.copy()
+    height = plant.base_state()[0][2]
+    tilts, errors = [], []
+    for _ in range(2000):
+        plant.step(plant.hold_torque(held, plant.hold_frequency_hz, support).copy())
+        tilts.append(math.degrees(torso_tilt(plant.pinocchio_state()[0])))
+        errors.append(np.abs(plant.q - held).max())
+    assert max(errors) < 5e-3                              # rad, while the sway stops
+    assert max(errors[-500:]) < 2e-4                       # rad, settled
+    assert abs(plant.base_state()[0][2] - height) < 1e-4   # m: it does not sink
+    assert max(tilts) < 1.0                                # deg
+    np.testing.assert_allclose(plant.qd, 0.0, atol=1e-3)   # at rest
+    control(1000)
 
 
 def test_in_free_fall_the_imu_reads_zero_and_no_foot_carries_anything():
@@ -512,17 +563,6 @@ def test_lone_floating_plant_falls_as_in_process_and_refuses_a_start_it_cannot_s
         torques.append(-damping * received[k * DT_NS].joints[1])
     assert_replayed(twin, received, torques)
     assert twin.base_state()[0][2] < place_on_ground(FLOATING, np.zeros(10))[2]   # sinks
-
-
-def test_realtime_with_the_floating_base_is_refused_in_one_line():
-    proc = subprocess.run([sys.executable, '-m', PLANT, *plant_args(mode='realtime')],
-                          cwd=REPO, stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                          timeout=60)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert len(lines) == 1, lines
-    assert lines[0].startswith("[FATAL] parameter error: mode: 'realtime' with base: floating:")
-    assert 'lockstep only' in lines[0] and 'bench/RESULTS.md section 8' in lines[0]
 
 
 @pytest.mark.timeout(60)

@@ -184,6 +184,21 @@ def test_a_lone_plant_catching_up_past_end_time_ends_once():
     assert rig.machine.outages.passive_steps == 5
 
 
+def test_realtime_counts_no_step_at_end_time():
+    """The deadline after the last step ends the run: it is not counted as a step applied."""
+    rig = Rig(mode='realtime', end_time=0.010)
+    rig.start(Q0)
+    rig.machine.publish()
+    machine = rig.machine
+    for _ in range(11):                     # ten steps, then the deadline that ends the run
+        machine.accept(np.zeros(N), answers=machine.k * DT_NS)
+        assert machine.realtime_step()
+    assert machine.phase is Phase.ENDED and machine.k == 10
+    assert not machine.realtime_step()      # ended: nothing steps any more
+    assert (machine.realtime.fresh, machine.realtime.older, machine.realtime.held) == (10, 0, 0)
+    assert rig.log.text().count('end_time reached') == 1
+
+
 def test_realtime_counts_fresh_older_and_held_steps_for_the_run_summary():
     rig = Rig(mode='realtime')
     rig.start(Q0)
@@ -193,9 +208,10 @@ def test_realtime_counts_fresh_older_and_held_steps_for_the_run_summary():
     for _ in range(50):                              # the answer to the state in hand
         machine.accept(np.zeros(N), answers=machine.k * DT_NS)
         assert machine.realtime_step()
-    for _ in range(30):                              # the answer to an older state
-        machine.accept(np.zeros(N), answers=(machine.k - 1) * DT_NS)
-        assert machine.realtime_step()
+    for age, steps in ((1, 20), (2, 6), (5, 4)):     # the answers to older states
+        for _ in range(steps):
+            machine.accept(np.zeros(N), answers=(machine.k - age) * DT_NS)
+            assert machine.realtime_step()
     machine.accept(np.zeros(N))                      # a command that does not say
     assert machine.realtime_step()
     rig.clock.now += 2 * rig.config.command_age      # then nothing usable: held
@@ -203,7 +219,9 @@ def test_realtime_counts_fresh_older_and_held_steps_for_the_run_summary():
         assert machine.realtime_step()
     counts = machine.realtime
     assert (counts.fresh, counts.older, counts.held) == (50, 31, 19)
+    assert counts.by_age == [50, 20, 6, 4] and counts.unlabelled == 1
     assert machine.outages.late_steps == 19
     assert counts.line() == ('50.0 % of 100 steps with a fresh command (the answer to the '
                              'state just before), 31 with an older answer, 19 held without a '
-                             'command')
+                             'command; by the age of the state answered (0, 1, 2, 3+ steps): '
+                             '50.0, 20.0, 6.0, 4.0 %, unlabelled 1')

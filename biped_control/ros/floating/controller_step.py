@@ -41,8 +41,8 @@ from biped_control.floating.contact import measured_zmp, support_polygon
 from biped_control.floating.wholebody import (
     FootReference, StepReport, TaskReference, WholeBodyController, WholeBodySettings)
 from biped_control.ros.floating.fixed_layout import FixedLayout
-from biped_control.ros.floating.messages import (
-    base_state_arrays, base_state_message, wrench_arrays, wrench_message)
+from biped_control.ros.floating.messages import base_state_arrays, wrench_arrays
+from biped_control.ros.floating.state_layouts import base_state_layout, wrench_layout
 from biped_control.ros.messages import (
     ANSWER_PREFIX, ANSWER_SUFFIX, JOINT_STATE_ARRAYS, MessageError, answer_label, answer_stamp,
     effort_command, joint_state_arrays, joint_state_template, ns_from_time, time_from_ns,
@@ -142,19 +142,10 @@ class InPlace:
 Received = Any
 
 
-def _xyz_paths(prefix: str, *parts: str) -> tuple[str, ...]:
-    return tuple(f'{prefix}{part}.{axis}' for part in parts for axis in 'xyz')
-
-
 def _side_layouts() -> dict[str, FixedLayout]:
     """Return the plant's layouts of `base_state` and the foot wrenches, to read in place."""
-    odometry = FixedLayout(base_state_message(0, np.zeros(7), np.zeros(6)), {
-        'pose': (*_xyz_paths('pose.pose.', 'position'),
-                 *(f'pose.pose.orientation.{axis}' for axis in 'xyzw')),
-        'twist': _xyz_paths('twist.twist.', 'linear', 'angular')})
-    wrench = FixedLayout(wrench_message(0, np.zeros(6)),
-                         {'wrench': _xyz_paths('wrench.', 'force', 'torque')})
-    return {BASE_STATE: odometry, **{topic: wrench for topic in FOOT_WRENCHES}}
+    wrench = wrench_layout()
+    return {BASE_STATE: base_state_layout(), **{topic: wrench for topic in FOOT_WRENCHES}}
 
 
 def _polygon_layout(points: int) -> FixedLayout:
