@@ -2,7 +2,7 @@
 Whole-body inverse dynamics of the floating biped: one QP per control step.
 
 Given the Pinocchio floating state (q, v) and a :class:`TaskReference`, the
-:class:`WholeBodyController` solves one dense QP (ProxQP) in
+:class:`WholeBodyController` solves one dense QP in
 
     x = [a (nv), one force (3,) per sole corner of every foot in contact]
 
@@ -24,9 +24,14 @@ builder the inequalities, then one solve and the torques' recovery. A new task i
 
 The torques are then ``tau = M_j a + h_j - J_f,j^T f``. A lifted foot has no force variables:
 each contact pattern has a QP of its own, warm-started only from its own previous solution,
-so the same sequence of inputs gives the same outputs bit for bit. Falls (torso tilt, torso
+so the same sequence of inputs gives the same outputs bit for bit. The solve first takes the
+cost's minimiser on the equality rows alone (one KKT solve): when that keeps every bound it is
+the QP's one optimum (H is positive definite), which is every step of standing, swaying and
+squatting; only a step that presses a bound goes to ProxQP (``StepReport.status``). The
+planned contact (corner forces, wrenches, corners, ZMP) is worked out when first read
+(:class:`PlannedContact`): a node answering states never reads it. Falls (torso tilt, torso
 height, a QP failing for several steps) are reported as one line, never raised.
-Pure computation: Pinocchio, ProxQP and numpy; no rclpy, no simulator.
+Pure computation: Pinocchio, ProxQP, LAPACK and numpy; no rclpy, no simulator.
 """
 
 from __future__ import annotations
@@ -34,6 +39,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import pinocchio as pin
@@ -58,6 +64,9 @@ _WARM_START = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
 _SVD = lapack.dgesvd
 _CHOLESKY = lapack.dpotrf          # upper factor; the other triangle zeroed
 _TRIANGULAR_INVERSE = lapack.dtrtri
+_SYMMETRIC_SOLVE = lapack.dsysv
+#: The status of a step whose equality-constrained optimum kept every bound (no QP iterations).
+EQUALITY_OPTIMUM = 'EQUALITY_OPTIMUM'
 
 
 @dataclass(frozen=True)
@@ -115,19 +124,78 @@ class TaskReference:
     posture: np.ndarray              # (10,) rad, joint positions in joint order
 
 
+class PlannedContact:
+    """
+    The contact a step's QP planned, worked out when first read (a node never reads it).
+
+    From the QP's corner forces and the soles' placements of that step (copies): the corner
+    forces per leg (2, 4, 3) [N], their wrench about each sole frame's origin (2, 6) [N, N m]
+    (zeros for a lifted foot), the corners in the world (2, 4, 3) [m] and the ZMP (3,) [m] of
+    those forces (NaN without contact). A sole's moment is ``sum_c r_c x f_c`` (the corners'
+    cross-product matrices of the contact rows); their moment about the world origin adds
+    ``o x F`` per sole.
+    """
+
+    def __init__(self, forces: np.ndarray, legs: tuple[int, ...], corner_skew: np.ndarray,
+                 sole_corners: list[np.ndarray], rotations: np.ndarray,
+                 translations: np.ndarray) -> None:
+        """Keep the step's numbers: forces (3 per corner of each leg in `legs`), placements."""
+        self._forces, self._legs, self._skew = forces, legs, corner_skew
+        self._sole_corners, self._rotations, self._translations = (
+            sole_corners, rotations, translations)
+
+    @cached_property
+    def _values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        f = self._forces
+        forces = np.zeros((2, _CORNERS, 3))
+        wrenches = np.zeros((2, 6))
+        for k, leg in enumerate(self._legs):
+            rows = slice(3 * _CORNERS * k, 3 * _CORNERS * (k + 1))
+            forces[leg] = f[rows].reshape(_CORNERS, 3)
+            wrenches[leg, :3] = forces[leg].sum(axis=0)
+            # [r]x^T = -[r]x: the stacked matrices' transpose applied to f is minus the moment.
+            np.negative(f[rows] @ self._skew[rows], out=wrenches[leg, 3:])
+        corners = np.empty((2, _CORNERS, 3))
+        for i, rotation in enumerate(self._rotations):
+            np.matmul(self._sole_corners[i], rotation.T, out=corners[i])
+        corners += self._translations[:, None]
+        total = wrenches[:, :3].sum(axis=0)
+        if not total[2] > MIN_NORMAL_FORCE:
+            return forces, wrenches, corners, np.full(3, np.nan)
+        moment = (_cross(self._translations, wrenches[:, :3]) + wrenches[:, 3:]).sum(axis=0)
+        return forces, wrenches, corners, centre_of_pressure(total, moment, np.zeros(3))
+
+    @property
+    def corner_forces(self) -> np.ndarray:
+        """(2, 4, 3) N, the planned force at each (shrunk) sole corner; zeros in swing."""
+        return self._values[0]
+
+    @property
+    def wrenches(self) -> np.ndarray:
+        """(2, 6) per leg: planned force and moment about the sole frame's origin, world axes."""
+        return self._values[1]
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(2, 4, 3) m, the (shrunk) sole corners in the world."""
+        return self._values[2]
+
+    @property
+    def zmp(self) -> np.ndarray:
+        """(3,) m, the ZMP of the planned forces (NaN without contact)."""
+        return self._values[3]
+
+
 @dataclass(frozen=True)
 class StepReport:
     """The outcome of one control step."""
 
     tau: np.ndarray          # (10,) N m, joint torques to apply
     acceleration: np.ndarray  # (nv,) the QP's generalised acceleration
-    wrenches: np.ndarray     # (2, 6) per leg: planned contact force and moment about the
-    #                          sole frame's origin [N, N m], world axes; zeros in swing
-    corner_forces: np.ndarray  # (2, 4, 3) N, planned force at each (shrunk) sole corner
-    corners: np.ndarray      # (2, 4, 3) m, those corners in the world
-    zmp: np.ndarray          # (3,) m, ZMP of the planned wrenches (NaN without contact)
-    status: str              # ProxQP's status name
-    iterations: int
+    planned: PlannedContact  # the planned contact (forces, wrenches, corners, ZMP)
+    status: str              # EQUALITY_OPTIMUM or ProxQP's status name
+    iterations: int          # ProxQP's iterations (0 for EQUALITY_OPTIMUM)
+    solved: bool             # the QP was solved (a solution within the tolerances)
     fall: str | None         # one line when this step found the robot fallen, else None
     #: The split of the joint torques before the clip at the effort limit [N m], (10,) each:
     #: tau = inertial + nonlinear + contact, inertial = M_j a, nonlinear = h_j (Coriolis,
@@ -135,6 +203,26 @@ class StepReport:
     inertial: np.ndarray
     nonlinear: np.ndarray
     contact: np.ndarray
+
+    @property
+    def wrenches(self) -> np.ndarray:
+        """(2, 6) per leg: planned contact force and moment about the sole frame's origin."""
+        return self.planned.wrenches
+
+    @property
+    def corner_forces(self) -> np.ndarray:
+        """(2, 4, 3) N, planned force at each (shrunk) sole corner."""
+        return self.planned.corner_forces
+
+    @property
+    def corners(self) -> np.ndarray:
+        """(2, 4, 3) m, those corners in the world."""
+        return self.planned.corners
+
+    @property
+    def zmp(self) -> np.ndarray:
+        """(3,) m, ZMP of the planned wrenches (NaN without contact)."""
+        return self.planned.zmp
 
 
 @dataclass(slots=True)
@@ -265,7 +353,8 @@ class _Formulation:
     """
 
     __slots__ = ('nv', 'n_friction', 'hessian', 'gradient', 'a_eq', 'b_eq', 'force_jacobian',
-                 'sole_jacobian', 'corner_skew', 'c_in', 'lower', 'upper', '_diagonal')
+                 'sole_jacobian', 'corner_skew', 'c_in', 'lower', 'upper', 'contact_basis',
+                 '_diagonal')
 
     def __init__(self, nv: int, n_forces: int, n_eq: int, friction: np.ndarray) -> None:
         """Allocate the arrays for `n_forces` forces; `friction` holds the constant rows of C."""
@@ -286,6 +375,9 @@ class _Formulation:
         self.c_in[:n_friction] = friction
         self.lower = np.full(len(self.c_in), -_INFINITY)
         self.upper = np.zeros(len(self.c_in))
+        #: An orthonormal basis (6 per sole, r) of the soles' Jacobian's range when it has
+        #: lost rank (the contact rows are then dependent), None at full row rank.
+        self.contact_basis: np.ndarray | None = None
 
     def start(self) -> None:
         """Start the step's cost from zero."""
@@ -309,6 +401,16 @@ class _Formulation:
         self._diagonal[self.nv:] += force_weight
 
 
+@dataclass(frozen=True)
+class _Solution:
+    """A step's QP solution: x, the solver's status name and iterations, and whether solved."""
+
+    x: np.ndarray
+    status: str
+    iterations: int
+    solved: bool
+
+
 @dataclass
 class _ContactQP:
     """The QP of one contact pattern: its solver and its formulation's arrays."""
@@ -316,11 +418,28 @@ class _ContactQP:
     legs: tuple[int, ...]         # indices into LEGS of the feet in contact
     qp: object                    # proxsuite.proxqp.dense.QP
     problem: _Formulation
+    tolerance: float              # the solvers' feasibility tolerance (ProxQP's eps_abs)
     initialised: bool = False
 
-    def solve(self) -> object:
-        """Solve the problem (warm-started from this pattern's last solution); ProxQP's results."""
+    def solve(self) -> _Solution:
+        """
+        Solve the problem: the equality-constrained optimum if it keeps every bound, else ProxQP.
+
+        H is positive definite, so the QP has one optimum. The minimiser of the cost on the
+        equality rows alone (one KKT solve, :func:`_equality_optimum`) is that optimum
+        whenever it also keeps every inequality (within `tolerance`, ProxQP's own): it meets
+        the QP's optimality conditions with no inequality active. Standing and swaying that is
+        every step (its status ``EQUALITY_OPTIMUM``, 0 iterations); a step that presses a bound
+        (a hard push, a friction cone's edge) is solved by ProxQP, warm-started from this
+        pattern's last ProxQP solution.
+        """
         problem = self.problem
+        x = _equality_optimum(problem)
+        if x is not None:
+            bounded = problem.c_in @ x
+            if ((bounded <= problem.upper + self.tolerance).all()
+                    and (bounded >= problem.lower - self.tolerance).all()):
+                return _Solution(x, EQUALITY_OPTIMUM, 0, True)
         args = (problem.hessian, problem.gradient, problem.a_eq, problem.b_eq,
                 problem.c_in, problem.lower, problem.upper)
         if self.initialised:
@@ -331,7 +450,35 @@ class _ContactQP:
         if not self.initialised:
             self.qp.settings.initial_guess = _WARM_START
             self.initialised = True
-        return self.qp.results
+        result = self.qp.results
+        status = result.info.status
+        return _Solution(result.x.copy(), status.name, int(result.info.iter),
+                         status in _SOLVED)
+
+
+def _equality_optimum(problem: _Formulation) -> np.ndarray | None:
+    """
+    Return the minimiser of the cost on the equality rows alone, or None if singular.
+
+    The KKT system ``[[H, A^T], [A, 0]] [x; -y] = [-g; b]`` by LAPACK's symmetric indefinite
+    solver (dsysv). Dependent contact rows (:attr:`_Formulation.contact_basis`) are replaced
+    by their independent combinations ``U^T J a = U^T b`` (the target is in the range).
+    """
+    hessian, a_eq, b_eq = problem.hessian, problem.a_eq, problem.b_eq
+    if problem.contact_basis is not None:
+        basis = problem.contact_basis
+        a_eq = np.concatenate((a_eq[:6], basis.T @ a_eq[6:]))
+        b_eq = np.concatenate((b_eq[:6], basis.T @ b_eq[6:]))
+    nx, m = len(hessian), len(a_eq)
+    kkt = np.zeros((nx + m, nx + m))
+    kkt[:nx, :nx] = hessian
+    kkt[nx:, :nx] = a_eq
+    kkt[:nx, nx:] = a_eq.T
+    rhs = np.concatenate((-problem.gradient, b_eq))
+    _, _, solution, info = _SYMMETRIC_SOLVE(kkt, rhs)
+    if info != 0:
+        return None
+    return solution[:nx]
 
 
 #: ``r @ _SKEW`` is the cross-product matrix [r]x of each row r of an (n, 3) array, flattened
@@ -350,7 +497,7 @@ def torso_tilt(q: np.ndarray) -> float:
 
 
 class WholeBodyController:
-    """Whole-body inverse dynamics of the floating biped, one ProxQP per step."""
+    """Whole-body inverse dynamics of the floating biped, one QP per step."""
 
     def __init__(self, description: RobotDescription,
                  settings: WholeBodySettings | None = None) -> None:
@@ -415,7 +562,8 @@ class WholeBodyController:
         for k in range(_CORNERS * len(legs)):
             friction[_PYRAMID_ROWS * k:_PYRAMID_ROWS * (k + 1),
                      nv + 3 * k:nv + 3 * k + 3] = pyramid
-        made = _ContactQP(legs=legs, qp=qp, problem=_Formulation(nv, n_forces, n_eq, friction))
+        made = _ContactQP(legs=legs, qp=qp, problem=_Formulation(nv, n_forces, n_eq, friction),
+                          tolerance=self.settings.eps_abs)
         self._qps[contact] = made
         return made
 
@@ -427,7 +575,8 @@ class WholeBodyController:
 
         `t` [s] only labels the fall line. After a fall the QP is still solved and its torques
         returned: the caller decides whether to stop. A QP that ProxQP did not solve (see
-        ``status``) returns the torques of its last iterate, clipped to the effort limit.
+        ``status``, ``solved``) returns the torques of its last iterate, clipped to the effort
+        limit.
         """
         state = self._read_state(q, v)
         solver = self._contact_qp(tuple(bool(c) for c in reference.contact))
@@ -509,7 +658,10 @@ class WholeBodyController:
                         out=problem.force_jacobian[rows].reshape(_CORNERS, 3, nv))
         if legs:
             problem.a_eq[6:, :nv] = problem.sole_jacobian
-            problem.b_eq[6:] = _in_range(problem.sole_jacobian, problem.b_eq[6:])
+            problem.b_eq[6:], problem.contact_basis = _in_range(problem.sole_jacobian,
+                                                                problem.b_eq[6:])
+        else:
+            problem.contact_basis = None
 
     def _add_dynamics_rows(self, problem: _Formulation, state: _RobotState) -> None:
         """Add rows 0..5, the unactuated rows of ``M a + h = J_f^T f`` (J_f: the contact rows')."""
@@ -536,57 +688,27 @@ class WholeBodyController:
         np.subtract(self.effort_limit, h_joints, out=problem.upper[first:])
 
     def _report(self, t: float, state: _RobotState, reference: TaskReference,
-                legs: tuple[int, ...], problem: _Formulation, result: object) -> StepReport:
-        """Recover the torques, the planned contact and the fall check from the QP's result."""
+                legs: tuple[int, ...], problem: _Formulation, result: _Solution) -> StepReport:
+        """Recover the torques and the fall check from the QP's result; keep the plan's data."""
         nv = self.model.nv
-        x = result.x.copy()
-        status = result.info.status
+        x = result.x
         inertial = state.mass[6:] @ x[:nv]
         contact = problem.force_jacobian[:, 6:].T @ x[nv:]
         tau = inertial + state.h[6:] - contact
         np.clip(tau, -self.effort_limit, self.effort_limit, out=tau)
-        forces, wrenches, corners, zmp = self._planned_contact(state, problem, legs, x[nv:])
-        self._failed = 0 if status in _SOLVED else self._failed + 1
-        fall = self._check_fall(t, state.q, reference, status)
-        return StepReport(tau=tau, acceleration=x[:nv], wrenches=wrenches,
-                          corner_forces=forces, corners=corners, zmp=zmp, status=status.name,
-                          iterations=int(result.info.iter), fall=fall, inertial=inertial,
-                          nonlinear=state.h[6:], contact=-contact)
-
-    def _planned_contact(self, state: _RobotState, problem: _Formulation,
-                         legs: tuple[int, ...], f: np.ndarray
-                         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """
-        Return the planned contact of the QP's forces `f`: (forces, wrenches, corners, ZMP).
-
-        Corner forces per leg (2, 4, 3) [N], their wrench about each sole frame's origin
-        (2, 6) [N, N m] (zeros for a lifted foot), the corners in the world (2, 4, 3) [m] and
-        the ZMP (3,) [m] of those forces (NaN without contact). A sole's moment is
-        ``sum_c r_c x f_c`` (the corners' cross-product matrices of the contact rows); their
-        moment about the world origin adds ``o x F`` per sole.
-        """
-        forces = np.zeros((2, _CORNERS, 3))
-        wrenches = np.zeros((2, 6))
-        for k, leg in enumerate(legs):
-            rows = slice(3 * _CORNERS * k, 3 * _CORNERS * (k + 1))
-            forces[leg] = f[rows].reshape(_CORNERS, 3)
-            wrenches[leg, :3] = forces[leg].sum(axis=0)
-            # [r]x^T = -[r]x: the stacked matrices' transpose applied to f is minus the moment.
-            np.negative(f[rows] @ problem.corner_skew[rows], out=wrenches[leg, 3:])
-        corners = np.empty((2, _CORNERS, 3))
-        origins = np.empty((2, 3))
-        for i, sole in enumerate(state.soles):
-            np.matmul(self.sole_corners[i], sole.rotation.T, out=corners[i])
-            origins[i] = sole.translation
-        corners += origins[:, None]
-        total = wrenches[:, :3].sum(axis=0)
-        if not total[2] > MIN_NORMAL_FORCE:
-            return forces, wrenches, corners, np.full(3, np.nan)
-        moment = (_cross(origins, wrenches[:, :3]) + wrenches[:, 3:]).sum(axis=0)
-        return forces, wrenches, corners, centre_of_pressure(total, moment, np.zeros(3))
+        soles = state.soles
+        planned = PlannedContact(
+            x[nv:], legs, problem.corner_skew.copy(), self.sole_corners,
+            np.array([soles[0].rotation, soles[1].rotation]),
+            np.array([soles[0].translation, soles[1].translation]))
+        self._failed = 0 if result.solved else self._failed + 1
+        fall = self._check_fall(t, state.q, reference, result.status)
+        return StepReport(tau=tau, acceleration=x[:nv], planned=planned, status=result.status,
+                          iterations=result.iterations, solved=result.solved, fall=fall,
+                          inertial=inertial, nonlinear=state.h[6:], contact=-contact)
 
     def _check_fall(self, t: float, q: np.ndarray, reference: TaskReference,
-                    status: object) -> str | None:
+                    status: str) -> str | None:
         """Return the fall line of this step (and keep the first one), or None."""
         s = self.settings
         tilt = math.degrees(torso_tilt(q))
@@ -597,7 +719,7 @@ class WholeBodyController:
             line = (f'torso height {q[2] * 1e3:.1f} mm < {s.fall_height_fraction:g} x planned '
                     f'{reference.torso_height * 1e3:.1f} mm')
         elif self._failed >= s.infeasible_steps:
-            line = f'QP not solved for {self._failed} steps ({status.name})'
+            line = f'QP not solved for {self._failed} steps ({status})'
         if line is None:
             return None
         line = f'fall at t = {t:.3f} s: {line}'
@@ -606,9 +728,9 @@ class WholeBodyController:
         return line
 
 
-def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
+def _in_range(jacobian: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
     """
-    Return the part of `target` that ``jacobian @ a`` can reach (its projection on the range).
+    Return the part of `target` that ``jacobian @ a`` can reach, and a basis of that range.
 
     With both feet on the ground the soles' Jacobian (12, nv) loses rank in the sagittal
     postures (11 at q = 0 and with bent knees): a leg has five joints and no ankle roll, so
@@ -617,18 +739,18 @@ def _in_range(jacobian: np.ndarray, target: np.ndarray) -> np.ndarray:
     cancels it: the ground takes it as an internal force. Kept, it makes the QP infeasible.
     The range is spanned by the left singular vectors of the singular values above
     ``_RANK_TOLERANCE`` of the largest: LAPACK's dgesvd on the column-major `jacobian`,
-    called directly (numpy's svd, dgesdd through its gufunc, costs a third more here).
-    A Jacobian of full row rank by that rule (the yawed posture of the sway) reaches every
-    target: :func:`_full_row_rank` tells so for a fifth of the SVD's cost, and the target is
-    then returned as it is (the projection on the whole space).
+    called directly (numpy's svd, dgesdd through its gufunc, costs a third more here); they
+    are returned as the basis (m, r). A Jacobian of full row rank by that rule (the yawed
+    posture of the sway) reaches every target: :func:`_full_row_rank` tells so for a fifth
+    of the SVD's cost, and the target is then returned as it is, with None for the basis.
     """
     if _full_row_rank(jacobian):
-        return target
+        return target, None
     u, singular, _, info = _SVD(jacobian, compute_uv=1, full_matrices=0)
     if info != 0:
         raise np.linalg.LinAlgError(f'SVD of the contact Jacobian: LAPACK error {info}')
     basis = u[:, singular > _RANK_TOLERANCE * singular[0]]
-    return basis @ (basis.T @ target)
+    return basis @ (basis.T @ target), basis
 
 
 def _full_row_rank(jacobian: np.ndarray) -> bool:

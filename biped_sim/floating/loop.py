@@ -120,7 +120,7 @@ def run_floating(motion: Motion, *, duration: float | None = None,
                     ('com_ref', reference.com), ('tau', report.tau), ('wrenches', wrenches),
                     ('planned_wrenches', report.wrenches), ('zmp', zmp),
                     ('planned_zmp', report.zmp), ('margin', margin), ('step_cost', cost),
-                    ('solved', report.status == 'PROXQP_SOLVED')):
+                    ('solved', report.solved)):
                 rows[key].append(value)
             bar.update()
             if report.fall is not None:

@@ -63,6 +63,45 @@ def _states(description):
         yield motion, q, still @ rng.normal(0.0, 0.2, 16)
 
 
+def test_the_equality_optimum_is_proxqps_optimum_and_a_pressed_bound_goes_to_proxqp(
+        description, monkeypatch):
+    """
+    The step's shortcut against the full QP solved by ProxQP, on the same states.
+
+    A sway in MuJoCo under the controller, replayed by a second controller whose shortcut is
+    off (every step ProxQP's): the same torques and accelerations to ProxQP's tolerance. Then a
+    CoM acceleration no friction cone allows: the shortcut's optimum breaks a bound, so the
+    step is ProxQP's, and its forces keep the pyramid.
+    """
+    from biped_control.floating import wholebody
+    shortcut = WholeBodyController(description)
+    motion = make_motion('sway', description)
+    run = run_floating(motion, duration=1.0)
+    assert run.fall is None
+    pinocchio_q = np.concatenate([run.base_position, np.roll(run.base_quaternion, -1, axis=1),
+                                  run.qpos[:, 7:]], axis=1)
+    reports = [shortcut.step(t, q, np.zeros(16), motion.reference(t))
+               for t, q in zip(run.t[::50], pinocchio_q[::50])]
+    assert {report.status for report in reports} == {wholebody.EQUALITY_OPTIMUM}
+    monkeypatch.setattr(wholebody, '_equality_optimum', lambda problem: None)
+    full = WholeBodyController(description)
+    for t, q, expected in zip(run.t[::50], pinocchio_q[::50], reports):
+        report = full.step(t, q, np.zeros(16), motion.reference(t))
+        assert report.status == 'PROXQP_SOLVED'
+        np.testing.assert_allclose(report.tau, expected.tau, rtol=0.0, atol=1e-5)
+        np.testing.assert_allclose(report.acceleration, expected.acceleration, rtol=0.0,
+                                   atol=1e-4)
+    monkeypatch.undo()
+    reference = motion.reference(0.0)
+    shove = dataclasses.replace(reference, com_acceleration=np.array([30.0, 0.0, 0.0]))
+    pressed = WholeBodyController(description).step(0.0, motion.start.q, np.zeros(16), shove)
+    assert pressed.status.startswith('PROXQP_'), pressed.status
+    forces = pressed.corner_forces.reshape(-1, 3)
+    mu = shortcut.friction
+    assert (forces[:, 2] >= -TOL_N).all()
+    assert (np.abs(forces[:, :2]) <= mu * forces[:, 2:3] + TOL_N).all()
+
+
 def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
     """Corner forces in the friction pyramid, CoP in each sole; sum = d(momentum)/dt - m g."""
     controller = WholeBodyController(description)
@@ -74,7 +113,7 @@ def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
     gravity = model.gravity.linear
     for motion, q, v in _states(description):
         report = controller.step(0.0, q, v, motion.reference(0.7))
-        assert report.status == 'PROXQP_SOLVED' and report.fall is None
+        assert report.solved and report.fall is None
         f = report.corner_forces
         assert np.all(f[..., 2] >= -TOL_N)
         assert np.all(np.abs(f[..., :2]) <= mu * f[..., 2:3] + TOL_N)
@@ -131,7 +170,7 @@ def test_a_lifted_foot_follows_its_swing_task_and_carries_nothing(description):
         reference = dataclasses.replace(reference, contact=(True, False),
                                         feet=(reference.feet[0], target))
         report = controller.step(0.0, q, v, reference)
-        assert report.status == 'PROXQP_SOLVED'
+        assert report.solved
         np.testing.assert_array_equal(report.wrenches[1], 0.0)
         assert report.wrenches[0, 2] > 0.0
         pin.forwardKinematics(model, data, q, v, report.acceleration)

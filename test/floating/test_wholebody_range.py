@@ -40,12 +40,18 @@ def test_full_rank_and_rank_deficient_jacobians_project_as_the_svd_does():
     sway, squat = _soles_jacobian('sway'), _soles_jacobian('squat')
     assert np.linalg.matrix_rank(sway) == 12 and np.linalg.matrix_rank(squat) == 11
     assert _full_row_rank(sway) and not _full_row_rank(squat)
-    for jacobian in (sway, squat):
+    for jacobian, rank in ((sway, 12), (squat, 11)):
         for _ in range(20):
             target = rng.normal(size=12)
-            np.testing.assert_allclose(_in_range(jacobian, target),
-                                       _svd_projection(jacobian, target), rtol=0.0,
+            projected, basis = _in_range(jacobian, target)
+            np.testing.assert_allclose(projected, _svd_projection(jacobian, target), rtol=0.0,
                                        atol=1e-12 * np.abs(target).max())
+            if rank == 12:
+                assert basis is None
+            else:           # an orthonormal basis of the range: the rows the KKT solve keeps
+                assert basis.shape == (12, rank)
+                np.testing.assert_allclose(basis.T @ basis, np.eye(rank), atol=1e-12)
+                np.testing.assert_allclose(basis @ (basis.T @ jacobian), jacobian, atol=1e-9)
 
 
 def test_the_certificate_never_claims_a_rank_the_svd_would_not_keep():
@@ -61,7 +67,8 @@ def test_the_certificate_never_claims_a_rank_the_svd_would_not_keep():
             claimed += 1
             assert ratio > _RANK_TOLERANCE
             target = rng.normal(size=12)
-            np.testing.assert_allclose(_in_range(jacobian, target),
-                                       _svd_projection(jacobian, target), rtol=0.0,
+            projected, basis = _in_range(jacobian, target)
+            assert basis is None
+            np.testing.assert_allclose(projected, _svd_projection(jacobian, target), rtol=0.0,
                                        atol=1e-9)
     assert claimed > 10      # well-conditioned ones take the shortcut
