@@ -30,8 +30,9 @@ The floating base (``base:=floating motion:=sway``, no probe, no recorder), run
 ``--floating-repeats`` times (5; 1 with ``--quick``): its whole-body controller answers in
 about a step, so its answers are counted by age, from the plant's own summary line: the share
 of steps that applied the answer to the state just published (age 0), to the one before (age
-1: in time for a controller at 500 Hz on the 1 kHz plant), two before (333 Hz), older, and
-held. Goal: >= 99 % of the steps with an answer at most one step old, RTF >= 0.99.
+1), two before, older, and held. A controller at 500 Hz on the 1 kHz plant (every other state
+answered within 2 ms) applies answers 1 or 2 steps old. Goal: >= 99 % of the steps with an
+answer at most two steps old, RTF >= 0.99.
 """
 
 from __future__ import annotations
@@ -52,7 +53,7 @@ from bench_pipeline import isolate_dds, run_pipeline
 GOAL_RTF = 0.99
 GOAL_FRESH = 0.99
 GOAL_P99 = 1e-3         # s
-GOAL_FLOATING_IN_TIME = 0.99    # share of floating steps with an answer at most 1 step old
+GOAL_FLOATING_IN_TIME = 0.99    # share of floating steps with an answer at most 2 steps old
 FLOATING_REPEATS = 5
 DURATION = 10.0         # s of sim time
 QUICK_DURATION = 1.0    # s of sim time
@@ -207,7 +208,7 @@ def run_floating_cases(duration: float, repeats: int) -> None:
             continue
         steps, held = int(ages.group(2)), int(ages.group(3))
         by_age = [float(value) for value in ages.group(4).split(', ')]
-        in_time.append(by_age[0] + by_age[1])
+        in_time.append(by_age[0] + by_age[1] + by_age[2])
         rtfs.append(run.rtf)
         rows.append((str(repeat + 1), f'{run.rtf:.3f}', str(steps),
                      *(f'{value:.1f}' for value in by_age), f'{100.0 * held / steps:.2f}',
@@ -223,11 +224,11 @@ def run_floating_cases(duration: float, repeats: int) -> None:
                         'states answered [%]', 'answer mean / max [us, wall]',
                         'CPU per step [us]'], rows)
     if not in_time:
-        print('goal floating answers at most one step old: no run counted: MISSED')
+        print('goal floating answers at most two steps old: no run counted: MISSED')
         return
     common.goal_line('floating real-time factor (worst run)', min(rtfs), GOAL_RTF, '',
                      higher_is_better=True)
-    common.goal_line('floating steps with an answer at most one step old (worst run)',
+    common.goal_line('floating steps with an answer at most two steps old (500 Hz, worst run)',
                      min(in_time), 100 * GOAL_FLOATING_IN_TIME, '%', higher_is_better=True)
 
 

@@ -177,10 +177,10 @@ class RealtimeCommands:
     that does not say, still within ``command_age``; ``held``: no usable command, the
     posture hold (the outages' late steps). ``by_age[n]``: the steps that applied the answer
     to the state n steps before the one just published (n = 0: fresh; the last bin: n >=
-    :data:`AGE_BINS` - 1), ``unlabelled`` those whose command did not say: a controller at
-    1/m of the plant's rate is in time when its answers are at most m - 1 steps old (the
-    floating base's whole-body controller, whose answer takes longer than a step). The run
-    summary's realtime line.
+    :data:`AGE_BINS` - 1), ``unlabelled`` those whose command did not say. A controller that
+    answers every m-th state within m steps applies answers at most 2 (m - 1) steps old: at
+    half the plant's rate 1 or 2 (the floating base's whole-body controller, whose answer
+    takes about a step). The run summary's realtime line.
     """
 
     #: Bins of :attr:`by_age`: 0, 1, 2 and 3 or more steps.

@@ -4,8 +4,9 @@ The body of every node's `main`: one way to start, spin and stop a node process.
 :func:`run_node` sets up the process (the package's Fast DDS profile, rclpy without its signal
 handlers, the graceful stop of :mod:`biped_control.process.graceful_stop`), resolves the node's
 parameters itself (:mod:`biped_control.params.sources`), reports a bad parameter in one line
-(exit 2), and on Ctrl-C or SIGTERM stops the node's own threads, waits
-for its readers to acknowledge what it published, and destroys it.
+(exit 2), freezes what start-up made out of the collector's reach
+(:mod:`biped_control.process.collector`), and on Ctrl-C or SIGTERM stops the node's own
+threads, waits for its readers to acknowledge what it published, and destroys it.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from biped_control.contracts.exit_codes import EXIT_OK, EXIT_USAGE
 from biped_control.config import NODE_SECTIONS
+from biped_control.process.collector import freeze_start_up_objects
 from biped_control.process.dds_profile import use_package_dds_profile
 from biped_control.process.graceful_stop import STOP
 from biped_control.params.usage import node_usage
@@ -83,6 +85,7 @@ def run_node(factory: Callable[[], Node], node_name: str,
         node = _create(factory, node_name, floating)
         executor = create_executor()
         executor.add_node(node)
+        freeze_start_up_objects()       # no full collection pass stops the loop for tens of ms
         while not STOP.is_set() and rclpy.ok():
             executor.spin_once(timeout_sec=STOP_POLL)
     except ParameterError as err:
