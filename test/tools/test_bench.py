@@ -28,6 +28,7 @@ SCRIPTS = {
                             'Lagrange-Euler / Pinocchio, M qdd + h + G'],
     'bench_wholebody.py': ['whole-body step / fixed-base step',
                            'floating / fixed-base lockstep rate (steps/s)'],
+    'bench_gc.py': ['full pass before / after the freeze'],
 }
 #: Lines reporting a goal: the figure and whether the goal is met (not checked).
 GOALS = {
@@ -37,6 +38,7 @@ GOALS = {
     'bench_kinematics.py': [],
     'bench_wholebody.py': [r'goal controller answer p99 within one 1 ms step: \S+ us '
                            r'\(goal <= 1000 us\): '],
+    'bench_gc.py': [r'goal full collection pause after the freeze: \S+ ms \(goal <= 1 ms\): '],
 }
 _NUMBER = r'[-+]?\d+(\.\d+)?([eE][-+]?\d+)?'
 

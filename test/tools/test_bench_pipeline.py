@@ -70,6 +70,18 @@ def test_bench_realtime_quick_prints_benchmark_3():
     assert abs(float(own.group(1)) - float(probe.group(1))) <= 3.0, out
     fresh = round(float(own.group(1)) / 100 * int(own.group(2)))
     assert abs(fresh + int(own.group(3)) + int(own.group(4)) - int(own.group(2))) <= 1, out
+    # --quick also runs the floating base once: its answers by age, and the goal lines.
+    assert '### realtime, floating base (sway), 1 s of sim time, 1 runs' in out, out
+    row = re.search(r'^\| 1 +\| +([\d.]+) \| +(\d+) \|((?: +[\d.]+ \|){8})', out, re.MULTILINE)
+    assert row, out
+    ages = [float(value) for value in row.group(3).split('|')[:-1]]
+    # Age 0, 1, 2, 3+ and held add up to every step (each printed to 0.1 % / 0.01 %).
+    assert abs(sum(ages[:5]) - 100.0) <= 0.3, ages
+    assert ages[6] == pytest.approx(ages[0] + ages[1] + ages[2], abs=0.15), ages
+    assert re.search(r'goal floating real-time factor \(worst run\): [\d.e+]+ .*(met|MISSED)',
+                     out), out
+    assert re.search(r'goal floating steps with an answer at most two steps old \(500 Hz, '
+                     r'worst run\): [\d.e+]+ %', out), out
 
 
 @pytest.mark.slow

@@ -28,6 +28,7 @@ PURE = [
     'biped_control.report.motion_html', 'biped_control.floating.contact',
     'biped_control.floating.free_joint',
     'biped_control.process.scheduling', 'biped_control.process.graceful_stop',
+    'biped_control.process.collector',
     'biped_sim.mjcf', 'biped_sim.plant', 'biped_sim.closed_loop', 'biped_sim.study.discussion',
     'biped_sim.render', 'biped_control.floating.wholebody', 'biped_control.floating.motions',
     'biped_sim.floating.loop', 'biped_sim.floating.push_recovery', 'biped_sim.floating.report',
