@@ -204,26 +204,6 @@ class StepReport:
     nonlinear: np.ndarray
     contact: np.ndarray
 
-    @property
-    def wrenches(self) -> np.ndarray:
-        """(2, 6) per leg: planned contact force and moment about the sole frame's origin."""
-        return self.planned.wrenches
-
-    @property
-    def corner_forces(self) -> np.ndarray:
-        """(2, 4, 3) N, planned force at each (shrunk) sole corner."""
-        return self.planned.corner_forces
-
-    @property
-    def corners(self) -> np.ndarray:
-        """(2, 4, 3) m, those corners in the world."""
-        return self.planned.corners
-
-    @property
-    def zmp(self) -> np.ndarray:
-        """(3,) m, ZMP of the planned wrenches (NaN without contact)."""
-        return self.planned.zmp
-
 
 @dataclass(slots=True)
 class _FrameMotion:

@@ -118,8 +118,8 @@ def run_floating(motion: Motion, *, duration: float | None = None,
                     ('torso_height_ref', reference.torso_height), ('com', com),
                     ('com_velocity', controller.data.vcom[0].copy()),
                     ('com_ref', reference.com), ('tau', report.tau), ('wrenches', wrenches),
-                    ('planned_wrenches', report.wrenches), ('zmp', zmp),
-                    ('planned_zmp', report.zmp), ('margin', margin), ('step_cost', cost),
+                    ('planned_wrenches', report.planned.wrenches), ('zmp', zmp),
+                    ('planned_zmp', report.planned.zmp), ('margin', margin), ('step_cost', cost),
                     ('solved', report.solved)):
                 rows[key].append(value)
             bar.update()

@@ -96,7 +96,7 @@ def test_the_equality_optimum_is_proxqps_optimum_and_a_pressed_bound_goes_to_pro
     shove = dataclasses.replace(reference, com_acceleration=np.array([30.0, 0.0, 0.0]))
     pressed = WholeBodyController(description).step(0.0, motion.start.q, np.zeros(16), shove)
     assert pressed.status.startswith('PROXQP_'), pressed.status
-    forces = pressed.corner_forces.reshape(-1, 3)
+    forces = pressed.planned.corner_forces.reshape(-1, 3)
     mu = shortcut.friction
     assert (forces[:, 2] >= -TOL_N).all()
     assert (np.abs(forces[:, :2]) <= mu * forces[:, 2:3] + TOL_N).all()
@@ -114,13 +114,13 @@ def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
     for motion, q, v in _states(description):
         report = controller.step(0.0, q, v, motion.reference(0.7))
         assert report.solved and report.fall is None
-        f = report.corner_forces
+        f = report.planned.corner_forces
         assert np.all(f[..., 2] >= -TOL_N)
         assert np.all(np.abs(f[..., :2]) <= mu * f[..., 2:3] + TOL_N)
         assert np.all(np.abs(report.tau) <= description.joint_effort_limit)
         for leg in range(2):
             sole = controller.data.oMf[controller.soles[leg]]
-            force, moment = report.wrenches[leg, :3], report.wrenches[leg, 3:]
+            force, moment = report.planned.wrenches[leg, :3], report.planned.wrenches[leg, 3:]
             cop = centre_of_pressure(force, moment, sole.translation, sole.translation[2])
             local = sole.rotation.T @ (cop - sole.translation)
             half = 0.5 * np.array(description.foot_size[:2])
@@ -128,7 +128,7 @@ def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
         # Newton-Euler on the whole robot, by Pinocchio's centroidal dynamics.
         pin.computeCentroidalMomentumTimeVariation(model, data, q, v, report.acceleration)
         com = data.com[0]
-        points = report.corners.reshape(-1, 3)
+        points = report.planned.corners.reshape(-1, 3)
         forces = f.reshape(-1, 3)
         np.testing.assert_allclose(data.dhg.linear, forces.sum(axis=0) + mass * gravity,
                                    rtol=0.0, atol=1e-6 * mass * 9.81)
@@ -141,7 +141,7 @@ def test_qp_forces_obey_cones_cop_torque_limits_and_newton_euler(description):
         pin.framesForwardKinematics(model, data, q)
         contact = sum(pin.getFrameJacobian(model, data, frame,
                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED).T
-                      @ report.wrenches[leg] for leg, frame in enumerate(controller.soles))
+                      @ report.planned.wrenches[leg] for leg, frame in enumerate(controller.soles))
         np.testing.assert_allclose(rnea - contact, np.concatenate((np.zeros(6), report.tau)),
                                    rtol=0.0, atol=1e-5)
 
@@ -171,8 +171,8 @@ def test_a_lifted_foot_follows_its_swing_task_and_carries_nothing(description):
                                         feet=(reference.feet[0], target))
         report = controller.step(0.0, q, v, reference)
         assert report.solved
-        np.testing.assert_array_equal(report.wrenches[1], 0.0)
-        assert report.wrenches[0, 2] > 0.0
+        np.testing.assert_array_equal(report.planned.wrenches[1], 0.0)
+        assert report.planned.wrenches[0, 2] > 0.0
         pin.forwardKinematics(model, data, q, v, report.acceleration)
         pin.updateFramePlacements(model, data)
         lifted = pin.getFrameClassicalAcceleration(model, data, frames[1], world).linear

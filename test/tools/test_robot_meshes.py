@@ -24,6 +24,7 @@ from biped_sim.any_robot_mjcf import urdf_spec
 from biped_sim.any_robot_render import MESH_RGBA, RobotRenderer, scene_model
 from biped_sim.render import RenderUnavailable
 from helpers.example_robots import EXAMPLES
+from helpers.scene_meshes import drawn_vertices
 from helpers.view_pixels import hue_pixels
 
 ROBOTS = [robot for robot in EXAMPLES if robot.name in ('ur5', 'talos_legs')]
@@ -60,12 +61,7 @@ def test_each_mesh_is_where_pinocchio_puts_its_link(robot):
     pdata = model.createData()
     pin.framesForwardKinematics(model, pdata, q)
     for k, mesh in enumerate(robot.meshes):
-        mesh_id = scene.mesh(f'link_mesh_{k}').id
-        geom = int(np.flatnonzero((scene.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
-                                  & (scene.geom_dataid == mesh_id))[0])
-        start, count = scene.mesh_vertadr[mesh_id], scene.mesh_vertnum[mesh_id]
-        drawn = data.geom_xpos[geom] + scene.mesh_vert[start:start + count] @ \
-            data.geom_xmat[geom].reshape(3, 3).T
+        drawn = drawn_vertices(scene, data, k)
         link = pdata.oMf[model.getFrameId(mesh.link)]
         origin = pin.SE3(pin.rpy.rpyToMatrix(*mesh.rpy), np.array(mesh.xyz))
         placed = link * origin

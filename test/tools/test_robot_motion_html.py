@@ -34,6 +34,7 @@ from biped_sim.any_robot_mjcf import urdf_spec
 from biped_sim.any_robot_render import scene_model
 from helpers.browser import browse, page_data
 from helpers.example_robots import EXAMPLES
+from helpers.scene_meshes import drawn_vertices
 from helpers.view_pixels import hue_pixels
 
 FPS = 30.0
@@ -97,15 +98,10 @@ def test_the_pages_meshes_are_where_mujoco_draws_them(robot, frames, page):
         data.qpos[:] = frames.q[k]
         mujoco.mj_kinematics(scene, data)
         for index, mesh in enumerate(meshes):
-            mesh_id = scene.mesh(f'link_mesh_{index}').id
-            geom = int(np.flatnonzero((scene.geom_type == mujoco.mjtGeom.mjGEOM_MESH)
-                                      & (scene.geom_dataid == mesh_id))[0])
-            start, count = scene.mesh_vertadr[mesh_id], scene.mesh_vertnum[mesh_id]
-            drawn = data.geom_xpos[geom] + scene.mesh_vert[start:start + count] @ \
-                data.geom_xmat[geom].reshape(3, 3).T
+            drawn = drawn_vertices(scene, data, index)
             vertices = _decoded(mesh['vertices'], '<f4').reshape(-1, 3).astype(float)
             faces = _decoded(mesh['faces'], '<u4').reshape(-1, 3)
-            assert faces.max() < len(vertices) and 0 < len(vertices) <= count
+            assert faces.max() < len(vertices) and 0 < len(vertices) <= len(drawn)
             local = Rotation.from_quat(mesh['quaternion']).apply(vertices) + mesh['position']
             body = poses[k, mesh['body']] if mesh['body'] is not None else [0, 0, 0, 0, 0, 0, 1]
             world = Rotation.from_quat(body[3:]).apply(local) + body[:3]
