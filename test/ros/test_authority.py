@@ -398,8 +398,10 @@ def _sigstop_run(tmp_path, end_time: float, loss: str, *params: str,
         plant.wait_for_log(loss, 30)
         lost = time.monotonic()
         time.sleep(max(STOP - (lost - stopped), 1.0))
-        os.kill(controller.proc.pid, signal.SIGCONT)
+        # Read before the signal: a loaded machine may run the woken controller, the plant
+        # and the probe's next lockstep state before this thread reads the clock again.
         resumed = time.monotonic()
+        os.kill(controller.proc.pid, signal.SIGCONT)
         plant.wait_for_log('end_time reached', 60)
         wait_until(lambda: (loop.last_status() or (0, ''))[1].startswith('end_time reached'),
                    5, "the plant's status at the end")

@@ -174,6 +174,11 @@ def test_the_floating_live_view_draws_the_balance_and_the_push(tmp_path):
     assert all(s['marks']['push']['label'] == f'push {PUSH_N:.0f} N' for s in during)
     for state in states:
         marks = state['marks']
+        if state['t'] == 0.0:
+            # The first state follows no step: its wrenches measure nothing yet (zero), so it
+            # has no ZMP and no foot carries weight. The view serves it when it looks early.
+            assert marks['forces'] == [[0.0, 0.0, 0.0]] * 2 and marks['zmp'] is None, marks
+            continue
         weight = sum(force[2] for force in marks['forces'])
         assert 300.0 < weight < 370.0, (state['t'], marks['forces'])    # 34.1 kg standing
         polygon = np.asarray(marks['support'])
@@ -238,6 +243,7 @@ def _real_time_factor(view: bool) -> float:
     return float(RTF.findall(done.stdout + done.stderr)[-1])
 
 
+@pytest.mark.serial
 def test_a_real_time_run_keeps_its_pace_with_the_view():
     without, with_view = _real_time_factor(False), _real_time_factor(True)
     assert without == pytest.approx(1.0, abs=TOLERANCE), 'the machine cannot run in real time'

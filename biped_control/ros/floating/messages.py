@@ -16,7 +16,8 @@ here. Conventions, all SI:
   noise model is claimed).
 - `<leg>_foot_wrench` (geometry_msgs/WrenchStamped, frame ``world``): the force the ground
   exerts on the foot in world axes and its moment about the world origin, (6,) = force,
-  torque.
+  torque, in the step that led to the state of its stamp. The first state (t = 0) follows no
+  step: its wrenches are zero.
 - `push` (geometry_msgs/WrenchStamped, frame ``world`` or empty): a force in world axes at
   the torso's centre of mass; a push carries no torque.
 """
