@@ -229,9 +229,21 @@ ros2-tools: venv
 		echo "No ROS 2 command-line tools at $(ROS2_TOOLS): the tests that need them skip"; \
 	fi
 
+# Two passes: the tests on TEST_WORKERS pytest-xdist workers (a test file stays on one worker,
+# so its module fixtures run once; each worker's nodes get a DDS domain of their own, see
+# test/conftest.py), then the `serial` ones (wall-clock deadlines, kills, rates) alone. Both
+# passes run; either failing fails the target (a pass that selects no test is no failure).
+TEST_WORKERS ?= 2
 test: venv ros2-tools
 	@echo "ROS_DOMAIN_ID=$(ROS_DOMAIN_ID) ROS_AUTOMATIC_DISCOVERY_RANGE=$(ROS_AUTOMATIC_DISCOVERY_RANGE)"
-	$(VENV_PY) -m pytest test/ -q --timeout=$(TEST_TIMEOUT) --durations=25 $(PYTEST_ARGS)
+	@status=0; \
+	echo "== pass 1 of 2: the tests that may share the machine, on $(TEST_WORKERS) workers"; \
+	$(VENV_PY) -m pytest test/ -q -m 'not serial' -n $(TEST_WORKERS) --dist loadfile \
+		--timeout=$(TEST_TIMEOUT) --durations=25 $(PYTEST_ARGS) || [ $$? = 5 ] || status=1; \
+	echo "== pass 2 of 2: the serial tests, alone"; \
+	$(VENV_PY) -m pytest test/ -q -m serial --timeout=$(TEST_TIMEOUT) --durations=10 \
+		$(PYTEST_ARGS) || [ $$? = 5 ] || status=1; \
+	exit $$status
 
 # The pure units (test/unit, marker `unit`): no DDS, no process of the pipeline, no ros2 tools.
 test-quick: venv

@@ -17,6 +17,12 @@ import pytest
 # `pytest` run. Values set by the caller win.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(os.getpid() % 101 + 1))
+# Under pytest-xdist (`make test` runs most tests on two workers) each worker's processes get
+# a domain of their own, so that two pipelines with the same node names never meet.
+if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
+    _worker = int(os.environ['PYTEST_XDIST_WORKER'][2:])
+    os.environ['ROS_DOMAIN_ID'] = str(
+        (int(os.environ['ROS_DOMAIN_ID']) + 101 * (_worker + 1) - 1) % 232 + 1)
 os.environ.setdefault('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp')
 # The probes of the tests use the pipeline's Fast DDS settings (as its nodes do, see
 # biped_control.process.dds_profile.use_package_dds_profile).
@@ -39,6 +45,9 @@ def pytest_configure(config):
     """Register the markers used by this test suite."""
     config.addinivalue_line('markers', 'slow: takes more than a few seconds (builds, long runs)')
     config.addinivalue_line('markers', 'linter: a static check of the sources (flake8, pep257)')
+    config.addinivalue_line('markers', 'serial: holds wall-clock deadlines or rates that a test '
+                            'running beside it on two cores would break: `make test` runs it '
+                            'alone, after the others')
     for name, text in FOLDER_MARKERS.items():
         config.addinivalue_line('markers', f'{name}: {text}')
 

@@ -165,6 +165,7 @@ _REALTIME = re.compile(r'realtime commands: ([\d.]+) % of (\d+) steps with a fre
                        r'answered \(0, 1, 2, 3\+ steps\): ([\d., ]+) %, unlabelled (\d+)')
 
 
+@pytest.mark.serial
 def test_a_realtime_floating_run_sways_as_in_process_and_counts_every_step():
     """
     A realtime floating run sways as the in-process loop does and counts every step.

@@ -53,7 +53,9 @@ TRACKING = 1e-3
 #: How long a controller is stopped (a debugger's breakpoint) [s, wall].
 STOP = 3.0
 
-pytestmark = pytest.mark.timeout(180)
+# Serial: wall-clock windows (stops, kills, leases, deadlines) that a test beside it would
+# stretch.
+pytestmark = [pytest.mark.timeout(180), pytest.mark.serial]
 
 
 def _plant(*params: str) -> list[str]:

@@ -34,7 +34,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from biped_control.contracts.topics import ACTION_FEEDBACK, ACTION_STATUS, DIAGNOSTICS
 
-pytestmark = [pytest.mark.timeout(300), pytest.mark.slow]
+# Serial: wall-clock windows (stops, kills, leases, deadlines) that a test beside it would
+# stretch.
+pytestmark = [pytest.mark.timeout(300), pytest.mark.slow, pytest.mark.serial]
 
 PARAMS = ['--ros-args', '--params-file', str(REPO / 'config' / 'biped.yaml')]
 PLANNER, CONTROLLER, PLANT = ('biped_control.ros.planner_node',

@@ -52,7 +52,9 @@ PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
 #: What a user sees as "within a second" [s, wall].
 NOTICE = 1.0
 
-pytestmark = pytest.mark.timeout(180)
+# Serial: wall-clock windows (stops, kills, leases, deadlines) that a test beside it would
+# stretch.
+pytestmark = [pytest.mark.timeout(180), pytest.mark.serial]
 
 
 def _launch(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:

@@ -57,7 +57,9 @@ PROBE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 
-pytestmark = pytest.mark.timeout(120)
+# Serial: wall-clock windows (stops, kills, leases, deadlines) that a test beside it would
+# stretch.
+pytestmark = [pytest.mark.timeout(120), pytest.mark.serial]
 
 
 class Recorder:

@@ -30,7 +30,8 @@ from biped_control.ros.interface import JOINT_STATES, ns_from_time
 from helpers.node_args import ros_args
 from helpers.ros_harness import probe_node, processes
 
-pytestmark = [pytest.mark.timeout(240), pytest.mark.slow]
+# Serial: the load is the busy loops it starts, not another test's.
+pytestmark = [pytest.mark.timeout(240), pytest.mark.slow, pytest.mark.serial]
 
 PLANNER, CONTROLLER, PLANT = (
     'biped_control.ros.planner_node', 'biped_control.ros.controller_node', 'biped_sim.plant_node')

@@ -128,6 +128,7 @@ def test_launch_reports_the_real_time_factor_and_the_bag(recorded):
     assert 'bag written to' in result.stdout
 
 
+@pytest.mark.serial
 def test_realtime_mode_holds_real_time(tmp_path):
     bag = tmp_path / 'bag'
     start = time.monotonic()

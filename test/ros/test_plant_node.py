@@ -488,6 +488,7 @@ def _realtime_run(tmp_path, rtf: float, seconds: float, command_for: float = 0.0
     return states, log, command, last_sent
 
 
+@pytest.mark.serial
 @pytest.mark.parametrize('spin', [0.0005, 0.0], ids=['polling before deadlines', 'blocking'])
 def test_realtime_factor_one(tmp_path, spin):
     """realtime, real_time_factor 1: ~1 kHz states, the latest command applied, RTF ~1."""
@@ -527,6 +528,7 @@ def test_realtime_factor_one(tmp_path, spin):
     assert rate <= 1.2 and (rate >= 0.7 or 'slipping' in log), f'{1000 * rate:.0f} Hz'
 
 
+@pytest.mark.serial
 def test_realtime_factor_two(tmp_path):
     """realtime, real_time_factor 2: ~2 kHz states, RTF ~2; SIGTERM stops it cleanly."""
     states, log, _, _ = _realtime_run(tmp_path, 2.0, 1.0, sig=signal.SIGTERM,

@@ -23,7 +23,8 @@ from biped_control.process.scheduling import CPU_LATENCY_DEVICE, current_cpu_lat
 PRIORITY = 5
 DISCOVERY = 10.0       # s (wall), start-up of a node on a loaded machine
 
-pytestmark = pytest.mark.timeout(60)
+# Serial: realtime runs whose deadlines a test beside them would stretch.
+pytestmark = [pytest.mark.timeout(60), pytest.mark.serial]
 
 
 def _fifo_permitted() -> bool:

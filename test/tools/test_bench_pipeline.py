@@ -52,6 +52,7 @@ def test_bench_pipeline_quick_prints_benchmarks_2_and_7():
     assert 'CPU per step [us]' in out
 
 
+@pytest.mark.serial
 @pytest.mark.slow
 def test_bench_realtime_quick_prints_benchmark_3():
     out = _run('bench_realtime.py', '--quick')
