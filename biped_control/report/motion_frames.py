@@ -246,9 +246,14 @@ def body_names(description: RobotDescription) -> tuple[str, ...]:
 
 
 @functools.lru_cache(maxsize=8)
-def _leg_links(description: RobotDescription) -> tuple:
-    """Each leg's links, built once per description (the live view asks for poses often)."""
-    return tuple(leg.links for leg in biped_structure(description))
+def _leg_links(description: RobotDescription) -> tuple[tuple, np.ndarray]:
+    """
+    Each leg's links and the sign of every joint's turn about its body's z (joint order).
+
+    Built once per description: the live view asks for poses 30 times a second.
+    """
+    legs = tuple(leg.links for leg in biped_structure(description))
+    return legs, np.array([link.axis[2] for links in legs for link in links], dtype=float)
 
 
 def body_poses(description: RobotDescription, q: np.ndarray) -> np.ndarray:
@@ -257,15 +262,18 @@ def body_poses(description: RobotDescription, q: np.ndarray) -> np.ndarray:
 
     Body i of a leg is its parent body placed by the structure, turned about its joint axis
     (the body's z, -z on the mirrored left leg) by q_i: the MJCF's bodies, joint for joint.
+    Every joint's turn is made in one call, then the legs are chained.
     """
     q = np.asarray(q, dtype=float)
+    legs, signs = _leg_links(description)
+    turns = dh_matrix(signs * q, 0.0, 0.0, 0.0)
     out = np.empty(q.shape + (4, 4))
     k = 0
-    for links in _leg_links(description):
-        pose = np.broadcast_to(np.eye(4), q.shape[:-1] + (4, 4))
+    for links in legs:
+        pose = None
         for link in links:
-            turn = dh_matrix(link.axis[2] * q[..., k], 0.0, 0.0, 0.0)
-            pose = pose @ link.placement @ turn
+            placed = link.placement @ turns[..., k, :, :]
+            pose = placed if pose is None else pose @ placed
             out[..., k, :, :] = pose
             k += 1
     return out

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from biped_control.config import LEGS, RobotDescription
 from biped_control.report.balance_marks import marks_style
@@ -37,6 +36,7 @@ from biped_control.report.motion_frames import (
     CameraView, MotionFrames, MotionPlots, body_names, body_poses, floating_view, floor_height,
     workspace_view)
 from biped_control.report.motion_page import PAGE, PLAYER
+from biped_control.report.quaternions import matrix_quaternions
 from biped_control.structure import (
     biped_structure, foot_structure, standing_height, torso_half_size)
 
@@ -120,8 +120,7 @@ def feet_description(description: RobotDescription) -> list[dict[str, Any]]:
         centre = foot.placement[:3, :3] @ foot.com + foot.placement[:3, 3]
         feet.append({'leg': leg.leg, 'link': first + len(leg.links) - 1,
                      'position': centre.tolist(), 'half_size': foot.half_size.tolist(),
-                     'quaternion': Rotation.from_matrix(foot.placement[:3, :3]).as_quat()
-                     .tolist()})
+                     'quaternion': matrix_quaternions(foot.placement[:3, :3]).tolist()})
         first += len(leg.links)
     return feet
 
@@ -163,9 +162,8 @@ def motion_payload(description: RobotDescription, frames: MotionFrames,
     and carries the balance's marks; the floor is then the ground, z = 0.
     """
     poses = body_poses(description, frames.q)
-    # scipy's quaternions are scalar-last [x, y, z, w], three.js's order.
-    quat = Rotation.from_matrix(poses[..., :3, :3].reshape(-1, 3, 3)).as_quat()
-    flat = np.concatenate([poses[..., :3, 3], quat.reshape(poses.shape[:-2] + (4,))], axis=-1)
+    # Scalar-last quaternions [x, y, z, w], three.js's order.
+    flat = np.concatenate([poses[..., :3, 3], matrix_quaternions(poses[..., :3, :3])], axis=-1)
     phases = sorted(set(frames.phase))
     return {'bodies': list(body_names(description)),
             'joints': list(description.joint_names),
@@ -225,7 +223,7 @@ def live_state(description: RobotDescription, t: float, q: np.ndarray,
     (one per page's request at most: the ones in between are dropped).
     """
     poses = body_poses(description, q)
-    quat = Rotation.from_matrix(poses[:, :3, :3]).as_quat()
+    quat = matrix_quaternions(poses[:, :3, :3])
     flat = np.concatenate([poses[:, :3, 3], quat], axis=1).ravel()
     return {'t': float(t), 'poses': np.round(flat, _DECIMALS).tolist(),
             'base': None if base is None else np.round(base, _DECIMALS).tolist(),

@@ -21,13 +21,13 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-from scipy.spatial.transform import Rotation
 
 from biped_control.any_robot.description import UrdfRobot
 from biped_control.any_robot.meshes import read_mesh
 from biped_control.any_robot.pinocchio_model import build_urdf_model
 from biped_control.report.files import write_text_atomic
 from biped_control.report.motion_frames import MotionFrames, MotionPlots, framing
+from biped_control.report.quaternions import matrix_quaternions
 from biped_control.report.motion_html import (
     SCENE_COLOURS, plots_payload, render_html, viewer_bundle)
 
@@ -91,7 +91,7 @@ def _page_meshes(robot: UrdfRobot, model: pin.Model) -> list[dict[str, Any]]:
         meshes.append({
             'body': int(frame.parentJoint) - 1 if frame.parentJoint > 0 else None,
             'position': np.round(placed.translation, 6).tolist(),
-            'quaternion': np.round(Rotation.from_matrix(placed.rotation).as_quat(), 6).tolist(),
+            'quaternion': np.round(matrix_quaternions(placed.rotation), 6).tolist(),
             'vertices': base64.b64encode((vertices * scale).astype('<f4').tobytes()).decode(),
             'faces': base64.b64encode(faces.astype('<u4').tobytes()).decode()})
     return meshes
@@ -149,9 +149,8 @@ def robot_scene(robot: UrdfRobot, qs: np.ndarray, *, reach: bool = False
 
 def _pose_rows(placements: np.ndarray) -> np.ndarray:
     """Joint placements (F, n, 4, 4) as the page's poses (F, 7 n): position, quaternion."""
-    quat = Rotation.from_matrix(placements[..., :3, :3].reshape(-1, 3, 3)).as_quat()
-    flat = np.concatenate([placements[..., :3, 3],
-                           quat.reshape(placements.shape[:-2] + (4,))], axis=-1)
+    flat = np.concatenate([placements[..., :3, 3], matrix_quaternions(placements[..., :3, :3])],
+                          axis=-1)
     return np.round(flat.reshape(len(placements), -1), _DECIMALS)
 
 

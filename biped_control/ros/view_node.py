@@ -149,6 +149,9 @@ class LiveServer:
             # delayed acknowledgement of its headers (40 ms).
             protocol_version = 'HTTP/1.1'
             disable_nagle_algorithm = True
+            # Buffered: the headers and the body leave in one send when the request is
+            # done (unbuffered, each was a send of its own and a wake-up of the page).
+            wbufsize = 1 << 16
 
             def do_GET(self) -> None:  # noqa: N802 (the name http.server calls)
                 if self.path in ('/', '/index.html'):
