@@ -143,15 +143,24 @@ def probe_node(name: str = 'test_probe', parameter_overrides: list | None = None
     node = rclpy.create_node(name, context=context, parameter_overrides=parameter_overrides)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
-    thread = threading.Thread(target=executor.spin, daemon=True)
+    stop = threading.Event()
+
+    def spin() -> None:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=spin, daemon=True)
     thread.start()
     try:
         yield node
     finally:
-        # The spinning thread ends before the node goes: a node destroyed under a waiting
+        # The spinning thread ends before the executor and the node go: Jazzy's
+        # Executor.shutdown destroys its guard condition while a spinning thread may still
+        # trigger it (InvalidHandle in that thread), and a node destroyed under a waiting
         # executor makes the thread raise.
-        executor.shutdown()
+        stop.set()
         thread.join(5.0)
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=context)
 
