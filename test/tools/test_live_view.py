@@ -174,10 +174,11 @@ def test_the_floating_live_view_draws_the_balance_and_the_push(tmp_path):
     assert all(s['marks']['push']['label'] == f'push {PUSH_N:.0f} N' for s in during)
     for state in states:
         marks = state['marks']
-        if state['t'] == 0.0:
+        if state['t'] == 0.0 and marks['forces'] == [[0.0, 0.0, 0.0]] * 2:
             # The first state follows no step: its wrenches measure nothing yet (zero), so it
-            # has no ZMP and no foot carries weight. The view serves it when it looks early.
-            assert marks['forces'] == [[0.0, 0.0, 0.0]] * 2 and marks['zmp'] is None, marks
+            # has no ZMP. The view serves it when it looks early (with the next copy's
+            # wrenches if that came between its takes: then as every other state).
+            assert marks['zmp'] is None, marks
             continue
         weight = sum(force[2] for force in marks['forces'])
         assert 300.0 < weight < 370.0, (state['t'], marks['forces'])    # 34.1 kg standing
