@@ -4,7 +4,7 @@ Unit quaternions of rotation matrices, scalar last (x, y, z, w): three.js's orde
 The pages place bodies by quaternions; a live view asks for ten of them 30 times a second,
 where scipy's ``Rotation.from_matrix`` cost about as much as the kinematics (90–120 µs a
 call for ten matrices, nearly all of it per-call overhead; numpy's own per-operation cost
-is as large for so few). This is the same method on Python floats, about 1.3 µs a matrix:
+is as large for so few). This is the same method on Python floats, under 2 µs a matrix:
 the largest of the diagonal and the trace (the first of equals, in that order, as scipy
 takes it) picks the component computed first (Shepperd's choice, the best-conditioned, and
 positive), the others follow from the sums and differences of the off-diagonal pairs, and

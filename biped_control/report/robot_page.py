@@ -27,9 +27,9 @@ from biped_control.any_robot.meshes import read_mesh
 from biped_control.any_robot.pinocchio_model import build_urdf_model
 from biped_control.report.files import write_text_atomic
 from biped_control.report.motion_frames import MotionFrames, MotionPlots, framing
-from biped_control.report.quaternions import matrix_quaternions
 from biped_control.report.motion_html import (
     SCENE_COLOURS, plots_payload, render_html, viewer_bundle)
+from biped_control.report.quaternions import matrix_quaternions
 
 #: The sticks' colour (rgb 0..1), as the robot's video draws them.
 ROBOT_RGB = (0.93, 0.55, 0.2)
